@@ -1,0 +1,49 @@
+cmake_minimum_required(VERSION 3.20)
+project(granflow VERSION 0.1.0 LANGUAGES C CXX)
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+option(GRANFLOW_OPENMP "Thread the force loop with OpenMP" ON)
+option(GRANFLOW_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
+option(GRANFLOW_BENCHMARKS "Build the Google Benchmark programs" ON)
+option(GRANFLOW_TESTS "Build the GoogleTest suite" ON)
+
+# Our own code is warning-free; third-party headers come in as SYSTEM includes.
+set(GRANFLOW_WARNINGS -Wall -Wextra -Werror)
+if(GRANFLOW_SANITIZE)
+  add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+
+find_package(PkgConfig REQUIRED)
+find_package(HDF5 REQUIRED COMPONENTS C)
+find_package(Boost REQUIRED COMPONENTS program_options)
+find_package(fmt REQUIRED)
+find_package(nlohmann_json REQUIRED)
+find_package(Eigen3 REQUIRED NO_MODULE)
+if(GRANFLOW_OPENMP)
+  find_package(OpenMP REQUIRED)
+endif()
+
+# Code version and git commit, recorded in every run directory.
+execute_process(COMMAND git rev-parse --short=12 HEAD WORKING_DIRECTORY ${CMAKE_SOURCE_DIR}
+                OUTPUT_VARIABLE GRANFLOW_GIT_COMMIT OUTPUT_STRIP_TRAILING_WHITESPACE ERROR_QUIET)
+if(NOT GRANFLOW_GIT_COMMIT)
+  set(GRANFLOW_GIT_COMMIT "unknown")
+endif()
+configure_file(common/version.hpp.in ${CMAKE_BINARY_DIR}/generated/granflow/version.hpp @ONLY)
+
+add_subdirectory(common)
+add_subdirectory(sim)
+if(GRANFLOW_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()
+if(GRANFLOW_BENCHMARKS)
+  add_subdirectory(bench)
+endif()

@@ -1,0 +1,292 @@
+#include "h5.hpp"
+
+#include <fmt/format.h>
+
+#include "error.hpp"
+
+namespace granflow::h5 {
+
+namespace {
+
+// Switch HDF5's automatic error printing off once: we report errors ourselves.
+struct SilenceHdf5 {
+  SilenceHdf5() { H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr); }
+};
+const SilenceHdf5 silence_hdf5;
+
+hid_t check(hid_t id, const std::string& what, const std::string& file) {
+  if (id < 0) throw IoError(fmt::format("HDF5: cannot {} in '{}'", what, file));
+  return id;
+}
+
+void check_status(herr_t status, const std::string& what, const std::string& file) {
+  if (status < 0) throw IoError(fmt::format("HDF5: cannot {} in '{}'", what, file));
+}
+
+Handle make_dataset(const File& f, const std::string& path, hid_t type, const std::vector<hsize_t>& dims) {
+  Handle space(check(H5Screate_simple(static_cast<int>(dims.size()), dims.data(), nullptr), "create dataspace", f.path()));
+  Handle lcpl(H5Pcreate(H5P_LINK_CREATE));
+  H5Pset_create_intermediate_group(lcpl.id(), 1);
+  return Handle(check(H5Dcreate2(f.id(), path.c_str(), type, space.id(), lcpl.id(), H5P_DEFAULT, H5P_DEFAULT),
+                      "create dataset " + path, f.path()));
+}
+
+template <class T>
+void write_array(const File& f, const std::string& path, hid_t type, const T* data, std::vector<hsize_t> dims) {
+  Handle ds = make_dataset(f, path, type, dims);
+  hsize_t n = 1;
+  for (auto d : dims) n *= d;
+  if (n > 0) check_status(H5Dwrite(ds.id(), type, H5S_ALL, H5S_ALL, H5P_DEFAULT, data), "write " + path, f.path());
+}
+
+Handle open_dataset(const File& f, const std::string& path) {
+  if (!exists(f, path)) throw IoError(fmt::format("'{}': dataset {} is missing", f.path(), path));
+  return Handle(check(H5Dopen2(f.id(), path.c_str(), H5P_DEFAULT), "open dataset " + path, f.path()));
+}
+
+std::vector<hsize_t> dims_of(const File& f, const Handle& ds, const std::string& path) {
+  Handle space(check(H5Dget_space(ds.id()), "get dataspace of " + path, f.path()));
+  int rank = H5Sget_simple_extent_ndims(space.id());
+  if (rank < 0) throw IoError(fmt::format("'{}': cannot read the shape of {}", f.path(), path));
+  std::vector<hsize_t> dims(static_cast<std::size_t>(rank));
+  H5Sget_simple_extent_dims(space.id(), dims.data(), nullptr);
+  return dims;
+}
+
+template <class T>
+std::vector<T> read_array(const File& f, const std::string& path, hid_t mem_type, H5T_class_t klass, int want_rank,
+                          std::vector<hsize_t>* dims_out = nullptr) {
+  Handle ds = open_dataset(f, path);
+  Handle type(check(H5Dget_type(ds.id()), "get type of " + path, f.path()));
+  if (H5Tget_class(type.id()) != klass)
+    throw IoError(fmt::format("'{}': dataset {} has the wrong type", f.path(), path));
+  auto dims = dims_of(f, ds, path);
+  if (static_cast<int>(dims.size()) != want_rank)
+    throw IoError(fmt::format("'{}': dataset {} has rank {}, expected {}", f.path(), path, dims.size(), want_rank));
+  hsize_t n = 1;
+  for (auto d : dims) n *= d;
+  std::vector<T> out(n);
+  if (n > 0) check_status(H5Dread(ds.id(), mem_type, H5S_ALL, H5S_ALL, H5P_DEFAULT, out.data()), "read " + path, f.path());
+  if (dims_out) *dims_out = dims;
+  return out;
+}
+
+Handle open_object(const File& f, const std::string& object) {
+  return Handle(check(H5Oopen(f.id(), object.c_str(), H5P_DEFAULT), "open " + object, f.path()));
+}
+
+void replace_attribute(hid_t obj, const std::string& name) {
+  if (H5Aexists(obj, name.c_str()) > 0) H5Adelete(obj, name.c_str());
+}
+
+}  // namespace
+
+Handle& Handle::operator=(Handle&& o) noexcept {
+  if (this != &o) {
+    close();
+    id_ = o.id_;
+    o.id_ = H5I_INVALID_HID;
+  }
+  return *this;
+}
+
+void Handle::close() {
+  if (id_ < 0) return;
+  switch (H5Iget_type(id_)) {
+    case H5I_FILE: H5Fclose(id_); break;
+    case H5I_GROUP: H5Gclose(id_); break;
+    case H5I_DATASET: H5Dclose(id_); break;
+    case H5I_DATASPACE: H5Sclose(id_); break;
+    case H5I_DATATYPE: H5Tclose(id_); break;
+    case H5I_ATTR: H5Aclose(id_); break;
+    case H5I_GENPROP_LST: H5Pclose(id_); break;
+    default: H5Oclose(id_); break;
+  }
+  id_ = H5I_INVALID_HID;
+}
+
+File File::create(const std::filesystem::path& path) {
+  File f;
+  f.path_ = path.string();
+  f.h_ = Handle(check(H5Fcreate(f.path_.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT), "create file", f.path_));
+  return f;
+}
+
+File File::open_read(const std::filesystem::path& path) {
+  File f;
+  f.path_ = path.string();
+  if (!std::filesystem::exists(path)) throw IoError(fmt::format("'{}' does not exist", f.path_));
+  if (H5Fis_hdf5(f.path_.c_str()) <= 0) throw IoError(fmt::format("'{}' is not an HDF5 file", f.path_));
+  f.h_ = Handle(check(H5Fopen(f.path_.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), "open file", f.path_));
+  return f;
+}
+
+void File::flush() { check_status(H5Fflush(h_.id(), H5F_SCOPE_GLOBAL), "flush", path_); }
+
+void create_group(const File& f, const std::string& path) {
+  Handle lcpl(H5Pcreate(H5P_LINK_CREATE));
+  H5Pset_create_intermediate_group(lcpl.id(), 1);
+  Handle g(check(H5Gcreate2(f.id(), path.c_str(), lcpl.id(), H5P_DEFAULT, H5P_DEFAULT), "create group " + path, f.path()));
+}
+
+bool exists(const File& f, const std::string& path) {
+  // Walk the path so that a missing intermediate group is "absent", not an error.
+  std::string partial;
+  std::size_t pos = 1;
+  while (pos <= path.size()) {
+    std::size_t next = path.find('/', pos);
+    if (next == std::string::npos) next = path.size();
+    partial = path.substr(0, next);
+    if (H5Lexists(f.id(), partial.c_str(), H5P_DEFAULT) <= 0) return false;
+    pos = next + 1;
+  }
+  return true;
+}
+
+void write(const File& f, const std::string& path, const std::vector<double>& v) {
+  write_array(f, path, H5T_NATIVE_DOUBLE, v.data(), {v.size()});
+}
+void write(const File& f, const std::string& path, const std::vector<std::int64_t>& v) {
+  write_array(f, path, H5T_NATIVE_INT64, v.data(), {v.size()});
+}
+void write(const File& f, const std::string& path, const std::vector<std::int32_t>& v) {
+  write_array(f, path, H5T_NATIVE_INT32, v.data(), {v.size()});
+}
+void write_matrix(const File& f, const std::string& path, const std::vector<double>& v, std::size_t rows,
+                  std::size_t cols) {
+  if (v.size() != rows * cols) throw IoError(fmt::format("'{}': {} has {} values, not {} x {}", f.path(), path, v.size(), rows, cols));
+  write_array(f, path, H5T_NATIVE_DOUBLE, v.data(), {rows, cols});
+}
+void write_scalar(const File& f, const std::string& path, double x) { write_array(f, path, H5T_NATIVE_DOUBLE, &x, {}); }
+void write_scalar(const File& f, const std::string& path, std::int64_t x) {
+  write_array(f, path, H5T_NATIVE_INT64, &x, {});
+}
+
+namespace {
+Handle string_type(std::size_t n) {
+  Handle t(H5Tcopy(H5T_C_S1));
+  H5Tset_size(t.id(), n == 0 ? 1 : n);
+  H5Tset_strpad(t.id(), H5T_STR_NULLPAD);
+  H5Tset_cset(t.id(), H5T_CSET_UTF8);
+  return t;
+}
+}  // namespace
+
+void write_string(const File& f, const std::string& path, const std::string& s) {
+  Handle t = string_type(s.size());
+  Handle space(H5Screate(H5S_SCALAR));
+  Handle lcpl(H5Pcreate(H5P_LINK_CREATE));
+  H5Pset_create_intermediate_group(lcpl.id(), 1);
+  Handle ds(check(H5Dcreate2(f.id(), path.c_str(), t.id(), space.id(), lcpl.id(), H5P_DEFAULT, H5P_DEFAULT),
+                  "create " + path, f.path()));
+  std::string padded = s.empty() ? std::string(1, '\0') : s;
+  check_status(H5Dwrite(ds.id(), t.id(), H5S_ALL, H5S_ALL, H5P_DEFAULT, padded.data()), "write " + path, f.path());
+}
+
+void hard_link(const File& f, const std::string& target, const std::string& link) {
+  check_status(H5Lcreate_hard(f.id(), target.c_str(), f.id(), link.c_str(), H5P_DEFAULT, H5P_DEFAULT),
+               "link " + link + " to " + target, f.path());
+}
+
+void set_attribute(const File& f, const std::string& object, const std::string& name, const std::string& value) {
+  Handle obj = open_object(f, object);
+  replace_attribute(obj.id(), name);
+  Handle t = string_type(value.size());
+  Handle space(H5Screate(H5S_SCALAR));
+  Handle a(check(H5Acreate2(obj.id(), name.c_str(), t.id(), space.id(), H5P_DEFAULT, H5P_DEFAULT),
+                 "create attribute " + name, f.path()));
+  std::string padded = value.empty() ? std::string(1, '\0') : value;
+  check_status(H5Awrite(a.id(), t.id(), padded.data()), "write attribute " + name, f.path());
+}
+
+namespace {
+template <class T>
+void numeric_attribute(const File& f, const std::string& object, const std::string& name, hid_t type, const T* v,
+                       std::size_t n, bool scalar) {
+  Handle obj = open_object(f, object);
+  replace_attribute(obj.id(), name);
+  hsize_t dims[1] = {n};
+  Handle space(scalar ? H5Screate(H5S_SCALAR) : H5Screate_simple(1, dims, nullptr));
+  Handle a(check(H5Acreate2(obj.id(), name.c_str(), type, space.id(), H5P_DEFAULT, H5P_DEFAULT),
+                 "create attribute " + name, f.path()));
+  check_status(H5Awrite(a.id(), type, v), "write attribute " + name, f.path());
+}
+}  // namespace
+
+void set_attribute(const File& f, const std::string& object, const std::string& name, double value) {
+  numeric_attribute(f, object, name, H5T_NATIVE_DOUBLE, &value, 1, true);
+}
+void set_attribute(const File& f, const std::string& object, const std::string& name, std::int64_t value) {
+  numeric_attribute(f, object, name, H5T_NATIVE_INT64, &value, 1, true);
+}
+void set_attribute(const File& f, const std::string& object, const std::string& name, const std::vector<int>& values) {
+  numeric_attribute(f, object, name, H5T_NATIVE_INT, values.data(), values.size(), false);
+}
+void set_attribute(const File& f, const std::string& object, const std::string& name,
+                   const std::vector<std::string>& values) {
+  std::size_t width = 1;
+  for (const auto& s : values) width = std::max(width, s.size());
+  std::string buf(width * values.size(), '\0');
+  for (std::size_t i = 0; i < values.size(); ++i) buf.replace(i * width, values[i].size(), values[i]);
+  Handle obj = open_object(f, object);
+  replace_attribute(obj.id(), name);
+  Handle t = string_type(width);
+  hsize_t dims[1] = {values.size()};
+  Handle space(H5Screate_simple(1, dims, nullptr));
+  Handle a(check(H5Acreate2(obj.id(), name.c_str(), t.id(), space.id(), H5P_DEFAULT, H5P_DEFAULT),
+                 "create attribute " + name, f.path()));
+  check_status(H5Awrite(a.id(), t.id(), buf.data()), "write attribute " + name, f.path());
+}
+
+std::vector<double> read_doubles(const File& f, const std::string& path) {
+  return read_array<double>(f, path, H5T_NATIVE_DOUBLE, H5T_FLOAT, 1);
+}
+std::vector<std::int64_t> read_int64s(const File& f, const std::string& path) {
+  return read_array<std::int64_t>(f, path, H5T_NATIVE_INT64, H5T_INTEGER, 1);
+}
+std::vector<std::int32_t> read_int32s(const File& f, const std::string& path) {
+  return read_array<std::int32_t>(f, path, H5T_NATIVE_INT32, H5T_INTEGER, 1);
+}
+std::vector<double> read_matrix(const File& f, const std::string& path, std::size_t& rows, std::size_t& cols) {
+  std::vector<hsize_t> dims;
+  auto v = read_array<double>(f, path, H5T_NATIVE_DOUBLE, H5T_FLOAT, 2, &dims);
+  rows = dims[0];
+  cols = dims[1];
+  return v;
+}
+double read_scalar_double(const File& f, const std::string& path) {
+  return read_array<double>(f, path, H5T_NATIVE_DOUBLE, H5T_FLOAT, 0).at(0);
+}
+std::int64_t read_scalar_int64(const File& f, const std::string& path) {
+  return read_array<std::int64_t>(f, path, H5T_NATIVE_INT64, H5T_INTEGER, 0).at(0);
+}
+
+namespace {
+std::string read_string_from(const File& f, hid_t obj, bool attribute, const std::string& what) {
+  Handle type(check(attribute ? H5Aget_type(obj) : H5Dget_type(obj), "get type of " + what, f.path()));
+  if (H5Tget_class(type.id()) != H5T_STRING) throw IoError(fmt::format("'{}': {} is not a string", f.path(), what));
+  if (H5Tis_variable_str(type.id()) > 0) throw IoError(fmt::format("'{}': {} is a variable-length string", f.path(), what));
+  std::size_t n = H5Tget_size(type.id());
+  std::string s(n, '\0');
+  Handle mem = string_type(n);
+  herr_t st = attribute ? H5Aread(obj, mem.id(), s.data()) : H5Dread(obj, mem.id(), H5S_ALL, H5S_ALL, H5P_DEFAULT, s.data());
+  check_status(st, "read " + what, f.path());
+  s.resize(s.find('\0') == std::string::npos ? s.size() : s.find('\0'));
+  return s;
+}
+}  // namespace
+
+std::string read_string(const File& f, const std::string& path) {
+  Handle ds = open_dataset(f, path);
+  return read_string_from(f, ds.id(), false, path);
+}
+
+std::string read_string_attribute(const File& f, const std::string& object, const std::string& name) {
+  Handle obj = open_object(f, object);
+  if (H5Aexists(obj.id(), name.c_str()) <= 0)
+    throw IoError(fmt::format("'{}': attribute {} of {} is missing", f.path(), name, object));
+  Handle a(check(H5Aopen(obj.id(), name.c_str(), H5P_DEFAULT), "open attribute " + name, f.path()));
+  return read_string_from(f, a.id(), true, object + "@" + name);
+}
+
+}  // namespace granflow::h5

@@ -1,0 +1,77 @@
+#pragma once
+// A thin RAII layer over the HDF5 C API. Every call is checked; a failure becomes an IoError
+// naming the file and the object, and HDF5's own error stack printing is switched off.
+#include <hdf5.h>
+
+#include <cstdint>
+#include <filesystem>
+#include <string>
+#include <vector>
+
+namespace granflow::h5 {
+
+// Owns one hid_t and closes it with the right H5*close.
+class Handle {
+ public:
+  Handle() = default;
+  explicit Handle(hid_t id) : id_(id) {}
+  Handle(const Handle&) = delete;
+  Handle& operator=(const Handle&) = delete;
+  Handle(Handle&& o) noexcept : id_(o.id_) { o.id_ = H5I_INVALID_HID; }
+  Handle& operator=(Handle&& o) noexcept;
+  ~Handle() { close(); }
+  hid_t id() const { return id_; }
+  void close();
+
+ private:
+  hid_t id_ = H5I_INVALID_HID;
+};
+
+class File {
+ public:
+  static File create(const std::filesystem::path& path);  // truncates
+  static File open_read(const std::filesystem::path& path);
+  hid_t id() const { return h_.id(); }
+  const std::string& path() const { return path_; }
+  void flush();
+  void close() { h_.close(); }
+
+ private:
+  Handle h_;
+  std::string path_;
+};
+
+// Groups and datasets are addressed by absolute paths inside a file.
+void create_group(const File& f, const std::string& path);
+bool exists(const File& f, const std::string& path);
+
+void write(const File& f, const std::string& path, const std::vector<double>& v);
+void write(const File& f, const std::string& path, const std::vector<std::int64_t>& v);
+void write(const File& f, const std::string& path, const std::vector<std::int32_t>& v);
+// Row-major rows x cols.
+void write_matrix(const File& f, const std::string& path, const std::vector<double>& v, std::size_t rows,
+                  std::size_t cols);
+void write_scalar(const File& f, const std::string& path, double x);
+void write_scalar(const File& f, const std::string& path, std::int64_t x);
+void write_string(const File& f, const std::string& path, const std::string& s);
+void hard_link(const File& f, const std::string& target, const std::string& link);
+
+void set_attribute(const File& f, const std::string& object, const std::string& name, const std::string& value);
+void set_attribute(const File& f, const std::string& object, const std::string& name, double value);
+void set_attribute(const File& f, const std::string& object, const std::string& name, std::int64_t value);
+void set_attribute(const File& f, const std::string& object, const std::string& name,
+                   const std::vector<std::string>& values);
+void set_attribute(const File& f, const std::string& object, const std::string& name, const std::vector<int>& values);
+
+// Readers check the stored type class and rank and name the file and path on any mismatch.
+std::vector<double> read_doubles(const File& f, const std::string& path);
+std::vector<std::int64_t> read_int64s(const File& f, const std::string& path);
+std::vector<std::int32_t> read_int32s(const File& f, const std::string& path);
+// Returns the row-major data and sets rows, cols.
+std::vector<double> read_matrix(const File& f, const std::string& path, std::size_t& rows, std::size_t& cols);
+double read_scalar_double(const File& f, const std::string& path);
+std::int64_t read_scalar_int64(const File& f, const std::string& path);
+std::string read_string(const File& f, const std::string& path);
+std::string read_string_attribute(const File& f, const std::string& object, const std::string& name);
+
+}  // namespace granflow::h5

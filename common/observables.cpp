@@ -1,0 +1,111 @@
+#include "observables.hpp"
+
+#include <fmt/format.h>
+
+#include <stdexcept>
+
+#include "error.hpp"
+#include "h5.hpp"
+
+namespace granflow {
+
+const std::vector<ObservableInfo>& observable_catalogue() {
+  static const std::vector<ObservableInfo> catalogue = {
+      {"mu", "1", "wall shear force / wall normal force, both walls, averaged over the sampling interval"},
+      {"mu_stress", "1", "bulk contact + kinetic shear stress sigma_xy / P (cross-check of mu)"},
+      {"phi", "1", "bulk area fraction (bulk: farther than 3 D from either wall line)"},
+      {"ly", "D", "distance between the wall lines L_y"},
+      {"inertial_number", "1", "instantaneous I = (2 V_w / L_y) D sqrt(rho / P)"},
+      {"lever", "1", "L = dV / (gdot D), dV the RMS velocity fluctuation about the binned mean profile"},
+      {"velocity_fluctuation", "D sqrt(k_n/m)", "dV over bulk grains"},
+      {"sliding_fraction", "1", "chi: fraction of bulk contacts that slide"},
+      {"zeta", "1", "<f_N>_S / (P D) over sliding bulk contacts (NaN without sliding contacts)"},
+      {"lever_sliding", "1", "L_T = <|U_T|>_S / (D gdot) over sliding bulk contacts (NaN without)"},
+      {"dissipation_collisional", "1", "D_coll / (Omega P gdot), averaged over the sampling interval"},
+      {"dissipation_sliding", "1", "D_slid / (Omega P gdot), averaged over the sampling interval"},
+      {"dissipation_wall", "1", "wall damping eta v_y^2 / (Omega P gdot), averaged over the sampling interval"},
+      {"coordination", "1", "mean number of contacts of a bulk grain"},
+      {"kinetic_energy", "m D^2 k_n/m", "kinetic energy of all bulk grains (translation + rotation)"},
+      {"shear_force", "k_n D", "(F_bot^x - F_top^x)/2, the bulk's drag on the walls, interval average"},
+      {"normal_force", "k_n D", "(F_top^y - F_bot^y)/2, the bulk's push on the walls, interval average"},
+      {"wall_bottom_y", "D", "bottom wall line position"},
+      {"wall_top_y", "D", "top wall line position"},
+      {"wall_bottom_vy", "D sqrt(k_n/m)", "bottom wall vertical velocity"},
+      {"wall_top_vy", "D sqrt(k_n/m)", "top wall vertical velocity"},
+  };
+  return catalogue;
+}
+
+std::size_t observable_index(const std::string& name) {
+  const auto& c = observable_catalogue();
+  for (std::size_t k = 0; k < c.size(); ++k)
+    if (name == c[k].name) return k;
+  throw std::out_of_range("unknown observable " + name);
+}
+
+ObservableSeries::ObservableSeries() : values(observable_catalogue().size()) {}
+
+void ObservableSeries::append(std::int64_t s, double t, double eps, const std::vector<double>& scalars,
+                              const std::vector<double>& profile) {
+  if (scalars.size() != values.size()) throw std::invalid_argument("sample has the wrong number of observables");
+  if (static_cast<int>(profile.size()) != profile_bins) throw std::invalid_argument("profile has the wrong bin count");
+  step.push_back(s);
+  time.push_back(t);
+  strain.push_back(eps);
+  for (std::size_t k = 0; k < values.size(); ++k) values[k].push_back(scalars[k]);
+  velocity_profile.insert(velocity_profile.end(), profile.begin(), profile.end());
+}
+
+void write_observables(const h5::File& f, const ObservableSeries& series) {
+  // Every observable shares step and time with /observables/strain (hard links, as H5MD allows).
+  h5::create_group(f, "/observables/strain");
+  h5::write(f, "/observables/strain/step", series.step);
+  h5::write(f, "/observables/strain/time", series.time);
+  h5::write(f, "/observables/strain/value", series.strain);
+  h5::set_attribute(f, "/observables/strain/time", "unit", std::string("sqrt(m/k_n)"));
+  const auto& c = observable_catalogue();
+  for (std::size_t k = 0; k < c.size(); ++k) {
+    const std::string g = fmt::format("/observables/{}", c[k].name);
+    h5::create_group(f, g);
+    h5::hard_link(f, "/observables/strain/step", g + "/step");
+    h5::hard_link(f, "/observables/strain/time", g + "/time");
+    h5::write(f, g + "/value", series.values[k]);
+    h5::set_attribute(f, g + "/value", "unit", std::string(c[k].unit));
+    h5::set_attribute(f, g + "/value", "description", std::string(c[k].meaning));
+  }
+  h5::create_group(f, "/observables/velocity_profile");
+  h5::hard_link(f, "/observables/strain/step", "/observables/velocity_profile/step");
+  h5::hard_link(f, "/observables/strain/time", "/observables/velocity_profile/time");
+  h5::write_matrix(f, "/observables/velocity_profile/value", series.velocity_profile, series.samples(),
+                   static_cast<std::size_t>(series.profile_bins));
+  h5::set_attribute(f, "/observables/velocity_profile/value", "unit", std::string("D sqrt(k_n/m)"));
+  h5::set_attribute(f, "/observables/velocity_profile/value", "description",
+                    std::string("mean v_x in equal bins of y between the wall lines, bottom to top"));
+}
+
+ObservableSeries read_observables(const h5::File& f) {
+  ObservableSeries s;
+  s.step = h5::read_int64s(f, "/observables/strain/step");
+  s.time = h5::read_doubles(f, "/observables/strain/time");
+  s.strain = h5::read_doubles(f, "/observables/strain/value");
+  const std::size_t n = s.step.size();
+  auto check_len = [&](const std::vector<double>& v, const std::string& what) {
+    if (v.size() != n)
+      throw IoError(fmt::format("'{}': {} has {} samples, but the step series has {}", f.path(), what, v.size(), n));
+  };
+  check_len(s.time, "/observables/strain/time");
+  check_len(s.strain, "/observables/strain/value");
+  const auto& c = observable_catalogue();
+  for (std::size_t k = 0; k < c.size(); ++k) {
+    const std::string path = fmt::format("/observables/{}/value", c[k].name);
+    s.values[k] = h5::read_doubles(f, path);
+    check_len(s.values[k], path);
+  }
+  std::size_t rows = 0, cols = 0;
+  s.velocity_profile = h5::read_matrix(f, "/observables/velocity_profile/value", rows, cols);
+  if (rows != n) throw IoError(fmt::format("'{}': the velocity profile has {} samples, not {}", f.path(), rows, n));
+  s.profile_bins = static_cast<int>(cols);
+  return s;
+}
+
+}  // namespace granflow

@@ -1,0 +1,114 @@
+#include "parameter_options.hpp"
+
+#include <fmt/format.h>
+
+#include <charconv>
+#include <fstream>
+
+#include "error.hpp"
+
+namespace po = boost::program_options;
+
+namespace granflow {
+
+po::options_description parameter_options() {
+  const Parameters d;
+  po::options_description desc("Run parameters (reduced units: D = 1, k_n = 1, m = 1)");
+  // Values are read as text and converted by parameters_from, so that a malformed value is
+  // reported with its option name and valid range in one consistent message.
+  auto opt = [&](const char* name, const std::string& def, const char* help) {
+    desc.add_options()(name, po::value<std::string>()->value_name("X"),
+                       fmt::format("{} (default {})", help, def).c_str());
+  };
+  opt("mu-p", exact_decimal(d.mu_p), "interparticle friction coefficient mu_p, >= 0");
+  opt("inertial-number", exact_decimal(d.inertial_number), "target inertial number I = gdot D sqrt(rho/P), in (0, 1)");
+  opt("delta", exact_decimal(d.delta), "Delta = P/k_n, in (0, 0.1]");
+  opt("restitution", exact_decimal(d.restitution), "binary restitution coefficient e, in (0, 1]");
+  opt("grains", std::to_string(d.grains), "number of bulk grains N, >= 50");
+  opt("seed", std::to_string(d.seed), "random seed of the preparation");
+  opt("pre-strain", "auto = max(0.2, Delta^-1/2 I)", "shear strain before production, or auto");
+  opt("production-strain", exact_decimal(d.production_strain), "strain of the production stage");
+  opt("sample-strain", exact_decimal(d.sample_strain), "strain between observable samples d_eps");
+  opt("frame-strain", "auto = min(5e-4, I/10)", "strain between velocity frames, or auto");
+  opt("checkpoint-every-minutes", exact_decimal(d.checkpoint_every_minutes), "wall-clock minutes between checkpoints");
+  opt("dt-factor", exact_decimal(d.dt_factor), "time step in units of sqrt(m/k_n), in (0, 0.2]");
+  opt("wall-mass-ratio", exact_decimal(d.wall_mass_ratio), "wall mass M/m");
+  opt("wall-damping", exact_decimal(d.wall_damping), "wall damping eta / sqrt(m k_n)");
+  opt("skin", exact_decimal(d.skin), "Verlet skin in D (speed only: results do not depend on it)");
+  opt("threads", "0 = all cores", "OpenMP threads (results do not depend on it)");
+  return desc;
+}
+
+namespace {
+
+template <class T>
+T parse_number(const std::string& name, const std::string& text) {
+  T value{};
+  const char* first = text.data();
+  const char* last = text.data() + text.size();
+  while (first < last && (*first == ' ' || *first == '\t')) ++first;
+  while (last > first && (last[-1] == ' ' || last[-1] == '\t' || last[-1] == '\r')) --last;
+  if (first < last && *first == '+') ++first;
+  auto [ptr, ec] = std::from_chars(first, last, value);
+  if (ec != std::errc() || ptr != last || first == last)
+    throw InputError(fmt::format("option --{}: '{}' is not a valid {}", name, text,
+                                 std::is_integral_v<T> ? "integer" : "number"));
+  return value;
+}
+
+}  // namespace
+
+Parameters parameters_from(const po::variables_map& vm) {
+  Parameters p;
+  auto get = [&](const char* name, auto& field) {
+    if (!vm.count(name)) return;
+    field = parse_number<std::decay_t<decltype(field)>>(name, vm[name].as<std::string>());
+  };
+  auto get_auto = [&](const char* name, std::optional<double>& field) {
+    if (!vm.count(name)) return;
+    const auto& text = vm[name].as<std::string>();
+    if (text == "auto") field.reset();
+    else field = parse_number<double>(name, text);
+  };
+  get("mu-p", p.mu_p);
+  get("inertial-number", p.inertial_number);
+  get("delta", p.delta);
+  get("restitution", p.restitution);
+  get("grains", p.grains);
+  get("seed", p.seed);
+  get_auto("pre-strain", p.pre_strain);
+  get("production-strain", p.production_strain);
+  get("sample-strain", p.sample_strain);
+  get_auto("frame-strain", p.frame_strain);
+  get("checkpoint-every-minutes", p.checkpoint_every_minutes);
+  get("dt-factor", p.dt_factor);
+  get("wall-mass-ratio", p.wall_mass_ratio);
+  get("wall-damping", p.wall_damping);
+  get("skin", p.skin);
+  get("threads", p.threads);
+  validate(p);
+  return p;
+}
+
+void parse_config_file(const std::filesystem::path& file, const po::options_description& desc, po::variables_map& vm) {
+  std::ifstream in(file);
+  if (!in) throw InputError(fmt::format("cannot read config file '{}'", file.string()));
+  try {
+    po::store(po::parse_config_file(in, desc, /*allow_unregistered=*/false), vm);
+  } catch (const po::error& e) {
+    throw InputError(fmt::format("config file '{}': {}", file.string(), e.what()));
+  }
+}
+
+Parameters read_parameter_file(const std::filesystem::path& file) {
+  po::variables_map vm;
+  parse_config_file(file, parameter_options(), vm);
+  po::notify(vm);
+  try {
+    return parameters_from(vm);
+  } catch (const InputError& e) {
+    throw InputError(fmt::format("{}: {}", file.string(), e.what()));
+  }
+}
+
+}  // namespace granflow

@@ -1,0 +1,27 @@
+#pragma once
+// The mapping between Parameters and command-line / INI options (Boost.Program_options).
+// The option names are those of DESIGN.md §9, and run.ini uses the same keys.
+#include <boost/program_options.hpp>
+#include <filesystem>
+#include <vector>
+
+#include "parameters.hpp"
+
+namespace granflow {
+
+// Every parameter of DESIGN.md §1 as an option, with its default and unit in the help text.
+boost::program_options::options_description parameter_options();
+
+// Builds Parameters from parsed options (defaults for what is absent) and validates them.
+// Throws InputError naming the offending option.
+Parameters parameters_from(const boost::program_options::variables_map& vm);
+
+// Parses a config file into `vm` (values already present, e.g. from the command line, win).
+// Throws InputError for an unreadable file, an unknown key or a malformed value, naming the file.
+void parse_config_file(const std::filesystem::path& file, const boost::program_options::options_description& desc,
+                       boost::program_options::variables_map& vm);
+
+// Reads and validates a run.ini file.
+Parameters read_parameter_file(const std::filesystem::path& file);
+
+}  // namespace granflow

@@ -1,0 +1,106 @@
+#include "parameters.hpp"
+
+#include <fmt/format.h>
+
+#include <algorithm>
+#include <charconv>
+#include <cmath>
+#include <numbers>
+
+#include "error.hpp"
+
+namespace granflow {
+
+double mass_density() {
+  double mean_d2 = 0;
+  for (double d : kDiameters) mean_d2 += d * d / 4.0;
+  return 1.0 / (std::numbers::pi / 4.0 * mean_d2);
+}
+
+double Parameters::shear_rate() const { return inertial_number * std::sqrt(pressure() / mass_density()); }
+
+double Parameters::resolved_pre_strain() const {
+  return pre_strain ? *pre_strain : std::max(0.2, inertial_number / std::sqrt(delta));
+}
+
+double Parameters::resolved_frame_strain() const {
+  return frame_strain ? *frame_strain : std::min(5e-4, inertial_number / 10.0);
+}
+
+namespace {
+
+void require(bool ok, const std::string& name, double value, const std::string& range) {
+  if (!ok) throw InputError(fmt::format("parameter {} = {} is outside its valid range {}", name, value, range));
+}
+
+}  // namespace
+
+void validate(const Parameters& p) {
+  auto finite = [](double x) { return std::isfinite(x); };
+  require(finite(p.mu_p) && p.mu_p >= 0, "mu-p", p.mu_p, "[0, inf)");
+  require(finite(p.inertial_number) && p.inertial_number > 0 && p.inertial_number < 1, "inertial-number",
+          p.inertial_number, "(0, 1)");
+  require(finite(p.delta) && p.delta > 0 && p.delta <= 0.1, "delta", p.delta, "(0, 0.1]");
+  require(finite(p.restitution) && p.restitution > 0 && p.restitution <= 1, "restitution", p.restitution, "(0, 1]");
+  require(p.grains >= 50 && p.grains <= 10'000'000, "grains", p.grains, "[50, 10000000]");
+  if (p.pre_strain) require(finite(*p.pre_strain) && *p.pre_strain >= 0, "pre-strain", *p.pre_strain, "[0, inf) or auto");
+  require(finite(p.production_strain) && p.production_strain > 0, "production-strain", p.production_strain, "(0, inf)");
+  require(finite(p.sample_strain) && p.sample_strain > 0 && p.sample_strain <= p.production_strain, "sample-strain",
+          p.sample_strain, "(0, production-strain]");
+  if (p.frame_strain)
+    require(finite(*p.frame_strain) && *p.frame_strain > 0 && *p.frame_strain <= p.production_strain, "frame-strain",
+            *p.frame_strain, "(0, production-strain] or auto");
+  require(finite(p.checkpoint_every_minutes) && p.checkpoint_every_minutes > 0, "checkpoint-every-minutes",
+          p.checkpoint_every_minutes, "(0, inf)");
+  require(finite(p.dt_factor) && p.dt_factor > 0 && p.dt_factor <= 0.2, "dt-factor", p.dt_factor, "(0, 0.2]");
+  require(finite(p.wall_mass_ratio) && p.wall_mass_ratio > 0, "wall-mass-ratio", p.wall_mass_ratio, "(0, inf)");
+  require(finite(p.wall_damping) && p.wall_damping >= 0, "wall-damping", p.wall_damping, "[0, inf)");
+  require(finite(p.skin) && p.skin > 0 && p.skin <= 2, "skin", p.skin, "(0, 2]");
+  require(p.threads >= 0 && p.threads <= 1024, "threads", p.threads, "[0, 1024] (0 = all cores)");
+  // The sampling intervals must each span at least one time step.
+  const double strain_per_step = p.shear_rate() * p.time_step();
+  require(p.sample_strain >= strain_per_step, "sample-strain", p.sample_strain,
+          fmt::format("[{}, production-strain] (at least one time step)", exact_decimal(strain_per_step)));
+  require(p.resolved_frame_strain() >= strain_per_step, "frame-strain", p.resolved_frame_strain(),
+          fmt::format("[{}, production-strain] (at least one time step)", exact_decimal(strain_per_step)));
+}
+
+std::string exact_decimal(double x) {
+  char buf[64];
+  auto res = std::to_chars(buf, buf + sizeof buf, x);
+  return std::string(buf, res.ptr);
+}
+
+std::string to_ini(const Parameters& p) {
+  auto opt = [](const std::optional<double>& v) { return v ? exact_decimal(*v) : std::string("auto"); };
+  std::string s;
+  s += "# granflow run parameters (reduced units: D = 1, k_n = 1, m = 1); re-usable as --config\n";
+  s += fmt::format("mu-p = {}\n", exact_decimal(p.mu_p));
+  s += fmt::format("inertial-number = {}\n", exact_decimal(p.inertial_number));
+  s += fmt::format("delta = {}\n", exact_decimal(p.delta));
+  s += fmt::format("restitution = {}\n", exact_decimal(p.restitution));
+  s += fmt::format("grains = {}\n", p.grains);
+  s += fmt::format("seed = {}\n", p.seed);
+  s += fmt::format("pre-strain = {}\n", opt(p.pre_strain));
+  s += fmt::format("production-strain = {}\n", exact_decimal(p.production_strain));
+  s += fmt::format("sample-strain = {}\n", exact_decimal(p.sample_strain));
+  s += fmt::format("frame-strain = {}\n", opt(p.frame_strain));
+  s += fmt::format("checkpoint-every-minutes = {}\n", exact_decimal(p.checkpoint_every_minutes));
+  s += fmt::format("dt-factor = {}\n", exact_decimal(p.dt_factor));
+  s += fmt::format("wall-mass-ratio = {}\n", exact_decimal(p.wall_mass_ratio));
+  s += fmt::format("wall-damping = {}\n", exact_decimal(p.wall_damping));
+  s += fmt::format("skin = {}\n", exact_decimal(p.skin));
+  return s;
+}
+
+std::string parameter_hash(const Parameters& p) {
+  // FNV-1a over the canonical INI text: stable across platforms and builds.
+  std::uint64_t h = 1469598103934665603ULL;
+  for (unsigned char c : to_ini(p)) {
+    h ^= c;
+    h *= 1099511628211ULL;
+  }
+  return fmt::format("{:016x}", h);
+}
+
+}  // namespace granflow

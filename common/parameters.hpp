@@ -1,0 +1,54 @@
+#pragma once
+// The parameters of one run (DESIGN.md §1) and the quantities derived from them.
+// Reduced units: mean grain diameter D = 1, normal stiffness k_n = 1, mean grain mass m = 1.
+#include <cstdint>
+#include <optional>
+#include <string>
+
+namespace granflow {
+
+// The four diameters of the mixture, in equal numbers (paper, Appendix 1).
+inline constexpr double kDiameters[4] = {0.82, 0.94, 1.06, 1.18};
+// 2D mass density rho = m / (pi/4 <d^2>), so that the mean grain mass is exactly 1.
+double mass_density();
+
+struct Parameters {
+  double mu_p = 0.3;               // interparticle friction coefficient
+  double inertial_number = 1e-2;   // target I = gdot D sqrt(rho/P)
+  double delta = 1.5848931924611134e-4;  // P / k_n = 10^-3.8
+  double restitution = 0.1;        // binary restitution coefficient e
+  int grains = 3700;               // bulk grains N
+  std::uint64_t seed = 1;          // preparation seed
+  std::optional<double> pre_strain;    // unset = auto: max(0.2, Delta^-1/2 I)
+  double production_strain = 0.3;
+  double sample_strain = 5e-4;         // d_eps between observable samples
+  std::optional<double> frame_strain;  // unset = auto: min(5e-4, I/10)
+  double checkpoint_every_minutes = 10.0;
+  double dt_factor = 0.06;             // dt = dt_factor sqrt(m/k_n)
+  double wall_mass_ratio = 50.0;       // M / m
+  double wall_damping = 1.0;           // eta / sqrt(m k_n)
+  double skin = 0.3;                   // Verlet skin, in D
+  int threads = 0;                     // 0 = OpenMP's default; not part of the physics
+
+  // Derived quantities.
+  double pressure() const { return delta; }  // P = Delta k_n, force per unit length
+  double time_step() const { return dt_factor; }
+  double shear_rate() const;                 // target gdot = I sqrt(P/rho) / D
+  double resolved_pre_strain() const;
+  double resolved_frame_strain() const;
+};
+
+// Throws InputError naming the first parameter outside its valid range and that range.
+void validate(const Parameters& p);
+
+// The resolved parameters as an INI file re-readable as --config (keys are the option names).
+// `threads` is left out: it does not change results.
+std::string to_ini(const Parameters& p);
+
+// A hash of the physics-relevant parameters (everything to_ini writes), as 16 hex digits.
+std::string parameter_hash(const Parameters& p);
+
+// Shortest decimal text that reads back to exactly the same double.
+std::string exact_decimal(double x);
+
+}  // namespace granflow

@@ -1,0 +1,95 @@
+#include "integrator.hpp"
+
+#include "periodic.hpp"
+
+namespace granflow {
+
+void place_wall_grains(SimState& s) {
+  Grains& g = s.grains;
+  for (int w = 0; w < 2; ++w) {
+    const Wall& wall = s.walls[w];
+    const std::int64_t first = s.bulk_count + static_cast<std::int64_t>(w) * s.wall_count;
+    for (std::int64_t q = 0; q < s.wall_count; ++q) {
+      const std::size_t k = static_cast<std::size_t>(first + q);
+      const std::size_t o = static_cast<std::size_t>(w * s.wall_count + q);
+      double x = s.wall_dx[o] + wall.x_shift;
+      std::int32_t image = 0;
+      wrap_x(x, image, s.lx);
+      g.x[k] = x;
+      g.y[k] = wall.y + s.wall_dy[o];
+      g.vx[k] = wall.vx;
+      g.vy[k] = wall.vy;
+      g.w[k] = 0.0;
+    }
+  }
+}
+
+void attach_workspace(const SimState& s, ForceWorkspace& ws) { ws.index.build(s.pairs, s.particle_count()); }
+
+void initialize_forces(SimState& s, const ContactLaw& law, ForceWorkspace& ws, double skin) {
+  place_wall_grains(s);
+  rebuild_pairs(s.grains, s.bulk_count, s.lx, skin, s.pairs);
+  attach_workspace(s, ws);
+  compute_forces(s, law, ws, false);
+  for (Wall& wall : s.walls) wall.damping_force_y = -wall.damping * wall.vy;
+}
+
+StepResult advance(SimState& s, const ContactLaw& law, ForceWorkspace& ws, double skin, bool details) {
+  Grains& g = s.grains;
+  const double dt = law.dt, half = 0.5 * dt;
+  const std::int64_t nb = s.bulk_count;
+  const double lx = s.lx;
+  StepResult result;
+
+  // First half-kick and drift of the bulk grains.
+#pragma omp parallel for schedule(static)
+  for (std::int64_t k = 0; k < nb; ++k) {
+    const double inv_m = 1.0 / g.mass[k];
+    const double inv_inertia = 2.0 / (g.mass[k] * g.radius[k] * g.radius[k]);
+    g.vx[k] += g.fx[k] * inv_m * half;
+    g.vy[k] += g.fy[k] * inv_m * half;
+    g.w[k] += g.torque[k] * inv_inertia * half;
+    g.x[k] += g.vx[k] * dt;
+    g.y[k] += g.vy[k] * dt;
+    wrap_x(g.x[k], g.image[k], lx);
+  }
+  // Walls: y under the bulk, the imposed force and damping; x at the imposed velocity.
+  for (Wall& wall : s.walls) {
+    wall.vy += (wall.force_y + wall.force_ext_y + wall.damping_force_y) / wall.mass * half;
+    wall.y += wall.vy * dt;
+    wall.x_shift += wall.vx * dt;
+    std::int32_t image = 0;
+    wrap_x(wall.x_shift, image, lx);
+  }
+  place_wall_grains(s);
+
+  if (needs_rebuild(g, s.pairs, lx, skin)) {
+    rebuild_pairs(g, s.bulk_count, lx, skin, s.pairs);
+    attach_workspace(s, ws);
+    result.rebuilt = true;
+  }
+  result.forces = compute_forces(s, law, ws, details);
+
+  for (Wall& wall : s.walls) {
+    wall.damping_force_y = -wall.damping * wall.vy;
+    result.wall_damping_power += wall.damping * wall.vy * wall.vy;
+    // The x driving force keeps the wall at vx against the bulk's force: F_drive = -force_x.
+    result.external_power += wall.force_ext_y * wall.vy - wall.force_x * wall.vx;
+  }
+
+  // Second half-kick.
+#pragma omp parallel for schedule(static)
+  for (std::int64_t k = 0; k < nb; ++k) {
+    const double inv_m = 1.0 / g.mass[k];
+    const double inv_inertia = 2.0 / (g.mass[k] * g.radius[k] * g.radius[k]);
+    g.vx[k] += g.fx[k] * inv_m * half;
+    g.vy[k] += g.fy[k] * inv_m * half;
+    g.w[k] += g.torque[k] * inv_inertia * half;
+  }
+  for (Wall& wall : s.walls) wall.vy += (wall.force_y + wall.force_ext_y + wall.damping_force_y) / wall.mass * half;
+  place_wall_grains(s);
+  ++s.protocol.step;
+  return result;
+}
+
+}  // namespace granflow

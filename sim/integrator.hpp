@@ -1,0 +1,29 @@
+#pragma once
+// Velocity Verlet for grains and walls. Velocity-dependent forces (contact damping, wall
+// damping, the history spring) use the half-step velocity, as in LAMMPS.
+#include "contact_law.hpp"
+#include "forces.hpp"
+#include "state.hpp"
+
+namespace granflow {
+
+struct StepResult {
+  ForceTotals forces;          // dissipation powers of the contacts at this step
+  double wall_damping_power = 0;  // sum over walls of eta v_y^2
+  double external_power = 0;      // power of F_ext^y and of the x driving force on the walls
+  bool rebuilt = false;
+};
+
+// Moves the wall grains with their walls (positions and velocities).
+void place_wall_grains(SimState& s);
+
+// Builds the pair list and evaluates forces for a freshly prepared state.
+void initialize_forces(SimState& s, const ContactLaw& law, ForceWorkspace& ws, double skin);
+
+// Re-derives the workspace's pair index after the state was loaded or the list replaced.
+void attach_workspace(const SimState& s, ForceWorkspace& ws);
+
+// One time step. `details` asks for per-pair details (for sampling).
+StepResult advance(SimState& s, const ContactLaw& law, ForceWorkspace& ws, double skin, bool details);
+
+}  // namespace granflow

@@ -1,0 +1,134 @@
+// The `sim` command: a thin front over the engine library (DESIGN.md §9).
+#include <fmt/format.h>
+
+#include <boost/program_options.hpp>
+#include <filesystem>
+#include <iostream>
+#include <string>
+#include <vector>
+
+#include "bench.hpp"
+#include "error.hpp"
+#include "parameter_options.hpp"
+#include "run.hpp"
+#include "granflow/version.hpp"
+
+namespace po = boost::program_options;
+namespace fs = std::filesystem;
+using namespace granflow;
+
+namespace {
+
+const char* kUsage = R"(usage: sim <command> [options]
+
+commands:
+  run     --out DIR [--config FILE.ini] [parameters]   run the paper's protocol into DIR
+  status  DIR [--json]                                 stage, strain, progress and averages of a run
+  bench   [--grains N] [--steps S] [--threads T]       time the steady-shear benchmark case
+
+`sim <command> --help` lists a command's options.
+)";
+
+po::variables_map parse(const std::vector<std::string>& args, const po::options_description& desc,
+                        const po::positional_options_description* positional = nullptr) {
+  po::variables_map vm;
+  auto parser = po::command_line_parser(args).options(desc);
+  if (positional) parser.positional(*positional);
+  po::store(parser.run(), vm);
+  return vm;
+}
+
+int cmd_run(const std::vector<std::string>& args) {
+  po::options_description general("sim run");
+  general.add_options()("help,h", "show this help")("out", po::value<std::string>()->value_name("DIR"),
+                                                     "run directory to create (must be new or empty)")(
+      "config", po::value<std::string>()->value_name("FILE.ini"),
+      "read parameters from an INI file (keys are the option names; the command line wins)");
+  po::options_description params = parameter_options();
+  po::options_description all;
+  all.add(general).add(params);
+  po::variables_map vm = parse(args, all);
+  if (vm.count("help")) {
+    std::cout << all << "\n";
+    return kExitOk;
+  }
+  if (vm.count("config")) parse_config_file(vm["config"].as<std::string>(), params, vm);
+  po::notify(vm);
+  if (!vm.count("out")) throw InputError("sim run: --out DIR is required");
+  const Parameters p = parameters_from(vm);
+  return execute_run(p, vm["out"].as<std::string>());
+}
+
+int cmd_status(const std::vector<std::string>& args) {
+  po::options_description desc("sim status DIR");
+  desc.add_options()("help,h", "show this help")("json", "print one JSON object")(
+      "dir", po::value<std::string>()->value_name("DIR"), "run directory");
+  po::positional_options_description pos;
+  pos.add("dir", 1);
+  po::variables_map vm = parse(args, desc, &pos);
+  if (vm.count("help")) {
+    std::cout << desc << "\n";
+    return kExitOk;
+  }
+  if (!vm.count("dir")) throw InputError("sim status: a run directory is required");
+  return print_status(vm["dir"].as<std::string>(), vm.count("json") > 0);
+}
+
+int cmd_bench(const std::vector<std::string>& args) {
+  BenchOptions o;
+  po::options_description desc("sim bench (mu_p = 0.3, I = 1e-2, Delta = 10^-3.8, steady shear)");
+  desc.add_options()("help,h", "show this help")("grains", po::value<int>(&o.grains)->default_value(o.grains),
+                                                  "bulk grains N (>= 50)")(
+      "steps", po::value<std::int64_t>(&o.steps)->default_value(o.steps), "timed steps (>= 1)")(
+      "threads", po::value<int>(&o.threads)->default_value(0), "OpenMP threads (0 = all cores)")(
+      "prepare-strain", po::value<double>(&o.prepare_strain)->default_value(o.prepare_strain),
+      "shear strain after compaction before timing")("seed", po::value<std::uint64_t>(&o.seed)->default_value(o.seed),
+                                                     "preparation seed");
+  po::variables_map vm = parse(args, desc);
+  if (vm.count("help")) {
+    std::cout << desc << "\n";
+    return kExitOk;
+  }
+  po::notify(vm);
+  if (o.grains < 50) throw InputError(fmt::format("--grains = {} is outside its valid range [50, inf)", o.grains));
+  if (o.steps < 1) throw InputError(fmt::format("--steps = {} is outside its valid range [1, inf)", o.steps));
+  if (o.threads < 0) throw InputError(fmt::format("--threads = {} is outside its valid range [0, 1024]", o.threads));
+  if (!(o.prepare_strain >= 0))
+    throw InputError(fmt::format("--prepare-strain = {} is outside its valid range [0, inf)", o.prepare_strain));
+  const BenchResult r = run_bench(o);
+  std::cout << fmt::format("ns_per_particle_step={:.2f} threads={} particles={}\n", r.ns_per_particle_step, r.threads,
+                           r.particles);
+  return kExitOk;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  std::vector<std::string> args(argv + 1, argv + argc);
+  if (args.empty() || args[0] == "help" || args[0] == "--help" || args[0] == "-h") {
+    (args.empty() ? std::cerr : std::cout) << kUsage;
+    return args.empty() ? kExitBadInput : kExitOk;
+  }
+  if (args[0] == "--version") {
+    std::cout << fmt::format("granflow {} ({})\n", kVersion, kGitCommit);
+    return kExitOk;
+  }
+  const std::string command = args[0];
+  args.erase(args.begin());
+  try {
+    if (command == "run") return cmd_run(args);
+    if (command == "status") return cmd_status(args);
+    if (command == "bench") return cmd_bench(args);
+    std::cerr << fmt::format("sim: unknown command '{}'\n\n{}", command, kUsage);
+    return kExitBadInput;
+  } catch (const po::error& e) {
+    std::cerr << fmt::format("sim {}: {}\n", command, e.what());
+    return kExitBadInput;
+  } catch (const InputError& e) {
+    std::cerr << fmt::format("sim {}: {}\n", command, e.what());
+    return kExitBadInput;
+  } catch (const std::exception& e) {
+    std::cerr << fmt::format("sim {}: error: {}\n", command, e.what());
+    return kExitFailure;
+  }
+}

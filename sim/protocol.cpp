@@ -1,0 +1,165 @@
+#include "protocol.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+#include "periodic.hpp"
+#include "preparation.hpp"
+#include "sampling.hpp"
+
+namespace granflow {
+
+Simulation::Simulation(const Parameters& p) : params_(p), law_(ContactLaw::from(p)), state_(prepare_gas(p)) {
+  initialize_forces(state_, law_, workspace_, params_.skin);
+  series_.profile_bins = 0;
+  enter(Stage::kCompaction);
+}
+
+void Simulation::enter(Stage next) {
+  Protocol& pr = state_.protocol;
+  const Stage from = pr.stage;
+  pr.stage = next;
+  pr.stage_start_step = pr.step;
+  state_.interval = IntervalSums{};
+  if (next == Stage::kCompaction) {
+    // The walls close in at their terminal speed P L_x / eta; cap it at sqrt(P/rho), the velocity
+    // scale of the pressure, so that a wall cannot run through the gas at large Delta.
+    const double eta_cap = std::sqrt(params_.pressure() * mass_density()) * state_.lx;
+    for (Wall& w : state_.walls) w.damping = std::max(params_.wall_damping, eta_cap);
+    const double t_pressure = 1.0 / std::sqrt(params_.pressure() / mass_density());  // D / sqrt(P/rho)
+    pr.window_steps = std::max<std::int64_t>(200, std::llround(2.0 * t_pressure / params_.time_step()));
+    pr.window_count = 0;
+    pr.window_ly_sum = 0;
+    pr.window_ly_means.clear();
+  }
+  if (on_stage) on_stage(from, next);
+}
+
+void Simulation::start_shear() {
+  Protocol& pr = state_.protocol;
+  const double ly0 = pr.window_ly_means.back();
+  pr.ly_compacted = ly0;
+  pr.shear_rate = params_.shear_rate();
+  pr.wall_speed = 0.5 * pr.shear_rate * ly0;
+  pr.shear_start_step = pr.step;
+  const double strain_per_step = pr.shear_rate * params_.time_step();
+  pr.pre_strain_steps = std::llround(params_.resolved_pre_strain() / strain_per_step);
+  pr.sample_interval = std::max<std::int64_t>(1, std::llround(params_.sample_strain / strain_per_step));
+  pr.production_steps =
+      std::max<std::int64_t>(1, std::llround(params_.production_strain / (pr.sample_interval * strain_per_step))) *
+      pr.sample_interval;
+  pr.frame_interval = std::max<std::int64_t>(1, std::llround(params_.resolved_frame_strain() / strain_per_step));
+  pr.profile_bins = std::max(1, static_cast<int>(std::lround(ly0)));
+  series_.profile_bins = pr.profile_bins;
+
+  state_.walls[0].vx = -pr.wall_speed;
+  state_.walls[1].vx = pr.wall_speed;
+  for (Wall& w : state_.walls) w.damping = params_.wall_damping;
+  // Start from the affine profile, to shorten the transient.
+  const double y_mid = 0.5 * (state_.walls[0].y + state_.walls[1].y);
+  for (std::int32_t k = 0; k < state_.bulk_count; ++k) state_.grains.vx[k] += pr.shear_rate * (state_.grains.y[k] - y_mid);
+  place_wall_grains(state_);
+  enter(pr.pre_strain_steps > 0 ? Stage::kPreStrain : Stage::kProduction);
+}
+
+void Simulation::compaction_window_done() {
+  Protocol& pr = state_.protocol;
+  pr.window_ly_means.push_back(pr.window_ly_sum / static_cast<double>(pr.window_count));
+  pr.window_ly_sum = 0;
+  pr.window_count = 0;
+  const auto& m = pr.window_ly_means;
+  const std::size_t k = m.size();
+  bool steady = false;
+  if (k >= static_cast<std::size_t>(kCompactionMinWindows)) {
+    const double tol = kCompactionTolerance * m[k - 1];
+    steady = std::abs(m[k - 1] - m[k - 2]) < tol && std::abs(m[k - 2] - m[k - 3]) < tol;
+  }
+  if (!steady && k >= static_cast<std::size_t>(kCompactionMaxWindows)) {
+    compaction_capped_ = true;
+    steady = true;
+  }
+  if (steady) start_shear();
+}
+
+bool Simulation::step() {
+  Protocol& pr = state_.protocol;
+  if (pr.stage == Stage::kFinished) return false;
+  const Stage stage = pr.stage;
+  const bool sample_now =
+      stage == Stage::kProduction && (pr.step + 1 - pr.stage_start_step) % pr.sample_interval == 0;
+  const StepResult r = advance(state_, law_, workspace_, params_.skin, sample_now);
+  const double dt = params_.time_step();
+  EnergyTotals& e = state_.energy;
+  e.external_work += r.external_power * dt;
+  e.dissipated_collisional += r.forces.dissipation_collisional * dt;
+  e.dissipated_sliding += r.forces.dissipation_sliding * dt;
+  e.dissipated_wall += r.wall_damping_power * dt;
+
+  IntervalSums& iv = state_.interval;
+  const Wall &bot = state_.walls[0], &top = state_.walls[1];
+  ++iv.steps;
+  iv.shear_force += 0.5 * (bot.force_x - top.force_x);
+  iv.normal_force += 0.5 * (top.force_y - bot.force_y);
+  iv.dissipation_collisional += r.forces.dissipation_collisional;
+  iv.dissipation_sliding += r.forces.dissipation_sliding;
+  iv.wall_damping += r.wall_damping_power;
+  iv.external_work_rate += r.external_power;
+
+  const std::int64_t in_stage = pr.step - pr.stage_start_step;
+  switch (stage) {
+    case Stage::kCompaction:
+      pr.window_ly_sum += state_.ly();
+      if (++pr.window_count == pr.window_steps) compaction_window_done();
+      break;
+    case Stage::kPreStrain:
+      if (in_stage >= pr.pre_strain_steps) enter(Stage::kProduction);
+      break;
+    case Stage::kProduction:
+      if (sample_now) {
+        std::vector<double> profile;
+        const std::vector<double> scalars = sample_observables(state_, workspace_, params_, profile);
+        const double strain = pr.shear_rate * dt * static_cast<double>(pr.step - pr.shear_start_step);
+        series_.append(pr.step, static_cast<double>(pr.step) * dt, strain, scalars, profile);
+        state_.interval = IntervalSums{};
+      }
+      if (in_stage >= pr.production_steps) enter(Stage::kFinished);
+      break;
+    default: break;
+  }
+  return pr.stage != Stage::kFinished;
+}
+
+void Simulation::run(const std::function<bool()>& stop) {
+  while (step()) {
+    if (stop && stop()) break;
+  }
+}
+
+double Simulation::stage_progress() const {
+  const Protocol& pr = state_.protocol;
+  const double in_stage = static_cast<double>(pr.step - pr.stage_start_step);
+  switch (pr.stage) {
+    case Stage::kCompaction:
+      return std::min(1.0, in_stage / (static_cast<double>(pr.window_steps) * kCompactionMaxWindows));
+    case Stage::kPreStrain: return in_stage / static_cast<double>(std::max<std::int64_t>(1, pr.pre_strain_steps));
+    case Stage::kProduction: return in_stage / static_cast<double>(std::max<std::int64_t>(1, pr.production_steps));
+    case Stage::kFinished: return 1.0;
+    default: return 0.0;
+  }
+}
+
+double Simulation::elastic_energy() const {
+  const Grains& g = state_.grains;
+  const PairList& pl = state_.pairs;
+  double e = 0;
+  for (std::size_t q = 0; q < pl.size(); ++q) {
+    const std::int32_t i = pl.i[q], j = pl.j[q];
+    const double dx = minimum_image(g.x[j] - g.x[i], state_.lx), dy = g.y[j] - g.y[i];
+    const double overlap = g.radius[i] + g.radius[j] - std::sqrt(dx * dx + dy * dy);
+    if (overlap <= 0) continue;
+    e += 0.5 * law_.k_n * overlap * overlap + 0.5 * law_.k_t * pl.xi[q] * pl.xi[q];
+  }
+  return e;
+}
+
+}  // namespace granflow

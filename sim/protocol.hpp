@@ -1,0 +1,59 @@
+#pragma once
+// The paper's protocol (DESIGN.md §3): gas -> compaction under P -> pre-strain -> production,
+// sampling the observables every d_eps. Knows nothing of files or the command line.
+#include <functional>
+
+#include "contact_law.hpp"
+#include "forces.hpp"
+#include "integrator.hpp"
+#include "observables.hpp"
+#include "parameters.hpp"
+#include "state.hpp"
+
+namespace granflow {
+
+// Compaction is steady when two successive windows' mean L_y changed by less than this, relative.
+inline constexpr double kCompactionTolerance = 1e-4;
+inline constexpr int kCompactionMinWindows = 4;
+inline constexpr int kCompactionMaxWindows = 400;
+
+class Simulation {
+ public:
+  // Prepares the gas (stage 0) and enters compaction.
+  explicit Simulation(const Parameters& p);
+
+  // Advances one time step, moving through the stages; returns false once finished.
+  bool step();
+  // Advances until finished or until stop() returns true (checked after every step).
+  void run(const std::function<bool()>& stop = {});
+
+  bool finished() const { return state_.protocol.stage == Stage::kFinished; }
+  const SimState& state() const { return state_; }
+  SimState& state() { return state_; }
+  const Parameters& parameters() const { return params_; }
+  const ObservableSeries& observables() const { return series_; }
+  const ContactLaw& law() const { return law_; }
+  // Progress through the current stage in [0, 1] (compaction: windows used of the maximum).
+  double stage_progress() const;
+  // Elastic energy stored in the contact springs (normal and tangential).
+  double elastic_energy() const;
+  // Set when compaction hit kCompactionMaxWindows before L_y was steady.
+  bool compaction_capped() const { return compaction_capped_; }
+
+  // Called on every stage change (from, to).
+  std::function<void(Stage, Stage)> on_stage;
+
+ private:
+  void enter(Stage next);
+  void start_shear();
+  void compaction_window_done();
+
+  Parameters params_;
+  ContactLaw law_;
+  SimState state_;
+  ForceWorkspace workspace_;
+  ObservableSeries series_;
+  bool compaction_capped_ = false;
+};
+
+}  // namespace granflow
