@@ -24,6 +24,9 @@ const std::vector<ObservableInfo>& observable_catalogue() {
       {"dissipation_collisional", "1", "D_coll / (Omega P gdot), averaged over the sampling interval"},
       {"dissipation_sliding", "1", "D_slid / (Omega P gdot), averaged over the sampling interval"},
       {"dissipation_wall", "1", "wall damping eta v_y^2 / (Omega P gdot), averaged over the sampling interval"},
+      {"sliding_spring_storage", "1",
+       "rate of history-spring energy stored in sliding steps / (Omega P gdot); counted in "
+       "dissipation_sliding by paper Eq. 3, so the true dissipation is their difference"},
       {"coordination", "1", "mean number of contacts of a bulk grain"},
       {"kinetic_energy", "m D^2 k_n/m", "kinetic energy of all bulk grains (translation + rotation)"},
       {"shear_force", "k_n D", "(F_bot^x - F_top^x)/2, the bulk's drag on the walls, interval average"},

@@ -51,8 +51,8 @@ T parse_number(const std::string& name, const std::string& text) {
   if (first < last && *first == '+') ++first;
   auto [ptr, ec] = std::from_chars(first, last, value);
   if (ec != std::errc() || ptr != last || first == last)
-    throw InputError(fmt::format("option --{}: '{}' is not a valid {}", name, text,
-                                 std::is_integral_v<T> ? "integer" : "number"));
+    throw InputError(fmt::format("option --{}: '{}' is not a valid {}; valid range {}", name, text,
+                                 std::is_integral_v<T> ? "integer" : "number", valid_range(name)));
   return value;
 }
 
@@ -92,9 +92,14 @@ Parameters parameters_from(const po::variables_map& vm) {
 
 void parse_config_file(const std::filesystem::path& file, const po::options_description& desc, po::variables_map& vm) {
   std::ifstream in(file);
-  if (!in) throw InputError(fmt::format("cannot read config file '{}'", file.string()));
+  // A directory opens as an ifstream but reads as nothing: it must not pass for an empty config.
+  std::error_code ec;
+  if (!in || std::filesystem::is_directory(file, ec))
+    throw InputError(fmt::format("cannot read config file '{}'", file.string()));
   try {
-    po::store(po::parse_config_file(in, desc, /*allow_unregistered=*/false), vm);
+    const po::parsed_options parsed = po::parse_config_file(in, desc, /*allow_unregistered=*/false);
+    if (in.bad()) throw InputError(fmt::format("cannot read config file '{}'", file.string()));
+    po::store(parsed, vm);
   } catch (const po::error& e) {
     throw InputError(fmt::format("config file '{}': {}", file.string(), e.what()));
   }

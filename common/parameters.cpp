@@ -27,36 +27,62 @@ double Parameters::resolved_frame_strain() const {
   return frame_strain ? *frame_strain : std::min(5e-4, inertial_number / 10.0);
 }
 
+std::string valid_range(const std::string& option) {
+  static const std::pair<const char*, const char*> ranges[] = {
+      {"mu-p", "[0, inf)"},
+      {"inertial-number", "(0, 1)"},
+      {"delta", "(0, 0.1]"},
+      {"restitution", "(0, 1]"},
+      {"grains", "[50, 10000000]"},
+      {"seed", "[0, 18446744073709551615]"},
+      {"pre-strain", "[0, inf) or auto"},
+      {"production-strain", "(0, inf)"},
+      {"sample-strain", "(0, production-strain]"},
+      {"frame-strain", "(0, production-strain] or auto"},
+      {"checkpoint-every-minutes", "(0, inf)"},
+      {"dt-factor", "(0, 0.2]"},
+      {"wall-mass-ratio", "(0, inf)"},
+      {"wall-damping", "[0, inf)"},
+      {"skin", "(0, 2]"},
+      {"threads", "[0, 1024] (0 = all cores)"},
+  };
+  for (const auto& [name, range] : ranges)
+    if (option == name) return range;
+  return "(see sim run --help)";
+}
+
 namespace {
 
-void require(bool ok, const std::string& name, double value, const std::string& range) {
-  if (!ok) throw InputError(fmt::format("parameter {} = {} is outside its valid range {}", name, value, range));
+void require(bool ok, const std::string& name, double value, const std::string& range = "") {
+  if (!ok)
+    throw InputError(fmt::format("parameter {} = {} is outside its valid range {}", name, value,
+                                 range.empty() ? valid_range(name) : range));
 }
 
 }  // namespace
 
 void validate(const Parameters& p) {
   auto finite = [](double x) { return std::isfinite(x); };
-  require(finite(p.mu_p) && p.mu_p >= 0, "mu-p", p.mu_p, "[0, inf)");
+  require(finite(p.mu_p) && p.mu_p >= 0, "mu-p", p.mu_p);
   require(finite(p.inertial_number) && p.inertial_number > 0 && p.inertial_number < 1, "inertial-number",
-          p.inertial_number, "(0, 1)");
-  require(finite(p.delta) && p.delta > 0 && p.delta <= 0.1, "delta", p.delta, "(0, 0.1]");
-  require(finite(p.restitution) && p.restitution > 0 && p.restitution <= 1, "restitution", p.restitution, "(0, 1]");
-  require(p.grains >= 50 && p.grains <= 10'000'000, "grains", p.grains, "[50, 10000000]");
-  if (p.pre_strain) require(finite(*p.pre_strain) && *p.pre_strain >= 0, "pre-strain", *p.pre_strain, "[0, inf) or auto");
-  require(finite(p.production_strain) && p.production_strain > 0, "production-strain", p.production_strain, "(0, inf)");
+          p.inertial_number);
+  require(finite(p.delta) && p.delta > 0 && p.delta <= 0.1, "delta", p.delta);
+  require(finite(p.restitution) && p.restitution > 0 && p.restitution <= 1, "restitution", p.restitution);
+  require(p.grains >= 50 && p.grains <= 10'000'000, "grains", p.grains);
+  if (p.pre_strain) require(finite(*p.pre_strain) && *p.pre_strain >= 0, "pre-strain", *p.pre_strain);
+  require(finite(p.production_strain) && p.production_strain > 0, "production-strain", p.production_strain);
   require(finite(p.sample_strain) && p.sample_strain > 0 && p.sample_strain <= p.production_strain, "sample-strain",
-          p.sample_strain, "(0, production-strain]");
+          p.sample_strain);
   if (p.frame_strain)
     require(finite(*p.frame_strain) && *p.frame_strain > 0 && *p.frame_strain <= p.production_strain, "frame-strain",
-            *p.frame_strain, "(0, production-strain] or auto");
+            *p.frame_strain);
   require(finite(p.checkpoint_every_minutes) && p.checkpoint_every_minutes > 0, "checkpoint-every-minutes",
-          p.checkpoint_every_minutes, "(0, inf)");
-  require(finite(p.dt_factor) && p.dt_factor > 0 && p.dt_factor <= 0.2, "dt-factor", p.dt_factor, "(0, 0.2]");
-  require(finite(p.wall_mass_ratio) && p.wall_mass_ratio > 0, "wall-mass-ratio", p.wall_mass_ratio, "(0, inf)");
-  require(finite(p.wall_damping) && p.wall_damping >= 0, "wall-damping", p.wall_damping, "[0, inf)");
-  require(finite(p.skin) && p.skin > 0 && p.skin <= 2, "skin", p.skin, "(0, 2]");
-  require(p.threads >= 0 && p.threads <= 1024, "threads", p.threads, "[0, 1024] (0 = all cores)");
+          p.checkpoint_every_minutes);
+  require(finite(p.dt_factor) && p.dt_factor > 0 && p.dt_factor <= 0.2, "dt-factor", p.dt_factor);
+  require(finite(p.wall_mass_ratio) && p.wall_mass_ratio > 0, "wall-mass-ratio", p.wall_mass_ratio);
+  require(finite(p.wall_damping) && p.wall_damping >= 0, "wall-damping", p.wall_damping);
+  require(finite(p.skin) && p.skin > 0 && p.skin <= 2, "skin", p.skin);
+  require(p.threads >= 0 && p.threads <= 1024, "threads", p.threads);
   // The sampling intervals must each span at least one time step.
   const double strain_per_step = p.shear_rate() * p.time_step();
   require(p.sample_strain >= strain_per_step, "sample-strain", p.sample_strain,

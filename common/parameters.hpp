@@ -41,6 +41,9 @@ struct Parameters {
 // Throws InputError naming the first parameter outside its valid range and that range.
 void validate(const Parameters& p);
 
+// The valid range of a parameter, by option name (e.g. "mu-p" -> "[0, inf)"), as validate() states it.
+std::string valid_range(const std::string& option);
+
 // The resolved parameters as an INI file re-readable as --config (keys are the option names).
 // `threads` is left out: it does not change results.
 std::string to_ini(const Parameters& p);

@@ -18,6 +18,7 @@ namespace fs = std::filesystem;
 namespace granflow::run_dir {
 
 void check_usable_for_new_run(const fs::path& dir) {
+  if (dir.empty()) throw InputError("--out must name a directory (it is empty)");
   std::error_code ec;
   if (!fs::exists(dir, ec)) return;
   if (!fs::is_directory(dir, ec)) throw InputError(fmt::format("--out '{}' exists and is not a directory", dir.string()));

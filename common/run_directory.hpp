@@ -15,7 +15,7 @@ inline constexpr const char* kObservables = "observables.h5";
 inline constexpr const char* kLog = "run.log";
 inline constexpr const char* kStatus = "status.json";
 
-// Throws InputError if `dir` exists and is not an empty directory. Creates nothing.
+// Throws InputError if `dir` is empty, or exists and is not an empty directory. Creates nothing.
 void check_usable_for_new_run(const std::filesystem::path& dir);
 
 // Writes `content` to a temporary file beside `file`, fsyncs it, renames it over `file` and

@@ -29,6 +29,10 @@ struct ContactResult {
   double u_n = 0, u_t = 0;        // relative velocity of j w.r.t. i at the contact, along n and t
   double dissipation_collisional = 0;  // g_n U_N^2 (+ g_t U_T^2 when rolling), a power
   double dissipation_sliding = 0;      // -f_T U_T when sliding, a power
+  // Change of the history spring's energy k_t xi^2 / 2 in a sliding step. Paper Eq. 3 counts all
+  // of -f_T U_T as dissipated; the part released from (or stored in) the spring while sliding is
+  // this; the energy bookkeeping needs it to close (docs/PHYSICS.md).
+  double sliding_spring_energy_change = 0;
   ContactState state = ContactState::kOpen;
 };
 
@@ -62,6 +66,7 @@ inline ContactResult evaluate_contact(const ContactLaw& law, double dx, double d
   c.state = ContactState::kRolling;
   if (law.mu_p > 0.0) {
     const double g_t = 0.5 * g_n;
+    const double xi_before = xi;
     xi += c.u_t * law.dt;
     double f_t = -law.k_t * xi - g_t * c.u_t;
     const double cap = law.mu_p * std::max(c.f_n, 0.0);
@@ -70,6 +75,7 @@ inline ContactResult evaluate_contact(const ContactLaw& law, double dx, double d
       f_t = std::copysign(cap, f_t);
       xi = -f_t / law.k_t;  // Cundall–Strack: the spring holds the Coulomb force
       c.dissipation_sliding = -f_t * c.u_t;
+      c.sliding_spring_energy_change = 0.5 * law.k_t * (xi * xi - xi_before * xi_before);
     } else {
       c.dissipation_collisional += g_t * c.u_t * c.u_t;
     }

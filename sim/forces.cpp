@@ -27,12 +27,13 @@ ForceTotals compute_forces(SimState& s, const ContactLaw& law, ForceWorkspace& w
   const std::int64_t nchunks = (m + kChunk - 1) / kChunk;
   ws.chunk_dissipation_collisional.assign(nchunks, 0.0);
   ws.chunk_dissipation_sliding.assign(nchunks, 0.0);
+  ws.chunk_spring_change.assign(nchunks, 0.0);
 
 #pragma omp parallel
   {
 #pragma omp for schedule(static)
     for (std::int64_t c = 0; c < nchunks; ++c) {
-      double dc = 0, ds = 0;
+      double dc = 0, ds = 0, de = 0;
       const std::int64_t end = std::min(m, (c + 1) * kChunk);
       for (std::int64_t p = c * kChunk; p < end; ++p) {
         const std::int32_t i = pl.i[p], j = pl.j[p];
@@ -47,6 +48,7 @@ ForceTotals compute_forces(SimState& s, const ContactLaw& law, ForceWorkspace& w
         ws.pair_torque_j[p] = r.torque_j;
         dc += r.dissipation_collisional;
         ds += r.dissipation_sliding;
+        de += r.sliding_spring_energy_change;
         if (details) {
           ws.pair_fn[p] = r.f_n;
           ws.pair_ft[p] = r.f_t;
@@ -56,6 +58,7 @@ ForceTotals compute_forces(SimState& s, const ContactLaw& law, ForceWorkspace& w
       }
       ws.chunk_dissipation_collisional[c] = dc;
       ws.chunk_dissipation_sliding[c] = ds;
+      ws.chunk_spring_change[c] = de;
     }
     // Each particle sums its own contacts: first those where it is i, then where it is j.
 #pragma omp for schedule(static)
@@ -82,6 +85,7 @@ ForceTotals compute_forces(SimState& s, const ContactLaw& law, ForceWorkspace& w
   for (std::int64_t c = 0; c < nchunks; ++c) {
     totals.dissipation_collisional += ws.chunk_dissipation_collisional[c];
     totals.dissipation_sliding += ws.chunk_dissipation_sliding[c];
+    totals.sliding_spring_energy_change += ws.chunk_spring_change[c];
   }
   for (int w = 0; w < 2; ++w) {
     double fx = 0, fy = 0;

@@ -16,12 +16,13 @@ struct ForceWorkspace {
   // Per-pair details, filled only when asked for (sampling steps).
   std::vector<double> pair_fn, pair_ft, pair_ut;
   std::vector<ContactState> pair_state;
-  std::vector<double> chunk_dissipation_collisional, chunk_dissipation_sliding;
+  std::vector<double> chunk_dissipation_collisional, chunk_dissipation_sliding, chunk_spring_change;
 };
 
 struct ForceTotals {
   double dissipation_collisional = 0;  // power, all contacts
   double dissipation_sliding = 0;      // power, all contacts
+  double sliding_spring_energy_change = 0;  // energy, all sliding contacts, this step
 };
 
 // Evaluates every contact with the current positions and (half-step) velocities, updates the

@@ -34,7 +34,13 @@ po::variables_map parse(const std::vector<std::string>& args, const po::options_
   po::variables_map vm;
   auto parser = po::command_line_parser(args).options(desc);
   if (positional) parser.positional(*positional);
-  po::store(parser.run(), vm);
+  const po::parsed_options parsed = parser.run();
+  if (!positional) {
+    // Without a positional description Boost silently drops stray arguments: reject them.
+    const auto extra = po::collect_unrecognized(parsed.options, po::include_positional);
+    if (!extra.empty()) throw InputError(fmt::format("unexpected argument '{}'", extra.front()));
+  }
+  po::store(parsed, vm);
   return vm;
 }
 
@@ -54,7 +60,7 @@ int cmd_run(const std::vector<std::string>& args) {
   }
   if (vm.count("config")) parse_config_file(vm["config"].as<std::string>(), params, vm);
   po::notify(vm);
-  if (!vm.count("out")) throw InputError("sim run: --out DIR is required");
+  if (!vm.count("out")) throw InputError("--out DIR is required");
   const Parameters p = parameters_from(vm);
   return execute_run(p, vm["out"].as<std::string>());
 }
@@ -70,7 +76,7 @@ int cmd_status(const std::vector<std::string>& args) {
     std::cout << desc << "\n";
     return kExitOk;
   }
-  if (!vm.count("dir")) throw InputError("sim status: a run directory is required");
+  if (!vm.count("dir")) throw InputError("a run directory is required: sim status DIR");
   return print_status(vm["dir"].as<std::string>(), vm.count("json") > 0);
 }
 

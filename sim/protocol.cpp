@@ -94,6 +94,7 @@ bool Simulation::step() {
   e.dissipated_collisional += r.forces.dissipation_collisional * dt;
   e.dissipated_sliding += r.forces.dissipation_sliding * dt;
   e.dissipated_wall += r.wall_damping_power * dt;
+  e.sliding_spring_change += r.forces.sliding_spring_energy_change;
 
   IntervalSums& iv = state_.interval;
   const Wall &bot = state_.walls[0], &top = state_.walls[1];
@@ -103,6 +104,7 @@ bool Simulation::step() {
   iv.dissipation_collisional += r.forces.dissipation_collisional;
   iv.dissipation_sliding += r.forces.dissipation_sliding;
   iv.wall_damping += r.wall_damping_power;
+  iv.sliding_spring_change += r.forces.sliding_spring_energy_change;
   iv.external_work_rate += r.external_power;
 
   const std::int64_t in_stage = pr.step - pr.stage_start_step;

@@ -105,6 +105,7 @@ std::vector<double> sample_observables(const SimState& s, const ForceWorkspace& 
   set("dissipation_collisional", iv.dissipation_collisional / steps / input_scale);
   set("dissipation_sliding", iv.dissipation_sliding / steps / input_scale);
   set("dissipation_wall", iv.wall_damping / steps / input_scale);
+  set("sliding_spring_storage", iv.sliding_spring_change / (steps * p.time_step()) / input_scale);
   set("coordination", n_band ? static_cast<double>(contact_ends) / n_band : nan);
   set("kinetic_energy", kinetic_energy);
   set("shear_force", iv.shear_force / steps);

@@ -57,6 +57,7 @@ struct IntervalSums {
   double dissipation_collisional = 0;
   double dissipation_sliding = 0;
   double wall_damping = 0;      // sum of eta v_y^2 over both walls
+  double sliding_spring_change = 0;  // history-spring energy stored in sliding steps (energy)
   double external_work_rate = 0;  // power of F_ext and of the x driving force on the walls
 };
 
@@ -66,6 +67,7 @@ struct EnergyTotals {
   double dissipated_collisional = 0;
   double dissipated_sliding = 0;
   double dissipated_wall = 0;
+  double sliding_spring_change = 0;  // sum of the history springs' energy changes in sliding steps
 };
 
 struct Protocol {

@@ -1,0 +1,661 @@
+// The `sim` command's handling of bad input (DESIGN.md §9): every bad option, value, config
+// file, output directory or subcommand gets a message on stderr naming what is wrong (the
+// parameter and its valid range for a range error), exit status 2, and creates or changes no
+// file. Plus the library side of the same contract: validation bounds, the command line winning
+// over a config file, and run.ini round trips. No test here runs a simulation.
+#include <fcntl.h>
+#include <gtest/gtest.h>
+#include <stdlib.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <bit>
+#include <cerrno>
+#include <boost/program_options.hpp>
+#include <cmath>
+#include <cstdint>
+#include <filesystem>
+#include <fstream>
+#include <limits>
+#include <map>
+#include <optional>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "error.hpp"
+#include "parameter_options.hpp"
+#include "parameters.hpp"
+
+#ifndef GRANFLOW_SIM_BINARY
+#error "GRANFLOW_SIM_BINARY (the path of the sim executable) must be defined by the build"
+#endif
+
+namespace granflow {
+namespace {
+
+namespace fs = std::filesystem;
+namespace po = boost::program_options;
+
+// A bad-input run that does not stop by itself within this many seconds is killed (SIGALRM):
+// it would have started a simulation.
+constexpr unsigned kChildTimeoutSeconds = 20;
+
+std::string slurp(const fs::path& file) {
+  std::ifstream in(file, std::ios::binary);
+  std::ostringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
+void write_text(const fs::path& file, const std::string& text) {
+  std::ofstream out(file, std::ios::binary | std::ios::trunc);
+  out << text;
+  out.close();
+  ASSERT_TRUE(out) << "cannot write " << file;
+}
+
+// A fresh directory under the system's temporary directory, removed with its contents.
+class TempDir {
+ public:
+  TempDir() {
+    std::string pattern = (fs::temp_directory_path() / "granflow-cli-XXXXXX").string();
+    if (::mkdtemp(pattern.data()) == nullptr) throw std::runtime_error("mkdtemp failed");
+    path_ = pattern;
+  }
+  TempDir(const TempDir&) = delete;
+  TempDir& operator=(const TempDir&) = delete;
+  ~TempDir() {
+    std::error_code ec;
+    fs::remove_all(path_, ec);
+  }
+  const fs::path& path() const { return path_; }
+
+ private:
+  fs::path path_;
+};
+
+// Everything observable about a directory tree: for each entry (relative path) its type,
+// permissions and modification time, and for regular files their size and full content, for
+// symbolic links their target. Equal snapshots mean nothing was created, removed or changed.
+using Snapshot = std::map<std::string, std::string>;
+
+std::string describe(const fs::path& p) {
+  const fs::file_status st = fs::symlink_status(p);
+  std::ostringstream d;
+  d << "perms=" << static_cast<unsigned>(st.permissions());
+  std::error_code ec;
+  if (fs::is_symlink(st)) {
+    d << " symlink -> " << fs::read_symlink(p).string();
+    return d.str();
+  }
+  d << " mtime=" << fs::last_write_time(p, ec).time_since_epoch().count();
+  if (fs::is_directory(st)) {
+    d << " dir";
+  } else if (fs::is_regular_file(st)) {
+    d << " file size=" << fs::file_size(p) << " content=" << slurp(p);
+  } else {
+    d << " other type=" << static_cast<int>(st.type());
+  }
+  return d.str();
+}
+
+Snapshot snapshot(const fs::path& root) {
+  Snapshot s;
+  s["."] = describe(root);
+  for (auto it = fs::recursive_directory_iterator(root); it != fs::recursive_directory_iterator(); ++it)
+    s[fs::relative(it->path(), root).string()] = describe(it->path());
+  return s;
+}
+
+struct Result {
+  bool exited = false;  // false: killed by a signal (status then holds the signal)
+  int status = -1;
+  std::string out, err;
+};
+
+// Runs the sim executable with `args` in the working directory `cwd`, stdin from /dev/null,
+// stdout and stderr captured into files in `capture` (which must lie outside `cwd`).
+Result run_sim(const std::vector<std::string>& args, const fs::path& cwd, const fs::path& capture) {
+  const std::string binary = GRANFLOW_SIM_BINARY;
+  const std::string out_file = (capture / "stdout").string(), err_file = (capture / "stderr").string();
+  const std::string dir = cwd.string();
+  std::vector<char*> argv;
+  argv.push_back(const_cast<char*>(binary.c_str()));
+  for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
+  argv.push_back(nullptr);
+
+  const pid_t pid = ::fork();
+  if (pid < 0) throw std::runtime_error("fork failed");
+  if (pid == 0) {
+    // Child: only async-signal-safe calls from here on.
+    const int in = ::open("/dev/null", O_RDONLY);
+    const int out = ::open(out_file.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+    const int err = ::open(err_file.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+    if (in < 0 || out < 0 || err < 0 || ::dup2(in, 0) < 0 || ::dup2(out, 1) < 0 || ::dup2(err, 2) < 0) ::_exit(126);
+    if (::chdir(dir.c_str()) != 0) ::_exit(126);
+    ::alarm(kChildTimeoutSeconds);  // survives exec: a run that hangs or simulates is killed
+    ::execv(binary.c_str(), argv.data());
+    ::_exit(127);
+  }
+  int wstatus = 0;
+  while (::waitpid(pid, &wstatus, 0) < 0) {
+    if (errno != EINTR) throw std::runtime_error("waitpid failed");
+  }
+  Result r;
+  r.exited = WIFEXITED(wstatus);
+  r.status = r.exited ? WEXITSTATUS(wstatus) : WTERMSIG(wstatus);
+  r.out = slurp(out_file);
+  r.err = slurp(err_file);
+  return r;
+}
+
+std::string joined(const std::vector<std::string>& args) {
+  std::string s = "sim";
+  for (const auto& a : args) s += " '" + a + "'";
+  return s;
+}
+
+// Each test gets a fresh temporary root: work/ is the working directory of the sim process (and
+// holds whatever input files the test prepares), capture/ receives its stdout and stderr.
+class CliTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    fs::create_directory(work());
+    fs::create_directory(capture());
+  }
+
+  fs::path work() const { return root_.path() / "work"; }
+  fs::path capture() const { return root_.path() / "capture"; }
+  std::string out_dir() const { return (work() / "out").string(); }
+
+  // Runs sim with `args` and expects bad-input handling: exit status 2, nothing on stdout, a
+  // message on stderr containing each of `needles` (with the command's prefix once only), and
+  // the working directory exactly as it was.
+  Result expect_rejected(const std::vector<std::string>& args, const std::vector<std::string>& needles) {
+    SCOPED_TRACE(joined(args));
+    const Snapshot before = snapshot(work());
+    const Result r = run_sim(args, work(), capture());
+    EXPECT_TRUE(r.exited) << "killed by signal " << r.status << " (SIGALRM: it did not stop by itself)\nstderr:\n"
+                          << r.err.substr(0, 4000);
+    if (r.exited) {
+      EXPECT_EQ(r.status, kExitBadInput) << "stderr:\n" << r.err.substr(0, 4000);
+    }
+    EXPECT_EQ(r.out, "") << "bad input must print nothing on stdout";
+    EXPECT_FALSE(r.err.empty()) << "bad input must be explained on stderr";
+    for (const auto& needle : needles)
+      EXPECT_NE(r.err.find(needle), std::string::npos) << "stderr does not mention '" << needle << "':\n" << r.err;
+    if (!args.empty()) {
+      const std::string prefix = "sim " + args[0] + ": ";
+      EXPECT_EQ(r.err.find(prefix + prefix), std::string::npos) << "doubled prefix:\n" << r.err;
+    }
+    const Snapshot after = snapshot(work());
+    EXPECT_EQ(after, before) << "a rejected command created, removed or changed files";
+    return r;
+  }
+
+  // `sim run --out work/out ARGS...`
+  std::vector<std::string> run_args(const std::vector<std::string>& args) const {
+    std::vector<std::string> all = {"run", "--out", out_dir()};
+    all.insert(all.end(), args.begin(), args.end());
+    return all;
+  }
+
+  TempDir root_;
+};
+
+// Valid parameters of a small, short run: should a rejection regress into a run, it ends soon.
+const std::vector<std::string> kSmallRun = {"--grains", "50", "--pre-strain", "0", "--production-strain", "0.001",
+                                            "--inertial-number", "0.1"};
+
+// ----------------------------------------------------------------------------------------------
+// Parameters outside their valid ranges, on the command line.
+
+struct BadValue {
+  const char* label;
+  std::vector<std::string> args;      // after `sim run --out DIR`
+  std::vector<std::string> needles;   // must all appear on stderr
+};
+
+std::ostream& operator<<(std::ostream& os, const BadValue& c) { return os << c.label; }
+
+class CliRejectsValue : public CliTest, public ::testing::WithParamInterface<BadValue> {};
+
+TEST_P(CliRejectsValue, ExitsTwoWithMessageAndTouchesNothing) {
+  expect_rejected(run_args(GetParam().args), GetParam().needles);
+  EXPECT_FALSE(fs::exists(out_dir()));
+}
+
+std::string case_name(const ::testing::TestParamInfo<BadValue>& info) { return info.param.label; }
+
+INSTANTIATE_TEST_SUITE_P(
+    Cli, CliRejectsValue,
+    ::testing::Values(
+        // The cases of the issue.
+        BadValue{"MuPNegative", {"--mu-p", "-0.1"}, {"mu-p", "[0, inf)"}},
+        BadValue{"InertialNumberZero", {"--inertial-number", "0"}, {"inertial-number", "(0, 1)"}},
+        BadValue{"InertialNumberOne", {"--inertial-number", "1"}, {"inertial-number", "(0, 1)"}},
+        BadValue{"InertialNumberNegative", {"--inertial-number", "-1"}, {"inertial-number", "(0, 1)"}},
+        BadValue{"RestitutionZero", {"--restitution", "0"}, {"restitution", "(0, 1]"}},
+        BadValue{"RestitutionAboveOne", {"--restitution", "1.5"}, {"restitution", "(0, 1]"}},
+        BadValue{"DeltaZero", {"--delta", "0"}, {"delta", "(0, 0.1]"}},
+        BadValue{"DeltaTooLarge", {"--delta", "0.2"}, {"delta", "(0, 0.1]"}},
+        BadValue{"GrainsTooFew", {"--grains", "49"}, {"grains", "[50, 10000000]"}},
+        BadValue{"ProductionStrainZero", {"--production-strain", "0"}, {"production-strain", "(0, inf)"}},
+        BadValue{"ProductionStrainNegative", {"--production-strain", "-1"}, {"production-strain", "(0, inf)"}},
+        BadValue{"PreStrainNegative", {"--pre-strain", "-1"}, {"pre-strain", "[0, inf) or auto"}},
+        BadValue{"SampleStrainZero", {"--sample-strain", "0"}, {"sample-strain", "(0, production-strain]"}},
+        // Further ranges of DESIGN.md §1 as implemented by validate().
+        BadValue{"MuPNaN", {"--mu-p", "nan"}, {"mu-p", "[0, inf)"}},
+        BadValue{"MuPInfinite", {"--mu-p", "inf"}, {"mu-p", "[0, inf)"}},
+        BadValue{"DeltaInfinite", {"--delta", "inf"}, {"delta", "(0, 0.1]"}},
+        BadValue{"GrainsTooMany", {"--grains", "10000001"}, {"grains", "[50, 10000000]"}},
+        BadValue{"SampleStrainAboveProduction",
+                 {"--sample-strain", "0.5", "--production-strain", "0.3"},
+                 {"sample-strain", "(0, production-strain]"}},
+        BadValue{"SampleStrainBelowOneStep", {"--sample-strain", "1e-9"}, {"sample-strain", "(at least one time step)"}},
+        BadValue{"FrameStrainZero", {"--frame-strain", "0"}, {"frame-strain", "(0, production-strain] or auto"}},
+        BadValue{"FrameStrainAboveProduction",
+                 {"--frame-strain", "1", "--production-strain", "0.3"},
+                 {"frame-strain", "(0, production-strain] or auto"}},
+        BadValue{"CheckpointEveryZero", {"--checkpoint-every-minutes", "0"}, {"checkpoint-every-minutes", "(0, inf)"}},
+        BadValue{"DtFactorTooLarge", {"--dt-factor", "0.3"}, {"dt-factor", "(0, 0.2]"}},
+        BadValue{"WallMassRatioZero", {"--wall-mass-ratio", "0"}, {"wall-mass-ratio", "(0, inf)"}},
+        BadValue{"WallDampingNegative", {"--wall-damping", "-1"}, {"wall-damping", "[0, inf)"}},
+        BadValue{"SkinZero", {"--skin", "0"}, {"skin", "(0, 2]"}},
+        BadValue{"ThreadsNegative", {"--threads", "-1"}, {"threads", "[0, 1024]"}},
+        // Malformed values: the message names the option and the text it could not read.
+        BadValue{"MuPNotANumber", {"--mu-p", "abc"}, {"--mu-p", "'abc'", "not a valid number"}},
+        BadValue{"MuPTrailingGarbage", {"--mu-p", "0.1x"}, {"--mu-p", "'0.1x'", "not a valid number"}},
+        BadValue{"MuPEmpty", {"--mu-p", ""}, {"--mu-p", "not a valid number"}},
+        BadValue{"GrainsNotAnInteger", {"--grains", "1.5"}, {"--grains", "'1.5'", "not a valid integer"}},
+        BadValue{"SeedNegative", {"--seed", "-1"}, {"--seed", "'-1'", "not a valid integer"}},
+        BadValue{"PreStrainNotAuto", {"--pre-strain", "automatic"}, {"--pre-strain", "'automatic'"}},
+        BadValue{"MuPMissingValue", {"--mu-p"}, {"mu-p"}},
+        BadValue{"MuPTwice", {"--mu-p", "0.1", "--mu-p", "0.2"}, {"mu-p", "more than once"}},
+        // Unknown options.
+        BadValue{"UnknownOption", {"--no-such-option", "1"}, {"--no-such-option"}},
+        BadValue{"StrayArgument",
+                 {"--grains", "50", "--pre-strain", "0", "--production-strain", "0.001", "--inertial-number", "0.1",
+                  "extra"},
+                 {"unexpected argument 'extra'"}},
+        BadValue{"StrayValueAfterOption", {"--mu-p", "0.3", "0.5"}, {"unexpected argument '0.5'"}}),
+    case_name);
+
+// ----------------------------------------------------------------------------------------------
+// Config files.
+
+TEST_F(CliTest, UnreadableConfigIsRejected) {
+  expect_rejected(run_args({"--config", "/nonexistent.ini"}), {"cannot read config file", "/nonexistent.ini"});
+}
+
+TEST_F(CliTest, MissingRelativeConfigIsRejected) {
+  expect_rejected(run_args({"--config", "missing.ini"}), {"cannot read config file", "missing.ini"});
+}
+
+TEST_F(CliTest, DirectoryAsConfigIsRejected) {
+  // A directory opens as a stream but reads as nothing: it must not pass for an empty config.
+  fs::create_directory(work() / "params.ini");
+  std::vector<std::string> args = run_args({"--config", (work() / "params.ini").string()});
+  args.insert(args.end(), kSmallRun.begin(), kSmallRun.end());
+  expect_rejected(args, {"cannot read config file", "params.ini"});
+}
+
+struct BadConfig {
+  const char* label;
+  std::string content;
+  std::vector<std::string> needles;
+};
+
+std::ostream& operator<<(std::ostream& os, const BadConfig& c) { return os << c.label; }
+
+class CliRejectsConfig : public CliTest, public ::testing::WithParamInterface<BadConfig> {};
+
+TEST_P(CliRejectsConfig, ExitsTwoWithMessageAndTouchesNothing) {
+  const fs::path config = work() / "bad.ini";
+  write_text(config, GetParam().content);
+  expect_rejected(run_args({"--config", config.string()}), GetParam().needles);
+  EXPECT_FALSE(fs::exists(out_dir()));
+}
+
+std::string config_case_name(const ::testing::TestParamInfo<BadConfig>& info) { return info.param.label; }
+
+INSTANTIATE_TEST_SUITE_P(
+    Cli, CliRejectsConfig,
+    ::testing::Values(
+        BadConfig{"GarbageLine", "mu-p = 0.3\nthis is not ini\n", {"bad.ini", "invalid line", "this is not ini"}},
+        BadConfig{"UnknownKey", "foo = 1\n", {"bad.ini", "foo"}},
+        BadConfig{"MalformedValue", "mu-p = notanumber\n", {"mu-p", "'notanumber'", "not a valid number"}},
+        BadConfig{"ValueOutOfRange", "restitution = 1.5\n", {"restitution", "(0, 1]"}},
+        BadConfig{"KeyInSection", "[run]\nmu-p = 0.3\n", {"bad.ini", "run.mu-p"}},
+        BadConfig{"DuplicateKey", "mu-p = 0.3\nmu-p = 0.4\n", {"bad.ini", "mu-p", "more than once"}},
+        BadConfig{"OutInConfig", "out = somewhere\n", {"bad.ini", "out"}}),
+    config_case_name);
+
+// ----------------------------------------------------------------------------------------------
+// The output directory.
+
+TEST_F(CliTest, MissingOutIsRejected) {
+  expect_rejected({"run", "--mu-p", "0.3"}, {"--out", "required"});
+}
+
+TEST_F(CliTest, EmptyOutIsRejected) {
+  std::vector<std::string> args = {"run", "--out", ""};
+  args.insert(args.end(), kSmallRun.begin(), kSmallRun.end());
+  expect_rejected(args, {"--out"});
+}
+
+TEST_F(CliTest, NonEmptyOutIsNotModified) {
+  fs::create_directories(work() / "out" / "sub");
+  write_text(work() / "out" / "observables.h5", std::string("precious run data\0\x01\x02", 20));
+  write_text(work() / "out" / "run.ini", "mu-p = 0.7\n");
+  write_text(work() / "out" / "sub" / "notes.txt", "keep me\n");
+  expect_rejected(run_args(kSmallRun), {"--out", "not empty", out_dir()});
+  EXPECT_EQ(slurp(work() / "out" / "run.ini"), "mu-p = 0.7\n");
+}
+
+TEST_F(CliTest, NonEmptyOutGivenRelativelyIsNotModified) {
+  fs::create_directory(work() / "out");
+  write_text(work() / "out" / ".hidden", "x");
+  std::vector<std::string> args = {"run", "--out", "out"};
+  args.insert(args.end(), kSmallRun.begin(), kSmallRun.end());
+  expect_rejected(args, {"--out", "not empty"});
+}
+
+TEST_F(CliTest, OutThatIsAFileIsRejected) {
+  write_text(work() / "out", "a file, not a directory\n");
+  expect_rejected(run_args(kSmallRun), {"--out", "not a directory"});
+}
+
+TEST_F(CliTest, NonEmptyOutWithBadParameterReportsTheParameter) {
+  fs::create_directory(work() / "out");
+  write_text(work() / "out" / "run.ini", "mu-p = 0.7\n");
+  expect_rejected(run_args({"--mu-p", "-1"}), {"mu-p", "[0, inf)"});
+}
+
+// ----------------------------------------------------------------------------------------------
+// sim status.
+
+TEST_F(CliTest, StatusOfNonRunDirectoryIsRejected) {
+  fs::create_directory(work() / "notarun");
+  write_text(work() / "notarun" / "data.txt", "hello\n");
+  expect_rejected({"status", (work() / "notarun").string()}, {"not a run directory", "run.ini"});
+  expect_rejected({"status", "notarun", "--json"}, {"not a run directory", "run.ini"});
+}
+
+TEST_F(CliTest, StatusOfMissingDirectoryIsRejected) {
+  expect_rejected({"status", "does-not-exist"}, {"does-not-exist", "not a run directory"});
+}
+
+TEST_F(CliTest, StatusOfEmptyDirectoryIsRejected) {
+  fs::create_directory(work() / "empty");
+  expect_rejected({"status", "empty"}, {"not a run directory"});
+}
+
+TEST_F(CliTest, StatusWithoutStatusJsonIsRejected) {
+  fs::create_directory(work() / "run");
+  write_text(work() / "run" / "run.ini", to_ini(Parameters{}));
+  expect_rejected({"status", "run"}, {"not a run directory", "status.json"});
+}
+
+TEST_F(CliTest, StatusWithMalformedFilesIsRejected) {
+  fs::create_directory(work() / "run");
+  write_text(work() / "run" / "run.ini", "this is not ini\n");
+  write_text(work() / "run" / "status.json", "{}\n");
+  expect_rejected({"status", "run"}, {"run.ini"});
+  write_text(work() / "run" / "run.ini", "mu-p = -1\n");
+  expect_rejected({"status", "run"}, {"run.ini", "mu-p", "[0, inf)"});
+  write_text(work() / "run" / "run.ini", to_ini(Parameters{}));
+  write_text(work() / "run" / "status.json", "{ not json\n");
+  expect_rejected({"status", "run"}, {"status.json", "malformed"});
+}
+
+TEST_F(CliTest, StatusUsageErrorsAreRejected) {
+  expect_rejected({"status"}, {"run directory is required"});
+  expect_rejected({"status", "a", "b"}, {"b"});
+  fs::create_directory(work() / "notarun");
+  expect_rejected({"status", "notarun", "--no-such-option"}, {"--no-such-option"});
+}
+
+// ----------------------------------------------------------------------------------------------
+// Commands.
+
+TEST_F(CliTest, UnknownSubcommandIsRejected) {
+  expect_rejected({"frobnicate", "--out", out_dir()}, {"unknown command 'frobnicate'", "usage: sim"});
+  expect_rejected({"--no-such-option"}, {"unknown command '--no-such-option'"});
+  expect_rejected({"Run", "--out", out_dir()}, {"unknown command 'Run'"});
+}
+
+TEST_F(CliTest, NoCommandPrintsUsageAndExitsTwo) { expect_rejected({}, {"usage: sim"}); }
+
+TEST_F(CliTest, BenchRejectsBadValues) {
+  expect_rejected({"bench", "--grains", "49"}, {"--grains", "[50, inf)"});
+  expect_rejected({"bench", "--steps", "0"}, {"--steps", "[1, inf)"});
+  expect_rejected({"bench", "--threads", "-1"}, {"--threads", "[0, 1024]"});
+  expect_rejected({"bench", "--grains", "abc"}, {"grains"});
+  expect_rejected({"bench", "--no-such-option"}, {"--no-such-option"});
+  expect_rejected({"bench", "--grains", "50", "--steps", "1", "extra"}, {"unexpected argument 'extra'"});
+}
+
+TEST_F(CliTest, HelpSucceedsAndTouchesNothing) {
+  const Snapshot before = snapshot(work());
+  for (const std::vector<std::string>& args : std::vector<std::vector<std::string>>{
+           {"--help"}, {"run", "--help"}, {"status", "--help"}, {"bench", "--help"}}) {
+    SCOPED_TRACE(joined(args));
+    const Result r = run_sim(args, work(), capture());
+    EXPECT_TRUE(r.exited);
+    EXPECT_EQ(r.status, kExitOk);
+    EXPECT_FALSE(r.out.empty());
+  }
+  const Result r = run_sim({"run", "--help"}, work(), capture());
+  for (const char* option : {"--out", "--config", "--mu-p", "--inertial-number", "--delta", "--restitution",
+                             "--grains", "--seed", "--pre-strain", "--production-strain", "--sample-strain",
+                             "--frame-strain", "--checkpoint-every-minutes", "--threads"})
+    EXPECT_NE(r.out.find(option), std::string::npos) << option << " missing from sim run --help";
+  EXPECT_EQ(snapshot(work()), before);
+}
+
+// ----------------------------------------------------------------------------------------------
+// The library side: validation, config precedence, run.ini round trips.
+
+// Parses `args` the way sim/main.cpp's cmd_run does, reading `--config` if given.
+Parameters parameters_like_cmd_run(const std::vector<std::string>& args) {
+  po::options_description general("sim run");
+  general.add_options()("out", po::value<std::string>())("config", po::value<std::string>());
+  const po::options_description params = parameter_options();
+  po::options_description all;
+  all.add(general).add(params);
+  po::variables_map vm;
+  po::store(po::command_line_parser(args).options(all).run(), vm);
+  if (vm.count("config")) parse_config_file(vm["config"].as<std::string>(), params, vm);
+  po::notify(vm);
+  return parameters_from(vm);
+}
+
+std::string input_error_of(const Parameters& p) {
+  try {
+    validate(p);
+  } catch (const InputError& e) {
+    return e.what();
+  }
+  return "";
+}
+
+TEST(CliValidation, BoundaryValuesAreAccepted) {
+  Parameters p;
+  p.mu_p = 0;
+  EXPECT_NO_THROW(validate(p));
+  p = Parameters{};
+  p.restitution = 1;
+  EXPECT_NO_THROW(validate(p));
+  p = Parameters{};
+  p.delta = 0.1;
+  EXPECT_NO_THROW(validate(p));
+  p = Parameters{};
+  p.grains = 50;
+  EXPECT_NO_THROW(validate(p));
+  p = Parameters{};
+  p.pre_strain = 0.0;
+  EXPECT_NO_THROW(validate(p));
+  p = Parameters{};
+  p.sample_strain = p.production_strain;
+  p.frame_strain = p.production_strain;
+  EXPECT_NO_THROW(validate(p));
+  EXPECT_NO_THROW(validate(Parameters{}));
+}
+
+TEST(CliValidation, BoundaryValuesAreAcceptedFromTheCommandLine) {
+  EXPECT_EQ(parameters_like_cmd_run({"--out", "x", "--mu-p", "0"}).mu_p, 0.0);
+  EXPECT_EQ(parameters_like_cmd_run({"--out", "x", "--restitution", "1"}).restitution, 1.0);
+  EXPECT_EQ(parameters_like_cmd_run({"--out", "x", "--restitution", "+1"}).restitution, 1.0);
+  const Parameters p = parameters_like_cmd_run({"--out", "x", "--pre-strain", "auto", "--frame-strain", "auto"});
+  EXPECT_FALSE(p.pre_strain.has_value());
+  EXPECT_FALSE(p.frame_strain.has_value());
+}
+
+TEST(CliValidation, OutOfRangeValuesThrowInputErrorNamingParameterAndRange) {
+  Parameters p;
+  p.mu_p = -0.1;
+  std::string e = input_error_of(p);
+  EXPECT_NE(e.find("mu-p"), std::string::npos) << e;
+  EXPECT_NE(e.find("[0, inf)"), std::string::npos) << e;
+  EXPECT_THROW(validate(p), InputError);
+
+  p = Parameters{};
+  p.restitution = 0;
+  e = input_error_of(p);
+  EXPECT_NE(e.find("restitution"), std::string::npos) << e;
+  EXPECT_NE(e.find("(0, 1]"), std::string::npos) << e;
+
+  p = Parameters{};
+  p.inertial_number = 1;
+  e = input_error_of(p);
+  EXPECT_NE(e.find("inertial-number"), std::string::npos) << e;
+  EXPECT_NE(e.find("(0, 1)"), std::string::npos) << e;
+
+  p = Parameters{};
+  p.delta = std::nextafter(0.1, 1.0);
+  EXPECT_THROW(validate(p), InputError);
+
+  p = Parameters{};
+  p.grains = 49;
+  EXPECT_THROW(validate(p), InputError);
+}
+
+TEST(CliConfigPrecedence, CommandLineWinsOverConfigFile) {
+  TempDir dir;
+  const fs::path config = dir.path() / "run.ini";
+  write_text(config, "mu-p = 0.5\ngrains = 1000\nrestitution = 0.5\n");
+  const Parameters p = parameters_like_cmd_run({"--out", "x", "--config", config.string(), "--mu-p", "0.2"});
+  EXPECT_EQ(p.mu_p, 0.2);
+  EXPECT_EQ(p.grains, 1000);       // from the file
+  EXPECT_EQ(p.restitution, 0.5);   // from the file
+  // Order on the command line does not matter.
+  EXPECT_EQ(parameters_like_cmd_run({"--out", "x", "--mu-p", "0.2", "--config", config.string()}).mu_p, 0.2);
+  // Without the option the file's value holds.
+  EXPECT_EQ(parameters_like_cmd_run({"--out", "x", "--config", config.string()}).mu_p, 0.5);
+  // Validation runs on the merged values: an out-of-range value in the file that the command
+  // line overrides does no harm.
+  write_text(config, "mu-p = -1\n");
+  EXPECT_EQ(parameters_like_cmd_run({"--out", "x", "--config", config.string(), "--mu-p", "0.2"}).mu_p, 0.2);
+  EXPECT_THROW(parameters_like_cmd_run({"--out", "x", "--config", config.string()}), InputError);
+}
+
+// Every field that to_ini writes, compared bit for bit (threads is not part of run.ini).
+void expect_identical(const Parameters& a, const Parameters& b) {
+  auto bits = [](double x) { return std::bit_cast<std::uint64_t>(x); };
+  auto opt_bits = [&](const std::optional<double>& x) { return x ? std::optional<std::uint64_t>(bits(*x)) : std::nullopt; };
+  EXPECT_EQ(bits(a.mu_p), bits(b.mu_p));
+  EXPECT_EQ(bits(a.inertial_number), bits(b.inertial_number));
+  EXPECT_EQ(bits(a.delta), bits(b.delta));
+  EXPECT_EQ(bits(a.restitution), bits(b.restitution));
+  EXPECT_EQ(a.grains, b.grains);
+  EXPECT_EQ(a.seed, b.seed);
+  EXPECT_EQ(opt_bits(a.pre_strain), opt_bits(b.pre_strain));
+  EXPECT_EQ(bits(a.production_strain), bits(b.production_strain));
+  EXPECT_EQ(bits(a.sample_strain), bits(b.sample_strain));
+  EXPECT_EQ(opt_bits(a.frame_strain), opt_bits(b.frame_strain));
+  EXPECT_EQ(bits(a.checkpoint_every_minutes), bits(b.checkpoint_every_minutes));
+  EXPECT_EQ(bits(a.dt_factor), bits(b.dt_factor));
+  EXPECT_EQ(bits(a.wall_mass_ratio), bits(b.wall_mass_ratio));
+  EXPECT_EQ(bits(a.wall_damping), bits(b.wall_damping));
+  EXPECT_EQ(bits(a.skin), bits(b.skin));
+}
+
+Parameters round_trip(const Parameters& p) {
+  TempDir dir;
+  const fs::path file = dir.path() / "run.ini";
+  write_text(file, to_ini(p));
+  return read_parameter_file(file);
+}
+
+TEST(CliRunIni, RoundTripIsExact) {
+  Parameters a;
+  a.mu_p = 0.1 + 0.2;  // 0.30000000000000004
+  a.inertial_number = std::pow(10.0, -2.3);
+  a.delta = std::pow(10.0, -2.8);
+  a.restitution = 0.5;
+  a.grains = 1800;
+  a.seed = std::numeric_limits<std::uint64_t>::max();
+  a.pre_strain = std::nullopt;  // auto
+  a.production_strain = 1.0 / 3.0;
+  a.sample_strain = std::nextafter(3e-4, 1.0);
+  a.frame_strain = 1.2345678901234567e-4;
+  a.checkpoint_every_minutes = 2.5;
+  a.dt_factor = 0.05;
+  a.wall_mass_ratio = 49.999999999999993;
+  a.wall_damping = 0.0;
+  a.skin = 0.25;
+  ASSERT_NO_THROW(validate(a));
+  const std::string ini = to_ini(a);
+  EXPECT_NE(ini.find("pre-strain = auto\n"), std::string::npos) << ini;
+  EXPECT_EQ(ini.find("threads"), std::string::npos) << ini;
+  const Parameters b = round_trip(a);
+  expect_identical(a, b);
+  EXPECT_FALSE(b.pre_strain.has_value());
+  ASSERT_TRUE(b.frame_strain.has_value());
+  EXPECT_EQ(to_ini(b), ini);
+  EXPECT_EQ(parameter_hash(b), parameter_hash(a));
+
+  // The other way round: explicit pre-strain, auto frame-strain.
+  Parameters c = a;
+  c.pre_strain = 0.7000000000000001;
+  c.frame_strain = std::nullopt;
+  ASSERT_NO_THROW(validate(c));
+  const std::string ini_c = to_ini(c);
+  EXPECT_NE(ini_c.find("frame-strain = auto\n"), std::string::npos) << ini_c;
+  const Parameters d = round_trip(c);
+  expect_identical(c, d);
+  ASSERT_TRUE(d.pre_strain.has_value());
+  EXPECT_FALSE(d.frame_strain.has_value());
+  EXPECT_EQ(to_ini(d), ini_c);
+
+  // Explicit zero pre-strain and both explicit; extreme but valid doubles.
+  Parameters e = a;
+  e.pre_strain = 0.0;
+  e.frame_strain = e.production_strain;
+  e.mu_p = std::numeric_limits<double>::denorm_min();
+  e.wall_damping = 1e300;
+  ASSERT_NO_THROW(validate(e));
+  expect_identical(e, round_trip(e));
+
+  // Defaults.
+  expect_identical(Parameters{}, round_trip(Parameters{}));
+}
+
+TEST(CliRunIni, RoundTripGoesThroughTheConfigPath) {
+  // run.ini is re-usable as --config: reading it as a config gives the same parameters.
+  Parameters a;
+  a.mu_p = 0.7;
+  a.inertial_number = 0.0316227766016838;
+  a.grains = 1000;
+  a.seed = 42;
+  a.pre_strain = 0.25;
+  TempDir dir;
+  const fs::path file = dir.path() / "run.ini";
+  write_text(file, to_ini(a));
+  expect_identical(a, parameters_like_cmd_run({"--out", "x", "--config", file.string()}));
+}
+
+}  // namespace
+}  // namespace granflow

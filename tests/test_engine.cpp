@@ -1,0 +1,327 @@
+// The engine beyond one contact: the wall's equation of motion, x-periodicity, the neighbour
+// list against brute force, history across rebuilds, energy bookkeeping, determinism.
+#include <gtest/gtest.h>
+#include <omp.h>
+
+#include <cmath>
+#include <cstring>
+#include <random>
+#include <set>
+
+#include "neighbor_list.hpp"
+#include "observables.hpp"
+#include "protocol.hpp"
+#include "test_support.hpp"
+
+namespace granflow {
+namespace {
+
+using testing::free_grains;
+using testing::law_for;
+
+// M y'' + eta y' = F from rest: v = F/eta (1 - exp(-eta t/M)), y = F/eta (t - M/eta (1 - exp(-eta t/M))).
+double wall_error(double dt_factor, double& v_error) {
+  SimState s = free_grains({{50, 50, 0, 0, 0, 0.5}});  // one grain far away: no contact
+  const double mass = 50.0, eta = 1.0, force = 0.02;
+  for (Wall& w : s.walls) {
+    w.mass = mass;
+    w.damping = eta;
+    w.y = 0.0;
+  }
+  s.walls[1].force_ext_y = force;
+  const ContactLaw law = law_for(0.3, 0.1, dt_factor);
+  ForceWorkspace ws;
+  initialize_forces(s, law, ws, 0.3);
+  const double t_end = 150.0;
+  const int steps = static_cast<int>(std::lround(t_end / law.dt));
+  for (int n = 0; n < steps; ++n) advance(s, law, ws, 0.3, false);
+  const double t = steps * law.dt, decay = std::exp(-eta * t / mass);
+  const double v = force / eta * (1 - decay), y = force / eta * (t - mass / eta * (1 - decay));
+  v_error = std::abs(s.walls[1].vy - v) / v;
+  EXPECT_EQ(s.walls[0].y, 0.0);  // the unforced wall stays put
+  return std::abs(s.walls[1].y - y) / y;
+}
+
+TEST(Wall, FollowsTheDampedEquationOfMotion) {
+  // The damping uses the half-step velocity, so the scheme is first order in eta dt / M.
+  double v_err_coarse, v_err_fine;
+  const double y_err_coarse = wall_error(0.06, v_err_coarse);
+  const double y_err_fine = wall_error(0.006, v_err_fine);
+  EXPECT_LT(y_err_coarse, 1e-3);
+  EXPECT_LT(v_err_coarse, 1e-3);
+  EXPECT_LT(y_err_fine, 1e-4);
+  EXPECT_LT(v_err_fine, 1e-4);
+  // First order: ten times smaller step, about ten times smaller error.
+  EXPECT_NEAR(y_err_coarse / y_err_fine, 10.0, 2.0);
+}
+
+// Runs an oblique frictional collision of two grains placed around x0 in a box of period lx.
+SimState periodic_collision(double x0, double lx) {
+  SimState s = free_grains({{x0 - 0.52, 3.0, 0.01, 0.004, 0.01, 0.47}, {x0 + 0.5, 3.2, -0.01, 0.0, -0.02, 0.53}}, lx);
+  for (std::size_t k = 0; k < s.grains.size(); ++k)
+    if (s.grains.x[k] < 0) {
+      s.grains.x[k] += lx;
+      s.grains.image[k] = -1;
+    }
+  const ContactLaw law = law_for(0.3, 0.1);
+  ForceWorkspace ws;
+  initialize_forces(s, law, ws, 0.3);
+  for (int n = 0; n < 600; ++n) advance(s, law, ws, 0.3, false);
+  return s;
+}
+
+TEST(Periodic, PairAcrossTheBoundaryInteractsAsInTheMiddle) {
+  const double lx = 20.0;
+  const SimState middle = periodic_collision(10.0, lx);
+  const SimState edge = periodic_collision(0.0, lx);
+  for (int k = 0; k < 2; ++k) {
+    double dx = middle.grains.x[k] - 10.0 - (edge.grains.x[k] + edge.grains.image[k] * lx);
+    EXPECT_NEAR(dx, 0.0, 1e-12);
+    EXPECT_NEAR(middle.grains.y[k], edge.grains.y[k], 1e-12);
+    EXPECT_NEAR(middle.grains.vx[k], edge.grains.vx[k], 1e-13);
+    EXPECT_NEAR(middle.grains.vy[k], edge.grains.vy[k], 1e-13);
+    EXPECT_NEAR(middle.grains.w[k], edge.grains.w[k], 1e-13);
+  }
+  // The collision really happened: the velocities changed.
+  EXPECT_GT(std::abs(middle.grains.vx[0] - 0.01), 1e-3);
+}
+
+// A random dense packing of n grains in a periodic box, for list tests.
+SimState random_packing(int n, double lx, double ly, unsigned seed) {
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<double> ux(0, lx), uy(0, ly), uv(-0.01, 0.01);
+  std::vector<testing::GrainSpec> specs;
+  for (int k = 0; k < n; ++k) specs.push_back({ux(rng), uy(rng), uv(rng), uv(rng), uv(rng), 0.5 * kDiameters[k % 4]});
+  return free_grains(specs, lx);
+}
+
+TEST(NeighbourList, FindsExactlyThePairsWithinReach) {
+  const double skin = 0.3, lx = 12.0;
+  SimState s = random_packing(150, lx, 10.0, 3);
+  rebuild_pairs(s.grains, s.bulk_count, lx, skin, s.pairs);
+  std::set<std::pair<int, int>> brute;
+  for (int i = 0; i < 150; ++i)
+    for (int j = i + 1; j < 150; ++j) {
+      double dx = s.grains.x[j] - s.grains.x[i];
+      dx -= lx * std::nearbyint(dx / lx);
+      const double dy = s.grains.y[j] - s.grains.y[i];
+      const double reach = s.grains.radius[i] + s.grains.radius[j] + skin;
+      if (dx * dx + dy * dy < reach * reach) brute.insert({i, j});
+    }
+  std::set<std::pair<int, int>> listed;
+  for (std::size_t p = 0; p < s.pairs.size(); ++p) {
+    listed.insert({s.pairs.i[p], s.pairs.j[p]});
+    if (p > 0) {
+      EXPECT_TRUE(s.pairs.i[p - 1] < s.pairs.i[p] || (s.pairs.i[p - 1] == s.pairs.i[p] && s.pairs.j[p - 1] < s.pairs.j[p]));
+    }
+  }
+  EXPECT_EQ(listed, brute);
+  EXPECT_EQ(listed.size(), s.pairs.size());
+}
+
+TEST(NeighbourList, RebuildKeepsTheHistoryOfPersistingPairs) {
+  const double skin = 0.3, lx = 12.0;
+  SimState s = random_packing(150, lx, 10.0, 5);
+  rebuild_pairs(s.grains, s.bulk_count, lx, skin, s.pairs);
+  for (std::size_t p = 0; p < s.pairs.size(); ++p) s.pairs.xi[p] = 1e-3 * (s.pairs.i[p] + 0.001 * s.pairs.j[p]);
+  // Move every grain a little (not enough to change much) and rebuild.
+  for (auto& y : s.grains.y) y += 0.05;
+  for (std::size_t k = 0; k < s.grains.size(); ++k) s.grains.x[k] = std::fmod(s.grains.x[k] + 0.02 * (k % 3), lx);
+  const PairList before = s.pairs;
+  rebuild_pairs(s.grains, s.bulk_count, lx, skin, s.pairs);
+  int carried = 0;
+  for (std::size_t p = 0; p < s.pairs.size(); ++p) {
+    bool found = false;
+    for (std::size_t q = 0; q < before.size(); ++q)
+      if (before.i[q] == s.pairs.i[p] && before.j[q] == s.pairs.j[p]) {
+        EXPECT_EQ(s.pairs.xi[p], before.xi[q]);
+        found = true;
+        ++carried;
+      }
+    if (!found) {
+      EXPECT_EQ(s.pairs.xi[p], 0.0);
+    }
+  }
+  EXPECT_GT(carried, 100);
+}
+
+TEST(NeighbourList, WallGrainsNeverPairWithEachOther) {
+  Parameters p;
+  p.grains = 60;
+  p.delta = 1e-2;
+  Simulation sim(p);
+  const SimState& s = sim.state();
+  for (std::size_t q = 0; q < s.pairs.size(); ++q) EXPECT_FALSE(s.is_wall_grain(s.pairs.i[q]) && s.is_wall_grain(s.pairs.j[q]));
+}
+
+Parameters small_shear() {
+  Parameters p;
+  p.grains = 200;
+  p.delta = 1e-2;
+  p.inertial_number = 0.05;
+  p.mu_p = 0.3;
+  p.seed = 11;
+  return p;
+}
+
+struct Balance {
+  double work, kinetic, elastic, dissipated;
+  // History-spring energy stored (+) or released (-) in sliding steps: paper Eq. 3 counts it as
+  // dissipated, but it is still in the springs (and counted in the elastic energy).
+  double sliding_spring;
+  double residual() const { return (work - kinetic - elastic - (dissipated - sliding_spring)) / work; }
+};
+
+double total_kinetic_energy(const SimState& s) {
+  double e = testing::kinetic_energy(s);
+  for (const Wall& w : s.walls) e += 0.5 * w.mass * w.vy * w.vy;  // the walls' x motion is imposed
+  return e;
+}
+
+// Work of the external forces on the walls against the change of kinetic and elastic energy
+// plus everything dissipated, over `steps` steps of shear.
+Balance energy_balance(Parameters p, int steps) {
+  Simulation sim(p);
+  while (sim.state().protocol.stage != Stage::kProduction) sim.step();
+  const EnergyTotals e0 = sim.state().energy;
+  const double k0 = total_kinetic_energy(sim.state()), el0 = sim.elastic_energy();
+  for (int n = 0; n < steps; ++n) sim.step();
+  const EnergyTotals e1 = sim.state().energy;
+  Balance b;
+  b.work = e1.external_work - e0.external_work;
+  b.kinetic = total_kinetic_energy(sim.state()) - k0;
+  b.elastic = sim.elastic_energy() - el0;
+  b.dissipated = (e1.dissipated_collisional - e0.dissipated_collisional) + (e1.dissipated_sliding - e0.dissipated_sliding) +
+                 (e1.dissipated_wall - e0.dissipated_wall);
+  b.sliding_spring = e1.sliding_spring_change - e0.sliding_spring_change;
+  return b;
+}
+
+TEST(EnergyBookkeeping, WallWorkEqualsEnergyChangePlusDissipation) {
+  Parameters p = small_shear();
+  const Balance b = energy_balance(p, 2000);
+  EXPECT_GT(b.dissipated, 0.5 * b.work);  // a real test: most of the work is dissipated
+  EXPECT_LT(std::abs(b.residual()), 0.01) << "work " << b.work << " dKE " << b.kinetic << " dEel " << b.elastic
+                                         << " dissipated " << b.dissipated
+                                         << " sliding spring " << b.sliding_spring;
+}
+
+TEST(EnergyBookkeeping, ElasticFrictionalGrainsCloseTheBalance) {
+  // With e = 1 only sliding (and the walls) dissipate.
+  Parameters p = small_shear();
+  p.restitution = 1.0;
+  const Balance b = energy_balance(p, 2000);
+  EXPECT_GT(b.dissipated, 0.3 * b.work);
+  EXPECT_LT(std::abs(b.residual()), 0.01);
+}
+
+TEST(EnergyBookkeeping, FrictionlessResidualIsFirstOrderInTheTimeStep) {
+  // Without friction all dissipation is normal damping, estimated with the half-step velocity;
+  // the work it really does differs at O(dt). At the default dt the residual is about 2 %
+  // (docs/PHYSICS.md); it halves with dt, which shows no term is missing.
+  Parameters p = small_shear();
+  p.mu_p = 0.0;
+  p.dt_factor = 0.03;
+  const Balance coarse = energy_balance(p, 2000);
+  p.dt_factor = 0.015;
+  const Balance fine = energy_balance(p, 4000);
+  EXPECT_EQ(coarse.sliding_spring, 0.0);
+  EXPECT_LT(std::abs(fine.residual()), 0.01);
+  EXPECT_NEAR(coarse.residual() / fine.residual(), 2.0, 0.6);
+}
+
+std::vector<unsigned char> bytes_of(const ObservableSeries& s) {
+  std::vector<unsigned char> out;
+  auto add = [&](const void* p, std::size_t n) {
+    const auto* c = static_cast<const unsigned char*>(p);
+    out.insert(out.end(), c, c + n);
+  };
+  add(s.step.data(), s.step.size() * sizeof(std::int64_t));
+  add(s.strain.data(), s.strain.size() * sizeof(double));
+  for (const auto& v : s.values) add(v.data(), v.size() * sizeof(double));
+  add(s.velocity_profile.data(), s.velocity_profile.size() * sizeof(double));
+  return out;
+}
+
+Parameters tiny_run() {
+  Parameters p = small_shear();
+  p.pre_strain = 0.05;
+  p.production_strain = 0.05;
+  return p;
+}
+
+TEST(Determinism, SameSeedGivesBitwiseIdenticalObservables) {
+  Simulation a(tiny_run()), b(tiny_run());
+  a.run();
+  b.run();
+  ASSERT_GT(a.observables().samples(), 10u);
+  EXPECT_EQ(bytes_of(a.observables()), bytes_of(b.observables()));
+  Parameters other = tiny_run();
+  other.seed = 12;
+  Simulation c(other);
+  c.run();
+  EXPECT_NE(bytes_of(a.observables()), bytes_of(c.observables()));
+}
+
+TEST(Determinism, OneAndTwoThreadsGiveBitwiseIdenticalObservables) {
+  const int saved = omp_get_max_threads();
+  omp_set_num_threads(1);
+  Simulation a(tiny_run());
+  a.run();
+  omp_set_num_threads(2);
+  Simulation b(tiny_run());
+  b.run();
+  omp_set_num_threads(saved);
+  ASSERT_GT(a.observables().samples(), 10u);
+  EXPECT_EQ(bytes_of(a.observables()), bytes_of(b.observables()));
+  EXPECT_EQ(0, std::memcmp(a.state().grains.x.data(), b.state().grains.x.data(), a.state().grains.x.size() * sizeof(double)));
+}
+
+TEST(Protocol, TinyRunPassesAllStages) {
+  Parameters p = small_shear();  // N = 200, Delta = 1e-2, I = 0.05
+  Simulation sim(p);
+  std::vector<Stage> stages{sim.state().protocol.stage};
+  sim.on_stage = [&](Stage, Stage to) { stages.push_back(to); };
+  sim.run();
+  EXPECT_EQ(stages, (std::vector<Stage>{Stage::kCompaction, Stage::kPreStrain, Stage::kProduction, Stage::kFinished}));
+  EXPECT_FALSE(sim.compaction_capped());
+  const ObservableSeries& o = sim.observables();
+  const auto& pr = sim.state().protocol;
+  EXPECT_EQ(static_cast<std::int64_t>(o.samples()), pr.production_steps / pr.sample_interval);
+  // The samples lie at whole multiples of the sampling interval after production began.
+  for (std::size_t k = 1; k < o.samples(); ++k) EXPECT_EQ(o.step[k] - o.step[k - 1], pr.sample_interval);
+  double phi = 0, mu = 0;
+  for (std::size_t k = 0; k < o.samples(); ++k) {
+    phi += o["phi"][k];
+    mu += o["mu"][k];
+  }
+  phi /= o.samples();
+  mu /= o.samples();
+  EXPECT_GT(phi, 0.7);
+  EXPECT_LT(phi, 0.9);
+  EXPECT_TRUE(std::isfinite(mu));
+  EXPECT_GT(mu, 0.0);
+  // Pre-strain = max(0.2, Delta^-1/2 I) = 0.5 here, in whole steps.
+  EXPECT_NEAR(pr.pre_strain_steps * pr.shear_rate * p.time_step(), 0.5, pr.shear_rate * p.time_step());
+}
+
+TEST(Protocol, ImposedWallVelocitiesAndPressure) {
+  Parameters p = tiny_run();
+  Simulation sim(p);
+  sim.run();
+  const SimState& s = sim.state();
+  EXPECT_EQ(s.walls[1].vx, s.protocol.wall_speed);
+  EXPECT_EQ(s.walls[0].vx, -s.protocol.wall_speed);
+  EXPECT_DOUBLE_EQ(s.protocol.wall_speed, 0.5 * p.shear_rate() * s.protocol.ly_compacted);
+  EXPECT_DOUBLE_EQ(s.walls[1].force_ext_y, -p.pressure() * s.lx);
+  EXPECT_DOUBLE_EQ(s.walls[0].force_ext_y, p.pressure() * s.lx);
+  // Wall grains never move relative to their wall.
+  for (int w = 0; w < 2; ++w)
+    for (int q = 0; q < s.wall_count; ++q) {
+      const std::size_t k = s.bulk_count + w * s.wall_count + q;
+      EXPECT_DOUBLE_EQ(s.grains.y[k], s.walls[w].y + s.wall_dy[w * s.wall_count + q]);
+    }
+}
+
+}  // namespace
+}  // namespace granflow

@@ -1,0 +1,64 @@
+#pragma once
+// Small hand-built states for physics tests: a few bulk grains, walls without grains far away.
+#include <cmath>
+#include <numbers>
+#include <vector>
+
+#include "contact_law.hpp"
+#include "forces.hpp"
+#include "integrator.hpp"
+#include "parameters.hpp"
+#include "state.hpp"
+
+namespace granflow::testing {
+
+struct GrainSpec {
+  double x, y, vx, vy, w, radius;
+};
+
+inline double grain_mass(double radius) { return mass_density() * std::numbers::pi * radius * radius; }
+
+// A state of free grains: no wall grains, walls massive, far away and unforced.
+inline SimState free_grains(const std::vector<GrainSpec>& specs, double lx = 100.0) {
+  SimState s;
+  s.bulk_count = static_cast<std::int32_t>(specs.size());
+  s.wall_count = 0;
+  s.lx = lx;
+  s.grains.resize(specs.size());
+  for (std::size_t k = 0; k < specs.size(); ++k) {
+    const GrainSpec& g = specs[k];
+    s.grains.x[k] = g.x;
+    s.grains.y[k] = g.y;
+    s.grains.vx[k] = g.vx;
+    s.grains.vy[k] = g.vy;
+    s.grains.w[k] = g.w;
+    s.grains.radius[k] = g.radius;
+    s.grains.mass[k] = grain_mass(g.radius);
+  }
+  for (Wall& w : s.walls) {
+    w.mass = 1.0;
+    w.y = 0.0;
+  }
+  s.walls[1].y = 1.0;
+  return s;
+}
+
+inline ContactLaw law_for(double mu_p, double restitution, double dt_factor = 0.06) {
+  Parameters p;
+  p.mu_p = mu_p;
+  p.restitution = restitution;
+  p.dt_factor = dt_factor;
+  return ContactLaw::from(p);
+}
+
+inline double kinetic_energy(const SimState& s) {
+  double e = 0;
+  for (std::int32_t k = 0; k < s.bulk_count; ++k) {
+    const auto& g = s.grains;
+    e += 0.5 * g.mass[k] * (g.vx[k] * g.vx[k] + g.vy[k] * g.vy[k]) +
+         0.25 * g.mass[k] * g.radius[k] * g.radius[k] * g.w[k] * g.w[k];
+  }
+  return e;
+}
+
+}  // namespace granflow::testing
