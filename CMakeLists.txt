@@ -30,13 +30,13 @@ if(GRANFLOW_OPENMP)
   find_package(OpenMP REQUIRED)
 endif()
 
-# Code version and git commit, recorded in every run directory.
-execute_process(COMMAND git rev-parse --short=12 HEAD WORKING_DIRECTORY ${CMAKE_SOURCE_DIR}
-                OUTPUT_VARIABLE GRANFLOW_GIT_COMMIT OUTPUT_STRIP_TRAILING_WHITESPACE ERROR_QUIET)
-if(NOT GRANFLOW_GIT_COMMIT)
-  set(GRANFLOW_GIT_COMMIT "unknown")
-endif()
-configure_file(common/version.hpp.in ${CMAKE_BINARY_DIR}/generated/granflow/version.hpp @ONLY)
+# Code version and git commit, recorded in every run directory (refreshed at every build).
+set(GRANFLOW_VERSION_HEADER ${CMAKE_BINARY_DIR}/generated/granflow/version.hpp)
+add_custom_target(granflow_version
+  COMMAND ${CMAKE_COMMAND} -DSRC=${CMAKE_SOURCE_DIR} -DOUT=${GRANFLOW_VERSION_HEADER}
+          -DPROJECT_VERSION=${PROJECT_VERSION} -P ${CMAKE_SOURCE_DIR}/cmake/version.cmake
+  BYPRODUCTS ${GRANFLOW_VERSION_HEADER}
+  COMMENT "Recording the git commit")
 
 add_subdirectory(common)
 add_subdirectory(sim)

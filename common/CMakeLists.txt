@@ -4,3 +4,4 @@ target_include_directories(granflow_common PUBLIC ${CMAKE_CURRENT_SOURCE_DIR} ${
 target_include_directories(granflow_common SYSTEM PUBLIC ${HDF5_INCLUDE_DIRS})
 target_link_libraries(granflow_common PUBLIC ${HDF5_C_LIBRARIES} Boost::program_options fmt::fmt nlohmann_json::nlohmann_json)
 target_compile_options(granflow_common PRIVATE ${GRANFLOW_WARNINGS})
+add_dependencies(granflow_common granflow_version)

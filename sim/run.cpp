@@ -186,7 +186,13 @@ int print_status(const fs::path& dir, bool json) {
   if (fs::exists(obs)) {
     const h5::File f = h5::File::open_read(obs);
     const ObservableSeries series = read_observables(f);
-    if (series.samples() > 0) j.update(to_json(summarize(p, series)));
+    if (series.samples() > 0) {
+      // The summary's `strain` is the production strain; status keeps the total shear strain.
+      nlohmann::json summary = to_json(summarize(p, series));
+      summary["production_strain"] = summary["strain"];
+      summary.erase("strain");
+      j.update(summary);
+    }
   }
   if (json) {
     std::cout << j.dump(2) << "\n";
