@@ -59,33 +59,6 @@ void ObservableSeries::append(std::int64_t s, double t, double eps, const std::v
   velocity_profile.insert(velocity_profile.end(), profile.begin(), profile.end());
 }
 
-void write_observables(const h5::File& f, const ObservableSeries& series) {
-  // Every observable shares step and time with /observables/strain (hard links, as H5MD allows).
-  h5::create_group(f, "/observables/strain");
-  h5::write(f, "/observables/strain/step", series.step);
-  h5::write(f, "/observables/strain/time", series.time);
-  h5::write(f, "/observables/strain/value", series.strain);
-  h5::set_attribute(f, "/observables/strain/time", "unit", std::string("sqrt(m/k_n)"));
-  const auto& c = observable_catalogue();
-  for (std::size_t k = 0; k < c.size(); ++k) {
-    const std::string g = fmt::format("/observables/{}", c[k].name);
-    h5::create_group(f, g);
-    h5::hard_link(f, "/observables/strain/step", g + "/step");
-    h5::hard_link(f, "/observables/strain/time", g + "/time");
-    h5::write(f, g + "/value", series.values[k]);
-    h5::set_attribute(f, g + "/value", "unit", std::string(c[k].unit));
-    h5::set_attribute(f, g + "/value", "description", std::string(c[k].meaning));
-  }
-  h5::create_group(f, "/observables/velocity_profile");
-  h5::hard_link(f, "/observables/strain/step", "/observables/velocity_profile/step");
-  h5::hard_link(f, "/observables/strain/time", "/observables/velocity_profile/time");
-  h5::write_matrix(f, "/observables/velocity_profile/value", series.velocity_profile, series.samples(),
-                   static_cast<std::size_t>(series.profile_bins));
-  h5::set_attribute(f, "/observables/velocity_profile/value", "unit", std::string("D sqrt(k_n/m)"));
-  h5::set_attribute(f, "/observables/velocity_profile/value", "description",
-                    std::string("mean v_x in equal bins of y between the wall lines, bottom to top"));
-}
-
 ObservableSeries read_observables(const h5::File& f) {
   ObservableSeries s;
   s.step = h5::read_int64s(f, "/observables/strain/step");

@@ -37,10 +37,9 @@ struct ObservableSeries {
               const std::vector<double>& profile);
 };
 
-// Writes the series as H5MD observables into an open file (groups under /observables).
 namespace h5 { class File; }
-void write_observables(const h5::File& f, const ObservableSeries& series);
-// Reads /observables back; throws IoError naming the file and the missing or malformed dataset.
+// Reads /observables/<name>/value and /observables/strain/{step,time,value} of an H5MD file (the
+// layout of docs/STORAGE.md); throws IoError naming the file and the missing or malformed dataset.
 ObservableSeries read_observables(const h5::File& f);
 
 }  // namespace granflow

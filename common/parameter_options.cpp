@@ -36,6 +36,7 @@ po::options_description parameter_options() {
   opt("wall-damping", exact_decimal(d.wall_damping), "wall damping eta / sqrt(m k_n)");
   opt("skin", exact_decimal(d.skin), "Verlet skin in D (speed only: results do not depend on it)");
   opt("threads", "0 = all cores", "OpenMP threads (results do not depend on it)");
+  opt("compress-trajectory", "0", "1 = deflate the trajectory segments (smaller, slower)");
   return desc;
 }
 
@@ -86,6 +87,7 @@ Parameters parameters_from(const po::variables_map& vm) {
   get("wall-damping", p.wall_damping);
   get("skin", p.skin);
   get("threads", p.threads);
+  get("compress-trajectory", p.compress_trajectory);
   validate(p);
   return p;
 }

@@ -45,6 +45,7 @@ std::string valid_range(const std::string& option) {
       {"wall-damping", "[0, inf)"},
       {"skin", "(0, 2]"},
       {"threads", "[0, 1024] (0 = all cores)"},
+      {"compress-trajectory", "0 or 1"},
   };
   for (const auto& [name, range] : ranges)
     if (option == name) return range;
@@ -83,6 +84,7 @@ void validate(const Parameters& p) {
   require(finite(p.wall_damping) && p.wall_damping >= 0, "wall-damping", p.wall_damping);
   require(finite(p.skin) && p.skin > 0 && p.skin <= 2, "skin", p.skin);
   require(p.threads >= 0 && p.threads <= 1024, "threads", p.threads);
+  require(p.compress_trajectory == 0 || p.compress_trajectory == 1, "compress-trajectory", p.compress_trajectory);
   // The sampling intervals must each span at least one time step.
   const double strain_per_step = p.shear_rate() * p.time_step();
   require(p.sample_strain >= strain_per_step, "sample-strain", p.sample_strain,
@@ -116,13 +118,18 @@ std::string to_ini(const Parameters& p) {
   s += fmt::format("wall-mass-ratio = {}\n", exact_decimal(p.wall_mass_ratio));
   s += fmt::format("wall-damping = {}\n", exact_decimal(p.wall_damping));
   s += fmt::format("skin = {}\n", exact_decimal(p.skin));
+  s += fmt::format("compress-trajectory = {}\n", p.compress_trajectory);
   return s;
 }
 
 std::string parameter_hash(const Parameters& p) {
   // FNV-1a over the canonical INI text: stable across platforms and builds.
+  Parameters q = p;
+  q.production_strain = 1;
+  q.checkpoint_every_minutes = 1;
+  q.compress_trajectory = 0;
   std::uint64_t h = 1469598103934665603ULL;
-  for (unsigned char c : to_ini(p)) {
+  for (unsigned char c : to_ini(q)) {
     h ^= c;
     h *= 1099511628211ULL;
   }

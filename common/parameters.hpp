@@ -29,6 +29,7 @@ struct Parameters {
   double wall_damping = 1.0;           // eta / sqrt(m k_n)
   double skin = 0.3;                   // Verlet skin, in D
   int threads = 0;                     // 0 = OpenMP's default; not part of the physics
+  int compress_trajectory = 0;         // 1 = deflate the trajectory segments; not part of the physics
 
   // Derived quantities.
   double pressure() const { return delta; }  // P = Delta k_n, force per unit length
@@ -48,7 +49,8 @@ std::string valid_range(const std::string& option);
 // `threads` is left out: it does not change results.
 std::string to_ini(const Parameters& p);
 
-// A hash of the physics-relevant parameters (everything to_ini writes), as 16 hex digits.
+// A hash of the parameters that decide the physics (all of to_ini but production-strain, which
+// `sim resume` may extend, checkpoint-every-minutes and compress-trajectory), as 16 hex digits.
 std::string parameter_hash(const Parameters& p);
 
 // Shortest decimal text that reads back to exactly the same double.

@@ -9,9 +9,7 @@
 #include <fstream>
 
 #include "error.hpp"
-#include "h5.hpp"
 #include "parameter_options.hpp"
-#include "granflow/version.hpp"
 
 namespace fs = std::filesystem;
 
@@ -61,29 +59,6 @@ void write_atomically(const fs::path& file, const std::string& content) {
     out << content;
     out.flush();
     if (!out) throw IoError(fmt::format("cannot write '{}'", tmp.string()));
-  }
-  commit(tmp, file);
-}
-
-void write_observables_file(const fs::path& dir, const Parameters& p, const ObservableSeries& series) {
-  const fs::path file = dir / kObservables;
-  const fs::path tmp = temporary_beside(file);
-  try {
-    h5::File f = h5::File::create(tmp);
-    h5::create_group(f, "/h5md");
-    h5::set_attribute(f, "/h5md", "version", std::vector<int>{1, 1});
-    h5::create_group(f, "/h5md/creator");
-    h5::set_attribute(f, "/h5md/creator", "name", std::string("granflow"));
-    h5::set_attribute(f, "/h5md/creator", "version", fmt::format("{} ({})", kVersion, kGitCommit));
-    h5::create_group(f, "/parameters");
-    h5::set_attribute(f, "/parameters", "run.ini", to_ini(p));
-    h5::set_attribute(f, "/parameters", "hash", parameter_hash(p));
-    write_observables(f, series);
-    f.close();
-  } catch (...) {
-    std::error_code ec;
-    fs::remove(tmp, ec);
-    throw;
   }
   commit(tmp, file);
 }

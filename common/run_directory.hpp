@@ -11,7 +11,6 @@
 namespace granflow::run_dir {
 
 inline constexpr const char* kParameters = "run.ini";
-inline constexpr const char* kObservables = "observables.h5";
 inline constexpr const char* kLog = "run.log";
 inline constexpr const char* kStatus = "status.json";
 
@@ -21,10 +20,6 @@ void check_usable_for_new_run(const std::filesystem::path& dir);
 // Writes `content` to a temporary file beside `file`, fsyncs it, renames it over `file` and
 // fsyncs the directory, so that readers see either the old or the new file, never a mix.
 void write_atomically(const std::filesystem::path& file, const std::string& content);
-
-// Writes the observables with the run's parameters and creator under /h5md and /parameters,
-// atomically (temporary file, then rename).
-void write_observables_file(const std::filesystem::path& dir, const Parameters& p, const ObservableSeries& series);
 
 // Reads run.ini of a run directory (InputError naming the file when absent or malformed).
 Parameters read_parameters(const std::filesystem::path& dir);

@@ -23,6 +23,7 @@ const char* kUsage = R"(usage: sim <command> [options]
 
 commands:
   run     --out DIR [--config FILE.ini] [parameters]   run the paper's protocol into DIR
+  resume  DIR [--production-strain X]                  continue from the newest valid checkpoint
   status  DIR [--json]                                 stage, strain, progress and averages of a run
   bench   [--grains N] [--steps S] [--threads T]       time the steady-shear benchmark case
 
@@ -63,6 +64,33 @@ int cmd_run(const std::vector<std::string>& args) {
   if (!vm.count("out")) throw InputError("--out DIR is required");
   const Parameters p = parameters_from(vm);
   return execute_run(p, vm["out"].as<std::string>());
+}
+
+int cmd_resume(const std::vector<std::string>& args) {
+  ResumeOptions o;
+  po::options_description desc("sim resume DIR");
+  desc.add_options()("help,h", "show this help")("dir", po::value<std::string>()->value_name("DIR"), "run directory")(
+      "production-strain", po::value<std::string>()->value_name("X"),
+      "set the production strain (a larger value extends a finished run)")(
+      "allow-parameter-change", "continue although run.ini no longer matches the checkpoint")(
+      "threads", po::value<std::string>()->value_name("N"), "OpenMP threads (results do not depend on it)");
+  po::positional_options_description pos;
+  pos.add("dir", 1);
+  po::variables_map vm = parse(args, desc, &pos);
+  if (vm.count("help")) {
+    std::cout << desc << "\n";
+    return kExitOk;
+  }
+  if (!vm.count("dir")) throw InputError("a run directory is required: sim resume DIR");
+  // Reuse the parameter parser for the two numeric options, for the same messages.
+  po::variables_map numbers;
+  if (vm.count("production-strain")) numbers.emplace("production-strain", vm["production-strain"]);
+  if (vm.count("threads")) numbers.emplace("threads", vm["threads"]);
+  const Parameters parsed = parameters_from(numbers);
+  if (vm.count("production-strain")) o.production_strain = parsed.production_strain;
+  o.threads = parsed.threads;
+  o.allow_parameter_change = vm.count("allow-parameter-change") > 0;
+  return execute_resume(vm["dir"].as<std::string>(), o);
 }
 
 int cmd_status(const std::vector<std::string>& args) {
@@ -123,6 +151,7 @@ int main(int argc, char** argv) {
   args.erase(args.begin());
   try {
     if (command == "run") return cmd_run(args);
+    if (command == "resume") return cmd_resume(args);
     if (command == "status") return cmd_status(args);
     if (command == "bench") return cmd_bench(args);
     std::cerr << fmt::format("sim: unknown command '{}'\n\n{}", command, kUsage);

@@ -15,12 +15,41 @@ Simulation::Simulation(const Parameters& p) : params_(p), law_(ContactLaw::from(
   enter(Stage::kCompaction);
 }
 
+Simulation::Simulation(const Parameters& p, SimState saved)
+    : params_(p), law_(ContactLaw::from(p)), state_(std::move(saved)) {
+  attach_workspace(state_, workspace_);
+  series_.profile_bins = state_.protocol.profile_bins;
+}
+
+void Simulation::set_production_strain(double strain) {
+  params_.production_strain = strain;
+  Protocol& pr = state_.protocol;
+  if (pr.shear_start_step < 0) return;  // set when shear starts
+  const double strain_per_step = pr.shear_rate * params_.time_step();
+  const std::int64_t done = pr.production_start_step >= 0 ? pr.step - pr.production_start_step : 0;
+  const std::int64_t steps =
+      std::max<std::int64_t>(1, std::llround(strain / (pr.sample_interval * strain_per_step))) * pr.sample_interval;
+  pr.production_steps = std::max(steps, done);
+  if (pr.stage == Stage::kFinished && done < pr.production_steps) {
+    // Reopen production where it ended: sampling stays on the same step multiples.
+    pr.stage = Stage::kProduction;
+    pr.stage_start_step = pr.production_start_step;
+  }
+}
+
+double Simulation::strain() const {
+  const Protocol& pr = state_.protocol;
+  if (pr.shear_start_step < 0) return 0.0;
+  return pr.shear_rate * params_.time_step() * static_cast<double>(pr.step - pr.shear_start_step);
+}
+
 void Simulation::enter(Stage next) {
   Protocol& pr = state_.protocol;
   const Stage from = pr.stage;
   pr.stage = next;
   pr.stage_start_step = pr.step;
   state_.interval = IntervalSums{};
+  if (next == Stage::kProduction) pr.production_start_step = pr.step;
   if (next == Stage::kCompaction) {
     // The walls close in at their terminal speed P L_x / eta; cap it at sqrt(P/rho), the velocity
     // scale of the pressure, so that a wall cannot run through the gas at large Delta.
@@ -75,7 +104,7 @@ void Simulation::compaction_window_done() {
     steady = std::abs(m[k - 1] - m[k - 2]) < tol && std::abs(m[k - 2] - m[k - 3]) < tol;
   }
   if (!steady && k >= static_cast<std::size_t>(kCompactionMaxWindows)) {
-    compaction_capped_ = true;
+    state_.protocol.compaction_capped = true;
     steady = true;
   }
   if (steady) start_shear();
@@ -120,10 +149,11 @@ bool Simulation::step() {
       if (sample_now) {
         std::vector<double> profile;
         const std::vector<double> scalars = sample_observables(state_, workspace_, params_, profile);
-        const double strain = pr.shear_rate * dt * static_cast<double>(pr.step - pr.shear_start_step);
-        series_.append(pr.step, static_cast<double>(pr.step) * dt, strain, scalars, profile);
+        series_.append(pr.step, static_cast<double>(pr.step) * dt, strain(), scalars, profile);
         state_.interval = IntervalSums{};
+        if (on_sample) on_sample(series_);
       }
+      if (on_frame && in_stage % pr.frame_interval == 0) on_frame(state_);
       if (in_stage >= pr.production_steps) enter(Stage::kFinished);
       break;
     default: break;

@@ -21,6 +21,12 @@ class Simulation {
  public:
   // Prepares the gas (stage 0) and enters compaction.
   explicit Simulation(const Parameters& p);
+  // Continues from a saved state (a checkpoint), exactly where it stopped.
+  Simulation(const Parameters& p, SimState saved);
+
+  // Extends (or shortens, never below what is done) the production stage, e.g. on resume with a
+  // larger --production-strain; reopens a finished run.
+  void set_production_strain(double strain);
 
   // Advances one time step, moving through the stages; returns false once finished.
   bool step();
@@ -38,10 +44,16 @@ class Simulation {
   // Elastic energy stored in the contact springs (normal and tangential).
   double elastic_energy() const;
   // Set when compaction hit kCompactionMaxWindows before L_y was steady.
-  bool compaction_capped() const { return compaction_capped_; }
+  bool compaction_capped() const { return state_.protocol.compaction_capped; }
+  // Shear strain since shear began (0 before).
+  double strain() const;
 
   // Called on every stage change (from, to).
   std::function<void(Stage, Stage)> on_stage;
+  // Called after each production step that is a frame step (state at that step).
+  std::function<void(const SimState&)> on_frame;
+  // Called with each new sample (already appended to observables()).
+  std::function<void(const ObservableSeries&)> on_sample;
 
  private:
   void enter(Stage next);
@@ -53,7 +65,6 @@ class Simulation {
   SimState state_;
   ForceWorkspace workspace_;
   ObservableSeries series_;
-  bool compaction_capped_ = false;
 };
 
 }  // namespace granflow

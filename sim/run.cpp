@@ -7,14 +7,18 @@
 
 #include <chrono>
 #include <cmath>
+#include <csignal>
 #include <fstream>
 #include <iostream>
+#include <memory>
 
+#include "checkpoint.hpp"
 #include "error.hpp"
-#include "h5.hpp"
+#include "parameter_options.hpp"
 #include "protocol.hpp"
 #include "run_directory.hpp"
 #include "summary.hpp"
+#include "trajectory_store.hpp"
 #include "granflow/version.hpp"
 
 namespace fs = std::filesystem;
@@ -24,11 +28,16 @@ namespace granflow {
 namespace {
 
 using Clock = std::chrono::steady_clock;
+volatile std::sig_atomic_t g_signal = 0;
+
+extern "C" void on_signal(int sig) { g_signal = sig; }
 
 std::string now_text() {
   const auto t = std::chrono::system_clock::to_time_t(std::chrono::system_clock::now());
   return fmt::format("{:%Y-%m-%d %H:%M:%S}", fmt::localtime(t));
 }
+
+std::string creator_version() { return fmt::format("{} ({})", kVersion, kGitCommit); }
 
 class RunLog {
  public:
@@ -43,6 +52,13 @@ class RunLog {
   std::ofstream out_;
 };
 
+double eta_seconds(const Simulation& sim, double steps_per_second) {
+  const auto& pr = sim.state().protocol;
+  if (pr.shear_start_step < 0 || steps_per_second <= 0) return NAN;
+  const std::int64_t end = pr.shear_start_step + pr.pre_strain_steps + pr.production_steps;
+  return static_cast<double>(end - pr.step) / steps_per_second;
+}
+
 // A progress line on stderr: rewritten in place on a terminal, a plain line every 5 % otherwise.
 class Progress {
  public:
@@ -54,7 +70,7 @@ class Progress {
     const auto now = Clock::now();
     const double eta = pr.stage == Stage::kCompaction ? NAN : eta_seconds(sim, steps_per_second);
     const std::string text = fmt::format("{:<11} {:5.1f}%  strain {:.4f}  {:.0f} steps/s  ETA {}", stage_name(pr.stage),
-                                         100 * f, strain(sim), steps_per_second, format_eta(eta));
+                                         100 * f, sim.strain(), steps_per_second, format_eta(eta));
     if (tty_) {
       if (now - last_print_ < std::chrono::milliseconds(500)) return;
       std::cerr << "\r" << text << "\033[K" << std::flush;
@@ -71,18 +87,6 @@ class Progress {
   void done() {
     if (tty_) std::cerr << "\n";
   }
-
-  static double strain(const Simulation& sim) {
-    const auto& pr = sim.state().protocol;
-    if (pr.shear_start_step < 0) return 0.0;
-    return pr.shear_rate * sim.parameters().time_step() * static_cast<double>(pr.step - pr.shear_start_step);
-  }
-  static double eta_seconds(const Simulation& sim, double steps_per_second) {
-    const auto& pr = sim.state().protocol;
-    if (pr.shear_start_step < 0 || steps_per_second <= 0) return NAN;
-    const std::int64_t end = pr.shear_start_step + pr.pre_strain_steps + pr.production_steps;
-    return static_cast<double>(end - pr.step) / steps_per_second;
-  }
   static std::string format_eta(double s) {
     if (!std::isfinite(s)) return "--";
     const long t = std::lround(s);
@@ -96,69 +100,202 @@ class Progress {
   Stage last_stage_ = Stage::kGas;
 };
 
-nlohmann::json status_json(const Simulation& sim, double steps_per_second) {
+// The run directory's trajectory store and checkpoints, kept in step: a segment is sealed, then
+// the checkpoint that counts it is written, then trajectory.h5 is rewritten to map it.
+class RunStore {
+ public:
+  RunStore(fs::path dir, const Parameters& p, StoreCounters counters)
+      : dir_(std::move(dir)), params_(p), counters_(std::move(counters)) {}
+
+  void frame(const SimState& s) {
+    open_segment(s);
+    Frame f;
+    f.step = s.protocol.step;
+    f.time = static_cast<double>(s.protocol.step) * params_.time_step();
+    f.strain = s.protocol.shear_rate * params_.time_step() * static_cast<double>(s.protocol.step - s.protocol.shear_start_step);
+    const Grains& g = s.grains;
+    f.x = g.x.data(), f.y = g.y.data(), f.vx = g.vx.data(), f.vy = g.vy.data(), f.w = g.w.data();
+    f.image = g.image.data();
+    for (int w = 0; w < 2; ++w) {
+      f.wall_position[w][0] = s.walls[w].x_shift;
+      f.wall_position[w][1] = s.walls[w].y;
+      f.wall_velocity[w][0] = s.walls[w].vx;
+      f.wall_velocity[w][1] = s.walls[w].vy;
+    }
+    writer_->append_frame(f);
+  }
+
+  void sample(const SimState& s, const ObservableSeries& series) {
+    open_segment(s);
+    writer_->append_samples(series, series.samples() - 1);
+  }
+
+  // Seals the open segment, writes a checkpoint that counts it, rewrites trajectory.h5.
+  void checkpoint(const SimState& s) {
+    if (writer_) {
+      writer_->seal();
+      counters_.segment_frames.push_back(writer_->frames());
+      counters_.segment_samples.push_back(writer_->samples());
+      writer_.reset();
+    }
+    Checkpoint c;
+    c.state = s;
+    c.store = counters_;
+    c.run_ini = to_ini(params_);
+    c.parameter_hash = parameter_hash(params_);
+    save_checkpoint(dir_ / "checkpoints", c);
+    write_index(s);
+  }
+
+  void write_index(const SimState& s) {
+    TrajectoryHeader h = header(s);
+    std::vector<SegmentExtent> sealed;
+    for (std::size_t k = 0; k < counters_.segment_frames.size(); ++k)
+      sealed.push_back({counters_.segment_frames[k], counters_.segment_samples[k]});
+    write_trajectory_index(dir_, h, sealed);
+  }
+
+  // Removes segments the checkpoint does not count (written after it, perhaps half-written).
+  std::vector<std::string> discard_unsealed() {
+    std::vector<std::string> removed;
+    std::error_code ec;
+    for (const auto& entry : fs::directory_iterator(dir_ / kSegmentDir, ec)) {
+      const std::string name = entry.path().filename().string();
+      std::int64_t index = -1;
+      if (std::sscanf(name.c_str(), "segment-%ld.h5", &index) == 1 && index >= counters_.next_segment()) {
+        fs::remove(entry.path(), ec);
+        removed.push_back(name);
+      } else if (name.find(".tmp.") != std::string::npos) {
+        fs::remove(entry.path(), ec);
+      }
+    }
+    return removed;
+  }
+
+  std::int64_t sealed_frames() const {
+    std::int64_t n = 0;
+    for (auto f : counters_.segment_frames) n += f;
+    return n;
+  }
+  std::int64_t sealed_samples() const {
+    std::int64_t n = 0;
+    for (auto f : counters_.segment_samples) n += f;
+    return n;
+  }
+  void set_parameters(const Parameters& p) { params_ = p; }
+
+ private:
+  void open_segment(const SimState& s) {
+    if (writer_) return;
+    StoreSchema schema = schema_of(s);
+    writer_ = std::make_unique<SegmentWriter>(dir_ / segment_name(counters_.next_segment()), schema);
+  }
+  StoreSchema schema_of(const SimState& s) const {
+    StoreSchema schema;
+    schema.grains = s.bulk_count;
+    schema.profile_bins = s.protocol.profile_bins;
+    const std::int64_t frames = s.protocol.frame_interval > 0 ? s.protocol.production_steps / s.protocol.frame_interval : 1;
+    schema.frame_chunk = std::clamp<std::int64_t>(frames, 1, 256);
+    schema.compress = params_.compress_trajectory != 0;
+    return schema;
+  }
+  TrajectoryHeader header(const SimState& s) const {
+    TrajectoryHeader h;
+    h.run_ini = to_ini(params_);
+    h.parameter_hash = parameter_hash(params_);
+    h.creator_version = creator_version();
+    h.lx = s.lx;
+    h.ly_compacted = s.protocol.ly_compacted;
+    h.time_step = params_.time_step();
+    for (std::int32_t k = 0; k < s.bulk_count; ++k) {
+      h.diameters.push_back(2 * s.grains.radius[k]);
+      h.masses.push_back(s.grains.mass[k]);
+    }
+    for (std::size_t k = s.bulk_count; k < s.particle_count(); ++k) h.wall_diameters.push_back(2 * s.grains.radius[k]);
+    for (std::size_t k = 0; k < s.wall_dx.size(); ++k) {
+      h.wall_offsets.push_back(s.wall_dx[k]);
+      h.wall_offsets.push_back(s.wall_dy[k]);
+    }
+    h.schema = schema_of(s);
+    return h;
+  }
+
+  fs::path dir_;
+  Parameters params_;
+  StoreCounters counters_;
+  std::unique_ptr<SegmentWriter> writer_;
+};
+
+nlohmann::json status_json(const Simulation& sim, const RunStore& store, double steps_per_second,
+                           const std::string& last_checkpoint) {
   const auto& pr = sim.state().protocol;
   nlohmann::json j;
   j["stage"] = stage_name(pr.stage);
   j["step"] = pr.step;
-  j["strain"] = Progress::strain(sim);
+  j["strain"] = sim.strain();
   j["finished"] = sim.finished();
-  j["last_checkpoint"] = nullptr;
+  j["last_checkpoint"] = last_checkpoint.empty() ? nlohmann::json(nullptr) : nlohmann::json(last_checkpoint);
   j["steps_per_second"] = steps_per_second;
-  const double eta = Progress::eta_seconds(sim, steps_per_second);
+  const double eta = eta_seconds(sim, steps_per_second);
   j["eta_seconds"] = std::isfinite(eta) ? nlohmann::json(eta) : nlohmann::json(nullptr);
-  j["samples"] = sim.observables().samples();
+  j["frames"] = store.sealed_frames();
+  j["sealed_samples"] = store.sealed_samples();
+  j["pid"] = static_cast<long>(::getpid());
   j["updated"] = now_text();
   return j;
 }
 
-}  // namespace
-
-int execute_run(const Parameters& p, const fs::path& out) {
-  run_dir::check_usable_for_new_run(out);
-  fs::create_directories(out);
-  if (p.threads > 0) omp_set_num_threads(p.threads);
-  run_dir::write_atomically(out / run_dir::kParameters, to_ini(p));
-  RunLog log(out / run_dir::kLog);
-  log.line("granflow {} ({}) sim run, {} threads, parameter hash {}", kVersion, kGitCommit, omp_get_max_threads(),
-           parameter_hash(p));
-
-  Simulation sim(p);
-  const auto& st = sim.state();
-  log.line("prepared: N = {} bulk grains, 2 x {} wall grains, Lx = {:.6g}, gas Ly = {:.6g}, seed {}", st.bulk_count,
-           st.wall_count, st.lx, st.ly(), p.seed);
+// Runs `sim` to the end or to a signal, with checkpoints; returns the exit status.
+int drive(Simulation& sim, RunStore& store, const fs::path& dir, const Parameters& p, RunLog& log) {
+  install_signal_handlers();
+  sim.on_frame = [&](const SimState& s) { store.frame(s); };
+  sim.on_sample = [&](const ObservableSeries& series) { store.sample(sim.state(), series); };
+  bool stage_ended = false;
   sim.on_stage = [&](Stage from, Stage to) {
     const auto& pr = sim.state().protocol;
     if (from == Stage::kCompaction) {
       log.line("compaction done at step {}: Ly0 = {:.8g} after {} windows of {} steps{}", pr.step, pr.ly_compacted,
                pr.window_ly_means.size(), pr.window_steps,
                sim.compaction_capped() ? " (WARNING: Ly not steady within the maximum compaction time)" : "");
-      log.line("shear: gdot = {:.6g}, V_w = {:.6g}, pre-strain {} steps, production {} steps, sample every {} steps",
-               pr.shear_rate, pr.wall_speed, pr.pre_strain_steps, pr.production_steps, pr.sample_interval);
+      log.line("shear: gdot = {:.6g}, V_w = {:.6g}, pre-strain {} steps, production {} steps, sample every {} steps, "
+               "frame every {} steps",
+               pr.shear_rate, pr.wall_speed, pr.pre_strain_steps, pr.production_steps, pr.sample_interval,
+               pr.frame_interval);
     }
     log.line("stage {} -> {} at step {}", stage_name(from), stage_name(to), pr.step);
+    stage_ended = true;
   };
 
   Progress progress;
   const auto start = Clock::now();
-  auto last_status = start;
+  auto last_status = start, last_checkpoint_time = start;
+  const auto checkpoint_every = std::chrono::duration<double>(p.checkpoint_every_minutes * 60.0);
   std::int64_t steps_done = 0;
   double steps_per_second = 0;
-  std::size_t samples_written = 0;
+  std::string last_checkpoint;
+  auto checkpoint = [&](const char* why) {
+    store.checkpoint(sim.state());
+    last_checkpoint = fmt::format("{} (step {}, {})", now_text(), sim.state().protocol.step, why);
+    log.line("checkpoint at step {} ({}): {} frames, {} samples sealed", sim.state().protocol.step, why,
+             store.sealed_frames(), store.sealed_samples());
+    run_dir::write_atomically(dir / run_dir::kStatus, status_json(sim, store, steps_per_second, last_checkpoint).dump(2) + "\n");
+    last_checkpoint_time = Clock::now();
+  };
   sim.run([&] {
     ++steps_done;
+    if (g_signal) return true;
+    if (stage_ended) {
+      stage_ended = false;
+      checkpoint("stage end");
+    }
     if (steps_done % 256 != 0) return false;
     const auto now = Clock::now();
     const double elapsed = std::chrono::duration<double>(now - start).count();
     steps_per_second = elapsed > 0 ? steps_done / elapsed : 0;
     progress.update(sim, steps_per_second);
+    if (now - last_checkpoint_time >= checkpoint_every) checkpoint("interval");
     if (now - last_status > std::chrono::seconds(10)) {
-      run_dir::write_atomically(out / run_dir::kStatus, status_json(sim, steps_per_second).dump(2) + "\n");
-      // Keep the observables on disk as production goes on.
-      if (sim.observables().samples() >= samples_written + 50) {
-        run_dir::write_observables_file(out, p, sim.observables());
-        samples_written = sim.observables().samples();
-      }
+      run_dir::write_atomically(dir / run_dir::kStatus, status_json(sim, store, steps_per_second, last_checkpoint).dump(2) + "\n");
       last_status = now;
     }
     return false;
@@ -166,26 +303,117 @@ int execute_run(const Parameters& p, const fs::path& out) {
   progress.done();
   const double elapsed = std::chrono::duration<double>(Clock::now() - start).count();
   steps_per_second = elapsed > 0 ? steps_done / elapsed : 0;
-  run_dir::write_observables_file(out, p, sim.observables());
-  run_dir::write_atomically(out / run_dir::kStatus, status_json(sim, steps_per_second).dump(2) + "\n");
-  const Summary summary = summarize(p, sim.observables());
+  if (g_signal) {
+    const int sig = g_signal;
+    checkpoint("signal");
+    log.line("interrupted by signal {} at step {}; continue with: sim resume {}", sig, sim.state().protocol.step,
+             dir.string());
+    std::cerr << fmt::format("sim: interrupted by signal {} at step {}; checkpoint written; continue with: sim resume {}\n",
+                             sig, sim.state().protocol.step, dir.string());
+    return kExitInterrupted;
+  }
+  checkpoint("end");
+  const TrajectoryReader reader(dir);
+  const Summary summary = summarize(p, reader.observables());
   const auto& e = sim.state().energy;
-  log.line("finished at step {} in {:.1f} s ({:.0f} steps/s); {} samples", sim.state().protocol.step, elapsed,
-           steps_per_second, summary.samples);
-  log.line("energy since start: external work {:.8g}, dissipated collisional {:.8g}, sliding {:.8g}, wall {:.8g}",
-           e.external_work, e.dissipated_collisional, e.dissipated_sliding, e.dissipated_wall);
+  log.line("finished at step {} ({:.1f} s in this session, {:.0f} steps/s); {} samples, {} frames",
+           sim.state().protocol.step, elapsed, steps_per_second, summary.samples, reader.frames());
+  log.line("energy since start: external work {:.8g}, dissipated collisional {:.8g}, sliding {:.8g}, wall {:.8g}, "
+           "spring energy stored while sliding {:.8g}",
+           e.external_work, e.dissipated_collisional, e.dissipated_sliding, e.dissipated_wall, e.sliding_spring_change);
   log.line("summary: {}", to_json(summary).dump());
   std::cout << to_json(summary).dump(2) << "\n";
   return kExitOk;
 }
 
+}  // namespace
+
+void install_signal_handlers() {
+  struct sigaction sa {};
+  sa.sa_handler = on_signal;
+  sigemptyset(&sa.sa_mask);
+  for (int sig : {SIGTERM, SIGINT, SIGUSR1, SIGHUP}) sigaction(sig, &sa, nullptr);
+}
+
+int pending_signal() { return g_signal; }
+
+int execute_run(const Parameters& p, const fs::path& out) {
+  if (fs::exists(out / run_dir::kParameters))
+    throw InputError(fmt::format("--out '{}' already holds a run; to continue an unfinished one: sim resume {}",
+                                 out.string(), out.string()));
+  run_dir::check_usable_for_new_run(out);
+  fs::create_directories(out / kSegmentDir);
+  fs::create_directories(out / "checkpoints");
+  if (p.threads > 0) omp_set_num_threads(p.threads);
+  run_dir::write_atomically(out / run_dir::kParameters, to_ini(p));
+  RunLog log(out / run_dir::kLog);
+  log.line("granflow {} sim run, {} threads, parameter hash {}", creator_version(), omp_get_max_threads(),
+           parameter_hash(p));
+  Simulation sim(p);
+  const auto& st = sim.state();
+  log.line("prepared: N = {} bulk grains, 2 x {} wall grains, Lx = {:.6g}, gas Ly = {:.6g}, seed {}", st.bulk_count,
+           st.wall_count, st.lx, st.ly(), p.seed);
+  RunStore store(out, p, StoreCounters{});
+  store.checkpoint(sim.state());  // a run is resumable from its first step
+  return drive(sim, store, out, p, log);
+}
+
+int execute_resume(const fs::path& dir, const ResumeOptions& o) {
+  // Every check comes before the first write, so a refused resume changes nothing.
+  Parameters p = run_dir::read_parameters(dir);
+  if (!fs::is_directory(dir / "checkpoints"))
+    throw InputError(fmt::format("'{}' has no checkpoints directory: not a resumable run", dir.string()));
+  LoadedCheckpoint loaded;
+  try {
+    loaded = load_checkpoint(dir / "checkpoints");
+  } catch (const CheckpointError& e) {
+    throw InputError(e.what());
+  }
+  const std::string hash = parameter_hash(p);
+  if (hash != loaded.checkpoint.parameter_hash && !o.allow_parameter_change)
+    throw InputError(fmt::format(
+        "'{}' no longer matches the checkpoint (parameter hash {} in run.ini, {} in {}); restore run.ini or pass "
+        "--allow-parameter-change",
+        (dir / run_dir::kParameters).string(), hash, loaded.checkpoint.parameter_hash, loaded.file.string()));
+  if (o.production_strain) {
+    p.production_strain = *o.production_strain;
+    validate(p);
+  }
+  if (o.threads > 0) p.threads = o.threads;
+  if (p.threads > 0) omp_set_num_threads(p.threads);
+
+  RunLog log(dir / run_dir::kLog);
+  for (const auto& w : loaded.warnings) {
+    std::cerr << "sim resume: warning: " << w << "\n";
+    log.line("WARNING: {}", w);
+  }
+  if (hash != loaded.checkpoint.parameter_hash)
+    log.line("WARNING: parameters changed since the checkpoint (hash {} -> {}), continuing as asked",
+             loaded.checkpoint.parameter_hash, hash);
+  run_dir::write_atomically(dir / run_dir::kParameters, to_ini(p));
+  RunStore store(dir, p, loaded.checkpoint.store);
+  for (const auto& name : store.discard_unsealed()) log.line("discarded unsealed segment {}", name);
+  Simulation sim(p, std::move(loaded.checkpoint.state));
+  sim.set_production_strain(p.production_strain);
+  store.write_index(sim.state());
+  log.line("granflow {} sim resume from {} at step {} ({}), {} threads", creator_version(), loaded.file.string(),
+           sim.state().protocol.step, stage_name(sim.state().protocol.stage), omp_get_max_threads());
+  if (sim.finished()) {
+    std::cerr << fmt::format("sim resume: '{}' is already finished (pass a larger --production-strain to extend it)\n",
+                             dir.string());
+    const TrajectoryReader reader(dir);
+    std::cout << to_json(summarize(p, reader.observables())).dump(2) << "\n";
+    return kExitOk;
+  }
+  return drive(sim, store, dir, p, log);
+}
+
 int print_status(const fs::path& dir, bool json) {
   const Parameters p = run_dir::read_parameters(dir);
   nlohmann::json j = run_dir::read_status(dir);
-  const fs::path obs = dir / run_dir::kObservables;
-  if (fs::exists(obs)) {
-    const h5::File f = h5::File::open_read(obs);
-    const ObservableSeries series = read_observables(f);
+  if (fs::exists(dir / kTrajectoryFile)) {
+    const TrajectoryReader reader(dir);
+    const ObservableSeries series = reader.observables();
     if (series.samples() > 0) {
       // The summary's `strain` is the production strain; status keeps the total shear strain.
       nlohmann::json summary = to_json(summarize(p, series));

@@ -75,6 +75,7 @@ struct Protocol {
   std::int64_t step = 0;              // never reset
   std::int64_t stage_start_step = 0;
   std::int64_t shear_start_step = -1;  // the step at which shear began
+  std::int64_t production_start_step = -1;  // the step at which production began
   double shear_rate = 0;        // nominal gdot = 2 V_w / Ly0
   double wall_speed = 0;        // V_w
   double ly_compacted = 0;      // Ly0, from which V_w was set
@@ -88,6 +89,7 @@ struct Protocol {
   std::int64_t window_count = 0;
   double window_ly_sum = 0;
   std::vector<double> window_ly_means;
+  bool compaction_capped = false;  // compaction hit its maximum length before L_y was steady
 };
 
 struct SimState {

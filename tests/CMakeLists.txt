@@ -2,6 +2,7 @@ find_package(GTest REQUIRED)
 add_executable(granflow_tests
   test_contact_law.cpp
   test_engine.cpp
+  test_checkpoint.cpp
   test_cli.cpp)
 target_link_libraries(granflow_tests PRIVATE granflow_sim GTest::gtest_main)
 target_compile_options(granflow_tests PRIVATE ${GRANFLOW_WARNINGS})

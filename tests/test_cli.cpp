@@ -350,8 +350,11 @@ TEST_F(CliTest, NonEmptyOutIsNotModified) {
   write_text(work() / "out" / "observables.h5", std::string("precious run data\0\x01\x02", 20));
   write_text(work() / "out" / "run.ini", "mu-p = 0.7\n");
   write_text(work() / "out" / "sub" / "notes.txt", "keep me\n");
-  expect_rejected(run_args(kSmallRun), {"--out", "not empty", out_dir()});
+  // A directory holding a run: the message points at `sim resume`.
+  expect_rejected(run_args(kSmallRun), {"--out", "already holds a run", "sim resume", out_dir()});
   EXPECT_EQ(slurp(work() / "out" / "run.ini"), "mu-p = 0.7\n");
+  fs::remove(work() / "out" / "run.ini");
+  expect_rejected(run_args(kSmallRun), {"--out", "not empty", out_dir()});
 }
 
 TEST_F(CliTest, NonEmptyOutGivenRelativelyIsNotModified) {
@@ -419,6 +422,67 @@ TEST_F(CliTest, StatusUsageErrorsAreRejected) {
 
 // ----------------------------------------------------------------------------------------------
 // Commands.
+
+// ----------------------------------------------------------------------------------------------
+// sim resume.
+class CliResumeTest : public CliTest {
+ protected:
+  // A small finished run in work/run.
+  void make_run() {
+    const Result r = run_sim({"run", "--out", (work() / "run").string(), "--grains", "60", "--delta", "1e-2",
+                              "--inertial-number", "0.05", "--pre-strain", "0.01", "--production-strain", "0.01"},
+                             work(), capture());
+    ASSERT_TRUE(r.exited);
+    ASSERT_EQ(r.status, 0) << r.err;
+  }
+  fs::path run() const { return work() / "run"; }
+};
+
+TEST_F(CliResumeTest, NotARunIsRejected) {
+  fs::create_directory(work() / "notarun");
+  expect_rejected({"resume", (work() / "notarun").string()}, {"not a run directory", "run.ini"});
+  expect_rejected({"resume"}, {"run directory is required"});
+}
+
+TEST_F(CliResumeTest, BothCheckpointsCorruptIsRejectedNamingBothAndDeletingNothing) {
+  make_run();
+  for (const char* name : {"checkpoint.h5", "checkpoint.prev.h5"}) {
+    const fs::path f = run() / "checkpoints" / name;
+    ASSERT_TRUE(fs::exists(f));
+    fs::resize_file(f, fs::file_size(f) / 3);
+  }
+  expect_rejected({"resume", run().string()}, {"no valid checkpoint", "checkpoint.h5", "checkpoint.prev.h5"});
+}
+
+TEST_F(CliResumeTest, ChangedParametersAreRefusedUnlessAllowed) {
+  make_run();
+  std::string ini = slurp(run() / "run.ini");
+  const auto at = ini.find("mu-p = 0.3");
+  ASSERT_NE(at, std::string::npos);
+  ini.replace(at, 10, "mu-p = 0.5");
+  write_text(run() / "run.ini", ini);
+  expect_rejected({"resume", run().string()}, {"no longer matches the checkpoint", "--allow-parameter-change"});
+}
+
+TEST_F(CliResumeTest, BadProductionStrainIsRejected) {
+  make_run();
+  expect_rejected({"resume", run().string(), "--production-strain", "-1"}, {"production-strain", "(0, inf)"});
+  expect_rejected({"resume", run().string(), "--production-strain", "x"}, {"production-strain"});
+}
+
+TEST_F(CliResumeTest, FinishedRunIsReportedAndExtended) {
+  make_run();
+  Result r = run_sim({"resume", run().string()}, work(), capture());
+  ASSERT_TRUE(r.exited);
+  EXPECT_EQ(r.status, 0);
+  EXPECT_NE(r.err.find("already finished"), std::string::npos) << r.err;
+  r = run_sim({"resume", run().string(), "--production-strain", "0.02"}, work(), capture());
+  ASSERT_TRUE(r.exited);
+  EXPECT_EQ(r.status, 0) << r.err;
+  EXPECT_NE(slurp(run() / "run.ini").find("production-strain = 0.02"), std::string::npos);
+  r = run_sim({"status", run().string(), "--json"}, work(), capture());
+  EXPECT_NE(r.out.find("\"finished\": true"), std::string::npos) << r.out;
+}
 
 TEST_F(CliTest, UnknownSubcommandIsRejected) {
   expect_rejected({"frobnicate", "--out", out_dir()}, {"unknown command 'frobnicate'", "usage: sim"});

@@ -1,0 +1,428 @@
+#include "trajectory_store.hpp"
+
+#include <fcntl.h>
+#include <fmt/format.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <sstream>
+
+#include "error.hpp"
+
+namespace fs = std::filesystem;
+
+namespace granflow {
+
+namespace {
+
+hid_t checked(hid_t id, const std::string& what, const std::string& file) {
+  if (id < 0) throw IoError(fmt::format("HDF5: cannot {} in '{}'", what, file));
+  return id;
+}
+void checked(herr_t st, const std::string& what, const std::string& file, int) {
+  if (st < 0) throw IoError(fmt::format("HDF5: cannot {} in '{}'", what, file));
+}
+
+// One dataset of the store: its path, element type and the shape of one frame or sample.
+struct Spec {
+  std::string path;
+  hid_t type;                 // native memory and file type
+  std::vector<hsize_t> inner;  // shape after the first (time) dimension
+  bool per_frame;             // frames (true) or samples (false)
+  bool is_step;               // an int64 step series (fill -1)
+};
+
+const char* kPosition = "/particles/bulk/position";
+const char* kStrainObs = "/observables/strain";
+
+std::vector<Spec> store_specs(const StoreSchema& s) {
+  const hsize_t n = static_cast<hsize_t>(s.grains);
+  std::vector<Spec> v = {
+      {"/particles/bulk/position/step", H5T_NATIVE_INT64, {}, true, true},
+      {"/particles/bulk/position/time", H5T_NATIVE_DOUBLE, {}, true, false},
+      {"/particles/bulk/position/strain", H5T_NATIVE_DOUBLE, {}, true, false},
+      {"/particles/bulk/position/value", H5T_NATIVE_DOUBLE, {n, 2}, true, false},
+      {"/particles/bulk/velocity/value", H5T_NATIVE_DOUBLE, {n, 2}, true, false},
+      {"/particles/bulk/angular_velocity/value", H5T_NATIVE_DOUBLE, {n}, true, false},
+      {"/particles/bulk/image/value", H5T_NATIVE_INT32, {n, 2}, true, false},
+      {"/particles/walls/position/value", H5T_NATIVE_DOUBLE, {2, 2}, true, false},
+      {"/particles/walls/velocity/value", H5T_NATIVE_DOUBLE, {2, 2}, true, false},
+      {"/observables/strain/step", H5T_NATIVE_INT64, {}, false, true},
+      {"/observables/strain/time", H5T_NATIVE_DOUBLE, {}, false, false},
+      {"/observables/strain/value", H5T_NATIVE_DOUBLE, {}, false, false},
+  };
+  for (const auto& o : observable_catalogue())
+    v.push_back({fmt::format("/observables/{}/value", o.name), H5T_NATIVE_DOUBLE, {}, false, false});
+  v.push_back({"/observables/velocity_profile/value", H5T_NATIVE_DOUBLE, {static_cast<hsize_t>(s.profile_bins)}, false,
+               false});
+  return v;
+}
+
+// The step, time (and strain) series are shared: every other element links to them (H5MD allows it).
+std::vector<std::pair<std::string, std::string>> shared_links() {
+  std::vector<std::pair<std::string, std::string>> links;
+  for (const char* element : {"/particles/bulk/velocity", "/particles/bulk/angular_velocity", "/particles/bulk/image",
+                              "/particles/walls/position", "/particles/walls/velocity"})
+    for (const char* series : {"step", "time", "strain"})
+      links.emplace_back(fmt::format("{}/{}", kPosition, series), fmt::format("{}/{}", element, series));
+  for (const auto& o : observable_catalogue())
+    for (const char* series : {"step", "time"})
+      links.emplace_back(fmt::format("{}/{}", kStrainObs, series), fmt::format("/observables/{}/{}", o.name, series));
+  for (const char* series : {"step", "time"})
+    links.emplace_back(fmt::format("{}/{}", kStrainObs, series), fmt::format("/observables/velocity_profile/{}", series));
+  return links;
+}
+
+const char* unit_of(const std::string& path) {
+  if (path.ends_with("/time")) return "sqrt(m/k_n)";
+  if (path.find("/position/value") != std::string::npos) return "D";
+  if (path.find("/velocity/value") != std::string::npos) return "D sqrt(k_n/m)";
+  if (path.find("angular_velocity/value") != std::string::npos) return "sqrt(k_n/m)";
+  return nullptr;
+}
+
+h5::Handle link_plist() {
+  h5::Handle lcpl(H5Pcreate(H5P_LINK_CREATE));
+  H5Pset_create_intermediate_group(lcpl.id(), 1);
+  return lcpl;
+}
+
+void fsync_path(const fs::path& p, int flags) {
+  const int fd = ::open(p.c_str(), flags);
+  if (fd < 0) throw IoError(fmt::format("cannot open '{}' to sync it", p.string()));
+  const int rc = ::fsync(fd);
+  ::close(fd);
+  if (rc != 0) throw IoError(fmt::format("cannot sync '{}'", p.string()));
+}
+
+}  // namespace
+
+std::string segment_name(std::int64_t index) { return fmt::format("{}/segment-{:06}.h5", kSegmentDir, index); }
+
+// ---------------------------------------------------------------------------------------------
+struct SegmentWriter::Impl {
+  std::string path;
+  h5::File file;
+  std::vector<Spec> specs;
+  std::vector<h5::Handle> datasets;
+  std::vector<double> buffer;
+  std::vector<std::int32_t> ibuffer;
+  bool sealed = false;
+
+  std::size_t find(const std::string& p) const {
+    for (std::size_t k = 0; k < specs.size(); ++k)
+      if (specs[k].path == p) return k;
+    throw std::logic_error("unknown store dataset " + p);
+  }
+
+  void append(std::size_t k, std::int64_t at, std::int64_t rows, const void* data) {
+    const Spec& s = specs[k];
+    const hid_t ds = datasets[k].id();
+    std::vector<hsize_t> dims{static_cast<hsize_t>(at + rows)};
+    dims.insert(dims.end(), s.inner.begin(), s.inner.end());
+    checked(H5Dset_extent(ds, dims.data()), "extend " + s.path, path, 0);
+    h5::Handle space(checked(H5Dget_space(ds), "get space of " + s.path, path));
+    std::vector<hsize_t> start(dims.size(), 0), count = dims;
+    start[0] = static_cast<hsize_t>(at);
+    count[0] = static_cast<hsize_t>(rows);
+    checked(H5Sselect_hyperslab(space.id(), H5S_SELECT_SET, start.data(), nullptr, count.data(), nullptr),
+            "select in " + s.path, path, 0);
+    h5::Handle mem(checked(H5Screate_simple(static_cast<int>(count.size()), count.data(), nullptr), "memory space", path));
+    checked(H5Dwrite(ds, s.type, mem.id(), space.id(), H5P_DEFAULT, data), "write " + s.path, path, 0);
+  }
+};
+
+SegmentWriter::SegmentWriter(const fs::path& file, const StoreSchema& schema) : impl_(new Impl) {
+  try {
+    impl_->path = file.string();
+    impl_->file = h5::File::create(file);
+    impl_->specs = store_specs(schema);
+    const hsize_t frame_chunk = static_cast<hsize_t>(std::max<std::int64_t>(1, schema.frame_chunk));
+    for (const Spec& s : impl_->specs) {
+      std::vector<hsize_t> dims{0}, maxdims{H5S_UNLIMITED}, chunk{s.per_frame ? frame_chunk : 256};
+      hsize_t inner_elements = 1;
+      for (hsize_t d : s.inner) {
+        dims.push_back(d);
+        maxdims.push_back(d);
+        chunk.push_back(d);
+        inner_elements *= d;
+      }
+      // About 1 MiB chunks: time x (a block of grains) x components.
+      if (s.inner.size() >= 1 && s.inner[0] > 1 && s.per_frame) {
+        const hsize_t per_grain = inner_elements / s.inner[0] * 8;
+        const hsize_t grains = std::max<hsize_t>(1, (1u << 20) / (per_grain * frame_chunk));
+        chunk[1] = std::min(s.inner[0], grains);
+      } else if (s.inner.empty()) {
+        chunk[0] = std::max<hsize_t>(chunk[0], 1024);
+      }
+      h5::Handle space(checked(H5Screate_simple(static_cast<int>(dims.size()), dims.data(), maxdims.data()), "dataspace",
+                               impl_->path));
+      h5::Handle dcpl(H5Pcreate(H5P_DATASET_CREATE));
+      H5Pset_chunk(dcpl.id(), static_cast<int>(chunk.size()), chunk.data());
+      if (schema.compress) {
+        H5Pset_shuffle(dcpl.id());
+        H5Pset_deflate(dcpl.id(), 1);
+      }
+      // Chunk cache: every chunk one frame touches, so that appending never re-reads a chunk.
+      hsize_t chunk_bytes = 8;
+      for (hsize_t c : chunk) chunk_bytes *= c;
+      hsize_t chunks_per_row = 1;
+      for (std::size_t d = 1; d < chunk.size(); ++d) chunks_per_row *= (dims[d] + chunk[d] - 1) / chunk[d];
+      h5::Handle dapl(H5Pcreate(H5P_DATASET_ACCESS));
+      H5Pset_chunk_cache(dapl.id(), 12421, static_cast<std::size_t>((chunks_per_row + 1) * chunk_bytes), 1.0);
+      h5::Handle lcpl = link_plist();
+      impl_->datasets.emplace_back(checked(
+          H5Dcreate2(impl_->file.id(), s.path.c_str(), s.type, space.id(), lcpl.id(), dcpl.id(), dapl.id()),
+          "create " + s.path, impl_->path));
+    }
+    for (const auto& [target, link] : shared_links())
+      h5::hard_link(impl_->file, target, link);
+  } catch (...) {
+    delete impl_;
+    throw;
+  }
+}
+
+SegmentWriter::~SegmentWriter() { delete impl_; }
+
+void SegmentWriter::append_frame(const Frame& f) {
+  Impl& m = *impl_;
+  const std::size_t n = m.specs[m.find("/particles/bulk/position/value")].inner[0];
+  m.append(m.find("/particles/bulk/position/step"), frames_, 1, &f.step);
+  m.append(m.find("/particles/bulk/position/time"), frames_, 1, &f.time);
+  m.append(m.find("/particles/bulk/position/strain"), frames_, 1, &f.strain);
+  m.buffer.resize(2 * n);
+  for (std::size_t k = 0; k < n; ++k) m.buffer[2 * k] = f.x[k], m.buffer[2 * k + 1] = f.y[k];
+  m.append(m.find("/particles/bulk/position/value"), frames_, 1, m.buffer.data());
+  for (std::size_t k = 0; k < n; ++k) m.buffer[2 * k] = f.vx[k], m.buffer[2 * k + 1] = f.vy[k];
+  m.append(m.find("/particles/bulk/velocity/value"), frames_, 1, m.buffer.data());
+  m.append(m.find("/particles/bulk/angular_velocity/value"), frames_, 1, f.w);
+  m.ibuffer.assign(2 * n, 0);
+  for (std::size_t k = 0; k < n; ++k) m.ibuffer[2 * k] = f.image[k];
+  m.append(m.find("/particles/bulk/image/value"), frames_, 1, m.ibuffer.data());
+  m.append(m.find("/particles/walls/position/value"), frames_, 1, &f.wall_position[0][0]);
+  m.append(m.find("/particles/walls/velocity/value"), frames_, 1, &f.wall_velocity[0][0]);
+  ++frames_;
+}
+
+void SegmentWriter::append_samples(const ObservableSeries& series, std::size_t from) {
+  Impl& m = *impl_;
+  if (from >= series.samples()) return;
+  const std::int64_t rows = static_cast<std::int64_t>(series.samples() - from);
+  m.append(m.find("/observables/strain/step"), samples_, rows, series.step.data() + from);
+  m.append(m.find("/observables/strain/time"), samples_, rows, series.time.data() + from);
+  m.append(m.find("/observables/strain/value"), samples_, rows, series.strain.data() + from);
+  const auto& c = observable_catalogue();
+  for (std::size_t k = 0; k < c.size(); ++k)
+    m.append(m.find(fmt::format("/observables/{}/value", c[k].name)), samples_, rows, series.values[k].data() + from);
+  m.append(m.find("/observables/velocity_profile/value"), samples_, rows,
+           series.velocity_profile.data() + from * static_cast<std::size_t>(series.profile_bins));
+  samples_ += rows;
+}
+
+void SegmentWriter::seal() {
+  Impl& m = *impl_;
+  if (m.sealed) return;
+  m.datasets.clear();
+  m.file.flush();
+  m.file.close();
+  fsync_path(m.path, O_RDONLY);
+  m.sealed = true;
+}
+
+// ---------------------------------------------------------------------------------------------
+void write_trajectory_index(const fs::path& run_dir, const TrajectoryHeader& header,
+                            const std::vector<SegmentExtent>& sealed) {
+  const fs::path file = run_dir / kTrajectoryFile;
+  const fs::path tmp = run_dir / fmt::format(".{}.tmp.{}", kTrajectoryFile, ::getpid());
+  try {
+    h5::File f = h5::File::create(tmp);
+    // H5MD metadata.
+    h5::create_group(f, "/h5md");
+    h5::set_attribute(f, "/h5md", "version", std::vector<int>{1, 1});
+    h5::create_group(f, "/h5md/author");
+    h5::set_attribute(f, "/h5md/author", "name", std::string("granflow user"));
+    h5::create_group(f, "/h5md/creator");
+    h5::set_attribute(f, "/h5md/creator", "name", std::string("granflow"));
+    h5::set_attribute(f, "/h5md/creator", "version", header.creator_version);
+    // Parameters: every run.ini entry as an attribute, the text itself and its hash.
+    h5::create_group(f, "/parameters");
+    h5::set_attribute(f, "/parameters", "run.ini", header.run_ini);
+    h5::set_attribute(f, "/parameters", "hash", header.parameter_hash);
+    std::istringstream in(header.run_ini);
+    for (std::string line; std::getline(in, line);) {
+      const auto eq = line.find('=');
+      if (line.empty() || line[0] == '#' || eq == std::string::npos) continue;
+      auto trim = [](std::string s) {
+        s.erase(0, s.find_first_not_of(" \t"));
+        s.erase(s.find_last_not_of(" \t\r") + 1);
+        return s;
+      };
+      h5::set_attribute(f, "/parameters", trim(line.substr(0, eq)), trim(line.substr(eq + 1)));
+    }
+    h5::write_scalar(f, "/parameters/time_step", header.time_step);
+    // Static per-grain data, stored once; boxes.
+    const std::int64_t n = header.schema.grains;
+    std::vector<std::int32_t> ids(static_cast<std::size_t>(n));
+    for (std::int64_t k = 0; k < n; ++k) ids[k] = static_cast<std::int32_t>(k);
+    h5::write(f, "/particles/bulk/id", ids);
+    h5::write(f, "/particles/bulk/diameter", header.diameters);
+    h5::write(f, "/particles/bulk/mass", header.masses);
+    h5::set_attribute(f, "/particles/bulk/diameter", "unit", std::string("D"));
+    h5::set_attribute(f, "/particles/bulk/mass", "unit", std::string("m"));
+    h5::write(f, "/particles/walls/diameter", header.wall_diameters);
+    h5::write_matrix(f, "/particles/walls/grain_offset", header.wall_offsets, header.wall_offsets.size() / 2, 2);
+    h5::set_attribute(f, "/particles/walls/grain_offset", "description",
+                      std::string("(dx, dy) of each wall grain from its wall's (x shift, y); bottom wall first"));
+    for (const char* group : {"/particles/bulk/box", "/particles/walls/box"}) {
+      h5::create_group(f, group);
+      h5::set_attribute(f, group, "dimension", std::vector<int>{2});
+      h5::set_attribute(f, group, "boundary", std::vector<std::string>{"periodic", "none"});
+      h5::write(f, std::string(group) + "/edges", std::vector<double>{header.lx, header.ly_compacted});
+      h5::set_attribute(f, std::string(group) + "/edges", "description",
+                        std::string("L_x (period) and the compacted L_y between the wall lines"));
+    }
+    // Segment bookkeeping, for readers to name a missing segment.
+    std::vector<std::int64_t> frames, samples;
+    for (const auto& s : sealed) frames.push_back(s.frames), samples.push_back(s.samples);
+    h5::write(f, "/granflow/segments/frames", frames);
+    h5::write(f, "/granflow/segments/samples", samples);
+    // Virtual datasets over the sealed segments.
+    std::int64_t total_frames = 0, total_samples = 0;
+    for (const auto& s : sealed) total_frames += s.frames, total_samples += s.samples;
+    for (const Spec& s : store_specs(header.schema)) {
+      std::vector<hsize_t> dims{static_cast<hsize_t>(s.per_frame ? total_frames : total_samples)};
+      dims.insert(dims.end(), s.inner.begin(), s.inner.end());
+      h5::Handle vspace(checked(H5Screate_simple(static_cast<int>(dims.size()), dims.data(), nullptr), "space", tmp.string()));
+      h5::Handle dcpl(H5Pcreate(H5P_DATASET_CREATE));
+      if (s.is_step) {
+        const std::int64_t fill = kStepFill;
+        H5Pset_fill_value(dcpl.id(), H5T_NATIVE_INT64, &fill);
+      } else if (s.type == H5T_NATIVE_DOUBLE) {
+        const double fill = std::numeric_limits<double>::quiet_NaN();
+        H5Pset_fill_value(dcpl.id(), H5T_NATIVE_DOUBLE, &fill);
+      }
+      hsize_t offset = 0;
+      for (std::size_t k = 0; k < sealed.size(); ++k) {
+        const hsize_t rows = static_cast<hsize_t>(s.per_frame ? sealed[k].frames : sealed[k].samples);
+        if (rows == 0) continue;
+        std::vector<hsize_t> start(dims.size(), 0), count = dims;
+        start[0] = offset;
+        count[0] = rows;
+        h5::Handle vsel(H5Scopy(vspace.id()));
+        H5Sselect_hyperslab(vsel.id(), H5S_SELECT_SET, start.data(), nullptr, count.data(), nullptr);
+        h5::Handle src(H5Screate_simple(static_cast<int>(count.size()), count.data(), nullptr));
+        // Relative source names: resolved against the directory of trajectory.h5, so a moved run opens.
+        checked(H5Pset_virtual(dcpl.id(), vsel.id(), segment_name(static_cast<std::int64_t>(k)).c_str(), s.path.c_str(),
+                               src.id()),
+                "map " + s.path, tmp.string(), 0);
+        offset += rows;
+      }
+      h5::Handle lcpl = link_plist();
+      h5::Handle ds(checked(H5Dcreate2(f.id(), s.path.c_str(), s.type, vspace.id(), lcpl.id(), dcpl.id(), H5P_DEFAULT),
+                            "create virtual " + s.path, tmp.string()));
+      ds.close();
+      if (const char* unit = unit_of(s.path)) h5::set_attribute(f, s.path, "unit", std::string(unit));
+    }
+    for (const auto& [target, link] : shared_links()) h5::hard_link(f, target, link);
+    h5::set_attribute(f, "/particles/walls/position/value", "description",
+                      std::string("per frame: [bottom, top][x shift, y of the wall line]"));
+    h5::set_attribute(f, "/particles/walls/velocity/value", "description",
+                      std::string("per frame: [bottom, top][vx (imposed), vy]"));
+    for (const auto& o : observable_catalogue()) {
+      const std::string v = fmt::format("/observables/{}/value", o.name);
+      h5::set_attribute(f, v, "unit", std::string(o.unit));
+      h5::set_attribute(f, v, "description", std::string(o.meaning));
+    }
+    h5::set_attribute(f, "/observables/velocity_profile/value", "description",
+                      std::string("mean v_x in equal bins of y between the wall lines, bottom to top"));
+    f.flush();
+    f.close();
+    fsync_path(tmp, O_RDONLY);
+  } catch (...) {
+    std::error_code ec;
+    fs::remove(tmp, ec);
+    throw;
+  }
+  std::error_code ec;
+  fs::rename(tmp, file, ec);
+  if (ec) throw IoError(fmt::format("cannot rename '{}' to '{}'", tmp.string(), file.string()));
+  fsync_path(run_dir, O_RDONLY | O_DIRECTORY);
+}
+
+// ---------------------------------------------------------------------------------------------
+TrajectoryReader::TrajectoryReader(const fs::path& path)
+    : file_(h5::File::open_read(fs::is_directory(path) ? path / kTrajectoryFile : path)) {
+  if (!h5::exists(file_, "/granflow/segments/frames") || !h5::exists(file_, "/particles/bulk/position/value"))
+    throw IoError(fmt::format("'{}' is not a granflow trajectory (missing /granflow/segments or /particles/bulk)",
+                              file_.path()));
+  segment_frames_ = h5::read_int64s(file_, "/granflow/segments/frames");
+  segment_samples_ = h5::read_int64s(file_, "/granflow/segments/samples");
+  if (segment_frames_.size() != segment_samples_.size())
+    throw IoError(fmt::format("'{}': malformed segment table", file_.path()));
+  grains_ = static_cast<std::int64_t>(h5::read_int32s(file_, "/particles/bulk/id").size());
+  frame_steps_ = h5::read_int64s(file_, "/particles/bulk/position/step");
+  check_steps(frame_steps_, "frames", false);
+}
+
+void TrajectoryReader::check_steps(const std::vector<std::int64_t>& steps, const std::string& what, bool samples) const {
+  const auto bad = std::find(steps.begin(), steps.end(), kStepFill);
+  if (bad == steps.end()) return;
+  const std::int64_t at = bad - steps.begin();
+  const auto& extents = samples ? segment_samples_ : segment_frames_;
+  std::int64_t begin = 0;
+  for (std::size_t k = 0; k < extents.size(); ++k) {
+    if (at < begin + extents[k]) {
+      const fs::path dir = fs::path(file_.path()).parent_path();
+      throw IoError(fmt::format("'{}': segment {} is missing or unreadable ({} {} to {} read back as fill values)",
+                                file_.path(), (dir / segment_name(static_cast<std::int64_t>(k))).string(), what, begin,
+                                begin + extents[k] - 1));
+    }
+    begin += extents[k];
+  }
+  throw IoError(fmt::format("'{}': {} {} read back as fill values", file_.path(), what, at));
+}
+
+std::vector<double> TrajectoryReader::frame_strains() const {
+  return h5::read_doubles(file_, "/particles/bulk/position/strain");
+}
+
+ObservableSeries TrajectoryReader::observables() const {
+  ObservableSeries s = read_observables(file_);
+  check_steps(s.step, "samples", true);
+  return s;
+}
+
+namespace {
+std::vector<double> read_block(const h5::File& f, const std::string& path, const std::vector<hsize_t>& start,
+                               const std::vector<hsize_t>& count) {
+  h5::Handle ds(checked(H5Dopen2(f.id(), path.c_str(), H5P_DEFAULT), "open " + path, f.path()));
+  h5::Handle space(checked(H5Dget_space(ds.id()), "space of " + path, f.path()));
+  checked(H5Sselect_hyperslab(space.id(), H5S_SELECT_SET, start.data(), nullptr, count.data(), nullptr),
+          "select in " + path, f.path(), 0);
+  hsize_t n = 1;
+  for (hsize_t c : count) n *= c;
+  std::vector<double> out(n);
+  h5::Handle mem(H5Screate_simple(static_cast<int>(count.size()), count.data(), nullptr));
+  checked(H5Dread(ds.id(), H5T_NATIVE_DOUBLE, mem.id(), space.id(), H5P_DEFAULT, out.data()), "read " + path, f.path(), 0);
+  return out;
+}
+}  // namespace
+
+std::vector<double> TrajectoryReader::grain_velocity_series(std::int64_t grain) const {
+  if (grain < 0 || grain >= grains_) throw InputError(fmt::format("grain {} does not exist (0 to {})", grain, grains_ - 1));
+  return read_block(file_, "/particles/bulk/velocity/value", {0, static_cast<hsize_t>(grain), 0},
+                    {static_cast<hsize_t>(frames()), 1, 2});
+}
+
+std::vector<double> TrajectoryReader::frame_velocities(std::int64_t frame) const {
+  if (frame < 0 || frame >= frames()) throw InputError(fmt::format("frame {} does not exist (0 to {})", frame, frames() - 1));
+  return read_block(file_, "/particles/bulk/velocity/value", {static_cast<hsize_t>(frame), 0, 0},
+                    {1, static_cast<hsize_t>(grains_), 2});
+}
+
+std::string TrajectoryReader::parameters_ini() const { return h5::read_string_attribute(file_, "/parameters", "run.ini"); }
+
+}  // namespace granflow

@@ -1,0 +1,108 @@
+#pragma once
+// The trajectory store of a run (DESIGN.md §7, H5MD 1.1): data goes into segment files, one per
+// checkpoint interval, each sealed (closed) when the checkpoint is taken; trajectory.h5 maps the
+// sealed segments into whole datasets through HDF5 virtual datasets and is replaced atomically.
+// Layout and units: docs/STORAGE.md.
+#include <cstdint>
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include "h5.hpp"
+#include "observables.hpp"
+
+namespace granflow {
+
+inline constexpr const char* kTrajectoryFile = "trajectory.h5";
+inline constexpr const char* kSegmentDir = "segments";
+inline constexpr std::int64_t kStepFill = -1;  // what a missing segment's steps read back as
+
+// Segment file name relative to the run directory, e.g. "segments/segment-000003.h5".
+std::string segment_name(std::int64_t index);
+
+struct StoreSchema {
+  std::int64_t grains = 0;        // bulk grains per frame
+  int profile_bins = 0;           // velocity profile bins per sample
+  std::int64_t frame_chunk = 64;  // frames per chunk along time
+  bool compress = false;          // deflate (level 1) with shuffle
+};
+
+// One frame of the bulk grains and the walls.
+struct Frame {
+  std::int64_t step = 0;
+  double time = 0, strain = 0;
+  const double *x = nullptr, *y = nullptr, *vx = nullptr, *vy = nullptr, *w = nullptr;
+  const std::int32_t* image = nullptr;
+  double wall_position[2][2] = {};  // [bottom, top][x shift, y]
+  double wall_velocity[2][2] = {};  // [bottom, top][vx, vy]
+};
+
+// Appends frames and samples to one segment file; seal() closes it. A segment that was never
+// sealed (the process died) is discarded on resume.
+class SegmentWriter {
+ public:
+  SegmentWriter(const std::filesystem::path& file, const StoreSchema& schema);
+  ~SegmentWriter();
+  SegmentWriter(const SegmentWriter&) = delete;
+  SegmentWriter& operator=(const SegmentWriter&) = delete;
+  void append_frame(const Frame& f);
+  // Appends samples [from, series.samples()).
+  void append_samples(const ObservableSeries& series, std::size_t from);
+  void seal();
+  std::int64_t frames() const { return frames_; }
+  std::int64_t samples() const { return samples_; }
+
+ private:
+  struct Impl;
+  Impl* impl_;
+  std::int64_t frames_ = 0, samples_ = 0;
+};
+
+// What trajectory.h5 says about the run besides the data.
+struct TrajectoryHeader {
+  std::string run_ini, parameter_hash, creator_version;
+  double lx = 0, ly_compacted = 0, time_step = 0;
+  std::vector<double> diameters;        // bulk grains, by id
+  std::vector<double> masses;           // bulk grains, by id
+  std::vector<double> wall_diameters;   // bottom wall grains then top
+  std::vector<double> wall_offsets;     // [2 Nw][2]: each wall grain's (dx, dy) from its wall
+  StoreSchema schema;
+};
+
+struct SegmentExtent {
+  std::int64_t frames = 0, samples = 0;
+};
+
+// (Re)writes run_dir/trajectory.h5 mapping `sealed` segments 0..n-1 in order, atomically.
+void write_trajectory_index(const std::filesystem::path& run_dir, const TrajectoryHeader& header,
+                            const std::vector<SegmentExtent>& sealed);
+
+// Reading back, with every reader checking the step datasets for fill values: a missing or
+// unreadable segment is named instead of returned as data.
+class TrajectoryReader {
+ public:
+  // `path` is a run directory or its trajectory.h5.
+  explicit TrajectoryReader(const std::filesystem::path& path);
+  std::int64_t frames() const { return static_cast<std::int64_t>(frame_steps_.size()); }
+  std::int64_t grains() const { return grains_; }
+  const std::vector<std::int64_t>& frame_steps() const { return frame_steps_; }
+  std::vector<double> frame_strains() const;
+  // The observables of all sealed samples.
+  ObservableSeries observables() const;
+  // One grain's velocity (vx, vy interleaved) over all frames.
+  std::vector<double> grain_velocity_series(std::int64_t grain) const;
+  // One frame's velocities (vx, vy interleaved) of all grains.
+  std::vector<double> frame_velocities(std::int64_t frame) const;
+  std::string parameters_ini() const;
+  const std::string& path() const { return file_.path(); }
+
+ private:
+  void check_steps(const std::vector<std::int64_t>& steps, const std::string& what, bool samples) const;
+  h5::File file_;
+  std::int64_t grains_ = 0;
+  std::vector<std::int64_t> frame_steps_;
+  std::vector<std::string> segment_files_;
+  std::vector<std::int64_t> segment_frames_, segment_samples_;
+};
+
+}  // namespace granflow

@@ -1,0 +1,338 @@
+#include "checkpoint.hpp"
+
+#include <fcntl.h>
+#include <fmt/format.h>
+#include <unistd.h>
+
+#include <cstring>
+
+#include "h5.hpp"
+
+namespace fs = std::filesystem;
+
+namespace granflow {
+
+namespace {
+
+constexpr const char* kRoot = "/checkpoint";
+
+// FNV-1a, 64 bit, over names and raw bytes in the order the fields are visited.
+struct Checksum {
+  std::uint64_t h = 1469598103934665603ULL;
+  void add(const void* data, std::size_t n) {
+    const auto* p = static_cast<const unsigned char*>(data);
+    for (std::size_t k = 0; k < n; ++k) {
+      h ^= p[k];
+      h *= 1099511628211ULL;
+    }
+  }
+  void add(const std::string& s) { add(s.data(), s.size()); }
+};
+
+class WriteArchive {
+ public:
+  explicit WriteArchive(const h5::File& f) : f_(f) {}
+  template <class T>
+  void array(const std::string& name, const std::vector<T>& v) {
+    h5::write(f_, path(name), v);
+    sum_.add(name);
+    sum_.add(v.data(), v.size() * sizeof(T));
+  }
+  void array(const std::string& name, const std::vector<double>& v) {
+    h5::write(f_, path(name), v);
+    sum_.add(name);
+    sum_.add(v.data(), v.size() * sizeof(double));
+  }
+  void scalar(const std::string& name, const double& x) { array(name, std::vector<double>{x}); }
+  void scalar(const std::string& name, const std::int64_t& x) { array(name, std::vector<std::int64_t>{x}); }
+  void scalar(const std::string& name, const std::int32_t& x) { array(name, std::vector<std::int32_t>{x}); }
+  void text(const std::string& name, const std::string& s) {
+    h5::write_string(f_, path(name), s);
+    sum_.add(name);
+    sum_.add(s);
+  }
+  std::uint64_t checksum() const { return sum_.h; }
+
+ private:
+  std::string path(const std::string& name) const { return std::string(kRoot) + "/" + name; }
+  const h5::File& f_;
+  Checksum sum_;
+};
+
+class ReadArchive {
+ public:
+  explicit ReadArchive(const h5::File& f) : f_(f) {}
+  void array(const std::string& name, std::vector<double>& v) {
+    v = h5::read_doubles(f_, path(name));
+    sum_.add(name);
+    sum_.add(v.data(), v.size() * sizeof(double));
+  }
+  void array(const std::string& name, std::vector<std::int64_t>& v) {
+    v = h5::read_int64s(f_, path(name));
+    sum_.add(name);
+    sum_.add(v.data(), v.size() * sizeof(std::int64_t));
+  }
+  void array(const std::string& name, std::vector<std::int32_t>& v) {
+    v = h5::read_int32s(f_, path(name));
+    sum_.add(name);
+    sum_.add(v.data(), v.size() * sizeof(std::int32_t));
+  }
+  template <class T>
+  void scalar(const std::string& name, T& x) {
+    std::vector<T> v;
+    array(name, v);
+    if (v.size() != 1) throw CheckpointError(fmt::format("'{}': {} is not a scalar", f_.path(), name));
+    x = v[0];
+  }
+  void text(const std::string& name, std::string& s) {
+    s = h5::read_string(f_, path(name));
+    sum_.add(name);
+    sum_.add(s);
+  }
+  std::uint64_t checksum() const { return sum_.h; }
+
+ private:
+  std::string path(const std::string& name) const { return std::string(kRoot) + "/" + name; }
+  const h5::File& f_;
+  Checksum sum_;
+};
+
+// The one list of everything a checkpoint holds. Reading and writing both go through it, so
+// they cannot drift apart. `a` is a WriteArchive or ReadArchive; `c` is const for writing.
+template <class A, class C>
+void visit(A& a, C& c) {
+  auto& s = c.state;
+  auto& g = s.grains;
+  auto i64 = [&](const std::string& name, auto& field) {
+    std::int64_t v = static_cast<std::int64_t>(field);
+    a.scalar(name, v);
+    if constexpr (!std::is_const_v<std::remove_reference_t<decltype(field)>>)
+      field = static_cast<std::remove_reference_t<decltype(field)>>(v);
+  };
+  auto f64 = [&](const std::string& name, auto& field) {
+    double v = field;
+    a.scalar(name, v);
+    if constexpr (!std::is_const_v<std::remove_reference_t<decltype(field)>>) field = v;
+  };
+  i64("bulk_count", s.bulk_count);
+  i64("wall_count", s.wall_count);
+  f64("lx", s.lx);
+  {
+    std::int64_t seed;
+    std::memcpy(&seed, &s.seed, sizeof seed);
+    a.scalar("seed", seed);
+    if constexpr (!std::is_const_v<C>) std::memcpy(&s.seed, &seed, sizeof seed);
+  }
+  a.array("wall_dx", s.wall_dx);
+  a.array("wall_dy", s.wall_dy);
+  a.array("grains/x", g.x);
+  a.array("grains/y", g.y);
+  a.array("grains/vx", g.vx);
+  a.array("grains/vy", g.vy);
+  a.array("grains/w", g.w);
+  a.array("grains/fx", g.fx);
+  a.array("grains/fy", g.fy);
+  a.array("grains/torque", g.torque);
+  a.array("grains/radius", g.radius);
+  a.array("grains/mass", g.mass);
+  a.array("grains/image", g.image);
+  for (int w = 0; w < 2; ++w) {
+    auto& wall = s.walls[w];
+    const std::string p = fmt::format("walls/{}/", w == 0 ? "bottom" : "top");
+    f64(p + "y", wall.y);
+    f64(p + "vy", wall.vy);
+    f64(p + "x_shift", wall.x_shift);
+    f64(p + "vx", wall.vx);
+    f64(p + "force_x", wall.force_x);
+    f64(p + "force_y", wall.force_y);
+    f64(p + "force_ext_y", wall.force_ext_y);
+    f64(p + "damping", wall.damping);
+    f64(p + "damping_force_y", wall.damping_force_y);
+    f64(p + "mass", wall.mass);
+  }
+  a.array("pairs/i", s.pairs.i);
+  a.array("pairs/j", s.pairs.j);
+  a.array("pairs/xi", s.pairs.xi);
+  a.array("pairs/x_at_build", s.pairs.x_at_build);
+  a.array("pairs/y_at_build", s.pairs.y_at_build);
+  auto& pr = s.protocol;
+  i64("protocol/stage", pr.stage);
+  i64("protocol/step", pr.step);
+  i64("protocol/stage_start_step", pr.stage_start_step);
+  i64("protocol/shear_start_step", pr.shear_start_step);
+  i64("protocol/production_start_step", pr.production_start_step);
+  f64("protocol/shear_rate", pr.shear_rate);
+  f64("protocol/wall_speed", pr.wall_speed);
+  f64("protocol/ly_compacted", pr.ly_compacted);
+  i64("protocol/pre_strain_steps", pr.pre_strain_steps);
+  i64("protocol/production_steps", pr.production_steps);
+  i64("protocol/sample_interval", pr.sample_interval);
+  i64("protocol/frame_interval", pr.frame_interval);
+  i64("protocol/profile_bins", pr.profile_bins);
+  i64("protocol/window_steps", pr.window_steps);
+  i64("protocol/window_count", pr.window_count);
+  f64("protocol/window_ly_sum", pr.window_ly_sum);
+  a.array("protocol/window_ly_means", pr.window_ly_means);
+  i64("protocol/compaction_capped", pr.compaction_capped);
+  auto& iv = s.interval;
+  i64("interval/steps", iv.steps);
+  f64("interval/shear_force", iv.shear_force);
+  f64("interval/normal_force", iv.normal_force);
+  f64("interval/dissipation_collisional", iv.dissipation_collisional);
+  f64("interval/dissipation_sliding", iv.dissipation_sliding);
+  f64("interval/wall_damping", iv.wall_damping);
+  f64("interval/sliding_spring_change", iv.sliding_spring_change);
+  f64("interval/external_work_rate", iv.external_work_rate);
+  auto& e = s.energy;
+  f64("energy/external_work", e.external_work);
+  f64("energy/dissipated_collisional", e.dissipated_collisional);
+  f64("energy/dissipated_sliding", e.dissipated_sliding);
+  f64("energy/dissipated_wall", e.dissipated_wall);
+  f64("energy/sliding_spring_change", e.sliding_spring_change);
+  a.array("store/segment_frames", c.store.segment_frames);
+  a.array("store/segment_samples", c.store.segment_samples);
+  a.text("run_ini", c.run_ini);
+  a.text("parameter_hash", c.parameter_hash);
+}
+
+void fsync_file(const fs::path& p, int flags) {
+  const int fd = ::open(p.c_str(), flags);
+  if (fd < 0) throw IoError(fmt::format("cannot open '{}' to sync it", p.string()));
+  const int rc = ::fsync(fd);
+  ::close(fd);
+  if (rc != 0) throw IoError(fmt::format("cannot sync '{}'", p.string()));
+}
+
+void check_sizes(const Checkpoint& c, const fs::path& file) {
+  const SimState& s = c.state;
+  const std::size_t n = static_cast<std::size_t>(s.bulk_count) + 2 * static_cast<std::size_t>(s.wall_count);
+  const Grains& g = s.grains;
+  for (const auto* v : {&g.x, &g.y, &g.vx, &g.vy, &g.w, &g.fx, &g.fy, &g.torque, &g.radius, &g.mass, &s.pairs.x_at_build,
+                        &s.pairs.y_at_build})
+    if (v->size() != n) throw CheckpointError(fmt::format("'{}': particle arrays do not match the grain counts", file.string()));
+  if (g.image.size() != n || s.wall_dx.size() != 2 * static_cast<std::size_t>(s.wall_count) ||
+      s.wall_dy.size() != s.wall_dx.size())
+    throw CheckpointError(fmt::format("'{}': wall or image arrays do not match the grain counts", file.string()));
+  const std::size_t m = s.pairs.i.size();
+  if (s.pairs.j.size() != m || s.pairs.xi.size() != m)
+    throw CheckpointError(fmt::format("'{}': pair arrays differ in length", file.string()));
+  for (std::size_t q = 0; q < m; ++q)
+    if (s.pairs.i[q] < 0 || s.pairs.j[q] < 0 || static_cast<std::size_t>(s.pairs.i[q]) >= n ||
+        static_cast<std::size_t>(s.pairs.j[q]) >= n || s.pairs.i[q] >= s.pairs.j[q])
+      throw CheckpointError(fmt::format("'{}': pair {} refers to invalid grains", file.string(), q));
+  if (c.store.segment_frames.size() != c.store.segment_samples.size())
+    throw CheckpointError(fmt::format("'{}': store counters differ in length", file.string()));
+  const int stage = static_cast<int>(s.protocol.stage);
+  if (stage < 0 || stage > static_cast<int>(Stage::kFinished))
+    throw CheckpointError(fmt::format("'{}': unknown protocol stage {}", file.string(), stage));
+}
+
+}  // namespace
+
+void write_checkpoint(const fs::path& file, const Checkpoint& c) {
+  const fs::path tmp = file.parent_path() / (file.filename().string() + fmt::format(".tmp.{}", ::getpid()));
+  try {
+    h5::File f = h5::File::create(tmp);
+    h5::create_group(f, kRoot);
+    WriteArchive a(f);
+    visit(a, c);
+    h5::set_attribute(f, kRoot, "format_version", kCheckpointFormat);
+    h5::set_attribute(f, kRoot, "checksum", fmt::format("{:016x}", a.checksum()));
+    f.flush();
+    f.close();
+    fsync_file(tmp, O_RDONLY);
+  } catch (...) {
+    std::error_code ec;
+    fs::remove(tmp, ec);
+    throw;
+  }
+  std::error_code ec;
+  fs::rename(tmp, file, ec);
+  if (ec) {
+    fs::remove(tmp, ec);
+    throw IoError(fmt::format("cannot rename '{}' to '{}'", tmp.string(), file.string()));
+  }
+  fsync_file(file.parent_path(), O_RDONLY | O_DIRECTORY);
+}
+
+Checkpoint read_checkpoint(const fs::path& file) {
+  Checkpoint c;
+  try {
+    const h5::File f = h5::File::open_read(file);
+    if (!h5::exists(f, kRoot)) throw CheckpointError(fmt::format("'{}' is not a granflow checkpoint", file.string()));
+    std::int64_t version = 0;
+    {
+      h5::Handle root(H5Oopen(f.id(), kRoot, H5P_DEFAULT));
+      if (H5Aexists(root.id(), "format_version") <= 0)
+        throw CheckpointError(fmt::format("'{}' has no format version", file.string()));
+      h5::Handle attr(H5Aopen(root.id(), "format_version", H5P_DEFAULT));
+      if (attr.id() < 0 || H5Aread(attr.id(), H5T_NATIVE_INT64, &version) < 0)
+        throw CheckpointError(fmt::format("'{}': cannot read the format version", file.string()));
+    }
+    if (version != kCheckpointFormat)
+      throw CheckpointError(fmt::format("'{}' has checkpoint format version {}, but this granflow reads version {}",
+                                        file.string(), version, kCheckpointFormat));
+    const std::string stored = h5::read_string_attribute(f, kRoot, "checksum");
+    ReadArchive a(f);
+    visit(a, c);
+    if (stored != fmt::format("{:016x}", a.checksum()))
+      throw CheckpointError(fmt::format("'{}': checksum mismatch (stored {}, computed {:016x}): the file is corrupt",
+                                        file.string(), stored, a.checksum()));
+  } catch (const CheckpointError&) {
+    throw;
+  } catch (const std::exception& e) {
+    throw CheckpointError(fmt::format("'{}' is unreadable: {}", file.string(), e.what()));
+  }
+  check_sizes(c, file);
+  return c;
+}
+
+fs::path newest_checkpoint_path(const fs::path& dir) { return dir / "checkpoint.h5"; }
+fs::path previous_checkpoint_path(const fs::path& dir) { return dir / "checkpoint.prev.h5"; }
+
+void save_checkpoint(const fs::path& dir, const Checkpoint& c) {
+  const fs::path newest = newest_checkpoint_path(dir), previous = previous_checkpoint_path(dir);
+  const fs::path incoming = dir / "checkpoint.new.h5";
+  write_checkpoint(incoming, c);  // complete and synced before anything else moves
+  std::error_code ec;
+  if (fs::exists(newest)) {
+    fs::rename(newest, previous, ec);
+    if (ec) throw IoError(fmt::format("cannot rename '{}' to '{}'", newest.string(), previous.string()));
+  }
+  fs::rename(incoming, newest, ec);
+  if (ec) throw IoError(fmt::format("cannot rename '{}' to '{}'", incoming.string(), newest.string()));
+  fsync_file(dir, O_RDONLY | O_DIRECTORY);
+}
+
+LoadedCheckpoint load_checkpoint(const fs::path& dir) {
+  // A kill between the two renames of save_checkpoint leaves a complete checkpoint.new.h5 (it is
+  // renamed into place only once synced) beside the previous generation.
+  std::vector<fs::path> candidates;
+  for (const fs::path& p : {dir / "checkpoint.new.h5", newest_checkpoint_path(dir), previous_checkpoint_path(dir)})
+    if (fs::exists(p)) candidates.push_back(p);
+  if (candidates.empty()) throw CheckpointError(fmt::format("no checkpoint in '{}'", dir.string()));
+  std::vector<std::string> problems;
+  bool found = false;
+  LoadedCheckpoint out;
+  for (const fs::path& p : candidates) {
+    try {
+      Checkpoint c = read_checkpoint(p);
+      if (!found || c.state.protocol.step > out.checkpoint.state.protocol.step) {
+        out.checkpoint = std::move(c);
+        out.file = p;
+        found = true;
+      }
+    } catch (const CheckpointError& e) {
+      problems.push_back(e.what());
+    }
+  }
+  if (!found) {
+    std::string all;
+    for (const auto& problem : problems) all += "\n  " + problem;
+    throw CheckpointError(fmt::format("no valid checkpoint in '{}' (nothing was deleted):{}", dir.string(), all));
+  }
+  for (const auto& problem : problems) out.warnings.push_back(problem + "; resuming from " + out.file.string());
+  return out;
+}
+
+}  // namespace granflow

@@ -1,0 +1,58 @@
+#pragma once
+// Checkpoints: the whole SimState plus the trajectory store's counters, in one HDF5 file, in
+// double precision, with a format version and a checksum over every stored value. Written under
+// a temporary name, synced and renamed; the previous generation is kept beside it.
+#include <cstdint>
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include "error.hpp"
+#include "state.hpp"
+
+namespace granflow {
+
+inline constexpr std::int64_t kCheckpointFormat = 1;
+
+// What the trajectory store has sealed at the time of the checkpoint.
+struct StoreCounters {
+  std::vector<std::int64_t> segment_frames;   // frames in each sealed segment, in order
+  std::vector<std::int64_t> segment_samples;  // samples in each sealed segment
+  std::int64_t next_segment() const { return static_cast<std::int64_t>(segment_frames.size()); }
+};
+
+struct Checkpoint {
+  SimState state;
+  StoreCounters store;
+  std::string run_ini;         // the parameters the run was started (or last resumed) with
+  std::string parameter_hash;  // hash of the physics parameters
+};
+
+// A checkpoint that cannot be used: unreadable, truncated, checksum mismatch, or a format from
+// another version of granflow.
+class CheckpointError : public IoError {
+ public:
+  using IoError::IoError;
+};
+
+// Writes `c` to `file` (atomically: temporary file, fsync, rename, directory fsync).
+void write_checkpoint(const std::filesystem::path& file, const Checkpoint& c);
+// Reads and verifies one checkpoint file; throws CheckpointError naming the file and the problem.
+Checkpoint read_checkpoint(const std::filesystem::path& file);
+
+// Two generations in a directory: checkpoint.h5 (newest) and checkpoint.prev.h5.
+std::filesystem::path newest_checkpoint_path(const std::filesystem::path& dir);
+std::filesystem::path previous_checkpoint_path(const std::filesystem::path& dir);
+// Writes a new generation: the newest becomes the previous one, atomically at each step.
+void save_checkpoint(const std::filesystem::path& dir, const Checkpoint& c);
+
+struct LoadedCheckpoint {
+  Checkpoint checkpoint;
+  std::filesystem::path file;
+  std::vector<std::string> warnings;  // e.g. "newest checkpoint is corrupt (...), using the previous one"
+};
+// Loads the newest checkpoint that verifies, falling back to the previous generation.
+// Throws CheckpointError naming both files when neither verifies (nothing is deleted).
+LoadedCheckpoint load_checkpoint(const std::filesystem::path& dir);
+
+}  // namespace granflow

@@ -1,0 +1,219 @@
+// Checkpoints: a round trip restores everything (the continued run is bitwise the uninterrupted
+// one), corrupt files are refused with the previous generation used instead, and a checkpoint
+// of a future format is refused naming both versions.
+#include <gtest/gtest.h>
+#include <hdf5.h>
+#include <omp.h>
+
+#include <filesystem>
+#include <cstring>
+#include <fstream>
+
+#include "checkpoint.hpp"
+#include "protocol.hpp"
+
+namespace fs = std::filesystem;
+
+namespace granflow {
+namespace {
+
+Parameters tiny() {
+  Parameters p;
+  p.grains = 120;
+  p.delta = 1e-2;
+  p.inertial_number = 0.05;
+  p.pre_strain = 0.02;
+  p.production_strain = 0.03;
+  p.seed = 5;
+  return p;
+}
+
+class CheckpointTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = fs::temp_directory_path() / fmt_dir();
+    fs::remove_all(dir_);
+    fs::create_directories(dir_);
+  }
+  void TearDown() override { fs::remove_all(dir_); }
+  static std::string fmt_dir() {
+    return "granflow-ckpt-" + std::to_string(::getpid()) + "-" +
+           ::testing::UnitTest::GetInstance()->current_test_info()->name();
+  }
+  fs::path dir_;
+};
+
+Checkpoint checkpoint_of(const Simulation& sim) {
+  Checkpoint c;
+  c.state = sim.state();
+  c.store.segment_frames = {3, 4};
+  c.store.segment_samples = {1, 2};
+  c.run_ini = to_ini(sim.parameters());
+  c.parameter_hash = parameter_hash(sim.parameters());
+  return c;
+}
+
+std::vector<double> all_values(const ObservableSeries& s) {
+  std::vector<double> v(s.strain);
+  for (const auto& x : s.values) v.insert(v.end(), x.begin(), x.end());
+  v.insert(v.end(), s.velocity_profile.begin(), s.velocity_profile.end());
+  return v;
+}
+
+bool same_bits(const std::vector<double>& a, const std::vector<double>& b) {
+  return a.size() == b.size() && (a.empty() || std::memcmp(a.data(), b.data(), a.size() * sizeof(double)) == 0);
+}
+
+TEST_F(CheckpointTest, RoundTripContinuesBitwiseInEveryStage) {
+  Simulation reference(tiny());
+  reference.run();
+  ASSERT_GT(reference.observables().samples(), 5u);
+  const std::int64_t end = reference.state().protocol.step;
+  // Interrupt at several steps spread over compaction, pre-strain and production.
+  for (std::int64_t stop : {std::int64_t{1}, end / 3, end - 40, end - 3}) {
+    Simulation first(tiny());
+    while (first.state().protocol.step < stop) first.step();
+    write_checkpoint(dir_ / "c.h5", checkpoint_of(first));
+    const Checkpoint c = read_checkpoint(dir_ / "c.h5");
+    EXPECT_EQ(c.store.segment_frames, (std::vector<std::int64_t>{3, 4}));
+    EXPECT_EQ(c.parameter_hash, parameter_hash(tiny()));
+    omp_set_num_threads(stop % 2 ? 1 : 2);  // resume with another thread count
+    Simulation second(tiny(), c.state);
+    second.run();
+    omp_set_num_threads(2);
+    // The samples taken after the interruption equal the reference's last ones.
+    const auto& ref = reference.observables();
+    const auto& got = second.observables();
+    ASSERT_LE(got.samples(), ref.samples());
+    const std::size_t offset = ref.samples() - got.samples();
+    for (std::size_t k = 0; k < got.samples(); ++k) EXPECT_EQ(got.step[k], ref.step[offset + k]);
+    ObservableSeries tail = ref;
+    for (auto* v : {&tail.strain, &tail.time}) v->erase(v->begin(), v->begin() + offset);
+    for (auto& v : tail.values) v.erase(v.begin(), v.begin() + offset);
+    tail.velocity_profile.erase(tail.velocity_profile.begin(),
+                                tail.velocity_profile.begin() + offset * static_cast<std::size_t>(ref.profile_bins));
+    EXPECT_TRUE(same_bits(all_values(got), all_values(tail))) << "interrupted at step " << stop;
+    EXPECT_TRUE(same_bits(second.state().grains.x, reference.state().grains.x)) << "interrupted at step " << stop;
+    EXPECT_TRUE(same_bits(second.state().grains.w, reference.state().grains.w));
+    EXPECT_TRUE(same_bits(second.state().pairs.xi, reference.state().pairs.xi));
+    EXPECT_EQ(second.state().energy.external_work, reference.state().energy.external_work);
+  }
+}
+
+TEST_F(CheckpointTest, ExtendingProductionEqualsTheLongerRun) {
+  Parameters longer = tiny();
+  longer.production_strain = 0.06;
+  Simulation reference(longer);
+  reference.run();
+  Simulation shorter(tiny());
+  shorter.run();
+  ASSERT_TRUE(shorter.finished());
+  Simulation extended(longer, shorter.state());
+  extended.set_production_strain(0.06);
+  EXPECT_FALSE(extended.finished());
+  extended.run();
+  EXPECT_EQ(extended.state().protocol.step, reference.state().protocol.step);
+  EXPECT_TRUE(same_bits(extended.state().grains.vx, reference.state().grains.vx));
+  EXPECT_EQ(shorter.observables().samples() + extended.observables().samples(), reference.observables().samples());
+}
+
+void corrupt_byte(const fs::path& file, std::uintmax_t at) {
+  std::fstream f(file, std::ios::in | std::ios::out | std::ios::binary);
+  f.seekg(static_cast<std::streamoff>(at));
+  char c = 0;
+  f.read(&c, 1);
+  c = static_cast<char>(c ^ 0x10);
+  f.seekp(static_cast<std::streamoff>(at));
+  f.write(&c, 1);
+}
+
+TEST_F(CheckpointTest, BitFlipsAnywhereAreDetected) {
+  Simulation sim(tiny());
+  for (int k = 0; k < 50; ++k) sim.step();
+  write_checkpoint(dir_ / "c.h5", checkpoint_of(sim));
+  const auto size = fs::file_size(dir_ / "c.h5");
+  int detected = 0, tried = 0;
+  for (std::uintmax_t at = 0; at < size; at += size / 97 + 1) {
+    fs::copy_file(dir_ / "c.h5", dir_ / "d.h5", fs::copy_options::overwrite_existing);
+    corrupt_byte(dir_ / "d.h5", at);
+    ++tried;
+    try {
+      const Checkpoint c = read_checkpoint(dir_ / "d.h5");
+      // A flip in unused padding may leave every value intact: then the state must be exact.
+      EXPECT_EQ(0, std::memcmp(c.state.grains.x.data(), sim.state().grains.x.data(), c.state.grains.x.size() * 8));
+    } catch (const CheckpointError& e) {
+      ++detected;
+      EXPECT_NE(std::string(e.what()).find("d.h5"), std::string::npos);
+    }
+  }
+  EXPECT_GT(detected, tried / 4);  // most of the file is data
+}
+
+TEST_F(CheckpointTest, CorruptNewestFallsBackToThePreviousWithAWarning) {
+  Simulation sim(tiny());
+  for (int k = 0; k < 20; ++k) sim.step();
+  save_checkpoint(dir_, checkpoint_of(sim));
+  const std::int64_t older = sim.state().protocol.step;
+  for (int k = 0; k < 20; ++k) sim.step();
+  save_checkpoint(dir_, checkpoint_of(sim));
+  ASSERT_TRUE(fs::exists(previous_checkpoint_path(dir_)));
+  EXPECT_EQ(load_checkpoint(dir_).checkpoint.state.protocol.step, sim.state().protocol.step);
+  EXPECT_TRUE(load_checkpoint(dir_).warnings.empty());
+
+  // Truncated newest.
+  fs::resize_file(newest_checkpoint_path(dir_), fs::file_size(newest_checkpoint_path(dir_)) / 2);
+  LoadedCheckpoint loaded = load_checkpoint(dir_);
+  EXPECT_EQ(loaded.checkpoint.state.protocol.step, older);
+  ASSERT_EQ(loaded.warnings.size(), 1u);
+  EXPECT_NE(loaded.warnings[0].find("checkpoint.h5"), std::string::npos);
+
+  // Both corrupt: a clear error naming both files, and nothing deleted.
+  corrupt_byte(previous_checkpoint_path(dir_), fs::file_size(previous_checkpoint_path(dir_)) / 2);
+  fs::resize_file(previous_checkpoint_path(dir_), fs::file_size(previous_checkpoint_path(dir_)) - 100);
+  try {
+    load_checkpoint(dir_);
+    FAIL() << "expected CheckpointError";
+  } catch (const CheckpointError& e) {
+    const std::string msg = e.what();
+    EXPECT_NE(msg.find("checkpoint.h5"), std::string::npos);
+    EXPECT_NE(msg.find("checkpoint.prev.h5"), std::string::npos);
+  }
+  EXPECT_TRUE(fs::exists(newest_checkpoint_path(dir_)));
+  EXPECT_TRUE(fs::exists(previous_checkpoint_path(dir_)));
+}
+
+TEST_F(CheckpointTest, FutureFormatVersionIsRefusedNamingBothVersions) {
+  Simulation sim(tiny());
+  write_checkpoint(dir_ / "c.h5", checkpoint_of(sim));
+  {
+    hid_t f = H5Fopen((dir_ / "c.h5").c_str(), H5F_ACC_RDWR, H5P_DEFAULT);
+    hid_t root = H5Oopen(f, "/checkpoint", H5P_DEFAULT);
+    hid_t attr = H5Aopen(root, "format_version", H5P_DEFAULT);
+    const std::int64_t future = kCheckpointFormat + 1;
+    H5Awrite(attr, H5T_NATIVE_INT64, &future);
+    H5Aclose(attr);
+    H5Oclose(root);
+    H5Fclose(f);
+  }
+  try {
+    read_checkpoint(dir_ / "c.h5");
+    FAIL() << "expected CheckpointError";
+  } catch (const CheckpointError& e) {
+    const std::string msg = e.what();
+    EXPECT_NE(msg.find("version " + std::to_string(kCheckpointFormat + 1)), std::string::npos) << msg;
+    EXPECT_NE(msg.find("version " + std::to_string(kCheckpointFormat)), std::string::npos) << msg;
+  }
+}
+
+TEST_F(CheckpointTest, KillBetweenRenamesKeepsTheNewCheckpoint) {
+  Simulation sim(tiny());
+  save_checkpoint(dir_, checkpoint_of(sim));
+  for (int k = 0; k < 10; ++k) sim.step();
+  // Simulate a kill after the new generation was written and the newest moved away.
+  write_checkpoint(dir_ / "checkpoint.new.h5", checkpoint_of(sim));
+  fs::rename(newest_checkpoint_path(dir_), previous_checkpoint_path(dir_));
+  EXPECT_EQ(load_checkpoint(dir_).checkpoint.state.protocol.step, sim.state().protocol.step);
+}
+
+}  // namespace
+}  // namespace granflow
