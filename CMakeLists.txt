@@ -40,6 +40,7 @@ add_custom_target(granflow_version
 
 add_subdirectory(common)
 add_subdirectory(sim)
+add_subdirectory(analyze)
 if(GRANFLOW_TESTS)
   enable_testing()
   add_subdirectory(tests)

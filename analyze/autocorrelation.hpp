@@ -1,0 +1,65 @@
+#pragma once
+// The velocity autocorrelation C(eps) = <V^y_i(0) V^y_i(eps)> of DESIGN.md §6: per grain, a
+// zero-padded FFT (FFTW; plans made once per series length and reused), divided by the number of
+// origins T - k at each lag k (the unbiased estimate), checked against the direct O(T^2) sum.
+#include <cstddef>
+#include <filesystem>
+#include <memory>
+#include <vector>
+
+namespace granflow::analyze {
+
+// Smallest n >= m of the form 2^a 3^b 5^c 7^d (FFTW's fast lengths).
+std::size_t fast_fft_length(std::size_t m);
+
+// Raw lag sums R(k) = sum_{t=0}^{T-1-k} x_t x_{t+k}, k = 0..max_lag, through one FFT pair of a
+// padded length >= 2T (so nothing wraps). The plans are made in the constructor and reused.
+class FftAutocorrelator {
+ public:
+  FftAutocorrelator(std::size_t length, std::size_t max_lag);
+  ~FftAutocorrelator();
+  FftAutocorrelator(const FftAutocorrelator&) = delete;
+  FftAutocorrelator& operator=(const FftAutocorrelator&) = delete;
+  std::size_t length() const { return length_; }
+  std::size_t padded_length() const { return padded_; }
+  // Adds R(k) of x[0], x[stride], ..., x[(T-1) stride] to out[0..max_lag].
+  void accumulate(const double* x, std::size_t stride, double* out);
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+  std::size_t length_, max_lag_, padded_;
+};
+
+// The same sums by the direct O(T max_lag) loop.
+void direct_lag_sums(const double* x, std::size_t length, std::size_t stride, std::size_t max_lag, double* out);
+
+// C(k) = R(k) / (T - k) for one series (the unbiased autocorrelation), FFT or direct.
+std::vector<double> autocorrelation(const std::vector<double>& x, std::size_t max_lag, bool direct = false);
+
+struct AutocorrOptions {
+  bool direct = false;                 // O(T^2) sums instead of the FFT
+  long max_lag = -1;                   // frames; -1 = half the series
+  double wall_distance = 3.0;          // bulk = farther than this from both wall lines (D)
+  std::size_t block_bytes = 128u << 20;  // memory for one block of grain series
+};
+
+struct AutocorrResult {
+  std::vector<double> eps;         // lag strain
+  std::vector<double> c;           // C(eps), in (D sqrt(k_n/m))^2
+  std::vector<double> c_tilde;     // C / C(0)
+  std::vector<long> origins;       // time origins per grain at each lag, T - k
+  long grains = 0;                 // bulk grains that entered
+  long frames = 0;
+  double frame_strain = 0;         // strain between frames
+  std::size_t padded_length = 0;   // FFT length (0 for --direct)
+};
+
+// C(eps) of vy over the bulk grains of a run (a run directory or its trajectory.h5). Bulk and the
+// y bin of each grain are decided at the first frame; the time-mean profile of vy per bin of
+// about 1 D (the mean velocity profile) is subtracted, exactly, through per-bin lag sums. Grains
+// are read in blocks of about block_bytes, so memory stays bounded for any T x N. Uneven frame
+// spacing is an InputError.
+AutocorrResult autocorrelate_run(const std::filesystem::path& run, const AutocorrOptions& o);
+
+}  // namespace granflow::analyze

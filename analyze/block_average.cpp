@@ -1,0 +1,78 @@
+#include "block_average.hpp"
+
+#include <cmath>
+#include <limits>
+
+namespace granflow::analyze {
+
+namespace {
+
+constexpr double kNan = std::numeric_limits<double>::quiet_NaN();
+
+std::vector<double> finite(const std::vector<double>& x) {
+  std::vector<double> v;
+  for (double a : x)
+    if (std::isfinite(a)) v.push_back(a);
+  return v;
+}
+
+double naive_error(const std::vector<double>& v) {
+  const double n = static_cast<double>(v.size());
+  double mean = 0;
+  for (double a : v) mean += a;
+  mean /= n;
+  double ss = 0;
+  for (double a : v) ss += (a - mean) * (a - mean);
+  return std::sqrt(ss / (n * (n - 1)));
+}
+
+std::vector<double> halve(const std::vector<double>& v) {
+  std::vector<double> h(v.size() / 2);
+  for (std::size_t k = 0; k < h.size(); ++k) h[k] = 0.5 * (v[2 * k] + v[2 * k + 1]);
+  return h;
+}
+
+}  // namespace
+
+double block_standard_error(const std::vector<double>& x) {
+  std::vector<double> v = finite(x);
+  if (v.size() < 2) return kNan;
+  double best = naive_error(v);
+  while (v.size() / 2 >= kMinBlocks) {
+    v = halve(v);
+    best = std::max(best, naive_error(v));
+  }
+  return best;
+}
+
+double block_standard_error_ratio(const std::vector<double>& num, const std::vector<double>& den) {
+  std::vector<double> a, b;
+  for (std::size_t k = 0; k < num.size() && k < den.size(); ++k)
+    if (std::isfinite(num[k]) && std::isfinite(den[k])) a.push_back(num[k]), b.push_back(den[k]);
+  if (a.size() < 2) return kNan;
+  double ma = 0, mb = 0;
+  for (std::size_t k = 0; k < a.size(); ++k) ma += a[k], mb += b[k];
+  const double ratio = ma / mb;
+  // Linearised ratio r_k = (a_k - ratio b_k) / mean(b): its block error is the ratio's.
+  std::vector<double> lin(a.size());
+  for (std::size_t k = 0; k < a.size(); ++k) lin[k] = (a[k] - ratio * b[k]) / (mb / static_cast<double>(a.size()));
+  return block_standard_error(lin);
+}
+
+double stationarity_score(const std::vector<double>& x) {
+  const std::vector<double> v = finite(x);
+  if (v.size() < 4) return kNan;
+  const std::size_t h = v.size() / 2;
+  const std::vector<double> first(v.begin(), v.begin() + static_cast<long>(h)), second(v.end() - static_cast<long>(h), v.end());
+  double m1 = 0, m2 = 0;
+  for (double a : first) m1 += a;
+  for (double a : second) m2 += a;
+  m1 /= static_cast<double>(h);
+  m2 /= static_cast<double>(h);
+  const double s1 = block_standard_error(first), s2 = block_standard_error(second);
+  const double s = std::sqrt(s1 * s1 + s2 * s2);
+  if (s == 0) return m1 == m2 ? 0.0 : std::copysign(std::numeric_limits<double>::infinity(), m2 - m1);
+  return (m2 - m1) / s;
+}
+
+}  // namespace granflow::analyze

@@ -1,0 +1,224 @@
+#include "commands.hpp"
+
+#include <fmt/format.h>
+
+#include <cmath>
+#include <sstream>
+
+#include "error.hpp"
+#include "phase_boundary.hpp"
+#include "tables.hpp"
+
+namespace granflow::analyze {
+
+namespace {
+
+nlohmann::json num(double x) { return std::isfinite(x) ? nlohmann::json(x) : nlohmann::json(nullptr); }
+
+std::string g(double x, int digits = 4) { return std::isfinite(x) ? fmt::format("{:.{}g}", x, digits) : "nan"; }
+
+std::string with_err(const RunRecord& r, const std::string& field) {
+  return format_with_error(r.value(field), r.error(field));
+}
+
+nlohmann::json fit_json(const DecorrelationFit& f) {
+  nlohmann::json j = {{"ok", f.ok}, {"status", f.status}, {"eta", num(f.eta.value)}, {"eta_error", num(f.eta.error)},
+                      {"nu", num(f.nu.value)}, {"nu_error", num(f.nu.error)}, {"chi2_dof", num(f.chi2_dof)},
+                      {"points", f.points}, {"dof", f.dof}, {"starts_tried", f.starts_tried}, {"warnings", f.warnings}};
+  nlohmann::json ev = nlohmann::json::array();
+  for (const auto& e : f.eps_v) ev.push_back({{"value", num(e.value)}, {"error", num(e.error)}});
+  j["eps_v"] = ev;
+  return j;
+}
+
+nlohmann::json power_json(const PowerLawFit& f) {
+  return {{"ok", f.ok}, {"status", f.status}, {"value", num(f.exponent)}, {"error", num(f.error)},
+          {"prefactor", num(f.prefactor)}, {"chi2_dof", num(f.chi2_dof)}, {"points", f.points}};
+}
+
+}  // namespace
+
+std::string render_summary(const std::vector<RunRecord>& runs, const std::string& format) {
+  std::ostringstream o;
+  if (format == "json") {
+    nlohmann::json a = nlohmann::json::array();
+    for (const RunRecord& r : runs) a.push_back(to_json(r));
+    o << a.dump(2) << '\n';
+  } else if (format == "csv") {
+    const auto cols = csv_columns();
+    for (std::size_t k = 0; k < cols.size(); ++k) o << (k ? "," : "") << cols[k];
+    o << '\n';
+    for (const RunRecord& r : runs) o << to_csv_row(r) << '\n';
+  } else {
+    o << fmt::format("{:<28} {:>6} {:>10} {:>18} {:>18} {:>16} {:>18} {:>14} {:>7} {:>6} {:>6} {}\n", "run", "mu_p", "I",
+                     "mu", "phi", "L", "chi", "eps_v", "Ds/Dc", "s", "drift", "homogeneous");
+    for (const RunRecord& r : runs) {
+      std::string src = r.source;
+      if (src.size() > 28) src = "…" + src.substr(src.size() - 27);
+      o << fmt::format("{:<28} {:>6} {:>10} {:>18} {:>18} {:>16} {:>18} {:>14} {:>7} {:>6} {:>6} {}\n", src,
+                       g(r.summary.mu_p, 3), g(r.summary.inertial_number, 4), with_err(r, "mu"), with_err(r, "phi"),
+                       with_err(r, "lever"), with_err(r, "sliding_fraction"), with_err(r, "eps_v"),
+                       g(r.summary.dissipation_ratio, 3), g(r.summary.shear_band_score, 2), g(r.stationarity_score, 2),
+                       r.summary.homogeneous ? "yes" : "no");
+    }
+    o << "(errors: block-averaged standard errors; drift: largest |second half - first half| / its standard error)\n";
+  }
+  return o.str();
+}
+
+std::string render_autocorr(const AutocorrResult& r, const std::string& source) {
+  std::ostringstream o;
+  o << "# C(eps) = <V^y_i(0) V^y_i(eps)> over bulk grains, mean profile subtracted; C_tilde = C/C(0)\n";
+  o << fmt::format("# run: {}\n# grains: {}\n# frames: {}\n# frame_strain: {:.17g}\n# method: {}\n", source, r.grains,
+                   r.frames, r.frame_strain,
+                   r.padded_length ? fmt::format("fft (padded length {})", r.padded_length) : std::string("direct"));
+  o << "eps,C,C_tilde,origins\n";
+  for (std::size_t k = 0; k < r.eps.size(); ++k)
+    o << fmt::format("{:.17g},{:.17g},{:.17g},{}\n", r.eps[k], r.c[k], r.c_tilde[k], r.origins[k]);
+  return o.str();
+}
+
+std::string render_fits(const std::vector<RunRecord>& runs, const FitOptions& fo, bool collapse, bool json) {
+  std::ostringstream o;
+  nlohmann::json all = nlohmann::json::array();
+  auto header = [&] {
+    o << fmt::format("C~ = [1 + (eps/eps_v)^nu]^-eta on 0 < eps <= {}, nu {}\n", fo.max_strain,
+                     fo.nu_free ? std::string("free") : fmt::format("fixed at {}", fo.nu));
+  };
+  if (!json) header();
+  if (!collapse) {
+    for (const RunRecord& r : runs) {
+      if (!r.correlation) throw InputError(fmt::format("'{}': no correlation curve to fit (no velocity frames)", r.source));
+      const DecorrelationFit f = fit_decorrelation(*r.correlation, fo);
+      if (json) {
+        nlohmann::json j = fit_json(f);
+        j["source"] = r.source;
+        j["mu_p"] = r.summary.mu_p;
+        j["inertial_number"] = num(r.summary.inertial_number);
+        all.push_back(j);
+        continue;
+      }
+      o << fmt::format("{}  mu_p = {}  I = {}: ", r.source, r.summary.mu_p, g(r.summary.inertial_number));
+      if (f.ok)
+        o << fmt::format("eps_v = {}  eta = {}  nu = {}  chi2/dof = {}  ({})\n",
+                         format_with_error(f.eps_v[0].value, f.eps_v[0].error), format_with_error(f.eta.value, f.eta.error),
+                         fo.nu_free ? format_with_error(f.nu.value, f.nu.error) : g(f.nu.value), g(f.chi2_dof, 3), f.status);
+      else
+        o << "FIT FAILED: " << f.status << '\n';
+      for (const auto& w : f.warnings) o << "  warning: " << w << '\n';
+    }
+  } else {
+    for (const auto& group : group_by_mu_p(runs)) {
+      std::vector<CorrelationCurve> curves;
+      for (const RunRecord& r : group) {
+        if (!r.correlation) throw InputError(fmt::format("'{}': no correlation curve to fit (no velocity frames)", r.source));
+        curves.push_back(*r.correlation);
+      }
+      const DecorrelationFit f = fit_collapse(curves, fo);
+      if (json) {
+        nlohmann::json j = fit_json(f);
+        j["mu_p"] = group.front().summary.mu_p;
+        nlohmann::json src = nlohmann::json::array();
+        for (const RunRecord& r : group) src.push_back(r.source);
+        j["sources"] = src;
+        all.push_back(j);
+        continue;
+      }
+      o << fmt::format("collapse mu_p = {} ({} runs): ", group.front().summary.mu_p, group.size());
+      if (!f.ok) {
+        o << "FIT FAILED: " << f.status << '\n';
+      } else {
+        o << fmt::format("eta = {}  nu = {}  chi2/dof = {}\n", format_with_error(f.eta.value, f.eta.error),
+                         fo.nu_free ? format_with_error(f.nu.value, f.nu.error) : g(f.nu.value), g(f.chi2_dof, 3));
+        for (std::size_t c = 0; c < group.size(); ++c)
+          o << fmt::format("  {}  I = {}: eps_v = {}\n", group[c].source, g(group[c].summary.inertial_number),
+                           format_with_error(f.eps_v[c].value, f.eps_v[c].error));
+      }
+      for (const auto& w : f.warnings) o << "  warning: " << w << '\n';
+    }
+  }
+  if (json) o << all.dump(2) << '\n';
+  return o.str();
+}
+
+std::string render_filter(const std::vector<RunRecord>& runs, const FilterOptions& fo, bool json) {
+  std::ostringstream o;
+  nlohmann::json all = nlohmann::json::array();
+  if (!json)
+    o << fmt::format("thresholds: shear band s <= {}, wall resonance RMS(O) I <= {}\n", fo.shear_band_threshold,
+                     fo.resonance_threshold);
+  for (const RunRecord& r : runs) {
+    const FilterDecision d = decide(r, fo);
+    if (json) {
+      all.push_back({{"source", r.source}, {"keep", d.keep}, {"reason", d.reason},
+                     {"shear_band_score", num(r.summary.shear_band_score)},
+                     {"wall_resonance_score", num(r.summary.wall_resonance_score)},
+                     {"stationarity_score", num(r.stationarity_score)}});
+    } else {
+      o << fmt::format("{}  {}  s = {}  RMS(O) I = {}  ({})\n", d.keep ? "keep  " : "reject", r.source,
+                       g(r.summary.shear_band_score, 3), g(r.summary.wall_resonance_score, 4), d.reason);
+    }
+  }
+  if (json) o << all.dump(2) << '\n';
+  return o.str();
+}
+
+std::string render_exponents(const std::vector<RunRecord>& runs, const ExponentOptions& eo, bool json) {
+  std::ostringstream o;
+  nlohmann::json all = nlohmann::json::array();
+  for (const auto& group : group_by_mu_p(runs)) {
+    const ExponentSet e = exponents_for(group, eo);
+    nlohmann::json regimes = nlohmann::json::object();
+    for (const auto& [k, v] : e.regimes) regimes[k] = v;
+    if (json) {
+      all.push_back({{"mu_p", e.mu_p}, {"runs", e.runs}, {"regimes", regimes}, {"b", power_json(e.b)},
+                     {"c", power_json(e.c)}, {"d", power_json(e.d)},
+                     {"alpha_mu",
+                      {{"ok", e.alpha_mu.ok}, {"status", e.alpha_mu.status}, {"value", num(e.alpha_mu.exponent)},
+                       {"error", num(e.alpha_mu.error)}, {"mu_c", num(e.alpha_mu.offset)},
+                       {"mu_c_error", num(e.alpha_mu.offset_error)}, {"chi2_dof", num(e.alpha_mu.chi2_dof)},
+                       {"points", e.alpha_mu.points}}}});
+      continue;
+    }
+    o << fmt::format("mu_p = {} ({} runs; regimes:", e.mu_p, e.runs);
+    for (const auto& [k, v] : e.regimes) o << ' ' << k << ' ' << v;
+    o << ")\n";
+    auto line = [&](const char* name, const PowerLawFit& f) {
+      o << fmt::format("  {:<9} {}   ({} points, chi2/dof {}{})\n", name,
+                       f.ok ? format_with_error(f.exponent, f.error) : "failed: " + f.status, f.points, g(f.chi2_dof, 3),
+                       f.ok ? ", " + f.status : "");
+    };
+    line("b", e.b);
+    line("c", e.c);
+    line("d", e.d);
+    o << fmt::format("  {:<9} {}   mu_c = {}   ({} points, chi2/dof {})\n", "alpha_mu",
+                     e.alpha_mu.ok ? format_with_error(e.alpha_mu.exponent, e.alpha_mu.error) : "failed: " + e.alpha_mu.status,
+                     format_with_error(e.alpha_mu.offset, e.alpha_mu.offset_error), e.alpha_mu.points,
+                     g(e.alpha_mu.chi2_dof, 3));
+  }
+  if (json) o << all.dump(2) << '\n';
+  return o.str();
+}
+
+std::string render_phase(const std::vector<RunRecord>& runs, bool json) {
+  std::ostringstream o;
+  nlohmann::json all = nlohmann::json::array();
+  if (!json) o << "phase boundary I_c(mu_p): D_slid/D_coll = 1 (log interpolation between bracketing runs)\n";
+  for (const auto& group : group_by_mu_p(runs))
+    for (const BoundaryPoint& b : phase_boundary(group)) {
+      if (json) {
+        all.push_back({{"mu_p", b.mu_p}, {"found", b.found}, {"i_c", num(b.i_c)}, {"i_c_error", num(b.i_c_error)},
+                       {"i_low", num(b.i_low)}, {"i_high", num(b.i_high)}, {"note", b.note}});
+        continue;
+      }
+      if (b.found)
+        o << fmt::format("mu_p = {}: I_c = {}  (between I = {} and {}; {})\n", b.mu_p, format_with_error(b.i_c, b.i_c_error),
+                         g(b.i_low), g(b.i_high), b.note);
+      else
+        o << fmt::format("mu_p = {}: no crossing ({})\n", b.mu_p, b.note);
+    }
+  if (json) o << all.dump(2) << '\n';
+  return o.str();
+}
+
+}  // namespace granflow::analyze

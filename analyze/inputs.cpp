@@ -1,0 +1,166 @@
+#include "inputs.hpp"
+
+#include <fmt/format.h>
+
+#include <cmath>
+#include <fstream>
+#include <sstream>
+
+#include "block_average.hpp"
+#include "error.hpp"
+#include "parameter_options.hpp"
+#include "run_directory.hpp"
+#include "trajectory_blocks.hpp"
+
+namespace granflow::analyze {
+
+namespace fs = std::filesystem;
+
+fs::path run_directory_of(const fs::path& path) {
+  std::error_code ec;
+  if (!fs::exists(path, ec)) throw InputError(fmt::format("'{}' does not exist", path.string()));
+  if (fs::is_directory(path, ec)) return path;
+  return path.has_parent_path() ? path.parent_path() : fs::path(".");
+}
+
+void add_estimates(RunRecord& r, const ObservableSeries& series) {
+  double worst = std::nan("");
+  for (const std::string& f : estimated_fields()) {
+    Estimate e;
+    std::vector<double> x;
+    if (f == "dissipation_ratio") {
+      e.error = block_standard_error_ratio(series["dissipation_sliding"], series["dissipation_collisional"]);
+      std::vector<double> ratio;
+      for (std::size_t k = 0; k < series.samples(); ++k)
+        ratio.push_back(series["dissipation_sliding"][k] / series["dissipation_collisional"][k]);
+      e.drift = stationarity_score(ratio);
+    } else {
+      // Every other estimated field is the mean of the observable of the same name.
+      x = series[f];
+      e.error = block_standard_error(x);
+      e.drift = stationarity_score(x);
+    }
+    if (std::isfinite(e.drift) && !(std::abs(e.drift) <= worst)) worst = std::abs(e.drift);
+    r.estimates[f] = e;
+  }
+  r.stationarity_score = worst;
+}
+
+RunRecord load_run(const fs::path& path, const LoadOptions& o) {
+  const fs::path dir = run_directory_of(path);
+  RunRecord r;
+  r.source = path.string();
+  try {
+    const Parameters p = run_dir::read_parameters(dir);
+    const TrajectoryBlocks reader(path);
+    const ObservableSeries series = reader.reader().observables();
+    if (series.samples() == 0) throw InputError("no production samples yet");
+    r.summary = summarize(p, series);
+    add_estimates(r, series);
+    r.seed = p.seed;
+    r.parameter_hash = parameter_hash(p);
+    r.code_version = reader.creator_version();
+    if (o.correlate && reader.frames() >= 3) {
+      AutocorrOptions ao = o.autocorr;
+      const AutocorrResult c = autocorrelate_run(path, ao);
+      CorrelationCurve curve;
+      for (std::size_t k = 0; k < c.eps.size() && c.eps[k] <= o.fit.max_strain * (1 + 1e-12); ++k) {
+        curve.eps.push_back(c.eps[k]);
+        curve.c_tilde.push_back(c.c_tilde[k]);
+      }
+      r.correlation = curve;
+      r.fit = fit_decorrelation(curve, o.fit);
+    }
+  } catch (const InputError& e) {
+    const std::string msg = e.what();
+    throw InputError(msg.find(path.string()) != std::string::npos || msg.find(dir.string()) != std::string::npos
+                         ? msg
+                         : fmt::format("'{}': {}", path.string(), msg));
+  } catch (const std::exception& e) {
+    // HDF5 and file system errors on input are bad input, named with the file.
+    const std::string msg = e.what();
+    throw InputError(msg.find(dir.string()) != std::string::npos ? msg : fmt::format("'{}': {}", path.string(), msg));
+  }
+  return r;
+}
+
+namespace {
+
+std::vector<std::string> split_csv_line(const std::string& line) {
+  std::vector<std::string> cells;
+  std::string cell;
+  bool quoted = false;
+  for (std::size_t k = 0; k < line.size(); ++k) {
+    const char c = line[k];
+    if (quoted) {
+      if (c == '"' && k + 1 < line.size() && line[k + 1] == '"') cell += '"', ++k;
+      else if (c == '"') quoted = false;
+      else cell += c;
+    } else if (c == '"') {
+      quoted = true;
+    } else if (c == ',') {
+      cells.push_back(cell);
+      cell.clear();
+    } else if (c != '\r') {
+      cell += c;
+    }
+  }
+  cells.push_back(cell);
+  return cells;
+}
+
+}  // namespace
+
+std::vector<RunRecord> load_summary_file(const fs::path& path) {
+  std::ifstream in(path);
+  if (!in) throw InputError(fmt::format("'{}': cannot be read", path.string()));
+  std::stringstream buf;
+  buf << in.rdbuf();
+  const std::string text = buf.str();
+  if (text.find_first_not_of(" \t\r\n") == std::string::npos) throw InputError(fmt::format("'{}' is empty", path.string()));
+  std::vector<RunRecord> out;
+  const std::string name = path.string();
+  if (path.extension() == ".json") {
+    nlohmann::json j;
+    try {
+      j = nlohmann::json::parse(text);
+    } catch (const nlohmann::json::exception& e) {
+      throw InputError(fmt::format("'{}' is not valid JSON: {}", name, e.what()));
+    }
+    if (j.is_object() && j.contains("runs")) j = j["runs"];
+    if (j.is_object()) j = nlohmann::json::array({j});
+    if (!j.is_array()) throw InputError(fmt::format("'{}': expected an array of summary rows", name));
+    for (const auto& row : j) out.push_back(record_from_json(row, name));
+  } else {
+    std::istringstream lines(text);
+    std::string line;
+    std::getline(lines, line);
+    const std::vector<std::string> header = split_csv_line(line);
+    for (const char* required : {"mu_p", "inertial_number", "homogeneous"})
+      if (std::find(header.begin(), header.end(), required) == header.end())
+        throw InputError(fmt::format("'{}': not a summary CSV (no column '{}')", name, required));
+    while (std::getline(lines, line))
+      if (line.find_first_not_of(" \t\r") != std::string::npos) out.push_back(record_from_csv(header, split_csv_line(line), name));
+  }
+  if (out.empty()) throw InputError(fmt::format("'{}' holds no summary rows", name));
+  return out;
+}
+
+std::vector<RunRecord> load_inputs(const std::vector<std::string>& inputs, const LoadOptions& o) {
+  if (inputs.empty()) throw InputError("no runs given");
+  std::vector<RunRecord> out;
+  for (const std::string& in : inputs) {
+    const fs::path p(in);
+    std::error_code ec;
+    if (!fs::exists(p, ec)) throw InputError(fmt::format("'{}' does not exist", in));
+    const std::string ext = p.extension().string();
+    if (!fs::is_directory(p, ec) && (ext == ".json" || ext == ".csv")) {
+      for (RunRecord& r : load_summary_file(p)) out.push_back(std::move(r));
+    } else {
+      out.push_back(load_run(p, o));
+    }
+  }
+  return out;
+}
+
+}  // namespace granflow::analyze

@@ -1,0 +1,278 @@
+// The `analyze` command: a thin front over the analysis library (DESIGN.md §9). Every input is
+// read and checked before anything is written, so a bad input leaves no partial output.
+#include <fmt/format.h>
+
+#include <boost/program_options.hpp>
+#include <iostream>
+#include <string>
+#include <vector>
+
+#include "commands.hpp"
+#include "error.hpp"
+#include "inputs.hpp"
+#include "output.hpp"
+#include "plots.hpp"
+#include "report.hpp"
+#include "tables.hpp"
+
+namespace po = boost::program_options;
+using namespace granflow;
+using namespace granflow::analyze;
+
+namespace {
+
+const char* kUsage = R"(usage: analyze <command> RUN... [options]
+
+commands:
+  summary    RUN... [--json|--csv]           one row per run, with standard errors and stationarity
+  autocorr   RUN [--out FILE] [--direct]     C(eps), C~(eps) and origins per lag (CSV)
+  fit        RUN... [--nu X|free] [--collapse] [--max-strain 0.01]
+  filter     RUN...                          keep/reject with the reason
+  exponents  RUN...                          b, c, d, alpha_mu (and mu_c) per mu_p
+  phase      RUN...                          I_c(mu_p) where D_slid/D_coll = 1
+  table      RUN... [--format md|csv|tex]    the paper's Tables I and II, ours beside
+  plot       RUN... --out DIR                PNG pictures (gnuplot)
+  report     RUN... --out DIR                all of the above into one folder
+
+RUN is a run directory, its trajectory.h5, or a summary file (.json or .csv) written by
+`analyze summary`. `analyze <command> --help` lists a command's options.
+)";
+
+struct Parsed {
+  po::variables_map vm;
+  std::vector<std::string> inputs;
+};
+
+Parsed parse(const std::string& command, const std::vector<std::string>& args, po::options_description& desc) {
+  desc.add_options()("help,h", "show this help")("inputs", po::value<std::vector<std::string>>(), "runs");
+  po::positional_options_description pos;
+  pos.add("inputs", -1);
+  Parsed p;
+  po::store(po::command_line_parser(args).options(desc).positional(pos).run(), p.vm);
+  po::notify(p.vm);
+  if (p.vm.count("inputs")) p.inputs = p.vm["inputs"].as<std::vector<std::string>>();
+  (void)command;
+  return p;
+}
+
+void add_fit_options(po::options_description& d) {
+  d.add_options()("nu", po::value<std::string>()->default_value("1.1"), "nu of the fit: a number, or 'free'")(
+      "max-strain", po::value<double>()->default_value(0.01), "fit C~ on 0 < eps <= this")(
+      "max-lag", po::value<long>()->default_value(-1), "largest lag in frames (-1: half the series)");
+}
+
+void add_filter_options(po::options_description& d) {
+  d.add_options()("shear-band-threshold", po::value<double>()->default_value(kShearBandThreshold),
+                  "reject shear-band score s above this")(
+      "resonance-threshold", po::value<double>()->default_value(kWallResonanceThreshold),
+      "reject wall-resonance score RMS(O) I above this")(
+      "max-drift", po::value<double>(), "also reject runs whose stationarity score exceeds this")(
+      "include-rejected", "let runs that fail the filter enter exponents and tables");
+}
+
+void add_exponent_options(po::options_description& d) {
+  d.add_options()("i-min", po::value<double>()->default_value(0.0), "smallest I for b, c, d")(
+      "i-max", po::value<double>()->default_value(1e300), "largest I for b, c, d")(
+      "alpha-i-min", po::value<double>()->default_value(std::pow(10.0, -2.5)), "smallest I for alpha_mu")(
+      "rolling-mu-p", po::value<double>()->default_value(1.0),
+      "runs with D_slid < D_coll at mu_p >= this are 'rolling', below it 'frictionless'");
+}
+
+FitOptions fit_options(const po::variables_map& vm) {
+  FitOptions f;
+  if (vm.count("max-strain")) {
+    f.max_strain = vm["max-strain"].as<double>();
+    if (!(f.max_strain > 0)) throw InputError("--max-strain must be positive");
+  }
+  if (vm.count("nu")) {
+    const std::string nu = vm["nu"].as<std::string>();
+    if (nu == "free") {
+      f.nu_free = true;
+    } else {
+      try {
+        std::size_t used = 0;
+        f.nu = std::stod(nu, &used);
+        if (used != nu.size() || !(f.nu > 0)) throw std::invalid_argument(nu);
+      } catch (const std::exception&) {
+        throw InputError(fmt::format("--nu '{}' is neither a positive number nor 'free'", nu));
+      }
+    }
+  }
+  return f;
+}
+
+LoadOptions load_options(const po::variables_map& vm, bool correlate) {
+  LoadOptions l;
+  l.correlate = correlate;
+  l.fit = fit_options(vm);
+  if (vm.count("max-lag")) l.autocorr.max_lag = vm["max-lag"].as<long>();
+  return l;
+}
+
+FilterOptions filter_options(const po::variables_map& vm) {
+  FilterOptions f;
+  f.shear_band_threshold = vm["shear-band-threshold"].as<double>();
+  f.resonance_threshold = vm["resonance-threshold"].as<double>();
+  if (vm.count("max-drift")) f.max_drift = vm["max-drift"].as<double>();
+  return f;
+}
+
+ExponentOptions exponent_options(const po::variables_map& vm) {
+  ExponentOptions e;
+  e.i_min = vm["i-min"].as<double>();
+  e.i_max = vm["i-max"].as<double>();
+  e.alpha_i_min = vm["alpha-i-min"].as<double>();
+  e.regimes.rolling_mu_p = vm["rolling-mu-p"].as<double>();
+  return e;
+}
+
+// Prints `text`, or writes it atomically to --out FILE.
+void emit(const po::variables_map& vm, const std::string& text) {
+  if (vm.count("out")) write_output_file(vm["out"].as<std::string>(), text);
+  else std::cout << text << std::flush;
+}
+
+int run(const std::string& command, const std::vector<std::string>& args) {
+  po::options_description desc("analyze " + command);
+  const bool out_dir = command == "plot" || command == "report";
+  desc.add_options()("out", po::value<std::string>()->value_name(out_dir ? "DIR" : "FILE"),
+                     out_dir ? "folder to create (new or empty)" : "write to FILE instead of standard output");
+  if (command == "summary") {
+    desc.add_options()("json", "JSON output")("csv", "CSV output")(
+        "no-correlation", "skip the autocorrelation and fit (no eps_v; faster)");
+    add_fit_options(desc);
+  } else if (command == "autocorr") {
+    desc.add_options()("direct", "the direct O(T^2) sum instead of the FFT (a check)")(
+        "max-lag", po::value<long>()->default_value(-1), "largest lag in frames (-1: half the series)");
+  } else if (command == "fit") {
+    desc.add_options()("collapse", "one fit per mu_p: shared eta (and nu), one eps_v per run")("json", "JSON output");
+    add_fit_options(desc);
+    add_filter_options(desc);
+  } else if (command == "filter") {
+    desc.add_options()("json", "JSON output");
+    add_filter_options(desc);
+  } else if (command == "exponents" || command == "phase" || command == "table" || command == "plot" ||
+             command == "report") {
+    add_fit_options(desc);
+    add_filter_options(desc);
+    add_exponent_options(desc);
+    if (command == "exponents" || command == "phase") desc.add_options()("json", "JSON output");
+    if (command == "table")
+      desc.add_options()("format", po::value<std::string>()->default_value("md"), "md, csv or tex")(
+          "which", po::value<std::string>()->default_value("both"), "1, 2 or both")(
+          "paper-dir", po::value<std::string>(), "folder of the paper's table1.csv and table2.csv");
+  } else {
+    throw InputError(fmt::format("unknown command '{}'\n{}", command, kUsage));
+  }
+  const Parsed p = parse(command, args, desc);
+  const po::variables_map& vm = p.vm;
+  if (vm.count("help")) {
+    std::cout << desc << "\n";
+    return kExitOk;
+  }
+  if (p.inputs.empty()) throw InputError("no RUN given");
+
+  if (command == "autocorr") {
+    if (p.inputs.size() != 1) throw InputError("autocorr takes exactly one RUN");
+    AutocorrOptions ao;
+    ao.direct = vm.count("direct") > 0;
+    ao.max_lag = vm["max-lag"].as<long>();
+    AutocorrResult r;
+    try {
+      run_directory_of(p.inputs[0]);
+      r = autocorrelate_run(p.inputs[0], ao);
+    } catch (const InputError&) {
+      throw;
+    } catch (const std::exception& e) {
+      throw InputError(fmt::format("'{}': {}", p.inputs[0], e.what()));
+    }
+    emit(vm, render_autocorr(r, p.inputs[0]));
+    return kExitOk;
+  }
+  if (command == "summary") {
+    if (vm.count("json") && vm.count("csv")) throw InputError("--json and --csv exclude each other");
+    const auto runs = load_inputs(p.inputs, load_options(vm, !vm.count("no-correlation")));
+    emit(vm, render_summary(runs, vm.count("json") ? "json" : vm.count("csv") ? "csv" : "table"));
+    return kExitOk;
+  }
+  if (command == "filter") {
+    const auto runs = load_inputs(p.inputs, load_options(vm, false));
+    emit(vm, render_filter(runs, filter_options(vm), vm.count("json") > 0));
+    return kExitOk;
+  }
+
+  const FilterOptions fo = filter_options(vm);
+  const bool include_rejected = vm.count("include-rejected") > 0;
+  if (out_dir && !vm.count("out")) throw InputError("--out DIR is required");
+  std::unique_ptr<StagingDir> staging;
+  if (out_dir) staging = std::make_unique<StagingDir>(vm["out"].as<std::string>());  // checks DIR first
+  const auto all = load_inputs(p.inputs, load_options(vm, true));
+  const auto runs = kept_runs(all, fo, include_rejected);
+  if (command == "fit") {
+    emit(vm, render_fits(runs, fit_options(vm), vm.count("collapse") > 0, vm.count("json") > 0));
+    return kExitOk;
+  }
+  ExponentOptions eo = exponent_options(vm);
+  if (command == "exponents") {
+    emit(vm, render_exponents(runs, eo, vm.count("json") > 0));
+    return kExitOk;
+  }
+  if (command == "phase") {
+    emit(vm, render_phase(runs, vm.count("json") > 0));
+    return kExitOk;
+  }
+  TableOptions to;
+  to.exponents = eo;
+  to.fit = fit_options(vm);
+  if (command == "table") {
+    to.format = vm["format"].as<std::string>();
+    if (to.format != "md" && to.format != "csv" && to.format != "tex")
+      throw InputError(fmt::format("--format '{}': md, csv or tex", to.format));
+    if (vm.count("paper-dir")) to.paper_dir = vm["paper-dir"].as<std::string>();
+    const std::string which = vm["which"].as<std::string>();
+    if (which != "1" && which != "2" && which != "both") throw InputError(fmt::format("--which '{}': 1, 2 or both", which));
+    std::string text;
+    if (which != "2") text += render_table1(runs, to);
+    if (which == "both") text += to.format == "csv" ? "\n" : "\n";
+    if (which != "1") text += render_table2(runs, to);
+    emit(vm, text);
+    return kExitOk;
+  }
+  PlotOptions po_;
+  po_.fit = to.fit;
+  if (command == "plot") {
+    write_plots(runs, staging->path(), po_);
+  } else {
+    ReportOptions ro;
+    ro.filter = fo;
+    ro.include_rejected = include_rejected;
+    ro.tables = to;
+    ro.plots = po_;
+    write_report(all, staging->path(), ro);
+  }
+  staging->commit();
+  return kExitOk;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  if (argc < 2 || std::string(argv[1]) == "--help" || std::string(argv[1]) == "-h") {
+    std::cout << kUsage;
+    return argc < 2 ? kExitBadInput : kExitOk;
+  }
+  const std::string command = argv[1];
+  const std::vector<std::string> args(argv + 2, argv + argc);
+  try {
+    return run(command, args);
+  } catch (const po::error& e) {
+    std::cerr << fmt::format("analyze {}: {}\n", command, e.what());
+    return kExitBadInput;
+  } catch (const InputError& e) {
+    std::cerr << fmt::format("analyze {}: {}\n", command, e.what());
+    return kExitBadInput;
+  } catch (const std::exception& e) {
+    std::cerr << fmt::format("analyze {}: error: {}\n", command, e.what());
+    return kExitFailure;
+  }
+}

@@ -1,0 +1,156 @@
+#include "plots.hpp"
+
+#include <fmt/format.h>
+
+#include <cmath>
+#include <cstdlib>
+#include <fstream>
+#include <sstream>
+
+#include "exponents.hpp"
+#include "phase_boundary.hpp"
+
+namespace granflow::analyze {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+struct Series {
+  std::string title;
+  std::vector<std::vector<double>> rows;  // x, y[, y error]
+};
+
+struct Plot {
+  std::string name, xlabel, ylabel;
+  bool logx = false, logy = false;
+  std::string style = "linespoints";
+  std::vector<Series> series;
+};
+
+std::string quote(const std::string& s) {
+  std::string q;
+  for (char c : s) q += c == '"' ? std::string("\\\"") : std::string(1, c);
+  return "\"" + q + "\"";
+}
+
+// Writes NAME.dat and appends the plot to the script; returns false when there is nothing to plot.
+bool emit(const Plot& p, const fs::path& dir, std::ostringstream& script) {
+  std::vector<const Series*> nonempty;
+  for (const Series& s : p.series)
+    if (!s.rows.empty()) nonempty.push_back(&s);
+  if (nonempty.empty()) return false;
+  std::ofstream dat(dir / (p.name + ".dat"));
+  for (const Series* s : nonempty) {
+    dat << "# " << s->title << '\n';
+    for (const auto& r : s->rows) {
+      for (std::size_t k = 0; k < r.size(); ++k) dat << (k ? " " : "") << fmt::format("{:.10g}", r[k]);
+      dat << '\n';
+    }
+    dat << "\n\n";
+  }
+  script << "set output " << quote(p.name + ".png") << "\nunset logscale\n";
+  if (p.logx) script << "set logscale x\n";
+  if (p.logy) script << "set logscale y\n";
+  script << "set xlabel " << quote(p.xlabel) << "\nset ylabel " << quote(p.ylabel) << "\nplot ";
+  for (std::size_t k = 0; k < nonempty.size(); ++k) {
+    const bool err = nonempty[k]->rows.front().size() >= 3;
+    script << (k ? ", \\\n     " : "") << quote(p.name + ".dat") << " index " << k << " using 1:2"
+           << (err ? ":3 with yerrorbars" : " with " + p.style) << " title " << quote(nonempty[k]->title);
+  }
+  script << "\n\n";
+  return true;
+}
+
+std::string mu_p_title(double m) { return fmt::format("mu_p = {}", m); }
+
+}  // namespace
+
+std::vector<std::string> write_plots(const std::vector<RunRecord>& runs, const fs::path& dir, const PlotOptions& o) {
+  std::vector<Plot> plots;
+  const auto groups = group_by_mu_p(runs);
+
+  Plot ct{"c_tilde", "strain eps", "C~(eps)", true, false, "lines", {}};
+  Plot col{"collapse", "eps / eps_v", "C~(eps)", true, false, "lines", {}};
+  Plot lever{"lever", "I", "L", true, true, "linespoints", {}};
+  Plot epsv{"eps_v", "I", "eps_v", true, true, "linespoints", {}};
+  Plot chi{"chi", "I", "chi (sliding fraction)", true, true, "linespoints", {}};
+  Plot mu{"mu", "I", "mu", true, false, "linespoints", {}};
+  Plot phi{"phi", "I", "phi", true, false, "linespoints", {}};
+  Plot ratio{"dissipation_ratio", "mu_p", "D_slid / D_coll", true, true, "points", {}};
+  Plot phase{"phase_diagram", "mu_p", "I", true, true, "points", {}};
+  Series frictionless{"frictionless runs", {}}, sliding{"sliding runs", {}}, rolling{"rolling runs", {}},
+      boundary{"I_c (D_slid = D_coll)", {}}, all_ratio{"runs", {}};
+
+  for (const auto& g : groups) {
+    const std::string title = mu_p_title(g.front().summary.mu_p);
+    std::vector<CorrelationCurve> curves;
+    std::vector<const RunRecord*> with_curve;
+    Series sl{title, {}}, se{title, {}}, sc{title, {}}, sm{title, {}}, sp{title, {}};
+    for (const RunRecord& r : g) {
+      const double i = r.summary.inertial_number;
+      if (r.correlation) {
+        Series s{fmt::format("mu_p = {}, I = {:.3g}", r.summary.mu_p, i), {}};
+        for (std::size_t k = 1; k < r.correlation->eps.size(); ++k)
+          s.rows.push_back({r.correlation->eps[k], r.correlation->c_tilde[k]});
+        ct.series.push_back(s);
+        curves.push_back(*r.correlation);
+        with_curve.push_back(&r);
+      }
+      sl.rows.push_back({i, r.summary.lever});
+      if (std::isfinite(r.eps_v())) se.rows.push_back({i, r.eps_v()});
+      if (r.summary.sliding_fraction > 0) sc.rows.push_back({i, r.summary.sliding_fraction});
+      sm.rows.push_back({i, r.summary.mu});
+      sp.rows.push_back({i, r.summary.phi});
+      if (r.summary.mu_p > 0) {
+        if (r.summary.dissipation_ratio > 0) all_ratio.rows.push_back({r.summary.mu_p, r.summary.dissipation_ratio});
+        const std::string reg = regime_of(r);
+        (reg == "sliding" ? sliding : reg == "rolling" ? rolling : frictionless).rows.push_back({r.summary.mu_p, i});
+      }
+    }
+    lever.series.push_back(sl);
+    epsv.series.push_back(se);
+    chi.series.push_back(sc);
+    mu.series.push_back(sm);
+    phi.series.push_back(sp);
+    if (!curves.empty()) {
+      const DecorrelationFit f = fit_collapse(curves, o.fit);
+      if (f.ok)
+        for (std::size_t c = 0; c < curves.size(); ++c) {
+          Series s{fmt::format("mu_p = {}, I = {:.3g}", with_curve[c]->summary.mu_p, with_curve[c]->summary.inertial_number), {}};
+          for (std::size_t k = 1; k < curves[c].eps.size(); ++k)
+            s.rows.push_back({curves[c].eps[k] / f.eps_v[c].value, curves[c].c_tilde[k]});
+          col.series.push_back(s);
+        }
+    }
+    if (g.front().summary.mu_p > 0)
+      for (const BoundaryPoint& b : phase_boundary(g))
+        if (b.found) boundary.rows.push_back({b.mu_p, b.i_c, std::isfinite(b.i_c_error) ? b.i_c_error : 0.0});
+  }
+  ratio.series.push_back(all_ratio);
+  phase.series = {frictionless, sliding, rolling, boundary};
+
+  std::ostringstream script;
+  script << "set terminal pngcairo size 900,650 enhanced font 'sans,11'\nset key outside right\nset grid\n\n";
+  std::vector<std::string> written;
+  for (const Plot* p : {&ct, &col, &lever, &epsv, &chi, &ratio, &mu, &phi, &phase})
+    if (emit(*p, dir, script)) written.push_back(p->name + ".png");
+  {
+    std::ofstream gp(dir / "plots.gp");
+    gp << script.str();
+  }
+  if (written.empty()) return written;
+  const std::string cmd = fmt::format("cd '{}' && {} plots.gp > gnuplot.log 2>&1", dir.string(), o.gnuplot);
+  const int rc = std::system(cmd.c_str());
+  if (rc != 0) {
+    std::ifstream log(dir / "gnuplot.log");
+    std::stringstream b;
+    b << log.rdbuf();
+    throw std::runtime_error(fmt::format("gnuplot failed (status {}): {}", rc, b.str()));
+  }
+  for (const std::string& w : written)
+    if (!fs::exists(dir / w)) throw std::runtime_error(fmt::format("gnuplot wrote no '{}'", w));
+  return written;
+}
+
+}  // namespace granflow::analyze

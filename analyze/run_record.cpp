@@ -1,0 +1,221 @@
+#include "run_record.hpp"
+
+#include <fmt/format.h>
+
+#include <cmath>
+#include <sstream>
+
+#include "error.hpp"
+
+namespace granflow::analyze {
+
+namespace {
+
+constexpr double kNan = std::numeric_limits<double>::quiet_NaN();
+
+// The double fields of Summary, by their §9 names.
+const std::vector<std::pair<const char*, double Summary::*>>& double_fields() {
+  static const std::vector<std::pair<const char*, double Summary::*>> f = {
+      {"mu_p", &Summary::mu_p},
+      {"inertial_number", &Summary::inertial_number},
+      {"inertial_number_target", &Summary::inertial_number_target},
+      {"delta", &Summary::delta},
+      {"restitution", &Summary::restitution},
+      {"mu", &Summary::mu},
+      {"mu_stress", &Summary::mu_stress},
+      {"phi", &Summary::phi},
+      {"lever", &Summary::lever},
+      {"sliding_fraction", &Summary::sliding_fraction},
+      {"zeta", &Summary::zeta},
+      {"lever_sliding", &Summary::lever_sliding},
+      {"dissipation_collisional", &Summary::dissipation_collisional},
+      {"dissipation_sliding", &Summary::dissipation_sliding},
+      {"dissipation_ratio", &Summary::dissipation_ratio},
+      {"energy_balance_residual", &Summary::energy_balance_residual},
+      {"shear_band_score", &Summary::shear_band_score},
+      {"wall_resonance_score", &Summary::wall_resonance_score},
+      {"strain", &Summary::strain},
+  };
+  return f;
+}
+
+nlohmann::json num(double x) { return std::isfinite(x) ? nlohmann::json(x) : nlohmann::json(nullptr); }
+
+double get_double(const nlohmann::json& j, const std::string& key, const std::string& source, bool required) {
+  if (!j.contains(key)) {
+    if (required) throw InputError(fmt::format("'{}': summary field '{}' is missing", source, key));
+    return kNan;
+  }
+  const auto& v = j.at(key);
+  if (v.is_null()) return kNan;
+  if (!v.is_number()) throw InputError(fmt::format("'{}': summary field '{}' is not a number", source, key));
+  return v.get<double>();
+}
+
+std::string fmt_double(double x) { return std::isfinite(x) ? fmt::format("{:.17g}", x) : std::string(""); }
+
+}  // namespace
+
+const std::vector<std::string>& estimated_fields() {
+  static const std::vector<std::string> f = {"inertial_number", "mu", "mu_stress", "phi", "lever",
+                                             "sliding_fraction", "zeta", "lever_sliding",
+                                             "dissipation_collisional", "dissipation_sliding", "dissipation_ratio"};
+  return f;
+}
+
+double RunRecord::value(const std::string& field) const {
+  for (const auto& [name, member] : double_fields())
+    if (field == name) return summary.*member;
+  if (field == "eps_v") return eps_v();
+  if (field == "grains") return summary.grains;
+  return kNan;
+}
+
+double RunRecord::error(const std::string& field) const {
+  if (field == "eps_v") return eps_v_error();
+  const auto it = estimates.find(field);
+  return it == estimates.end() ? kNan : it->second.error;
+}
+
+double RunRecord::eps_v() const { return fit && fit->ok ? fit->eps_v.at(0).value : kNan; }
+double RunRecord::eps_v_error() const { return fit && fit->ok ? fit->eps_v.at(0).error : kNan; }
+
+nlohmann::json to_json(const RunRecord& r) {
+  nlohmann::json j = granflow::to_json(r.summary);
+  j["source"] = r.source;
+  for (const std::string& f : estimated_fields()) {
+    const auto it = r.estimates.find(f);
+    j[f + "_error"] = num(it == r.estimates.end() ? kNan : it->second.error);
+    j[f + "_drift"] = num(it == r.estimates.end() ? kNan : it->second.drift);
+  }
+  j["stationarity_score"] = num(r.stationarity_score);
+  j["seed"] = r.seed;
+  j["parameter_hash"] = r.parameter_hash;
+  j["code_version"] = r.code_version;
+  if (r.fit) {
+    const DecorrelationFit& f = *r.fit;
+    j["fit_ok"] = f.ok;
+    j["fit_status"] = f.status;
+    j["eps_v"] = num(f.eps_v.empty() ? kNan : f.eps_v[0].value);
+    j["eps_v_error"] = num(f.eps_v.empty() ? kNan : f.eps_v[0].error);
+    j["eta"] = num(f.eta.value);
+    j["eta_error"] = num(f.eta.error);
+    j["nu"] = num(f.nu.value);
+    j["nu_error"] = num(f.nu.error);
+    j["fit_chi2_dof"] = num(f.chi2_dof);
+    j["fit_warnings"] = f.warnings;
+  }
+  if (r.correlation) j["correlation"] = {{"eps", r.correlation->eps}, {"c_tilde", r.correlation->c_tilde}};
+  return j;
+}
+
+RunRecord record_from_json(const nlohmann::json& j, const std::string& source) {
+  if (!j.is_object()) throw InputError(fmt::format("'{}': a summary row is not a JSON object", source));
+  RunRecord r;
+  r.source = j.contains("source") && j["source"].is_string() ? j["source"].get<std::string>() : source;
+  for (const auto& [name, member] : double_fields()) r.summary.*member = get_double(j, name, source, true);
+  r.summary.grains = static_cast<int>(get_double(j, "grains", source, true));
+  r.summary.samples = static_cast<std::size_t>(get_double(j, "samples", source, true));
+  if (!j.contains("homogeneous") || !j["homogeneous"].is_boolean())
+    throw InputError(fmt::format("'{}': summary field 'homogeneous' is missing or not true/false", source));
+  r.summary.homogeneous = j["homogeneous"].get<bool>();
+  for (const std::string& f : estimated_fields())
+    r.estimates[f] = {get_double(j, f + "_error", source, false), get_double(j, f + "_drift", source, false)};
+  r.stationarity_score = get_double(j, "stationarity_score", source, false);
+  if (j.contains("seed") && j["seed"].is_number_unsigned()) r.seed = j["seed"].get<std::uint64_t>();
+  if (j.contains("parameter_hash") && j["parameter_hash"].is_string()) r.parameter_hash = j["parameter_hash"];
+  if (j.contains("code_version") && j["code_version"].is_string()) r.code_version = j["code_version"];
+  if (j.contains("fit_ok")) {
+    DecorrelationFit f;
+    f.ok = j["fit_ok"].is_boolean() && j["fit_ok"].get<bool>();
+    if (j.contains("fit_status") && j["fit_status"].is_string()) f.status = j["fit_status"];
+    f.eps_v = {{get_double(j, "eps_v", source, false), get_double(j, "eps_v_error", source, false)}};
+    f.eta = {get_double(j, "eta", source, false), get_double(j, "eta_error", source, false)};
+    f.nu = {get_double(j, "nu", source, false), get_double(j, "nu_error", source, false)};
+    f.chi2_dof = get_double(j, "fit_chi2_dof", source, false);
+    if (j.contains("fit_warnings") && j["fit_warnings"].is_array())
+      for (const auto& w : j["fit_warnings"])
+        if (w.is_string()) f.warnings.push_back(w);
+    if (f.ok && !std::isfinite(f.eps_v[0].value))
+      throw InputError(fmt::format("'{}': fit_ok is true but eps_v is missing", source));
+    r.fit = f;
+  }
+  if (j.contains("correlation")) {
+    const auto& c = j["correlation"];
+    try {
+      CorrelationCurve curve{c.at("eps").get<std::vector<double>>(), c.at("c_tilde").get<std::vector<double>>()};
+      if (curve.eps.size() != curve.c_tilde.size()) throw InputError("lengths differ");
+      r.correlation = curve;
+    } catch (const std::exception& e) {
+      throw InputError(fmt::format("'{}': malformed correlation curve ({})", source, e.what()));
+    }
+  }
+  return r;
+}
+
+std::vector<std::string> csv_columns() {
+  std::vector<std::string> c;
+  for (const auto& [name, member] : double_fields()) c.push_back(name);
+  c.insert(c.end(), {"grains", "samples", "homogeneous"});
+  for (const std::string& f : estimated_fields()) c.push_back(f + "_error"), c.push_back(f + "_drift");
+  c.insert(c.end(), {"stationarity_score", "fit_ok", "eps_v", "eps_v_error", "eta", "eta_error", "nu", "nu_error",
+                     "fit_chi2_dof", "seed", "parameter_hash", "code_version", "source"});
+  return c;
+}
+
+std::string to_csv_row(const RunRecord& r) {
+  const nlohmann::json j = to_json(r);
+  std::ostringstream out;
+  bool first = true;
+  for (const std::string& c : csv_columns()) {
+    if (!first) out << ',';
+    first = false;
+    if (!j.contains(c) || j[c].is_null()) continue;
+    const auto& v = j[c];
+    if (v.is_boolean()) out << (v.get<bool>() ? "true" : "false");
+    else if (v.is_number_float()) out << fmt_double(v.get<double>());
+    else if (v.is_number()) out << v.dump();
+    else {
+      std::string s = v.get<std::string>();
+      if (s.find_first_of(",\"\n") != std::string::npos) {
+        std::string q = "\"";
+        for (char ch : s) q += ch == '"' ? std::string("\"\"") : std::string(1, ch);
+        s = q + "\"";
+      }
+      out << s;
+    }
+  }
+  return out.str();
+}
+
+RunRecord record_from_csv(const std::vector<std::string>& header, const std::vector<std::string>& row,
+                          const std::string& source) {
+  if (row.size() != header.size())
+    throw InputError(fmt::format("'{}': a row has {} cells, the header {}", source, row.size(), header.size()));
+  nlohmann::json j;
+  for (std::size_t k = 0; k < header.size(); ++k) {
+    const std::string& h = header[k];
+    const std::string& v = row[k];
+    if (v.empty()) {
+      j[h] = nullptr;
+    } else if (h == "homogeneous" || h == "fit_ok") {
+      if (v != "true" && v != "false") throw InputError(fmt::format("'{}': column {} is '{}', not true/false", source, h, v));
+      j[h] = v == "true";
+    } else if (h == "source" || h == "parameter_hash" || h == "code_version" || h == "fit_status") {
+      j[h] = v;
+    } else if (h == "seed") {
+      j[h] = std::stoull(v);
+    } else {
+      try {
+        std::size_t used = 0;
+        j[h] = std::stod(v, &used);
+        if (used != v.size()) throw std::invalid_argument(v);
+      } catch (const std::exception&) {
+        throw InputError(fmt::format("'{}': column {} is '{}', not a number", source, h, v));
+      }
+    }
+  }
+  return record_from_json(j, source);
+}
+
+}  // namespace granflow::analyze
