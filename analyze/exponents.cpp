@@ -136,8 +136,7 @@ std::vector<std::vector<RunRecord>> group_by_mu_p(const std::vector<RunRecord>& 
 
 ExponentSet exponents_for(const std::vector<RunRecord>& runs, const ExponentOptions& o) {
   ExponentSet e;
-  if (runs.empty()) return e;
-  e.mu_p = runs.front().summary.mu_p;
+  if (!runs.empty()) e.mu_p = runs.front().summary.mu_p;
   std::vector<double> i, lever, lever_err, ev, ev_err, chi, chi_err, ia, mu, mu_err;
   for (const RunRecord& r : runs) {
     const std::string regime = regime_of(r, o.regimes);

@@ -51,8 +51,8 @@ RunRecord load_run(const fs::path& path, const LoadOptions& o) {
   RunRecord r;
   r.source = path.string();
   try {
+    const TrajectoryBlocks reader(path);  // first: a bad trajectory is named before run.ini
     const Parameters p = run_dir::read_parameters(dir);
-    const TrajectoryBlocks reader(path);
     const ObservableSeries series = reader.reader().observables();
     if (series.samples() == 0) throw InputError("no production samples yet");
     r.summary = summarize(p, series);
@@ -155,7 +155,11 @@ std::vector<RunRecord> load_inputs(const std::vector<std::string>& inputs, const
     if (!fs::exists(p, ec)) throw InputError(fmt::format("'{}' does not exist", in));
     const std::string ext = p.extension().string();
     if (!fs::is_directory(p, ec) && (ext == ".json" || ext == ".csv")) {
-      for (RunRecord& r : load_summary_file(p)) out.push_back(std::move(r));
+      for (RunRecord& r : load_summary_file(p)) {
+        // A summary row with a correlation curve but no fit is fitted with the current options.
+        if (r.correlation && !r.fit) r.fit = fit_decorrelation(*r.correlation, o.fit);
+        out.push_back(std::move(r));
+      }
     } else {
       out.push_back(load_run(p, o));
     }

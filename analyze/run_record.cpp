@@ -114,8 +114,10 @@ RunRecord record_from_json(const nlohmann::json& j, const std::string& source) {
   RunRecord r;
   r.source = j.contains("source") && j["source"].is_string() ? j["source"].get<std::string>() : source;
   for (const auto& [name, member] : double_fields()) r.summary.*member = get_double(j, name, source, true);
-  r.summary.grains = static_cast<int>(get_double(j, "grains", source, true));
-  r.summary.samples = static_cast<std::size_t>(get_double(j, "samples", source, true));
+  const double grains = get_double(j, "grains", source, true), samples = get_double(j, "samples", source, true);
+  if (!(grains >= 0) || !(samples >= 0)) throw InputError(fmt::format("'{}': 'grains' and 'samples' must be counts", source));
+  r.summary.grains = static_cast<int>(grains);
+  r.summary.samples = static_cast<std::size_t>(samples);
   if (!j.contains("homogeneous") || !j["homogeneous"].is_boolean())
     throw InputError(fmt::format("'{}': summary field 'homogeneous' is missing or not true/false", source));
   r.summary.homogeneous = j["homogeneous"].get<bool>();

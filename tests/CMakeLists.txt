@@ -11,3 +11,18 @@ target_compile_definitions(granflow_tests PRIVATE GRANFLOW_SIM_BINARY="$<TARGET_
 add_dependencies(granflow_tests sim)
 include(GoogleTest)
 gtest_discover_tests(granflow_tests DISCOVERY_TIMEOUT 60)
+
+# The analyze program's tests (analyze/ links granflow_common only, never the engine).
+add_executable(granflow_analyze_tests
+  test_analyze_autocorr.cpp
+  test_analyze_fit.cpp
+  test_analyze_filter.cpp
+  test_analyze_exponents.cpp
+  test_analyze_tables.cpp
+  test_analyze_cli.cpp)
+target_link_libraries(granflow_analyze_tests PRIVATE granflow_analyze GTest::gtest_main)
+target_compile_options(granflow_analyze_tests PRIVATE ${GRANFLOW_WARNINGS})
+target_compile_definitions(granflow_analyze_tests PRIVATE GRANFLOW_ANALYZE_BINARY="$<TARGET_FILE:analyze>"
+                           GRANFLOW_SIM_BINARY="$<TARGET_FILE:sim>" GRANFLOW_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
+add_dependencies(granflow_analyze_tests analyze sim)
+gtest_discover_tests(granflow_analyze_tests DISCOVERY_TIMEOUT 60)

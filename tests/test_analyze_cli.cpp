@@ -1,0 +1,187 @@
+// The `analyze` program: every subcommand on bad input (missing, empty, non-HDF5, truncated,
+// wrong layout) exits 2 naming the file and leaves no output; end to end on a synthetic archive,
+// tables rebuilt from a summary file equal those from the runs.
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+
+#include "analyze_fixtures.hpp"
+#include "h5.hpp"
+
+namespace fs = std::filesystem;
+
+namespace {
+
+struct Result {
+  int status;
+  std::string out, err;
+};
+
+std::string slurp(const fs::path& f) {
+  std::ifstream in(f);
+  std::stringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
+class AnalyzeCli : public ::testing::Test {
+ protected:
+  fs::path dir_ = fs::temp_directory_path() / ("granflow-analyze-cli-" + std::to_string(::getpid()));
+  void SetUp() override {
+    fs::remove_all(dir_);
+    fs::create_directories(dir_);
+  }
+  void TearDown() override { fs::remove_all(dir_); }
+  Result run(const std::string& args) {
+    const std::string cmd = std::string(GRANFLOW_ANALYZE_BINARY) + " " + args + " > " + (dir_ / "stdout").string() +
+                            " 2> " + (dir_ / "stderr").string();
+    const int rc = std::system(cmd.c_str());
+    return {WIFEXITED(rc) ? WEXITSTATUS(rc) : -1, slurp(dir_ / "stdout"), slurp(dir_ / "stderr")};
+  }
+};
+
+const std::vector<std::string> kCommands = {"summary", "autocorr", "fit", "filter", "exponents",
+                                            "table", "phase", "plot", "report"};
+
+}  // namespace
+
+TEST_F(AnalyzeCli, BadInputsExit2NamingTheFileWithoutOutput) {
+  // The bad inputs.
+  const fs::path missing = dir_ / "no-such-run";
+  const fs::path empty_dir = dir_ / "empty-run";
+  fs::create_directories(empty_dir);
+  const fs::path empty_file = dir_ / "empty.h5";
+  std::ofstream(empty_file).close();
+  const fs::path text = dir_ / "text-run";
+  fs::create_directories(text);
+  {
+    granflow::testing::SyntheticRun s;
+    s.p.grains = 60;
+    s.frames = 8;
+    granflow::testing::write_synthetic_run(text, s);
+    std::ofstream(text / "trajectory.h5") << "this is not HDF5\n";
+  }
+  const fs::path truncated = dir_ / "truncated-run";
+  {
+    granflow::testing::SyntheticRun s;
+    s.p.grains = 60;
+    s.frames = 8;
+    granflow::testing::write_synthetic_run(truncated, s);
+    fs::resize_file(truncated / "trajectory.h5", fs::file_size(truncated / "trajectory.h5") / 2);
+  }
+  const fs::path truncated_segment = dir_ / "truncated-segment-run";
+  {
+    granflow::testing::SyntheticRun s;
+    s.p.grains = 60;
+    s.frames = 8;
+    granflow::testing::write_synthetic_run(truncated_segment, s);
+    const fs::path seg = truncated_segment / "segments" / "segment-000000.h5";
+    fs::resize_file(seg, fs::file_size(seg) / 3);
+  }
+  const fs::path wrong = dir_ / "wrong-run";
+  {
+    granflow::testing::SyntheticRun s;
+    s.p.grains = 60;
+    s.frames = 8;
+    granflow::testing::write_synthetic_run(wrong, s);
+    fs::remove(wrong / "trajectory.h5");
+    granflow::h5::File f = granflow::h5::File::create(wrong / "trajectory.h5");
+    granflow::h5::write(f, "/data", std::vector<double>{1, 2, 3});
+  }
+  const fs::path empty_json = dir_ / "empty.json";
+  std::ofstream(empty_json).close();
+  const fs::path bad_json = dir_ / "bad.json";
+  std::ofstream(bad_json) << "[{\"mu_p\": 0.3}]";
+
+  struct Case {
+    fs::path input, named;
+  };
+  const std::vector<Case> cases = {{missing, missing},
+                                   {empty_dir, empty_dir},
+                                   {empty_file, empty_file},
+                                   {text, text / "trajectory.h5"},
+                                   {truncated, truncated / "trajectory.h5"},
+                                   {truncated_segment, truncated_segment},
+                                   {wrong / "trajectory.h5", wrong / "trajectory.h5"},
+                                   {empty_json, empty_json},
+                                   {bad_json, bad_json}};
+  for (const std::string& command : kCommands)
+    for (const Case& c : cases) {
+      if (command == "autocorr" && c.input.extension() == ".json") continue;  // autocorr reads runs only
+      const fs::path out = dir_ / "out";
+      const bool out_dir = command == "plot" || command == "report";
+      const Result r = run(command + " " + c.input.string() + " --out " + out.string());
+      EXPECT_EQ(r.status, 2) << command << " " << c.input << ": " << r.err;
+      EXPECT_NE(r.err.find(c.named.string()), std::string::npos) << command << " " << c.input << ": " << r.err;
+      EXPECT_FALSE(fs::exists(out)) << command << " " << c.input;
+      EXPECT_TRUE(r.out.empty()) << command;
+      // Nothing staged is left behind either.
+      for (const auto& e : fs::directory_iterator(dir_))
+        EXPECT_EQ(e.path().filename().string().find(".out.tmp"), std::string::npos) << command;
+      (void)out_dir;
+    }
+}
+
+TEST_F(AnalyzeCli, UsageErrorsExit2) {
+  EXPECT_EQ(run("").status, 2);
+  EXPECT_EQ(run("nonsense x").status, 2);
+  EXPECT_EQ(run("summary").status, 2);
+  EXPECT_EQ(run("fit x --nu banana").status, 2);
+  EXPECT_EQ(run("plot " + dir_.string()).status, 2);  // --out DIR is required
+}
+
+TEST_F(AnalyzeCli, EndToEndOnSyntheticArchives) {
+  // Three runs of one mu_p with AR(1) velocities decorrelating over different numbers of frames.
+  std::vector<std::string> runs;
+  const double frame_strain[] = {2e-4, 4e-4, 8e-4};
+  for (int k = 0; k < 3; ++k) {
+    granflow::testing::SyntheticRun s;
+    s.p.grains = 60;
+    s.p.inertial_number = 1e-3 * (1 << k);
+    s.frames = 400;
+    s.frame_strain = frame_strain[k];
+    s.lever = 4.0 / (1 << k);
+    s.noise_seed = 10 + k;
+    const fs::path d = dir_ / ("run" + std::to_string(k));
+    granflow::testing::write_synthetic_run(d, s);
+    runs.push_back(d.string());
+  }
+  const std::string all = runs[0] + " " + runs[1] + " " + runs[2];
+  Result r = run("summary " + all + " --json --out " + (dir_ / "s.json").string());
+  ASSERT_EQ(r.status, 0) << r.err;
+  r = run("summary " + all + " --csv --out " + (dir_ / "s.csv").string());
+  ASSERT_EQ(r.status, 0) << r.err;
+  const Result from_runs = run("table " + all + " --format csv");
+  ASSERT_EQ(from_runs.status, 0) << from_runs.err;
+  const Result from_json = run("table " + (dir_ / "s.json").string() + " --format csv");
+  ASSERT_EQ(from_json.status, 0) << from_json.err;
+  EXPECT_EQ(from_runs.out, from_json.out);
+  // The CSV summary has no curves: Table I is the same, Table II cannot be made from it.
+  const Result t1_csv = run("table " + (dir_ / "s.csv").string() + " --format csv --which 1");
+  const Result t1_runs = run("table " + all + " --format csv --which 1");
+  EXPECT_EQ(t1_csv.out, t1_runs.out);
+  for (const std::string c : {"fit", "filter", "exponents", "phase"}) {
+    r = run(c + " " + all);
+    EXPECT_EQ(r.status, 0) << c << ": " << r.err;
+    EXPECT_FALSE(r.out.empty()) << c;
+  }
+  r = run("fit " + all + " --collapse");
+  EXPECT_EQ(r.status, 0) << r.err;
+  r = run("autocorr " + runs[0] + " --out " + (dir_ / "c.csv").string());
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_NE(slurp(dir_ / "c.csv").find("eps,C,C_tilde,origins"), std::string::npos);
+  r = run("report " + all + " --out " + (dir_ / "report").string());
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_TRUE(fs::exists(dir_ / "report" / "index.md"));
+  EXPECT_TRUE(fs::exists(dir_ / "report" / "table1.tex"));
+  EXPECT_TRUE(fs::exists(dir_ / "report" / "plots" / "c_tilde.png"));
+  EXPECT_NE(slurp(dir_ / "report" / "index.md").find("Provenance"), std::string::npos);
+  // An existing non-empty --out folder is refused, untouched.
+  r = run("plot " + all + " --out " + (dir_ / "report").string());
+  EXPECT_EQ(r.status, 2);
+  EXPECT_TRUE(fs::exists(dir_ / "report" / "index.md"));
+}

@@ -1,0 +1,53 @@
+// Tables I and II regenerated from the committed summaries under data/test-summaries equal the
+// committed expected files (regenerate them with the commands in data/test-summaries/README.md
+// when the analysis changes on purpose).
+#include <gtest/gtest.h>
+
+#include <fstream>
+#include <sstream>
+
+#include "homogeneity.hpp"
+#include "inputs.hpp"
+#include "tables.hpp"
+
+using namespace granflow::analyze;
+
+namespace {
+std::string slurp(const std::string& f) {
+  std::ifstream in(f);
+  std::stringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+const std::string kDir = std::string(GRANFLOW_SOURCE_DIR) + "/data/test-summaries/";
+}  // namespace
+
+TEST(AnalyzeTables, RegeneratedFromCommittedSummaries) {
+  const auto all = load_inputs({kDir + "summaries.json"}, {});
+  ASSERT_EQ(all.size(), 27u);
+  const auto kept = kept_runs(all, {}, false);
+  EXPECT_EQ(kept.size(), 26u);  // one run has a shear band
+  TableOptions o;
+  o.paper_dir = std::string(GRANFLOW_SOURCE_DIR) + "/data/paper";
+  for (const char* format : {"md", "csv", "tex"}) {
+    o.format = format;
+    EXPECT_EQ(render_table1(kept, o), slurp(kDir + "expected-table1." + format)) << format;
+    EXPECT_EQ(render_table2(kept, o), slurp(kDir + "expected-table2." + format)) << format;
+  }
+}
+
+TEST(AnalyzeTables, PaperValuesAreTranscribed) {
+  const auto t1 = read_paper_table1(default_paper_dir() / "table1.csv");
+  ASSERT_EQ(t1.size(), 9u);
+  EXPECT_EQ(t1[1].measured, "1.10");
+  EXPECT_EQ(t1[5].exponent, "alpha_mu");
+  const auto t2 = read_paper_table2(default_paper_dir() / "table2.csv");
+  ASSERT_EQ(t2.size(), 9u);
+  EXPECT_EQ(t2.back().eta, "0.75");
+}
+
+TEST(AnalyzeTables, ErrorsToTwoDigits) {
+  EXPECT_EQ(format_with_error(0.4837, 0.0312), "0.484 ± 0.031");
+  EXPECT_EQ(format_with_error(1.2, 0.31), "1.20 ± 0.31");
+  EXPECT_EQ(format_with_error(12.34, 1.5), "12.3 ± 1.5");
+}
