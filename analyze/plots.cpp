@@ -131,7 +131,7 @@ std::vector<std::string> write_plots(const std::vector<RunRecord>& runs, const f
   phase.series = {frictionless, sliding, rolling, boundary};
 
   std::ostringstream script;
-  script << "set terminal pngcairo size 900,650 enhanced font 'sans,11'\nset key outside right\nset grid\n\n";
+  script << "set terminal pngcairo size 900,650 noenhanced font 'sans,11'\nset key outside right\nset grid\n\n";
   std::vector<std::string> written;
   for (const Plot* p : {&ct, &col, &lever, &epsv, &chi, &ratio, &mu, &phi, &phase})
     if (emit(*p, dir, script)) written.push_back(p->name + ".png");
