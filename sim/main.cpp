@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "bench.hpp"
+#include "campaign.hpp"
 #include "error.hpp"
 #include "parameter_options.hpp"
 #include "run.hpp"
@@ -26,6 +27,7 @@ commands:
   resume  DIR [--production-strain X]                  continue from the newest valid checkpoint
   status  DIR [--json]                                 stage, strain, progress and averages of a run
   bench   [--grains N] [--steps S] [--threads T]       time the steady-shear benchmark case
+  campaign FILE.ini [--jobs K] [--dry-run] [--status] [--slurm]   a grid of runs, locally or on SLURM
 
 `sim <command> --help` lists a command's options.
 )";
@@ -135,6 +137,42 @@ int cmd_bench(const std::vector<std::string>& args) {
   return kExitOk;
 }
 
+int cmd_campaign(const std::vector<std::string>& args) {
+  campaign::Options o;
+  po::options_description desc("sim campaign FILE.ini (grid format: data/campaigns/*.ini, README)");
+  desc.add_options()("help,h", "show this help")("file", po::value<std::string>()->value_name("FILE.ini"), "campaign file")(
+      "jobs", po::value<int>(&o.jobs)->default_value(1), "runs at a time on this machine")(
+      "threads-per-run", po::value<int>(&o.threads_per_run)->default_value(0), "threads of each run (0 = cores / jobs)")(
+      "out", po::value<std::string>()->value_name("DIR"), "campaign folder (default: [campaign] out, else campaigns/NAME)")(
+      "dry-run", "print the runs and their estimated cost; write nothing")(
+      "ns-per-particle-step", po::value<double>()->value_name("X"), "speed for the estimates (default: a short sim bench)")(
+      "status", "done/running/failed/pending and an ETA")("json", "with --status: one JSON object")(
+      "slurm", "write CAMPAIGN/slurm.sh, a job array with one task per run")(
+      "partition", po::value<std::string>(&o.slurm_options.partition), "--slurm: partition")(
+      "time", po::value<std::string>(&o.slurm_options.time)->default_value(o.slurm_options.time),
+      "--slurm: time limit of one task")("account", po::value<std::string>(&o.slurm_options.account), "--slurm: account")(
+      "cpus-per-task", po::value<int>(&o.slurm_options.cpus_per_task)->default_value(1), "--slurm: threads of each run")(
+      "sbatch", po::value<std::vector<std::string>>(&o.slurm_options.extra)->value_name("OPTION"),
+      "--slurm: one more #SBATCH option (repeatable), e.g. --sbatch=--qos=long");
+  po::positional_options_description pos;
+  pos.add("file", 1);
+  po::variables_map vm = parse(args, desc, &pos);
+  if (vm.count("help")) {
+    std::cout << desc << "\n";
+    return kExitOk;
+  }
+  po::notify(vm);
+  if (!vm.count("file")) throw InputError("a campaign file is required: sim campaign FILE.ini");
+  o.file = vm["file"].as<std::string>();
+  if (vm.count("out")) o.out = vm["out"].as<std::string>();
+  if (vm.count("ns-per-particle-step")) o.ns_per_particle_step = vm["ns-per-particle-step"].as<double>();
+  o.dry_run = vm.count("dry-run") > 0;
+  o.status = vm.count("status") > 0;
+  o.json = vm.count("json") > 0;
+  o.slurm = vm.count("slurm") > 0;
+  return campaign::execute_campaign(o);
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -154,6 +192,7 @@ int main(int argc, char** argv) {
     if (command == "resume") return cmd_resume(args);
     if (command == "status") return cmd_status(args);
     if (command == "bench") return cmd_bench(args);
+    if (command == "campaign") return cmd_campaign(args);
     std::cerr << fmt::format("sim: unknown command '{}'\n\n{}", command, kUsage);
     return kExitBadInput;
   } catch (const po::error& e) {

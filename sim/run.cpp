@@ -12,6 +12,7 @@
 #include <iostream>
 #include <memory>
 
+#include "campaign.hpp"
 #include "checkpoint.hpp"
 #include "error.hpp"
 #include "parameter_options.hpp"
@@ -409,6 +410,7 @@ int execute_resume(const fs::path& dir, const ResumeOptions& o) {
 }
 
 int print_status(const fs::path& dir, bool json) {
+  if (campaign::is_campaign_dir(dir)) return campaign::print_campaign_status(dir, json);
   const Parameters p = run_dir::read_parameters(dir);
   nlohmann::json j = run_dir::read_status(dir);
   if (fs::exists(dir / kTrajectoryFile)) {

@@ -1,0 +1,1122 @@
+#include "campaign.hpp"
+
+#include <fcntl.h>
+#include <fmt/format.h>
+#include <sys/file.h>
+#include <sys/prctl.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <cerrno>
+#include <charconv>
+#include <chrono>
+#include <cmath>
+#include <csignal>
+#include <cstring>
+#include <fstream>
+#include <iostream>
+#include <map>
+#include <numbers>
+#include <set>
+#include <sstream>
+#include <thread>
+
+#include <nlohmann/json.hpp>
+
+#include "error.hpp"
+#include "parameter_options.hpp"
+#include "preparation.hpp"
+#include "run_directory.hpp"
+#include "granflow/version.hpp"
+
+namespace fs = std::filesystem;
+namespace po = boost::program_options;
+using nlohmann::json;
+
+namespace granflow::campaign {
+
+namespace {
+
+// ---------------------------------------------------------------------------------------------
+// The campaign file
+
+// The grid keys (option names), with the prefix each gets in a run directory's name.
+struct Axis {
+  const char* key;
+  const char* prefix;
+  bool integer;
+};
+constexpr Axis kAxes[] = {{"mu-p", "mu", false},      {"inertial-number", "I", false}, {"grains", "N", true},
+                          {"delta", "D", false},      {"restitution", "e", false},     {"seed", "s", true}};
+
+std::string trim(std::string s) {
+  const auto first = s.find_first_not_of(" \t\r");
+  if (first == std::string::npos) return "";
+  const auto last = s.find_last_not_of(" \t\r");
+  return s.substr(first, last - first + 1);
+}
+
+double parse_double(const std::string& text, const std::string& where) {
+  const std::string t = trim(text);
+  double v = 0;
+  const char* first = t.data();
+  const char* last = t.data() + t.size();
+  if (first < last && *first == '+') ++first;
+  auto [ptr, ec] = std::from_chars(first, last, v);
+  if (ec != std::errc() || ptr != last || first == last || !std::isfinite(v))
+    throw InputError(fmt::format("{}: '{}' is not a number", where, t));
+  return v;
+}
+
+// 10^x for a decimal exponent x (rounded to 1e-9, so that logrange(-4.1, -1.3, 0.2) gives 10^-3.5,
+// not 10^-3.4999999999999996), computed in long double so that the result is the double nearest
+// the true value: `10^-3.8` is 1.5848931924611134e-4, the default Delta, bit for bit (std::pow is
+// one ulp off there).
+double pow10_clean(long double exponent) {
+  return static_cast<double>(std::pow(10.0L, std::round(exponent * 1e9L) / 1e9L));
+}
+
+long double parse_long_double(const std::string& text, const std::string& where) {
+  const std::string t = trim(text);
+  char* end = nullptr;
+  errno = 0;
+  const long double v = std::strtold(t.c_str(), &end);
+  if (t.empty() || end != t.c_str() + t.size() || errno != 0 || !std::isfinite(v) || t.find_first_of("xXnN") != std::string::npos)
+    throw InputError(fmt::format("{}: '{}' is not a number", where, t));
+  return v;
+}
+
+double parse_number_item(const std::string& text, const std::string& where) {
+  const std::string t = trim(text);
+  if (t.rfind("10^", 0) == 0) return pow10_clean(parse_long_double(t.substr(3), where));
+  return parse_double(t, where);
+}
+
+// Splits at commas that are not inside parentheses.
+std::vector<std::string> split_items(const std::string& text, const std::string& where) {
+  std::vector<std::string> items;
+  std::string cur;
+  int depth = 0;
+  for (char c : text) {
+    if (c == '(') ++depth;
+    if (c == ')' && --depth < 0) throw InputError(fmt::format("{}: unbalanced ')' in '{}'", where, trim(text)));
+    if (c == ',' && depth == 0) {
+      items.push_back(trim(cur));
+      cur.clear();
+    } else {
+      cur += c;
+    }
+  }
+  if (depth != 0) throw InputError(fmt::format("{}: unbalanced '(' in '{}'", where, trim(text)));
+  items.push_back(trim(cur));
+  return items;
+}
+
+std::vector<double> expand_range(const std::string& item, const std::string& where, bool logarithmic) {
+  const std::string fname = logarithmic ? "logrange" : "range";
+  const auto open = item.find('('), close = item.rfind(')');
+  if (close != item.size() - 1 || trim(item.substr(0, open)) != fname)
+    throw InputError(fmt::format("{}: '{}' is malformed; write {}(FROM, TO, STEP)", where, item, fname));
+  const auto args = split_items(item.substr(open + 1, close - open - 1), where);
+  if (args.size() != 3)
+    throw InputError(fmt::format("{}: {}(FROM, TO, STEP) takes 3 numbers, '{}' has {}", where, fname, item, args.size()));
+  const long double from = parse_long_double(args[0], where), to = parse_long_double(args[1], where),
+                    step = parse_long_double(args[2], where);
+  if (!(step > 0)) throw InputError(fmt::format("{}: the STEP of '{}' must be > 0", where, item));
+  if (to < from) throw InputError(fmt::format("{}: '{}' runs backwards (TO < FROM)", where, item));
+  const long double count = std::floor((to - from) / step + 1e-9L) + 1;
+  if (count > 100000)
+    throw InputError(fmt::format("{}: '{}' has {} values (at most 100000)", where, item, static_cast<double>(count)));
+  std::vector<double> out;
+  for (int k = 0; k < static_cast<int>(count); ++k) {
+    const long double x = std::round((from + k * step) * 1e9L) / 1e9L;
+    out.push_back(logarithmic ? pow10_clean(x) : static_cast<double>(x));
+  }
+  return out;
+}
+
+struct Entry {
+  std::string value;
+  int line = 0;
+};
+struct Sections {
+  std::map<std::string, Entry> campaign, grid, run;
+};
+
+Sections read_sections(const fs::path& file, std::string& text) {
+  std::ifstream in(file);
+  std::error_code ec;
+  if (!in || fs::is_directory(file, ec)) throw InputError(fmt::format("cannot read campaign file '{}'", file.string()));
+  std::stringstream ss;
+  ss << in.rdbuf();
+  text = ss.str();
+  Sections s;
+  std::map<std::string, Entry>* current = nullptr;
+  std::string section;
+  std::istringstream lines(text);
+  std::string raw;
+  int n = 0;
+  while (std::getline(lines, raw)) {
+    ++n;
+    std::string line = raw;
+    // Comments: a line starting with # or ;, or " #" / " ;" after a value.
+    for (std::size_t k = 0; k < line.size(); ++k)
+      if ((line[k] == '#' || line[k] == ';') && (k == 0 || line[k - 1] == ' ' || line[k - 1] == '\t')) {
+        line.resize(k);
+        break;
+      }
+    line = trim(line);
+    if (line.empty()) continue;
+    const std::string at = fmt::format("campaign file '{}', line {}", file.string(), n);
+    if (line.front() == '[') {
+      if (line.back() != ']') throw InputError(fmt::format("{}: malformed section header '{}'", at, line));
+      section = trim(line.substr(1, line.size() - 2));
+      if (section == "campaign") current = &s.campaign;
+      else if (section == "grid") current = &s.grid;
+      else if (section == "run") current = &s.run;
+      else throw InputError(fmt::format("{}: unknown section [{}] (known: [campaign], [grid], [run])", at, section));
+      continue;
+    }
+    const auto eq = line.find('=');
+    if (eq == std::string::npos) throw InputError(fmt::format("{}: expected 'key = value', got '{}'", at, line));
+    const std::string key = trim(line.substr(0, eq)), value = trim(line.substr(eq + 1));
+    if (!current) throw InputError(fmt::format("{}: key '{}' comes before any section ([campaign], [grid] or [run])", at, key));
+    if (key.empty()) throw InputError(fmt::format("{}: a key is missing before '='", at));
+    if (value.empty()) throw InputError(fmt::format("{}: key '{}' has no value", at, key));
+    if (current->count(key))
+      throw InputError(fmt::format("{}: key '{}' is given twice in [{}] (first on line {})", at, key, section,
+                                   current->at(key).line));
+    (*current)[key] = Entry{value, n};
+  }
+  return s;
+}
+
+std::string point_value_text(double v, bool integer) {
+  return integer ? fmt::format("{}", static_cast<long long>(v)) : exact_decimal(v);
+}
+
+std::string name_part(const Axis& a, double v) {
+  std::string s = a.integer ? fmt::format("{}{}", a.prefix, static_cast<long long>(v)) : fmt::format("{}{:.4g}", a.prefix, v);
+  return s;
+}
+
+// ---------------------------------------------------------------------------------------------
+// Small helpers for the campaign folder
+
+fs::path self_binary() {
+  std::error_code ec;
+  fs::path p = fs::read_symlink("/proc/self/exe", ec);
+  if (ec) throw IoError("cannot resolve /proc/self/exe");
+  return p;
+}
+
+std::string read_text(const fs::path& file) {
+  std::ifstream in(file, std::ios::binary);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+std::optional<json> read_json(const fs::path& file) {
+  std::ifstream in(file);
+  if (!in) return std::nullopt;
+  try {
+    return json::parse(in);
+  } catch (const json::exception&) {
+    return std::nullopt;  // being rewritten, or damaged: treat as absent
+  }
+}
+
+std::string format_duration(double s) {
+  if (!std::isfinite(s)) return "--";
+  const long t = std::lround(s);
+  return fmt::format("{}:{:02}:{:02}", t / 3600, (t / 60) % 60, t % 60);
+}
+
+bool has_checkpoint(const fs::path& run) {
+  std::error_code ec;
+  for (const char* f : {"checkpoint.h5", "checkpoint.prev.h5", "checkpoint.new.h5"})
+    if (fs::exists(run / "checkpoints" / f, ec)) return true;
+  return false;
+}
+
+// A run's state as seen from its files.
+enum class State { kDone, kRunning, kFailed, kPending };
+const char* state_name(State s) {
+  switch (s) {
+    case State::kDone: return "done";
+    case State::kRunning: return "running";
+    case State::kFailed: return "failed";
+    case State::kPending: return "pending";
+  }
+  return "?";
+}
+
+struct RunView {
+  std::string name;
+  Parameters params;
+  Cost cost;
+  State state = State::kPending;
+  std::optional<json> status;  // status.json
+  std::string failure;         // state/NAME.failed
+  double remaining_particle_steps = 0;
+  double progress = 0;  // estimated fraction of the run's steps done
+};
+
+bool process_runs(long pid, const std::string& needle) {
+  if (pid <= 0) return false;
+  if (::kill(static_cast<pid_t>(pid), 0) != 0 && errno != EPERM) return false;
+  std::string cmdline = read_text(fmt::format("/proc/{}/cmdline", pid));
+  std::replace(cmdline.begin(), cmdline.end(), '\0', ' ');
+  return cmdline.find(needle) != std::string::npos;
+}
+
+double seconds_since_modified(const fs::path& f) {
+  std::error_code ec;
+  const auto t = fs::last_write_time(f, ec);
+  if (ec) return INFINITY;
+  return std::chrono::duration<double>(fs::file_time_type::clock::now() - t).count();
+}
+
+// Whether the last line of run.log says the run stopped after a signal's checkpoint.
+bool stopped_cleanly(const fs::path& log) {
+  std::string text = read_text(log);
+  while (!text.empty() && text.back() == '\n') text.pop_back();
+  const auto nl = text.rfind('\n');
+  return text.find("interrupted by signal", nl == std::string::npos ? 0 : nl) != std::string::npos;
+}
+
+RunView inspect(const fs::path& dir, const Point& point) {
+  RunView v;
+  v.name = point.name;
+  v.params = point.params;
+  v.cost = estimate_cost(point.params);
+  const fs::path run = dir / "runs" / point.name;
+  v.status = read_json(run / run_dir::kStatus);
+  const fs::path failed = dir / "state" / (point.name + ".failed");
+  std::error_code ec;
+  const bool finished = v.status && v.status->value("finished", false);
+  if (finished) {
+    v.state = State::kDone;
+  } else if (v.status && process_runs(v.status->value("pid", 0L), "runs/" + point.name)) {
+    v.state = State::kRunning;
+  } else if (fs::exists(run, ec) && !stopped_cleanly(run / run_dir::kLog) &&
+             std::min(seconds_since_modified(run / run_dir::kStatus), seconds_since_modified(run / run_dir::kLog)) < 60) {
+    v.state = State::kRunning;  // elsewhere (another node of a cluster), or just started
+  } else if (fs::exists(failed, ec)) {
+    v.state = State::kFailed;
+    v.failure = trim(read_text(failed));
+  }
+  // Remaining work: exact once shear has started (strain is known), estimated before.
+  const double total = v.cost.particle_steps();
+  if (v.state == State::kDone) {
+    v.remaining_particle_steps = 0;
+  } else if (v.status) {
+    const std::string stage = v.status->value("stage", "");
+    const double step = v.status->value("step", 0.0);
+    const double strain_per_step = v.params.shear_rate() * v.params.time_step();
+    const double strain = v.status->value("strain", 0.0);
+    double steps_left = 0;
+    if (stage == "gas" || stage == "compaction")
+      steps_left = std::max(static_cast<double>(v.cost.compaction_steps) - step, 0.0) + static_cast<double>(v.cost.shear_steps);
+    else
+      steps_left = std::max(0.0, (v.params.resolved_pre_strain() + v.params.production_strain - strain) / strain_per_step);
+    v.remaining_particle_steps = std::min(total, steps_left * static_cast<double>(v.cost.particles));
+  } else {
+    v.remaining_particle_steps = total;
+  }
+  v.progress = total > 0 ? 1.0 - v.remaining_particle_steps / total : 1.0;
+  return v;
+}
+
+// ---------------------------------------------------------------------------------------------
+// Speed: a short `sim bench` run as a child process
+
+struct Speed {
+  double ns_per_particle_step = 0;
+  int threads = 1;
+  std::string how;
+};
+
+Speed measure_speed(const fs::path& sim, int threads) {
+  const std::string cmd = fmt::format("'{}' bench --grains 500 --steps 4000 --prepare-strain 0 --threads {} 2>/dev/null",
+                                      sim.string(), threads);
+  std::FILE* f = ::popen(cmd.c_str(), "r");
+  if (!f) throw IoError("cannot start sim bench");
+  std::string out;
+  char buf[256];
+  while (std::fgets(buf, sizeof buf, f)) out += buf;
+  const int rc = ::pclose(f);
+  Speed s;
+  s.threads = threads;
+  s.how = fmt::format("sim bench --grains 500 --steps 4000 --threads {}, measured now", threads);
+  const auto at = out.find("ns_per_particle_step=");
+  if (rc != 0 || at == std::string::npos) throw IoError(fmt::format("sim bench failed: {}", trim(out)));
+  s.ns_per_particle_step = std::strtod(out.c_str() + at + std::strlen("ns_per_particle_step="), nullptr);
+  return s;
+}
+
+int cores() { return std::max(1u, std::thread::hardware_concurrency()); }
+
+int resolve_threads(const Options& o) { return o.threads_per_run > 0 ? o.threads_per_run : std::max(1, cores() / o.jobs); }
+
+// ---------------------------------------------------------------------------------------------
+// The campaign folder
+
+std::string config_name(const Point& p) { return p.name + ".ini"; }
+
+json expansion_json(const Campaign& c) {
+  json runs = json::array();
+  for (std::size_t k = 0; k < c.points.size(); ++k) {
+    const Point& p = c.points[k];
+    const Cost cost = estimate_cost(p.params);
+    runs.push_back({{"index", k},
+                    {"name", p.name},
+                    {"parameter_hash", parameter_hash(p.params)},
+                    {"mu_p", p.params.mu_p},
+                    {"inertial_number", p.params.inertial_number},
+                    {"grains", p.params.grains},
+                    {"delta", p.params.delta},
+                    {"restitution", p.params.restitution},
+                    {"seed", p.params.seed},
+                    {"particles", cost.particles},
+                    {"estimated_steps", cost.steps()},
+                    {"estimated_particle_steps", cost.particle_steps()}});
+  }
+  return runs;
+}
+
+// Checks that an existing folder is this campaign's (same runs, same parameters). Reads only.
+void check_existing(const Campaign& c) {
+  std::error_code ec;
+  if (!fs::exists(c.out, ec)) return;
+  if (!fs::is_directory(c.out, ec))
+    throw InputError(fmt::format("campaign folder '{}' exists and is not a directory", c.out.string()));
+  if (!is_campaign_dir(c.out)) {
+    if (!fs::is_empty(c.out, ec))
+      throw InputError(fmt::format("'{}' exists, is not empty and is not a campaign folder (no {}): choose another out",
+                                   c.out.string(), kMarker));
+    return;
+  }
+  const auto marker = read_json(c.out / kMarker);
+  if (!marker || marker->value("format", "") != kFormat)
+    throw InputError(fmt::format("'{}' is damaged or not a granflow campaign", (c.out / kMarker).string()));
+  std::set<std::string> stored, wanted;
+  for (const auto& r : marker->at("runs")) stored.insert(r.at("name").get<std::string>());
+  for (const auto& p : c.points) {
+    wanted.insert(p.name);
+    const fs::path cfg = c.out / "configs" / config_name(p);
+    if (fs::exists(cfg, ec) && read_text(cfg) != to_ini(p.params))
+      throw InputError(fmt::format(
+          "campaign folder '{}' was made from a different campaign file: the parameters of run {} differ from {}; "
+          "restore the file or choose another out (existing runs are never overwritten)",
+          c.out.string(), p.name, cfg.string()));
+  }
+  if (stored != wanted)
+    throw InputError(fmt::format(
+        "campaign folder '{}' was made from a different grid ({} runs there, {} in the file); restore the file or "
+        "choose another out (existing runs are never overwritten)",
+        c.out.string(), stored.size(), wanted.size()));
+}
+
+// Creates (or completes) the folder: configs, the copy of the campaign file, then the marker.
+void create_folder(const Campaign& c, const json& extra) {
+  check_existing(c);
+  for (const char* sub : {"configs", "runs", "logs", "state"}) fs::create_directories(c.out / sub);
+  for (const auto& p : c.points) {
+    const fs::path cfg = c.out / "configs" / config_name(p);
+    if (!fs::exists(cfg)) run_dir::write_atomically(cfg, to_ini(p.params));
+  }
+  if (!fs::exists(c.out / "campaign.ini")) run_dir::write_atomically(c.out / "campaign.ini", c.source_text);
+  json m = read_json(c.out / kMarker).value_or(json::object());
+  m["format"] = kFormat;
+  m["format_version"] = 1;
+  m["name"] = c.name;
+  m["creator"] = fmt::format("granflow {} ({})", kVersion, kGitCommit);
+  m["axes"] = c.axes;
+  m["runs"] = expansion_json(c);
+  m.update(extra);
+  run_dir::write_atomically(c.out / kMarker, m.dump(2) + "\n");
+}
+
+// Reads the points of an existing campaign folder back from its configs.
+std::vector<Point> folder_points(const fs::path& dir, json& marker) {
+  const auto m = read_json(dir / kMarker);
+  if (!m || m->value("format", "") != kFormat)
+    throw InputError(fmt::format("'{}' is not a granflow campaign folder ({} is missing or damaged)", dir.string(), kMarker));
+  marker = *m;
+  std::vector<Point> points;
+  for (const auto& r : marker.at("runs")) {
+    Point p;
+    p.name = r.at("name").get<std::string>();
+    p.params = read_parameter_file(dir / "configs" / (p.name + ".ini"));
+    points.push_back(std::move(p));
+  }
+  return points;
+}
+
+// ---------------------------------------------------------------------------------------------
+// Status
+
+struct Overview {
+  std::vector<RunView> runs;
+  int counts[4] = {0, 0, 0, 0};
+  double remaining_particle_steps = 0;
+  double eta_seconds = NAN;
+  std::string eta_basis;
+};
+
+Overview overview(const fs::path& dir, const std::vector<Point>& points, const json& marker) {
+  Overview ov;
+  double running_rate = 0;  // particle-steps per second per running run, averaged
+  int rate_count = 0;
+  for (const auto& p : points) {
+    RunView v = inspect(dir, p);
+    ++ov.counts[static_cast<int>(v.state)];
+    ov.remaining_particle_steps += v.remaining_particle_steps;
+    if (v.state == State::kRunning && v.status) {
+      const double sps = v.status->value("steps_per_second", 0.0);
+      if (sps > 0) {
+        running_rate += sps * static_cast<double>(v.cost.particles);
+        ++rate_count;
+      }
+    }
+    ov.runs.push_back(std::move(v));
+  }
+  // Speed of one run: measured by the running runs, else the bench recorded at launch.
+  double rate = 0;
+  int slots = std::max(1, ov.counts[static_cast<int>(State::kRunning)]);
+  if (rate_count > 0) {
+    rate = running_rate / rate_count;
+    ov.eta_basis = fmt::format("speed of the {} running runs", rate_count);
+  } else if (marker.contains("ns_per_particle_step") && marker["ns_per_particle_step"].get<double>() > 0) {
+    rate = 1e9 / marker["ns_per_particle_step"].get<double>();
+    ov.eta_basis = fmt::format("bench speed recorded at launch, {} jobs", marker.value("jobs", 1));
+  }
+  if (ov.counts[static_cast<int>(State::kRunning)] == 0) slots = std::max(1, marker.value("jobs", 1));
+  if (rate > 0) {
+    std::vector<double> seconds;
+    for (const auto& v : ov.runs)
+      if (v.remaining_particle_steps > 0 && v.state != State::kFailed) seconds.push_back(v.remaining_particle_steps / rate);
+    ov.eta_seconds = schedule_seconds(seconds, slots);
+  }
+  return ov;
+}
+
+int show_status(const fs::path& dir, const std::vector<Point>& points, const json& marker, bool as_json) {
+  const Overview ov = overview(dir, points, marker);
+  const int n = static_cast<int>(points.size());
+  const int done = ov.counts[0], running = ov.counts[1], failed = ov.counts[2], pending = ov.counts[3];
+  if (as_json) {
+    json j;
+    j["campaign"] = marker.value("name", "");
+    j["directory"] = dir.string();
+    j["runs"] = n;
+    j["done"] = done;
+    j["running"] = running;
+    j["failed"] = failed;
+    j["pending"] = pending;
+    j["finished"] = done == n;
+    j["remaining_particle_steps"] = ov.remaining_particle_steps;
+    j["eta_seconds"] = std::isfinite(ov.eta_seconds) ? json(ov.eta_seconds) : json(nullptr);
+    json list = json::array();
+    for (const auto& v : ov.runs) {
+      json r{{"name", v.name}, {"state", state_name(v.state)}, {"progress", v.progress}};
+      if (v.status) {
+        for (const char* k : {"stage", "step", "strain", "steps_per_second", "eta_seconds"})
+          if (v.status->contains(k)) r[k] = (*v.status)[k];
+      }
+      if (!v.failure.empty()) r["failure"] = v.failure;
+      list.push_back(r);
+    }
+    j["list"] = list;
+    std::cout << j.dump(2) << "\n";
+    return kExitOk;
+  }
+  std::cout << fmt::format("campaign {} ({}): {} runs: {} done, {} running, {} failed, {} pending\n",
+                           marker.value("name", ""), dir.string(), n, done, running, failed, pending);
+  if (done == n)
+    std::cout << "finished\n";
+  else
+    std::cout << fmt::format("ETA {} ({:.3g} particle-steps left; {})\n", format_duration(ov.eta_seconds),
+                             ov.remaining_particle_steps, ov.eta_basis.empty() ? "no speed known yet" : ov.eta_basis);
+  std::size_t width = 4;
+  for (const auto& v : ov.runs) width = std::max(width, v.name.size());
+  std::cout << fmt::format("{:<{}}  {:<8} {:<11} {:>9} {:>6}  {}\n", "name", width, "state", "stage", "strain", "done",
+                           "steps/s");
+  for (const auto& v : ov.runs) {
+    const std::string stage = v.status ? v.status->value("stage", "-") : "-";
+    const std::string strain = v.status ? fmt::format("{:.4f}", v.status->value("strain", 0.0)) : "-";
+    const std::string sps =
+        v.state == State::kRunning && v.status ? fmt::format("{:.0f}", v.status->value("steps_per_second", 0.0)) : "";
+    std::cout << fmt::format("{:<{}}  {:<8} {:<11} {:>9} {:>5.1f}%  {}{}\n", v.name, width, state_name(v.state), stage,
+                             strain, 100 * v.progress, sps, v.failure.empty() ? "" : "  " + v.failure);
+  }
+  return kExitOk;
+}
+
+// ---------------------------------------------------------------------------------------------
+// Dry run
+
+int dry_run(const Campaign& c, const Options& o) {
+  const int threads = resolve_threads(o);
+  Speed speed;
+  if (o.ns_per_particle_step) {
+    speed = {*o.ns_per_particle_step, threads, "given with --ns-per-particle-step"};
+  } else {
+    speed = measure_speed(o.sim_binary, threads);
+  }
+  std::cout << fmt::format("campaign {}: {} runs into {}{}\n", c.name, c.points.size(), c.out.string(),
+                           c.axes.empty() ? "" : fmt::format(" (grid: {})", fmt::join(c.axes, " x ")));
+  std::cout << fmt::format("speed: {:.1f} ns per particle-step at {} thread(s) per run ({})\n", speed.ns_per_particle_step,
+                           speed.threads, speed.how);
+  std::size_t width = 4;
+  for (const auto& p : c.points) width = std::max(width, p.name.size());
+  std::cout << fmt::format("{:>4}  {:<{}} {:>6} {:>10} {:>6} {:>10} {:>5} {:>5} {:>9} {:>11} {:>11} {:>9} {:>8}\n", "#",
+                           "name", width, "mu_p", "I", "N", "delta", "e", "seed", "particles", "compaction", "shear steps",
+                           "p-steps", "hours");
+  double total = 0;
+  std::vector<double> seconds;
+  for (std::size_t k = 0; k < c.points.size(); ++k) {
+    const Point& p = c.points[k];
+    const Cost cost = estimate_cost(p.params);
+    const double s = cost.particle_steps() * speed.ns_per_particle_step * 1e-9;
+    total += cost.particle_steps();
+    seconds.push_back(s);
+    std::cout << fmt::format("{:>4}  {:<{}} {:>6g} {:>10.4g} {:>6} {:>10.4g} {:>5g} {:>5} {:>9} {:>11} {:>11} {:>9.3g} {:>8.3g}\n",
+                             k, p.name, width, p.params.mu_p, p.params.inertial_number, p.params.grains, p.params.delta,
+                             p.params.restitution, p.params.seed, cost.particles, cost.compaction_steps, cost.shear_steps,
+                             cost.particle_steps(), s / 3600);
+  }
+  const double serial = total * speed.ns_per_particle_step * 1e-9;
+  std::cout << fmt::format("total: {:.4g} particle-steps = {:.2f} run-hours at {} thread(s) per run\n", total, serial / 3600,
+                           threads);
+  std::cout << fmt::format("wall time with --jobs {}: about {:.2f} h (longest runs first, {} cores here; assumes the jobs "
+                           "do not slow each other)\n",
+                           o.jobs, schedule_seconds(seconds, o.jobs) / 3600, cores());
+  std::cout << "(compaction steps are an estimate; shear steps follow from I, Delta, dt and the strains)\n";
+  std::cout << "dry run: nothing written\n";
+  return kExitOk;
+}
+
+// ---------------------------------------------------------------------------------------------
+// SLURM
+
+std::string shell_quote(const std::string& s) {
+  std::string q = "'";
+  for (char ch : s) q += ch == '\'' ? std::string("'\\''") : std::string(1, ch);
+  return q + "'";
+}
+
+void check_slurm_word(const std::string& what, const std::string& v) {
+  for (char ch : v)
+    if (!(std::isalnum(static_cast<unsigned char>(ch)) || std::strchr("_.,:-=+/@%", ch)))
+      throw InputError(fmt::format("--{} '{}' holds a character SLURM does not accept here ('{}')", what, v, ch));
+}
+
+std::string slurm_script(const Campaign& c, const SlurmOptions& s, const fs::path& sim) {
+  const fs::path dir = fs::absolute(c.out).lexically_normal();
+  std::string runs;
+  for (const auto &p : c.points) {
+    runs += ' ';
+    runs += shell_quote(p.name);
+  }
+  std::string h;
+  h += "#!/bin/bash\n";
+  h += fmt::format("# granflow campaign '{}': {} runs, one SLURM array task each. Written by `sim campaign --slurm`.\n",
+                   c.name, c.points.size());
+  h += fmt::format("# Submit: sbatch {}    Progress: {} status {}\n", shell_quote((dir / "slurm.sh").string()), sim.string(),
+                   dir.string());
+  h += "#\n# The task runs `sim run` the first time and `sim resume` on any restart (requeue, preemption,\n"
+       "# node failure): it continues from the newest checkpoint, bitwise as if never stopped.\n"
+       "# USR1 (120 s before the time limit) and TERM (scontrol requeue, preemption, scancel) are\n"
+       "# forwarded to sim, which checkpoints and exits 3; after USR1 the task requeues itself.\n";
+  h += fmt::format("#SBATCH --job-name=granflow-{}\n", c.name);
+  h += fmt::format("#SBATCH --array=0-{}\n", c.points.size() - 1);
+  h += "#SBATCH --requeue\n";
+  h += "#SBATCH --signal=B:USR1@120\n";
+  h += "#SBATCH --open-mode=append\n";
+  h += fmt::format("#SBATCH --output={}\n", (dir / "logs" / "slurm-%A_%a.out").string());
+  h += "#SBATCH --ntasks=1\n";
+  h += fmt::format("#SBATCH --cpus-per-task={}\n", s.cpus_per_task);
+  if (!s.time.empty()) h += fmt::format("#SBATCH --time={}\n", s.time);
+  if (!s.partition.empty()) h += fmt::format("#SBATCH --partition={}\n", s.partition);
+  if (!s.account.empty()) h += fmt::format("#SBATCH --account={}\n", s.account);
+  for (const auto& e : s.extra) h += fmt::format("#SBATCH {}\n", e);
+  h += "\nset -u\n";
+  h += fmt::format("SIM={}\n", shell_quote(sim.string()));
+  h += fmt::format("CAMPAIGN={}\n", shell_quote(dir.string()));
+  h += fmt::format("RUNS=({})\n", runs.substr(1));
+  h += R"SH(NAME=${RUNS[$SLURM_ARRAY_TASK_ID]}
+DIR="$CAMPAIGN/runs/$NAME"
+THREADS=${SLURM_CPUS_PER_TASK:-1}
+mkdir -p "$CAMPAIGN/state"
+echo "granflow: task $SLURM_ARRAY_TASK_ID ($NAME) job ${SLURM_JOB_ID:-?} on $(hostname) restart ${SLURM_RESTART_COUNT:-0} at $(date '+%F %T')"
+
+child=""
+requeue_self=0
+on_usr1() { requeue_self=1; [ -n "$child" ] && kill -USR1 "$child" 2>/dev/null; }
+on_term() { [ -n "$child" ] && kill -TERM "$child" 2>/dev/null; }
+trap on_usr1 USR1
+trap on_term TERM INT HUP
+
+if [ -f "$DIR/checkpoints/checkpoint.h5" ] || [ -f "$DIR/checkpoints/checkpoint.prev.h5" ] ||
+   [ -f "$DIR/checkpoints/checkpoint.new.h5" ]; then
+  echo "granflow: sim resume $DIR"
+  "$SIM" resume "$DIR" --threads "$THREADS" &
+else
+  # A run directory without any checkpoint stopped before its first one: it holds nothing to keep.
+  if [ -e "$DIR" ]; then echo "granflow: $DIR has no checkpoint: starting it again"; rm -rf "$DIR"; fi
+  echo "granflow: sim run --out $DIR"
+  "$SIM" run --config "$CAMPAIGN/configs/$NAME.ini" --out "$DIR" --threads "$THREADS" &
+fi
+child=$!
+# A trapped signal interrupts `wait`: wait again while sim is still checkpointing.
+while :; do
+  wait "$child"; rc=$?
+  kill -0 "$child" 2>/dev/null || break
+done
+if [ "$rc" -gt 128 ]; then wait "$child" 2>/dev/null; rc=$?; fi
+case "$rc" in
+  0) rm -f "$CAMPAIGN/state/$NAME.failed"; echo "granflow: $NAME finished" ;;
+  3) echo "granflow: $NAME interrupted after a checkpoint"
+     if [ "$requeue_self" = 1 ] && [ -n "${SLURM_JOB_ID:-}" ]; then
+       echo "granflow: requeueing job $SLURM_JOB_ID"; scontrol requeue "$SLURM_JOB_ID"
+     fi ;;
+  *) echo "exit status $rc (SLURM job ${SLURM_JOB_ID:-?}, see logs/slurm-*_$SLURM_ARRAY_TASK_ID.out)" > "$CAMPAIGN/state/$NAME.failed"
+     echo "granflow: $NAME failed with exit status $rc" ;;
+esac
+exit "$rc"
+)SH";
+  return h;
+}
+
+int write_slurm(const Campaign& c, const Options& o) {
+  const SlurmOptions& s = o.slurm_options;
+  check_slurm_word("partition", s.partition);
+  check_slurm_word("time", s.time);
+  check_slurm_word("account", s.account);
+  if (s.cpus_per_task < 1 || s.cpus_per_task > 1024)
+    throw InputError(fmt::format("--cpus-per-task = {} is outside its valid range [1, 1024]", s.cpus_per_task));
+  for (const auto& e : s.extra)
+    if (e.rfind("--", 0) != 0 || e.find('\n') != std::string::npos)
+      throw InputError(fmt::format("--sbatch '{}' must be one sbatch option starting with --", e));
+  const std::string script = slurm_script(c, s, o.sim_binary);
+  create_folder(c, json{{"jobs", static_cast<int>(c.points.size())}, {"launcher", "slurm"}});
+  const fs::path file = c.out / "slurm.sh";
+  run_dir::write_atomically(file, script);
+  fs::permissions(file, fs::perms::owner_all | fs::perms::group_read | fs::perms::group_exec | fs::perms::others_read |
+                            fs::perms::others_exec);
+  std::cout << fmt::format("wrote {} ({} array tasks)\nsubmit with: sbatch {}\nprogress:    sim status {}\n", file.string(),
+                           c.points.size(), file.string(), c.out.string());
+  return kExitOk;
+}
+
+// ---------------------------------------------------------------------------------------------
+// Local run
+
+volatile std::sig_atomic_t g_stop = 0;
+extern "C" void on_stop(int sig) { g_stop = sig; }
+
+// The lock on the campaign folder. Children inherit its descriptor, so it stays held until the
+// last run of a killed coordinator has written its final checkpoint and exited.
+class FolderLock {
+ public:
+  explicit FolderLock(const fs::path& dir) {
+    const fs::path file = dir / "state" / "lock";
+    fd_ = ::open(file.c_str(), O_RDWR | O_CREAT, 0644);
+    if (fd_ < 0) throw IoError(fmt::format("cannot open '{}': {}", file.string(), std::strerror(errno)));
+    if (::flock(fd_, LOCK_EX | LOCK_NB) == 0) {
+      write_pid();
+      return;
+    }
+    const std::string holder = trim(read_text(file));
+    const long pid = holder.empty() ? 0 : std::strtol(holder.c_str(), nullptr, 10);
+    if (pid > 0 && (::kill(static_cast<pid_t>(pid), 0) == 0 || errno == EPERM) &&
+        read_text(fmt::format("/proc/{}/cmdline", pid)).find("campaign") != std::string::npos)
+      throw InputError(fmt::format("campaign folder '{}' is being run by sim campaign (pid {})", dir.string(), pid));
+    // A coordinator that was killed: its runs are still checkpointing; wait for them.
+    std::cerr << "sim campaign: waiting for the runs of a stopped sim campaign to exit...\n";
+    for (int k = 0; k < 1200 && !g_stop; ++k) {
+      if (::flock(fd_, LOCK_EX | LOCK_NB) == 0) {
+      write_pid();
+      return;
+    }
+      std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    }
+    throw InputError(fmt::format("campaign folder '{}' is still locked by runs of an earlier sim campaign", dir.string()));
+  }
+  ~FolderLock() {
+    if (fd_ >= 0) ::close(fd_);
+  }
+  FolderLock(const FolderLock&) = delete;
+  FolderLock& operator=(const FolderLock&) = delete;
+
+ private:
+  void write_pid() {
+    const std::string pid = fmt::format("{}\n", ::getpid());
+    if (::ftruncate(fd_, 0) != 0 || ::pwrite(fd_, pid.data(), pid.size(), 0) < 0)
+      throw IoError("cannot write the campaign lock file");
+  }
+  int fd_ = -1;
+};
+
+pid_t start_child(const fs::path& dir, const Point& p, const fs::path& sim, int threads, bool resume) {
+  const fs::path run = fs::absolute(dir / "runs" / p.name).lexically_normal();
+  std::vector<std::string> args{sim.string()};
+  if (resume) {
+    args.insert(args.end(), {"resume", run.string()});
+  } else {
+    const fs::path cfg = fs::absolute(dir / "configs" / config_name(p)).lexically_normal();
+    args.insert(args.end(), {"run", "--config", cfg.string(), "--out", run.string()});
+  }
+  args.insert(args.end(), {"--threads", std::to_string(threads)});
+  const fs::path log = dir / "logs" / (p.name + ".log");
+  const pid_t parent = ::getpid();
+  const pid_t pid = ::fork();
+  if (pid < 0) throw IoError(fmt::format("cannot fork: {}", std::strerror(errno)));
+  if (pid == 0) {
+    // The run checkpoints and stops if the coordinator dies (even by SIGKILL).
+    ::prctl(PR_SET_PDEATHSIG, SIGTERM);
+    if (::getppid() != parent) ::_exit(kExitInterrupted);
+    const int out = ::open(log.c_str(), O_WRONLY | O_CREAT | O_APPEND, 0644);
+    const int in = ::open("/dev/null", O_RDONLY);
+    if (out >= 0) {
+      ::dup2(out, STDOUT_FILENO);
+      ::dup2(out, STDERR_FILENO);
+    }
+    if (in >= 0) ::dup2(in, STDIN_FILENO);
+    struct sigaction sa {};
+    sa.sa_handler = SIG_DFL;
+    for (int sig : {SIGTERM, SIGINT, SIGUSR1, SIGHUP}) ::sigaction(sig, &sa, nullptr);
+    std::vector<char*> argv;
+    for (auto& a : args) argv.push_back(a.data());
+    argv.push_back(nullptr);
+    ::execv(sim.c_str(), argv.data());
+    ::_exit(127);
+  }
+  return pid;
+}
+
+int run_local(const Campaign& c, const Options& o) {
+  const int threads = resolve_threads(o);
+  check_existing(c);  // before anything is written (and before the bench)
+  // Signals: stop starting runs, forward to the running ones, wait for their checkpoints.
+  struct sigaction sa {};
+  sa.sa_handler = on_stop;
+  sigemptyset(&sa.sa_mask);
+  for (int sig : {SIGTERM, SIGINT, SIGUSR1, SIGHUP}) ::sigaction(sig, &sa, nullptr);
+
+  json extra{{"jobs", o.jobs}, {"threads_per_run", threads}, {"launcher", "local"}};
+  if (o.ns_per_particle_step) extra["ns_per_particle_step"] = *o.ns_per_particle_step;
+  create_folder(c, extra);
+  FolderLock lock(c.out);
+
+  std::vector<RunView> todo;
+  int done = 0;
+  for (const auto& p : c.points) {
+    RunView v = inspect(c.out, p);
+    if (v.state == State::kDone) ++done;
+    else todo.push_back(std::move(v));
+  }
+  const int n = static_cast<int>(c.points.size());
+  std::cerr << fmt::format("sim campaign {}: {} runs, {} done, {} to run, {} at a time with {} thread(s) each\n", c.name, n,
+                           done, todo.size(), o.jobs, threads);
+  if (todo.empty()) return kExitOk;
+  std::stable_sort(todo.begin(), todo.end(),
+                   [](const RunView& a, const RunView& b) { return a.remaining_particle_steps > b.remaining_particle_steps; });
+  if (!o.ns_per_particle_step && !g_stop) {
+    // The bench speed is for the ETA of `sim status` before any run reports its own speed.
+    try {
+      const Speed s = measure_speed(o.sim_binary, threads);
+      json m = read_json(c.out / kMarker).value_or(json::object());
+      m["ns_per_particle_step"] = s.ns_per_particle_step;
+      run_dir::write_atomically(c.out / kMarker, m.dump(2) + "\n");
+    } catch (const std::exception& e) {
+      std::cerr << "sim campaign: warning: " << e.what() << "\n";
+    }
+  }
+
+  std::map<pid_t, std::string> children;
+  std::size_t next = 0;
+  int failed = 0, interrupted = 0;
+  bool forwarded = false;
+  auto last_report = std::chrono::steady_clock::now();
+  while (true) {
+    // Reap finished runs.
+    int status = 0;
+    pid_t pid;
+    while ((pid = ::waitpid(-1, &status, WNOHANG)) > 0) {
+      const auto it = children.find(pid);
+      if (it == children.end()) continue;
+      const std::string name = it->second;
+      children.erase(it);
+      const int rc = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+      const fs::path marker = c.out / "state" / (name + ".failed");
+      if (rc == kExitOk) {
+        ++done;
+        std::error_code ec;
+        fs::remove(marker, ec);
+        std::cerr << fmt::format("sim campaign: {} finished ({}/{} done)\n", name, done, n);
+      } else if (rc == kExitInterrupted) {
+        ++interrupted;
+        std::cerr << fmt::format("sim campaign: {} interrupted after a checkpoint\n", name);
+      } else {
+        ++failed;
+        run_dir::write_atomically(marker, fmt::format("exit status {} (see logs/{}.log)\n", rc, name));
+        std::cerr << fmt::format("sim campaign: {} FAILED with exit status {}; see {}\n", name, rc,
+                                 (c.out / "logs" / (name + ".log")).string());
+      }
+    }
+    if (g_stop && !forwarded) {
+      std::cerr << fmt::format("sim campaign: signal {}: stopping {} running run(s) at their next step\n",
+                               static_cast<int>(g_stop), children.size());
+      for (const auto& [child, name] : children) ::kill(child, SIGTERM);
+      forwarded = true;
+    }
+    while (!g_stop && static_cast<int>(children.size()) < o.jobs && next < todo.size()) {
+      const RunView& v = todo[next++];
+      const fs::path run = c.out / "runs" / v.name;
+      std::error_code ec;
+      const bool resume = has_checkpoint(run);
+      if (!resume && fs::exists(run, ec)) {
+        // It stopped before its first checkpoint (a crash during preparation): nothing to keep.
+        std::cerr << fmt::format("sim campaign: {} has no checkpoint: starting it again\n", v.name);
+        fs::remove_all(run);
+      }
+      fs::remove(c.out / "state" / (v.name + ".failed"), ec);
+      const pid_t child = start_child(c.out, {v.name, v.params}, o.sim_binary, threads, resume);
+      children[child] = v.name;
+      std::cerr << fmt::format("sim campaign: {} {} (pid {})\n", resume ? "resuming" : "starting", v.name, child);
+    }
+    if (children.empty()) break;
+    const auto now = std::chrono::steady_clock::now();
+    if (now - last_report > std::chrono::minutes(5)) {
+      json m = read_json(c.out / kMarker).value_or(json::object());
+      const Overview ov = overview(c.out, c.points, m);
+      std::cerr << fmt::format("sim campaign: {} done, {} running, {} failed, {} pending; ETA {}\n", ov.counts[0],
+                               ov.counts[1], ov.counts[2], ov.counts[3], format_duration(ov.eta_seconds));
+      last_report = now;
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  }
+  if (g_stop) {
+    std::cerr << fmt::format("sim campaign: interrupted; run the same command again to continue\n");
+    return kExitInterrupted;
+  }
+  if (failed > 0) {
+    std::cerr << fmt::format("sim campaign: {} run(s) failed (see {}/state); run the command again to retry them\n", failed,
+                             c.out.string());
+    return kExitFailure;
+  }
+  if (interrupted > 0) {
+    std::cerr << fmt::format("sim campaign: {} run(s) were interrupted from outside; run the command again to continue\n",
+                             interrupted);
+    return kExitInterrupted;
+  }
+  std::cerr << fmt::format("sim campaign {}: all {} runs finished\n", c.name, n);
+  return kExitOk;
+}
+
+}  // namespace
+
+// ---------------------------------------------------------------------------------------------
+
+std::vector<double> parse_values(const std::string& text, const std::string& where) {
+  std::vector<double> out;
+  for (const std::string& item : split_items(text, where)) {
+    if (item.empty()) throw InputError(fmt::format("{}: empty item in the list '{}'", where, trim(text)));
+    if (item.rfind("logrange", 0) == 0) {
+      const auto v = expand_range(item, where, true);
+      out.insert(out.end(), v.begin(), v.end());
+    } else if (item.rfind("range", 0) == 0) {
+      const auto v = expand_range(item, where, false);
+      out.insert(out.end(), v.begin(), v.end());
+    } else {
+      out.push_back(parse_number_item(item, where));
+    }
+  }
+  for (std::size_t a = 0; a < out.size(); ++a)
+    for (std::size_t b = a + 1; b < out.size(); ++b)
+      if (out[a] == out[b]) throw InputError(fmt::format("{}: the value {} appears twice", where, exact_decimal(out[a])));
+  return out;
+}
+
+Campaign load_campaign(const fs::path& file, const std::optional<fs::path>& out) {
+  Campaign c;
+  const Sections s = read_sections(file, c.source_text);
+  auto where = [&](const char* section, const std::string& key, int line) {
+    return fmt::format("campaign file '{}', line {}, [{}] {}", file.string(), line, section, key);
+  };
+  for (const auto& [key, e] : s.campaign)
+    if (key != "name" && key != "out")
+      throw InputError(fmt::format("{}: unknown key (known in [campaign]: name, out)", where("campaign", key, e.line)));
+  c.name = s.campaign.count("name") ? s.campaign.at("name").value : file.stem().string();
+  for (char ch : c.name)
+    if (!(std::isalnum(static_cast<unsigned char>(ch)) || ch == '_' || ch == '-' || ch == '.'))
+      throw InputError(fmt::format("{}: '{}' may hold only letters, digits, '_', '-' and '.'",
+                                   where("campaign", "name", s.campaign.count("name") ? s.campaign.at("name").line : 0),
+                                   c.name));
+  if (c.name.empty() || c.name == "." || c.name == "..")
+    throw InputError(fmt::format("campaign file '{}': the campaign needs a name ([campaign] name)", file.string()));
+  if (out) c.out = *out;
+  else if (s.campaign.count("out")) c.out = s.campaign.at("out").value;
+  else c.out = fs::path("campaigns") / c.name;
+
+  // [run]: shared parameters, checked here against the option list, validated per point below.
+  const po::options_description params = parameter_options();
+  po::variables_map shared;
+  for (const auto& [key, e] : s.run) {
+    const bool is_axis = std::any_of(std::begin(kAxes), std::end(kAxes), [&](const Axis& a) { return key == a.key; });
+    if (is_axis)
+      throw InputError(fmt::format("{}: a grid parameter belongs in [grid] (a single value is fine there)",
+                                   where("run", key, e.line)));
+    if (key == "threads")
+      throw InputError(
+          fmt::format("{}: threads are set per campaign (--jobs, --threads-per-run), not per run", where("run", key, e.line)));
+    if (!params.find_nothrow(key, false))
+      throw InputError(fmt::format("{}: unknown parameter (see sim run --help)", where("run", key, e.line)));
+    shared.emplace(key, po::variable_value(boost::any(e.value), false));
+  }
+
+  // [grid]: the axes.
+  for (const auto& [key, e] : s.grid)
+    if (std::none_of(std::begin(kAxes), std::end(kAxes), [&](const Axis& a) { return key == a.key; }))
+      throw InputError(fmt::format(
+          "{}: unknown grid key (known: mu-p, inertial-number, grains, delta, restitution, seed; other parameters go in "
+          "[run])",
+          where("grid", key, e.line)));
+  std::vector<std::vector<double>> values;
+  std::vector<const Axis*> axes;
+  for (const Axis& a : kAxes) {
+    std::vector<double> v;
+    if (s.grid.count(a.key)) {
+      const Entry& e = s.grid.at(a.key);
+      v = parse_values(e.value, where("grid", a.key, e.line));
+      if (a.integer)
+        for (double x : v)
+          if (x != std::floor(x) || x < 0 || x > 1.8e19)
+            throw InputError(fmt::format("{}: {} is not a whole number", where("grid", a.key, e.line), x));
+    }
+    values.push_back(v);
+    axes.push_back(&a);
+    if (v.size() > 1) c.axes.push_back(a.key);
+  }
+  std::size_t count = 1;
+  for (const auto& v : values) count *= std::max<std::size_t>(1, v.size());
+  if (count > 100000) throw InputError(fmt::format("campaign file '{}': the grid has {} points (at most 100000)", file.string(), count));
+
+  // Expand: the first axis varies slowest.
+  std::vector<std::size_t> index(values.size(), 0);
+  std::set<std::string> names;
+  for (std::size_t k = 0; k < count; ++k) {
+    po::variables_map vm = shared;
+    std::vector<std::string> parts;
+    for (std::size_t a = 0; a < values.size(); ++a) {
+      if (values[a].empty()) continue;
+      const double x = values[a][index[a]];
+      vm.emplace(axes[a]->key, po::variable_value(boost::any(point_value_text(x, axes[a]->integer)), false));
+      if (values[a].size() > 1) parts.push_back(name_part(*axes[a], x));
+    }
+    Point p;
+    p.name = parts.empty() ? "run" : fmt::format("{}", fmt::join(parts, "_"));
+    try {
+      p.params = parameters_from(vm);
+    } catch (const InputError& e) {
+      // Name the line of a shared [run] value that the message is about.
+      const std::string what = e.what();
+      for (const auto& [key, entry] : s.run)
+        if (what.find("--" + key + ":") != std::string::npos || what.find("parameter " + key + " ") != std::string::npos)
+          throw InputError(fmt::format("{} (grid point {}): {}", where("run", key, entry.line), p.name, what));
+      throw InputError(fmt::format("campaign file '{}', grid point {}: {}", file.string(), p.name, what));
+    }
+    if (!names.insert(p.name).second)
+      throw InputError(fmt::format("campaign file '{}': two grid points would share the name {} (values that differ only "
+                                   "beyond 4 significant digits)",
+                                   file.string(), p.name));
+    c.points.push_back(std::move(p));
+    for (std::size_t a = values.size(); a-- > 0;) {
+      if (values[a].size() <= 1) continue;
+      if (++index[a] < values[a].size()) break;
+      index[a] = 0;
+    }
+  }
+  return c;
+}
+
+Cost estimate_cost(const Parameters& p) {
+  Cost c;
+  const int nw = wall_grain_count(p.grains);
+  c.particles = p.grains + 2 * static_cast<std::int64_t>(nw);
+  // Shear: exactly the protocol's rounding (Simulation::start_shear).
+  const double strain_per_step = p.shear_rate() * p.time_step();
+  const std::int64_t sample_interval = std::max<std::int64_t>(1, std::llround(p.sample_strain / strain_per_step));
+  const std::int64_t production =
+      std::max<std::int64_t>(1, std::llround(p.production_strain / (sample_interval * strain_per_step))) * sample_interval;
+  c.shear_steps = std::llround(p.resolved_pre_strain() / strain_per_step) + production;
+  // Compaction (an estimate): the walls close from the gas (area fraction 0.5) to about 0.82 at
+  // their terminal speed P L_x / eta (eta raised as in Simulation::enter), then settle for a few
+  // windows of 2 D / sqrt(P/rho). kClosing is fitted to measured runs (see campaign tests).
+  constexpr double kClosing = 1.35, kSettleWindows = 5;
+  const double rho = mass_density(), P = p.pressure(), lx = nw;  // mean diameter 1
+  double mean_area = 0;
+  for (double d : kDiameters) mean_area += std::numbers::pi * d * d / 16.0;
+  const double area = p.grains * mean_area;
+  const double distance = area / (kGasPackingFraction * lx) - area / (0.82 * lx);
+  const double eta = std::max(p.wall_damping, std::sqrt(P * rho) * lx);
+  const double speed = P * lx / eta;
+  const double window_time = std::max(200.0 * p.time_step(), 2.0 / std::sqrt(P / rho));
+  const double windows = std::min(400.0, std::ceil(kClosing * distance / (2 * speed) / window_time + kSettleWindows));
+  c.compaction_steps = static_cast<std::int64_t>(windows * std::round(window_time / p.time_step()));
+  return c;
+}
+
+double schedule_seconds(std::vector<double> seconds, int jobs) {
+  if (seconds.empty()) return 0;
+  std::sort(seconds.begin(), seconds.end(), std::greater<>());
+  std::vector<double> slots(static_cast<std::size_t>(std::max(1, jobs)), 0.0);
+  for (double s : seconds) *std::min_element(slots.begin(), slots.end()) += s;
+  return *std::max_element(slots.begin(), slots.end());
+}
+
+bool is_campaign_dir(const fs::path& dir) {
+  std::error_code ec;
+  return fs::is_regular_file(dir / kMarker, ec);
+}
+
+int print_campaign_status(const fs::path& dir, bool as_json) {
+  json marker;
+  const std::vector<Point> points = folder_points(dir, marker);
+  return show_status(dir, points, marker, as_json);
+}
+
+int execute_campaign(const Options& given) {
+  Options o = given;
+  if (o.jobs < 1 || o.jobs > 1024) throw InputError(fmt::format("--jobs = {} is outside its valid range [1, 1024]", o.jobs));
+  if (o.threads_per_run < 0 || o.threads_per_run > 1024)
+    throw InputError(fmt::format("--threads-per-run = {} is outside its valid range [0, 1024] (0 = cores / jobs)",
+                                 o.threads_per_run));
+  if (o.ns_per_particle_step && !(*o.ns_per_particle_step > 0 && std::isfinite(*o.ns_per_particle_step)))
+    throw InputError(fmt::format("--ns-per-particle-step = {} must be > 0", *o.ns_per_particle_step));
+  if (int(o.dry_run) + int(o.status) + int(o.slurm) > 1)
+    throw InputError("--dry-run, --status and --slurm exclude each other");
+  if (o.sim_binary.empty()) o.sim_binary = self_binary();
+  const Campaign c = load_campaign(o.file, o.out);
+  if (o.dry_run) return dry_run(c, o);
+  if (o.status) {
+    if (!is_campaign_dir(c.out)) {
+      check_existing(c);
+      std::cout << fmt::format("campaign {} ({}): not started: {} runs pending\n", c.name, c.out.string(), c.points.size());
+      return kExitOk;
+    }
+    check_existing(c);
+    json marker;
+    const std::vector<Point> points = folder_points(c.out, marker);
+    return show_status(c.out, points, marker, o.json);
+  }
+  if (o.slurm) return write_slurm(c, o);
+  return run_local(c, o);
+}
+
+}  // namespace granflow::campaign

@@ -1,0 +1,98 @@
+#pragma once
+// `sim campaign`: a grid of runs (lists or log-spaced ranges of mu_p, I, N, Delta, e and seeds)
+// expanded into one run directory per point under a campaign folder, run K at a time as child
+// processes of this `sim` binary (or as a SLURM job array), resumed after any interruption.
+//
+// Why child processes and not threads in one process: each run is then exactly `sim run` /
+// `sim resume` (same files, same signals, same bitwise results), a crash of one run cannot take
+// the others down, and the SLURM path runs the very same commands.
+//
+// The campaign folder:
+//   campaign.json        marker (`"format": "granflow-campaign"`), the expanded runs and their
+//                        estimated cost, the speed measured at launch
+//   campaign.ini         a copy of the campaign file it was made from
+//   configs/NAME.ini     each point's resolved parameters (usable as `sim run --config`)
+//   runs/NAME/           the run directory, created by `sim run --config configs/NAME.ini`
+//   logs/NAME.log        the run's stdout and stderr (local runs); logs/slurm-*.out (SLURM)
+//   state/NAME.failed    exit status of a run that failed (removed when it is retried)
+//   slurm.sh             the job-array script (`--slurm`)
+#include <cstdint>
+#include <filesystem>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "parameters.hpp"
+
+namespace granflow::campaign {
+
+inline constexpr const char* kMarker = "campaign.json";
+inline constexpr const char* kFormat = "granflow-campaign";
+
+// One grid point: its directory name (from the values of the axes that vary) and parameters.
+struct Point {
+  std::string name;
+  Parameters params;
+};
+
+struct Campaign {
+  std::string name;                  // [campaign] name, default the file's stem
+  std::filesystem::path out;         // the campaign folder
+  std::string source_text;           // the campaign file as read
+  std::vector<std::string> axes;     // grid keys with more than one value, in grid order
+  std::vector<Point> points;         // grid order: the first key varies slowest
+};
+
+// Expands one [grid] value: a comma-separated list of numbers (`10^x` allowed), `logrange(a, b,
+// step)` = 10^a, 10^(a+step), ... up to 10^b inclusive, or `range(a, b, step)` (linear,
+// inclusive); items may be mixed. Throws InputError naming `where` (file and key).
+std::vector<double> parse_values(const std::string& text, const std::string& where);
+
+// Reads and expands a campaign file (InputError naming the file, line and key for any mistake).
+// `out` overrides [campaign] out. Reads only.
+Campaign load_campaign(const std::filesystem::path& file, const std::optional<std::filesystem::path>& out = {});
+
+// Estimated cost of one run of the protocol.
+struct Cost {
+  std::int64_t particles = 0;          // bulk + wall grains
+  std::int64_t compaction_steps = 0;   // estimate (see campaign.cpp)
+  std::int64_t shear_steps = 0;        // pre-strain + production, exact up to rounding
+  std::int64_t steps() const { return compaction_steps + shear_steps; }
+  double particle_steps() const { return static_cast<double>(particles) * static_cast<double>(steps()); }
+};
+Cost estimate_cost(const Parameters& p);
+
+// The wall time of running runs of the given costs (seconds each) K at a time, longest first.
+double schedule_seconds(std::vector<double> seconds, int jobs);
+
+struct SlurmOptions {
+  std::string partition, time = "24:00:00", account;
+  int cpus_per_task = 1;
+  std::vector<std::string> extra;  // more `#SBATCH` lines, e.g. "--qos=normal"
+};
+
+struct Options {
+  std::filesystem::path file;                  // the campaign file
+  std::optional<std::filesystem::path> out;    // overrides [campaign] out
+  int jobs = 1;
+  int threads_per_run = 0;                     // 0 = max(1, cores / jobs)
+  std::optional<double> ns_per_particle_step;  // skip the bench and use this speed
+  bool dry_run = false;
+  bool status = false;
+  bool json = false;
+  bool slurm = false;
+  SlurmOptions slurm_options;
+  std::filesystem::path sim_binary;            // default /proc/self/exe, resolved
+};
+
+// `sim campaign`: dry run, status, SLURM script, or the local run. Returns the exit status
+// (0 all runs finished, 1 a run failed, 3 interrupted by a signal).
+int execute_campaign(const Options& o);
+
+// Whether `dir` is a campaign folder (holds the marker file).
+bool is_campaign_dir(const std::filesystem::path& dir);
+
+// `sim status CAMPAIGN_DIR [--json]`: done/running/failed/pending counts, each run, an ETA.
+int print_campaign_status(const std::filesystem::path& dir, bool json);
+
+}  // namespace granflow::campaign

@@ -1,0 +1,486 @@
+// `sim campaign`: grid expansion, log ranges, bad campaign files, the cost estimate, and a local
+// campaign run end to end (killed, re-run: finished runs skipped, interrupted ones resumed).
+#include <fcntl.h>
+#include <gtest/gtest.h>
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <sstream>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "campaign.hpp"
+#include "error.hpp"
+#include "parameter_options.hpp"
+#include "parameters.hpp"
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+using namespace granflow;
+using namespace granflow::campaign;
+
+namespace {
+
+std::string slurp(const fs::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+void write(const fs::path& p, const std::string& text) {
+  std::ofstream out(p, std::ios::binary);
+  out << text;
+}
+
+class TempDir {
+ public:
+  TempDir() {
+    std::string t = (fs::temp_directory_path() / "granflow-campaign-XXXXXX").string();
+    if (!::mkdtemp(t.data())) throw std::runtime_error("mkdtemp failed");
+    path_ = t;
+  }
+  ~TempDir() {
+    std::error_code ec;
+    fs::remove_all(path_, ec);
+  }
+  const fs::path& path() const { return path_; }
+
+ private:
+  fs::path path_;
+};
+
+// Starts the sim executable in `cwd` with stdout/stderr into files of `capture`; returns the pid.
+pid_t spawn_sim(const std::vector<std::string>& args, const fs::path& cwd, const fs::path& capture) {
+  const std::string binary = GRANFLOW_SIM_BINARY;
+  const std::string out_file = (capture / "stdout").string(), err_file = (capture / "stderr").string();
+  const std::string dir = cwd.string();
+  std::vector<char*> argv;
+  argv.push_back(const_cast<char*>(binary.c_str()));
+  for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
+  argv.push_back(nullptr);
+  const pid_t pid = ::fork();
+  if (pid < 0) throw std::runtime_error("fork failed");
+  if (pid == 0) {
+    const int in = ::open("/dev/null", O_RDONLY);
+    const int out = ::open(out_file.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+    const int err = ::open(err_file.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+    if (in < 0 || out < 0 || err < 0 || ::dup2(in, 0) < 0 || ::dup2(out, 1) < 0 || ::dup2(err, 2) < 0) ::_exit(126);
+    if (::chdir(dir.c_str()) != 0) ::_exit(126);
+    ::alarm(300);
+    ::execv(binary.c_str(), argv.data());
+    ::_exit(127);
+  }
+  return pid;
+}
+
+struct Result {
+  int status = -1;  // exit status, or 128 + signal
+  std::string out, err;
+};
+
+Result wait_sim(pid_t pid, const fs::path& capture) {
+  int w = 0;
+  while (::waitpid(pid, &w, 0) < 0)
+    if (errno != EINTR) throw std::runtime_error("waitpid failed");
+  Result r;
+  r.status = WIFEXITED(w) ? WEXITSTATUS(w) : 128 + WTERMSIG(w);
+  r.out = slurp(capture / "stdout");
+  r.err = slurp(capture / "stderr");
+  return r;
+}
+
+Result run_sim(const std::vector<std::string>& args, const fs::path& cwd, const fs::path& capture) {
+  return wait_sim(spawn_sim(args, cwd, capture), capture);
+}
+
+// Every path below `root` (relative), for "nothing was created or changed" checks.
+std::map<std::string, std::string> listing(const fs::path& root) {
+  std::map<std::string, std::string> m;
+  for (auto it = fs::recursive_directory_iterator(root); it != fs::recursive_directory_iterator(); ++it)
+    m[fs::relative(it->path(), root).string()] = it->is_regular_file() ? slurp(it->path()) : "<dir>";
+  return m;
+}
+
+class CampaignFiles : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    fs::create_directory(work());
+    fs::create_directory(capture());
+  }
+  fs::path work() const { return tmp_.path() / "work"; }
+  fs::path capture() const { return tmp_.path() / "capture"; }
+  fs::path file(const std::string& text, const std::string& name = "c.ini") const {
+    write(work() / name, text);
+    return work() / name;
+  }
+
+ private:
+  TempDir tmp_;
+};
+
+}  // namespace
+
+// ---------------------------------------------------------------------------------------------
+// Values and grids
+
+TEST(CampaignValues, ListsPowersAndRanges) {
+  EXPECT_EQ(parse_values("0, 0.002, 0.02", "k"), (std::vector<double>{0, 0.002, 0.02}));
+  EXPECT_EQ(parse_values("10^-3.8", "k"), (std::vector<double>{1.5848931924611134e-4}));  // the README's Delta
+  EXPECT_EQ(parse_values("range(1, 3, 1)", "k"), (std::vector<double>{1, 2, 3}));
+  EXPECT_EQ(parse_values("5, range(1, 2, 1)", "k"), (std::vector<double>{5, 1, 2}));
+}
+
+TEST(CampaignValues, LogRangeIsInclusiveAndExactOnTheDecades) {
+  // The paper's I: 10^-4.1 to 10^-1.3 in steps of 0.2 decades = 15 values.
+  const auto v = parse_values("logrange(-4.1, -1.3, 0.2)", "k");
+  ASSERT_EQ(v.size(), 15u);
+  for (std::size_t k = 0; k < v.size(); ++k) {
+    const double exponent = std::round((-4.1 + 0.2 * k) * 10) / 10;
+    EXPECT_NEAR(v[k], std::pow(10.0, exponent), 1e-15 * v[k]) << k;
+    if (k > 0) {
+      EXPECT_NEAR(v[k] / v[k - 1], std::pow(10.0, 0.2), 1e-14);
+    }
+  }
+  // Each value is the double nearest the true power of ten (decimals to 24 digits, read by strtod):
+  // no drift to 10^-3.4999999999999996, no ulp error of std::pow.
+  EXPECT_EQ(v[0], std::strtod("7.94328234724281502065918e-5", nullptr));
+  EXPECT_EQ(v[3], std::strtod("3.16227766016837933199889e-4", nullptr));
+  EXPECT_EQ(v.back(), std::strtod("5.01187233627272285115e-2", nullptr));
+  EXPECT_EQ(parse_values("10^-3.8", "k")[0], std::strtod("1.58489319246111348520e-4", nullptr));
+  EXPECT_EQ(parse_values("logrange(-3, -3, 0.5)", "k"), (std::vector<double>{1e-3}));
+  EXPECT_EQ(parse_values("logrange(-3, -1, 1)", "k"), (std::vector<double>{1e-3, 1e-2, 1e-1}));
+}
+
+TEST(CampaignValues, MalformedValuesNameTheKey) {
+  for (const char* bad : {"abc", "logrange(-3, -1)", "logrange(-1, -3, 0.2)", "logrange(-3, -1, 0)", "0.1, 0.1",
+                          "0.1,,0.2", "range(1, 2, 1", "logarithm(1,2,3)", "1e400"}) {
+    try {
+      parse_values(bad, "[grid] mu-p");
+      ADD_FAILURE() << "accepted '" << bad << "'";
+    } catch (const InputError& e) {
+      EXPECT_NE(std::string(e.what()).find("[grid] mu-p"), std::string::npos) << e.what();
+    }
+  }
+}
+
+TEST_F(CampaignFiles, GridExpandsAsAProductWithSharedParameters) {
+  const fs::path f = file(R"(# a comment
+[campaign]
+name = g
+out = somewhere
+[grid]
+mu-p = 0.1, 2        ; inline comment
+inertial-number = logrange(-3, -2, 0.5)
+seed = 1, 2
+grains = 400
+[run]
+production-strain = 0.5
+pre-strain = 0.25
+)");
+  const Campaign c = load_campaign(f);
+  EXPECT_EQ(c.name, "g");
+  EXPECT_EQ(c.out, fs::path("somewhere"));
+  EXPECT_EQ(c.axes, (std::vector<std::string>{"mu-p", "inertial-number", "seed"}));
+  ASSERT_EQ(c.points.size(), 2u * 3u * 2u);
+  // The first key varies slowest; names hold only the axes that vary.
+  EXPECT_EQ(c.points[0].name, "mu0.1_I0.001_s1");
+  EXPECT_EQ(c.points[1].name, "mu0.1_I0.001_s2");
+  EXPECT_EQ(c.points[2].name, "mu0.1_I0.003162_s1");
+  EXPECT_EQ(c.points[11].name, "mu2_I0.01_s2");
+  for (const auto& p : c.points) {
+    EXPECT_EQ(p.params.grains, 400);
+    EXPECT_EQ(p.params.production_strain, 0.5);
+    EXPECT_EQ(p.params.pre_strain.value(), 0.25);
+    EXPECT_EQ(p.params.delta, Parameters{}.delta);  // not given: the default
+  }
+  EXPECT_EQ(c.points[5].params.mu_p, 0.1);
+  EXPECT_EQ(c.points[5].params.inertial_number, 1e-2);
+  EXPECT_EQ(c.points[6].params.mu_p, 2.0);
+  EXPECT_EQ(c.points[6].params.seed, 1u);
+  // --out wins over [campaign] out; without either the folder is campaigns/NAME.
+  EXPECT_EQ(load_campaign(f, fs::path("x")).out, fs::path("x"));
+  const Campaign single = load_campaign(file("[grid]\nmu-p = 0.3\n", "single.ini"));
+  ASSERT_EQ(single.points.size(), 1u);
+  EXPECT_EQ(single.points[0].name, "run");
+  EXPECT_EQ(single.out, fs::path("campaigns") / "single");
+}
+
+TEST_F(CampaignFiles, ThePresetsExpand) {
+  const fs::path dir = fs::path(GRANFLOW_CAMPAIGN_PRESETS);
+  const Campaign paper = load_campaign(dir / "paper.ini");
+  EXPECT_EQ(paper.points.size(), 9u * 15u);
+  for (const auto& p : paper.points) {
+    EXPECT_EQ(p.params.grains, 3700);
+    EXPECT_EQ(p.params.delta, 1.5848931924611134e-4);
+  }
+  EXPECT_EQ(paper.points.front().params.inertial_number, std::strtod("7.94328234724281502065918e-5", nullptr));
+  EXPECT_EQ(paper.points.back().params.mu_p, 10.0);
+  EXPECT_GE(load_campaign(dir / "quick.ini").points.size(), 3u);
+  EXPECT_EQ(load_campaign(dir / "smoke.ini").points.size(), 3u);
+}
+
+// ---------------------------------------------------------------------------------------------
+// Cost
+
+TEST(CampaignCost, ShearStepsFollowTheProtocolAndCompactionIsRoughlyRight) {
+  // The README's run: mu_p = 0.3, I = 1e-2, Delta = 10^-3.8, N = 1000: compaction took 56 259 steps,
+  // pre-strain 117 606 and production 44 400.
+  Parameters p;
+  p.grains = 1000;
+  const Cost c = estimate_cost(p);
+  EXPECT_EQ(c.shear_steps, 117606 + 44400);
+  EXPECT_NEAR(static_cast<double>(c.compaction_steps), 56259.0, 0.25 * 56259.0);
+  EXPECT_EQ(c.particles, 1000 + 2 * 32);
+  EXPECT_DOUBLE_EQ(c.particle_steps(), static_cast<double>(c.particles) * static_cast<double>(c.steps()));
+  // About 1481/I steps per unit strain at dt = 0.06 and the paper's Delta.
+  p.inertial_number = 1e-3;
+  const double strain = std::max(0.2, 1e-3 / std::sqrt(p.delta)) + 0.3;
+  EXPECT_NEAR(static_cast<double>(estimate_cost(p).shear_steps), strain * 1481 / 1e-3, 1e-3 * strain * 1481 / 1e-3);
+}
+
+TEST(CampaignCost, ScheduleRunsLongestFirst) {
+  EXPECT_EQ(schedule_seconds({2, 3, 2, 3, 2}, 2), 7.0);
+  EXPECT_EQ(schedule_seconds({2, 3, 2, 3, 2}, 1), 12.0);
+  EXPECT_EQ(schedule_seconds({5, 1}, 8), 5.0);
+  EXPECT_EQ(schedule_seconds({}, 2), 0.0);
+}
+
+TEST_F(CampaignFiles, DryRunPrintsTheCostAndWritesNothing) {
+  const fs::path f = file("[grid]\nmu-p = 0.1, 0.5\ngrains = 1000\ninertial-number = 1e-2\n");
+  const auto before = listing(work());
+  const Result r = run_sim({"campaign", f.string(), "--dry-run", "--jobs", "2", "--ns-per-particle-step", "100"}, work(),
+                           capture());
+  EXPECT_EQ(r.status, 0) << r.err;
+  EXPECT_EQ(listing(work()), before);
+  Parameters p;
+  p.grains = 1000;
+  const Cost c = estimate_cost(p);
+  EXPECT_NE(r.out.find("2 runs"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("mu0.1"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find(std::to_string(c.shear_steps)), std::string::npos) << r.out;
+  char total[64];
+  std::snprintf(total, sizeof total, "%.4g particle-steps", 2 * c.particle_steps());
+  EXPECT_NE(r.out.find(total), std::string::npos) << r.out;
+  char hours[64];  // two equal runs on two jobs: the wall time of one
+  std::snprintf(hours, sizeof hours, "about %.2f h", c.particle_steps() * 100e-9 / 3600);
+  EXPECT_NE(r.out.find(hours), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("nothing written"), std::string::npos);
+}
+
+// ---------------------------------------------------------------------------------------------
+// Bad campaign files: exit 2, a message naming the key, nothing created.
+
+TEST_F(CampaignFiles, BadFilesAreRejectedNamingTheKeyAndCreateNothing) {
+  const std::vector<std::pair<std::string, std::vector<std::string>>> cases = {
+      {"[grid]\nmu_p = 0.3\n", {"line 2", "mu_p", "unknown grid key"}},
+      {"[grid]\ninertial-number = 2\n", {"inertial-number", "valid range"}},
+      {"[grid]\ninertial-number = logrange(-3, -1)\n", {"line 2", "inertial-number", "3 numbers"}},
+      {"[grid]\nmu-p = 0.1, zero\n", {"line 2", "mu-p", "'zero' is not a number"}},
+      {"[grid]\ngrains = 100.5\n", {"grains", "whole number"}},
+      {"[grid]\nmu-p = 1\nmu-p = 2\n", {"line 3", "mu-p", "twice"}},
+      {"[grids]\nmu-p = 1\n", {"line 1", "[grids]"}},
+      {"mu-p = 1\n", {"line 1", "mu-p", "before any section"}},
+      {"[run]\nfriction = 1\n", {"line 2", "friction", "unknown parameter"}},
+      {"[run]\nmu-p = 1\n", {"line 2", "mu-p", "[grid]"}},
+      {"[run]\nthreads = 2\n", {"threads"}},
+      {"[run]\npre-strain = lots\n", {"line 2", "pre-strain", "not a valid number"}},
+      {"[campaign]\ncolour = red\n", {"colour"}},
+      {"[campaign]\nname = a/b\n", {"name"}},
+      {"[grid]\nmu-p\n", {"line 2", "key = value"}},
+  };
+  for (const auto& [text, needles] : cases) {
+    const fs::path f = file(text);
+    const auto before = listing(work());
+    for (const char* mode : {"--dry-run", "--slurm", ""}) {
+      std::vector<std::string> args{"campaign", f.string(), "--ns-per-particle-step", "50", "--out", "camp"};
+      if (*mode) args.push_back(mode);
+      const Result r = run_sim(args, work(), capture());
+      EXPECT_EQ(r.status, 2) << text << mode << r.err;
+      for (const auto& n : needles) EXPECT_NE(r.err.find(n), std::string::npos) << text << ": " << r.err;
+      EXPECT_EQ(listing(work()), before) << text << mode;
+    }
+  }
+  const Result missing = run_sim({"campaign", "nope.ini"}, work(), capture());
+  EXPECT_EQ(missing.status, 2);
+  EXPECT_NE(missing.err.find("nope.ini"), std::string::npos);
+  const Result jobs = run_sim({"campaign", file("[grid]\nmu-p=1\n").string(), "--jobs", "0"}, work(), capture());
+  EXPECT_EQ(jobs.status, 2);
+  EXPECT_NE(jobs.err.find("--jobs"), std::string::npos);
+}
+
+TEST_F(CampaignFiles, AFolderThatIsNotThisCampaignsIsRefusedUntouched) {
+  fs::create_directories(work() / "camp");
+  write(work() / "camp" / "data.txt", "precious");
+  const fs::path f = file("[grid]\nmu-p = 0.1, 0.5\n");
+  const auto before = listing(work());
+  Result r = run_sim({"campaign", f.string(), "--out", "camp", "--ns-per-particle-step", "50"}, work(), capture());
+  EXPECT_EQ(r.status, 2);
+  EXPECT_NE(r.err.find("not a campaign folder"), std::string::npos) << r.err;
+  EXPECT_EQ(listing(work()), before);
+  // A campaign folder made from another grid.
+  r = run_sim({"campaign", f.string(), "--out", "camp2", "--slurm"}, work(), capture());
+  ASSERT_EQ(r.status, 0) << r.err;
+  const fs::path g = file("[grid]\nmu-p = 0.1, 0.6\n", "other.ini");
+  const auto made = listing(work());
+  r = run_sim({"campaign", g.string(), "--out", "camp2", "--ns-per-particle-step", "50"}, work(), capture());
+  EXPECT_EQ(r.status, 2);
+  EXPECT_NE(r.err.find("different"), std::string::npos) << r.err;
+  EXPECT_EQ(listing(work()), made);
+}
+
+// ---------------------------------------------------------------------------------------------
+// SLURM script
+
+TEST_F(CampaignFiles, SlurmWritesAJobArrayScript) {
+  const fs::path f = file("[campaign]\nname = arr\n[grid]\nmu-p = 0.1, 0.5, 2\n");
+  const Result r = run_sim({"campaign", f.string(), "--slurm", "--partition", "long", "--time", "2-00:00:00", "--account",
+                            "phys", "--cpus-per-task", "4", "--sbatch=--qos=low"},
+                           work(), capture());
+  ASSERT_EQ(r.status, 0) << r.err;
+  const fs::path dir = work() / "campaigns" / "arr";
+  const std::string s = slurp(dir / "slurm.sh");
+  for (const char* needle : {"#SBATCH --array=0-2\n", "#SBATCH --requeue\n", "#SBATCH --signal=B:USR1@120\n",
+                             "#SBATCH --partition=long\n", "#SBATCH --time=2-00:00:00\n", "#SBATCH --account=phys\n",
+                             "#SBATCH --cpus-per-task=4\n", "#SBATCH --qos=low\n", "RUNS=('mu0.1' 'mu0.5' 'mu2')",
+                             "trap on_usr1 USR1", "trap on_term TERM", "resume \"$DIR\"", "scontrol requeue"})
+    EXPECT_NE(s.find(needle), std::string::npos) << needle;
+  EXPECT_EQ(std::system(("bash -n '" + (dir / "slurm.sh").string() + "'").c_str()), 0);
+  EXPECT_TRUE(is_campaign_dir(dir));
+  for (const char* run : {"mu0.1", "mu0.5", "mu2"}) EXPECT_TRUE(fs::exists(dir / "configs" / (std::string(run) + ".ini")));
+  // Its configs are run.ini files: sim run --config takes them.
+  const Parameters back = read_parameter_file(dir / "configs" / "mu2.ini");
+  EXPECT_EQ(back.mu_p, 2.0);
+  // Status of a campaign that has not run yet: all pending.
+  const Result st = run_sim({"status", dir.string(), "--json"}, work(), capture());
+  ASSERT_EQ(st.status, 0) << st.err;
+  const json j = json::parse(st.out);
+  EXPECT_EQ(j["runs"], 3);
+  EXPECT_EQ(j["pending"], 3);
+  EXPECT_EQ(j["finished"], false);
+  // A partition SLURM would not take is bad input, and changes nothing.
+  const auto before = listing(work());
+  const Result bad = run_sim({"campaign", f.string(), "--slurm", "--partition", "a b"}, work(), capture());
+  EXPECT_EQ(bad.status, 2);
+  EXPECT_NE(bad.err.find("--partition"), std::string::npos) << bad.err;
+  EXPECT_EQ(listing(work()), before);
+}
+
+// ---------------------------------------------------------------------------------------------
+// A local campaign end to end
+
+namespace {
+
+const char* kTinyCampaign = R"([campaign]
+name = tiny
+[grid]
+mu-p = 0, 0.3, 1
+inertial-number = 10^-1.5
+grains = 200
+delta = 1e-3
+[run]
+pre-strain = 0.3
+production-strain = 0.3
+sample-strain = 0.005
+frame-strain = 0.01
+checkpoint-every-minutes = 0.005
+)";
+
+json status_json(const fs::path& run) {
+  std::ifstream in(run / "status.json");
+  return in ? json::parse(in) : json();
+}
+
+// The production averages of a run, as `sim status --json` prints them (17 significant digits).
+json summary_of(const fs::path& run, const fs::path& cwd, const fs::path& capture) {
+  const Result r = run_sim({"status", run.string(), "--json"}, cwd, capture);
+  EXPECT_EQ(r.status, 0) << r.err;
+  json j = json::parse(r.out);
+  for (const char* volatile_key : {"steps_per_second", "eta_seconds", "updated", "pid", "last_checkpoint"}) j.erase(volatile_key);
+  return j;
+}
+
+}  // namespace
+
+TEST_F(CampaignFiles, LocalCampaignSurvivesKillsAndSkipsFinishedRuns) {
+  const fs::path f = file(kTinyCampaign);
+  const fs::path dir = work() / "camp";
+  const std::vector<std::string> cmd{"campaign", f.string(), "--out", "camp", "--jobs", "2", "--ns-per-particle-step", "70"};
+
+  // 1. Start, and SIGKILL the coordinator once a run is past compaction: its runs get SIGTERM
+  //    (parent-death signal), checkpoint and stop.
+  pid_t pid = spawn_sim(cmd, work(), capture());
+  bool past_compaction = false;
+  for (int k = 0; k < 3000 && !past_compaction; ++k) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    for (const char* run : {"mu0", "mu0.3", "mu1"}) {
+      const json s = status_json(dir / "runs" / run);
+      if (s.is_object() && (s["stage"] == "pre-strain" || s["stage"] == "production")) past_compaction = true;
+    }
+  }
+  ASSERT_TRUE(past_compaction);
+  ::kill(pid, SIGKILL);
+  Result r = wait_sim(pid, capture());
+  EXPECT_EQ(r.status, 128 + SIGKILL);
+
+  // 2. Re-run: waits for the orphaned runs, resumes the interrupted ones; SIGTERM it mid-way.
+  pid = spawn_sim(cmd, work(), capture());
+  std::this_thread::sleep_for(std::chrono::milliseconds(800));
+  ::kill(pid, SIGTERM);
+  r = wait_sim(pid, capture());
+  const bool finished_already = r.status == 0;  // a fast machine may finish within 0.8 s
+  if (!finished_already) {
+    EXPECT_EQ(r.status, 3) << r.err;
+    EXPECT_NE(r.err.find("interrupted"), std::string::npos) << r.err;
+    const Result st = run_sim({"campaign", f.string(), "--out", "camp", "--status", "--json"}, work(), capture());
+    ASSERT_EQ(st.status, 0) << st.err;
+    const json j = json::parse(st.out);
+    EXPECT_EQ(j["runs"], 3);
+    EXPECT_EQ(j["running"], 0);
+    EXPECT_EQ(j["failed"], 0);
+    EXPECT_LT(j["done"].get<int>(), 3);
+  }
+
+  // 3. Re-run to the end.
+  r = run_sim(cmd, work(), capture());
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_NE(r.err.find("all 3 runs finished"), std::string::npos) << r.err;
+  std::string logs;
+  for (const char* run : {"mu0", "mu0.3", "mu1"}) logs += slurp(dir / "runs" / run / "run.log");
+  EXPECT_NE(logs.find("sim resume"), std::string::npos) << "no run was resumed";
+  EXPECT_NE(logs.find("interrupted by signal 15"), std::string::npos);
+
+  // 4. Once more: everything is skipped.
+  r = run_sim(cmd, work(), capture());
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_NE(r.err.find("3 done, 0 to run"), std::string::npos) << r.err;
+
+  // 5. sim status CAMPAIGN_DIR.
+  const Result st = run_sim({"status", dir.string(), "--json"}, work(), capture());
+  ASSERT_EQ(st.status, 0) << st.err;
+  const json j = json::parse(st.out);
+  EXPECT_EQ(j["done"], 3);
+  EXPECT_EQ(j["finished"], true);
+  EXPECT_EQ(j["eta_seconds"], 0.0);
+  const Result text = run_sim({"status", dir.string()}, work(), capture());
+  EXPECT_NE(text.out.find("3 done, 0 running, 0 failed, 0 pending"), std::string::npos) << text.out;
+
+  // 6. Each run equals the same run done without interruption, bit for bit in its averages.
+  for (const char* run : {"mu0", "mu0.3", "mu1"}) {
+    const fs::path ref = work() / (std::string("ref-") + run);
+    const Result rr = run_sim({"run", "--config", (dir / "configs" / (std::string(run) + ".ini")).string(), "--out",
+                               ref.string(), "--threads", "1"},
+                              work(), capture());
+    ASSERT_EQ(rr.status, 0) << rr.err;
+    EXPECT_EQ(summary_of(dir / "runs" / run, work(), capture()), summary_of(ref, work(), capture())) << run;
+  }
+}
