@@ -4,9 +4,53 @@
 
 #include <chrono>
 
+#include "neighbor_list.hpp"
 #include "protocol.hpp"
 
 namespace granflow {
+
+SimState tile_state(const SimState& s, int copies) {
+  if (copies <= 1) return s;
+  SimState t = s;
+  const std::size_t nb = static_cast<std::size_t>(s.bulk_count), nw = static_cast<std::size_t>(s.wall_count);
+  t.bulk_count = s.bulk_count * copies;
+  t.wall_count = s.wall_count * copies;
+  t.lx = s.lx * copies;
+  const std::size_t n = nb * copies + 2 * nw * copies;
+  t.grains.resize(n);
+  auto copy_particle = [&](std::size_t from, std::size_t to, int c) {
+    const Grains& g = s.grains;
+    Grains& h = t.grains;
+    h.x[to] = g.x[from] + c * s.lx;
+    h.y[to] = g.y[from];
+    h.vx[to] = g.vx[from], h.vy[to] = g.vy[from], h.w[to] = g.w[from];
+    h.fx[to] = g.fx[from], h.fy[to] = g.fy[from], h.torque[to] = g.torque[from];
+    h.radius[to] = g.radius[from], h.mass[to] = g.mass[from] * (from >= nb ? copies : 1);
+    h.image[to] = 0;
+  };
+  for (int c = 0; c < copies; ++c)
+    for (std::size_t k = 0; k < nb; ++k) copy_particle(k, c * nb + k, c);
+  t.wall_dx.assign(2 * nw * copies, 0.0);
+  t.wall_dy.assign(2 * nw * copies, 0.0);
+  for (int w = 0; w < 2; ++w)
+    for (int c = 0; c < copies; ++c)
+      for (std::size_t q = 0; q < nw; ++q) {
+        const std::size_t to = w * nw * copies + c * nw + q;
+        copy_particle(nb + w * nw + q, nb * copies + to, c);
+        t.wall_dx[to] = s.wall_dx[w * nw + q] + c * s.lx;
+        t.wall_dy[to] = s.wall_dy[w * nw + q];
+      }
+  for (Wall& wall : t.walls) {
+    wall.mass *= copies;
+    wall.damping *= copies;
+    wall.force_ext_y *= copies;
+    wall.force_x *= copies;
+    wall.force_y *= copies;
+    wall.damping_force_y *= copies;
+  }
+  t.pairs = PairList{};
+  return t;
+}
 
 BenchResult run_bench(const BenchOptions& o) {
   if (o.threads > 0) omp_set_num_threads(o.threads);
@@ -19,8 +63,16 @@ BenchResult run_bench(const BenchOptions& o) {
   p.pre_strain = o.prepare_strain;
   p.production_strain = 1e6;  // never finishes while timing
   validate(p);
-  Simulation sim(p);
-  while (sim.state().protocol.stage != Stage::kProduction) sim.step();
+  Simulation prepared(p);
+  while (prepared.state().protocol.stage != Stage::kProduction) prepared.step();
+  Parameters tiled = p;
+  tiled.grains = p.grains * o.tile;
+  SimState start = tile_state(prepared.state(), o.tile);
+  if (o.tile > 1) {
+    rebuild_pairs(start.grains, start.bulk_count, start.lx, p.skin, start.pairs);
+  }
+  Simulation sim(tiled, std::move(start));
+  for (std::int64_t k = 0; k < 200 && o.tile > 1; ++k) sim.step();  // let the copies' seams settle
   const auto t0 = std::chrono::steady_clock::now();
   for (std::int64_t k = 0; k < o.steps; ++k) sim.step();
   const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
@@ -29,6 +81,7 @@ BenchResult run_bench(const BenchOptions& o) {
   r.particles = static_cast<std::int64_t>(sim.state().particle_count());
   r.seconds = seconds;
   r.ns_per_particle_step = seconds * 1e9 / (static_cast<double>(o.steps) * static_cast<double>(r.particles));
+  r.bytes_per_particle = static_cast<double>(sim.memory_bytes()) / static_cast<double>(r.particles);
   return r;
 }
 

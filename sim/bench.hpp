@@ -2,6 +2,8 @@
 // `sim bench`: times steady shear on the benchmark case (mu_p = 0.3, I = 1e-2, Delta = 10^-3.8).
 #include <cstdint>
 
+#include "state.hpp"
+
 namespace granflow {
 
 struct BenchOptions {
@@ -10,6 +12,7 @@ struct BenchOptions {
   int threads = 0;               // 0 = OpenMP default
   double prepare_strain = 0.05;  // shear strain applied after compaction, before timing
   std::uint64_t seed = 1;
+  int tile = 1;  // copies of the prepared system side by side in x (for large N without a long preparation)
 };
 
 struct BenchResult {
@@ -17,7 +20,12 @@ struct BenchResult {
   int threads = 0;
   std::int64_t particles = 0;  // bulk + wall grains
   double seconds = 0;
+  double bytes_per_particle = 0;
 };
+
+// K copies of a state side by side in x: K N bulk grains, K Nw grains per wall, period K L_x;
+// wall masses, damping and imposed forces scale with K. The pair list is rebuilt (no history).
+SimState tile_state(const SimState& s, int copies);
 
 BenchResult run_bench(const BenchOptions& o);
 

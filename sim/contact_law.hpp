@@ -16,6 +16,8 @@ struct ContactLaw {
   double dt = 0.06;             // time step, for the history spring
 
   static ContactLaw from(const Parameters& p);
+  // g_n for a pair of effective mass m_eff (m_i m_j / (m_i + m_j); a wall grain counts as M).
+  double damping_coefficient(double m_eff) const { return damping_factor * std::sqrt(m_eff); }
   // beta = -ln e / sqrt(pi^2 + ln^2 e): the damping ratio that gives restitution e head-on.
   static double damping_ratio(double restitution);
 };
@@ -37,15 +39,15 @@ struct ContactResult {
 };
 
 // dx, dy: r_j - r_i (minimum image). dvx, dvy: v_j - v_i. w_i, w_j: angular velocities.
-// m_eff: m_i m_j / (m_i + m_j), with the wall mass M for a wall grain. xi: the history spring,
-// updated in place (reset to 0 when the contact is open).
+// g_n: the pair's normal damping coefficient, law.damping_coefficient(m_eff). xi: the history
+// spring, updated in place (reset to 0 when the contact is open).
 //
 // Lever arms: the torques act at the contact point, half-way through the overlap, at distances
 // l_i = R_i - delta/2 and l_j = R_j - delta/2 from the centres (l_i + l_j = |r_ij|), and U uses
 // the same arms. This keeps angular momentum exactly conserved and the power of the contact
 // forces exactly f_N U_N + f_T U_T; DESIGN.md writes R_i, which differs by delta/(2R) <= Delta.
 inline ContactResult evaluate_contact(const ContactLaw& law, double dx, double dy, double r_i, double r_j, double dvx,
-                                      double dvy, double w_i, double w_j, double m_eff, double& xi) {
+                                      double dvy, double w_i, double w_j, double g_n, double& xi) {
   ContactResult c;
   const double dist2 = dx * dx + dy * dy;
   const double reach = r_i + r_j;
@@ -54,13 +56,13 @@ inline ContactResult evaluate_contact(const ContactLaw& law, double dx, double d
     return c;
   }
   const double dist = std::sqrt(dist2);
-  const double nx = dx / dist, ny = dy / dist;
+  const double inv_dist = 1.0 / dist;
+  const double nx = dx * inv_dist, ny = dy * inv_dist;
   const double tx = -ny, ty = nx;
   const double overlap = reach - dist;
   const double l_i = r_i - 0.5 * overlap, l_j = r_j - 0.5 * overlap;
   c.u_n = dvx * nx + dvy * ny;
   c.u_t = dvx * tx + dvy * ty - (l_i * w_i + l_j * w_j);
-  const double g_n = law.damping_factor * std::sqrt(m_eff);
   c.f_n = law.k_n * overlap - g_n * c.u_n;
   c.dissipation_collisional = g_n * c.u_n * c.u_n;
   c.state = ContactState::kRolling;

@@ -10,14 +10,27 @@
 
 namespace granflow {
 
+// One pair's result, kept together for the gather.
+struct PairForce {
+  double fx, fy;              // force on j
+  double torque_i, torque_j;
+};
+
+// Scratch and derived data of the force loop: everything here is recomputed from SimState
+// (attach_workspace after a load or a rebuild), so a checkpoint does not need it.
 struct ForceWorkspace {
-  PairIndex index;  // must be rebuilt (index.build) whenever the pair list changes
-  std::vector<double> pair_fx, pair_fy, pair_torque_i, pair_torque_j;
+  PairIndex index;                   // per-particle pair lists, from the pair list
+  std::vector<double> pair_damping;  // g_n of each pair, from the masses
+  std::vector<double> inverse_mass, inverse_inertia;  // per particle
+  std::vector<PairForce> pair_force;
   // Per-pair details, filled only when asked for (sampling steps).
-  std::vector<double> pair_fn, pair_ft, pair_ut;
+  std::vector<double> pair_fn, pair_ft, pair_ut, pair_fx, pair_fy;
   std::vector<ContactState> pair_state;
   std::vector<double> chunk_dissipation_collisional, chunk_dissipation_sliding, chunk_spring_change;
 };
+
+// Re-derives the workspace from the state (after a load, a rebuild, or a change of masses).
+void attach_workspace(const SimState& s, const ContactLaw& law, ForceWorkspace& ws);
 
 struct ForceTotals {
   double dissipation_collisional = 0;  // power, all contacts

@@ -24,12 +24,10 @@ void place_wall_grains(SimState& s) {
   }
 }
 
-void attach_workspace(const SimState& s, ForceWorkspace& ws) { ws.index.build(s.pairs, s.particle_count()); }
-
 void initialize_forces(SimState& s, const ContactLaw& law, ForceWorkspace& ws, double skin) {
   place_wall_grains(s);
   rebuild_pairs(s.grains, s.bulk_count, s.lx, skin, s.pairs);
-  attach_workspace(s, ws);
+  attach_workspace(s, law, ws);
   compute_forces(s, law, ws, false);
   for (Wall& wall : s.walls) wall.damping_force_y = -wall.damping * wall.vy;
 }
@@ -39,19 +37,25 @@ StepResult advance(SimState& s, const ContactLaw& law, ForceWorkspace& ws, doubl
   const double dt = law.dt, half = 0.5 * dt;
   const std::int64_t nb = s.bulk_count;
   const double lx = s.lx;
+  const double limit2 = 0.25 * skin * skin;  // rebuild once anything moved skin/2
+  const double* inv_m = ws.inverse_mass.data();
+  const double* inv_inertia = ws.inverse_inertia.data();
+  const double* x_at_build = s.pairs.x_at_build.data();
+  const double* y_at_build = s.pairs.y_at_build.data();
   StepResult result;
 
-  // First half-kick and drift of the bulk grains.
-#pragma omp parallel for schedule(static)
+  // First half-kick and drift of the bulk grains, and the skin check.
+  bool moved_too_far = false;
+#pragma omp parallel for schedule(static) reduction(|| : moved_too_far)
   for (std::int64_t k = 0; k < nb; ++k) {
-    const double inv_m = 1.0 / g.mass[k];
-    const double inv_inertia = 2.0 / (g.mass[k] * g.radius[k] * g.radius[k]);
-    g.vx[k] += g.fx[k] * inv_m * half;
-    g.vy[k] += g.fy[k] * inv_m * half;
-    g.w[k] += g.torque[k] * inv_inertia * half;
+    g.vx[k] += g.fx[k] * inv_m[k] * half;
+    g.vy[k] += g.fy[k] * inv_m[k] * half;
+    g.w[k] += g.torque[k] * inv_inertia[k] * half;
     g.x[k] += g.vx[k] * dt;
     g.y[k] += g.vy[k] * dt;
     wrap_x(g.x[k], g.image[k], lx);
+    const double dx = minimum_image(g.x[k] - x_at_build[k], lx), dy = g.y[k] - y_at_build[k];
+    if (dx * dx + dy * dy > limit2) moved_too_far = true;
   }
   // Walls: y under the bulk, the imposed force and damping; x at the imposed velocity.
   for (Wall& wall : s.walls) {
@@ -62,10 +66,14 @@ StepResult advance(SimState& s, const ContactLaw& law, ForceWorkspace& ws, doubl
     wrap_x(wall.x_shift, image, lx);
   }
   place_wall_grains(s);
+  for (std::size_t k = static_cast<std::size_t>(nb); k < g.size() && !moved_too_far; ++k) {
+    const double dx = minimum_image(g.x[k] - x_at_build[k], lx), dy = g.y[k] - y_at_build[k];
+    if (dx * dx + dy * dy > limit2) moved_too_far = true;
+  }
 
-  if (needs_rebuild(g, s.pairs, lx, skin)) {
+  if (moved_too_far) {
     rebuild_pairs(g, s.bulk_count, lx, skin, s.pairs);
-    attach_workspace(s, ws);
+    attach_workspace(s, law, ws);
     result.rebuilt = true;
   }
   result.forces = compute_forces(s, law, ws, details);
@@ -80,11 +88,9 @@ StepResult advance(SimState& s, const ContactLaw& law, ForceWorkspace& ws, doubl
   // Second half-kick.
 #pragma omp parallel for schedule(static)
   for (std::int64_t k = 0; k < nb; ++k) {
-    const double inv_m = 1.0 / g.mass[k];
-    const double inv_inertia = 2.0 / (g.mass[k] * g.radius[k] * g.radius[k]);
-    g.vx[k] += g.fx[k] * inv_m * half;
-    g.vy[k] += g.fy[k] * inv_m * half;
-    g.w[k] += g.torque[k] * inv_inertia * half;
+    g.vx[k] += g.fx[k] * inv_m[k] * half;
+    g.vy[k] += g.fy[k] * inv_m[k] * half;
+    g.w[k] += g.torque[k] * inv_inertia[k] * half;
   }
   for (Wall& wall : s.walls) wall.vy += (wall.force_y + wall.force_ext_y + wall.damping_force_y) / wall.mass * half;
   place_wall_grains(s);

@@ -20,9 +20,6 @@ void place_wall_grains(SimState& s);
 // Builds the pair list and evaluates forces for a freshly prepared state.
 void initialize_forces(SimState& s, const ContactLaw& law, ForceWorkspace& ws, double skin);
 
-// Re-derives the workspace's pair index after the state was loaded or the list replaced.
-void attach_workspace(const SimState& s, ForceWorkspace& ws);
-
 // One time step. `details` asks for per-pair details (for sampling).
 StepResult advance(SimState& s, const ContactLaw& law, ForceWorkspace& ws, double skin, bool details);
 

@@ -119,7 +119,9 @@ int cmd_bench(const std::vector<std::string>& args) {
       "threads", po::value<int>(&o.threads)->default_value(0), "OpenMP threads (0 = all cores)")(
       "prepare-strain", po::value<double>(&o.prepare_strain)->default_value(o.prepare_strain),
       "shear strain after compaction before timing")("seed", po::value<std::uint64_t>(&o.seed)->default_value(o.seed),
-                                                     "preparation seed");
+                                                     "preparation seed")(
+      "tile", po::value<int>(&o.tile)->default_value(1),
+      "time K copies of the prepared system side by side in x (K N grains, for large systems)");
   po::variables_map vm = parse(args, desc);
   if (vm.count("help")) {
     std::cout << desc << "\n";
@@ -129,11 +131,12 @@ int cmd_bench(const std::vector<std::string>& args) {
   if (o.grains < 50) throw InputError(fmt::format("--grains = {} is outside its valid range [50, inf)", o.grains));
   if (o.steps < 1) throw InputError(fmt::format("--steps = {} is outside its valid range [1, inf)", o.steps));
   if (o.threads < 0) throw InputError(fmt::format("--threads = {} is outside its valid range [0, 1024]", o.threads));
+  if (o.tile < 1 || o.tile > 1024) throw InputError(fmt::format("--tile = {} is outside its valid range [1, 1024]", o.tile));
   if (!(o.prepare_strain >= 0))
     throw InputError(fmt::format("--prepare-strain = {} is outside its valid range [0, inf)", o.prepare_strain));
   const BenchResult r = run_bench(o);
-  std::cout << fmt::format("ns_per_particle_step={:.2f} threads={} particles={}\n", r.ns_per_particle_step, r.threads,
-                           r.particles);
+  std::cout << fmt::format("ns_per_particle_step={:.2f} threads={} particles={} bytes_per_particle={:.0f}\n",
+                           r.ns_per_particle_step, r.threads, r.particles, r.bytes_per_particle);
   return kExitOk;
 }
 

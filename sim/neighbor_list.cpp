@@ -133,20 +133,6 @@ void rebuild_pairs(const Grains& g, std::int32_t bulk_count, double lx, double s
   pairs = std::move(next);
 }
 
-bool needs_rebuild(const Grains& g, const PairList& pairs, double lx, double skin) {
-  const std::size_t n = g.size();
-  if (pairs.x_at_build.size() != n) return true;
-  const double limit2 = 0.25 * skin * skin;
-  bool exceeded = false;
-#pragma omp parallel for schedule(static) reduction(|| : exceeded)
-  for (std::int64_t k = 0; k < static_cast<std::int64_t>(n); ++k) {
-    const double dx = minimum_image(g.x[k] - pairs.x_at_build[k], lx);
-    const double dy = g.y[k] - pairs.y_at_build[k];
-    if (dx * dx + dy * dy > limit2) exceeded = true;
-  }
-  return exceeded;
-}
-
 void PairIndex::build(const PairList& pairs, std::size_t n) {
   const std::size_t m = pairs.size();
   first_begin.assign(n + 1, 0);

@@ -13,9 +13,6 @@ namespace granflow {
 // present in both; new pairs start with xi = 0. Deterministic whatever the thread count.
 void rebuild_pairs(const Grains& g, std::int32_t bulk_count, double lx, double skin, PairList& pairs);
 
-// True when some particle moved more than skin/2 since the list was built.
-bool needs_rebuild(const Grains& g, const PairList& pairs, double lx, double skin);
-
 // For each particle, the pairs in which it is i (a contiguous range of the sorted list) and
 // those in which it is j (an index list in ascending order). Derived from the pair list.
 struct PairIndex {

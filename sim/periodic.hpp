@@ -5,8 +5,12 @@
 
 namespace granflow {
 
-// Minimum-image x separation; the period is always much longer than the interaction range.
-inline double minimum_image(double dx, double lx) { return dx - lx * std::nearbyint(dx / lx); }
+// Minimum-image x separation for |dx| < 3 lx / 2 (positions are wrapped into [0, lx), and the
+// period is much longer than the interaction range). Branch-free, no libm call.
+inline double minimum_image(double dx, double lx) {
+  const double half = 0.5 * lx;
+  return dx - (dx > half ? lx : 0.0) + (dx < -half ? lx : 0.0);
+}
 
 // Wraps x into [0, lx) and counts the images crossed.
 inline void wrap_x(double& x, std::int32_t& image, double lx) {

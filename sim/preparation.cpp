@@ -147,6 +147,25 @@ SimState prepare_gas(const Parameters& p) {
       throw std::runtime_error(fmt::format("could not place grain {} of {} in the gas at packing fraction {}", k,
                                            p.grains, kGasPackingFraction));
   }
+  // Number the grains along rows of one diameter, so that neighbours in space are neighbours in
+  // memory: the force loop's gathers then stay in cache.
+  {
+    std::vector<std::size_t> by_row(p.grains);
+    for (std::size_t k = 0; k < by_row.size(); ++k) by_row[k] = k;
+    auto row = [&](std::size_t k) { return std::floor((s.grains.y[k] - y_low) / dmax); };
+    std::stable_sort(by_row.begin(), by_row.end(), [&](std::size_t a, std::size_t b) {
+      return row(a) != row(b) ? row(a) < row(b) : s.grains.x[a] < s.grains.x[b];
+    });
+    std::vector<double> x(p.grains), y(p.grains), r(p.grains);
+    for (std::size_t k = 0; k < by_row.size(); ++k) {
+      x[k] = s.grains.x[by_row[k]];
+      y[k] = s.grains.y[by_row[k]];
+      r[k] = s.grains.radius[by_row[k]];
+    }
+    std::copy(x.begin(), x.end(), s.grains.x.begin());
+    std::copy(y.begin(), y.end(), s.grains.y.begin());
+    std::copy(r.begin(), r.end(), s.grains.radius.begin());
+  }
   for (std::size_t k = 0; k < static_cast<std::size_t>(p.grains); ++k)
     s.grains.mass[k] = rho * std::numbers::pi * s.grains.radius[k] * s.grains.radius[k];
   s.protocol.stage = Stage::kGas;

@@ -17,7 +17,7 @@ Simulation::Simulation(const Parameters& p) : params_(p), law_(ContactLaw::from(
 
 Simulation::Simulation(const Parameters& p, SimState saved)
     : params_(p), law_(ContactLaw::from(p)), state_(std::move(saved)) {
-  attach_workspace(state_, workspace_);
+  attach_workspace(state_, law_, workspace_);
   series_.profile_bins = state_.protocol.profile_bins;
 }
 
@@ -192,6 +192,33 @@ double Simulation::elastic_energy() const {
     e += 0.5 * law_.k_n * overlap * overlap + 0.5 * law_.k_t * pl.xi[q] * pl.xi[q];
   }
   return e;
+}
+
+}  // namespace granflow
+
+namespace granflow {
+
+namespace {
+template <class T>
+std::size_t bytes(const std::vector<T>& v) {
+  return v.capacity() * sizeof(T);
+}
+}  // namespace
+
+std::size_t Simulation::memory_bytes() const {
+  const SimState& s = state_;
+  const Grains& g = s.grains;
+  std::size_t b = 0;
+  for (const auto* v : {&g.x, &g.y, &g.vx, &g.vy, &g.w, &g.fx, &g.fy, &g.torque, &g.radius, &g.mass, &s.pairs.xi,
+                        &s.pairs.x_at_build, &s.pairs.y_at_build, &s.wall_dx, &s.wall_dy})
+    b += bytes(*v);
+  b += bytes(g.image) + bytes(s.pairs.i) + bytes(s.pairs.j);
+  const ForceWorkspace& w = workspace_;
+  b += bytes(w.index.first_begin) + bytes(w.index.second_begin) + bytes(w.index.second_pairs);
+  b += bytes(w.pair_damping) + bytes(w.inverse_mass) + bytes(w.inverse_inertia) + bytes(w.pair_force);
+  for (const auto* v : {&w.pair_fn, &w.pair_ft, &w.pair_ut, &w.pair_fx, &w.pair_fy}) b += bytes(*v);
+  b += bytes(w.pair_state);
+  return b;
 }
 
 }  // namespace granflow

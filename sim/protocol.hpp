@@ -43,6 +43,8 @@ class Simulation {
   double stage_progress() const;
   // Elastic energy stored in the contact springs (normal and tangential).
   double elastic_energy() const;
+  // Bytes held by the state and the force workspace (vector capacities).
+  std::size_t memory_bytes() const;
   // Set when compaction hit kCompactionMaxWindows before L_y was steady.
   bool compaction_capped() const { return state_.protocol.compaction_capped; }
   // Shear strain since shear began (0 before).

@@ -214,7 +214,7 @@ TEST(Oblique, FrictionReducesTheRelativeSlidingVelocity) {
 TEST(ContactLaw, FrictionlessHasNoTangentialForce) {
   const ContactLaw law = law_for(0.0, 0.1);
   double xi = 0.3;
-  const ContactResult r = evaluate_contact(law, 0.99, 0.0, 0.5, 0.5, -0.01, 0.05, 0.2, -0.1, 0.4, xi);
+  const ContactResult r = evaluate_contact(law, 0.99, 0.0, 0.5, 0.5, -0.01, 0.05, 0.2, -0.1, law.damping_coefficient(0.4), xi);
   EXPECT_EQ(r.f_t, 0.0);
   EXPECT_EQ(xi, 0.0);
   EXPECT_EQ(r.dissipation_sliding, 0.0);
@@ -224,7 +224,7 @@ TEST(ContactLaw, FrictionlessHasNoTangentialForce) {
 TEST(ContactLaw, OpenContactForgetsHistory) {
   const ContactLaw law = law_for(0.3, 0.1);
   double xi = 0.01;
-  const ContactResult r = evaluate_contact(law, 1.01, 0.0, 0.5, 0.5, 0, 0, 0, 0, 0.4, xi);
+  const ContactResult r = evaluate_contact(law, 1.01, 0.0, 0.5, 0.5, 0, 0, 0, 0, law.damping_coefficient(0.4), xi);
   EXPECT_EQ(r.state, ContactState::kOpen);
   EXPECT_EQ(xi, 0.0);
   EXPECT_EQ(r.fx, 0.0);
@@ -234,7 +234,7 @@ TEST(ContactLaw, HandSolvedStaticContact) {
   // j at (0.99, 0) from i: overlap 0.01, no motion: f_N = k_n 0.01 along +x on j.
   const ContactLaw law = law_for(0.3, 0.1);
   double xi = 0.0;
-  const ContactResult r = evaluate_contact(law, 0.99, 0.0, 0.5, 0.5, 0, 0, 0, 0, 0.4, xi);
+  const ContactResult r = evaluate_contact(law, 0.99, 0.0, 0.5, 0.5, 0, 0, 0, 0, law.damping_coefficient(0.4), xi);
   const double overlap = 1.0 - 0.99;
   EXPECT_DOUBLE_EQ(r.f_n, overlap);
   EXPECT_DOUBLE_EQ(r.fx, overlap);
@@ -248,7 +248,7 @@ TEST(ContactLaw, HistorySpringAndSlidingRescaleByHand) {
   const double m_eff = 0.4, u = 1e-3;
   const double g_n = law.damping_factor * std::sqrt(m_eff);
   double xi = 0.0;
-  ContactResult r = evaluate_contact(law, 0.99, 0.0, 0.5, 0.5, 0.0, u, 0, 0, m_eff, xi);
+  ContactResult r = evaluate_contact(law, 0.99, 0.0, 0.5, 0.5, 0.0, u, 0, 0, g_n, xi);
   EXPECT_DOUBLE_EQ(xi, u * law.dt);
   EXPECT_DOUBLE_EQ(r.f_t, -law.k_t * u * law.dt - 0.5 * g_n * u);
   EXPECT_EQ(r.state, ContactState::kRolling);
@@ -256,7 +256,7 @@ TEST(ContactLaw, HistorySpringAndSlidingRescaleByHand) {
   // With a small mu_p the same contact slides: f_T = -mu_p f_N, xi = -f_T / k_t.
   law.mu_p = 0.01;
   xi = 0.0;
-  r = evaluate_contact(law, 0.99, 0.0, 0.5, 0.5, 0.0, u, 0, 0, m_eff, xi);
+  r = evaluate_contact(law, 0.99, 0.0, 0.5, 0.5, 0.0, u, 0, 0, g_n, xi);
   const double f_n = (1.0 - 0.99) - g_n * 0.0;
   EXPECT_EQ(r.state, ContactState::kSliding);
   EXPECT_DOUBLE_EQ(r.f_t, -0.01 * f_n);
@@ -269,7 +269,7 @@ TEST(ContactLaw, TorquesActAtTheContactPointAndBalanceAngularMomentum) {
   const ContactLaw law = law_for(0.5, 0.1);
   double xi = 0.0;
   const double dx = 0.6, dy = 0.7;  // |r| = 0.922
-  const ContactResult r = evaluate_contact(law, dx, dy, 0.45, 0.55, 0.001, -0.002, 0.01, 0.02, 0.4, xi);
+  const ContactResult r = evaluate_contact(law, dx, dy, 0.45, 0.55, 0.001, -0.002, 0.01, 0.02, law.damping_coefficient(0.4), xi);
   // Total torque about i's centre: torque_i + torque_j + (r_j - r_i) x F_j = 0.
   const double total = r.torque_i + r.torque_j + (dx * r.fy - dy * r.fx);
   EXPECT_NEAR(total, 0.0, 1e-16);

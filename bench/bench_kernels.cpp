@@ -1,0 +1,91 @@
+// Google Benchmark programs for the engine's kernels: the contact law alone, the force loop,
+// the neighbour-list rebuild and a whole time step, on a sheared dense packing with walls.
+//   build/bench/bench_kernels [--benchmark_filter=...]
+#include <benchmark/benchmark.h>
+#include <omp.h>
+
+#include <map>
+#include <memory>
+#include <random>
+
+#include "bench.hpp"
+#include "forces.hpp"
+#include "integrator.hpp"
+#include "neighbor_list.hpp"
+#include "protocol.hpp"
+
+namespace granflow {
+namespace {
+
+// A sheared packing of the benchmark case at N grains (prepared once per N; 0.02 pre-strain).
+const Simulation& sheared(int grains) {
+  static std::map<int, std::unique_ptr<Simulation>> cache;
+  auto& slot = cache[grains];
+  if (!slot) {
+    Parameters p;
+    p.mu_p = 0.3;
+    p.inertial_number = 1e-2;
+    p.delta = 1.5848931924611134e-4;
+    p.grains = grains;
+    p.pre_strain = 0.02;
+    p.production_strain = 1e6;
+    slot = std::make_unique<Simulation>(p);
+    while (slot->state().protocol.stage != Stage::kProduction) slot->step();
+  }
+  return *slot;
+}
+
+void ContactLawKernel(benchmark::State& st) {
+  // Random touching pairs: the cost of evaluate_contact itself.
+  std::mt19937_64 rng(1);
+  std::uniform_real_distribution<double> u(-1, 1);
+  const ContactLaw law = ContactLaw::from(Parameters{});
+  const int n = 4096;
+  std::vector<double> dx(n), dy(n), dv(n), xi(n, 0.0);
+  for (int k = 0; k < n; ++k) {
+    const double a = 3.14159 * u(rng), d = 0.999 + 1e-3 * u(rng);
+    dx[k] = d * std::cos(a), dy[k] = d * std::sin(a), dv[k] = 1e-3 * u(rng);
+  }
+  const double g_n = law.damping_coefficient(0.5);
+  for (auto _ : st) {
+    double sum = 0;
+    for (int k = 0; k < n; ++k) {
+      const ContactResult r = evaluate_contact(law, dx[k], dy[k], 0.5, 0.5, dv[k], -dv[k], 0.0, 0.0, g_n, xi[k]);
+      sum += r.fx;
+    }
+    benchmark::DoNotOptimize(sum);
+  }
+  st.SetItemsProcessed(st.iterations() * n);
+}
+BENCHMARK(ContactLawKernel);
+
+void ForceLoop(benchmark::State& st) {
+  SimState s = sheared(static_cast<int>(st.range(0))).state();
+  const ContactLaw law = sheared(static_cast<int>(st.range(0))).law();
+  ForceWorkspace ws;
+  attach_workspace(s, law, ws);
+  for (auto _ : st) compute_forces(s, law, ws, false);
+  st.SetItemsProcessed(st.iterations() * static_cast<std::int64_t>(s.particle_count()));
+  st.counters["pairs_per_particle"] = static_cast<double>(s.pairs.size()) / s.particle_count();
+}
+BENCHMARK(ForceLoop)->Arg(1000)->Arg(3700);
+
+void NeighbourRebuild(benchmark::State& st) {
+  SimState s = sheared(static_cast<int>(st.range(0))).state();
+  for (auto _ : st) rebuild_pairs(s.grains, s.bulk_count, s.lx, 0.3, s.pairs);
+  st.SetItemsProcessed(st.iterations() * static_cast<std::int64_t>(s.particle_count()));
+}
+BENCHMARK(NeighbourRebuild)->Arg(1000)->Arg(3700);
+
+void TimeStep(benchmark::State& st) {
+  const Simulation& base = sheared(static_cast<int>(st.range(0)));
+  Simulation sim(base.parameters(), base.state());
+  for (auto _ : st) sim.step();
+  st.SetItemsProcessed(st.iterations() * static_cast<std::int64_t>(sim.state().particle_count()));
+}
+BENCHMARK(TimeStep)->Arg(1000)->Arg(3700);
+
+}  // namespace
+}  // namespace granflow
+
+BENCHMARK_MAIN();

@@ -1,0 +1,100 @@
+// The fast force loop against the plain reference loop (tests/reference_forces.hpp) on random
+// dense packings, with and without friction, and on a sheared packing with walls.
+#include <gtest/gtest.h>
+#include <omp.h>
+
+#include <random>
+
+#include "neighbor_list.hpp"
+#include "protocol.hpp"
+#include "reference_forces.hpp"
+#include "test_support.hpp"
+
+namespace granflow {
+namespace {
+
+// Grains at random positions at packing fraction ~0.9 (many overlaps), random velocities and
+// spins, random history springs.
+SimState dense_packing(int n, unsigned seed) {
+  std::mt19937_64 rng(seed);
+  const double lx = std::sqrt(n * 0.8 / 0.9);
+  std::uniform_real_distribution<double> ux(0, lx), uv(-0.05, 0.05);
+  std::vector<testing::GrainSpec> specs;
+  for (int k = 0; k < n; ++k) specs.push_back({ux(rng), ux(rng), uv(rng), uv(rng), uv(rng), 0.5 * kDiameters[k % 4]});
+  SimState s = testing::free_grains(specs, lx);
+  rebuild_pairs(s.grains, s.bulk_count, lx, 0.3, s.pairs);
+  std::uniform_real_distribution<double> uxi(-2e-3, 2e-3);
+  for (auto& xi : s.pairs.xi) xi = uxi(rng);
+  return s;
+}
+
+void expect_matches_reference(SimState s, const ContactLaw& law, int threads) {
+  const testing::ReferenceForces ref = testing::reference_forces(s, law);
+  ForceWorkspace ws;
+  attach_workspace(s, law, ws);
+  const int saved = omp_get_max_threads();
+  omp_set_num_threads(threads);
+  const ForceTotals totals = compute_forces(s, law, ws, true);
+  omp_set_num_threads(saved);
+  int contacts = 0, sliding = 0;
+  for (std::size_t p = 0; p < s.pairs.size(); ++p) {
+    ASSERT_EQ(ws.pair_state[p], ref.state[p]) << "pair " << p;
+    EXPECT_EQ(s.pairs.xi[p], ref.xi[p]) << "pair " << p;  // the same arithmetic per pair: bitwise
+    contacts += ref.state[p] != ContactState::kOpen;
+    sliding += ref.state[p] == ContactState::kSliding;
+  }
+  double scale = 0;
+  for (std::size_t k = 0; k < s.grains.size(); ++k) scale = std::max(scale, std::abs(ref.fx[k]) + std::abs(ref.fy[k]));
+  ASSERT_GT(scale, 0.0);
+  for (std::size_t k = 0; k < s.grains.size(); ++k) {
+    // Only the order of the sums differs from the reference: agreement to round-off.
+    EXPECT_NEAR(s.grains.fx[k], ref.fx[k], 1e-13 * scale) << "grain " << k;
+    EXPECT_NEAR(s.grains.fy[k], ref.fy[k], 1e-13 * scale) << "grain " << k;
+    EXPECT_NEAR(s.grains.torque[k], ref.torque[k], 1e-13 * scale) << "grain " << k;
+  }
+  EXPECT_NEAR(totals.dissipation_collisional, ref.dissipation_collisional, 1e-12 * std::abs(ref.dissipation_collisional) + 1e-300);
+  EXPECT_NEAR(totals.dissipation_sliding, ref.dissipation_sliding, 1e-12 * std::abs(ref.dissipation_sliding) + 1e-300);
+  EXPECT_GT(contacts, static_cast<int>(s.grains.size()));  // really dense
+  if (law.mu_p > 0 && law.mu_p < 1) {
+    EXPECT_GT(sliding, 0);
+    EXPECT_LT(sliding, contacts);
+  }
+}
+
+TEST(FastForces, MatchReferenceOnRandomDensePackings) {
+  for (double mu_p : {0.0, 0.3, 10.0})
+    for (unsigned seed : {1u, 2u}) {
+      SCOPED_TRACE("mu_p " + std::to_string(mu_p) + " seed " + std::to_string(seed));
+      expect_matches_reference(dense_packing(600, seed), testing::law_for(mu_p, 0.1), 2);
+    }
+}
+
+TEST(FastForces, MatchReferenceWithWallsInShear) {
+  Parameters p;
+  p.grains = 300;
+  p.delta = 1e-2;
+  p.inertial_number = 0.05;
+  p.pre_strain = 0.02;
+  Simulation sim(p);
+  while (sim.state().protocol.stage != Stage::kProduction) sim.step();
+  for (int threads : {1, 2}) expect_matches_reference(sim.state(), sim.law(), threads);
+}
+
+TEST(FastForces, BitwiseIndependentOfThreads) {
+  SimState a = dense_packing(800, 3), b = a;
+  const ContactLaw law = testing::law_for(0.3, 0.1);
+  ForceWorkspace wa, wb;
+  attach_workspace(a, law, wa);
+  attach_workspace(b, law, wb);
+  omp_set_num_threads(1);
+  const ForceTotals ta = compute_forces(a, law, wa, false);
+  omp_set_num_threads(2);
+  const ForceTotals tb = compute_forces(b, law, wb, false);
+  EXPECT_EQ(a.grains.fx, b.grains.fx);
+  EXPECT_EQ(a.grains.torque, b.grains.torque);
+  EXPECT_EQ(a.pairs.xi, b.pairs.xi);
+  EXPECT_EQ(ta.dissipation_collisional, tb.dissipation_collisional);
+}
+
+}  // namespace
+}  // namespace granflow
