@@ -248,7 +248,6 @@ nlohmann::json status_json(const Simulation& sim, const RunStore& store, double 
 
 // Runs `sim` to the end or to a signal, with checkpoints; returns the exit status.
 int drive(Simulation& sim, RunStore& store, const fs::path& dir, const Parameters& p, RunLog& log) {
-  install_signal_handlers();
   sim.on_frame = [&](const SimState& s) { store.frame(s); };
   sim.on_sample = [&](const ObservableSeries& series) { store.sample(sim.state(), series); };
   bool stage_ended = false;
@@ -339,6 +338,7 @@ void install_signal_handlers() {
 int pending_signal() { return g_signal; }
 
 int execute_run(const Parameters& p, const fs::path& out) {
+  install_signal_handlers();  // from the start: a signal before the loop is honoured at its first step
   if (fs::exists(out / run_dir::kParameters))
     throw InputError(fmt::format("--out '{}' already holds a run; to continue an unfinished one: sim resume {}",
                                  out.string(), out.string()));
@@ -360,6 +360,7 @@ int execute_run(const Parameters& p, const fs::path& out) {
 }
 
 int execute_resume(const fs::path& dir, const ResumeOptions& o) {
+  install_signal_handlers();
   // Every check comes before the first write, so a refused resume changes nothing.
   Parameters p = run_dir::read_parameters(dir);
   if (!fs::is_directory(dir / "checkpoints"))
@@ -403,7 +404,9 @@ int execute_resume(const fs::path& dir, const ResumeOptions& o) {
     std::cerr << fmt::format("sim resume: '{}' is already finished (pass a larger --production-strain to extend it)\n",
                              dir.string());
     const TrajectoryReader reader(dir);
-    std::cout << to_json(summarize(p, reader.observables())).dump(2) << "\n";
+    const Summary summary = summarize(p, reader.observables());
+    log.line("already finished; summary: {}", to_json(summary).dump());
+    std::cout << to_json(summary).dump(2) << "\n";
     return kExitOk;
   }
   return drive(sim, store, dir, p, log);

@@ -3,6 +3,7 @@ add_executable(granflow_tests
   test_contact_law.cpp
   test_engine.cpp
   test_checkpoint.cpp
+  test_forces.cpp
   test_cli.cpp
   test_campaign.cpp)
 target_link_libraries(granflow_tests PRIVATE granflow_sim GTest::gtest_main)
@@ -14,6 +15,16 @@ add_dependencies(granflow_tests sim)
 target_compile_definitions(granflow_tests PRIVATE GRANFLOW_CAMPAIGN_PRESETS="${PROJECT_SOURCE_DIR}/data/campaigns")
 include(GoogleTest)
 gtest_discover_tests(granflow_tests DISCOVERY_TIMEOUT 60)
+
+# Fault injection: an uninterrupted run and one killed (SIGKILL, SIGTERM) and resumed many times
+# must give identical trajectories (tests/fault/kill_resume.sh; a third argument replays a seed).
+add_test(NAME fault_kill_resume
+  COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/fault/kill_resume.sh $<TARGET_FILE:sim> ${CMAKE_CURRENT_BINARY_DIR}/fault-work)
+set_tests_properties(fault_kill_resume PROPERTIES TIMEOUT 300)
+# A physicist's h5py reads of trajectory.h5, also after moving the run and deleting a segment.
+add_test(NAME h5py_trajectory
+  COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/python/run_h5py_test.sh $<TARGET_FILE:sim> ${CMAKE_CURRENT_BINARY_DIR}/h5py-work)
+set_tests_properties(h5py_trajectory PROPERTIES TIMEOUT 120)
 
 # The analyze program's tests (analyze/ links granflow_common only, never the engine).
 add_executable(granflow_analyze_tests

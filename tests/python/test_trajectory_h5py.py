@@ -1,0 +1,183 @@
+#!/usr/bin/python3
+"""Reads a granflow run's trajectory.h5 the way a physicist would, with Debian's h5py.
+
+Usage: test_trajectory_h5py.py RUN_DIR
+
+RUN_DIR must be a finished run with several segments. The test
+  1. reads it from another working directory (grain velocity series, observables, frame steps,
+     H5MD metadata, box, diameters);
+  2. copies the run directory elsewhere with `cp -r`, REMOVES THE ORIGINAL RUN_DIR, and repeats
+     the reads on the copy (the virtual datasets' relative source paths must still resolve), which
+     must give the same values;
+  3. deletes one segment file of the copy and checks that /particles/bulk/position/step then reads
+     the fill value -1 for exactly that segment's frames, without raising, so a reader that checks
+     for fill values detects the gap.
+Exit status 0 on success, 1 on a failed check.
+"""
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import traceback
+
+import h5py
+import numpy as np
+
+FILL_STEP = -1
+HERE = os.path.dirname(os.path.abspath(__file__))
+COMPARE = os.path.join(HERE, "..", "fault", "compare_trajectories.py")
+
+
+def text(x):
+    return x.decode() if isinstance(x, bytes) else str(x)
+
+
+def read_and_check(run_dir):
+    """All the reads of step 1; returns the values read, for comparison with a later read."""
+    path = os.path.join(run_dir, "trajectory.h5")
+    out = {}
+    with h5py.File(path, "r") as f:
+        # H5MD metadata.
+        assert "version" in f["/h5md"].attrs, "/h5md has no attribute 'version'"
+        assert list(np.ravel(f["/h5md"].attrs["version"])) == [1, 1], f["/h5md"].attrs["version"]
+        assert "hash" in f["/parameters"].attrs, "/parameters has no attribute 'hash'"
+        out["hash"] = text(f["/parameters"].attrs["hash"])
+        assert out["hash"], "empty parameter hash"
+
+        box = f["/particles/bulk/box"]
+        assert int(np.ravel(box.attrs["dimension"])[0]) == 2, box.attrs["dimension"]
+        boundary = [text(b).rstrip("\0") for b in np.ravel(box.attrs["boundary"])]
+        assert boundary == ["periodic", "none"], boundary
+
+        vel_ds = f["/particles/bulk/velocity/value"]
+        frames, grains, dim = vel_ds.shape
+        assert dim == 2, vel_ds.shape
+        assert frames > 0, "no frames"
+        out["frames"] = frames
+        # Relative source paths are what lets a run directory be moved.
+        for vs in vel_ds.virtual_sources():
+            assert not os.path.isabs(vs.file_name), f"absolute VDS source path {vs.file_name}"
+
+        diameter = f["/particles/bulk/diameter"][:]
+        assert diameter.shape == (grains,), (diameter.shape, grains)
+        assert np.all(np.isfinite(diameter)) and np.all(diameter > 0), "bad diameters"
+        if "grains" in f["/parameters"].attrs:
+            assert int(float(text(f["/parameters"].attrs["grains"]))) == grains
+        out["diameter"] = diameter
+
+        g = grains // 2
+        v = f["/particles/bulk/velocity/value"][:, g, :]
+        assert v.shape == (frames, 2), v.shape
+        assert np.all(np.isfinite(v)), f"grain {g}: non-finite velocity"
+        assert np.any(v != 0), f"grain {g}: velocity identically zero"
+        out["velocity"] = v
+
+        steps = f["/particles/bulk/position/step"][:]
+        assert steps.shape == (frames,), steps.shape
+        assert not np.any(steps == FILL_STEP), "fill values in the frame steps of a complete run"
+        d = np.diff(steps)
+        assert np.all(d > 0), "frame steps not strictly increasing"
+        assert np.all(d == d[0]), f"frame spacing not constant: {np.unique(d)}"
+        for name in ("velocity", "angular_velocity", "image"):
+            assert np.array_equal(f[f"/particles/bulk/{name}/step"][:], steps), name
+        out["frame_steps"] = steps
+        t = f["/particles/bulk/position/time"][:]
+        assert t.shape == (frames,) and np.all(np.diff(t) > 0), "frame times not increasing"
+
+        mu = f["/observables/mu/value"][:]
+        s_step = f["/observables/strain/step"][:]
+        s_value = f["/observables/strain/value"][:]
+        assert mu.ndim == 1 and mu.shape == s_step.shape == s_value.shape, (mu.shape, s_step.shape)
+        assert mu.size > 0, "no samples"
+        assert np.all(np.isfinite(mu)) and np.all(np.isfinite(s_value)), "non-finite observables"
+        ds = np.diff(s_step)
+        assert np.all(ds > 0), "sample steps not strictly increasing"
+        assert np.all(ds == ds[0]), f"sample spacing not constant: {np.unique(ds)}"
+        assert np.all(np.diff(s_value) > 0), "strain not increasing"
+        assert np.array_equal(f["/observables/mu/step"][:], s_step), "mu and strain sampled at different steps"
+        out["mu"], out["strain_step"], out["strain"] = mu, s_step, s_value
+    return out
+
+
+def same(a, b):
+    assert a.keys() == b.keys()
+    for k in a:
+        x, y = a[k], b[k]
+        if isinstance(x, np.ndarray):
+            assert x.shape == y.shape and x.dtype == y.dtype and x.tobytes() == y.tobytes(), f"{k} changed"
+        else:
+            assert x == y, f"{k}: {x} vs {y}"
+
+
+def segment_frames(run_dir):
+    """(source file, first frame, last frame) for every segment holding frames."""
+    with h5py.File(os.path.join(run_dir, "trajectory.h5"), "r") as f:
+        out = []
+        for vs in f["/particles/bulk/position/step"].virtual_sources():
+            start, end = vs.vspace.get_select_bounds()
+            out.append((vs.file_name, int(start[0]), int(end[0])))
+    return out
+
+
+def main(argv):
+    if len(argv) != 2:
+        print(__doc__.strip(), file=sys.stderr)
+        return 2
+    run_dir = os.path.abspath(argv[1])
+    assert os.path.isfile(os.path.join(run_dir, "trajectory.h5")), f"no trajectory.h5 in {run_dir}"
+    with tempfile.TemporaryDirectory(prefix="granflow-h5py-") as tmp:
+        elsewhere = os.path.join(tmp, "cwd")
+        os.mkdir(elsewhere)
+        os.chdir(elsewhere)  # not the run directory nor its parent
+
+        first = read_and_check(run_dir)
+        print(f"read {run_dir}: {first['frames']} frames, {first['mu'].size} samples")
+
+        moved = os.path.join(tmp, "moved", "run")
+        os.makedirs(os.path.dirname(moved))
+        subprocess.run(["cp", "-r", run_dir, moved], check=True)
+        shutil.rmtree(run_dir)
+        os.chdir(tmp)
+        second = read_and_check(moved)
+        same(first, second)
+        print(f"read the moved copy {moved}: same values")
+
+        segments = segment_frames(moved)
+        assert len(segments) >= 2, f"need at least two segments with frames, have {segments}"
+        name, lo, hi = segments[len(segments) // 2]
+        os.remove(os.path.join(moved, name))
+        with h5py.File(os.path.join(moved, "trajectory.h5"), "r") as f:
+            steps = f["/particles/bulk/position/step"][:]
+            vel = f["/particles/bulk/velocity/value"][:, 0, :]
+            fill_v = f["/particles/bulk/velocity/value"].fillvalue
+        assert steps.shape == first["frame_steps"].shape
+        missing = steps == FILL_STEP
+        assert missing.any(), "a deleted segment must show as fill values -1 in the steps"
+        expected = np.zeros_like(missing)
+        expected[lo : hi + 1] = True
+        assert np.array_equal(missing, expected), (
+            f"fill values at frames {np.flatnonzero(missing)}, expected {lo}..{hi} ({name})")
+        assert np.array_equal(steps[~missing], first["frame_steps"][~missing]), "other frames changed"
+        gap = vel[lo : hi + 1]
+        if np.isnan(fill_v):
+            assert np.all(np.isnan(gap)), "velocity of the missing frames is not the fill value"
+        else:
+            assert np.all(gap == fill_v), "velocity of the missing frames is not the fill value"
+        print(f"deleted {name}: frames {lo}..{hi} read as fill values ({int(missing.sum())} frames)")
+
+        if os.path.isfile(COMPARE):
+            r = subprocess.run([sys.executable, COMPARE, moved, moved], capture_output=True, text=True)
+            assert r.returncode == 1 and "fill values" in r.stdout, (
+                f"compare_trajectories.py did not flag the missing segment:\n{r.stdout}{r.stderr}")
+            print("compare_trajectories.py flags the missing segment")
+    print("test_trajectory_h5py: OK")
+    return 0
+
+
+if __name__ == "__main__":
+    try:
+        sys.exit(main(sys.argv))
+    except AssertionError:
+        traceback.print_exc()
+        sys.exit(1)
