@@ -901,7 +901,7 @@ int run_local(const Campaign& c, const Options& o) {
     }
     std::this_thread::sleep_for(std::chrono::milliseconds(100));
   }
-  if (g_stop) {
+  if (g_stop && done < n) {
     std::cerr << fmt::format("sim campaign: interrupted; run the same command again to continue\n");
     return kExitInterrupted;
   }

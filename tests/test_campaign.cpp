@@ -384,14 +384,14 @@ const char* kTinyCampaign = R"([campaign]
 name = tiny
 [grid]
 mu-p = 0, 0.3, 1
-inertial-number = 10^-1.5
-grains = 200
+inertial-number = 1e-2
+grains = 400
 delta = 1e-3
 [run]
-pre-strain = 0.3
-production-strain = 0.3
-sample-strain = 0.005
-frame-strain = 0.01
+pre-strain = 0.5
+production-strain = 1.0
+sample-strain = 0.01
+frame-strain = 0.02
 checkpoint-every-minutes = 0.005
 )";
 
@@ -432,13 +432,25 @@ TEST_F(CampaignFiles, LocalCampaignSurvivesKillsAndSkipsFinishedRuns) {
   Result r = wait_sim(pid, capture());
   EXPECT_EQ(r.status, 128 + SIGKILL);
 
-  // 2. Re-run: waits for the orphaned runs, resumes the interrupted ones; SIGTERM it mid-way.
+  // 2. Re-run: waits for the orphaned runs, resumes the interrupted ones; SIGTERM it once a
+  //    resumed run is on its way again.
   pid = spawn_sim(cmd, work(), capture());
-  std::this_thread::sleep_for(std::chrono::milliseconds(800));
+  for (int k = 0; k < 3000; ++k) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    if (slurp(capture() / "stderr").find("resuming") == std::string::npos) continue;
+    bool resumed_and_running = false;
+    for (const char* run : {"mu0", "mu0.3", "mu1"}) {
+      const std::string log = slurp(dir / "runs" / run / "run.log");
+      const auto at = log.find("sim resume");
+      if (at != std::string::npos && log.find("checkpoint at", at) != std::string::npos &&
+          log.find("finished at", at) == std::string::npos)
+        resumed_and_running = true;
+    }
+    if (resumed_and_running) break;
+  }
   ::kill(pid, SIGTERM);
   r = wait_sim(pid, capture());
-  const bool finished_already = r.status == 0;  // a fast machine may finish within 0.8 s
-  if (!finished_already) {
+  {
     EXPECT_EQ(r.status, 3) << r.err;
     EXPECT_NE(r.err.find("interrupted"), std::string::npos) << r.err;
     const Result st = run_sim({"campaign", f.string(), "--out", "camp", "--status", "--json"}, work(), capture());
@@ -454,6 +466,8 @@ TEST_F(CampaignFiles, LocalCampaignSurvivesKillsAndSkipsFinishedRuns) {
   r = run_sim(cmd, work(), capture());
   ASSERT_EQ(r.status, 0) << r.err;
   EXPECT_NE(r.err.find("all 3 runs finished"), std::string::npos) << r.err;
+  const int threads = std::max(1, static_cast<int>(std::thread::hardware_concurrency()) / 2);  // cores / jobs
+  EXPECT_NE(r.err.find("2 at a time with " + std::to_string(threads) + " thread(s) each"), std::string::npos) << r.err;
   std::string logs;
   for (const char* run : {"mu0", "mu0.3", "mu1"}) logs += slurp(dir / "runs" / run / "run.log");
   EXPECT_NE(logs.find("sim resume"), std::string::npos) << "no run was resumed";
@@ -483,4 +497,32 @@ TEST_F(CampaignFiles, LocalCampaignSurvivesKillsAndSkipsFinishedRuns) {
     ASSERT_EQ(rr.status, 0) << rr.err;
     EXPECT_EQ(summary_of(dir / "runs" / run, work(), capture()), summary_of(ref, work(), capture())) << run;
   }
+}
+
+TEST_F(CampaignFiles, AFailedRunIsReportedAndRetried) {
+  const fs::path f = file(std::string(kTinyCampaign).replace(std::string(kTinyCampaign).find("mu-p = 0, 0.3, 1"), 16, "mu-p = 0.3"));
+  const fs::path dir = work() / "camp";
+  const std::vector<std::string> cmd{"campaign", f.string(), "--out", "camp", "--jobs", "2", "--ns-per-particle-step", "70"};
+  // A run directory whose only checkpoint is garbage: `sim resume` refuses it (exit 2).
+  Result r = run_sim({"campaign", f.string(), "--out", "camp", "--slurm"}, work(), capture());
+  ASSERT_EQ(r.status, 0) << r.err;
+  fs::create_directories(dir / "runs" / "run" / "checkpoints");
+  write(dir / "runs" / "run" / "checkpoints" / "checkpoint.h5", "not HDF5");
+  r = run_sim(cmd, work(), capture());
+  EXPECT_EQ(r.status, 1) << r.err;
+  EXPECT_NE(r.err.find("run FAILED with exit status 2"), std::string::npos) << r.err;
+  EXPECT_TRUE(fs::exists(dir / "state" / "run.failed"));
+  r = run_sim({"status", dir.string(), "--json"}, work(), capture());
+  ASSERT_EQ(r.status, 0) << r.err;
+  json j = json::parse(r.out);
+  EXPECT_EQ(j["failed"], 1);
+  EXPECT_NE(j["list"][0]["failure"].get<std::string>().find("exit status 2"), std::string::npos);
+  // Repaired (the broken directory moved away), the same command runs it and clears the mark.
+  fs::rename(dir / "runs" / "run", work() / "broken");
+  r = run_sim(cmd, work(), capture());
+  EXPECT_EQ(r.status, 0) << r.err;
+  EXPECT_FALSE(fs::exists(dir / "state" / "run.failed"));
+  j = json::parse(run_sim({"status", dir.string(), "--json"}, work(), capture()).out);
+  EXPECT_EQ(j["done"], 1);
+  EXPECT_EQ(j["failed"], 0);
 }
