@@ -814,16 +814,23 @@ int run_local(const Campaign& c, const Options& o) {
   FolderLock lock(c.out);
 
   std::vector<RunView> todo;
-  int done = 0;
+  int done = 0, elsewhere = 0;
   for (const auto& p : c.points) {
     RunView v = inspect(c.out, p);
-    if (v.state == State::kDone) ++done;
-    else todo.push_back(std::move(v));
+    if (v.state == State::kDone) {
+      ++done;
+    } else if (v.state == State::kRunning) {
+      // Not ours (we hold the lock): a SLURM task or a hand-started sim on this folder.
+      ++elsewhere;
+      std::cerr << fmt::format("sim campaign: {} is running elsewhere (its status is fresh); left to it\n", v.name);
+    } else {
+      todo.push_back(std::move(v));
+    }
   }
   const int n = static_cast<int>(c.points.size());
   std::cerr << fmt::format("sim campaign {}: {} runs, {} done, {} to run, {} at a time with {} thread(s) each\n", c.name, n,
                            done, todo.size(), o.jobs, threads);
-  if (todo.empty()) return kExitOk;
+  if (todo.empty()) return elsewhere > 0 ? kExitInterrupted : kExitOk;
   std::stable_sort(todo.begin(), todo.end(),
                    [](const RunView& a, const RunView& b) { return a.remaining_particle_steps > b.remaining_particle_steps; });
   if (!o.ns_per_particle_step && !g_stop) {
@@ -913,6 +920,10 @@ int run_local(const Campaign& c, const Options& o) {
   if (interrupted > 0) {
     std::cerr << fmt::format("sim campaign: {} run(s) were interrupted from outside; run the command again to continue\n",
                              interrupted);
+    return kExitInterrupted;
+  }
+  if (elsewhere > 0) {
+    std::cerr << fmt::format("sim campaign: {} run(s) running elsewhere are not finished yet\n", elsewhere);
     return kExitInterrupted;
   }
   std::cerr << fmt::format("sim campaign {}: all {} runs finished\n", c.name, n);
