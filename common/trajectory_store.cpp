@@ -110,6 +110,29 @@ struct SegmentWriter::Impl {
   std::vector<double> buffer;
   std::vector<std::int32_t> ibuffer;
   bool sealed = false;
+  // Rows are staged in memory and written a whole chunk of frames at a time: a one-frame write
+  // into a chunked dataset costs a partial-chunk operation per chunk it touches, which is slow.
+  std::vector<std::vector<unsigned char>> pending;
+  std::vector<std::int64_t> written;  // rows already in the file, per dataset
+  std::int64_t pending_frames = 0, pending_samples = 0, frame_chunk = 1;
+
+  void stage(std::size_t k, std::int64_t rows, const void* data) {
+    std::size_t row_bytes = H5Tget_size(specs[k].type);
+    for (hsize_t d : specs[k].inner) row_bytes *= d;
+    const auto* p = static_cast<const unsigned char*>(data);
+    pending[k].insert(pending[k].end(), p, p + rows * row_bytes);
+  }
+  void flush(bool frames) {
+    const std::int64_t rows = frames ? pending_frames : pending_samples;
+    if (rows == 0) return;
+    for (std::size_t k = 0; k < specs.size(); ++k) {
+      if (specs[k].per_frame != frames) continue;
+      append(k, written[k], rows, pending[k].data());
+      written[k] += rows;
+      pending[k].clear();
+    }
+    (frames ? pending_frames : pending_samples) = 0;
+  }
 
   std::size_t find(const std::string& p) const {
     for (std::size_t k = 0; k < specs.size(); ++k)
@@ -139,6 +162,9 @@ SegmentWriter::SegmentWriter(const fs::path& file, const StoreSchema& schema) : 
     impl_->path = file.string();
     impl_->file = h5::File::create(file);
     impl_->specs = store_specs(schema);
+    impl_->pending.resize(impl_->specs.size());
+    impl_->written.assign(impl_->specs.size(), 0);
+    impl_->frame_chunk = std::max<std::int64_t>(1, schema.frame_chunk);
     const hsize_t frame_chunk = static_cast<hsize_t>(std::max<std::int64_t>(1, schema.frame_chunk));
     for (const Spec& s : impl_->specs) {
       std::vector<hsize_t> dims{0}, maxdims{H5S_UNLIMITED}, chunk{s.per_frame ? frame_chunk : 256};
@@ -190,41 +216,46 @@ SegmentWriter::~SegmentWriter() { delete impl_; }
 void SegmentWriter::append_frame(const Frame& f) {
   Impl& m = *impl_;
   const std::size_t n = m.specs[m.find("/particles/bulk/position/value")].inner[0];
-  m.append(m.find("/particles/bulk/position/step"), frames_, 1, &f.step);
-  m.append(m.find("/particles/bulk/position/time"), frames_, 1, &f.time);
-  m.append(m.find("/particles/bulk/position/strain"), frames_, 1, &f.strain);
+  m.stage(m.find("/particles/bulk/position/step"), 1, &f.step);
+  m.stage(m.find("/particles/bulk/position/time"), 1, &f.time);
+  m.stage(m.find("/particles/bulk/position/strain"), 1, &f.strain);
   m.buffer.resize(2 * n);
   for (std::size_t k = 0; k < n; ++k) m.buffer[2 * k] = f.x[k], m.buffer[2 * k + 1] = f.y[k];
-  m.append(m.find("/particles/bulk/position/value"), frames_, 1, m.buffer.data());
+  m.stage(m.find("/particles/bulk/position/value"), 1, m.buffer.data());
   for (std::size_t k = 0; k < n; ++k) m.buffer[2 * k] = f.vx[k], m.buffer[2 * k + 1] = f.vy[k];
-  m.append(m.find("/particles/bulk/velocity/value"), frames_, 1, m.buffer.data());
-  m.append(m.find("/particles/bulk/angular_velocity/value"), frames_, 1, f.w);
+  m.stage(m.find("/particles/bulk/velocity/value"), 1, m.buffer.data());
+  m.stage(m.find("/particles/bulk/angular_velocity/value"), 1, f.w);
   m.ibuffer.assign(2 * n, 0);
   for (std::size_t k = 0; k < n; ++k) m.ibuffer[2 * k] = f.image[k];
-  m.append(m.find("/particles/bulk/image/value"), frames_, 1, m.ibuffer.data());
-  m.append(m.find("/particles/walls/position/value"), frames_, 1, &f.wall_position[0][0]);
-  m.append(m.find("/particles/walls/velocity/value"), frames_, 1, &f.wall_velocity[0][0]);
+  m.stage(m.find("/particles/bulk/image/value"), 1, m.ibuffer.data());
+  m.stage(m.find("/particles/walls/position/value"), 1, &f.wall_position[0][0]);
+  m.stage(m.find("/particles/walls/velocity/value"), 1, &f.wall_velocity[0][0]);
   ++frames_;
+  if (++m.pending_frames == m.frame_chunk) m.flush(true);
 }
 
 void SegmentWriter::append_samples(const ObservableSeries& series, std::size_t from) {
   Impl& m = *impl_;
   if (from >= series.samples()) return;
   const std::int64_t rows = static_cast<std::int64_t>(series.samples() - from);
-  m.append(m.find("/observables/strain/step"), samples_, rows, series.step.data() + from);
-  m.append(m.find("/observables/strain/time"), samples_, rows, series.time.data() + from);
-  m.append(m.find("/observables/strain/value"), samples_, rows, series.strain.data() + from);
+  m.stage(m.find("/observables/strain/step"), rows, series.step.data() + from);
+  m.stage(m.find("/observables/strain/time"), rows, series.time.data() + from);
+  m.stage(m.find("/observables/strain/value"), rows, series.strain.data() + from);
   const auto& c = observable_catalogue();
   for (std::size_t k = 0; k < c.size(); ++k)
-    m.append(m.find(fmt::format("/observables/{}/value", c[k].name)), samples_, rows, series.values[k].data() + from);
-  m.append(m.find("/observables/velocity_profile/value"), samples_, rows,
-           series.velocity_profile.data() + from * static_cast<std::size_t>(series.profile_bins));
+    m.stage(m.find(fmt::format("/observables/{}/value", c[k].name)), rows, series.values[k].data() + from);
+  m.stage(m.find("/observables/velocity_profile/value"), rows,
+          series.velocity_profile.data() + from * static_cast<std::size_t>(series.profile_bins));
   samples_ += rows;
+  m.pending_samples += rows;
+  if (m.pending_samples >= 1024) m.flush(false);
 }
 
 void SegmentWriter::seal() {
   Impl& m = *impl_;
   if (m.sealed) return;
+  m.flush(true);
+  m.flush(false);
   m.datasets.clear();
   m.file.flush();
   m.file.close();

@@ -196,7 +196,9 @@ class RunStore {
     schema.grains = s.bulk_count;
     schema.profile_bins = s.protocol.profile_bins;
     const std::int64_t frames = s.protocol.frame_interval > 0 ? s.protocol.production_steps / s.protocol.frame_interval : 1;
-    schema.frame_chunk = std::clamp<std::int64_t>(frames, 1, 256);
+    // Frames are staged in memory a chunk at a time: at most 256 frames or about 64 MiB.
+    const std::int64_t frame_bytes = 48 * static_cast<std::int64_t>(s.bulk_count);
+    schema.frame_chunk = std::clamp<std::int64_t>(std::min<std::int64_t>(frames, (64 << 20) / frame_bytes), 1, 256);
     schema.compress = params_.compress_trajectory != 0;
     return schema;
   }
