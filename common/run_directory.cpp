@@ -25,42 +25,42 @@ void check_usable_for_new_run(const fs::path& dir) {
                                  dir.string()));
 }
 
-namespace {
-
-void fsync_path(const fs::path& p, int flags) {
-  const int fd = ::open(p.c_str(), flags);
-  if (fd < 0) throw IoError(fmt::format("cannot open '{}' to sync it: {}", p.string(), std::strerror(errno)));
+void fsync_path(const fs::path& p) {
+  const fs::path target = p.empty() ? fs::path(".") : p;
+  std::error_code ec;
+  const int flags = fs::is_directory(target, ec) ? (O_RDONLY | O_DIRECTORY) : O_RDONLY;
+  const int fd = ::open(target.c_str(), flags);
+  if (fd < 0) throw IoError(fmt::format("cannot open '{}' to sync it: {}", target.string(), std::strerror(errno)));
   const int rc = ::fsync(fd);
   ::close(fd);
-  if (rc != 0) throw IoError(fmt::format("cannot sync '{}': {}", p.string(), std::strerror(errno)));
+  if (rc != 0) throw IoError(fmt::format("cannot sync '{}': {}", target.string(), std::strerror(errno)));
 }
 
-fs::path temporary_beside(const fs::path& file) {
-  return file.parent_path() / fmt::format(".{}.tmp.{}", file.filename().string(), ::getpid());
-}
-
-void commit(const fs::path& tmp, const fs::path& file) {
-  fsync_path(tmp, O_RDONLY);
+void write_durably(const fs::path& file, const std::function<void(const fs::path& tmp)>& write) {
+  const fs::path tmp = file.parent_path() / fmt::format(".{}.tmp.{}", file.filename().string(), ::getpid());
   std::error_code ec;
+  try {
+    write(tmp);
+    fsync_path(tmp);
+  } catch (...) {
+    fs::remove(tmp, ec);
+    throw;
+  }
   fs::rename(tmp, file, ec);
   if (ec) {
     fs::remove(tmp, ec);
     throw IoError(fmt::format("cannot rename '{}' to '{}'", tmp.string(), file.string()));
   }
-  fsync_path(file.parent_path().empty() ? fs::path(".") : file.parent_path(), O_RDONLY | O_DIRECTORY);
+  fsync_path(file.parent_path());
 }
 
-}  // namespace
-
 void write_atomically(const fs::path& file, const std::string& content) {
-  const fs::path tmp = temporary_beside(file);
-  {
+  write_durably(file, [&](const fs::path& tmp) {
     std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
     out << content;
     out.flush();
     if (!out) throw IoError(fmt::format("cannot write '{}'", tmp.string()));
-  }
-  commit(tmp, file);
+  });
 }
 
 Parameters read_parameters(const fs::path& dir) {

@@ -1,6 +1,7 @@
 #pragma once
 // The files of one run directory (DESIGN.md §7) and safe ways to write them.
 #include <filesystem>
+#include <functional>
 #include <string>
 
 #include <nlohmann/json.hpp>
@@ -17,9 +18,14 @@ inline constexpr const char* kStatus = "status.json";
 // Throws InputError if `dir` is empty, or exists and is not an empty directory. Creates nothing.
 void check_usable_for_new_run(const std::filesystem::path& dir);
 
-// Writes `content` to a temporary file beside `file`, fsyncs it, renames it over `file` and
-// fsyncs the directory, so that readers see either the old or the new file, never a mix.
+// Lets `write` fill a temporary file beside `file`, fsyncs it, renames it over `file` and fsyncs
+// the directory, so that readers see either the old or the new file, never a mix; the
+// temporary file is removed if anything fails.
+void write_durably(const std::filesystem::path& file, const std::function<void(const std::filesystem::path& tmp)>& write);
+// write_durably for a text.
 void write_atomically(const std::filesystem::path& file, const std::string& content);
+// fsync of a file or a directory.
+void fsync_path(const std::filesystem::path& p);
 
 // Reads run.ini of a run directory (InputError naming the file when absent or malformed).
 Parameters read_parameters(const std::filesystem::path& dir);

@@ -1,8 +1,6 @@
 #include "trajectory_store.hpp"
 
-#include <fcntl.h>
 #include <fmt/format.h>
-#include <unistd.h>
 
 #include <algorithm>
 #include <cmath>
@@ -10,6 +8,7 @@
 #include <sstream>
 
 #include "error.hpp"
+#include "run_directory.hpp"
 
 namespace fs = std::filesystem;
 
@@ -87,14 +86,6 @@ h5::Handle link_plist() {
   h5::Handle lcpl(H5Pcreate(H5P_LINK_CREATE));
   H5Pset_create_intermediate_group(lcpl.id(), 1);
   return lcpl;
-}
-
-void fsync_path(const fs::path& p, int flags) {
-  const int fd = ::open(p.c_str(), flags);
-  if (fd < 0) throw IoError(fmt::format("cannot open '{}' to sync it", p.string()));
-  const int rc = ::fsync(fd);
-  ::close(fd);
-  if (rc != 0) throw IoError(fmt::format("cannot sync '{}'", p.string()));
 }
 
 }  // namespace
@@ -259,16 +250,14 @@ void SegmentWriter::seal() {
   m.datasets.clear();
   m.file.flush();
   m.file.close();
-  fsync_path(m.path, O_RDONLY);
+  run_dir::fsync_path(m.path);
   m.sealed = true;
 }
 
 // ---------------------------------------------------------------------------------------------
 void write_trajectory_index(const fs::path& run_dir, const TrajectoryHeader& header,
                             const std::vector<SegmentExtent>& sealed) {
-  const fs::path file = run_dir / kTrajectoryFile;
-  const fs::path tmp = run_dir / fmt::format(".{}.tmp.{}", kTrajectoryFile, ::getpid());
-  try {
+  run_dir::write_durably(run_dir / kTrajectoryFile, [&](const fs::path& tmp) {
     h5::File f = h5::File::create(tmp);
     // H5MD metadata.
     h5::create_group(f, "/h5md");
@@ -371,16 +360,7 @@ void write_trajectory_index(const fs::path& run_dir, const TrajectoryHeader& hea
                       std::string("mean v_x in equal bins of y between the wall lines, bottom to top"));
     f.flush();
     f.close();
-    fsync_path(tmp, O_RDONLY);
-  } catch (...) {
-    std::error_code ec;
-    fs::remove(tmp, ec);
-    throw;
-  }
-  std::error_code ec;
-  fs::rename(tmp, file, ec);
-  if (ec) throw IoError(fmt::format("cannot rename '{}' to '{}'", tmp.string(), file.string()));
-  fsync_path(run_dir, O_RDONLY | O_DIRECTORY);
+  });
 }
 
 // ---------------------------------------------------------------------------------------------

@@ -1,12 +1,11 @@
 #include "checkpoint.hpp"
 
-#include <fcntl.h>
 #include <fmt/format.h>
-#include <unistd.h>
 
 #include <cstring>
 
 #include "h5.hpp"
+#include "run_directory.hpp"
 
 namespace fs = std::filesystem;
 
@@ -195,14 +194,6 @@ void visit(A& a, C& c) {
   a.text("parameter_hash", c.parameter_hash);
 }
 
-void fsync_file(const fs::path& p, int flags) {
-  const int fd = ::open(p.c_str(), flags);
-  if (fd < 0) throw IoError(fmt::format("cannot open '{}' to sync it", p.string()));
-  const int rc = ::fsync(fd);
-  ::close(fd);
-  if (rc != 0) throw IoError(fmt::format("cannot sync '{}'", p.string()));
-}
-
 void check_sizes(const Checkpoint& c, const fs::path& file) {
   const SimState& s = c.state;
   const std::size_t n = static_cast<std::size_t>(s.bulk_count) + 2 * static_cast<std::size_t>(s.wall_count);
@@ -230,8 +221,7 @@ void check_sizes(const Checkpoint& c, const fs::path& file) {
 }  // namespace
 
 void write_checkpoint(const fs::path& file, const Checkpoint& c) {
-  const fs::path tmp = file.parent_path() / (file.filename().string() + fmt::format(".tmp.{}", ::getpid()));
-  try {
+  run_dir::write_durably(file, [&](const fs::path& tmp) {
     h5::File f = h5::File::create(tmp);
     h5::create_group(f, kRoot);
     WriteArchive a(f);
@@ -240,19 +230,7 @@ void write_checkpoint(const fs::path& file, const Checkpoint& c) {
     h5::set_attribute(f, kRoot, "checksum", fmt::format("{:016x}", a.checksum()));
     f.flush();
     f.close();
-    fsync_file(tmp, O_RDONLY);
-  } catch (...) {
-    std::error_code ec;
-    fs::remove(tmp, ec);
-    throw;
-  }
-  std::error_code ec;
-  fs::rename(tmp, file, ec);
-  if (ec) {
-    fs::remove(tmp, ec);
-    throw IoError(fmt::format("cannot rename '{}' to '{}'", tmp.string(), file.string()));
-  }
-  fsync_file(file.parent_path(), O_RDONLY | O_DIRECTORY);
+  });
 }
 
 Checkpoint read_checkpoint(const fs::path& file) {
@@ -301,7 +279,7 @@ void save_checkpoint(const fs::path& dir, const Checkpoint& c) {
   }
   fs::rename(incoming, newest, ec);
   if (ec) throw IoError(fmt::format("cannot rename '{}' to '{}'", incoming.string(), newest.string()));
-  fsync_file(dir, O_RDONLY | O_DIRECTORY);
+  run_dir::fsync_path(dir);
 }
 
 LoadedCheckpoint load_checkpoint(const fs::path& dir) {
