@@ -251,6 +251,7 @@ void SegmentWriter::seal() {
   m.file.flush();
   m.file.close();
   run_dir::fsync_path(m.path);
+  run_dir::fsync_path(fs::path(m.path).parent_path());  // the segment's name, too, before a checkpoint counts it
   m.sealed = true;
 }
 

@@ -29,7 +29,9 @@ void Simulation::set_production_strain(double strain) {
   const std::int64_t done = pr.production_start_step >= 0 ? pr.step - pr.production_start_step : 0;
   const std::int64_t steps =
       std::max<std::int64_t>(1, std::llround(strain / (pr.sample_interval * strain_per_step))) * pr.sample_interval;
-  pr.production_steps = std::max(steps, done);
+  // Never below what is done, and always a whole number of sampling intervals.
+  const std::int64_t done_rounded = (done + pr.sample_interval - 1) / pr.sample_interval * pr.sample_interval;
+  pr.production_steps = std::max(steps, done_rounded);
   if (pr.stage == Stage::kFinished && done < pr.production_steps) {
     // Reopen production where it ended: sampling stays on the same step multiples.
     pr.stage = Stage::kProduction;

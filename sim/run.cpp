@@ -3,6 +3,8 @@
 #include <fmt/chrono.h>
 #include <fmt/format.h>
 #include <omp.h>
+#include <fcntl.h>
+#include <sys/file.h>
 #include <unistd.h>
 
 #include <chrono>
@@ -166,11 +168,33 @@ class RunStore {
       if (std::sscanf(name.c_str(), "segment-%ld.h5", &index) == 1 && index >= counters_.next_segment()) {
         fs::remove(entry.path(), ec);
         removed.push_back(name);
-      } else if (name.find(".tmp.") != std::string::npos) {
-        fs::remove(entry.path(), ec);
       }
     }
+    // Temporary files of writes a kill interrupted (the renamed results are what counts).
+    for (const fs::path& d : {dir_, dir_ / "checkpoints", dir_ / kSegmentDir})
+      for (const auto& entry : fs::directory_iterator(d, ec))
+        if (entry.path().filename().string().find(".tmp.") != std::string::npos) fs::remove(entry.path(), ec);
     return removed;
+  }
+
+  // Throws InputError unless every segment the checkpoint counts is there with its rows.
+  void verify_sealed() const {
+    for (std::size_t k = 0; k < counters_.segment_frames.size(); ++k) {
+      const fs::path file = dir_ / segment_name(static_cast<std::int64_t>(k));
+      try {
+        const h5::File f = h5::File::open_read(file);
+        const auto frames = h5::read_int64s(f, "/particles/bulk/position/step").size();
+        const auto samples = h5::read_int64s(f, "/observables/strain/step").size();
+        if (static_cast<std::int64_t>(frames) != counters_.segment_frames[k] ||
+            static_cast<std::int64_t>(samples) != counters_.segment_samples[k])
+          throw IoError(fmt::format("holds {} frames and {} samples, the checkpoint counts {} and {}", frames, samples,
+                                    counters_.segment_frames[k], counters_.segment_samples[k]));
+      } catch (const std::exception& e) {
+        throw InputError(fmt::format("sealed segment '{}' is missing or damaged ({}): the run cannot be continued "
+                                     "without it (nothing was changed)",
+                                     file.string(), e.what()));
+      }
+    }
   }
 
   std::int64_t sealed_frames() const {
@@ -328,23 +352,30 @@ int drive(Simulation& sim, RunStore& store, const fs::path& dir, const Parameter
   return kExitOk;
 }
 
-}  // namespace
+// Holds an exclusive lock on DIR/.lock for the life of the process, so that two sim processes
+// never write one run (a requeued job starting while the old one still checkpoints, say).
+class RunLock {
+ public:
+  explicit RunLock(const fs::path& dir) {
+    const fs::path file = dir / ".lock";
+    fd_ = ::open(file.c_str(), O_RDWR | O_CREAT, 0644);
+    if (fd_ < 0) throw IoError(fmt::format("cannot open '{}'", file.string()));
+    if (::flock(fd_, LOCK_EX | LOCK_NB) != 0) {
+      ::close(fd_);
+      throw InputError(fmt::format("'{}' is in use by another sim process (see its status.json); wait for it to stop",
+                                   dir.string()));
+    }
+  }
+  ~RunLock() { ::close(fd_); }
+  RunLock(const RunLock&) = delete;
+  RunLock& operator=(const RunLock&) = delete;
 
-void install_signal_handlers() {
-  struct sigaction sa {};
-  sa.sa_handler = on_signal;
-  sigemptyset(&sa.sa_mask);
-  for (int sig : {SIGTERM, SIGINT, SIGUSR1, SIGHUP}) sigaction(sig, &sa, nullptr);
-}
+ private:
+  int fd_ = -1;
+};
 
-int pending_signal() { return g_signal; }
-
-int execute_run(const Parameters& p, const fs::path& out) {
-  install_signal_handlers();  // from the start: a signal before the loop is honoured at its first step
-  if (fs::exists(out / run_dir::kParameters))
-    throw InputError(fmt::format("--out '{}' already holds a run; to continue an unfinished one: sim resume {}",
-                                 out.string(), out.string()));
-  run_dir::check_usable_for_new_run(out);
+// Prepares the gas and runs the whole protocol in `out` (created, holding run.ini).
+int start_fresh(const Parameters& p, const fs::path& out) {
   fs::create_directories(out / kSegmentDir);
   fs::create_directories(out / "checkpoints");
   if (p.threads > 0) omp_set_num_threads(p.threads);
@@ -361,12 +392,48 @@ int execute_run(const Parameters& p, const fs::path& out) {
   return drive(sim, store, out, p, log);
 }
 
+}  // namespace
+
+void install_signal_handlers() {
+  struct sigaction sa {};
+  sa.sa_handler = on_signal;
+  sa.sa_flags = SA_RESTART;  // a write interrupted by the signal goes on; the flag is read after the step
+  sigemptyset(&sa.sa_mask);
+  for (int sig : {SIGTERM, SIGINT, SIGUSR1, SIGHUP}) sigaction(sig, &sa, nullptr);
+}
+
+int pending_signal() { return g_signal; }
+
+int execute_run(const Parameters& p, const fs::path& out) {
+  install_signal_handlers();  // from the start: a signal before the loop is honoured at its first step
+  if (fs::exists(out / run_dir::kParameters))
+    throw InputError(fmt::format("--out '{}' already holds a run; to continue an unfinished one: sim resume {}",
+                                 out.string(), out.string()));
+  run_dir::check_usable_for_new_run(out);
+  fs::create_directories(out);
+  const RunLock lock(out);
+  return start_fresh(p, out);
+}
+
 int execute_resume(const fs::path& dir, const ResumeOptions& o) {
   install_signal_handlers();
   // Every check comes before the first write, so a refused resume changes nothing.
   Parameters p = run_dir::read_parameters(dir);
   if (!fs::is_directory(dir / "checkpoints"))
     throw InputError(fmt::format("'{}' has no checkpoints directory: not a resumable run", dir.string()));
+  const bool any_checkpoint = fs::exists(dir / "checkpoints" / "checkpoint.h5") ||
+                              fs::exists(dir / "checkpoints" / "checkpoint.prev.h5") ||
+                              fs::exists(dir / "checkpoints" / "checkpoint.new.h5");
+  if (!any_checkpoint && fs::is_empty(dir / kSegmentDir)) {
+    // Killed during preparation, before its first checkpoint: nothing was computed; start over.
+    const RunLock lock(dir);
+    if (o.production_strain) p.production_strain = *o.production_strain;
+    if (o.threads > 0) p.threads = o.threads;
+    validate(p);
+    std::cerr << fmt::format("sim resume: '{}' has no checkpoint yet (stopped during preparation): starting it\n",
+                             dir.string());
+    return start_fresh(p, dir);
+  }
   LoadedCheckpoint loaded;
   try {
     loaded = load_checkpoint(dir / "checkpoints");
@@ -385,6 +452,9 @@ int execute_resume(const fs::path& dir, const ResumeOptions& o) {
   }
   if (o.threads > 0) p.threads = o.threads;
   if (p.threads > 0) omp_set_num_threads(p.threads);
+  RunStore store(dir, p, loaded.checkpoint.store);
+  store.verify_sealed();
+  const RunLock lock(dir);
 
   RunLog log(dir / run_dir::kLog);
   for (const auto& w : loaded.warnings) {
@@ -395,7 +465,6 @@ int execute_resume(const fs::path& dir, const ResumeOptions& o) {
     log.line("WARNING: parameters changed since the checkpoint (hash {} -> {}), continuing as asked",
              loaded.checkpoint.parameter_hash, hash);
   run_dir::write_atomically(dir / run_dir::kParameters, to_ini(p));
-  RunStore store(dir, p, loaded.checkpoint.store);
   for (const auto& name : store.discard_unsealed()) log.line("discarded unsealed segment {}", name);
   Simulation sim(p, std::move(loaded.checkpoint.state));
   sim.set_production_strain(p.production_strain);

@@ -4,7 +4,10 @@
 // file. Plus the library side of the same contract: validation bounds, the command line winning
 // over a config file, and run.ini round trips. No test here runs a simulation.
 #include <fcntl.h>
+#include <fcntl.h>
 #include <gtest/gtest.h>
+#include <sys/file.h>
+#include <unistd.h>
 #include <stdlib.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -468,6 +471,23 @@ TEST_F(CliResumeTest, BadProductionStrainIsRejected) {
   make_run();
   expect_rejected({"resume", run().string(), "--production-strain", "-1"}, {"production-strain", "(0, inf)"});
   expect_rejected({"resume", run().string(), "--production-strain", "x"}, {"production-strain"});
+}
+
+TEST_F(CliResumeTest, MissingSealedSegmentIsRefusedBeforeAnyWrite) {
+  make_run();
+  const fs::path segment = run() / "segments" / "segment-000000.h5";
+  ASSERT_TRUE(fs::exists(segment));
+  fs::remove(segment);
+  expect_rejected({"resume", run().string()}, {"segment-000000.h5", "missing or damaged"});
+}
+
+TEST_F(CliResumeTest, RunInUseByAnotherProcessIsRefused) {
+  make_run();
+  const int fd = ::open((run() / ".lock").c_str(), O_RDWR | O_CREAT, 0644);
+  ASSERT_GE(fd, 0);
+  ASSERT_EQ(::flock(fd, LOCK_EX | LOCK_NB), 0);
+  expect_rejected({"resume", run().string(), "--production-strain", "0.02"}, {"in use by another sim process"});
+  ::close(fd);
 }
 
 TEST_F(CliResumeTest, FinishedRunIsReportedAndExtended) {
