@@ -22,6 +22,7 @@
 #include "error.hpp"
 #include "parameter_options.hpp"
 #include "parameters.hpp"
+#include "sim_process.hpp"
 
 namespace fs = std::filesystem;
 using nlohmann::json;
@@ -61,26 +62,7 @@ class TempDir {
 
 // Starts the sim executable in `cwd` with stdout/stderr into files of `capture`; returns the pid.
 pid_t spawn_sim(const std::vector<std::string>& args, const fs::path& cwd, const fs::path& capture) {
-  const std::string binary = GRANFLOW_SIM_BINARY;
-  const std::string out_file = (capture / "stdout").string(), err_file = (capture / "stderr").string();
-  const std::string dir = cwd.string();
-  std::vector<char*> argv;
-  argv.push_back(const_cast<char*>(binary.c_str()));
-  for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
-  argv.push_back(nullptr);
-  const pid_t pid = ::fork();
-  if (pid < 0) throw std::runtime_error("fork failed");
-  if (pid == 0) {
-    const int in = ::open("/dev/null", O_RDONLY);
-    const int out = ::open(out_file.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-    const int err = ::open(err_file.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-    if (in < 0 || out < 0 || err < 0 || ::dup2(in, 0) < 0 || ::dup2(out, 1) < 0 || ::dup2(err, 2) < 0) ::_exit(126);
-    if (::chdir(dir.c_str()) != 0) ::_exit(126);
-    ::alarm(300);
-    ::execv(binary.c_str(), argv.data());
-    ::_exit(127);
-  }
-  return pid;
+  return granflow::testing::spawn_sim(args, cwd, capture, 300);
 }
 
 struct Result {

@@ -4,11 +4,9 @@
 // file. Plus the library side of the same contract: validation bounds, the command line winning
 // over a config file, and run.ini round trips. No test here runs a simulation.
 #include <fcntl.h>
-#include <fcntl.h>
 #include <gtest/gtest.h>
-#include <sys/file.h>
-#include <unistd.h>
 #include <stdlib.h>
+#include <sys/file.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -29,6 +27,7 @@
 #include "error.hpp"
 #include "parameter_options.hpp"
 #include "parameters.hpp"
+#include "sim_process.hpp"
 
 #ifndef GRANFLOW_SIM_BINARY
 #error "GRANFLOW_SIM_BINARY (the path of the sim executable) must be defined by the build"
@@ -120,27 +119,7 @@ struct Result {
 // Runs the sim executable with `args` in the working directory `cwd`, stdin from /dev/null,
 // stdout and stderr captured into files in `capture` (which must lie outside `cwd`).
 Result run_sim(const std::vector<std::string>& args, const fs::path& cwd, const fs::path& capture) {
-  const std::string binary = GRANFLOW_SIM_BINARY;
-  const std::string out_file = (capture / "stdout").string(), err_file = (capture / "stderr").string();
-  const std::string dir = cwd.string();
-  std::vector<char*> argv;
-  argv.push_back(const_cast<char*>(binary.c_str()));
-  for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
-  argv.push_back(nullptr);
-
-  const pid_t pid = ::fork();
-  if (pid < 0) throw std::runtime_error("fork failed");
-  if (pid == 0) {
-    // Child: only async-signal-safe calls from here on.
-    const int in = ::open("/dev/null", O_RDONLY);
-    const int out = ::open(out_file.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-    const int err = ::open(err_file.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-    if (in < 0 || out < 0 || err < 0 || ::dup2(in, 0) < 0 || ::dup2(out, 1) < 0 || ::dup2(err, 2) < 0) ::_exit(126);
-    if (::chdir(dir.c_str()) != 0) ::_exit(126);
-    ::alarm(kChildTimeoutSeconds);  // survives exec: a run that hangs or simulates is killed
-    ::execv(binary.c_str(), argv.data());
-    ::_exit(127);
-  }
+  const pid_t pid = granflow::testing::spawn_sim(args, cwd, capture, kChildTimeoutSeconds);
   int wstatus = 0;
   while (::waitpid(pid, &wstatus, 0) < 0) {
     if (errno != EINTR) throw std::runtime_error("waitpid failed");
@@ -148,8 +127,8 @@ Result run_sim(const std::vector<std::string>& args, const fs::path& cwd, const 
   Result r;
   r.exited = WIFEXITED(wstatus);
   r.status = r.exited ? WEXITSTATUS(wstatus) : WTERMSIG(wstatus);
-  r.out = slurp(out_file);
-  r.err = slurp(err_file);
+  r.out = slurp(capture / "stdout");
+  r.err = slurp(capture / "stderr");
   return r;
 }
 
