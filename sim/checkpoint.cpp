@@ -37,11 +37,6 @@ class WriteArchive {
     sum_.add(name);
     sum_.add(v.data(), v.size() * sizeof(T));
   }
-  void array(const std::string& name, const std::vector<double>& v) {
-    h5::write(f_, path(name), v);
-    sum_.add(name);
-    sum_.add(v.data(), v.size() * sizeof(double));
-  }
   void scalar(const std::string& name, const double& x) { array(name, std::vector<double>{x}); }
   void scalar(const std::string& name, const std::int64_t& x) { array(name, std::vector<std::int64_t>{x}); }
   void scalar(const std::string& name, const std::int32_t& x) { array(name, std::vector<std::int32_t>{x}); }
@@ -61,20 +56,16 @@ class WriteArchive {
 class ReadArchive {
  public:
   explicit ReadArchive(const h5::File& f) : f_(f) {}
-  void array(const std::string& name, std::vector<double>& v) {
-    v = h5::read_doubles(f_, path(name));
+  template <class T>
+  void array(const std::string& name, std::vector<T>& v) {
+    if constexpr (std::is_same_v<T, double>) v = h5::read_doubles(f_, path(name));
+    else if constexpr (std::is_same_v<T, std::int64_t>) v = h5::read_int64s(f_, path(name));
+    else {
+      static_assert(std::is_same_v<T, std::int32_t>, "checkpoints store double, int64 and int32 arrays");
+      v = h5::read_int32s(f_, path(name));
+    }
     sum_.add(name);
-    sum_.add(v.data(), v.size() * sizeof(double));
-  }
-  void array(const std::string& name, std::vector<std::int64_t>& v) {
-    v = h5::read_int64s(f_, path(name));
-    sum_.add(name);
-    sum_.add(v.data(), v.size() * sizeof(std::int64_t));
-  }
-  void array(const std::string& name, std::vector<std::int32_t>& v) {
-    v = h5::read_int32s(f_, path(name));
-    sum_.add(name);
-    sum_.add(v.data(), v.size() * sizeof(std::int32_t));
+    sum_.add(v.data(), v.size() * sizeof(T));
   }
   template <class T>
   void scalar(const std::string& name, T& x) {

@@ -4,8 +4,10 @@
 // `alarm_seconds` should it hang or simulate for too long.
 #include <fcntl.h>
 #include <sys/types.h>
+#include <sys/wait.h>
 #include <unistd.h>
 
+#include <cerrno>
 #include <filesystem>
 #include <stdexcept>
 #include <string>
@@ -40,6 +42,14 @@ inline pid_t spawn_sim(const std::vector<std::string>& args, const std::filesyst
     ::_exit(127);
   }
   return pid;
+}
+
+// Waits for `pid` (retrying on EINTR) and returns its raw wait status.
+inline int wait_status(pid_t pid) {
+  int w = 0;
+  while (::waitpid(pid, &w, 0) < 0)
+    if (errno != EINTR) throw std::runtime_error("waitpid failed");
+  return w;
 }
 
 }  // namespace granflow::testing

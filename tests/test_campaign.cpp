@@ -71,9 +71,7 @@ struct Result {
 };
 
 Result wait_sim(pid_t pid, const fs::path& capture) {
-  int w = 0;
-  while (::waitpid(pid, &w, 0) < 0)
-    if (errno != EINTR) throw std::runtime_error("waitpid failed");
+  const int w = granflow::testing::wait_status(pid);
   Result r;
   r.status = WIFEXITED(w) ? WEXITSTATUS(w) : 128 + WTERMSIG(w);
   r.out = slurp(capture / "stdout");

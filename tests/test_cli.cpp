@@ -120,10 +120,7 @@ struct Result {
 // stdout and stderr captured into files in `capture` (which must lie outside `cwd`).
 Result run_sim(const std::vector<std::string>& args, const fs::path& cwd, const fs::path& capture) {
   const pid_t pid = granflow::testing::spawn_sim(args, cwd, capture, kChildTimeoutSeconds);
-  int wstatus = 0;
-  while (::waitpid(pid, &wstatus, 0) < 0) {
-    if (errno != EINTR) throw std::runtime_error("waitpid failed");
-  }
+  const int wstatus = granflow::testing::wait_status(pid);
   Result r;
   r.exited = WIFEXITED(wstatus);
   r.status = r.exited ? WEXITSTATUS(wstatus) : WTERMSIG(wstatus);
