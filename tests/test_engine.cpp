@@ -4,6 +4,7 @@
 #include <omp.h>
 
 #include <cmath>
+#include <numbers>
 #include <cstring>
 #include <random>
 #include <set>
@@ -11,6 +12,7 @@
 #include "neighbor_list.hpp"
 #include "observables.hpp"
 #include "protocol.hpp"
+#include "sampling.hpp"
 #include "test_support.hpp"
 
 namespace granflow {
@@ -321,6 +323,23 @@ TEST(Protocol, ImposedWallVelocitiesAndPressure) {
       const std::size_t k = s.bulk_count + w * s.wall_count + q;
       EXPECT_DOUBLE_EQ(s.grains.y[k], s.walls[w].y + s.wall_dy[w * s.wall_count + q]);
     }
+}
+
+}  // namespace
+}  // namespace granflow
+
+namespace granflow {
+namespace {
+
+TEST(Sampling, DiskAreaBelowALineByHand) {
+  const double pi = std::numbers::pi;
+  EXPECT_EQ(disk_area_below(0.0, 0.5, -0.5), 0.0);
+  EXPECT_DOUBLE_EQ(disk_area_below(0.0, 0.5, 0.5), pi * 0.25);
+  EXPECT_DOUBLE_EQ(disk_area_below(0.0, 0.5, 0.0), pi * 0.125);  // half the disk
+  // Circular segment of height r/2 below the chord: r^2 (pi/3 - sqrt(3)/4).
+  EXPECT_NEAR(disk_area_below(0.0, 1.0, -0.5), pi / 3 - std::sqrt(3.0) / 4, 1e-14);
+  // Symmetry: below c plus below -c (mirrored) is the whole disk.
+  EXPECT_NEAR(disk_area_below(0.0, 0.7, 0.2) + disk_area_below(0.0, 0.7, -0.2), pi * 0.49, 1e-14);
 }
 
 }  // namespace
