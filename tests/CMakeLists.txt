@@ -40,3 +40,11 @@ target_compile_definitions(granflow_analyze_tests PRIVATE GRANFLOW_ANALYZE_BINAR
                            GRANFLOW_SIM_BINARY="$<TARGET_FILE:sim>" GRANFLOW_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
 add_dependencies(granflow_analyze_tests analyze sim)
 gtest_discover_tests(granflow_analyze_tests DISCOVERY_TIMEOUT 60)
+
+# The committed quick-campaign results stay reproducible: `analyze report` and `analyze table`
+# on data/results/quick/summary.json must give the committed tables, fits and plot data byte for
+# byte (tests/results/check_report.sh; docs/RESULTS.md).
+add_test(NAME results_quick_reproducible
+  COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/results/check_report.sh $<TARGET_FILE:analyze>
+          ${PROJECT_SOURCE_DIR}/data/results/quick ${CMAKE_CURRENT_BINARY_DIR}/results-work)
+set_tests_properties(results_quick_reproducible PROPERTIES TIMEOUT 120)
