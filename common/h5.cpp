@@ -8,19 +8,52 @@ namespace granflow::h5 {
 
 namespace {
 
-// Switch HDF5's automatic error printing off once: we report errors ourselves.
-struct SilenceHdf5 {
-  SilenceHdf5() { H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr); }
+// Once, before any other HDF5 call: switch HDF5's automatic error printing off (we report
+// errors ourselves), and keep HDF5 from closing files at process exit. A file whose close failed
+// (a full disk) stays in HDF5's tables, and closing it again from the exit handler crashes
+// HDF5 1.10; every file we open is closed by its owner, so there is nothing left to close.
+struct SetUpHdf5 {
+  SetUpHdf5() {
+    H5dont_atexit();
+    H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);
+  }
 };
-const SilenceHdf5 silence_hdf5;
+const SetUpHdf5 set_up_hdf5;
+
+// The operating system's reason behind the HDF5 error just raised, if there is one ("No space
+// left on device"): HDF5's file drivers put it into the message of the innermost error.
+std::string system_reason() {
+  std::string reason;
+  H5Ewalk2(
+      H5E_DEFAULT, H5E_WALK_UPWARD,
+      [](unsigned, const H5E_error2_t* e, void* data) -> herr_t {
+        auto& r = *static_cast<std::string*>(data);
+        if (!r.empty() || e->desc == nullptr) return 0;
+        const std::string desc = e->desc;
+        const std::string key = "error message = '";
+        const auto at = desc.find(key);
+        if (at == std::string::npos) return 0;
+        const auto start = at + key.size();
+        r = desc.substr(start, desc.find('\'', start) - start);
+        return 0;
+      },
+      &reason);
+  return reason;
+}
+
+[[noreturn]] void fail(const std::string& what, const std::string& file) {
+  const std::string reason = system_reason();
+  throw IoError(reason.empty() ? fmt::format("HDF5: cannot {} in '{}'", what, file)
+                               : fmt::format("HDF5: cannot {} in '{}': {}", what, file, reason));
+}
 
 hid_t check(hid_t id, const std::string& what, const std::string& file) {
-  if (id < 0) throw IoError(fmt::format("HDF5: cannot {} in '{}'", what, file));
+  if (id < 0) fail(what, file);
   return id;
 }
 
 void check_status(herr_t status, const std::string& what, const std::string& file) {
-  if (status < 0) throw IoError(fmt::format("HDF5: cannot {} in '{}'", what, file));
+  if (status < 0) fail(what, file);
 }
 
 Handle make_dataset(const File& f, const std::string& path, hid_t type, const std::vector<hsize_t>& dims) {
@@ -122,6 +155,11 @@ File File::open_read(const std::filesystem::path& path) {
 }
 
 void File::flush() { check_status(H5Fflush(h_.id(), H5F_SCOPE_GLOBAL), "flush", path_); }
+
+void File::close() {
+  const hid_t id = h_.release();
+  if (id >= 0) check_status(H5Fclose(id), "close", path_);
+}
 
 void create_group(const File& f, const std::string& path) {
   Handle lcpl(H5Pcreate(H5P_LINK_CREATE));

@@ -21,7 +21,12 @@ class Handle {
   Handle& operator=(Handle&& o) noexcept;
   ~Handle() { close(); }
   hid_t id() const { return id_; }
-  void close();
+  void close();  // unchecked: for destructors and error paths
+  hid_t release() {
+    const hid_t id = id_;
+    id_ = H5I_INVALID_HID;
+    return id;
+  }
 
  private:
   hid_t id_ = H5I_INVALID_HID;
@@ -34,7 +39,7 @@ class File {
   hid_t id() const { return h_.id(); }
   const std::string& path() const { return path_; }
   void flush();
-  void close() { h_.close(); }
+  void close();  // checked: a failure (a full disk) throws
 
  private:
   Handle h_;

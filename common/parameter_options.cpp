@@ -32,8 +32,8 @@ po::options_description parameter_options() {
   opt("frame-strain", "auto = min(5e-4, I/10)", "strain between velocity frames, or auto");
   opt("checkpoint-every-minutes", exact_decimal(d.checkpoint_every_minutes), "wall-clock minutes between checkpoints");
   opt("dt-factor", exact_decimal(d.dt_factor), "time step in units of sqrt(m/k_n), in (0, 0.2]");
-  opt("wall-mass-ratio", exact_decimal(d.wall_mass_ratio), "wall mass M/m");
-  opt("wall-damping", exact_decimal(d.wall_damping), "wall damping eta / sqrt(m k_n)");
+  opt("wall-mass-ratio", exact_decimal(d.wall_mass_ratio), "wall mass M/m, in [1, 10000]");
+  opt("wall-damping", exact_decimal(d.wall_damping), "wall damping eta / sqrt(m k_n), in [0, min(10, M/m / dt-factor)]");
   opt("skin", exact_decimal(d.skin), "Verlet skin in D (speed only: results do not depend on it)");
   opt("threads", "0 = all cores", "OpenMP threads (results do not depend on it)");
   opt("compress-trajectory", "0", "1 = deflate the trajectory segments (smaller, slower)");

@@ -41,8 +41,8 @@ std::string valid_range(const std::string& option) {
       {"frame-strain", "(0, production-strain] or auto"},
       {"checkpoint-every-minutes", "(0, inf)"},
       {"dt-factor", "(0, 0.2]"},
-      {"wall-mass-ratio", "(0, inf)"},
-      {"wall-damping", "[0, inf)"},
+      {"wall-mass-ratio", "[1, 10000]"},
+      {"wall-damping", "[0, min(10, wall-mass-ratio / dt-factor)]"},
       {"skin", "(0, 2]"},
       {"threads", "[0, 1024] (0 = all cores)"},
       {"compress-trajectory", "0 or 1"},
@@ -80,8 +80,16 @@ void validate(const Parameters& p) {
   require(finite(p.checkpoint_every_minutes) && p.checkpoint_every_minutes > 0, "checkpoint-every-minutes",
           p.checkpoint_every_minutes);
   require(finite(p.dt_factor) && p.dt_factor > 0 && p.dt_factor <= 0.2, "dt-factor", p.dt_factor);
-  require(finite(p.wall_mass_ratio) && p.wall_mass_ratio > 0, "wall-mass-ratio", p.wall_mass_ratio);
-  require(finite(p.wall_damping) && p.wall_damping >= 0, "wall-damping", p.wall_damping);
+  // A wall lighter than a grain is not resolved by the time step; walls much heavier or more
+  // damped than the defaults (50, 1) creep so slowly under the pressure that the compaction stage
+  // takes them for steady before the packing is dense (tested: 10^5 stops at phi = 0.50).
+  require(finite(p.wall_mass_ratio) && p.wall_mass_ratio >= 1 && p.wall_mass_ratio <= 1e4, "wall-mass-ratio",
+          p.wall_mass_ratio);
+  // The wall's damping is integrated explicitly: eta dt / M <= 1 keeps it stable and monotone.
+  const double max_wall_damping = std::min(10.0, p.wall_mass_ratio / p.dt_factor);
+  require(finite(p.wall_damping) && p.wall_damping >= 0 && p.wall_damping <= max_wall_damping, "wall-damping",
+          p.wall_damping,
+          fmt::format("[0, min(10, wall-mass-ratio / dt-factor)] = [0, {}]", exact_decimal(max_wall_damping)));
   require(finite(p.skin) && p.skin > 0 && p.skin <= 2, "skin", p.skin);
   require(p.threads >= 0 && p.threads <= 1024, "threads", p.threads);
   require(p.compress_trajectory == 0 || p.compress_trajectory == 1, "compress-trajectory", p.compress_trajectory);
@@ -91,6 +99,21 @@ void validate(const Parameters& p) {
           fmt::format("[{}, production-strain] (at least one time step)", exact_decimal(strain_per_step)));
   require(p.resolved_frame_strain() >= strain_per_step, "frame-strain", p.resolved_frame_strain(),
           fmt::format("[{}, production-strain] (at least one time step)", exact_decimal(strain_per_step)));
+  // Step counters are 64-bit integers and strains are step counts times a double: keep the
+  // run's length where both are exact.
+  const double sheared_steps = (p.resolved_pre_strain() + p.production_strain) / strain_per_step;
+  if (!(sheared_steps <= kMaxRunSteps))
+    throw InputError(fmt::format(
+        "the run would take {:.3g} time steps of shear (pre-strain + production-strain = {} at {} strain per step), "
+        "more than the limit of {:.0e}: raise inertial-number, delta or dt-factor, or shorten the strains",
+        sheared_steps, exact_decimal(p.resolved_pre_strain() + p.production_strain), exact_decimal(strain_per_step),
+        kMaxRunSteps));
+  // Compaction: at most 400 windows of two pressure times D / sqrt(P/rho).
+  const double compaction_steps = 800.0 / std::sqrt(p.pressure() / mass_density()) / p.time_step();
+  if (!(compaction_steps <= kMaxRunSteps))
+    throw InputError(fmt::format("the compaction could take {:.3g} time steps, more than the limit of {:.0e}: raise "
+                                 "delta or dt-factor",
+                                 compaction_steps, kMaxRunSteps));
 }
 
 std::string exact_decimal(double x) {

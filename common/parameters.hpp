@@ -39,6 +39,10 @@ struct Parameters {
   double resolved_frame_strain() const;
 };
 
+// The longest run validate() accepts, in time steps: exact in a double, far from int64 overflow
+// (and some 30 years of computing at 10^6 steps per second).
+inline constexpr double kMaxRunSteps = 1e15;
+
 // Throws InputError naming the first parameter outside its valid range and that range.
 void validate(const Parameters& p);
 

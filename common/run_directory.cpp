@@ -59,7 +59,7 @@ void write_atomically(const fs::path& file, const std::string& content) {
     std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
     out << content;
     out.flush();
-    if (!out) throw IoError(fmt::format("cannot write '{}'", tmp.string()));
+    if (!out) throw IoError(fmt::format("cannot write '{}': {}", tmp.string(), std::strerror(errno)));
   });
 }
 

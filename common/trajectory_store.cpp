@@ -247,8 +247,10 @@ void SegmentWriter::seal() {
   if (m.sealed) return;
   m.flush(true);
   m.flush(false);
-  m.datasets.clear();
+  // Flush (checked) while the datasets are open: closing a dataset writes its cached chunks
+  // without reporting a failure, so nothing may be left for the closes to write.
   m.file.flush();
+  m.datasets.clear();
   m.file.close();
   run_dir::fsync_path(m.path);
   run_dir::fsync_path(fs::path(m.path).parent_path());  // the segment's name, too, before a checkpoint counts it

@@ -55,7 +55,7 @@ StepResult advance(SimState& s, const ContactLaw& law, ForceWorkspace& ws, doubl
     g.y[k] += g.vy[k] * dt;
     wrap_x(g.x[k], g.image[k], lx);
     const double dx = minimum_image(g.x[k] - x_at_build[k], lx), dy = g.y[k] - y_at_build[k];
-    if (dx * dx + dy * dy > limit2) moved_too_far = true;
+    if (!(dx * dx + dy * dy <= limit2)) moved_too_far = true;  // NaN too: the rebuild reports it
   }
   // Walls: y under the bulk, the imposed force and damping; x at the imposed velocity.
   for (Wall& wall : s.walls) {
@@ -68,7 +68,7 @@ StepResult advance(SimState& s, const ContactLaw& law, ForceWorkspace& ws, doubl
   place_wall_grains(s);
   for (std::size_t k = static_cast<std::size_t>(nb); k < g.size() && !moved_too_far; ++k) {
     const double dx = minimum_image(g.x[k] - x_at_build[k], lx), dy = g.y[k] - y_at_build[k];
-    if (dx * dx + dy * dy > limit2) moved_too_far = true;
+    if (!(dx * dx + dy * dy <= limit2)) moved_too_far = true;
   }
 
   if (moved_too_far) {

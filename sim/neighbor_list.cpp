@@ -1,9 +1,12 @@
 #include "neighbor_list.hpp"
 
+#include <fmt/format.h>
+
 #include <algorithm>
 #include <cmath>
 #include <stdexcept>
 
+#include "error.hpp"
 #include "periodic.hpp"
 
 namespace granflow {
@@ -88,6 +91,11 @@ void rebuild_pairs(const Grains& g, std::int32_t bulk_count, double lx, double s
     pairs = PairList{};
     return;
   }
+  for (std::size_t k = 0; k < n; ++k)
+    if (!std::isfinite(g.x[k]) || !std::isfinite(g.y[k]))
+      throw InstabilityError(fmt::format("{} {} has a position that is not finite (x = {}, y = {}): the integration "
+                                         "became unstable",
+                                         k < static_cast<std::size_t>(bulk_count) ? "grain" : "wall grain", k, g.x[k], g.y[k]));
   double rmax = 0;
   for (double r : g.radius) rmax = std::max(rmax, r);
   const CellGrid grid = make_grid(g, lx, 2 * rmax + skin);

@@ -56,7 +56,9 @@ void Simulation::enter(Stage next) {
     // The walls close in at their terminal speed P L_x / eta; cap it at sqrt(P/rho), the velocity
     // scale of the pressure, so that a wall cannot run through the gas at large Delta.
     const double eta_cap = std::sqrt(params_.pressure() * mass_density()) * state_.lx;
-    for (Wall& w : state_.walls) w.damping = std::max(params_.wall_damping, eta_cap);
+    // (Never above M / dt, the limit of the wall's explicit integration.)
+    for (Wall& w : state_.walls)
+      w.damping = std::min(std::max(params_.wall_damping, eta_cap), w.mass / params_.time_step());
     const double t_pressure = 1.0 / std::sqrt(params_.pressure() / mass_density());  // D / sqrt(P/rho)
     pr.window_steps = std::max<std::int64_t>(200, std::llround(2.0 * t_pressure / params_.time_step()));
     pr.window_count = 0;

@@ -107,8 +107,8 @@ class Progress {
 // the checkpoint that counts it is written, then trajectory.h5 is rewritten to map it.
 class RunStore {
  public:
-  RunStore(fs::path dir, const Parameters& p, StoreCounters counters)
-      : dir_(std::move(dir)), params_(p), counters_(std::move(counters)) {}
+  RunStore(fs::path dir, const Parameters& p, StoreCounters counters, std::int64_t checkpoint_step)
+      : dir_(std::move(dir)), params_(p), counters_(std::move(counters)), checkpoint_step_(checkpoint_step) {}
 
   void frame(const SimState& s) {
     open_segment(s);
@@ -147,8 +147,11 @@ class RunStore {
     c.run_ini = to_ini(params_);
     c.parameter_hash = parameter_hash(params_);
     save_checkpoint(dir_ / "checkpoints", c);
+    checkpoint_step_ = s.protocol.step;
     write_index(s);
   }
+  // The step of the newest checkpoint this process wrote or resumed from (-1: none yet).
+  std::int64_t checkpoint_step() const { return checkpoint_step_; }
 
   void write_index(const SimState& s) {
     TrajectoryHeader h = header(s);
@@ -250,6 +253,7 @@ class RunStore {
   fs::path dir_;
   Parameters params_;
   StoreCounters counters_;
+  std::int64_t checkpoint_step_;
   std::unique_ptr<SegmentWriter> writer_;
 };
 
@@ -272,8 +276,39 @@ nlohmann::json status_json(const Simulation& sim, const RunStore& store, double 
   return j;
 }
 
+// A write that failed (a full disk, a quota) has left the run as its last checkpoint has it: the
+// checkpoint and the segments it counts are complete and synced; what was written since is
+// discarded by the next `sim resume`. Says so, and how to go on (exit status 1).
+[[noreturn]] void fail_write(const IoError& e, const fs::path& dir, RunLog& log, std::int64_t checkpoint_step) {
+  const std::string where =
+      checkpoint_step < 0 ? std::string("it has no checkpoint yet; `sim resume` starts it afresh")
+                          : fmt::format("its last checkpoint (step {}) and every segment it counts are intact", checkpoint_step);
+  log.line("ERROR: {}; stopped ({})", e.what(), where);
+  throw IoError(fmt::format("{}\nsim: the run in '{}' stopped: {}; once the file system has room again, continue "
+                            "with: sim resume {}",
+                            e.what(), dir.string(), where, dir.string()));
+}
+
+int drive_unguarded(Simulation& sim, RunStore& store, const fs::path& dir, const Parameters& p, RunLog& log);
+
 // Runs `sim` to the end or to a signal, with checkpoints; returns the exit status.
 int drive(Simulation& sim, RunStore& store, const fs::path& dir, const Parameters& p, RunLog& log) {
+  try {
+    return drive_unguarded(sim, store, dir, p, log);
+  } catch (const IoError& e) {
+    fail_write(e, dir, log, store.checkpoint_step());
+  } catch (const InstabilityError& e) {
+    // Nothing of the broken state is written; the checkpoint before it stays the newest.
+    const std::string what = fmt::format(
+        "{} at step {}; the run stopped without writing this state (its last checkpoint is step {}). Check "
+        "dt-factor, delta, wall-mass-ratio and wall-damping",
+        e.what(), sim.state().protocol.step, store.checkpoint_step());
+    log.line("ERROR: {}", what);
+    throw InstabilityError(what);
+  }
+}
+
+int drive_unguarded(Simulation& sim, RunStore& store, const fs::path& dir, const Parameters& p, RunLog& log) {
   sim.on_frame = [&](const SimState& s) { store.frame(s); };
   sim.on_sample = [&](const ObservableSeries& series) { store.sample(sim.state(), series); };
   bool stage_ended = false;
@@ -283,6 +318,9 @@ int drive(Simulation& sim, RunStore& store, const fs::path& dir, const Parameter
       log.line("compaction done at step {}: Ly0 = {:.8g} after {} windows of {} steps{}", pr.step, pr.ly_compacted,
                pr.window_ly_means.size(), pr.window_steps,
                sim.compaction_capped() ? " (WARNING: Ly not steady within the maximum compaction time)" : "");
+      if (sim.compaction_capped())
+        std::cerr << fmt::format("sim: WARNING: the compaction stopped at its maximum time with Ly still changing; "
+                                 "the packing may not be dense (see run.log)\n");
       log.line("shear: gdot = {:.6g}, V_w = {:.6g}, pre-strain {} steps, production {} steps, sample every {} steps, "
                "frame every {} steps",
                pr.shear_rate, pr.wall_speed, pr.pre_strain_steps, pr.production_steps, pr.sample_interval,
@@ -387,8 +425,12 @@ int start_fresh(const Parameters& p, const fs::path& out) {
   const auto& st = sim.state();
   log.line("prepared: N = {} bulk grains, 2 x {} wall grains, Lx = {:.6g}, gas Ly = {:.6g}, seed {}", st.bulk_count,
            st.wall_count, st.lx, st.ly(), p.seed);
-  RunStore store(out, p, StoreCounters{});
-  store.checkpoint(sim.state());  // a run is resumable from its first step
+  RunStore store(out, p, StoreCounters{}, -1);
+  try {
+    store.checkpoint(sim.state());  // a run is resumable from its first step
+  } catch (const IoError& e) {
+    fail_write(e, out, log, store.checkpoint_step());
+  }
   return drive(sim, store, out, p, log);
 }
 
@@ -452,7 +494,7 @@ int execute_resume(const fs::path& dir, const ResumeOptions& o) {
   }
   if (o.threads > 0) p.threads = o.threads;
   if (p.threads > 0) omp_set_num_threads(p.threads);
-  RunStore store(dir, p, loaded.checkpoint.store);
+  RunStore store(dir, p, loaded.checkpoint.store, loaded.checkpoint.state.protocol.step);
   store.verify_sealed();
   const RunLock lock(dir);
 
@@ -464,11 +506,15 @@ int execute_resume(const fs::path& dir, const ResumeOptions& o) {
   if (hash != loaded.checkpoint.parameter_hash)
     log.line("WARNING: parameters changed since the checkpoint (hash {} -> {}), continuing as asked",
              loaded.checkpoint.parameter_hash, hash);
-  run_dir::write_atomically(dir / run_dir::kParameters, to_ini(p));
-  for (const auto& name : store.discard_unsealed()) log.line("discarded unsealed segment {}", name);
   Simulation sim(p, std::move(loaded.checkpoint.state));
   sim.set_production_strain(p.production_strain);
-  store.write_index(sim.state());
+  try {
+    run_dir::write_atomically(dir / run_dir::kParameters, to_ini(p));
+    for (const auto& name : store.discard_unsealed()) log.line("discarded unsealed segment {}", name);
+    store.write_index(sim.state());
+  } catch (const IoError& e) {
+    fail_write(e, dir, log, store.checkpoint_step());
+  }
   log.line("granflow {} sim resume from {} at step {} ({}), {} threads", creator_version(), loaded.file.string(),
            sim.state().protocol.step, stage_name(sim.state().protocol.stage), omp_get_max_threads());
   if (sim.finished()) {

@@ -5,6 +5,7 @@ add_executable(granflow_tests
   test_checkpoint.cpp
   test_forces.cpp
   test_cli.cpp
+  test_parameter_edges.cpp
   test_campaign.cpp)
 target_link_libraries(granflow_tests PRIVATE granflow_sim GTest::gtest_main)
 target_compile_options(granflow_tests PRIVATE ${GRANFLOW_WARNINGS})
@@ -21,6 +22,14 @@ gtest_discover_tests(granflow_tests DISCOVERY_TIMEOUT 60)
 add_test(NAME fault_kill_resume
   COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/fault/kill_resume.sh $<TARGET_FILE:sim> ${CMAKE_CURRENT_BINARY_DIR}/fault-work)
 set_tests_properties(fault_kill_resume PROPERTIES TIMEOUT 300)
+# A full disk: writes refused with ENOSPC (a preloaded shim) in each kind of file, and a small
+# tmpfs where mounting is permitted; the run stops cleanly and resumes identical.
+add_library(granflow_enospc_shim MODULE fault/enospc_shim.c)
+target_link_libraries(granflow_enospc_shim PRIVATE ${CMAKE_DL_LIBS})
+add_test(NAME fault_full_disk
+  COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/fault/full_disk.sh $<TARGET_FILE:sim> $<TARGET_FILE:granflow_enospc_shim>
+          ${CMAKE_CURRENT_BINARY_DIR}/full-disk-work)
+set_tests_properties(fault_full_disk PROPERTIES TIMEOUT 900)
 # A physicist's h5py reads of trajectory.h5, also after moving the run and deleting a segment.
 add_test(NAME h5py_trajectory
   COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/python/run_h5py_test.sh $<TARGET_FILE:sim> ${CMAKE_CURRENT_BINARY_DIR}/h5py-work)

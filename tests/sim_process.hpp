@@ -1,14 +1,19 @@
 #pragma once
 // Runs the `sim` executable from a test: its own process, working directory `cwd`, stdin from
 // /dev/null, stdout and stderr into files of `capture` (outside `cwd`), killed by SIGALRM after
-// `alarm_seconds` should it hang or simulate for too long.
+// `alarm_seconds` should it hang or simulate for too long. Plus what such tests share: temporary
+// directories, file contents, and snapshots of a directory tree for "nothing changed" checks.
 #include <fcntl.h>
+#include <stdlib.h>
 #include <sys/types.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
 #include <cerrno>
 #include <filesystem>
+#include <fstream>
+#include <map>
+#include <sstream>
 #include <stdexcept>
 #include <string>
 #include <vector>
@@ -50,6 +55,68 @@ inline int wait_status(pid_t pid) {
   while (::waitpid(pid, &w, 0) < 0)
     if (errno != EINTR) throw std::runtime_error("waitpid failed");
   return w;
+}
+
+inline std::string slurp(const std::filesystem::path& file) {
+  std::ifstream in(file, std::ios::binary);
+  std::ostringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
+// A fresh directory under the system's temporary directory, removed with its contents.
+class TempDir {
+ public:
+  explicit TempDir(const std::string& prefix = "granflow-test") {
+    std::string pattern = (std::filesystem::temp_directory_path() / (prefix + "-XXXXXX")).string();
+    if (::mkdtemp(pattern.data()) == nullptr) throw std::runtime_error("mkdtemp failed");
+    path_ = pattern;
+  }
+  TempDir(const TempDir&) = delete;
+  TempDir& operator=(const TempDir&) = delete;
+  ~TempDir() {
+    std::error_code ec;
+    std::filesystem::remove_all(path_, ec);
+  }
+  const std::filesystem::path& path() const { return path_; }
+
+ private:
+  std::filesystem::path path_;
+};
+
+// Everything observable about a directory tree: for each entry (relative path) its type,
+// permissions and modification time, and for regular files their size and full content, for
+// symbolic links their target. Equal snapshots mean nothing was created, removed or changed.
+using Snapshot = std::map<std::string, std::string>;
+
+inline std::string describe_entry(const std::filesystem::path& p) {
+  namespace fs = std::filesystem;
+  const fs::file_status st = fs::symlink_status(p);
+  std::ostringstream d;
+  d << "perms=" << static_cast<unsigned>(st.permissions());
+  std::error_code ec;
+  if (fs::is_symlink(st)) {
+    d << " symlink -> " << fs::read_symlink(p).string();
+    return d.str();
+  }
+  d << " mtime=" << fs::last_write_time(p, ec).time_since_epoch().count();
+  if (fs::is_directory(st)) {
+    d << " dir";
+  } else if (fs::is_regular_file(st)) {
+    d << " file size=" << fs::file_size(p) << " content=" << slurp(p);
+  } else {
+    d << " other type=" << static_cast<int>(st.type());
+  }
+  return d.str();
+}
+
+inline Snapshot snapshot(const std::filesystem::path& root) {
+  namespace fs = std::filesystem;
+  Snapshot s;
+  s["."] = describe_entry(root);
+  for (auto it = fs::recursive_directory_iterator(root); it != fs::recursive_directory_iterator(); ++it)
+    s[fs::relative(it->path(), root).string()] = describe_entry(it->path());
+  return s;
 }
 
 }  // namespace granflow::testing

@@ -27,6 +27,7 @@
 #include "error.hpp"
 #include "parameter_options.hpp"
 #include "parameters.hpp"
+#include "cli_parameters.hpp"
 #include "sim_process.hpp"
 
 #ifndef GRANFLOW_SIM_BINARY
@@ -43,13 +44,6 @@ namespace po = boost::program_options;
 // it would have started a simulation.
 constexpr unsigned kChildTimeoutSeconds = 20;
 
-std::string slurp(const fs::path& file) {
-  std::ifstream in(file, std::ios::binary);
-  std::ostringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
-
 void write_text(const fs::path& file, const std::string& text) {
   std::ofstream out(file, std::ios::binary | std::ios::trunc);
   out << text;
@@ -57,58 +51,10 @@ void write_text(const fs::path& file, const std::string& text) {
   ASSERT_TRUE(out) << "cannot write " << file;
 }
 
-// A fresh directory under the system's temporary directory, removed with its contents.
-class TempDir {
- public:
-  TempDir() {
-    std::string pattern = (fs::temp_directory_path() / "granflow-cli-XXXXXX").string();
-    if (::mkdtemp(pattern.data()) == nullptr) throw std::runtime_error("mkdtemp failed");
-    path_ = pattern;
-  }
-  TempDir(const TempDir&) = delete;
-  TempDir& operator=(const TempDir&) = delete;
-  ~TempDir() {
-    std::error_code ec;
-    fs::remove_all(path_, ec);
-  }
-  const fs::path& path() const { return path_; }
-
- private:
-  fs::path path_;
-};
-
-// Everything observable about a directory tree: for each entry (relative path) its type,
-// permissions and modification time, and for regular files their size and full content, for
-// symbolic links their target. Equal snapshots mean nothing was created, removed or changed.
-using Snapshot = std::map<std::string, std::string>;
-
-std::string describe(const fs::path& p) {
-  const fs::file_status st = fs::symlink_status(p);
-  std::ostringstream d;
-  d << "perms=" << static_cast<unsigned>(st.permissions());
-  std::error_code ec;
-  if (fs::is_symlink(st)) {
-    d << " symlink -> " << fs::read_symlink(p).string();
-    return d.str();
-  }
-  d << " mtime=" << fs::last_write_time(p, ec).time_since_epoch().count();
-  if (fs::is_directory(st)) {
-    d << " dir";
-  } else if (fs::is_regular_file(st)) {
-    d << " file size=" << fs::file_size(p) << " content=" << slurp(p);
-  } else {
-    d << " other type=" << static_cast<int>(st.type());
-  }
-  return d.str();
-}
-
-Snapshot snapshot(const fs::path& root) {
-  Snapshot s;
-  s["."] = describe(root);
-  for (auto it = fs::recursive_directory_iterator(root); it != fs::recursive_directory_iterator(); ++it)
-    s[fs::relative(it->path(), root).string()] = describe(it->path());
-  return s;
-}
+using granflow::testing::slurp;
+using granflow::testing::Snapshot;
+using granflow::testing::snapshot;
+using granflow::testing::TempDir;
 
 struct Result {
   bool exited = false;  // false: killed by a signal (status then holds the signal)
@@ -239,8 +185,8 @@ INSTANTIATE_TEST_SUITE_P(
                  {"frame-strain", "(0, production-strain] or auto"}},
         BadValue{"CheckpointEveryZero", {"--checkpoint-every-minutes", "0"}, {"checkpoint-every-minutes", "(0, inf)"}},
         BadValue{"DtFactorTooLarge", {"--dt-factor", "0.3"}, {"dt-factor", "(0, 0.2]"}},
-        BadValue{"WallMassRatioZero", {"--wall-mass-ratio", "0"}, {"wall-mass-ratio", "(0, inf)"}},
-        BadValue{"WallDampingNegative", {"--wall-damping", "-1"}, {"wall-damping", "[0, inf)"}},
+        BadValue{"WallMassRatioZero", {"--wall-mass-ratio", "0"}, {"wall-mass-ratio", "[1, 10000]"}},
+        BadValue{"WallDampingNegative", {"--wall-damping", "-1"}, {"wall-damping", "[0, min(10, wall-mass-ratio / dt-factor)]"}},
         BadValue{"SkinZero", {"--skin", "0"}, {"skin", "(0, 2]"}},
         BadValue{"ThreadsNegative", {"--threads", "-1"}, {"threads", "[0, 1024]"}},
         // Malformed values: the message names the option and the text it could not read.
@@ -518,19 +464,7 @@ TEST_F(CliTest, HelpSucceedsAndTouchesNothing) {
 // ----------------------------------------------------------------------------------------------
 // The library side: validation, config precedence, run.ini round trips.
 
-// Parses `args` the way sim/main.cpp's cmd_run does, reading `--config` if given.
-Parameters parameters_like_cmd_run(const std::vector<std::string>& args) {
-  po::options_description general("sim run");
-  general.add_options()("out", po::value<std::string>())("config", po::value<std::string>());
-  const po::options_description params = parameter_options();
-  po::options_description all;
-  all.add(general).add(params);
-  po::variables_map vm;
-  po::store(po::command_line_parser(args).options(all).run(), vm);
-  if (vm.count("config")) parse_config_file(vm["config"].as<std::string>(), params, vm);
-  po::notify(vm);
-  return parameters_from(vm);
-}
+using granflow::testing::parameters_like_cmd_run;
 
 std::string input_error_of(const Parameters& p) {
   try {
@@ -695,7 +629,7 @@ TEST(CliRunIni, RoundTripIsExact) {
   e.pre_strain = 0.0;
   e.frame_strain = e.production_strain;
   e.mu_p = std::numeric_limits<double>::denorm_min();
-  e.wall_damping = 1e300;
+  e.wall_damping = std::nextafter(10.0, 0.0);
   ASSERT_NO_THROW(validate(e));
   expect_identical(e, round_trip(e));
 

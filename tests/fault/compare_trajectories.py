@@ -1,7 +1,7 @@
 #!/usr/bin/python3
 """Compare the trajectories of two granflow runs value by value.
 
-Usage: compare_trajectories.py A B
+Usage: compare_trajectories.py [--prefix] A B
 
 A and B are run directories (their trajectory.h5 is used) or trajectory files. Every dataset
 outside /granflow (the segment bookkeeping, which legitimately differs between an uninterrupted
@@ -9,6 +9,9 @@ and an interrupted run) must exist in both files with the same shape, dtype and 
 the raw bytes are compared). Datasets reachable under several names (hard links) are compared
 under each name. Every `step` dataset must be free of the fill value -1, which marks frames or
 samples whose segment file is missing.
+
+With --prefix, B may be A cut short (a run stopped early, by a full disk say): a dataset of B
+may have fewer rows than A's, and must then equal A's first rows.
 
 Exit status: 0 identical, 1 differences (listed on stdout), 2 bad usage or unreadable input.
 """
@@ -80,10 +83,12 @@ def first_difference(a, b):
 
 
 def main(argv):
-    if len(argv) != 3:
+    prefix = "--prefix" in argv[1:]
+    args = [a for a in argv[1:] if a != "--prefix"]
+    if len(args) != 2:
         print(__doc__.strip(), file=sys.stderr)
         return 2
-    fa, fb = trajectory_file(argv[1]), trajectory_file(argv[2])
+    fa, fb = trajectory_file(args[0]), trajectory_file(args[1])
     problems = []
     try:
         a, b = h5py.File(fa, "r"), h5py.File(fb, "r")
@@ -97,11 +102,20 @@ def main(argv):
         for n in sorted(nb - na):
             problems.append(f"{n}: only in {fb}")
         common = sorted(na & nb)
+        shortened = 0
         for n in common:
             da, db = a.get(n), b.get(n)
             if not isinstance(da, h5py.Dataset) or not isinstance(db, h5py.Dataset):
                 if type(da) is not type(db):
                     problems.append(f"{n}: object kinds differ ({type(da).__name__} vs {type(db).__name__})")
+                continue
+            cut_short = (prefix and da.dtype == db.dtype and da.ndim == db.ndim and da.ndim > 0
+                         and db.shape[0] < da.shape[0] and db.shape[1:] == da.shape[1:])
+            if cut_short:
+                shortened += 1
+                rows = db.shape[0]
+                if rows > 0 and np.asarray(da[:rows]).tobytes() != np.asarray(db[()]).tobytes():
+                    problems.append(f"{n}: the first {rows} rows differ from {fa}'s")
                 continue
             if da.shape != db.shape or da.dtype != db.dtype:
                 problems.append(f"{n}: {describe(da)} vs {describe(db)}")
@@ -124,7 +138,8 @@ def main(argv):
         for p in problems:
             print(f"  {p}")
         return 1
-    print(f"compare_trajectories: {checked} datasets identical ({fa} vs {fb})")
+    cut = f", {shortened} of them the first rows of A's" if prefix else ""
+    print(f"compare_trajectories: {checked} datasets identical ({fa} vs {fb}{cut})")
     return 0
 
 
