@@ -22,8 +22,22 @@ class TrajectoryBlocks {
   const std::string& path() const { return reader_.path(); }
   std::int64_t frames() const { return reader_.frames(); }
   std::int64_t grains() const { return reader_.grains(); }
-  // Component 0 (vx) or 1 (vy) of grains [first, first + count) at every frame, row-major [frame][grain].
-  std::vector<double> velocity_component(int component, std::int64_t first, std::int64_t count) const;
+  // vx and vy of frames [frame, frame + frames) of grains [first, first + count), row-major
+  // [frame][grain][2], into out[0, 2 frames count). The dataset stays open between calls. For
+  // whole chunk columns it has no chunk cache: HDF5 then reads each chunk straight from the file
+  // into `out`, in one piece (whole rows of a chunk are one piece in both). Narrower blocks (the
+  // last, partial column; blocks of a few grains) go through a cache of two chunks instead: one
+  // read of a chunk and a copy of its rows, not a read per row. Not for concurrent calls (HDF5
+  // is not thread-safe).
+  void velocities(std::int64_t frame, std::int64_t frames, std::int64_t first, std::int64_t count, double* out) const;
+  // The velocity dataset's chunk in the first segment (docs/STORAGE.md's Tc x Gc); zeros when it
+  // cannot be told.
+  struct Chunk {
+    std::int64_t frames = 0, grains = 0;
+  };
+  Chunk velocity_chunk() const;
+  // The frames of each sealed segment, in order (/granflow/segments/frames).
+  std::vector<std::int64_t> segment_frames() const;
   // One frame's positions, (x, y) interleaved, of all grains.
   std::vector<double> positions(std::int64_t frame) const;
   // One frame's walls: [bottom, top][x shift, y of the wall line].
@@ -36,6 +50,8 @@ class TrajectoryBlocks {
                            const std::vector<hsize_t>& count) const;
   TrajectoryReader reader_;
   h5::File file_;
+  mutable h5::Handle velocity_, velocity_cached_;  // opened by the first velocities()
+  mutable Chunk chunk_;
 };
 
 }  // namespace granflow::analyze

@@ -7,6 +7,7 @@
 #include <filesystem>
 #include <fstream>
 #include <functional>
+#include <memory>
 #include <random>
 #include <string>
 #include <vector>
@@ -28,6 +29,8 @@ struct SyntheticRun {
   double lever = 2.0, mu = 0.3, phi = 0.8, chi = 0.2, d_coll = 0.1, d_slid = 0.2;
   double frame_strain = 1e-3;
   double uneven_at = -1;  // a frame index whose strain is shifted (uneven spacing)
+  int segment_frames = 0;       // frames per segment (the last one takes the rest); 0 = one segment
+  std::int64_t frame_chunk = 16;  // frames per chunk (StoreSchema::frame_chunk)
 };
 
 inline std::vector<std::vector<double>> ar1(int grains, int frames, double a, std::uint64_t seed) {
@@ -44,7 +47,7 @@ inline std::vector<std::vector<double>> ar1(int grains, int frames, double a, st
   return v;
 }
 
-// Writes run.ini and trajectory.h5 (one segment) into `dir`.
+// Writes run.ini, the segments and trajectory.h5 into `dir`.
 inline void write_synthetic_run(const std::filesystem::path& dir, const SyntheticRun& s) {
   namespace fs = std::filesystem;
   fs::create_directories(dir / kSegmentDir);
@@ -56,11 +59,13 @@ inline void write_synthetic_run(const std::filesystem::path& dir, const Syntheti
   StoreSchema schema;
   schema.grains = n;
   schema.profile_bins = static_cast<int>(std::lround(s.ly));
-  schema.frame_chunk = 16;
+  schema.frame_chunk = s.frame_chunk;
   std::vector<std::vector<double>> noise;
   if (!s.vy) noise = ar1(n, s.frames, 0.9, s.noise_seed);
+  std::vector<SegmentExtent> extents;
   {
-    SegmentWriter w(dir / segment_name(0), schema);
+    const int per_segment = s.segment_frames > 0 ? s.segment_frames : std::max(1, s.frames);
+    std::unique_ptr<SegmentWriter> w = std::make_unique<SegmentWriter>(dir / segment_name(0), schema);
     std::vector<double> x(n), y(n), vx(n), vy(n), om(n, 0.0);
     std::vector<std::int32_t> image(2 * n, 0);
     for (int i = 0; i < n; ++i) {
@@ -68,6 +73,11 @@ inline void write_synthetic_run(const std::filesystem::path& dir, const Syntheti
       y[i] = 0.5 + (s.ly - 1.0) * (i + 0.5) / n;  // spread between the walls at 0 and ly
     }
     for (int t = 0; t < s.frames; ++t) {
+      if (t > 0 && t % per_segment == 0) {  // a new segment (samples all go into the last)
+        w->seal();
+        extents.push_back({w->frames(), w->samples()});
+        w = std::make_unique<SegmentWriter>(dir / segment_name(static_cast<std::int64_t>(extents.size())), schema);
+      }
       for (int i = 0; i < n; ++i) {
         vx[i] = 0.01 * (y[i] - s.ly / 2);
         vy[i] = s.vy ? s.vy(i, t) : noise[i][t];
@@ -84,7 +94,7 @@ inline void write_synthetic_run(const std::filesystem::path& dir, const Syntheti
       f.image = image.data();
       f.wall_position[0][1] = 0.0;
       f.wall_position[1][1] = s.ly;
-      w.append_frame(f);
+      w->append_frame(f);
     }
     ObservableSeries series;
     series.profile_bins = schema.profile_bins;
@@ -117,8 +127,9 @@ inline void write_synthetic_run(const std::filesystem::path& dir, const Syntheti
         profile[b] = gdot * ((b + 0.5) / schema.profile_bins * s.ly - s.ly / 2);
       series.append(10 * k, 0.6 * k, 5e-4 * k, scalars, profile);
     }
-    w.append_samples(series, 0);
-    w.seal();
+    w->append_samples(series, 0);
+    w->seal();
+    extents.push_back({w->frames(), w->samples()});
   }
   TrajectoryHeader h;
   h.run_ini = to_ini(s.p);
@@ -132,7 +143,7 @@ inline void write_synthetic_run(const std::filesystem::path& dir, const Syntheti
   h.wall_diameters.assign(2 * 16, 1.0);
   h.wall_offsets.assign(2 * 2 * 16, 0.0);
   h.schema = schema;
-  write_trajectory_index(dir, h, {SegmentExtent{s.frames, s.samples}});
+  write_trajectory_index(dir, h, extents);
 }
 
 }  // namespace granflow::testing

@@ -2,6 +2,7 @@
 // C(eps) of synthetic archives (DESIGN.md §6).
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <random>
 
@@ -107,6 +108,59 @@ TEST_F(AnalyzeAutocorrRun, FftAndDirectAgreeOnAnArchive) {
   }
   EXPECT_NEAR(f.eps[1], 1e-3, 1e-15);
   EXPECT_NEAR(f.c_tilde[1], 0.9, 0.05);
+}
+
+// Several segments whose boundaries cut the chunk rows, two chunk columns (256 + 44 grains), reads
+// of one or of several chunk rows, blocks of parts of chunk columns: C(eps) equals the sums
+// written out here from the values put into the archive (bulk and bins as autocorrelate_run
+// decides them, ANALYSIS.md).
+TEST_F(AnalyzeAutocorrRun, SegmentsAndChunkColumnsReadBackExactly) {
+  granflow::testing::SyntheticRun s;
+  s.p.grains = 300;
+  s.frames = 1300;
+  s.segment_frames = 600;  // 600 + 600 + 100 frames; chunks of 256 frames x 256 grains
+  s.frame_chunk = 256;
+  const auto noise = granflow::testing::ar1(s.p.grains, s.frames, 0.8, 9);
+  // Every grain its own amplitude and offset, so that a grain or frame read out of place shows.
+  auto value = [&](int i, int t) { return (1.0 + 0.1 * (i % 7)) * noise[i][t] + 0.05 * (i % 3); };
+  s.vy = value;
+  granflow::testing::write_synthetic_run(dir_, s);
+  AutocorrOptions o;
+  const AutocorrResult f = autocorrelate_run(dir_, o);
+  o.slab_bytes = 1;  // one chunk row per read
+  const AutocorrResult one = autocorrelate_run(dir_, o);
+  o.block_bytes = 8 * 1300 * 100;  // 100 grains per block: parts of chunk columns
+  const AutocorrResult part = autocorrelate_run(dir_, o);
+
+  const int n = s.p.grains, T = s.frames, K = T / 2 + 1, bins = 20;
+  std::vector<int> bin(n, -1);
+  std::vector<double> mean(bins, 0.0);
+  std::vector<long> count(bins, 0);
+  long bulk = 0;
+  for (int i = 0; i < n; ++i) {
+    const double y = 0.5 + (s.ly - 1.0) * (i + 0.5) / n;  // the fixture's heights, walls at 0 and 20
+    if (y <= 3.0 || y >= s.ly - 3.0) continue;
+    bin[i] = std::clamp(static_cast<int>(y / s.ly * bins), 0, bins - 1);
+    ++bulk;
+    for (int t = 0; t < T; ++t) mean[bin[i]] += value(i, t);
+    count[bin[i]] += T;
+  }
+  for (int b = 0; b < bins; ++b)
+    if (count[b]) mean[b] /= static_cast<double>(count[b]);
+  std::vector<double> c(K, 0.0);
+  for (int i = 0; i < n; ++i) {
+    if (bin[i] < 0) continue;
+    for (int k = 0; k < K; ++k)
+      for (int t = 0; t + k < T; ++t) c[k] += (value(i, t) - mean[bin[i]]) * (value(i, t + k) - mean[bin[i]]);
+  }
+  ASSERT_EQ(f.grains, bulk);
+  ASSERT_EQ(f.c.size(), static_cast<std::size_t>(K));
+  for (int k = 0; k < K; ++k) {
+    const double expected = c[k] / (static_cast<double>(bulk) * (T - k));
+    EXPECT_LE(std::abs(f.c[k] - expected), 1e-10 * c[0] / (bulk * T)) << "lag " << k;
+    EXPECT_EQ(one.c[k], f.c[k]) << "lag " << k;  // the same blocks, the same sums
+    EXPECT_LE(std::abs(part.c[k] - f.c[k]), 1e-12 * f.c[0]) << "lag " << k;  // other blocks: other sums
+  }
 }
 
 TEST_F(AnalyzeAutocorrRun, MeanProfileIsSubtracted) {
