@@ -1,5 +1,6 @@
 #include "trajectory_store.hpp"
 
+#include <fcntl.h>
 #include <fmt/format.h>
 
 #include <algorithm>
@@ -123,6 +124,15 @@ struct SegmentWriter::Impl {
       pending[k].clear();
     }
     (frames ? pending_frames : pending_samples) = 0;
+    if (frames) start_writeback();
+  }
+  // Hands the frames written so far to the kernel and starts their writeback to disk without
+  // waiting, so that the fsync when the segment is sealed finds little left to write.
+  void start_writeback() {
+    file.flush();
+    void* handle = nullptr;
+    if (H5Fget_vfd_handle(file.id(), H5P_DEFAULT, &handle) >= 0 && handle != nullptr)
+      ::sync_file_range(*static_cast<int*>(handle), 0, 0, SYNC_FILE_RANGE_WRITE);  // advisory: the seal's fsync is checked
   }
 
   std::size_t find(const std::string& p) const {

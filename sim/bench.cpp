@@ -2,12 +2,18 @@
 
 #include <omp.h>
 
+#include <algorithm>
 #include <chrono>
+#include <filesystem>
+#include <limits>
 
 #include "neighbor_list.hpp"
 #include "protocol.hpp"
+#include "run_store.hpp"
 
 namespace granflow {
+
+namespace fs = std::filesystem;
 
 SimState tile_state(const SimState& s, int copies) {
   if (copies <= 1) return s;
@@ -73,10 +79,38 @@ BenchResult run_bench(const BenchOptions& o) {
   }
   Simulation sim(tiled, std::move(start));
   for (std::int64_t k = 0; k < 200 && o.tile > 1; ++k) sim.step();  // let the copies' seams settle
-  const auto t0 = std::chrono::steady_clock::now();
-  for (std::int64_t k = 0; k < o.steps; ++k) sim.step();
-  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  auto timed = [&](auto&& after) {
+    const auto t0 = std::chrono::steady_clock::now();
+    for (std::int64_t k = 0; k < o.steps; ++k) sim.step();
+    after();
+    return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  };
   BenchResult r;
+  if (!o.storage_dir.empty()) {
+    // The production stage's output as `sim run` writes it, against none, in alternate rounds.
+    const fs::path dir = o.storage_dir;
+    fs::create_directories(dir / kSegmentDir);
+    fs::create_directories(dir / "checkpoints");
+    RunStore store(dir, tiled, StoreCounters{}, -1);
+    std::int64_t frames = 0;
+    r.seconds_without_storage = r.seconds_with_storage = std::numeric_limits<double>::infinity();
+    for (int round = 0; round < o.rounds; ++round) {
+      sim.on_frame = nullptr;
+      sim.on_sample = nullptr;
+      r.seconds_without_storage = std::min(r.seconds_without_storage, timed([] {}));
+      frames = 0;
+      sim.on_frame = [&](const SimState& s) {
+        store.frame(s);
+        ++frames;
+      };
+      sim.on_sample = [&](const ObservableSeries& series) { store.sample(sim.state(), series); };
+      r.seconds_with_storage = std::min(r.seconds_with_storage, timed([&] { store.checkpoint(sim.state()); }));
+    }
+    r.frames_per_round = frames;
+    sim.on_frame = nullptr;  // the store goes out of scope here
+    sim.on_sample = nullptr;
+  }
+  const double seconds = timed([] {});
   r.threads = omp_get_max_threads();
   r.particles = static_cast<std::int64_t>(sim.state().particle_count());
   r.seconds = seconds;

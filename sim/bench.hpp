@@ -1,6 +1,7 @@
 #pragma once
 // `sim bench`: times steady shear on the benchmark case (mu_p = 0.3, I = 1e-2, Delta = 10^-3.8).
 #include <cstdint>
+#include <string>
 
 #include "state.hpp"
 
@@ -13,6 +14,10 @@ struct BenchOptions {
   double prepare_strain = 0.05;  // shear strain applied after compaction, before timing
   std::uint64_t seed = 1;
   int tile = 1;  // copies of the prepared system side by side in x (for large N without a long preparation)
+  // Non-empty: time `steps` without output and `steps` writing frames and samples into a run
+  // store in this (new) directory, then sealing and checkpointing it, alternately `rounds` times.
+  std::string storage_dir;
+  int rounds = 2;
 };
 
 struct BenchResult {
@@ -21,6 +26,12 @@ struct BenchResult {
   std::int64_t particles = 0;  // bulk + wall grains
   double seconds = 0;
   double bytes_per_particle = 0;
+  // With storage_dir: the fastest round of each kind, and the frames one output round writes.
+  double seconds_without_storage = 0, seconds_with_storage = 0;
+  std::int64_t frames_per_round = 0;
+  double storage_overhead_percent() const {
+    return 100.0 * (seconds_with_storage - seconds_without_storage) / seconds_without_storage;
+  }
 };
 
 // K copies of a state side by side in x: K N bulk grains, K Nw grains per wall, period K L_x;

@@ -121,7 +121,11 @@ int cmd_bench(const std::vector<std::string>& args) {
       "shear strain after compaction before timing")("seed", po::value<std::uint64_t>(&o.seed)->default_value(o.seed),
                                                      "preparation seed")(
       "tile", po::value<int>(&o.tile)->default_value(1),
-      "time K copies of the prepared system side by side in x (K N grains, for large systems)");
+      "time K copies of the prepared system side by side in x (K N grains, for large systems)")(
+      "storage", po::value<std::string>(&o.storage_dir)->value_name("DIR"),
+      "also time the trajectory and checkpoint output into the new directory DIR: rounds of --steps without and "
+      "with it (44400 steps = the paper point's production of 0.3)")(
+      "rounds", po::value<int>(&o.rounds)->default_value(o.rounds), "with --storage: rounds of each kind (>= 1)");
   po::variables_map vm = parse(args, desc);
   if (vm.count("help")) {
     std::cout << desc << "\n";
@@ -134,9 +138,17 @@ int cmd_bench(const std::vector<std::string>& args) {
   if (o.tile < 1 || o.tile > 1024) throw InputError(fmt::format("--tile = {} is outside its valid range [1, 1024]", o.tile));
   if (!(o.prepare_strain >= 0))
     throw InputError(fmt::format("--prepare-strain = {} is outside its valid range [0, inf)", o.prepare_strain));
+  if (o.rounds < 1) throw InputError(fmt::format("--rounds = {} is outside its valid range [1, inf)", o.rounds));
+  if (!o.storage_dir.empty() && fs::exists(o.storage_dir) && !fs::is_empty(o.storage_dir))
+    throw InputError(fmt::format("--storage '{}' exists and is not an empty directory: choose a new one", o.storage_dir));
   const BenchResult r = run_bench(o);
   std::cout << fmt::format("ns_per_particle_step={:.2f} threads={} particles={} bytes_per_particle={:.0f}\n",
                            r.ns_per_particle_step, r.threads, r.particles, r.bytes_per_particle);
+  if (!o.storage_dir.empty())
+    std::cout << fmt::format("storage_overhead_percent={:.2f} seconds_without={:.3f} seconds_with={:.3f} "
+                             "frames_per_round={} rounds={}\n",
+                             r.storage_overhead_percent(), r.seconds_without_storage, r.seconds_with_storage,
+                             r.frames_per_round, o.rounds);
   return kExitOk;
 }
 

@@ -64,8 +64,9 @@ struct Result {
 
 // Runs the sim executable with `args` in the working directory `cwd`, stdin from /dev/null,
 // stdout and stderr captured into files in `capture` (which must lie outside `cwd`).
-Result run_sim(const std::vector<std::string>& args, const fs::path& cwd, const fs::path& capture) {
-  const pid_t pid = granflow::testing::spawn_sim(args, cwd, capture, kChildTimeoutSeconds);
+Result run_sim(const std::vector<std::string>& args, const fs::path& cwd, const fs::path& capture,
+               unsigned timeout_seconds = kChildTimeoutSeconds) {
+  const pid_t pid = granflow::testing::spawn_sim(args, cwd, capture, timeout_seconds);
   const int wstatus = granflow::testing::wait_status(pid);
   Result r;
   r.exited = WIFEXITED(wstatus);
@@ -356,7 +357,7 @@ class CliResumeTest : public CliTest {
   void make_run() {
     const Result r = run_sim({"run", "--out", (work() / "run").string(), "--grains", "60", "--delta", "1e-2",
                               "--inertial-number", "0.05", "--pre-strain", "0.01", "--production-strain", "0.01"},
-                             work(), capture());
+                             work(), capture(), 600);  // a real run: slow under sanitizers on a busy machine
     ASSERT_TRUE(r.exited);
     ASSERT_EQ(r.status, 0) << r.err;
   }

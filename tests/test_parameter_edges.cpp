@@ -42,8 +42,10 @@ struct Edge {
 
 std::ostream& operator<<(std::ostream& os, const Edge& e) { return os << e.label; }
 
-// A run of a few hundred steps: 50 grains, no pre-strain, a production of 0.001 at I = 0.1.
+// A run of a few thousand steps: 50 grains, Delta = 0.005 (a short compaction), no pre-strain,
+// a production of 0.001 at I = 0.1.
 const std::map<std::string, std::string> kSmallRun = {{"grains", "50"},
+                                                     {"delta", "0.005"},
                                                      {"pre-strain", "0"},
                                                      {"production-strain", "0.001"},
                                                      {"inertial-number", "0.1"},
@@ -57,6 +59,7 @@ std::string below(double x) { return num(std::nextafter(x, -std::numeric_limits<
 double small_run_strain_per_step() {
   Parameters p;
   p.inertial_number = 0.1;
+  p.delta = 0.005;
   return p.shear_rate() * p.time_step();
 }
 
@@ -89,7 +92,8 @@ TEST_P(ParameterEdge, HasTheDocumentedResult) {
     return;
   }
   const testing::Snapshot before = snapshot(work);
-  const pid_t pid = testing::spawn_sim(args, work, capture, 120);
+  // Generous: runs with two threads crawl under sanitizers on a busy 2-core machine.
+  const pid_t pid = testing::spawn_sim(args, work, capture, 900);
   const int w = testing::wait_status(pid);
   const std::string err = slurp(capture / "stderr");
   ASSERT_TRUE(WIFEXITED(w)) << "killed by signal " << WTERMSIG(w) << "\n" << err.substr(0, 3000);
@@ -108,9 +112,9 @@ TEST_P(ParameterEdge, HasTheDocumentedResult) {
 std::vector<Edge> edges() {
   const double step = small_run_strain_per_step();
   const std::string max_u64 = std::to_string(std::numeric_limits<std::uint64_t>::max());
-  // Near I = 1 or Delta = 0.1 a strain step exceeds the default sampling interval: sample every 0.002.
-  const std::map<std::string, std::string> coarse = {{"production-strain", "0.002"}, {"sample-strain", "0.002"},
-                                                     {"frame-strain", "0.002"}};
+  // Near I = 1 or Delta = 0.1 a strain step exceeds the default sampling interval: sample every 0.01.
+  const std::map<std::string, std::string> coarse = {{"production-strain", "0.01"}, {"sample-strain", "0.01"},
+                                                     {"frame-strain", "0.01"}};
   auto with = [](std::map<std::string, std::string> m, const std::string& k, const std::string& v) {
     m[k] = v;
     return m;
@@ -159,7 +163,7 @@ std::vector<Edge> edges() {
       {"PreStrain_0", {{"pre-strain", "0"}}, R, ""},
       {"PreStrain_JustAbove0", {{"pre-strain", above(0)}}, R, ""},
       {"PreStrain_JustBelow0", {{"pre-strain", below(0)}}, X, "pre-strain"},
-      {"PreStrain_Auto", {{"pre-strain", "auto"}, {"delta", "0.005"}}, R, ""},
+      {"PreStrain_Auto", {{"pre-strain", "auto"}}, R, ""},
       {"PreStrain_1e300", {{"pre-strain", "1e300"}}, X, too_long},
       {"PreStrain_Inf", {{"pre-strain", "inf"}}, X, "pre-strain"},
       // production-strain in (0, inf), and at least one sampling interval of at least one step.

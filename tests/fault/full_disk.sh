@@ -103,10 +103,10 @@ finish() {
 }
 
 # --- 1. the shim: each kind of file fills the disk, at several moments ------------------------
-# name, files, budget as a fraction (per mille) of what a whole run writes to them, and whether a
-# resume while the disk is still nearly full fails again first.
+# name, files, budget as a fraction (per mille) of what a whole run writes to them (or half a
+# checkpoint: "first"), and whether a resume while the disk is still nearly full fails again first.
 CASES=(
-  "first-checkpoint checkpoints/ 30 no"
+  "first-checkpoint checkpoints/ first no"
   "checkpoint checkpoints/ 550 no"
   "segment-early segments/ 150 no"
   "segment-late segments/ 600 again"
@@ -119,7 +119,11 @@ for c in "${CASES[@]}"; do
   read -r name match permille again <<<"$c"
   [[ $match == - ]] && match=""
   key=${match:-all}
-  budget=$((TOTAL[$key] * permille / 1000))
+  if [[ $permille == first ]]; then
+    budget=$(($(stat -c %s "$WORK/ref/checkpoints/checkpoint.h5") / 2)) # within the very first checkpoint
+  else
+    budget=$((TOTAL[$key] * permille / 1000))
+  fi
   dir=$WORK/case-$name
   rc=0
   with_shim "$budget" "$match" "$LOGS/$name.report" "$SIM" run --out "$dir" "${PARAMS[@]}" \

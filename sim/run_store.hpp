@@ -1,0 +1,183 @@
+#pragma once
+// A run directory's trajectory store and checkpoints, kept in step (docs/STORAGE.md): frames and
+// samples go into the open segment; a checkpoint seals it, writes the checkpoint that counts it
+// and rewrites trajectory.h5. Used by `sim run`/`sim resume` and by `sim bench --storage`.
+#include <fmt/format.h>
+
+#include <algorithm>
+#include <cstdint>
+#include <cstdio>
+#include <filesystem>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "checkpoint.hpp"
+#include "error.hpp"
+#include "h5.hpp"
+#include "parameters.hpp"
+#include "observables.hpp"
+#include "state.hpp"
+#include "trajectory_store.hpp"
+#include "granflow/version.hpp"
+
+namespace granflow {
+
+inline std::string creator_version() { return fmt::format("{} ({})", kVersion, kGitCommit); }
+
+// The run directory's trajectory store and checkpoints, kept in step: a segment is sealed, then
+// the checkpoint that counts it is written, then trajectory.h5 is rewritten to map it.
+class RunStore {
+ public:
+  RunStore(std::filesystem::path dir, const Parameters& p, StoreCounters counters, std::int64_t checkpoint_step)
+      : dir_(std::move(dir)), params_(p), counters_(std::move(counters)), checkpoint_step_(checkpoint_step) {}
+
+  void frame(const SimState& s) {
+    open_segment(s);
+    Frame f;
+    f.step = s.protocol.step;
+    f.time = static_cast<double>(s.protocol.step) * params_.time_step();
+    f.strain = s.protocol.shear_rate * params_.time_step() * static_cast<double>(s.protocol.step - s.protocol.shear_start_step);
+    const Grains& g = s.grains;
+    f.x = g.x.data(), f.y = g.y.data(), f.vx = g.vx.data(), f.vy = g.vy.data(), f.w = g.w.data();
+    f.image = g.image.data();
+    for (int w = 0; w < 2; ++w) {
+      f.wall_position[w][0] = s.walls[w].x_shift;
+      f.wall_position[w][1] = s.walls[w].y;
+      f.wall_velocity[w][0] = s.walls[w].vx;
+      f.wall_velocity[w][1] = s.walls[w].vy;
+    }
+    writer_->append_frame(f);
+  }
+
+  void sample(const SimState& s, const ObservableSeries& series) {
+    open_segment(s);
+    writer_->append_samples(series, series.samples() - 1);
+  }
+
+  // Seals the open segment, writes a checkpoint that counts it, rewrites trajectory.h5.
+  void checkpoint(const SimState& s) {
+    if (writer_) {
+      writer_->seal();
+      counters_.segment_frames.push_back(writer_->frames());
+      counters_.segment_samples.push_back(writer_->samples());
+      writer_.reset();
+    }
+    Checkpoint c;
+    c.state = s;
+    c.store = counters_;
+    c.run_ini = to_ini(params_);
+    c.parameter_hash = parameter_hash(params_);
+    save_checkpoint(dir_ / "checkpoints", c);
+    checkpoint_step_ = s.protocol.step;
+    write_index(s);
+  }
+  // The step of the newest checkpoint this process wrote or resumed from (-1: none yet).
+  std::int64_t checkpoint_step() const { return checkpoint_step_; }
+
+  void write_index(const SimState& s) {
+    TrajectoryHeader h = header(s);
+    std::vector<SegmentExtent> sealed;
+    for (std::size_t k = 0; k < counters_.segment_frames.size(); ++k)
+      sealed.push_back({counters_.segment_frames[k], counters_.segment_samples[k]});
+    write_trajectory_index(dir_, h, sealed);
+  }
+
+  // Removes segments the checkpoint does not count (written after it, perhaps half-written).
+  std::vector<std::string> discard_unsealed() {
+    std::vector<std::string> removed;
+    std::error_code ec;
+    for (const auto& entry : std::filesystem::directory_iterator(dir_ / kSegmentDir, ec)) {
+      const std::string name = entry.path().filename().string();
+      std::int64_t index = -1;
+      if (std::sscanf(name.c_str(), "segment-%ld.h5", &index) == 1 && index >= counters_.next_segment()) {
+        std::filesystem::remove(entry.path(), ec);
+        removed.push_back(name);
+      }
+    }
+    // Temporary files of writes a kill interrupted (the renamed results are what counts).
+    for (const std::filesystem::path& d : {dir_, dir_ / "checkpoints", dir_ / kSegmentDir})
+      for (const auto& entry : std::filesystem::directory_iterator(d, ec))
+        if (entry.path().filename().string().find(".tmp.") != std::string::npos) std::filesystem::remove(entry.path(), ec);
+    return removed;
+  }
+
+  // Throws InputError unless every segment the checkpoint counts is there with its rows.
+  void verify_sealed() const {
+    for (std::size_t k = 0; k < counters_.segment_frames.size(); ++k) {
+      const std::filesystem::path file = dir_ / segment_name(static_cast<std::int64_t>(k));
+      try {
+        const h5::File f = h5::File::open_read(file);
+        const auto frames = h5::read_int64s(f, "/particles/bulk/position/step").size();
+        const auto samples = h5::read_int64s(f, "/observables/strain/step").size();
+        if (static_cast<std::int64_t>(frames) != counters_.segment_frames[k] ||
+            static_cast<std::int64_t>(samples) != counters_.segment_samples[k])
+          throw IoError(fmt::format("holds {} frames and {} samples, the checkpoint counts {} and {}", frames, samples,
+                                    counters_.segment_frames[k], counters_.segment_samples[k]));
+      } catch (const std::exception& e) {
+        throw InputError(fmt::format("sealed segment '{}' is missing or damaged ({}): the run cannot be continued "
+                                     "without it (nothing was changed)",
+                                     file.string(), e.what()));
+      }
+    }
+  }
+
+  std::int64_t sealed_frames() const {
+    std::int64_t n = 0;
+    for (auto f : counters_.segment_frames) n += f;
+    return n;
+  }
+  std::int64_t sealed_samples() const {
+    std::int64_t n = 0;
+    for (auto f : counters_.segment_samples) n += f;
+    return n;
+  }
+  void set_parameters(const Parameters& p) { params_ = p; }
+
+ private:
+  void open_segment(const SimState& s) {
+    if (writer_) return;
+    StoreSchema schema = schema_of(s);
+    writer_ = std::make_unique<SegmentWriter>(dir_ / segment_name(counters_.next_segment()), schema);
+  }
+  StoreSchema schema_of(const SimState& s) const {
+    StoreSchema schema;
+    schema.grains = s.bulk_count;
+    schema.profile_bins = s.protocol.profile_bins;
+    const std::int64_t frames = s.protocol.frame_interval > 0 ? s.protocol.production_steps / s.protocol.frame_interval : 1;
+    // Frames are staged in memory a chunk at a time: at most 256 frames or about 64 MiB.
+    const std::int64_t frame_bytes = 48 * static_cast<std::int64_t>(s.bulk_count);
+    schema.frame_chunk = std::clamp<std::int64_t>(std::min<std::int64_t>(frames, (64 << 20) / frame_bytes), 1, 256);
+    schema.compress = params_.compress_trajectory != 0;
+    return schema;
+  }
+  TrajectoryHeader header(const SimState& s) const {
+    TrajectoryHeader h;
+    h.run_ini = to_ini(params_);
+    h.parameter_hash = parameter_hash(params_);
+    h.creator_version = creator_version();
+    h.lx = s.lx;
+    h.ly_compacted = s.protocol.ly_compacted;
+    h.time_step = params_.time_step();
+    for (std::int32_t k = 0; k < s.bulk_count; ++k) {
+      h.diameters.push_back(2 * s.grains.radius[k]);
+      h.masses.push_back(s.grains.mass[k]);
+    }
+    for (std::size_t k = s.bulk_count; k < s.particle_count(); ++k) h.wall_diameters.push_back(2 * s.grains.radius[k]);
+    for (std::size_t k = 0; k < s.wall_dx.size(); ++k) {
+      h.wall_offsets.push_back(s.wall_dx[k]);
+      h.wall_offsets.push_back(s.wall_dy[k]);
+    }
+    h.schema = schema_of(s);
+    return h;
+  }
+
+  std::filesystem::path dir_;
+  Parameters params_;
+  StoreCounters counters_;
+  std::int64_t checkpoint_step_;
+  std::unique_ptr<SegmentWriter> writer_;
+};
+
+
+}  // namespace granflow
