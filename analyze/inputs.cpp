@@ -2,6 +2,7 @@
 
 #include <fmt/format.h>
 
+#include <algorithm>
 #include <cmath>
 #include <fstream>
 #include <sstream>
@@ -10,6 +11,7 @@
 #include "error.hpp"
 #include "parameter_options.hpp"
 #include "run_directory.hpp"
+#include "text.hpp"
 #include "trajectory_blocks.hpp"
 
 namespace granflow::analyze {
@@ -118,6 +120,9 @@ std::vector<RunRecord> load_summary_file(const fs::path& path) {
   buf << in.rdbuf();
   const std::string text = buf.str();
   if (text.find_first_not_of(" \t\r\n") == std::string::npos) throw InputError(fmt::format("'{}' is empty", path.string()));
+  if (const std::size_t bad = first_invalid_utf8(text); bad != std::string::npos)
+    throw InputError(fmt::format("'{}' is not UTF-8 text (line {}, byte {})", path.string(),
+                                 1 + std::count(text.begin(), text.begin() + static_cast<std::ptrdiff_t>(bad), '\n'), bad));
   std::vector<RunRecord> out;
   const std::string name = path.string();
   if (path.extension() == ".json") {

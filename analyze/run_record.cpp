@@ -2,6 +2,7 @@
 
 #include <fmt/format.h>
 
+#include <charconv>
 #include <cmath>
 #include <sstream>
 
@@ -115,7 +116,10 @@ RunRecord record_from_json(const nlohmann::json& j, const std::string& source) {
   r.source = j.contains("source") && j["source"].is_string() ? j["source"].get<std::string>() : source;
   for (const auto& [name, member] : double_fields()) r.summary.*member = get_double(j, name, source, true);
   const double grains = get_double(j, "grains", source, true), samples = get_double(j, "samples", source, true);
-  if (!(grains >= 0) || !(samples >= 0)) throw InputError(fmt::format("'{}': 'grains' and 'samples' must be counts", source));
+  // Whole numbers in range before the conversions (a double beyond the target type is undefined).
+  if (!(grains >= 0 && grains <= 1e9 && grains == std::floor(grains)) ||
+      !(samples >= 0 && samples <= 9007199254740992.0 && samples == std::floor(samples)))
+    throw InputError(fmt::format("'{}': 'grains' and 'samples' must be counts (whole numbers >= 0)", source));
   r.summary.grains = static_cast<int>(grains);
   r.summary.samples = static_cast<std::size_t>(samples);
   if (!j.contains("homogeneous") || !j["homogeneous"].is_boolean())
@@ -206,7 +210,11 @@ RunRecord record_from_csv(const std::vector<std::string>& header, const std::vec
     } else if (h == "source" || h == "parameter_hash" || h == "code_version" || h == "fit_status") {
       j[h] = v;
     } else if (h == "seed") {
-      j[h] = std::stoull(v);
+      std::uint64_t seed = 0;
+      const auto [end, ec] = std::from_chars(v.data(), v.data() + v.size(), seed);
+      if (ec != std::errc() || end != v.data() + v.size())
+        throw InputError(fmt::format("'{}': column seed is '{}', not a whole number in [0, 2^64)", source, v));
+      j[h] = seed;
     } else {
       try {
         std::size_t used = 0;

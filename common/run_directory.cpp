@@ -73,11 +73,16 @@ nlohmann::json read_status(const fs::path& dir) {
   const fs::path file = dir / kStatus;
   std::ifstream in(file);
   if (!in) throw InputError(fmt::format("'{}' is not a run directory: {} is missing", dir.string(), kStatus));
+  nlohmann::json j;
   try {
-    return nlohmann::json::parse(in);
+    j = nlohmann::json::parse(in);
   } catch (const nlohmann::json::exception& e) {
     throw InputError(fmt::format("'{}' is malformed: {}", file.string(), e.what()));
   }
+  // Readers look fields up by name: anything but an object is as malformed as broken JSON.
+  if (!j.is_object())
+    throw InputError(fmt::format("'{}' is malformed: it holds a JSON {}, not an object", file.string(), j.type_name()));
+  return j;
 }
 
 }  // namespace granflow::run_dir

@@ -30,7 +30,7 @@ void fsync_path(const std::filesystem::path& p);
 // Reads run.ini of a run directory (InputError naming the file when absent or malformed).
 Parameters read_parameters(const std::filesystem::path& dir);
 
-// Reads status.json (InputError when absent or malformed).
+// Reads status.json (InputError when absent, malformed or not a JSON object).
 nlohmann::json read_status(const std::filesystem::path& dir);
 
 }  // namespace granflow::run_dir

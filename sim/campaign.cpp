@@ -16,6 +16,7 @@
 #include <cstring>
 #include <fstream>
 #include <iostream>
+#include <limits>
 #include <map>
 #include <numbers>
 #include <set>
@@ -228,6 +229,26 @@ std::optional<json> read_json(const fs::path& file) {
   }
 }
 
+// The fields of a run's status.json that the campaign reads, each only when it has its type
+// (a pid only when it can be one); a file that is damaged or not an object is absent. The file
+// is rewritten while we read it, and may be damaged: its fields are hints, never trusted.
+std::optional<json> read_status_fields(const fs::path& file) {
+  const std::optional<json> j = read_json(file);
+  if (!j || !j->is_object()) return std::nullopt;
+  json out = json::object();
+  auto well_typed = [](const std::string& k, const json& v) {
+    if (k == "finished") return v.is_boolean();
+    if (k == "stage") return v.is_string();
+    if (k == "pid")
+      return v.is_number_integer() && v.get<std::int64_t>() > 0 && v.get<std::int64_t>() <= std::numeric_limits<pid_t>::max();
+    if (k == "step" || k == "strain" || k == "steps_per_second" || k == "eta_seconds") return v.is_number();
+    return false;
+  };
+  for (auto it = j->begin(); it != j->end(); ++it)
+    if (well_typed(it.key(), it.value())) out[it.key()] = it.value();
+  return out;
+}
+
 std::string format_duration(double s) {
   if (!std::isfinite(s)) return "--";
   const long t = std::lround(s);
@@ -293,7 +314,7 @@ RunView inspect(const fs::path& dir, const Point& point) {
   v.params = point.params;
   v.cost = estimate_cost(point.params);
   const fs::path run = dir / "runs" / point.name;
-  v.status = read_json(run / run_dir::kStatus);
+  v.status = read_status_fields(run / run_dir::kStatus);
   const fs::path failed = dir / "state" / (point.name + ".failed");
   std::error_code ec;
   const bool finished = v.status && v.status->value("finished", false);
@@ -979,7 +1000,9 @@ Campaign load_campaign(const fs::path& file, const std::optional<fs::path>& out)
   const po::options_description params = parameter_options();
   po::variables_map shared;
   for (const auto& [key, e] : s.run) {
-    const bool is_axis = std::any_of(std::begin(kAxes), std::end(kAxes), [&](const Axis& a) { return key == a.key; });
+    // An init-capture: clang 14 (the fuzz build) cannot capture a structured binding itself.
+    const bool is_axis =
+        std::any_of(std::begin(kAxes), std::end(kAxes), [&name = key](const Axis& a) { return name == a.key; });
     if (is_axis)
       throw InputError(fmt::format("{}: a grid parameter belongs in [grid] (a single value is fine there)",
                                    where("run", key, e.line)));
@@ -993,7 +1016,7 @@ Campaign load_campaign(const fs::path& file, const std::optional<fs::path>& out)
 
   // [grid]: the axes.
   for (const auto& [key, e] : s.grid)
-    if (std::none_of(std::begin(kAxes), std::end(kAxes), [&](const Axis& a) { return key == a.key; }))
+    if (std::none_of(std::begin(kAxes), std::end(kAxes), [&name = key](const Axis& a) { return name == a.key; }))
       throw InputError(fmt::format(
           "{}: unknown grid key (known: mu-p, inertial-number, grains, delta, restitution, seed; other parameters go in "
           "[run])",
