@@ -3,6 +3,7 @@
 #include <fmt/format.h>
 
 #include "error.hpp"
+#include "text.hpp"
 
 namespace granflow::h5 {
 
@@ -86,6 +87,37 @@ std::vector<hsize_t> dims_of(const File& f, const Handle& ds, const std::string&
   return dims;
 }
 
+// The most one read allocates. Far above any granflow dataset (the largest, a checkpoint's pair
+// arrays at 10^7 grains, are about 300 MB), far below what a damaged shape can declare.
+constexpr std::uint64_t kMaxReadBytes = std::uint64_t{512} << 20;
+// The longest string read (run.ini, the parameter hash, version texts are a few hundred bytes).
+constexpr std::size_t kMaxStringBytes = std::size_t{16} << 20;
+
+// The element count of a dataset of shape `dims` read as `element_size`-byte values, once it is
+// known to be allocatable: the count does not overflow, the bytes stay within kMaxReadBytes, and
+// an unfiltered, non-virtual dataset really stores that many values in the file (a shape that
+// claims more than the file holds is damage, not data: granflow writes every value it declares).
+std::size_t checked_count(const File& f, hid_t ds, hid_t file_type, const std::string& path,
+                          const std::vector<hsize_t>& dims, std::size_t element_size) {
+  std::uint64_t n = 1;
+  for (hsize_t d : dims)
+    if (__builtin_mul_overflow(n, static_cast<std::uint64_t>(d), &n) || n > kMaxReadBytes / element_size)
+      throw IoError(fmt::format("'{}': dataset {} declares a shape of more than {} MiB: it is damaged", f.path(), path,
+                                kMaxReadBytes >> 20));
+  const std::size_t file_element = H5Tget_size(file_type);
+  if (H5Tget_class(file_type) != H5T_STRING && (file_element == 0 || file_element > 16))
+    throw IoError(fmt::format("'{}': dataset {} has {}-byte elements: it is damaged", f.path(), path, file_element));
+  Handle dcpl(check(H5Dget_create_plist(ds), "get the creation properties of " + path, f.path()));
+  if (H5Pget_layout(dcpl.id()) != H5D_VIRTUAL && H5Pget_nfilters(dcpl.id()) == 0) {
+    const std::uint64_t stored = H5Dget_storage_size(ds), declared = n * file_element;
+    if (stored < declared)
+      throw IoError(fmt::format("'{}': dataset {} declares {} values ({} bytes), but the file stores {} bytes of them: "
+                                "it is damaged",
+                                f.path(), path, n, declared, stored));
+  }
+  return static_cast<std::size_t>(n);
+}
+
 template <class T>
 std::vector<T> read_array(const File& f, const std::string& path, hid_t mem_type, H5T_class_t klass, int want_rank,
                           std::vector<hsize_t>* dims_out = nullptr) {
@@ -96,8 +128,7 @@ std::vector<T> read_array(const File& f, const std::string& path, hid_t mem_type
   auto dims = dims_of(f, ds, path);
   if (static_cast<int>(dims.size()) != want_rank)
     throw IoError(fmt::format("'{}': dataset {} has rank {}, expected {}", f.path(), path, dims.size(), want_rank));
-  hsize_t n = 1;
-  for (auto d : dims) n *= d;
+  const std::size_t n = checked_count(f, ds.id(), type.id(), path, dims, sizeof(T));
   std::vector<T> out(n);
   if (n > 0) check_status(H5Dread(ds.id(), mem_type, H5S_ALL, H5S_ALL, H5P_DEFAULT, out.data()), "read " + path, f.path());
   if (dims_out) *dims_out = dims;
@@ -141,7 +172,15 @@ void Handle::close() {
 File File::create(const std::filesystem::path& path) {
   File f;
   f.path_ = path.string();
-  f.h_ = Handle(check(H5Fcreate(f.path_.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT), "create file", f.path_));
+  // The HDF5 1.10 file format (superblock 3, object headers 2, compact groups, fixed and
+  // extensible array chunk indexes) rather than the 1.8-compatible default: every piece of file
+  // metadata then carries a checksum that HDF5 verifies on reading, so a damaged file is refused
+  // instead of parsed, and the files are smaller. Readable by HDF5 >= 1.10 (Debian 12's h5py
+  // too); virtual datasets need 1.10 anyway. Pinned to 1.10, not "latest", so that a newer HDF5
+  // still writes files that 1.10 reads.
+  Handle fapl(check(H5Pcreate(H5P_FILE_ACCESS), "create a file access list", f.path_));
+  check_status(H5Pset_libver_bounds(fapl.id(), H5F_LIBVER_V110, H5F_LIBVER_V110), "set the file format", f.path_);
+  f.h_ = Handle(check(H5Fcreate(f.path_.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, fapl.id()), "create file", f.path_));
   return f;
 }
 
@@ -304,12 +343,22 @@ std::string read_string_from(const File& f, hid_t obj, bool attribute, const std
   Handle type(check(attribute ? H5Aget_type(obj) : H5Dget_type(obj), "get type of " + what, f.path()));
   if (H5Tget_class(type.id()) != H5T_STRING) throw IoError(fmt::format("'{}': {} is not a string", f.path(), what));
   if (H5Tis_variable_str(type.id()) > 0) throw IoError(fmt::format("'{}': {} is a variable-length string", f.path(), what));
-  std::size_t n = H5Tget_size(type.id());
+  // One string of a sane length (HDF5 reads every element into the buffer: exactly one must fit).
+  Handle space(check(attribute ? H5Aget_space(obj) : H5Dget_space(obj), "get dataspace of " + what, f.path()));
+  if (H5Sget_simple_extent_npoints(space.id()) != 1)
+    throw IoError(fmt::format("'{}': {} is not a single string", f.path(), what));
+  const std::size_t n = H5Tget_size(type.id());
+  if (n > kMaxStringBytes)
+    throw IoError(fmt::format("'{}': {} declares a string of {} bytes (at most {}): it is damaged", f.path(), what, n,
+                              kMaxStringBytes));
+  if (!attribute) checked_count(f, obj, type.id(), what, {}, n);
   std::string s(n, '\0');
   Handle mem = string_type(n);
   herr_t st = attribute ? H5Aread(obj, mem.id(), s.data()) : H5Dread(obj, mem.id(), H5S_ALL, H5S_ALL, H5P_DEFAULT, s.data());
   check_status(st, "read " + what, f.path());
   s.resize(s.find('\0') == std::string::npos ? s.size() : s.find('\0'));
+  // Written as UTF-8 (string_type); anything else is damage, refused here rather than by a JSON writer later.
+  if (!is_valid_utf8(s)) throw IoError(fmt::format("'{}': {} is not valid UTF-8", f.path(), what));
   return s;
 }
 }  // namespace

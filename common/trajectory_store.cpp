@@ -387,8 +387,108 @@ TrajectoryReader::TrajectoryReader(const fs::path& path)
   if (segment_frames_.size() != segment_samples_.size())
     throw IoError(fmt::format("'{}': malformed segment table", file_.path()));
   grains_ = static_cast<std::int64_t>(h5::read_int32s(file_, "/particles/bulk/id").size());
+  check_virtual_sources();
   frame_steps_ = h5::read_int64s(file_, "/particles/bulk/position/step");
+  check_segment_table(segment_frames_, frame_steps_.size(), "frames", "/particles/bulk/position/step");
   check_steps(frame_steps_, "frames", false);
+}
+
+void TrajectoryReader::check_virtual_sources() const {
+  // HDF5 1.10.8 crashes (SIGSEGV in H5S__hyper_project_intersection) reading part of a virtual
+  // dataset whose source dataset is smaller than its mapping: a segment replaced by another
+  // run's, or damaged, is refused here, naming it. A missing or unopenable segment is left to
+  // check_steps, since HDF5 reads it back as fill values.
+  struct Source {
+    std::string dataset, mapped_by;
+    std::vector<hsize_t> last;  // the last element of the mapping, per dimension
+    bool whole;                 // the whole source is mapped: its shape is last + 1 exactly
+    H5T_class_t klass;
+  };
+  std::vector<std::pair<std::string, Source>> sources;  // by file name as the mapping gives it
+  auto text = [&](auto get, hid_t dcpl, std::size_t k) {
+    const ssize_t n = get(dcpl, k, nullptr, 0);
+    if (n < 0 || n > 4096) throw IoError(fmt::format("'{}': malformed virtual dataset mapping", file_.path()));
+    std::string t(static_cast<std::size_t>(n) + 1, '\0');
+    get(dcpl, k, t.data(), t.size());
+    t.resize(static_cast<std::size_t>(n));
+    return t;
+  };
+  for (const Spec& spec : store_specs(StoreSchema{})) {
+    if (!h5::exists(file_, spec.path)) continue;  // the readers name a missing dataset themselves
+    h5::Handle ds(checked(H5Dopen2(file_.id(), spec.path.c_str(), H5P_DEFAULT), "open " + spec.path, file_.path()));
+    h5::Handle dcpl(checked(H5Dget_create_plist(ds.id()), "get the layout of " + spec.path, file_.path()));
+    if (H5Pget_layout(dcpl.id()) != H5D_VIRTUAL) continue;
+    h5::Handle type(checked(H5Dget_type(ds.id()), "get the type of " + spec.path, file_.path()));
+    std::size_t count = 0;
+    checked(H5Pget_virtual_count(dcpl.id(), &count), "read the mappings of " + spec.path, file_.path(), 0);
+    if (count > 1'000'000) throw IoError(fmt::format("'{}': {} has {} mappings: it is damaged", file_.path(), spec.path, count));
+    for (std::size_t k = 0; k < count; ++k) {
+      Source src{text(H5Pget_virtual_dsetname, dcpl.id(), k), spec.path, {}, false, H5Tget_class(type.id())};
+      h5::Handle space(checked(H5Pget_virtual_srcspace(dcpl.id(), k), "read a mapping of " + spec.path, file_.path()));
+      // A mapping of the whole source (as granflow writes them) does not record the source's
+      // shape: it is the shape of the block it fills in the virtual dataset.
+      src.whole = H5Sget_select_type(space.id()) == H5S_SEL_ALL;
+      if (src.whole)
+        space = h5::Handle(checked(H5Pget_virtual_vspace(dcpl.id(), k), "read a mapping of " + spec.path, file_.path()));
+      const int rank = H5Sget_simple_extent_ndims(space.id());
+      if (rank < 0 || rank > 32) throw IoError(fmt::format("'{}': malformed mapping of {}", file_.path(), spec.path));
+      if (H5Sget_select_npoints(space.id()) <= 0) continue;
+      std::vector<hsize_t> first(static_cast<std::size_t>(rank));
+      src.last.resize(static_cast<std::size_t>(rank));
+      checked(H5Sget_select_bounds(space.id(), first.data(), src.last.data()), "read a mapping of " + spec.path,
+              file_.path(), 0);
+      if (src.whole)
+        for (std::size_t d = 0; d < first.size(); ++d) src.last[d] -= first[d];
+      sources.emplace_back(text(H5Pget_virtual_filename, dcpl.id(), k), std::move(src));
+    }
+  }
+  const fs::path dir = fs::path(file_.path()).parent_path();
+  std::sort(sources.begin(), sources.end(), [](const auto& a, const auto& b) { return a.first < b.first; });
+  for (std::size_t begin = 0; begin < sources.size();) {
+    const std::string& name = sources[begin].first;
+    std::size_t end = begin;
+    while (end < sources.size() && sources[end].first == name) ++end;
+    // Where HDF5 may find it: beside trajectory.h5 (and, for a relative name, the working directory).
+    std::vector<fs::path> candidates{name == "." ? fs::path(file_.path()) : dir / name};
+    if (name != "." && fs::path(name).is_relative()) candidates.emplace_back(name);
+    for (const fs::path& candidate : candidates) {
+      std::error_code ec;
+      if (!fs::is_regular_file(candidate, ec) || H5Fis_hdf5(candidate.c_str()) <= 0) continue;
+      h5::Handle f(H5Fopen(candidate.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT));
+      if (f.id() < 0) continue;  // unopenable: read back as fill values
+      for (std::size_t k = begin; k < end; ++k) {
+        const Source& src = sources[k].second;
+        if (H5Lexists(f.id(), src.dataset.c_str(), H5P_DEFAULT) <= 0) continue;
+        h5::Handle sds(H5Dopen2(f.id(), src.dataset.c_str(), H5P_DEFAULT));
+        h5::Handle sspace(sds.id() < 0 ? H5I_INVALID_HID : H5Dget_space(sds.id()));
+        h5::Handle stype(sds.id() < 0 ? H5I_INVALID_HID : H5Dget_type(sds.id()));
+        std::vector<hsize_t> dims(src.last.size());
+        const bool fits = sspace.id() >= 0 && stype.id() >= 0 && H5Tget_class(stype.id()) == src.klass &&
+                          H5Sget_simple_extent_ndims(sspace.id()) == static_cast<int>(dims.size()) &&
+                          H5Sget_simple_extent_dims(sspace.id(), dims.data(), nullptr) >= 0 &&
+                          std::equal(src.last.begin(), src.last.end(), dims.begin(), [&](hsize_t last, hsize_t dim) {
+                            return src.whole ? last + 1 == dim : last < dim;
+                          });
+        if (!fits)
+          throw IoError(fmt::format("'{}': segment {} does not match it: its {} is not of the type and shape that {} maps "
+                                    "(replaced or damaged)",
+                                    file_.path(), candidate.string(), src.dataset, src.mapped_by));
+      }
+    }
+    begin = end;
+  }
+}
+
+void TrajectoryReader::check_segment_table(const std::vector<std::int64_t>& extents, std::size_t rows,
+                                           const char* what, const char* dataset) const {
+  // The sealed segments, in order, make up the whole datasets: counts >= 0 that add up.
+  std::uint64_t total = 0;
+  for (const std::int64_t n : extents)
+    if (n < 0 || __builtin_add_overflow(total, static_cast<std::uint64_t>(n), &total))
+      throw IoError(fmt::format("'{}': malformed segment table (a segment of {} {})", file_.path(), n, what));
+  if (total != rows)
+    throw IoError(fmt::format("'{}': the segment table counts {} {}, but {} holds {}", file_.path(), total, what, dataset,
+                              rows));
 }
 
 void TrajectoryReader::check_steps(const std::vector<std::int64_t>& steps, const std::string& what, bool samples) const {
@@ -415,6 +515,7 @@ std::vector<double> TrajectoryReader::frame_strains() const {
 
 ObservableSeries TrajectoryReader::observables() const {
   ObservableSeries s = read_observables(file_);
+  check_segment_table(segment_samples_, s.samples(), "samples", "/observables/strain/step");
   check_steps(s.step, "samples", true);
   return s;
 }
@@ -424,6 +525,16 @@ std::vector<double> read_block(const h5::File& f, const std::string& path, const
                                const std::vector<hsize_t>& count) {
   h5::Handle ds(checked(H5Dopen2(f.id(), path.c_str(), H5P_DEFAULT), "open " + path, f.path()));
   h5::Handle space(checked(H5Dget_space(ds.id()), "space of " + path, f.path()));
+  // HDF5 takes as many start and count entries as the dataset has dimensions: check the shape first.
+  const int rank = H5Sget_simple_extent_ndims(space.id());
+  if (rank != static_cast<int>(count.size()))
+    throw IoError(fmt::format("'{}': {} has rank {}, expected {}", f.path(), path, rank, count.size()));
+  std::vector<hsize_t> dims(count.size());
+  H5Sget_simple_extent_dims(space.id(), dims.data(), nullptr);
+  for (std::size_t k = 0; k < dims.size(); ++k)
+    if (start[k] > dims[k] || count[k] > dims[k] - start[k])
+      throw IoError(fmt::format("'{}': {} is too small (dimension {} is {}, {} needed)", f.path(), path, k, dims[k],
+                                start[k] + count[k]));
   checked(H5Sselect_hyperslab(space.id(), H5S_SELECT_SET, start.data(), nullptr, count.data(), nullptr),
           "select in " + path, f.path(), 0);
   hsize_t n = 1;

@@ -98,6 +98,9 @@ class TrajectoryReader {
 
  private:
   void check_steps(const std::vector<std::int64_t>& steps, const std::string& what, bool samples) const;
+  void check_virtual_sources() const;
+  void check_segment_table(const std::vector<std::int64_t>& extents, std::size_t rows, const char* what,
+                           const char* dataset) const;
   h5::File file_;
   std::int64_t grains_ = 0;
   std::vector<std::int64_t> frame_steps_;
