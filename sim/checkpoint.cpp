@@ -2,6 +2,10 @@
 
 #include <fmt/format.h>
 
+#include <fcntl.h>
+#include <unistd.h>
+
+#include <cerrno>
 #include <cstring>
 
 #include "h5.hpp"
@@ -27,6 +31,89 @@ struct Checksum {
   }
   void add(const std::string& s) { add(s.data(), s.size()); }
 };
+
+// The file checksum trailer: the last 32 bytes of a checkpoint are a magic string, the length
+// of the HDF5 file before them and the FNV-1a 64 of those bytes, both little-endian uint64.
+// HDF5 ignores bytes past the end of its file, so the checkpoint stays an ordinary HDF5 file.
+constexpr char kTrailerMagic[16] = {'g', 'r', 'a', 'n', 'f', 'l', 'o', 'w', '-', 'c', 'k', 'p', 't', '-', 'v', '2'};
+constexpr std::size_t kTrailerSize = 32;
+
+void put_u64(unsigned char* p, std::uint64_t x) {
+  for (int k = 0; k < 8; ++k) p[k] = static_cast<unsigned char>(x >> (8 * k));
+}
+std::uint64_t get_u64(const unsigned char* p) {
+  std::uint64_t x = 0;
+  for (int k = 0; k < 8; ++k) x |= static_cast<std::uint64_t>(p[k]) << (8 * k);
+  return x;
+}
+
+// A file descriptor that closes itself.
+struct Fd {
+  int fd;
+  ~Fd() {
+    if (fd >= 0) ::close(fd);
+  }
+};
+
+// FNV-1a 64 of the first `length` bytes of the file open as `fd`.
+std::uint64_t hash_prefix(int fd, std::uint64_t length, const fs::path& file) {
+  Checksum sum;
+  std::vector<unsigned char> buf(1 << 20);
+  std::uint64_t done = 0;
+  while (done < length) {
+    const std::size_t want = static_cast<std::size_t>(std::min<std::uint64_t>(buf.size(), length - done));
+    const ssize_t got = ::pread(fd, buf.data(), want, static_cast<off_t>(done));
+    if (got < 0 && errno == EINTR) continue;
+    if (got <= 0)
+      throw CheckpointError(fmt::format("'{}': cannot read it: {}", file.string(), got < 0 ? std::strerror(errno) : "it shrank"));
+    sum.add(buf.data(), static_cast<std::size_t>(got));
+    done += static_cast<std::uint64_t>(got);
+  }
+  return sum.h;
+}
+
+// Verifies the trailer before anything else reads the file; throws CheckpointError naming the problem.
+void verify_file_checksum(const fs::path& file) {
+  const Fd in{::open(file.c_str(), O_RDONLY | O_CLOEXEC)};
+  if (in.fd < 0) throw CheckpointError(fmt::format("'{}' cannot be opened: {}", file.string(), std::strerror(errno)));
+  const off_t end = ::lseek(in.fd, 0, SEEK_END);
+  if (end < 0) throw CheckpointError(fmt::format("'{}' cannot be read: {}", file.string(), std::strerror(errno)));
+  const auto size = static_cast<std::uint64_t>(end);
+  unsigned char t[kTrailerSize];
+  if (size < kTrailerSize || ::pread(in.fd, t, kTrailerSize, static_cast<off_t>(size - kTrailerSize)) !=
+                                 static_cast<ssize_t>(kTrailerSize) ||
+      std::memcmp(t, kTrailerMagic, sizeof kTrailerMagic) != 0)
+    throw CheckpointError(fmt::format(
+        "'{}' has no file checksum: it is truncated or damaged, or was written by a granflow older than checkpoint "
+        "format version {} (resume it with the granflow that wrote it)",
+        file.string(), kCheckpointFormat));
+  const std::uint64_t length = get_u64(t + 16), stored = get_u64(t + 24);
+  if (length != size - kTrailerSize)
+    throw CheckpointError(fmt::format("'{}': its file checksum covers {} bytes, but {} precede it: the file is damaged",
+                                      file.string(), length, size - kTrailerSize));
+  const std::uint64_t computed = hash_prefix(in.fd, length, file);
+  if (computed != stored)
+    throw CheckpointError(fmt::format("'{}': file checksum mismatch (stored {:016x}, computed {:016x}): the file is corrupt",
+                                      file.string(), stored, computed));
+}
+
+void append_file_checksum(const fs::path& file) {
+  const Fd out{::open(file.c_str(), O_RDWR | O_CLOEXEC)};
+  if (out.fd < 0) throw IoError(fmt::format("cannot open '{}' to checksum it: {}", file.string(), std::strerror(errno)));
+  const off_t end = ::lseek(out.fd, 0, SEEK_END);
+  if (end < 0) throw IoError(fmt::format("cannot read '{}': {}", file.string(), std::strerror(errno)));
+  unsigned char t[kTrailerSize];
+  std::memcpy(t, kTrailerMagic, sizeof kTrailerMagic);
+  put_u64(t + 16, static_cast<std::uint64_t>(end));
+  put_u64(t + 24, hash_prefix(out.fd, static_cast<std::uint64_t>(end), file));
+  std::size_t done = 0;
+  while (done < kTrailerSize) {
+    const ssize_t n = ::pwrite(out.fd, t + done, kTrailerSize - done, end + static_cast<off_t>(done));
+    if (n < 0 && errno == EINTR) continue;
+    if (n <= 0) throw IoError(fmt::format("cannot write the file checksum of '{}': {}", file.string(), std::strerror(errno)));
+    done += static_cast<std::size_t>(n);
+  }
+}
 
 class WriteArchive {
  public:
@@ -221,11 +308,13 @@ void write_checkpoint(const fs::path& file, const Checkpoint& c) {
     h5::set_attribute(f, kRoot, "checksum", fmt::format("{:016x}", a.checksum()));
     f.flush();
     f.close();
+    append_file_checksum(tmp);
   });
 }
 
 Checkpoint read_checkpoint(const fs::path& file) {
   Checkpoint c;
+  verify_file_checksum(file);
   try {
     const h5::File f = h5::File::open_read(file);
     if (!h5::exists(f, kRoot)) throw CheckpointError(fmt::format("'{}' is not a granflow checkpoint", file.string()));
@@ -235,7 +324,11 @@ Checkpoint read_checkpoint(const fs::path& file) {
       if (H5Aexists(root.id(), "format_version") <= 0)
         throw CheckpointError(fmt::format("'{}' has no format version", file.string()));
       h5::Handle attr(H5Aopen(root.id(), "format_version", H5P_DEFAULT));
-      if (attr.id() < 0 || H5Aread(attr.id(), H5T_NATIVE_INT64, &version) < 0)
+      const h5::Handle type(attr.id() < 0 ? H5I_INVALID_HID : H5Aget_type(attr.id()));
+      const h5::Handle space(attr.id() < 0 ? H5I_INVALID_HID : H5Aget_space(attr.id()));
+      // One integer: H5Aread writes every element of the attribute into `version`.
+      if (type.id() < 0 || space.id() < 0 || H5Tget_class(type.id()) != H5T_INTEGER ||
+          H5Sget_simple_extent_npoints(space.id()) != 1 || H5Aread(attr.id(), H5T_NATIVE_INT64, &version) < 0)
         throw CheckpointError(fmt::format("'{}': cannot read the format version", file.string()));
     }
     if (version != kCheckpointFormat)
@@ -254,6 +347,38 @@ Checkpoint read_checkpoint(const fs::path& file) {
   }
   check_sizes(c, file);
   return c;
+}
+
+void reseal_checkpoint(const fs::path& file) {
+  std::string checksum;
+  try {
+    const h5::File f = h5::File::open_read(file);
+    Checkpoint c;
+    ReadArchive a(f);
+    visit(a, c);
+    checksum = fmt::format("{:016x}", a.checksum());
+  } catch (const std::exception&) {
+    // Fields missing or malformed: the reader refuses them before it compares checksums.
+  }
+  {
+    // HDF5 truncates the file to its own end when it closes it for writing: the old trailer goes.
+    const h5::Handle f(H5Fopen(file.c_str(), H5F_ACC_RDWR, H5P_DEFAULT));
+    if (f.id() < 0) throw IoError(fmt::format("HDF5: cannot open '{}' to reseal it", file.string()));
+    if (!checksum.empty()) {
+      const h5::Handle root(H5Oopen(f.id(), kRoot, H5P_DEFAULT));
+      const h5::Handle type(H5Tcopy(H5T_C_S1));
+      H5Tset_size(type.id(), checksum.size());  // the string type of h5::set_attribute
+      H5Tset_strpad(type.id(), H5T_STR_NULLPAD);
+      H5Tset_cset(type.id(), H5T_CSET_UTF8);
+      const h5::Handle space(H5Screate(H5S_SCALAR));
+      if (root.id() < 0 || (H5Aexists(root.id(), "checksum") > 0 && H5Adelete(root.id(), "checksum") < 0))
+        throw IoError(fmt::format("HDF5: cannot replace the checksum of '{}'", file.string()));
+      const h5::Handle attr(H5Acreate2(root.id(), "checksum", type.id(), space.id(), H5P_DEFAULT, H5P_DEFAULT));
+      if (attr.id() < 0 || H5Awrite(attr.id(), type.id(), checksum.data()) < 0)
+        throw IoError(fmt::format("HDF5: cannot write the checksum of '{}'", file.string()));
+    }
+  }
+  append_file_checksum(file);
 }
 
 fs::path newest_checkpoint_path(const fs::path& dir) { return dir / "checkpoint.h5"; }

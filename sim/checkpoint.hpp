@@ -1,7 +1,9 @@
 #pragma once
 // Checkpoints: the whole SimState plus the trajectory store's counters, in one HDF5 file, in
-// double precision, with a format version and a checksum over every stored value. Written under
-// a temporary name, synced and renamed; the previous generation is kept beside it.
+// double precision, with a format version and a checksum over every stored value, followed by a
+// checksum of the whole file (docs/STORAGE.md) that is verified before HDF5 reads any of it: a
+// damaged file is refused by us, never parsed by libhdf5 (which can crash or leak on one).
+// Written under a temporary name, synced and renamed; the previous generation is kept beside it.
 #include <cstdint>
 #include <filesystem>
 #include <string>
@@ -12,7 +14,8 @@
 
 namespace granflow {
 
-inline constexpr std::int64_t kCheckpointFormat = 1;
+// 2: the file checksum trailer. Version 1 files (without it) are refused, naming the version.
+inline constexpr std::int64_t kCheckpointFormat = 2;
 
 // What the trajectory store has sealed at the time of the checkpoint.
 struct StoreCounters {
@@ -37,6 +40,11 @@ class CheckpointError : public IoError {
 
 // Writes `c` to `file` (atomically: temporary file, fsync, rename, directory fsync).
 void write_checkpoint(const std::filesystem::path& file, const Checkpoint& c);
+// Recomputes both checksums of a checkpoint file modified in place (the fields' checksum
+// attribute, then the file checksum), so that it verifies again: tests and the fuzz target use
+// it to forge checkpoints that reach the checks behind the checksums. When the fields cannot be
+// read, the old checksum attribute stays. Throws IoError when the file cannot be rewritten.
+void reseal_checkpoint(const std::filesystem::path& file);
 // Reads and verifies one checkpoint file; throws CheckpointError naming the file and the problem.
 Checkpoint read_checkpoint(const std::filesystem::path& file);
 

@@ -139,14 +139,49 @@ TEST_F(CheckpointTest, BitFlipsAnywhereAreDetected) {
     ++tried;
     try {
       const Checkpoint c = read_checkpoint(dir_ / "d.h5");
-      // A flip in unused padding may leave every value intact: then the state must be exact.
+      // Not expected (counted below); if it ever happens, the state must at least be exact.
       EXPECT_EQ(0, std::memcmp(c.state.grains.x.data(), sim.state().grains.x.data(), c.state.grains.x.size() * 8));
     } catch (const CheckpointError& e) {
       ++detected;
       EXPECT_NE(std::string(e.what()).find("d.h5"), std::string::npos);
     }
   }
-  EXPECT_GT(detected, tried / 4);  // most of the file is data
+  EXPECT_EQ(detected, tried);  // the file checksum covers every byte, its own trailer too
+}
+
+TEST_F(CheckpointTest, FileChecksumIsVerifiedBeforeHdf5ReadsTheFile) {
+  Simulation sim(tiny());
+  write_checkpoint(dir_ / "c.h5", checkpoint_of(sim));
+  const auto size = fs::file_size(dir_ / "c.h5");
+  // Without its trailer the file is a valid HDF5 checkpoint of format 1, which is refused.
+  fs::copy_file(dir_ / "c.h5", dir_ / "old.h5");
+  fs::resize_file(dir_ / "old.h5", size - 32);
+  ASSERT_GT(H5Fis_hdf5((dir_ / "old.h5").c_str()), 0);
+  try {
+    read_checkpoint(dir_ / "old.h5");
+    FAIL() << "expected CheckpointError";
+  } catch (const CheckpointError& e) {
+    const std::string msg = e.what();
+    EXPECT_NE(msg.find("old.h5"), std::string::npos) << msg;
+    EXPECT_NE(msg.find("no file checksum"), std::string::npos) << msg;
+    EXPECT_NE(msg.find("version " + std::to_string(kCheckpointFormat)), std::string::npos) << msg;
+  }
+  // A flip in the HDF5 superblock is refused by the checksum, not reported by HDF5.
+  fs::copy_file(dir_ / "c.h5", dir_ / "flip.h5");
+  corrupt_byte(dir_ / "flip.h5", 10);
+  try {
+    read_checkpoint(dir_ / "flip.h5");
+    FAIL() << "expected CheckpointError";
+  } catch (const CheckpointError& e) {
+    EXPECT_NE(std::string(e.what()).find("file checksum mismatch"), std::string::npos) << e.what();
+  }
+  // Bytes appended after the trailer.
+  fs::copy_file(dir_ / "c.h5", dir_ / "long.h5");
+  std::ofstream(dir_ / "long.h5", std::ios::app | std::ios::binary) << "x";
+  EXPECT_THROW(read_checkpoint(dir_ / "long.h5"), CheckpointError);
+  // Resealed, it verifies again.
+  reseal_checkpoint(dir_ / "long.h5");
+  EXPECT_EQ(read_checkpoint(dir_ / "long.h5").state.protocol.step, sim.state().protocol.step);
 }
 
 TEST_F(CheckpointTest, CorruptNewestFallsBackToThePreviousWithAWarning) {
@@ -195,6 +230,7 @@ TEST_F(CheckpointTest, FutureFormatVersionIsRefusedNamingBothVersions) {
     H5Oclose(root);
     H5Fclose(f);
   }
+  reseal_checkpoint(dir_ / "c.h5");  // as a future granflow would have written it
   try {
     read_checkpoint(dir_ / "c.h5");
     FAIL() << "expected CheckpointError";
