@@ -1,19 +1,22 @@
 // "Just reading the data from the file": the reference that `analyze autocorr`'s time is compared
 // with (docs/PERFORMANCE.md). Opens a run through common/'s TrajectoryReader (which checks the
-// step datasets, as analyze does) and reads the bulk velocities into a buffer and discards them
-// (the printed checksum adds the first and last value of each read, nothing more is done).
+// step datasets, as analyze does) and reads the velocities of all grains (every chunk autocorr
+// reads) into a buffer and discards them (the printed checksum adds the first and last value of
+// each read, nothing more is done).
 //
 //   build/bench/read_archive RUN [--mode frames|columns|blocks|grains] [--block-grains 256] [--cache-bytes B]
 //
-//   frames  (default) the whole /particles/bulk/velocity/value, vx and vy, one slab of whole
+//   frames  the whole /particles/bulk/velocity/value, vx and vy, one slab of whole
 //           chunks (256 frames x all grains) at a time, in file order: every byte autocorr
 //           needs, in the order it lies in the file, with a chunk cache holding one slab.
 //   blocks  vy of `--block-grains` grains at every frame per read, grain blocks in order: the
-//           hyperslabs `analyze autocorr` read before its read was reworked (default HDF5 cache).
+//           hyperslabs `analyze autocorr` read before its read was reworked (with
+//           --block-grains 512; HDF5's default chunk cache).
 //   columns vx and vy of `--block-grains` grains (whole 256-grain chunk columns) at every frame
 //           per read, with `--cache-bytes` of chunk cache (default 0: whole chunks go straight
 //           from the file into the buffer; the last, narrower column through a 4 MiB cache):
 //           the fastest plain read of the data we know, and the way `analyze autocorr` reads.
+//           The default.
 //   grains  TrajectoryReader::grain_velocity_series of every grain, one after the other.
 #include <fmt/format.h>
 #include <sys/mman.h>
@@ -21,8 +24,8 @@
 #include <chrono>
 #include <cstdint>
 #include <cstdlib>
-#include <memory>
 #include <iostream>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -77,7 +80,7 @@ void read_slab(hid_t ds, const std::vector<hsize_t>& start, const std::vector<hs
 
 int main(int argc, char** argv) {
   fs::path run;
-  std::string mode = "frames";
+  std::string mode = "columns";
   hsize_t block_grains = 256;
   long cache_bytes = -1;  // -1: the mode's default
   for (int k = 1; k < argc; ++k) {
