@@ -147,7 +147,7 @@ int main(int argc, char** argv) {
       h.wall_offsets.push_back(std::fmod(k + 0.5, lx));
       h.wall_offsets.push_back(0.0);
     }
-    // The schema as sim/run.cpp's RunStore::schema_of makes it: frames staged a chunk at a time,
+    // The schema as RunStore::schema_of (sim/run_store.hpp) makes it: frames staged a chunk at a time,
     // at most 256 frames or about 64 MiB.
     StoreSchema schema;
     schema.grains = o.grains;
