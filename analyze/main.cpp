@@ -11,6 +11,7 @@
 #include "error.hpp"
 #include "inputs.hpp"
 #include "output.hpp"
+#include "parameter_options.hpp"
 #include "plots.hpp"
 #include "report.hpp"
 #include "tables.hpp"
@@ -266,7 +267,7 @@ int main(int argc, char** argv) {
   try {
     return run(command, args);
   } catch (const po::error& e) {
-    std::cerr << fmt::format("analyze {}: {}\n", command, e.what());
+    std::cerr << fmt::format("analyze {}: {}\n", command, option_error_message(e));
     return kExitBadInput;
   } catch (const InputError& e) {
     std::cerr << fmt::format("analyze {}: {}\n", command, e.what());

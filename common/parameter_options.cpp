@@ -2,7 +2,9 @@
 
 #include <fmt/format.h>
 
+#include <algorithm>
 #include <charconv>
+#include <map>
 #include <fstream>
 
 #include "error.hpp"
@@ -38,6 +40,55 @@ po::options_description parameter_options() {
   opt("threads", "0 = all cores", "OpenMP threads (results do not depend on it)");
   opt("compress-trajectory", "0", "1 = deflate the trajectory segments (smaller, slower)");
   return desc;
+}
+
+namespace {
+
+// Reads the protected parts of a Boost error (the derived-class member-pointer idiom; never built).
+struct OptionErrorParts : po::error_with_option_name {
+  static const std::map<std::string, std::string>& substitutions(const po::error_with_option_name& e) {
+    return e.*(&OptionErrorParts::m_substitutions);
+  }
+  static const std::map<std::string, string_pair>& defaults(const po::error_with_option_name& e) {
+    return e.*(&OptionErrorParts::m_substitution_defaults);
+  }
+  static std::string prefix(const po::error_with_option_name& e) {
+    return (e.*(&OptionErrorParts::get_canonical_option_prefix))();
+  }
+};
+
+}  // namespace
+
+std::string option_error_message(const po::error& e) {
+  const auto* named = dynamic_cast<const po::error_with_option_name*>(&e);
+  if (!named) return e.what();
+  // Boost's what() replaces each placeholder until none is left, so a value that holds one
+  // (an option named --%canonical_option%, a config line '%invalid_line%') loops forever. The
+  // same substitutions here, in one pass that never rescans what it inserted.
+  std::map<std::string, std::string> subs = OptionErrorParts::substitutions(*named);
+  subs["canonical_option"] = named->get_option_name();
+  subs["prefix"] = OptionErrorParts::prefix(*named);
+  if (std::none_of(subs.begin(), subs.end(), [](const auto& kv) { return kv.second.find('%') != std::string::npos; }))
+    return e.what();  // nothing to loop on: Boost's own message, exactly
+  std::string text = named->m_error_template;
+  for (const auto& [key, from_to] : OptionErrorParts::defaults(*named)) {
+    if (subs.count(key) && !subs[key].empty()) continue;
+    for (std::size_t at = text.find(from_to.first); !from_to.first.empty() && at != std::string::npos;
+         at = text.find(from_to.first, at + from_to.second.size()))
+      text.replace(at, from_to.first.size(), from_to.second);
+  }
+  std::string out;
+  for (std::size_t k = 0; k < text.size();) {
+    const std::size_t end = text[k] == '%' ? text.find('%', k + 1) : std::string::npos;
+    const auto it = end == std::string::npos ? subs.end() : subs.find(text.substr(k + 1, end - k - 1));
+    if (it == subs.end()) {
+      out += text[k++];
+    } else {
+      out += it->second;
+      k = end + 1;
+    }
+  }
+  return out;
 }
 
 namespace {
@@ -103,7 +154,7 @@ void parse_config_file(const std::filesystem::path& file, const po::options_desc
     if (in.bad()) throw InputError(fmt::format("cannot read config file '{}'", file.string()));
     po::store(parsed, vm);
   } catch (const po::error& e) {
-    throw InputError(fmt::format("config file '{}': {}", file.string(), e.what()));
+    throw InputError(fmt::format("config file '{}': {}", file.string(), option_error_message(e)));
   }
 }
 

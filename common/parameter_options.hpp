@@ -21,6 +21,11 @@ Parameters parameters_from(const boost::program_options::variables_map& vm);
 void parse_config_file(const std::filesystem::path& file, const boost::program_options::options_description& desc,
                        boost::program_options::variables_map& vm);
 
+// The message of a Boost.Program_options error, as its what() gives it, but safe: Boost's own
+// what() loops forever when an option name or value holds one of its placeholders
+// (`--%canonical_option%`). Use it instead of what() for every po::error.
+std::string option_error_message(const boost::program_options::error& e);
+
 // Reads and validates a run.ini file.
 Parameters read_parameter_file(const std::filesystem::path& file);
 

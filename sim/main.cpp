@@ -211,7 +211,7 @@ int main(int argc, char** argv) {
     std::cerr << fmt::format("sim: unknown command '{}'\n\n{}", command, kUsage);
     return kExitBadInput;
   } catch (const po::error& e) {
-    std::cerr << fmt::format("sim {}: {}\n", command, e.what());
+    std::cerr << fmt::format("sim {}: {}\n", command, option_error_message(e));
     return kExitBadInput;
   } catch (const InputError& e) {
     std::cerr << fmt::format("sim {}: {}\n", command, e.what());

@@ -134,6 +134,23 @@ TEST_F(AnalyzeCli, UsageErrorsExit2) {
   EXPECT_EQ(run("plot " + dir_.string()).status, 2);  // --out DIR is required
 }
 
+TEST_F(AnalyzeCli, OptionErrorsNamingBoostPlaceholdersExit2) {
+  // Boost.Program_options' own what() loops forever on these (found by fuzzing run.ini);
+  // `timeout` turns such a hang into status 124.
+  auto run_with_timeout = [&](const std::string& args) {
+    const std::string cmd = "timeout 60 " + std::string(GRANFLOW_ANALYZE_BINARY) + " " + args + " 2> " +
+                            (dir_ / "stderr").string();
+    const int rc = std::system(cmd.c_str());
+    return Result{WIFEXITED(rc) ? WEXITSTATUS(rc) : -1, "", slurp(dir_ / "stderr")};
+  };
+  const Result unknown = run_with_timeout("summary --%canonical_option%");
+  EXPECT_EQ(unknown.status, 2);
+  EXPECT_NE(unknown.err.find("unrecognised option '--%canonical_option%'"), std::string::npos) << unknown.err;
+  const Result value = run_with_timeout("fit x --max-strain %value%");
+  EXPECT_EQ(value.status, 2);
+  EXPECT_NE(value.err.find("('%value%')"), std::string::npos) << value.err;
+}
+
 TEST_F(AnalyzeCli, EndToEndOnSyntheticArchives) {
   // Three runs of one mu_p with AR(1) velocities decorrelating over different numbers of frames.
   std::vector<std::string> runs;
