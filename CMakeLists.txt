@@ -12,12 +12,24 @@ option(GRANFLOW_OPENMP "Thread the force loop with OpenMP" ON)
 option(GRANFLOW_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
 option(GRANFLOW_BENCHMARKS "Build the Google Benchmark programs" ON)
 option(GRANFLOW_TESTS "Build the GoogleTest suite" ON)
+option(GRANFLOW_FUZZ "Build the libFuzzer targets of tests/fuzz (clang only; ASan + UBSan)" OFF)
 
 # Our own code is warning-free; third-party headers come in as SYSTEM includes.
 set(GRANFLOW_WARNINGS -Wall -Wextra -Werror)
 if(GRANFLOW_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
   add_link_options(-fsanitize=address,undefined)
+endif()
+if(GRANFLOW_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang" OR NOT CMAKE_C_COMPILER_ID STREQUAL "Clang")
+    message(FATAL_ERROR "GRANFLOW_FUZZ needs clang (libFuzzer): configure with -DCMAKE_C_COMPILER=clang -DCMAKE_CXX_COMPILER=clang++")
+  endif()
+  # Everything is instrumented for coverage and checked by ASan + UBSan; only the fuzz targets
+  # link libFuzzer's main (tests/fuzz/CMakeLists.txt). clang's warnings differ from g++'s, on
+  # which the -Werror policy is kept.
+  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
+  add_link_options(-fsanitize=address,undefined)
+  set(GRANFLOW_WARNINGS -Wall -Wextra)
 endif()
 
 find_package(PkgConfig REQUIRED)
@@ -44,6 +56,10 @@ add_subdirectory(analyze)
 if(GRANFLOW_TESTS)
   enable_testing()
   add_subdirectory(tests)
+endif()
+# The fuzz targets' replay programs run every seed and regression input as ordinary tests.
+if(GRANFLOW_TESTS OR GRANFLOW_FUZZ)
+  add_subdirectory(tests/fuzz)
 endif()
 if(GRANFLOW_BENCHMARKS)
   add_subdirectory(bench)
