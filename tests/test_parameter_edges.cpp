@@ -112,7 +112,8 @@ TEST_P(ParameterEdge, HasTheDocumentedResult) {
 std::vector<Edge> edges() {
   const double step = small_run_strain_per_step();
   const std::string max_u64 = std::to_string(std::numeric_limits<std::uint64_t>::max());
-  // Near I = 1 or Delta = 0.1 a strain step exceeds the default sampling interval: sample every 0.01.
+  // Near I = 1, Delta = 0.1 or dt-factor = 0.2 a strain step exceeds the default sampling
+  // interval: sample every 0.01.
   const std::map<std::string, std::string> coarse = {{"production-strain", "0.01"}, {"sample-strain", "0.01"},
                                                      {"frame-strain", "0.01"}};
   auto with = [](std::map<std::string, std::string> m, const std::string& k, const std::string& v) {
@@ -194,9 +195,9 @@ std::vector<Edge> edges() {
       // dt-factor in (0, 0.2]; near 0 the run would be endless.
       {"DtFactor_0", {{"dt-factor", "0"}}, X, "dt-factor"},
       {"DtFactor_JustAbove0", {{"dt-factor", above(0)}}, X, too_long},
-      {"DtFactor_JustBelow0.2", {{"dt-factor", below(0.2)}}, R, ""},
-      {"DtFactor_0.2", {{"dt-factor", "0.2"}}, R, ""},
-      {"DtFactor_JustAbove0.2", {{"dt-factor", above(0.2)}}, X, "dt-factor"},
+      {"DtFactor_JustBelow0.2", with(coarse, "dt-factor", below(0.2)), R, ""},
+      {"DtFactor_0.2", with(coarse, "dt-factor", "0.2"), R, ""},
+      {"DtFactor_JustAbove0.2", with(coarse, "dt-factor", above(0.2)), X, "dt-factor"},
       // wall-mass-ratio in [1, 10^4].
       {"WallMass_JustBelow1", {{"wall-mass-ratio", below(1)}}, X, "wall-mass-ratio"},
       {"WallMass_1", {{"wall-mass-ratio", "1"}}, R, ""},
@@ -210,9 +211,10 @@ std::vector<Edge> edges() {
       {"WallDamping_JustAbove0", {{"wall-damping", above(0)}}, R, ""},
       {"WallDamping_10", {{"wall-damping", "10"}}, R, ""},
       {"WallDamping_JustAbove10", {{"wall-damping", above(10)}}, X, "wall-damping"},
-      {"WallDamping_StabilityLimit", {{"wall-damping", "5"}, {"wall-mass-ratio", "1"}, {"dt-factor", "0.2"}}, R, ""},
+      {"WallDamping_StabilityLimit", with(with(with(coarse, "wall-damping", "5"), "wall-mass-ratio", "1"), "dt-factor", "0.2"),
+       R, ""},
       {"WallDamping_JustAboveStabilityLimit",
-       {{"wall-damping", above(5)}, {"wall-mass-ratio", "1"}, {"dt-factor", "0.2"}}, X, "= [0, 5]"},
+       with(with(with(coarse, "wall-damping", above(5)), "wall-mass-ratio", "1"), "dt-factor", "0.2"), X, "= [0, 5]"},
       // skin in (0, 2].
       {"Skin_0", {{"skin", "0"}}, X, "skin"},
       {"Skin_JustAbove0", {{"skin", above(0)}}, R, ""},
