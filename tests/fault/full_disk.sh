@@ -11,7 +11,8 @@
 #     budget is spent, counted over all files or over one kind of file (checkpoints, segments,
 #     the trajectory index, status.json), so that each writer's failure is hit deterministically.
 #  2. A small tmpfs (only where `mount` is permitted, as root): the run directory on a file
-#     system that really fills up, enlarged with `mount -o remount` between resumes.
+#     system that really fills up (40 %, then 70 % of what the run needs), enlarged with
+#     `mount -o remount` between resumes.
 set -euo pipefail
 
 if [[ $# -ne 3 ]]; then
@@ -23,10 +24,11 @@ SHIM=$(realpath "$2")
 WORK=$3
 HERE=$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)
 PYTHON=/usr/bin/python3
-# About 2 s on one core: 400 grains, 300 frames (~16 MB of segments), a checkpoint (and a
-# sealed segment) every 0.3 s.
+# About 2 s on one core: 400 grains, 300 frames (~6 MB). Checkpoints only at the start and at the
+# stage ends (the wall-clock interval never falls due), so that every run writes the same bytes
+# in the same files and a byte budget lands in the same place on any machine.
 PARAMS=(--grains 400 --delta 1e-2 --inertial-number 0.002 --pre-strain 0.1 --production-strain 0.3
-  --frame-strain 1e-3 --checkpoint-every-minutes 0.005 --threads 1)
+  --frame-strain 1e-3 --threads 1)
 # An ASan build refuses to start when another library is preloaded before its runtime.
 export ASAN_OPTIONS="${ASAN_OPTIONS:+$ASAN_OPTIONS:}verify_asan_link_order=0"
 
@@ -60,8 +62,6 @@ with_shim() {
 status_step() { [[ -f $1/status.json ]] && sed -n 's/^ *"step": *\([0-9]*\),\{0,1\}$/\1/p' "$1/status.json" | head -n 1 || true; }
 
 # --- the uninterrupted reference, and the bytes each kind of file receives -------------------
-# (Checkpoints come every 0.3 s of wall clock, so a slower machine writes more of them: the
-# budgets below stay well inside what any run writes.)
 CLASSES=checkpoints/,segments/,trajectory.h5,status.json
 GRANFLOW_FAULT_REPORT_CLASSES=$CLASSES with_shim "" "" "$LOGS/ref.report" \
   "$SIM" run --out "$WORK/ref" "${PARAMS[@]}" >"$LOGS/ref.out" 2>"$LOGS/ref.err" ||
@@ -150,20 +150,21 @@ done
 # --- 2. a real file system that fills up ------------------------------------------------------
 tmpfs_note="not run (mount not permitted here)"
 mkdir -p "$MNT"
-if mount -t tmpfs -o size=4m tmpfs "$MNT" 2>/dev/null; then
+REF_KIB=$(du -sk "$WORK/ref" | cut -f1)
+if mount -t tmpfs -o size=$((REF_KIB * 4 / 10))k tmpfs "$MNT" 2>/dev/null; then
   dir=$MNT/run
   rc=0
   "$SIM" run --out "$dir" "${PARAMS[@]}" >"$LOGS/tmpfs.out" 2>"$LOGS/tmpfs.err" || rc=$?
-  check_stopped "$dir" "$LOGS/tmpfs.err" "$rc" "tmpfs 4 MiB"
+  check_stopped "$dir" "$LOGS/tmpfs.err" "$rc" "tmpfs of 40 % of the run"
   steps="$(status_step "$dir")"
-  mount -o remount,size=12m "$MNT"
+  mount -o remount,size=$((REF_KIB * 7 / 10))k "$MNT"
   rc=0
   "$SIM" resume "$dir" >"$LOGS/tmpfs.2.out" 2>"$LOGS/tmpfs.2.err" || rc=$?
-  check_stopped "$dir" "$LOGS/tmpfs.2.err" "$rc" "tmpfs 12 MiB"
+  check_stopped "$dir" "$LOGS/tmpfs.2.err" "$rc" "tmpfs of 70 % of the run"
   steps+=" then $(status_step "$dir")"
-  mount -o remount,size=256m "$MNT"
+  mount -o remount,size=$((REF_KIB * 4))k "$MNT"
   finish "$dir" tmpfs
-  tmpfs_note="filled at 4 MiB and 12 MiB (stopped at steps $steps), finished at 256 MiB: identical"
+  tmpfs_note="filled at 40 % and 70 % of the run's $REF_KIB KiB (stopped at steps $steps), finished with room: identical"
   umount "$MNT"
 fi
 echo "full_disk: tmpfs: $tmpfs_note"
