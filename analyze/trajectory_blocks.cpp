@@ -15,35 +15,12 @@ TrajectoryBlocks::TrajectoryBlocks(const fs::path& path)
 
 std::vector<double> TrajectoryBlocks::read(const std::string& dataset, const std::vector<hsize_t>& start,
                                            const std::vector<hsize_t>& count) const {
-  auto fail = [&](const char* what) {
-    return IoError(fmt::format("HDF5: cannot {} {} in '{}'", what, dataset, file_.path()));
-  };
   // No chunk cache: these reads take a row or two of each chunk they touch, which HDF5 then
   // reads alone instead of the whole chunk (one frame's positions: 15 x 4 KiB instead of 15 MiB).
   h5::Handle access(H5Pcreate(H5P_DATASET_ACCESS));
-  if (access.id() < 0 || H5Pset_chunk_cache(access.id(), 0, 0, 1.0) < 0) throw fail("make an access list for");
-  h5::Handle ds(H5Dopen2(file_.id(), dataset.c_str(), access.id()));
-  if (ds.id() < 0) throw fail("open");
-  h5::Handle space(H5Dget_space(ds.id()));
-  if (space.id() < 0) throw fail("get the space of");
-  const int rank = H5Sget_simple_extent_ndims(space.id());
-  if (rank != static_cast<int>(start.size()))
-    throw InputError(fmt::format("'{}': {} has rank {}, expected {}", file_.path(), dataset, rank, start.size()));
-  std::vector<hsize_t> dims(start.size());
-  H5Sget_simple_extent_dims(space.id(), dims.data(), nullptr);
-  for (std::size_t k = 0; k < dims.size(); ++k)
-    if (start[k] + count[k] > dims[k])
-      throw InputError(fmt::format("'{}': {} is too small (dimension {} is {}, {} needed)", file_.path(), dataset, k,
-                                   dims[k], start[k] + count[k]));
-  if (H5Sselect_hyperslab(space.id(), H5S_SELECT_SET, start.data(), nullptr, count.data(), nullptr) < 0)
-    throw fail("select in");
-  hsize_t n = 1;
-  for (hsize_t c : count) n *= c;
-  std::vector<double> out(n);
-  if (n == 0) return out;
-  h5::Handle mem(H5Screate_simple(static_cast<int>(count.size()), count.data(), nullptr));
-  if (H5Dread(ds.id(), H5T_NATIVE_DOUBLE, mem.id(), space.id(), H5P_DEFAULT, out.data()) < 0) throw fail("read");
-  return out;
+  if (access.id() < 0 || H5Pset_chunk_cache(access.id(), 0, 0, 1.0) < 0)
+    throw IoError(fmt::format("HDF5: cannot make an access list for {} in '{}'", dataset, file_.path()));
+  return h5::read_block(file_, dataset, start, count, access.id());
 }
 
 void TrajectoryBlocks::velocities(std::int64_t frame, std::int64_t frames, std::int64_t first, std::int64_t count,

@@ -376,4 +376,29 @@ std::string read_string_attribute(const File& f, const std::string& object, cons
   return read_string_from(f, a.id(), true, object + "@" + name);
 }
 
+std::vector<double> read_block(const File& f, const std::string& path, const std::vector<hsize_t>& start,
+                               const std::vector<hsize_t>& count, hid_t access) {
+  Handle ds(check(H5Dopen2(f.id(), path.c_str(), access), "open dataset " + path, f.path()));
+  Handle space(check(H5Dget_space(ds.id()), "get dataspace of " + path, f.path()));
+  const int rank = H5Sget_simple_extent_ndims(space.id());
+  if (rank != static_cast<int>(count.size()) || start.size() != count.size())
+    throw InputError(fmt::format("'{}': {} has rank {}, expected {}", f.path(), path, rank, count.size()));
+  std::vector<hsize_t> dims(count.size());
+  H5Sget_simple_extent_dims(space.id(), dims.data(), nullptr);
+  for (std::size_t k = 0; k < dims.size(); ++k)
+    if (start[k] > dims[k] || count[k] > dims[k] - start[k])
+      throw InputError(fmt::format("'{}': {} is too small (dimension {} is {}, {} needed)", f.path(), path, k, dims[k],
+                                   start[k] + count[k]));
+  hsize_t n = 1;
+  for (hsize_t c : count) n *= c;
+  std::vector<double> out(n);
+  if (n == 0) return out;
+  check_status(H5Sselect_hyperslab(space.id(), H5S_SELECT_SET, start.data(), nullptr, count.data(), nullptr),
+               "select in " + path, f.path());
+  Handle mem(check(H5Screate_simple(static_cast<int>(count.size()), count.data(), nullptr), "create dataspace", f.path()));
+  check_status(H5Dread(ds.id(), H5T_NATIVE_DOUBLE, mem.id(), space.id(), H5P_DEFAULT, out.data()), "read " + path,
+               f.path());
+  return out;
+}
+
 }  // namespace granflow::h5

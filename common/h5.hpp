@@ -78,5 +78,10 @@ double read_scalar_double(const File& f, const std::string& path);
 std::int64_t read_scalar_int64(const File& f, const std::string& path);
 std::string read_string(const File& f, const std::string& path);
 std::string read_string_attribute(const File& f, const std::string& object, const std::string& name);
+// The block [start, start + count) of a double dataset, row-major. Its rank and extent are checked
+// first (InputError naming them: HDF5 reads as many entries as the dataset has dimensions).
+// `access`: a dataset access list (e.g. one without chunk cache), or H5P_DEFAULT.
+std::vector<double> read_block(const File& f, const std::string& path, const std::vector<hsize_t>& start,
+                               const std::vector<hsize_t>& count, hid_t access = H5P_DEFAULT);
 
 }  // namespace granflow::h5

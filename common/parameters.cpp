@@ -27,6 +27,11 @@ double Parameters::resolved_frame_strain() const {
   return frame_strain ? *frame_strain : std::min(5e-4, inertial_number / 10.0);
 }
 
+double Parameters::compaction_window_steps() const {
+  const double t_pressure = 1.0 / std::sqrt(pressure() / mass_density());  // D / sqrt(P/rho)
+  return std::max(200.0, 2.0 * t_pressure / time_step());
+}
+
 std::string valid_range(const std::string& option) {
   static const std::pair<const char*, const char*> ranges[] = {
       {"mu-p", "[0, inf)"},
@@ -108,8 +113,7 @@ void validate(const Parameters& p) {
         "more than the limit of {:.0e}: raise inertial-number, delta or dt-factor, or shorten the strains",
         sheared_steps, exact_decimal(p.resolved_pre_strain() + p.production_strain), exact_decimal(strain_per_step),
         kMaxRunSteps));
-  // Compaction: at most 400 windows of two pressure times D / sqrt(P/rho).
-  const double compaction_steps = 800.0 / std::sqrt(p.pressure() / mass_density()) / p.time_step();
+  const double compaction_steps = kCompactionMaxWindows * p.compaction_window_steps();
   if (!(compaction_steps <= kMaxRunSteps))
     throw InputError(fmt::format("the compaction could take {:.3g} time steps, more than the limit of {:.0e}: raise "
                                  "delta or dt-factor",

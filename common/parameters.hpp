@@ -37,7 +37,13 @@ struct Parameters {
   double shear_rate() const;                 // target gdot = I sqrt(P/rho) / D
   double resolved_pre_strain() const;
   double resolved_frame_strain() const;
+  // The compaction stage's averaging window, in time steps (not rounded): two pressure times
+  // D / sqrt(P/rho), at least 200 steps (DESIGN.md §3).
+  double compaction_window_steps() const;
 };
+
+// The compaction stage ends after at most this many windows (sim/protocol).
+inline constexpr int kCompactionMaxWindows = 400;
 
 // The longest run validate() accepts, in time steps: exact in a double, far from int64 overflow
 // (and some 30 years of computing at 10^6 steps per second).

@@ -7,9 +7,11 @@
 #include <cmath>
 #include <limits>
 #include <sstream>
+#include <type_traits>
 
 #include "error.hpp"
 #include "run_directory.hpp"
+#include "serial_worker.hpp"
 
 namespace fs = std::filesystem;
 
@@ -99,32 +101,50 @@ struct SegmentWriter::Impl {
   h5::File file;
   std::vector<Spec> specs;
   std::vector<h5::Handle> datasets;
-  std::vector<double> buffer;
-  std::vector<std::int32_t> ibuffer;
   bool sealed = false;
   // Rows are staged in memory and written a whole chunk of frames at a time: a one-frame write
   // into a chunked dataset costs a partial-chunk operation per chunk it touches, which is slow.
-  std::vector<std::vector<unsigned char>> pending;
-  std::vector<std::int64_t> written;  // rows already in the file, per dataset
+  // A staged chunk row is handed to `worker`, which writes it while the engine goes on; the next
+  // chunk row is staged meanwhile (two buffers per dataset: staging, in flight).
+  std::vector<std::vector<unsigned char>> pending, in_flight;
+  std::vector<std::int64_t> written;  // rows already handed to the file, per dataset
   std::int64_t pending_frames = 0, pending_samples = 0, frame_chunk = 1;
+  // Last member: destroyed (joined) first, while the datasets it writes to are still open.
+  SerialWorker worker;
 
-  void stage(std::size_t k, std::int64_t rows, const void* data) {
-    std::size_t row_bytes = H5Tget_size(specs[k].type);
-    for (hsize_t d : specs[k].inner) row_bytes *= d;
-    const auto* p = static_cast<const unsigned char*>(data);
-    pending[k].insert(pending[k].end(), p, p + rows * row_bytes);
+  std::size_t row_bytes(std::size_t k) const {
+    std::size_t b = H5Tget_size(specs[k].type);
+    for (hsize_t d : specs[k].inner) b *= d;
+    return b;
   }
+  // Room for `rows` more rows of dataset k in its staging buffer.
+  unsigned char* room(std::size_t k, std::int64_t rows) {
+    const std::size_t at = pending[k].size();
+    pending[k].resize(at + static_cast<std::size_t>(rows) * row_bytes(k));
+    return pending[k].data() + at;
+  }
+  void stage(std::size_t k, std::int64_t rows, const void* data) {
+    const auto* p = static_cast<const unsigned char*>(data);
+    std::copy(p, p + static_cast<std::size_t>(rows) * row_bytes(k), room(k, rows));
+  }
+  // Hands the staged frames (or samples) to the worker, once it has written the previous batch.
   void flush(bool frames) {
     const std::int64_t rows = frames ? pending_frames : pending_samples;
     if (rows == 0) return;
+    worker.wait();  // the in-flight buffers are free again (rethrows a failed write)
+    std::vector<std::pair<std::size_t, std::int64_t>> batch;  // (dataset, first row)
     for (std::size_t k = 0; k < specs.size(); ++k) {
       if (specs[k].per_frame != frames) continue;
-      append(k, written[k], rows, pending[k].data());
+      in_flight[k].swap(pending[k]);
+      pending[k].clear();  // keeps the capacity: no fresh pages for the next chunk row
+      batch.emplace_back(k, written[k]);
       written[k] += rows;
-      pending[k].clear();
     }
     (frames ? pending_frames : pending_samples) = 0;
-    if (frames) start_writeback();
+    worker.submit([this, batch = std::move(batch), rows, frames] {
+      for (const auto& [k, at] : batch) append(k, at, rows, in_flight[k].data());
+      if (frames) start_writeback();
+    });
   }
   // Hands the frames written so far to the kernel and starts their writeback to disk without
   // waiting, so that the fsync when the segment is sealed finds little left to write.
@@ -164,6 +184,7 @@ SegmentWriter::SegmentWriter(const fs::path& file, const StoreSchema& schema) : 
     impl_->file = h5::File::create(file);
     impl_->specs = store_specs(schema);
     impl_->pending.resize(impl_->specs.size());
+    impl_->in_flight.resize(impl_->specs.size());
     impl_->written.assign(impl_->specs.size(), 0);
     impl_->frame_chunk = std::max<std::int64_t>(1, schema.frame_chunk);
     const hsize_t frame_chunk = static_cast<hsize_t>(std::max<std::int64_t>(1, schema.frame_chunk));
@@ -206,6 +227,13 @@ SegmentWriter::SegmentWriter(const fs::path& file, const StoreSchema& schema) : 
     }
     for (const auto& [target, link] : shared_links())
       h5::hard_link(impl_->file, target, link);
+    // Whole chunk rows from the start: growing a staging buffer frame by frame would copy it
+    // again at each doubling.
+    for (std::size_t k = 0; k < impl_->specs.size(); ++k) {
+      const std::size_t rows = impl_->specs[k].per_frame ? static_cast<std::size_t>(impl_->frame_chunk) : 1024;
+      impl_->pending[k].reserve(rows * impl_->row_bytes(k));
+      impl_->in_flight[k].reserve(rows * impl_->row_bytes(k));
+    }
   } catch (...) {
     delete impl_;
     throw;
@@ -220,15 +248,16 @@ void SegmentWriter::append_frame(const Frame& f) {
   m.stage(m.find("/particles/bulk/position/step"), 1, &f.step);
   m.stage(m.find("/particles/bulk/position/time"), 1, &f.time);
   m.stage(m.find("/particles/bulk/position/strain"), 1, &f.strain);
-  m.buffer.resize(2 * n);
-  for (std::size_t k = 0; k < n; ++k) m.buffer[2 * k] = f.x[k], m.buffer[2 * k + 1] = f.y[k];
-  m.stage(m.find("/particles/bulk/position/value"), 1, m.buffer.data());
-  for (std::size_t k = 0; k < n; ++k) m.buffer[2 * k] = f.vx[k], m.buffer[2 * k + 1] = f.vy[k];
-  m.stage(m.find("/particles/bulk/velocity/value"), 1, m.buffer.data());
+  // (x, y) pairs interleaved straight into the staging buffers.
+  auto interleave = [&](const char* path, const auto* a, const auto* b) {
+    using T = std::remove_cv_t<std::remove_pointer_t<decltype(a)>>;
+    T* out = reinterpret_cast<T*>(m.room(m.find(path), 1));
+    for (std::size_t k = 0; k < n; ++k) out[2 * k] = a[k], out[2 * k + 1] = b ? b[k] : T{};
+  };
+  interleave("/particles/bulk/position/value", f.x, f.y);
+  interleave("/particles/bulk/velocity/value", f.vx, f.vy);
   m.stage(m.find("/particles/bulk/angular_velocity/value"), 1, f.w);
-  m.ibuffer.assign(2 * n, 0);
-  for (std::size_t k = 0; k < n; ++k) m.ibuffer[2 * k] = f.image[k];
-  m.stage(m.find("/particles/bulk/image/value"), 1, m.ibuffer.data());
+  interleave("/particles/bulk/image/value", f.image, static_cast<const std::int32_t*>(nullptr));
   m.stage(m.find("/particles/walls/position/value"), 1, &f.wall_position[0][0]);
   m.stage(m.find("/particles/walls/velocity/value"), 1, &f.wall_velocity[0][0]);
   ++frames_;
@@ -257,6 +286,7 @@ void SegmentWriter::seal() {
   if (m.sealed) return;
   m.flush(true);
   m.flush(false);
+  m.worker.wait();  // every row is in the file (rethrows a failed write)
   // Flush (checked) while the datasets are open: closing a dataset writes its cached chunks
   // without reporting a failure, so nothing may be left for the closes to write.
   m.file.flush();
@@ -520,42 +550,16 @@ ObservableSeries TrajectoryReader::observables() const {
   return s;
 }
 
-namespace {
-std::vector<double> read_block(const h5::File& f, const std::string& path, const std::vector<hsize_t>& start,
-                               const std::vector<hsize_t>& count) {
-  h5::Handle ds(checked(H5Dopen2(f.id(), path.c_str(), H5P_DEFAULT), "open " + path, f.path()));
-  h5::Handle space(checked(H5Dget_space(ds.id()), "space of " + path, f.path()));
-  // HDF5 takes as many start and count entries as the dataset has dimensions: check the shape first.
-  const int rank = H5Sget_simple_extent_ndims(space.id());
-  if (rank != static_cast<int>(count.size()))
-    throw IoError(fmt::format("'{}': {} has rank {}, expected {}", f.path(), path, rank, count.size()));
-  std::vector<hsize_t> dims(count.size());
-  H5Sget_simple_extent_dims(space.id(), dims.data(), nullptr);
-  for (std::size_t k = 0; k < dims.size(); ++k)
-    if (start[k] > dims[k] || count[k] > dims[k] - start[k])
-      throw IoError(fmt::format("'{}': {} is too small (dimension {} is {}, {} needed)", f.path(), path, k, dims[k],
-                                start[k] + count[k]));
-  checked(H5Sselect_hyperslab(space.id(), H5S_SELECT_SET, start.data(), nullptr, count.data(), nullptr),
-          "select in " + path, f.path(), 0);
-  hsize_t n = 1;
-  for (hsize_t c : count) n *= c;
-  std::vector<double> out(n);
-  h5::Handle mem(H5Screate_simple(static_cast<int>(count.size()), count.data(), nullptr));
-  checked(H5Dread(ds.id(), H5T_NATIVE_DOUBLE, mem.id(), space.id(), H5P_DEFAULT, out.data()), "read " + path, f.path(), 0);
-  return out;
-}
-}  // namespace
-
 std::vector<double> TrajectoryReader::grain_velocity_series(std::int64_t grain) const {
   if (grain < 0 || grain >= grains_) throw InputError(fmt::format("grain {} does not exist (0 to {})", grain, grains_ - 1));
-  return read_block(file_, "/particles/bulk/velocity/value", {0, static_cast<hsize_t>(grain), 0},
-                    {static_cast<hsize_t>(frames()), 1, 2});
+  return h5::read_block(file_, "/particles/bulk/velocity/value", {0, static_cast<hsize_t>(grain), 0},
+                        {static_cast<hsize_t>(frames()), 1, 2});
 }
 
 std::vector<double> TrajectoryReader::frame_velocities(std::int64_t frame) const {
   if (frame < 0 || frame >= frames()) throw InputError(fmt::format("frame {} does not exist (0 to {})", frame, frames() - 1));
-  return read_block(file_, "/particles/bulk/velocity/value", {static_cast<hsize_t>(frame), 0, 0},
-                    {1, static_cast<hsize_t>(grains_), 2});
+  return h5::read_block(file_, "/particles/bulk/velocity/value", {static_cast<hsize_t>(frame), 0, 0},
+                        {1, static_cast<hsize_t>(grains_), 2});
 }
 
 std::string TrajectoryReader::parameters_ini() const { return h5::read_string_attribute(file_, "/parameters", "run.ini"); }

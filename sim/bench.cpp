@@ -93,18 +93,31 @@ BenchResult run_bench(const BenchOptions& o) {
     fs::create_directories(dir / "checkpoints");
     RunStore store(dir, tiled, StoreCounters{}, -1);
     std::int64_t frames = 0;
-    r.seconds_without_storage = r.seconds_with_storage = std::numeric_limits<double>::infinity();
+    r.seconds_without_storage = r.seconds_with_storage = r.seconds_in_storage = r.seconds_in_checkpoint =
+        std::numeric_limits<double>::infinity();
     for (int round = 0; round < o.rounds; ++round) {
       sim.on_frame = nullptr;
       sim.on_sample = nullptr;
       r.seconds_without_storage = std::min(r.seconds_without_storage, timed([] {}));
       frames = 0;
+      double in_store = 0;
+      auto store_call = [&](auto&& call) {
+        const auto t0 = std::chrono::steady_clock::now();
+        call();
+        in_store += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+      };
       sim.on_frame = [&](const SimState& s) {
-        store.frame(s);
+        store_call([&] { store.frame(s); });
         ++frames;
       };
-      sim.on_sample = [&](const ObservableSeries& series) { store.sample(sim.state(), series); };
-      r.seconds_with_storage = std::min(r.seconds_with_storage, timed([&] { store.checkpoint(sim.state()); }));
+      sim.on_sample = [&](const ObservableSeries& series) { store_call([&] { store.sample(sim.state(), series); }); };
+      double before_checkpoint = 0;
+      r.seconds_with_storage = std::min(r.seconds_with_storage, timed([&] {
+        before_checkpoint = in_store;
+        store_call([&] { store.checkpoint(sim.state()); });
+      }));
+      r.seconds_in_storage = std::min(r.seconds_in_storage, in_store);
+      r.seconds_in_checkpoint = std::min(r.seconds_in_checkpoint, in_store - before_checkpoint);
     }
     r.frames_per_round = frames;
     sim.on_frame = nullptr;  // the store goes out of scope here

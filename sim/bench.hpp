@@ -28,10 +28,16 @@ struct BenchResult {
   double bytes_per_particle = 0;
   // With storage_dir: the fastest round of each kind, and the frames one output round writes.
   double seconds_without_storage = 0, seconds_with_storage = 0;
+  // The least time, over the output rounds, that the engine waited inside the store's calls
+  // (staging frames and samples, sealing, the checkpoint, trajectory.h5): the direct cost, far
+  // less sensitive to a noisy machine than the difference of two whole rounds.
+  double seconds_in_storage = 0;
+  double seconds_in_checkpoint = 0;  // of which the final seal, checkpoint and trajectory.h5 (least round)
   std::int64_t frames_per_round = 0;
   double storage_overhead_percent() const {
     return 100.0 * (seconds_with_storage - seconds_without_storage) / seconds_without_storage;
   }
+  double storage_blocking_percent() const { return 100.0 * seconds_in_storage / seconds_without_storage; }
 };
 
 // K copies of a state side by side in x: K N bulk grains, K Nw grains per wall, period K L_x;

@@ -146,9 +146,11 @@ int cmd_bench(const std::vector<std::string>& args) {
                            r.ns_per_particle_step, r.threads, r.particles, r.bytes_per_particle);
   if (!o.storage_dir.empty())
     std::cout << fmt::format("storage_overhead_percent={:.2f} seconds_without={:.3f} seconds_with={:.3f} "
-                             "frames_per_round={} rounds={}\n",
+                             "storage_blocking_percent={:.2f} seconds_in_storage={:.3f} seconds_in_checkpoint={:.3f} frames_per_round={} "
+                             "rounds={}\n",
                              r.storage_overhead_percent(), r.seconds_without_storage, r.seconds_with_storage,
-                             r.frames_per_round, o.rounds);
+                             r.storage_blocking_percent(), r.seconds_in_storage, r.seconds_in_checkpoint, r.frames_per_round,
+                             o.rounds);
   return kExitOk;
 }
 

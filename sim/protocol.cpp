@@ -59,8 +59,7 @@ void Simulation::enter(Stage next) {
     // (Never above M / dt, the limit of the wall's explicit integration.)
     for (Wall& w : state_.walls)
       w.damping = std::min(std::max(params_.wall_damping, eta_cap), w.mass / params_.time_step());
-    const double t_pressure = 1.0 / std::sqrt(params_.pressure() / mass_density());  // D / sqrt(P/rho)
-    pr.window_steps = std::max<std::int64_t>(200, std::llround(2.0 * t_pressure / params_.time_step()));
+    pr.window_steps = std::llround(params_.compaction_window_steps());
     pr.window_count = 0;
     pr.window_ly_sum = 0;
     pr.window_ly_means.clear();

@@ -15,7 +15,6 @@ namespace granflow {
 // Compaction is steady when two successive windows' mean L_y changed by less than this, relative.
 inline constexpr double kCompactionTolerance = 1e-4;
 inline constexpr int kCompactionMinWindows = 4;
-inline constexpr int kCompactionMaxWindows = 400;
 
 class Simulation {
  public:

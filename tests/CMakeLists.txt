@@ -6,7 +6,8 @@ add_executable(granflow_tests
   test_forces.cpp
   test_cli.cpp
   test_parameter_edges.cpp
-  test_campaign.cpp)
+  test_campaign.cpp
+  test_serial_worker.cpp)
 target_link_libraries(granflow_tests PRIVATE granflow_sim GTest::gtest_main)
 target_compile_options(granflow_tests PRIVATE ${GRANFLOW_WARNINGS})
 # test_cli.cpp runs the `sim` program itself.

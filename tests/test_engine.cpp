@@ -57,6 +57,62 @@ TEST(Wall, FollowsTheDampedEquationOfMotion) {
   EXPECT_NEAR(y_err_coarse / y_err_fine, 10.0, 2.0);
 }
 
+// The wall's half-step velocity obeys v' = v (1 - eta dt / M) + F dt / M (damping from the
+// half-step velocity, integrator.cpp): at eta = M / dt it is F / eta after one step and stays
+// there (the limit the compaction stage caps eta at); beyond 2 M / dt the scheme diverges.
+std::vector<double> wall_velocities(double eta_dt_over_m, int steps) {
+  SimState s = free_grains({{50, 50, 0, 0, 0, 0.5}});
+  const double mass = 50.0, force = 0.02;
+  const ContactLaw law = law_for(0.3, 0.1, 0.06);
+  for (Wall& w : s.walls) {
+    w.mass = mass;
+    w.damping = eta_dt_over_m * mass / law.dt;
+    w.y = 0.0;
+  }
+  s.walls[1].force_ext_y = force;
+  ForceWorkspace ws;
+  initialize_forces(s, law, ws, 0.3);
+  std::vector<double> v;
+  for (int n = 0; n < steps; ++n) {
+    const double y0 = s.walls[1].y;
+    advance(s, law, ws, 0.3, false);
+    v.push_back((s.walls[1].y - y0) / law.dt);  // the half-step velocity of this step's drift
+  }
+  return v;
+}
+
+TEST(Wall, AtTheDampingCapMOverDtReachesTheTerminalVelocityInOneStep) {
+  const double terminal = 0.02 / (50.0 / 0.06);  // F / eta
+  const std::vector<double> v = wall_velocities(1.0, 20);
+  EXPECT_NEAR(v[0], 0.5 * 0.02 / 50.0 * 0.06, 1e-18);  // first drift: half a kick (F/M dt/2) from rest
+  for (std::size_t n = 1; n < v.size(); ++n) EXPECT_NEAR(v[n], terminal, 1e-12 * terminal) << "step " << n;
+  // Above 2 M/dt the half-step velocity's error grows by |1 - eta dt/M| > 1 per step.
+  const std::vector<double> w = wall_velocities(2.5, 40);
+  EXPECT_GT(std::abs(w.back() - terminal / 2.5), 1e3 * std::abs(w[1] - terminal / 2.5));
+}
+
+TEST(Protocol, CompactionDampingIsCappedAtTheWallsMassOverDt) {
+  // The compaction raises eta to sqrt(P rho) L_x (the velocity scale of the pressure), but never
+  // above M/dt: here sqrt(P rho) L_x > M/dt = 1/0.2.
+  Parameters p;
+  p.grains = 400;
+  p.delta = 0.1;
+  p.dt_factor = 0.2;
+  p.wall_mass_ratio = 1.0;
+  p.wall_damping = 1.0;
+  Simulation capped(p);
+  const double cap = p.wall_mass_ratio / p.time_step();
+  ASSERT_GT(std::sqrt(p.pressure() * mass_density()) * capped.state().lx, cap);
+  ASSERT_EQ(capped.state().protocol.stage, Stage::kCompaction);
+  for (const Wall& w : capped.state().walls) EXPECT_EQ(w.damping, cap);
+  // With the defaults the cap does not bite: eta = max(wall-damping, sqrt(P rho) L_x).
+  Parameters d;
+  d.grains = 400;
+  Simulation free(d);
+  const double eta_cap = std::sqrt(d.pressure() * mass_density()) * free.state().lx;
+  for (const Wall& w : free.state().walls) EXPECT_EQ(w.damping, std::max(d.wall_damping, eta_cap));
+}
+
 // Runs an oblique frictional collision of two grains placed around x0 in a box of period lx.
 SimState periodic_collision(double x0, double lx) {
   SimState s = free_grains({{x0 - 0.52, 3.0, 0.01, 0.004, 0.01, 0.47}, {x0 + 0.5, 3.2, -0.01, 0.0, -0.02, 0.53}}, lx);

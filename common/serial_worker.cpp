@@ -1,0 +1,54 @@
+#include "serial_worker.hpp"
+
+#include <utility>
+
+namespace granflow {
+
+SerialWorker::~SerialWorker() {
+  {
+    std::unique_lock lock(mutex_);
+    changed_.wait(lock, [&] { return !busy_; });
+    stop_ = true;
+  }
+  changed_.notify_all();
+  if (thread_.joinable()) thread_.join();
+}
+
+void SerialWorker::wait() {
+  std::unique_lock lock(mutex_);
+  changed_.wait(lock, [&] { return !busy_; });
+  if (error_) std::rethrow_exception(std::exchange(error_, nullptr));
+}
+
+void SerialWorker::submit(std::function<void()> job) {
+  std::unique_lock lock(mutex_);
+  changed_.wait(lock, [&] { return !busy_; });
+  if (error_) std::rethrow_exception(std::exchange(error_, nullptr));
+  job_ = std::move(job);
+  busy_ = true;
+  if (!thread_.joinable()) thread_ = std::thread([this] { loop(); });
+  lock.unlock();
+  changed_.notify_all();
+}
+
+void SerialWorker::loop() {
+  std::unique_lock lock(mutex_);
+  for (;;) {
+    changed_.wait(lock, [&] { return busy_ || stop_; });
+    if (!busy_) return;  // stopped with nothing to do
+    std::function<void()> job = std::move(job_);
+    lock.unlock();
+    std::exception_ptr failure;
+    try {
+      job();
+    } catch (...) {
+      failure = std::current_exception();
+    }
+    lock.lock();
+    error_ = failure;
+    busy_ = false;
+    changed_.notify_all();
+  }
+}
+
+}  // namespace granflow
