@@ -85,6 +85,20 @@ void TimeStep(benchmark::State& st) {
 }
 BENCHMARK(TimeStep)->Arg(1000)->Arg(3700);
 
+// Whole steps at N = 3700 with the Verlet skin st.range(0) / 100 D: fewer listed pairs against
+// more frequent rebuilds (the default is 0.3).
+void TimeStepSkin(benchmark::State& st) {
+  const Simulation& base = sheared(3700);
+  Parameters p = base.parameters();
+  p.skin = static_cast<double>(st.range(0)) / 100.0;
+  Simulation sim(p, base.state());
+  for (int k = 0; k < 2000; ++k) sim.step();  // past the first rebuilds at the new skin
+  for (auto _ : st) sim.step();
+  st.SetItemsProcessed(st.iterations() * static_cast<std::int64_t>(sim.state().particle_count()));
+  st.counters["pairs_per_particle"] = static_cast<double>(sim.state().pairs.size()) / sim.state().particle_count();
+}
+BENCHMARK(TimeStepSkin)->Arg(10)->Arg(15)->Arg(20)->Arg(30)->Arg(40);
+
 }  // namespace
 }  // namespace granflow
 

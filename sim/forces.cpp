@@ -5,7 +5,7 @@
 namespace granflow {
 
 namespace {
-constexpr std::int64_t kChunk = 2048;  // pairs per reduction chunk, independent of threads
+constexpr std::int64_t kChunk = 256;  // pairs per reduction chunk, independent of threads
 }
 
 void attach_workspace(const SimState& s, const ContactLaw& law, ForceWorkspace& ws) {
@@ -25,7 +25,7 @@ void attach_workspace(const SimState& s, const ContactLaw& law, ForceWorkspace& 
   }
 }
 
-ForceTotals compute_forces(SimState& s, const ContactLaw& law, ForceWorkspace& ws, bool details) {
+ForceTotals compute_forces(SimState& s, const ContactLaw& law, ForceWorkspace& ws, bool details, double kick_time) {
   Grains& g = s.grains;
   PairList& pl = s.pairs;
   const std::int64_t m = static_cast<std::int64_t>(pl.size());
@@ -95,6 +95,10 @@ ForceTotals compute_forces(SimState& s, const ContactLaw& law, ForceWorkspace& w
     const std::int64_t* first = ws.index.first_begin.data();
     const std::int64_t* second = ws.index.second_begin.data();
     const std::int64_t* second_pairs = ws.index.second_pairs.data();
+    const double* inverse_mass = ws.inverse_mass.data();
+    const double* inverse_inertia = ws.inverse_inertia.data();
+    const bool kick = kick_time > 0.0;
+    const std::int64_t nb = s.bulk_count;
 #pragma omp for schedule(static)
     for (std::int64_t k = 0; k < n; ++k) {
       double fx = 0, fy = 0, t = 0;
@@ -112,6 +116,11 @@ ForceTotals compute_forces(SimState& s, const ContactLaw& law, ForceWorkspace& w
       g.fx[k] = fx;
       g.fy[k] = fy;
       g.torque[k] = t;
+      if (kick && k < nb) {
+        g.vx[k] += fx * inverse_mass[k] * kick_time;
+        g.vy[k] += fy * inverse_mass[k] * kick_time;
+        g.w[k] += t * inverse_inertia[k] * kick_time;
+      }
     }
   }
 

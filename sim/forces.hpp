@@ -40,6 +40,9 @@ struct ForceTotals {
 
 // Evaluates every contact with the current positions and (half-step) velocities, updates the
 // history springs, and sets grains.fx/fy/torque and each wall's force_x/force_y.
-ForceTotals compute_forces(SimState& s, const ContactLaw& law, ForceWorkspace& ws, bool details);
+// kick_time > 0: also gives each bulk grain the velocity-Verlet half-kick of kick_time with its
+// new force, in the same pass (the integrator's second half-kick; one parallel region less).
+ForceTotals compute_forces(SimState& s, const ContactLaw& law, ForceWorkspace& ws, bool details,
+                           double kick_time = 0.0);
 
 }  // namespace granflow

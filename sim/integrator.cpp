@@ -76,7 +76,7 @@ StepResult advance(SimState& s, const ContactLaw& law, ForceWorkspace& ws, doubl
     attach_workspace(s, law, ws);
     result.rebuilt = true;
   }
-  result.forces = compute_forces(s, law, ws, details);
+  result.forces = compute_forces(s, law, ws, details, half);  // with the bulk grains' second half-kick
 
   for (Wall& wall : s.walls) {
     wall.damping_force_y = -wall.damping * wall.vy;
@@ -85,13 +85,7 @@ StepResult advance(SimState& s, const ContactLaw& law, ForceWorkspace& ws, doubl
     result.external_power += wall.force_ext_y * wall.vy - wall.force_x * wall.vx;
   }
 
-  // Second half-kick.
-#pragma omp parallel for schedule(static)
-  for (std::int64_t k = 0; k < nb; ++k) {
-    g.vx[k] += g.fx[k] * inv_m[k] * half;
-    g.vy[k] += g.fy[k] * inv_m[k] * half;
-    g.w[k] += g.torque[k] * inv_inertia[k] * half;
-  }
+  // Second half-kick of the walls (the bulk grains had theirs in compute_forces).
   for (Wall& wall : s.walls) wall.vy += (wall.force_y + wall.force_ext_y + wall.damping_force_y) / wall.mass * half;
   place_wall_grains(s);
   ++s.protocol.step;

@@ -96,5 +96,33 @@ TEST(FastForces, BitwiseIndependentOfThreads) {
   EXPECT_EQ(ta.dissipation_collisional, tb.dissipation_collisional);
 }
 
+TEST(FastForces, FusedHalfKickEqualsTheSeparateKick) {
+  // compute_forces(kick_time) gives each bulk grain v += F/m kick_time in the gather pass: the
+  // same operations, bitwise, as a kick after the forces; wall grains get none.
+  SimState a = dense_packing(800, 3), b = a;
+  const ContactLaw law = testing::law_for(0.3, 0.1);
+  ForceWorkspace wa, wb;
+  attach_workspace(a, law, wa);
+  attach_workspace(b, law, wb);
+  const double h = 0.5 * law.dt;
+  for (int threads : {1, 2}) {
+    omp_set_num_threads(threads);
+    SimState fused = a, separate = b;
+    compute_forces(fused, law, wa, false, h);
+    compute_forces(separate, law, wb, false);
+    Grains& g = separate.grains;
+    for (std::int64_t k = 0; k < separate.bulk_count; ++k) {
+      g.vx[k] += g.fx[k] * wb.inverse_mass[k] * h;
+      g.vy[k] += g.fy[k] * wb.inverse_mass[k] * h;
+      g.w[k] += g.torque[k] * wb.inverse_inertia[k] * h;
+    }
+    EXPECT_EQ(fused.grains.vx, g.vx);
+    EXPECT_EQ(fused.grains.vy, g.vy);
+    EXPECT_EQ(fused.grains.w, g.w);
+    EXPECT_EQ(fused.grains.fx, g.fx);
+    EXPECT_NE(fused.grains.vx, a.grains.vx);  // the kick did something
+  }
+}
+
 }  // namespace
 }  // namespace granflow
