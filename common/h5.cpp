@@ -7,6 +7,8 @@
 
 namespace granflow::h5 {
 
+void quiet_errors_in_this_thread() { H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr); }
+
 namespace {
 
 // Once, before any other HDF5 call: switch HDF5's automatic error printing off (we report
@@ -16,7 +18,7 @@ namespace {
 struct SetUpHdf5 {
   SetUpHdf5() {
     H5dont_atexit();
-    H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);
+    quiet_errors_in_this_thread();
   }
 };
 const SetUpHdf5 set_up_hdf5;

@@ -32,6 +32,11 @@ class Handle {
   hid_t id_ = H5I_INVALID_HID;
 };
 
+// HDF5 prints its error stack to stderr unless told not to, and a thread-safe libhdf5 keeps that
+// setting per thread: call this in every thread that calls HDF5 besides the main one (errors are
+// reported as IoError, with the system's reason taken from the stack).
+void quiet_errors_in_this_thread();
+
 class File {
  public:
   static File create(const std::filesystem::path& path);  // truncates

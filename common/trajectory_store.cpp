@@ -142,6 +142,7 @@ struct SegmentWriter::Impl {
     }
     (frames ? pending_frames : pending_samples) = 0;
     worker.submit([this, batch = std::move(batch), rows, frames] {
+      h5::quiet_errors_in_this_thread();
       for (const auto& [k, at] : batch) append(k, at, rows, in_flight[k].data());
       if (frames) start_writeback();
     });

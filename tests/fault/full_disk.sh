@@ -79,6 +79,7 @@ check_stopped() {
   grep -q 'No space left on device' "$err" || fail "$what: the message does not give the reason: $(cat "$err")"
   grep -q "sim resume $dir" "$err" || fail "$what: the message does not say how to continue: $(cat "$err")"
   grep -qi 'segmentation\|abort\|terminate' "$err" && fail "$what: crashed: $(cat "$err")"
+  grep -q 'HDF5-DIAG' "$err" && fail "$what: HDF5 printed its error stack instead of one message: $(head -n 5 "$err")"
   if grep -q 'no checkpoint yet' "$err"; then
     [[ ! -e $dir/checkpoints/checkpoint.h5 ]] || fail "$what: says 'no checkpoint yet' but checkpoint.h5 exists"
     return 0
