@@ -214,6 +214,7 @@ void for_each_bulk_series(const TrajectoryBlocks& reader, const std::vector<int>
   std::exception_ptr error[kLanes];
   long error_block[kLanes];
   auto lane = [&](int l) {
+    h5::quiet_errors_in_this_thread();
     try {
       const BlockBuffer slab(2 * static_cast<std::size_t>(slab_frames) * static_cast<std::size_t>(block));
       const BlockBuffer series(ld * static_cast<std::size_t>(block));
