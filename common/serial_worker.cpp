@@ -14,16 +14,19 @@ SerialWorker::~SerialWorker() {
   if (thread_.joinable()) thread_.join();
 }
 
-void SerialWorker::wait() {
-  std::unique_lock lock(mutex_);
+void SerialWorker::settle(std::unique_lock<std::mutex>& lock) {
   changed_.wait(lock, [&] { return !busy_; });
   if (error_) std::rethrow_exception(std::exchange(error_, nullptr));
 }
 
+void SerialWorker::wait() {
+  std::unique_lock lock(mutex_);
+  settle(lock);
+}
+
 void SerialWorker::submit(std::function<void()> job) {
   std::unique_lock lock(mutex_);
-  changed_.wait(lock, [&] { return !busy_; });
-  if (error_) std::rethrow_exception(std::exchange(error_, nullptr));
+  settle(lock);
   job_ = std::move(job);
   busy_ = true;
   if (!thread_.joinable()) thread_ = std::thread([this] { loop(); });

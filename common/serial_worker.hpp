@@ -26,6 +26,8 @@ class SerialWorker {
 
  private:
   void loop();
+  // With the lock held: waits until no job runs, then rethrows the last job's failure, if any.
+  void settle(std::unique_lock<std::mutex>& lock);
   std::mutex mutex_;
   std::condition_variable changed_;
   std::function<void()> job_;

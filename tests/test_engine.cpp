@@ -21,19 +21,26 @@ namespace {
 using testing::free_grains;
 using testing::law_for;
 
-// M y'' + eta y' = F from rest: v = F/eta (1 - exp(-eta t/M)), y = F/eta (t - M/eta (1 - exp(-eta t/M))).
-double wall_error(double dt_factor, double& v_error) {
-  SimState s = free_grains({{50, 50, 0, 0, 0, 0.5}});  // one grain far away: no contact
-  const double mass = 50.0, eta = 1.0, force = 0.02;
+// Two walls of mass M and damping eta at y = 0 and one grain far away (no contact); the top wall
+// pulled by F. Forces initialised for `law`.
+SimState forced_walls(double mass, double eta, double force, const ContactLaw& law, ForceWorkspace& ws) {
+  SimState s = free_grains({{50, 50, 0, 0, 0, 0.5}});
   for (Wall& w : s.walls) {
     w.mass = mass;
     w.damping = eta;
     w.y = 0.0;
   }
   s.walls[1].force_ext_y = force;
+  initialize_forces(s, law, ws, 0.3);
+  return s;
+}
+
+// M y'' + eta y' = F from rest: v = F/eta (1 - exp(-eta t/M)), y = F/eta (t - M/eta (1 - exp(-eta t/M))).
+double wall_error(double dt_factor, double& v_error) {
+  const double mass = 50.0, eta = 1.0, force = 0.02;
   const ContactLaw law = law_for(0.3, 0.1, dt_factor);
   ForceWorkspace ws;
-  initialize_forces(s, law, ws, 0.3);
+  SimState s = forced_walls(mass, eta, force, law, ws);
   const double t_end = 150.0;
   const int steps = static_cast<int>(std::lround(t_end / law.dt));
   for (int n = 0; n < steps; ++n) advance(s, law, ws, 0.3, false);
@@ -61,17 +68,10 @@ TEST(Wall, FollowsTheDampedEquationOfMotion) {
 // half-step velocity, integrator.cpp): at eta = M / dt it is F / eta after one step and stays
 // there (the limit the compaction stage caps eta at); beyond 2 M / dt the scheme diverges.
 std::vector<double> wall_velocities(double eta_dt_over_m, int steps) {
-  SimState s = free_grains({{50, 50, 0, 0, 0, 0.5}});
   const double mass = 50.0, force = 0.02;
   const ContactLaw law = law_for(0.3, 0.1, 0.06);
-  for (Wall& w : s.walls) {
-    w.mass = mass;
-    w.damping = eta_dt_over_m * mass / law.dt;
-    w.y = 0.0;
-  }
-  s.walls[1].force_ext_y = force;
   ForceWorkspace ws;
-  initialize_forces(s, law, ws, 0.3);
+  SimState s = forced_walls(mass, eta_dt_over_m * mass / law.dt, force, law, ws);
   std::vector<double> v;
   for (int n = 0; n < steps; ++n) {
     const double y0 = s.walls[1].y;
