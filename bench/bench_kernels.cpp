@@ -70,6 +70,34 @@ void ForceLoop(benchmark::State& st) {
 }
 BENCHMARK(ForceLoop)->Arg(1000)->Arg(3700);
 
+// The pair kernel alone over the whole pair list, one thread, for each build this CPU runs
+// (0 scalar, 1 AVX2, 2 AVX-512): what the lanes gain, apart from the gather of the forces.
+void PairKernelBuild(benchmark::State& st) {
+  const auto kind = static_cast<PairKernelKind>(st.range(0));
+  if (!pair_kernel_available(kind)) {
+    st.SkipWithError("this CPU cannot run this build");
+    return;
+  }
+  SimState s = sheared(3700).state();
+  const ContactLaw law = sheared(3700).law();
+  ForceWorkspace ws;
+  attach_workspace(s, law, ws);
+  ws.pair_force.resize(s.pairs.size());
+  const PairKernelData d{s.grains.x.data(),  s.grains.y.data(),      s.grains.vx.data(), s.grains.vy.data(),
+                         s.grains.w.data(),  s.grains.radius.data(), s.pairs.i.data(),   s.pairs.j.data(),
+                         ws.pair_damping.data(), ws.pair_radius_i.data(), ws.pair_radius_j.data(),
+                         s.pairs.xi.data(),  ws.pair_force.data(), s.lx,
+                         law.k_n,            law.k_t,                law.mu_p,           law.dt};
+  for (auto _ : st) {
+    LaneSums sums;
+    run_pair_kernel(kind, d, 0, static_cast<std::int64_t>(s.pairs.size()), sums, nullptr);
+    benchmark::DoNotOptimize(sums);
+  }
+  st.SetLabel(pair_kernel_name(kind));
+  st.SetItemsProcessed(st.iterations() * static_cast<std::int64_t>(s.pairs.size()));
+}
+BENCHMARK(PairKernelBuild)->DenseRange(0, 2);
+
 void NeighbourRebuild(benchmark::State& st) {
   SimState s = sheared(static_cast<int>(st.range(0))).state();
   for (auto _ : st) rebuild_pairs(s.grains, s.bulk_count, s.lx, 0.3, s.pairs);

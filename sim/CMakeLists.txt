@@ -1,12 +1,30 @@
 add_library(granflow_sim
-  state.cpp contact_law.cpp neighbor_list.cpp forces.cpp integrator.cpp preparation.cpp sampling.cpp protocol.cpp
-  checkpoint.cpp run.cpp bench.cpp campaign.cpp)
+  state.cpp contact_law.cpp neighbor_list.cpp pair_kernel.cpp forces.cpp integrator.cpp preparation.cpp sampling.cpp
+  protocol.cpp checkpoint.cpp run.cpp bench.cpp campaign.cpp)
+# The pair kernel's lane builds (sim/pair_kernel.hpp), on x86-64: each file for its instruction
+# set (without FMA contraction, as all of the engine: below), so that every lane rounds as the
+# scalar law does. The program picks one at run time from the CPU.
+if(CMAKE_SYSTEM_PROCESSOR MATCHES "^(x86_64|AMD64|amd64)$")
+  target_sources(granflow_sim PRIVATE pair_kernel_avx2.cpp pair_kernel_avx512.cpp)
+  set_source_files_properties(pair_kernel_avx2.cpp PROPERTIES COMPILE_OPTIONS "-mavx2")
+  set_source_files_properties(pair_kernel_avx512.cpp PROPERTIES COMPILE_OPTIONS "-mavx512f")
+  target_compile_definitions(granflow_sim PRIVATE GRANFLOW_PAIR_LANES=1)
+else()
+  target_compile_definitions(granflow_sim PRIVATE GRANFLOW_PAIR_LANES=0)
+endif()
+# sqrt without the errno branch; the same correctly rounded result.
+set_source_files_properties(pair_kernel.cpp PROPERTIES COMPILE_OPTIONS "-fno-math-errno")
 target_include_directories(granflow_sim PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(granflow_sim PUBLIC granflow_common)
 if(GRANFLOW_OPENMP)
   target_link_libraries(granflow_sim PUBLIC OpenMP::OpenMP_CXX)
 endif()
-target_compile_options(granflow_sim PRIVATE ${GRANFLOW_WARNINGS})
+# No FMA contraction anywhere in the engine (GCC contracts by default where the target has FMA):
+# the same bits from every build, the lane builds and target_clones included, and whatever
+# -march a user gives.
+target_compile_options(granflow_sim PRIVATE ${GRANFLOW_WARNINGS} -ffp-contract=off
+  # FP exceptions are never inspected: lets loops with selects vectorise (the same values).
+  -fno-trapping-math)
 
 add_executable(sim main.cpp)
 target_link_libraries(sim PRIVATE granflow_sim)

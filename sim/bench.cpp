@@ -8,6 +8,7 @@
 #include <limits>
 
 #include "neighbor_list.hpp"
+#include "pair_kernel.hpp"
 #include "protocol.hpp"
 #include "run_store.hpp"
 
@@ -129,6 +130,7 @@ BenchResult run_bench(const BenchOptions& o) {
   r.seconds = seconds;
   r.ns_per_particle_step = seconds * 1e9 / (static_cast<double>(o.steps) * static_cast<double>(r.particles));
   r.bytes_per_particle = static_cast<double>(sim.memory_bytes()) / static_cast<double>(r.particles);
+  r.pair_kernel = pair_kernel_name(best_pair_kernel());
   return r;
 }
 

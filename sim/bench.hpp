@@ -26,6 +26,7 @@ struct BenchResult {
   std::int64_t particles = 0;  // bulk + wall grains
   double seconds = 0;
   double bytes_per_particle = 0;
+  std::string pair_kernel;  // the build of the pair kernel that ran (pair_kernel.hpp)
   // With storage_dir: the fastest round of each kind, and the frames one output round writes.
   double seconds_without_storage = 0, seconds_with_storage = 0;
   // The least time, over the output rounds, that the engine waited inside the store's calls

@@ -1,17 +1,87 @@
 #include "forces.hpp"
 
+#include <stdexcept>
+
 #include "periodic.hpp"
 
 namespace granflow {
 
 namespace {
-constexpr std::int64_t kChunk = 256;  // pairs per reduction chunk, independent of threads
+constexpr std::int64_t kChunk = 256;  // pairs per reduction chunk, independent of threads (a multiple of 8)
+constexpr std::int64_t kGatherBlock = 512;  // particles per work item of the gather
+
+// Particles [begin, end) sum their contacts: first those where they are i (subtracting the
+// force: a - b is a + (-b) exactly), then those where they are j, then the zero record (slots,
+// PairGather), then any overflow; then the bulk grains (k < kick_end) take the half-kick of
+// kick_time (if > 0) with their new force. records: PairForce as 4 doubles each. No branch on a
+// particle's pair count or a pair's role, so that each clone (one per instruction set, chosen
+// when the program loads) vectorises over particles: the same IEEE operations per particle.
+[[gnu::target_clones("avx512f", "avx2", "default")]] void gather_block(
+    const double* __restrict records, const std::int32_t* __restrict slots, std::int64_t n,
+    const std::int32_t* __restrict overflow_begin, const std::int32_t* __restrict overflow, std::int64_t begin,
+    std::int64_t end, std::int64_t kick_end, double kick_time, const double* __restrict inverse_mass,
+    const double* __restrict inverse_inertia, double* __restrict fx, double* __restrict fy,
+    double* __restrict torque, double* __restrict vx, double* __restrict vy, double* __restrict w) {
+  for (std::int64_t k = begin; k < end; ++k) {
+    double sum_x = 0, sum_y = 0, sum_t = 0;
+    for (int slot = 0; slot < PairGather::kSlots; ++slot) {
+      const std::int32_t entry = slots[slot * n + k];
+      const std::int64_t r = 4 * static_cast<std::int64_t>(entry >> 1);
+      const int as_j = entry & 1;
+      const double sign = static_cast<double>(2 * as_j - 1);  // (-1) a is -a and (+1) a is a, exactly
+      sum_x += sign * records[r];
+      sum_y += sign * records[r + 1];
+      sum_t += records[r + 2 + as_j];  // torque_i, or torque_j where it is j
+    }
+    fx[k] = sum_x;
+    fy[k] = sum_y;
+    torque[k] = sum_t;
+  }
+  for (std::int64_t k = begin; k < end; ++k)
+    for (std::int32_t e = overflow_begin[k]; e < overflow_begin[k + 1]; ++e) {
+      const std::int64_t r = 4 * static_cast<std::int64_t>(overflow[e] >> 1);
+      const int as_j = overflow[e] & 1;
+      const double sign = static_cast<double>(2 * as_j - 1);
+      fx[k] += sign * records[r];
+      fy[k] += sign * records[r + 1];
+      torque[k] += records[r + 2 + as_j];
+    }
+  if (kick_time > 0.0)
+    for (std::int64_t k = begin; k < std::min(end, kick_end); ++k) {
+      vx[k] += fx[k] * inverse_mass[k] * kick_time;
+      vy[k] += fy[k] * inverse_mass[k] * kick_time;
+      w[k] += torque[k] * inverse_inertia[k] * kick_time;
+    }
+}
+}
+
+void PairGather::build(const PairList& pairs, std::size_t n) {
+  const std::size_t m = pairs.size();
+  if (m >= (std::size_t{1} << 30)) throw std::length_error("more than 2^30 pairs: the gather's 32-bit entries overflow");
+  PairIndex index;
+  index.build(pairs, n);
+  const auto zero_record = static_cast<std::int32_t>(2 * m + 1);
+  slots.assign(kSlots * n, zero_record);
+  overflow_begin.assign(n + 1, 0);
+  overflow.clear();
+  for (std::size_t k = 0; k < n; ++k) {
+    int used = 0;
+    const auto put = [&](std::int64_t entry) {
+      if (used < kSlots)
+        slots[used++ * n + k] = static_cast<std::int32_t>(entry);
+      else
+        overflow.push_back(static_cast<std::int32_t>(entry));
+    };
+    for (std::int64_t p = index.first_begin[k]; p < index.first_begin[k + 1]; ++p) put(2 * p);
+    for (std::int64_t q = index.second_begin[k]; q < index.second_begin[k + 1]; ++q) put(2 * index.second_pairs[q] + 1);
+    overflow_begin[k + 1] = static_cast<std::int32_t>(overflow.size());
+  }
 }
 
 void attach_workspace(const SimState& s, const ContactLaw& law, ForceWorkspace& ws) {
   const Grains& g = s.grains;
   const std::size_t n = g.size(), m = s.pairs.size();
-  ws.index.build(s.pairs, n);
+  ws.gather.build(s.pairs, n);
   ws.inverse_mass.resize(n);
   ws.inverse_inertia.resize(n);
   for (std::size_t k = 0; k < n; ++k) {
@@ -19,8 +89,12 @@ void attach_workspace(const SimState& s, const ContactLaw& law, ForceWorkspace& 
     ws.inverse_inertia[k] = 2.0 / (g.mass[k] * g.radius[k] * g.radius[k]);
   }
   ws.pair_damping.resize(m);
+  ws.pair_radius_i.resize(m);
+  ws.pair_radius_j.resize(m);
   for (std::size_t p = 0; p < m; ++p) {
     const std::int32_t i = s.pairs.i[p], j = s.pairs.j[p];
+    ws.pair_radius_i[p] = g.radius[i];
+    ws.pair_radius_j[p] = g.radius[j];
     ws.pair_damping[p] = law.damping_coefficient(g.mass[i] * g.mass[j] / (g.mass[i] + g.mass[j]));
   }
 }
@@ -31,7 +105,8 @@ ForceTotals compute_forces(SimState& s, const ContactLaw& law, ForceWorkspace& w
   const std::int64_t m = static_cast<std::int64_t>(pl.size());
   const std::int64_t n = static_cast<std::int64_t>(g.size());
   const double lx = s.lx;
-  ws.pair_force.resize(m);
+  ws.pair_force.resize(m + 1);
+  ws.pair_force[m] = PairForce{0.0, 0.0, 0.0, 0.0};  // PairGather's zero record
   if (details) {
     for (auto* v : {&ws.pair_fn, &ws.pair_ft, &ws.pair_ut, &ws.pair_fx, &ws.pair_fy}) v->resize(m);
     ws.pair_state.resize(m);
@@ -40,88 +115,34 @@ ForceTotals compute_forces(SimState& s, const ContactLaw& law, ForceWorkspace& w
   ws.chunk_dissipation_collisional.resize(nchunks);
   ws.chunk_dissipation_sliding.resize(nchunks);
   ws.chunk_spring_change.resize(nchunks);
-  const double* x = g.x.data();
-  const double* y = g.y.data();
-  const double* vx = g.vx.data();
-  const double* vy = g.vy.data();
-  const double* w = g.w.data();
-  const double* radius = g.radius.data();
-  const std::int32_t* pi = pl.i.data();
-  const std::int32_t* pj = pl.j.data();
-  double* xi = pl.xi.data();
-  const double* damping = ws.pair_damping.data();
-  PairForce* out = ws.pair_force.data();
+  const PairKernelData data{g.x.data(),     g.y.data(),      g.vx.data(),          g.vy.data(),
+                            g.w.data(),     g.radius.data(), pl.i.data(),          pl.j.data(),
+                            ws.pair_damping.data(), ws.pair_radius_i.data(), ws.pair_radius_j.data(),
+                            pl.xi.data(),   ws.pair_force.data(), lx,
+                            law.k_n,        law.k_t,         law.mu_p,             law.dt};
+  const PairDetails pair_details{ws.pair_fn.data(), ws.pair_ft.data(), ws.pair_ut.data(), ws.pair_fx.data(),
+                                 ws.pair_fy.data(), reinterpret_cast<unsigned char*>(ws.pair_state.data())};
+  const PairForce* out = ws.pair_force.data();
 
 #pragma omp parallel
   {
 #pragma omp for schedule(static)
     for (std::int64_t c = 0; c < nchunks; ++c) {
-      double dc = 0, ds = 0, de = 0;
-      const std::int64_t end = std::min(m, (c + 1) * kChunk);
-      for (std::int64_t p = c * kChunk; p < end; ++p) {
-        const std::int32_t i = pi[p], j = pj[p];
-        const double dx = minimum_image(x[j] - x[i], lx);
-        const double dy = y[j] - y[i];
-        const double reach = radius[i] + radius[j];
-        if (dx * dx + dy * dy >= reach * reach) {  // open: the common case, kept cheap
-          xi[p] = 0.0;
-          out[p] = PairForce{0.0, 0.0, 0.0, 0.0};
-          if (details) {
-            ws.pair_state[p] = ContactState::kOpen;
-            ws.pair_fn[p] = ws.pair_ft[p] = ws.pair_ut[p] = ws.pair_fx[p] = ws.pair_fy[p] = 0.0;
-          }
-          continue;
-        }
-        const ContactResult r = evaluate_contact(law, dx, dy, radius[i], radius[j], vx[j] - vx[i], vy[j] - vy[i], w[i],
-                                                 w[j], damping[p], xi[p]);
-        out[p] = PairForce{r.fx, r.fy, r.torque_i, r.torque_j};
-        dc += r.dissipation_collisional;
-        ds += r.dissipation_sliding;
-        de += r.sliding_spring_energy_change;
-        if (details) {
-          ws.pair_fn[p] = r.f_n;
-          ws.pair_ft[p] = r.f_t;
-          ws.pair_ut[p] = r.u_t;
-          ws.pair_fx[p] = r.fx;
-          ws.pair_fy[p] = r.fy;
-          ws.pair_state[p] = r.state;
-        }
-      }
-      ws.chunk_dissipation_collisional[c] = dc;
-      ws.chunk_dissipation_sliding[c] = ds;
-      ws.chunk_spring_change[c] = de;
+      LaneSums sums;
+      run_pair_kernel(ws.kernel, data, c * kChunk, std::min(m, (c + 1) * kChunk), sums, details ? &pair_details : nullptr);
+      const RangeSums r = reduce(sums);
+      ws.chunk_dissipation_collisional[c] = r.dissipation_collisional;
+      ws.chunk_dissipation_sliding[c] = r.dissipation_sliding;
+      ws.chunk_spring_change[c] = r.sliding_spring_energy_change;
     }
-    // Each particle sums its own contacts: first those where it is i, then where it is j.
-    const std::int64_t* first = ws.index.first_begin.data();
-    const std::int64_t* second = ws.index.second_begin.data();
-    const std::int64_t* second_pairs = ws.index.second_pairs.data();
-    const double* inverse_mass = ws.inverse_mass.data();
-    const double* inverse_inertia = ws.inverse_inertia.data();
-    const bool kick = kick_time > 0.0;
-    const std::int64_t nb = s.bulk_count;
+    // Each particle sums its own contacts (gather_block), in blocks independent of the threads.
+    const std::int64_t blocks = (n + kGatherBlock - 1) / kGatherBlock;
 #pragma omp for schedule(static)
-    for (std::int64_t k = 0; k < n; ++k) {
-      double fx = 0, fy = 0, t = 0;
-      for (std::int64_t p = first[k]; p < first[k + 1]; ++p) {
-        fx -= out[p].fx;
-        fy -= out[p].fy;
-        t += out[p].torque_i;
-      }
-      for (std::int64_t q = second[k]; q < second[k + 1]; ++q) {
-        const PairForce& f = out[second_pairs[q]];
-        fx += f.fx;
-        fy += f.fy;
-        t += f.torque_j;
-      }
-      g.fx[k] = fx;
-      g.fy[k] = fy;
-      g.torque[k] = t;
-      if (kick && k < nb) {
-        g.vx[k] += fx * inverse_mass[k] * kick_time;
-        g.vy[k] += fy * inverse_mass[k] * kick_time;
-        g.w[k] += t * inverse_inertia[k] * kick_time;
-      }
-    }
+    for (std::int64_t b = 0; b < blocks; ++b)
+      gather_block(reinterpret_cast<const double*>(out), ws.gather.slots.data(), n, ws.gather.overflow_begin.data(),
+                   ws.gather.overflow.data(), b * kGatherBlock, std::min(n, (b + 1) * kGatherBlock), s.bulk_count,
+                   kick_time, ws.inverse_mass.data(), ws.inverse_inertia.data(), g.fx.data(), g.fy.data(),
+                   g.torque.data(), g.vx.data(), g.vy.data(), g.w.data());
   }
 
   ForceTotals totals;

@@ -6,27 +6,38 @@
 
 #include "contact_law.hpp"
 #include "neighbor_list.hpp"
+#include "pair_kernel.hpp"
 #include "state.hpp"
 
 namespace granflow {
 
-// One pair's result, kept together for the gather.
-struct PairForce {
-  double fx, fy;              // force on j
-  double torque_i, torque_j;
+// Per particle, its pairs in the order its sums run (those where it is i, then those where it
+// is j, each in pair order), as entries 2 p + role (role 1: it is j), in kSlots fixed slots
+// padded with the zero record (entry 2 m + 1, pair_force[m] = 0), so that the gather has no
+// branch on a particle's pair count; pairs past kSlots go to an overflow list. Adding the zero
+// record changes no sum (a sum from +0 is never -0).
+struct PairGather {
+  static constexpr int kSlots = 6;  // most particles have 5 or 6 listed pairs
+  std::vector<std::int32_t> slots;           // kSlots * n, slot-major: slot s of particle k at s n + k
+  std::vector<std::int32_t> overflow_begin;  // n + 1
+  std::vector<std::int32_t> overflow;
+  void build(const PairList& pairs, std::size_t n);
 };
 
 // Scratch and derived data of the force loop: everything here is recomputed from SimState
 // (attach_workspace after a load or a rebuild), so a checkpoint does not need it.
 struct ForceWorkspace {
-  PairIndex index;                   // per-particle pair lists, from the pair list
+  PairGather gather;                 // per-particle pair lists, from the pair list
   std::vector<double> pair_damping;  // g_n of each pair, from the masses
+  std::vector<double> pair_radius_i, pair_radius_j;  // R_i and R_j of each pair
   std::vector<double> inverse_mass, inverse_inertia;  // per particle
-  std::vector<PairForce> pair_force;
+  std::vector<PairForce> pair_force;  // m + 1: the last is the zero record of PairGather
   // Per-pair details, filled only when asked for (sampling steps).
   std::vector<double> pair_fn, pair_ft, pair_ut, pair_fx, pair_fy;
   std::vector<ContactState> pair_state;
   std::vector<double> chunk_dissipation_collisional, chunk_dissipation_sliding, chunk_spring_change;
+  // The build of the pair kernel (pair_kernel.hpp): all give the same bits; the widest by default.
+  PairKernelKind kernel = best_pair_kernel();
 };
 
 // Re-derives the workspace from the state (after a load, a rebuild, or a change of masses).

@@ -1,8 +1,58 @@
 #include "integrator.hpp"
 
+#include <algorithm>
+
 #include "periodic.hpp"
 
 namespace granflow {
+
+namespace {
+
+constexpr std::int64_t kDriftBlock = 512;  // grains per work item of the kick-drift loop
+
+// The bulk grains' first half-kick and drift over [begin, end), and the skin check. Branch-free,
+// so that each clone (one per instruction set, chosen when the program loads) is vectorised; the
+// same IEEE operations per grain in every clone (no FMA contraction: -ffp-contract=off).
+// Returns bit 0: a grain moved more than sqrt(limit2) since the list build; bit 1: a grain is
+// outside [0, lx) after one wrap (more than a period in one step, or not a number), for which
+// the caller finishes the wrap and the skin check (finish_far_grains).
+[[gnu::target_clones("avx512f", "avx2", "default")]] int kick_drift(
+    double* __restrict x, double* __restrict y, double* __restrict vx, double* __restrict vy, double* __restrict w,
+    std::int32_t* __restrict image, const double* __restrict fx, const double* __restrict fy,
+    const double* __restrict torque, const double* __restrict inv_m, const double* __restrict inv_inertia,
+    const double* __restrict x_at_build, const double* __restrict y_at_build, std::int64_t begin, std::int64_t end,
+    double dt, double half, double lx, double limit2) {
+  int flags = 0;
+  for (std::int64_t k = begin; k < end; ++k) {
+    vx[k] += fx[k] * inv_m[k] * half;
+    vy[k] += fy[k] * inv_m[k] * half;
+    w[k] += torque[k] * inv_inertia[k] * half;
+    double xk = x[k] + vx[k] * dt;
+    wrap_x_once(xk, image[k], lx);
+    x[k] = xk;
+    y[k] += vy[k] * dt;
+    const int inside = static_cast<int>(xk >= 0) & static_cast<int>(xk < lx);  // (no && : no branch)
+    const double dx = minimum_image(xk - x_at_build[k], lx), dy = y[k] - y_at_build[k];
+    const int moved = static_cast<int>(!(dx * dx + dy * dy <= limit2));
+    flags |= (moved & inside) | ((1 - inside) << 1);
+  }
+  return flags;
+}
+
+// The grains that kick_drift left outside [0, lx): the rest of wrap_x, then their skin check.
+bool finish_far_grains(Grains& g, const PairList& pairs, std::int64_t begin, std::int64_t end, double lx,
+                       double limit2) {
+  bool moved = false;
+  for (std::int64_t k = begin; k < end; ++k) {
+    if (g.x[k] >= 0 && g.x[k] < lx) continue;
+    wrap_x_far(g.x[k], g.image[k], lx);
+    const double dx = minimum_image(g.x[k] - pairs.x_at_build[k], lx), dy = g.y[k] - pairs.y_at_build[k];
+    if (!(dx * dx + dy * dy <= limit2)) moved = true;  // NaN too: the rebuild reports it
+  }
+  return moved;
+}
+
+}  // namespace
 
 void place_wall_grains(SimState& s) {
   Grains& g = s.grains;
@@ -46,16 +96,15 @@ StepResult advance(SimState& s, const ContactLaw& law, ForceWorkspace& ws, doubl
 
   // First half-kick and drift of the bulk grains, and the skin check.
   bool moved_too_far = false;
+  const std::int64_t blocks = (nb + kDriftBlock - 1) / kDriftBlock;
 #pragma omp parallel for schedule(static) reduction(|| : moved_too_far)
-  for (std::int64_t k = 0; k < nb; ++k) {
-    g.vx[k] += g.fx[k] * inv_m[k] * half;
-    g.vy[k] += g.fy[k] * inv_m[k] * half;
-    g.w[k] += g.torque[k] * inv_inertia[k] * half;
-    g.x[k] += g.vx[k] * dt;
-    g.y[k] += g.vy[k] * dt;
-    wrap_x(g.x[k], g.image[k], lx);
-    const double dx = minimum_image(g.x[k] - x_at_build[k], lx), dy = g.y[k] - y_at_build[k];
-    if (!(dx * dx + dy * dy <= limit2)) moved_too_far = true;  // NaN too: the rebuild reports it
+  for (std::int64_t b = 0; b < blocks; ++b) {
+    const std::int64_t begin = b * kDriftBlock, end = std::min(nb, begin + kDriftBlock);
+    const int flags = kick_drift(g.x.data(), g.y.data(), g.vx.data(), g.vy.data(), g.w.data(), g.image.data(),
+                                 g.fx.data(), g.fy.data(), g.torque.data(), inv_m, inv_inertia, x_at_build, y_at_build,
+                                 begin, end, dt, half, lx, limit2);
+    if (flags & 1) moved_too_far = true;
+    if ((flags & 2) && finish_far_grains(g, s.pairs, begin, end, lx, limit2)) moved_too_far = true;
   }
   // Walls: y under the bulk, the imposed force and damping; x at the imposed velocity.
   for (Wall& wall : s.walls) {

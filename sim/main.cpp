@@ -142,8 +142,8 @@ int cmd_bench(const std::vector<std::string>& args) {
   if (!o.storage_dir.empty() && fs::exists(o.storage_dir) && !fs::is_empty(o.storage_dir))
     throw InputError(fmt::format("--storage '{}' exists and is not an empty directory: choose a new one", o.storage_dir));
   const BenchResult r = run_bench(o);
-  std::cout << fmt::format("ns_per_particle_step={:.2f} threads={} particles={} bytes_per_particle={:.0f}\n",
-                           r.ns_per_particle_step, r.threads, r.particles, r.bytes_per_particle);
+  std::cout << fmt::format("ns_per_particle_step={:.2f} threads={} particles={} bytes_per_particle={:.0f} pair_kernel={}\n",
+                           r.ns_per_particle_step, r.threads, r.particles, r.bytes_per_particle, r.pair_kernel);
   if (!o.storage_dir.empty())
     std::cout << fmt::format("storage_overhead_percent={:.2f} seconds_without={:.3f} seconds_with={:.3f} "
                              "storage_blocking_percent={:.2f} seconds_in_storage={:.3f} seconds_in_checkpoint={:.3f} frames_per_round={} "

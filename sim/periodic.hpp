@@ -12,21 +12,28 @@ inline double minimum_image(double dx, double lx) {
   return dx - (dx > half ? lx : 0.0) + (dx < -half ? lx : 0.0);
 }
 
-// Wraps x into [0, lx) and counts the images crossed.
-inline void wrap_x(double& x, std::int32_t& image, double lx) {
-  if (x >= lx) {
-    x -= lx;
-    ++image;
-  } else if (x < 0) {
-    x += lx;
-    --image;
-  }
-  if (x >= lx || x < 0) {  // more than one period in one step: never in a sane run
+// wrap_x's common case, branch-free (so that loops over it vectorise): one period at most.
+// Leaves x outside [0, lx) only if it was more than one period out (or not a number).
+inline void wrap_x_once(double& x, std::int32_t& image, double lx) {
+  const bool high = x >= lx, low = x < 0;
+  x = high ? x - lx : (low ? x + lx : x);
+  image += static_cast<std::int32_t>(high) - static_cast<std::int32_t>(low);
+}
+
+// wrap_x's rare case: x more than one period out after wrap_x_once. Never in a sane run.
+inline void wrap_x_far(double& x, std::int32_t& image, double lx) {
+  if (x >= lx || x < 0) {
     const double k = std::floor(x / lx);
     x -= k * lx;
     image += static_cast<std::int32_t>(k);
     if (x >= lx) x = 0;  // x was a tiny negative number: x + lx rounded to lx
   }
+}
+
+// Wraps x into [0, lx) and counts the images crossed.
+inline void wrap_x(double& x, std::int32_t& image, double lx) {
+  wrap_x_once(x, image, lx);
+  wrap_x_far(x, image, lx);
 }
 
 }  // namespace granflow

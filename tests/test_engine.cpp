@@ -11,6 +11,7 @@
 
 #include "neighbor_list.hpp"
 #include "observables.hpp"
+#include "periodic.hpp"
 #include "protocol.hpp"
 #include "sampling.hpp"
 #include "test_support.hpp"
@@ -142,6 +143,33 @@ TEST(Periodic, PairAcrossTheBoundaryInteractsAsInTheMiddle) {
   }
   // The collision really happened: the velocities changed.
   EXPECT_GT(std::abs(middle.grains.vx[0] - 0.01), 1e-3);
+}
+
+TEST(Periodic, DriftWrapsAndCountsImagesAsWrapX) {
+  // The integrator's branch-free drift (a vectorised clone of kick_drift) against wrap_x: grains
+  // crossing x = Lx and x = 0, one crossing three periods in one step (the rare path), one at
+  // rest; far apart, so no forces. Bitwise the same x and image counts.
+  const double lx = 100.0;
+  const ContactLaw law = law_for(0.3, 0.1);
+  const double v = 1.0 / law.dt;
+  SimState s = free_grains({{99.99, 3.0, 0.5 * v, 0.0, 0.0, 0.5},
+                            {0.01, 9.0, -0.5 * v, 0.0, 0.0, 0.5},
+                            {50.0, 15.0, 250.0 * v, 0.0, 0.0, 0.5},
+                            {30.0, 21.0, 0.0, 0.0, 0.0, 0.5}},
+                           lx);
+  ForceWorkspace ws;
+  initialize_forces(s, law, ws, 0.3);
+  std::vector<double> x = s.grains.x;
+  std::vector<std::int32_t> image = s.grains.image;
+  for (std::size_t k = 0; k < x.size(); ++k) {
+    x[k] += s.grains.vx[k] * law.dt;
+    wrap_x(x[k], image[k], lx);
+  }
+  const StepResult r = advance(s, law, ws, 0.3, false);
+  EXPECT_EQ(s.grains.x, x);
+  EXPECT_EQ(s.grains.image, image);
+  EXPECT_EQ(image, (std::vector<std::int32_t>{1, -1, 3, 0}));
+  EXPECT_TRUE(r.rebuilt);  // they moved more than skin/2
 }
 
 // A random dense packing of n grains in a periodic box, for list tests.

@@ -3,6 +3,8 @@
 #include <gtest/gtest.h>
 #include <omp.h>
 
+#include <fmt/format.h>
+
 #include <random>
 
 #include "neighbor_list.hpp"
@@ -15,9 +17,9 @@ namespace {
 
 // Grains at random positions at packing fraction ~0.9 (many overlaps), random velocities and
 // spins, random history springs.
-SimState dense_packing(int n, unsigned seed) {
+SimState dense_packing(int n, unsigned seed, double packing_fraction = 0.9) {
   std::mt19937_64 rng(seed);
-  const double lx = std::sqrt(n * 0.8 / 0.9);
+  const double lx = std::sqrt(n * 0.8 / packing_fraction);
   std::uniform_real_distribution<double> ux(0, lx), uv(-0.05, 0.05);
   std::vector<testing::GrainSpec> specs;
   for (int k = 0; k < n; ++k) specs.push_back({ux(rng), ux(rng), uv(rng), uv(rng), uv(rng), 0.5 * kDiameters[k % 4]});
@@ -69,14 +71,23 @@ TEST(FastForces, MatchReferenceOnRandomDensePackings) {
     }
 }
 
+// A small sheared packing with walls, prepared once for the tests that need one.
+const Simulation& sheared_with_walls() {
+  static const Simulation* sim = [] {
+    Parameters p;
+    p.grains = 300;
+    p.delta = 1e-2;
+    p.inertial_number = 0.05;
+    p.pre_strain = 0.02;
+    auto* s = new Simulation(p);
+    while (s->state().protocol.stage != Stage::kProduction) s->step();
+    return s;
+  }();
+  return *sim;
+}
+
 TEST(FastForces, MatchReferenceWithWallsInShear) {
-  Parameters p;
-  p.grains = 300;
-  p.delta = 1e-2;
-  p.inertial_number = 0.05;
-  p.pre_strain = 0.02;
-  Simulation sim(p);
-  while (sim.state().protocol.stage != Stage::kProduction) sim.step();
+  const Simulation& sim = sheared_with_walls();
   for (int threads : {1, 2}) expect_matches_reference(sim.state(), sim.law(), threads);
 }
 
@@ -94,6 +105,87 @@ TEST(FastForces, BitwiseIndependentOfThreads) {
   EXPECT_EQ(a.grains.torque, b.grains.torque);
   EXPECT_EQ(a.pairs.xi, b.pairs.xi);
   EXPECT_EQ(ta.dissipation_collisional, tb.dissipation_collisional);
+}
+
+// Runs compute_forces with the given build of the pair kernel on a copy of s.
+struct KernelRun {
+  SimState state;
+  ForceWorkspace ws;
+  ForceTotals totals;
+};
+KernelRun run_kernel(const SimState& s, const ContactLaw& law, PairKernelKind kind, int threads) {
+  KernelRun r{s, {}, {}};
+  attach_workspace(r.state, law, r.ws);
+  r.ws.kernel = kind;
+  const int saved = omp_get_max_threads();
+  omp_set_num_threads(threads);
+  r.totals = compute_forces(r.state, law, r.ws, false, 0.5 * law.dt);
+  omp_set_num_threads(saved);
+  return r;
+}
+
+void expect_same_bits(const KernelRun& a, const KernelRun& b) {
+  EXPECT_EQ(a.state.pairs.xi, b.state.pairs.xi);
+  ASSERT_EQ(a.ws.pair_force.size(), b.ws.pair_force.size());
+  for (std::size_t p = 0; p < a.ws.pair_force.size(); ++p) {
+    const PairForce &x = a.ws.pair_force[p], &y = b.ws.pair_force[p];
+    ASSERT_TRUE(x.fx == y.fx && x.fy == y.fy && x.torque_i == y.torque_i && x.torque_j == y.torque_j) << "pair " << p;
+  }
+  EXPECT_EQ(a.state.grains.fx, b.state.grains.fx);
+  EXPECT_EQ(a.state.grains.fy, b.state.grains.fy);
+  EXPECT_EQ(a.state.grains.torque, b.state.grains.torque);
+  EXPECT_EQ(a.state.grains.vx, b.state.grains.vx);
+  EXPECT_EQ(a.state.grains.w, b.state.grains.w);
+  EXPECT_EQ(a.totals.dissipation_collisional, b.totals.dissipation_collisional);
+  EXPECT_EQ(a.totals.dissipation_sliding, b.totals.dissipation_sliding);
+  EXPECT_EQ(a.totals.sliding_spring_energy_change, b.totals.sliding_spring_energy_change);
+}
+
+TEST(PairKernel, EveryBuildGivesTheSameBitsAsTheScalarOne) {
+  // The lane builds (AVX2, AVX-512) against the scalar kernel: forces, torques, histories and the
+  // dissipation sums bitwise, on dense and dilute packings (where whole blocks of 8 pairs are
+  // open), with and without friction, with pair counts that are not multiples of 8.
+  std::vector<PairKernelKind> lanes;
+  for (PairKernelKind kind : {PairKernelKind::kAvx2, PairKernelKind::kAvx512}) {
+    if (pair_kernel_available(kind)) lanes.push_back(kind);
+  }
+  if (lanes.empty()) GTEST_SKIP() << "this CPU runs the scalar pair kernel only";
+  int cases = 0;
+  for (double fraction : {0.9, 0.4})
+    for (double mu_p : {0.0, 0.3, 10.0})
+      for (int n : {601, 1203}) {
+        const SimState s = dense_packing(n, static_cast<unsigned>(n), fraction);
+        const ContactLaw law = testing::law_for(mu_p, 0.1);
+        const KernelRun scalar = run_kernel(s, law, PairKernelKind::kScalar, 1);
+        cases += s.pairs.size() % 8 != 0;
+        for (PairKernelKind kind : lanes)
+          for (int threads : {1, 2}) {
+            SCOPED_TRACE(fmt::format("{} kernel, {} threads, mu_p {}, fraction {}, {} grains", pair_kernel_name(kind),
+                                     threads, mu_p, fraction, n));
+            expect_same_bits(scalar, run_kernel(s, law, kind, threads));
+          }
+      }
+  EXPECT_GT(cases, 0);  // some pair counts were not multiples of 8
+}
+
+TEST(PairKernel, ShearedPackingWithWallsGivesTheSameBits) {
+  const Simulation& sim = sheared_with_walls();
+  const KernelRun scalar = run_kernel(sim.state(), sim.law(), PairKernelKind::kScalar, 1);
+  for (PairKernelKind kind : {PairKernelKind::kAvx2, PairKernelKind::kAvx512}) {
+    if (!pair_kernel_available(kind)) continue;
+    SCOPED_TRACE(pair_kernel_name(kind));
+    expect_same_bits(scalar, run_kernel(sim.state(), sim.law(), kind, 2));
+  }
+}
+
+TEST(PairKernel, TheWidestAvailableBuildIsTheDefault) {
+  const PairKernelKind best = best_pair_kernel();
+  EXPECT_TRUE(pair_kernel_available(best));
+  EXPECT_EQ(ForceWorkspace{}.kernel, best);
+  if (pair_kernel_available(PairKernelKind::kAvx512)) {
+    EXPECT_EQ(best, PairKernelKind::kAvx512);
+  }
+  EXPECT_TRUE(pair_kernel_available(PairKernelKind::kScalar));
 }
 
 TEST(FastForces, FusedHalfKickEqualsTheSeparateKick) {

@@ -1,0 +1,100 @@
+#include "pair_kernel.hpp"
+
+#include "contact_law.hpp"
+#include "periodic.hpp"
+
+namespace granflow {
+
+RangeSums reduce(const LaneSums& s) {
+  const auto tree = [](const double* v) { return ((v[0] + v[1]) + (v[2] + v[3])) + ((v[4] + v[5]) + (v[6] + v[7])); };
+  return {tree(s.collisional), tree(s.sliding), tree(s.spring_change)};
+}
+
+const char* pair_kernel_name(PairKernelKind kind) {
+  switch (kind) {
+    case PairKernelKind::kAvx2: return "avx2";
+    case PairKernelKind::kAvx512: return "avx512";
+    case PairKernelKind::kScalar: break;
+  }
+  return "scalar";
+}
+
+bool pair_kernel_available(PairKernelKind kind) {
+  switch (kind) {
+    case PairKernelKind::kScalar: return true;
+#if GRANFLOW_PAIR_LANES
+    case PairKernelKind::kAvx2: return __builtin_cpu_supports("avx2");
+    case PairKernelKind::kAvx512: return __builtin_cpu_supports("avx512f");
+#else
+    default: return false;
+#endif
+  }
+  return false;
+}
+
+PairKernelKind best_pair_kernel() {
+  static const PairKernelKind best = [] {  // the CPU does not change while we run
+    if (pair_kernel_available(PairKernelKind::kAvx512)) return PairKernelKind::kAvx512;
+    if (pair_kernel_available(PairKernelKind::kAvx2)) return PairKernelKind::kAvx2;
+    return PairKernelKind::kScalar;
+  }();
+  return best;
+}
+
+void pair_kernel_scalar(const PairKernelData& d, std::int64_t begin, std::int64_t end, LaneSums& sums,
+                        const PairDetails* details) {
+  ContactLaw law;
+  law.k_n = d.k_n;
+  law.k_t = d.k_t;
+  law.mu_p = d.mu_p;
+  law.dt = d.dt;
+  for (std::int64_t p = begin; p < end; ++p) {
+    const std::int32_t i = d.i[p], j = d.j[p];
+    const double dx = minimum_image(d.x[j] - d.x[i], d.lx);
+    const double dy = d.y[j] - d.y[i];
+    const double reach = d.radius[i] + d.radius[j];
+    if (dx * dx + dy * dy >= reach * reach) {  // open: the common case, kept cheap
+      d.xi[p] = 0.0;
+      d.out[p] = PairForce{0.0, 0.0, 0.0, 0.0};
+      if (details) {
+        details->state[p] = static_cast<unsigned char>(ContactState::kOpen);
+        details->f_n[p] = details->f_t[p] = details->u_t[p] = details->fx[p] = details->fy[p] = 0.0;
+      }
+      continue;
+    }
+    const ContactResult r = evaluate_contact(law, dx, dy, d.radius[i], d.radius[j], d.vx[j] - d.vx[i],
+                                             d.vy[j] - d.vy[i], d.w[i], d.w[j], d.damping[p], d.xi[p]);
+    d.out[p] = PairForce{r.fx, r.fy, r.torque_i, r.torque_j};
+    const int lane = static_cast<int>(p % kSumLanes);
+    sums.collisional[lane] += r.dissipation_collisional;
+    sums.sliding[lane] += r.dissipation_sliding;
+    sums.spring_change[lane] += r.sliding_spring_energy_change;
+    if (details) {
+      details->f_n[p] = r.f_n;
+      details->f_t[p] = r.f_t;
+      details->u_t[p] = r.u_t;
+      details->fx[p] = r.fx;
+      details->fy[p] = r.fy;
+      details->state[p] = static_cast<unsigned char>(r.state);
+    }
+  }
+}
+
+#if !GRANFLOW_PAIR_LANES
+// Not built for this processor: never chosen (pair_kernel_available), kept for the linker.
+void pair_kernel_avx2(const PairKernelData& d, std::int64_t begin, std::int64_t end, LaneSums& sums) {
+  pair_kernel_scalar(d, begin, end, sums, nullptr);
+}
+void pair_kernel_avx512(const PairKernelData& d, std::int64_t begin, std::int64_t end, LaneSums& sums) {
+  pair_kernel_scalar(d, begin, end, sums, nullptr);
+}
+#endif
+
+void run_pair_kernel(PairKernelKind kind, const PairKernelData& d, std::int64_t begin, std::int64_t end,
+                     LaneSums& sums, const PairDetails* details) {
+  if (details || kind == PairKernelKind::kScalar) return pair_kernel_scalar(d, begin, end, sums, details);
+  if (kind == PairKernelKind::kAvx512) return pair_kernel_avx512(d, begin, end, sums);
+  pair_kernel_avx2(d, begin, end, sums);
+}
+
+}  // namespace granflow

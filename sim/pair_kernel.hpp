@@ -1,0 +1,71 @@
+#pragma once
+// The inner kernel of the force loop: the contact law (contact_law.hpp) over a range of pairs,
+// one result per pair, and the dissipation sums of the range. Three builds of the same
+// arithmetic: scalar (any CPU), 4 lanes (AVX2) and 8 lanes (AVX-512), chosen once from the CPU.
+// All three give bitwise the same results (tests/test_forces.cpp): every lane does the same IEEE
+// operations in the same order as evaluate_contact (no FMA contraction: -ffp-contract=off), and
+// every build sums the dissipations into the same 8 partial sums (pair p into partial p mod 8)
+// and adds those up in the same fixed order.
+//
+// This header is kept free of library includes: the lane builds are compiled for other
+// instruction sets, and an inline library function instantiated there could be picked by the
+// linker for the whole program.
+#include <cstdint>
+
+namespace granflow {
+
+// One pair's result, kept together for the gather.
+struct PairForce {
+  double fx, fy;              // force on j
+  double torque_i, torque_j;
+};
+
+inline constexpr int kSumLanes = 8;  // partial sums per range, the same for every build
+
+// The 8 partial sums of a range of pairs: pair p is added into partial p mod 8.
+struct LaneSums {
+  double collisional[kSumLanes] = {};  // dissipation powers, as in ContactResult
+  double sliding[kSumLanes] = {};
+  double spring_change[kSumLanes] = {};
+};
+
+// The three sums of a range: the 8 partials added pairwise, in a fixed order.
+struct RangeSums {
+  double dissipation_collisional, dissipation_sliding, sliding_spring_energy_change;
+};
+RangeSums reduce(const LaneSums& s);
+
+// Per-pair details (sampling steps), or none. Only the scalar build fills them.
+struct PairDetails {
+  double *f_n, *f_t, *u_t, *fx, *fy;
+  unsigned char* state;  // ContactState
+};
+
+// Everything the kernel reads and writes: plain arrays of the particles and of the pairs.
+struct PairKernelData {
+  const double *x, *y, *vx, *vy, *w, *radius;  // per particle
+  const std::int32_t *i, *j;                   // per pair
+  const double* damping;                       // per pair: g_n
+  const double *radius_i, *radius_j;           // per pair: radius[i], radius[j] (loads, not gathers)
+  double* xi;                                  // per pair: the history spring, updated
+  PairForce* out;                              // per pair
+  double lx;                                   // period in x
+  double k_n, k_t, mu_p, dt;                   // the contact law (ContactLaw)
+};
+
+enum class PairKernelKind { kScalar = 0, kAvx2 = 1, kAvx512 = 2 };
+const char* pair_kernel_name(PairKernelKind kind);
+// The widest build this CPU (and this binary) can run.
+PairKernelKind best_pair_kernel();
+bool pair_kernel_available(PairKernelKind kind);
+
+// Pairs [begin, end); begin must be a multiple of 8 (the partial sums follow p mod 8).
+void pair_kernel_scalar(const PairKernelData& d, std::int64_t begin, std::int64_t end, LaneSums& sums,
+                        const PairDetails* details);
+void pair_kernel_avx2(const PairKernelData& d, std::int64_t begin, std::int64_t end, LaneSums& sums);
+void pair_kernel_avx512(const PairKernelData& d, std::int64_t begin, std::int64_t end, LaneSums& sums);
+// Runs the given build (the scalar one when details are asked for).
+void run_pair_kernel(PairKernelKind kind, const PairKernelData& d, std::int64_t begin, std::int64_t end,
+                     LaneSums& sums, const PairDetails* details);
+
+}  // namespace granflow

@@ -1,0 +1,108 @@
+#pragma once
+// The contact law of evaluate_contact (contact_law.hpp) over W pairs at a time, for the lane
+// builds of the pair kernel (pair_kernel_avx2.cpp, pair_kernel_avx512.cpp) only. Each lane does
+// evaluate_contact's IEEE operations in its order, so that the results are bitwise those of the
+// scalar kernel: where the scalar law branches (open, sliding), both sides are computed and a
+// select keeps one. `Ops` supplies the vector type and the few instructions that GCC's vector
+// extensions do not: gathers, sqrt, "any lane", and the transposed store of the pair forces.
+// Everything here has internal linkage: it is compiled for another instruction set.
+#include "pair_kernel.hpp"
+
+namespace granflow {
+namespace {
+
+template <class V>
+using LaneMask = decltype(V{} < V{});  // a lane of all ones where true
+
+template <class V>
+inline V lane_abs(V a) {
+  const LaneMask<V> sign = (LaneMask<V>)(-V{});  // -0.0: the sign bit alone
+  return (V)((LaneMask<V>)a & ~sign);
+}
+
+template <class V>
+inline V lane_copysign(V magnitude, V sign_of) {
+  const LaneMask<V> sign = (LaneMask<V>)(-V{});
+  return (V)(((LaneMask<V>)magnitude & ~sign) | ((LaneMask<V>)sign_of & sign));
+}
+
+template <class Ops>
+inline void pair_lanes(const PairKernelData& d, std::int64_t begin, std::int64_t end, LaneSums& sums) {
+  using V = typename Ops::V;
+  using M = LaneMask<V>;
+  constexpr int W = Ops::W;
+  constexpr int kBlocks = kSumLanes / W;
+  const V zero{};
+  const V lx = zero + d.lx;
+  const double half = 0.5 * d.lx;
+  const double half_k_t = 0.5 * d.k_t;
+  const bool friction = d.mu_p > 0.0;
+  V acc_collisional[kBlocks] = {}, acc_sliding[kBlocks] = {}, acc_spring[kBlocks] = {};
+
+  std::int64_t p = begin;
+  for (; p + kSumLanes <= end; p += kSumLanes) {
+    for (int b = 0; b < kBlocks; ++b) {
+      const std::int64_t q = p + b * W;
+      const auto ii = Ops::load_index(d.i + q), jj = Ops::load_index(d.j + q);
+      V dx = Ops::gather(d.x, jj) - Ops::gather(d.x, ii);
+      dx = (dx - ((dx > half) ? lx : zero)) + ((dx < -half) ? lx : zero);  // minimum_image
+      const V dy = Ops::gather(d.y, jj) - Ops::gather(d.y, ii);
+      const V r_i = Ops::load(d.radius_i + q), r_j = Ops::load(d.radius_j + q);
+      const V dist2 = dx * dx + dy * dy;
+      const V reach = r_i + r_j;
+      const M touching = ~(dist2 >= reach * reach);
+      if (!Ops::any(touching)) {  // all open
+        Ops::store(d.xi + q, zero);
+        Ops::store_forces(d.out + q, zero, zero, zero, zero);
+        continue;
+      }
+      const V dvx = Ops::gather(d.vx, jj) - Ops::gather(d.vx, ii);
+      const V dvy = Ops::gather(d.vy, jj) - Ops::gather(d.vy, ii);
+      const V w_i = Ops::gather(d.w, ii), w_j = Ops::gather(d.w, jj);
+      const V g_n = Ops::load(d.damping + q);
+      const V xi_before = Ops::load(d.xi + q);
+
+      const V dist = Ops::sqrt(dist2);
+      const V inv_dist = 1.0 / dist;
+      const V nx = dx * inv_dist, ny = dy * inv_dist;
+      const V tx = -ny, ty = nx;
+      const V overlap = reach - dist;
+      const V l_i = r_i - 0.5 * overlap, l_j = r_j - 0.5 * overlap;
+      const V u_n = dvx * nx + dvy * ny;
+      const V u_t = dvx * tx + dvy * ty - (l_i * w_i + l_j * w_j);
+      const V f_n = d.k_n * overlap - g_n * u_n;
+      V collisional = g_n * u_n * u_n;
+      V f_t = zero, xi = zero, sliding_power = zero, spring_change = zero;
+      if (friction) {
+        const V g_t = 0.5 * g_n;
+        const V xi_trial = xi_before + u_t * d.dt;
+        const V f_t_trial = -d.k_t * xi_trial - g_t * u_t;
+        const V cap = d.mu_p * ((f_n < zero) ? zero : f_n);  // std::max(f_n, 0.0)
+        const M sliding = lane_abs(f_t_trial) > cap;
+        const V f_t_slide = lane_copysign(cap, f_t_trial);
+        const V xi_slide = -f_t_slide / d.k_t;
+        f_t = sliding ? f_t_slide : f_t_trial;
+        xi = sliding ? xi_slide : xi_trial;
+        sliding_power = sliding ? -f_t_slide * u_t : zero;
+        spring_change = sliding ? half_k_t * (xi_slide * xi_slide - xi_before * xi_before) : zero;
+        collisional = sliding ? collisional : collisional + g_t * u_t * u_t;
+      }
+      Ops::store(d.xi + q, touching ? xi : zero);
+      Ops::store_forces(d.out + q, touching ? f_n * nx + f_t * tx : zero, touching ? f_n * ny + f_t * ty : zero,
+                        touching ? -l_i * f_t : zero, touching ? -l_j * f_t : zero);
+      acc_collisional[b] += touching ? collisional : zero;
+      acc_sliding[b] += touching ? sliding_power : zero;
+      acc_spring[b] += touching ? spring_change : zero;
+    }
+  }
+  // Partial l holds the pairs p = l mod 8 (begin is a multiple of 8): +0 + a is a, exactly.
+  for (int l = 0; l < kSumLanes; ++l) {
+    sums.collisional[l] += acc_collisional[l / W][l % W];
+    sums.sliding[l] += acc_sliding[l / W][l % W];
+    sums.spring_change[l] += acc_spring[l / W][l % W];
+  }
+  pair_kernel_scalar(d, p, end, sums, nullptr);  // the last pairs, fewer than 8
+}
+
+}  // namespace
+}  // namespace granflow
