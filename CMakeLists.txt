@@ -14,6 +14,12 @@ option(GRANFLOW_BENCHMARKS "Build the Google Benchmark programs" ON)
 option(GRANFLOW_TESTS "Build the GoogleTest suite" ON)
 option(GRANFLOW_FUZZ "Build the libFuzzer targets of tests/fuzz (clang only; ASan + UBSan)" OFF)
 
+# No FMA contraction anywhere (GCC contracts a*b+c by default where the target has FMA): every
+# build rounds as the scalar engine does, the pair kernel's lane builds and target_clones included,
+# whatever -march is given; applied to every target, since the engine's inline functions are
+# compiled into the tests and benchmarks too.
+add_compile_options(-ffp-contract=off)
+
 # Our own code is warning-free; third-party headers come in as SYSTEM includes.
 set(GRANFLOW_WARNINGS -Wall -Wextra -Werror)
 if(GRANFLOW_SANITIZE)

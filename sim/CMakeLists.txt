@@ -2,7 +2,7 @@ add_library(granflow_sim
   state.cpp contact_law.cpp neighbor_list.cpp pair_kernel.cpp forces.cpp integrator.cpp preparation.cpp sampling.cpp
   protocol.cpp checkpoint.cpp run.cpp bench.cpp campaign.cpp)
 # The pair kernel's lane builds (sim/pair_kernel.hpp), on x86-64: each file for its instruction
-# set (without FMA contraction, as all of the engine: below), so that every lane rounds as the
+# set (without FMA contraction, as everything: top-level CMakeLists.txt), so that every lane rounds as the
 # scalar law does. The program picks one at run time from the CPU.
 if(CMAKE_SYSTEM_PROCESSOR MATCHES "^(x86_64|AMD64|amd64)$")
   target_sources(granflow_sim PRIVATE pair_kernel_avx2.cpp pair_kernel_avx512.cpp)
@@ -19,12 +19,9 @@ target_link_libraries(granflow_sim PUBLIC granflow_common)
 if(GRANFLOW_OPENMP)
   target_link_libraries(granflow_sim PUBLIC OpenMP::OpenMP_CXX)
 endif()
-# No FMA contraction anywhere in the engine (GCC contracts by default where the target has FMA):
-# the same bits from every build, the lane builds and target_clones included, and whatever
-# -march a user gives.
-target_compile_options(granflow_sim PRIVATE ${GRANFLOW_WARNINGS} -ffp-contract=off
-  # FP exceptions are never inspected: lets loops with selects vectorise (the same values).
-  -fno-trapping-math)
+# FP exceptions are never inspected: lets loops with selects vectorise (the same values). No FMA
+# contraction: the top-level CMakeLists.txt.
+target_compile_options(granflow_sim PRIVATE ${GRANFLOW_WARNINGS} -fno-trapping-math)
 
 add_executable(sim main.cpp)
 target_link_libraries(sim PRIVATE granflow_sim)

@@ -15,7 +15,8 @@ namespace granflow {
 // is j, each in pair order), as entries 2 p + role (role 1: it is j), in kSlots fixed slots
 // padded with the zero record (entry 2 m + 1, pair_force[m] = 0), so that the gather has no
 // branch on a particle's pair count; pairs past kSlots go to an overflow list. Adding the zero
-// record changes no sum (a sum from +0 is never -0).
+// record changes no sum: in round-to-nearest (the engine never changes the rounding mode) a sum
+// that starts at +0 is never -0, and x + 0 is x.
 struct PairGather {
   static constexpr int kSlots = 6;  // most particles have 5 or 6 listed pairs
   std::vector<std::int32_t> slots;           // kSlots * n, slot-major: slot s of particle k at s n + k

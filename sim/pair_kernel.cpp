@@ -1,5 +1,7 @@
 #include "pair_kernel.hpp"
 
+#include <cassert>
+
 #include "contact_law.hpp"
 #include "periodic.hpp"
 
@@ -92,6 +94,7 @@ void pair_kernel_avx512(const PairKernelData& d, std::int64_t begin, std::int64_
 
 void run_pair_kernel(PairKernelKind kind, const PairKernelData& d, std::int64_t begin, std::int64_t end,
                      LaneSums& sums, const PairDetails* details) {
+  assert(begin % kSumLanes == 0);
   if (details || kind == PairKernelKind::kScalar) return pair_kernel_scalar(d, begin, end, sums, details);
   if (kind == PairKernelKind::kAvx512) return pair_kernel_avx512(d, begin, end, sums);
   pair_kernel_avx2(d, begin, end, sums);

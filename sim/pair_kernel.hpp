@@ -59,7 +59,8 @@ const char* pair_kernel_name(PairKernelKind kind);
 PairKernelKind best_pair_kernel();
 bool pair_kernel_available(PairKernelKind kind);
 
-// Pairs [begin, end); begin must be a multiple of 8 (the partial sums follow p mod 8).
+// Pairs [begin, end); begin must be a multiple of 8 (the partial sums follow p mod 8) and `sums`
+// zero on entry (the lane builds add their lane totals into it at the end).
 void pair_kernel_scalar(const PairKernelData& d, std::int64_t begin, std::int64_t end, LaneSums& sums,
                         const PairDetails* details);
 void pair_kernel_avx2(const PairKernelData& d, std::int64_t begin, std::int64_t end, LaneSums& sums);

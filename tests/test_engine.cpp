@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 #include <omp.h>
 
+#include <algorithm>
 #include <cmath>
 #include <numbers>
 #include <cstring>
@@ -146,17 +147,20 @@ TEST(Periodic, PairAcrossTheBoundaryInteractsAsInTheMiddle) {
 }
 
 TEST(Periodic, DriftWrapsAndCountsImagesAsWrapX) {
-  // The integrator's branch-free drift (a vectorised clone of kick_drift) against wrap_x: grains
-  // crossing x = Lx and x = 0, one crossing three periods in one step (the rare path), one at
-  // rest; far apart, so no forces. Bitwise the same x and image counts.
+  // The integrator's branch-free drift (a vectorised clone of kick_drift) against wrap_x, with
+  // enough grains for the vector loop: grains crossing x = Lx and x = 0, one crossing three
+  // periods in one step and one landing a hair below 0 (x + Lx rounds to Lx), both on the rare
+  // path, the others drifting inside; far apart, so no forces. Bitwise the same x and images.
   const double lx = 100.0;
   const ContactLaw law = law_for(0.3, 0.1);
   const double v = 1.0 / law.dt;
-  SimState s = free_grains({{99.99, 3.0, 0.5 * v, 0.0, 0.0, 0.5},
-                            {0.01, 9.0, -0.5 * v, 0.0, 0.0, 0.5},
-                            {50.0, 15.0, 250.0 * v, 0.0, 0.0, 0.5},
-                            {30.0, 21.0, 0.0, 0.0, 0.0, 0.5}},
-                           lx);
+  std::vector<testing::GrainSpec> specs;
+  for (int k = 0; k < 40; ++k) specs.push_back({0.25 + 2.5 * k, 3.0 + (k % 2), 1e-3 * k, 0.0, 0.0, 0.5});
+  specs[9] = {99.99, 10.0, 0.5 * v, 0.0, 0.0, 0.5};  // (each in its own row: no contacts)
+  specs[17] = {0.01, 13.0, -0.5 * v, 0.0, 0.0, 0.5};
+  specs[26] = {65.25, 16.0, 250.0 * v, 0.0, 0.0, 0.5};
+  specs[35] = {0.0, 19.0, -1e-15 / law.dt, 0.0, 0.0, 0.5};
+  SimState s = free_grains(specs, lx);
   ForceWorkspace ws;
   initialize_forces(s, law, ws, 0.3);
   std::vector<double> x = s.grains.x;
@@ -166,9 +170,15 @@ TEST(Periodic, DriftWrapsAndCountsImagesAsWrapX) {
     wrap_x(x[k], image[k], lx);
   }
   const StepResult r = advance(s, law, ws, 0.3, false);
-  EXPECT_EQ(s.grains.x, x);
+  EXPECT_EQ(s.pairs.size(), 0u);  // no pair within reach: no force changed a velocity
+  EXPECT_EQ(0, std::memcmp(s.grains.x.data(), x.data(), x.size() * sizeof(double)));
   EXPECT_EQ(s.grains.image, image);
-  EXPECT_EQ(image, (std::vector<std::int32_t>{1, -1, 3, 0}));
+  EXPECT_EQ(image[9], 1);
+  EXPECT_EQ(image[17], -1);
+  EXPECT_EQ(image[26], 3);
+  EXPECT_EQ(x[35], 0.0);  // wrap_x's rounding guard
+  EXPECT_EQ(image[35], 0);
+  EXPECT_EQ(std::count(image.begin(), image.end(), 0), 37);
   EXPECT_TRUE(r.rebuilt);  // they moved more than skin/2
 }
 

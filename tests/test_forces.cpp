@@ -5,9 +5,11 @@
 
 #include <fmt/format.h>
 
+#include <cstring>
 #include <random>
 
 #include "neighbor_list.hpp"
+#include "periodic.hpp"
 #include "protocol.hpp"
 #include "reference_forces.hpp"
 #include "test_support.hpp"
@@ -17,14 +19,14 @@ namespace {
 
 // Grains at random positions at packing fraction ~0.9 (many overlaps), random velocities and
 // spins, random history springs.
-SimState dense_packing(int n, unsigned seed, double packing_fraction = 0.9) {
+SimState dense_packing(int n, unsigned seed, double packing_fraction = 0.9, double skin = 0.3) {
   std::mt19937_64 rng(seed);
   const double lx = std::sqrt(n * 0.8 / packing_fraction);
   std::uniform_real_distribution<double> ux(0, lx), uv(-0.05, 0.05);
   std::vector<testing::GrainSpec> specs;
   for (int k = 0; k < n; ++k) specs.push_back({ux(rng), ux(rng), uv(rng), uv(rng), uv(rng), 0.5 * kDiameters[k % 4]});
   SimState s = testing::free_grains(specs, lx);
-  rebuild_pairs(s.grains, s.bulk_count, lx, 0.3, s.pairs);
+  rebuild_pairs(s.grains, s.bulk_count, lx, skin, s.pairs);
   std::uniform_real_distribution<double> uxi(-2e-3, 2e-3);
   for (auto& xi : s.pairs.xi) xi = uxi(rng);
   return s;
@@ -124,40 +126,65 @@ KernelRun run_kernel(const SimState& s, const ContactLaw& law, PairKernelKind ki
   return r;
 }
 
+// Bit for bit (memcmp: +0 and -0 differ, and equal NaNs agree).
+template <class T>
+bool same_bits(const std::vector<T>& a, const std::vector<T>& b) {
+  return a.size() == b.size() && std::memcmp(a.data(), b.data(), a.size() * sizeof(T)) == 0;
+}
+bool same_bits(double a, double b) { return std::memcmp(&a, &b, sizeof a) == 0; }
+
 void expect_same_bits(const KernelRun& a, const KernelRun& b) {
-  EXPECT_EQ(a.state.pairs.xi, b.state.pairs.xi);
-  ASSERT_EQ(a.ws.pair_force.size(), b.ws.pair_force.size());
-  for (std::size_t p = 0; p < a.ws.pair_force.size(); ++p) {
-    const PairForce &x = a.ws.pair_force[p], &y = b.ws.pair_force[p];
-    ASSERT_TRUE(x.fx == y.fx && x.fy == y.fy && x.torque_i == y.torque_i && x.torque_j == y.torque_j) << "pair " << p;
+  EXPECT_TRUE(same_bits(a.state.pairs.xi, b.state.pairs.xi));
+  EXPECT_TRUE(same_bits(a.ws.pair_force, b.ws.pair_force));
+  EXPECT_TRUE(same_bits(a.state.grains.fx, b.state.grains.fx));
+  EXPECT_TRUE(same_bits(a.state.grains.fy, b.state.grains.fy));
+  EXPECT_TRUE(same_bits(a.state.grains.torque, b.state.grains.torque));
+  EXPECT_TRUE(same_bits(a.state.grains.vx, b.state.grains.vx));
+  EXPECT_TRUE(same_bits(a.state.grains.vy, b.state.grains.vy));
+  EXPECT_TRUE(same_bits(a.state.grains.w, b.state.grains.w));
+  EXPECT_TRUE(same_bits(a.totals.dissipation_collisional, b.totals.dissipation_collisional));
+  EXPECT_TRUE(same_bits(a.totals.dissipation_sliding, b.totals.dissipation_sliding));
+  EXPECT_TRUE(same_bits(a.totals.sliding_spring_energy_change, b.totals.sliding_spring_energy_change));
+}
+
+// Aligned blocks of 8 pairs none of which touch (the lanes' all-open path).
+int open_blocks(const SimState& s) {
+  int blocks = 0;
+  for (std::size_t b = 0; b + 8 <= s.pairs.size(); b += 8) {
+    bool open = true;
+    for (std::size_t p = b; p < b + 8; ++p) {
+      const int i = s.pairs.i[p], j = s.pairs.j[p];
+      const double dx = minimum_image(s.grains.x[j] - s.grains.x[i], s.lx), dy = s.grains.y[j] - s.grains.y[i];
+      const double reach = s.grains.radius[i] + s.grains.radius[j];
+      open = open && dx * dx + dy * dy >= reach * reach;
+    }
+    blocks += open;
   }
-  EXPECT_EQ(a.state.grains.fx, b.state.grains.fx);
-  EXPECT_EQ(a.state.grains.fy, b.state.grains.fy);
-  EXPECT_EQ(a.state.grains.torque, b.state.grains.torque);
-  EXPECT_EQ(a.state.grains.vx, b.state.grains.vx);
-  EXPECT_EQ(a.state.grains.w, b.state.grains.w);
-  EXPECT_EQ(a.totals.dissipation_collisional, b.totals.dissipation_collisional);
-  EXPECT_EQ(a.totals.dissipation_sliding, b.totals.dissipation_sliding);
-  EXPECT_EQ(a.totals.sliding_spring_energy_change, b.totals.sliding_spring_energy_change);
+  return blocks;
 }
 
 TEST(PairKernel, EveryBuildGivesTheSameBitsAsTheScalarOne) {
   // The lane builds (AVX2, AVX-512) against the scalar kernel: forces, torques, histories and the
-  // dissipation sums bitwise, on dense and dilute packings (where whole blocks of 8 pairs are
-  // open), with and without friction, with pair counts that are not multiples of 8.
+  // dissipation sums bitwise, on dense packings and on dilute ones with a wide skin (where whole
+  // blocks of 8 pairs are open), with and without friction, with pair counts that are not
+  // multiples of 8.
   std::vector<PairKernelKind> lanes;
   for (PairKernelKind kind : {PairKernelKind::kAvx2, PairKernelKind::kAvx512}) {
     if (pair_kernel_available(kind)) lanes.push_back(kind);
   }
   if (lanes.empty()) GTEST_SKIP() << "this CPU runs the scalar pair kernel only";
-  int cases = 0;
+  int cases = 0, all_open_blocks = 0, overflowing = 0, without_pairs = 0;
   for (double fraction : {0.9, 0.4})
     for (double mu_p : {0.0, 0.3, 10.0})
       for (int n : {601, 1203}) {
-        const SimState s = dense_packing(n, static_cast<unsigned>(n), fraction);
+        const SimState s = dense_packing(n, static_cast<unsigned>(n), fraction, fraction < 0.5 ? 2.0 : 0.3);
         const ContactLaw law = testing::law_for(mu_p, 0.1);
         const KernelRun scalar = run_kernel(s, law, PairKernelKind::kScalar, 1);
         cases += s.pairs.size() % 8 != 0;
+        all_open_blocks += open_blocks(s);
+        overflowing += !scalar.ws.gather.overflow.empty();  // a particle with more pairs than slots
+        for (std::size_t k = 0; k < s.grains.size(); ++k)
+          without_pairs += scalar.ws.gather.slots[k] == static_cast<std::int32_t>(2 * s.pairs.size() + 1);
         for (PairKernelKind kind : lanes)
           for (int threads : {1, 2}) {
             SCOPED_TRACE(fmt::format("{} kernel, {} threads, mu_p {}, fraction {}, {} grains", pair_kernel_name(kind),
@@ -165,7 +192,12 @@ TEST(PairKernel, EveryBuildGivesTheSameBitsAsTheScalarOne) {
             expect_same_bits(scalar, run_kernel(s, law, kind, threads));
           }
       }
-  EXPECT_GT(cases, 0);  // some pair counts were not multiples of 8
+  // The cases are really there: pair counts not multiples of 8, whole blocks of open pairs,
+  // the gather's overflow and particles without pairs.
+  EXPECT_GT(cases, 0);
+  EXPECT_GT(all_open_blocks, 0);
+  EXPECT_GT(overflowing, 0);
+  EXPECT_GT(without_pairs, 0);
 }
 
 TEST(PairKernel, ShearedPackingWithWallsGivesTheSameBits) {
