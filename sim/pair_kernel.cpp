@@ -25,8 +25,9 @@ bool pair_kernel_available(PairKernelKind kind) {
   switch (kind) {
     case PairKernelKind::kScalar: return true;
 #if GRANFLOW_PAIR_LANES
-    case PairKernelKind::kAvx2: return __builtin_cpu_supports("avx2");
-    case PairKernelKind::kAvx512: return __builtin_cpu_supports("avx512f");
+    // (cpu_init first: this may run from a static constructor, before libgcc's own.)
+    case PairKernelKind::kAvx2: return __builtin_cpu_init(), __builtin_cpu_supports("avx2");
+    case PairKernelKind::kAvx512: return __builtin_cpu_init(), __builtin_cpu_supports("avx512f");
 #else
     default: return false;
 #endif
