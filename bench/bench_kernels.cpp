@@ -83,11 +83,7 @@ void PairKernelBuild(benchmark::State& st) {
   ForceWorkspace ws;
   attach_workspace(s, law, ws);
   ws.pair_force.resize(s.pairs.size());
-  const PairKernelData d{s.grains.x.data(),  s.grains.y.data(),      s.grains.vx.data(), s.grains.vy.data(),
-                         s.grains.w.data(),  s.grains.radius.data(), s.pairs.i.data(),   s.pairs.j.data(),
-                         ws.pair_damping.data(), ws.pair_radius_i.data(), ws.pair_radius_j.data(),
-                         s.pairs.xi.data(),  ws.pair_force.data(), s.lx,
-                         law.k_n,            law.k_t,                law.mu_p,           law.dt};
+  const PairKernelData d = pair_kernel_data(s, law, ws);
   for (auto _ : st) {
     LaneSums sums;
     run_pair_kernel(kind, d, 0, static_cast<std::int64_t>(s.pairs.size()), sums, nullptr);

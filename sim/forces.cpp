@@ -10,9 +10,21 @@ namespace {
 constexpr std::int64_t kChunk = 256;  // pairs per reduction chunk, independent of threads (a multiple of 8)
 constexpr std::int64_t kGatherBlock = 512;  // particles per work item of the gather
 
+// Adds one gather entry (2 p + role, PairGather) to a particle's sums, without a branch on the
+// role: the force of pair p with sign -1 where the particle is i, +1 where it is j ((-1) a is -a
+// and (+1) a is a, exactly), and torque_i or torque_j. records: PairForce as 4 doubles each.
+inline void add_entry(const double* records, std::int32_t entry, double& sum_x, double& sum_y, double& sum_t) {
+  const std::int64_t r = 4 * static_cast<std::int64_t>(entry >> 1);
+  const int as_j = entry & 1;
+  const double sign = static_cast<double>(2 * as_j - 1);
+  sum_x += sign * records[r];
+  sum_y += sign * records[r + 1];
+  sum_t += records[r + 2 + as_j];
+}
+
 // Particles [begin, end) sum their contacts: first those where they are i (subtracting the
 // force: a - b is a + (-b) exactly), then those where they are j, then the zero record (slots,
-// PairGather), then any overflow; then the bulk grains (k < kick_end) take the half-kick of
+// PairGather), then any overflow (add_entry); then the bulk grains (k < kick_end) take the half-kick of
 // kick_time (if > 0) with their new force. records: PairForce as 4 doubles each. No branch on a
 // particle's pair count or a pair's role, so that each clone (one per instruction set, chosen
 // when the program loads) vectorises over particles: the same IEEE operations per particle.
@@ -24,28 +36,13 @@ constexpr std::int64_t kGatherBlock = 512;  // particles per work item of the ga
     double* __restrict torque, double* __restrict vx, double* __restrict vy, double* __restrict w) {
   for (std::int64_t k = begin; k < end; ++k) {
     double sum_x = 0, sum_y = 0, sum_t = 0;
-    for (int slot = 0; slot < PairGather::kSlots; ++slot) {
-      const std::int32_t entry = slots[slot * n + k];
-      const std::int64_t r = 4 * static_cast<std::int64_t>(entry >> 1);
-      const int as_j = entry & 1;
-      const double sign = static_cast<double>(2 * as_j - 1);  // (-1) a is -a and (+1) a is a, exactly
-      sum_x += sign * records[r];
-      sum_y += sign * records[r + 1];
-      sum_t += records[r + 2 + as_j];  // torque_i, or torque_j where it is j
-    }
+    for (int slot = 0; slot < PairGather::kSlots; ++slot) add_entry(records, slots[slot * n + k], sum_x, sum_y, sum_t);
     fx[k] = sum_x;
     fy[k] = sum_y;
     torque[k] = sum_t;
   }
   for (std::int64_t k = begin; k < end; ++k)
-    for (std::int32_t e = overflow_begin[k]; e < overflow_begin[k + 1]; ++e) {
-      const std::int64_t r = 4 * static_cast<std::int64_t>(overflow[e] >> 1);
-      const int as_j = overflow[e] & 1;
-      const double sign = static_cast<double>(2 * as_j - 1);
-      fx[k] += sign * records[r];
-      fy[k] += sign * records[r + 1];
-      torque[k] += records[r + 2 + as_j];
-    }
+    for (std::int32_t e = overflow_begin[k]; e < overflow_begin[k + 1]; ++e) add_entry(records, overflow[e], fx[k], fy[k], torque[k]);
   if (kick_time > 0.0)
     for (std::int64_t k = begin; k < std::min(end, kick_end); ++k) {
       vx[k] += fx[k] * inverse_mass[k] * kick_time;
@@ -99,12 +96,20 @@ void attach_workspace(const SimState& s, const ContactLaw& law, ForceWorkspace& 
   }
 }
 
+PairKernelData pair_kernel_data(SimState& s, const ContactLaw& law, ForceWorkspace& ws) {
+  Grains& g = s.grains;
+  PairList& pl = s.pairs;
+  return PairKernelData{g.x.data(),  g.y.data(),  g.vx.data(), g.vy.data(), g.w.data(),
+                        pl.i.data(), pl.j.data(), ws.pair_damping.data(), ws.pair_radius_i.data(),
+                        ws.pair_radius_j.data(), pl.xi.data(), ws.pair_force.data(), s.lx,
+                        law.k_n, law.k_t, law.mu_p, law.dt};
+}
+
 ForceTotals compute_forces(SimState& s, const ContactLaw& law, ForceWorkspace& ws, bool details, double kick_time) {
   Grains& g = s.grains;
   PairList& pl = s.pairs;
   const std::int64_t m = static_cast<std::int64_t>(pl.size());
   const std::int64_t n = static_cast<std::int64_t>(g.size());
-  const double lx = s.lx;
   ws.pair_force.resize(m + 1);
   ws.pair_force[m] = PairForce{0.0, 0.0, 0.0, 0.0};  // PairGather's zero record
   if (details) {
@@ -115,11 +120,7 @@ ForceTotals compute_forces(SimState& s, const ContactLaw& law, ForceWorkspace& w
   ws.chunk_dissipation_collisional.resize(nchunks);
   ws.chunk_dissipation_sliding.resize(nchunks);
   ws.chunk_spring_change.resize(nchunks);
-  const PairKernelData data{g.x.data(),     g.y.data(),      g.vx.data(),          g.vy.data(),
-                            g.w.data(),     g.radius.data(), pl.i.data(),          pl.j.data(),
-                            ws.pair_damping.data(), ws.pair_radius_i.data(), ws.pair_radius_j.data(),
-                            pl.xi.data(),   ws.pair_force.data(), lx,
-                            law.k_n,        law.k_t,         law.mu_p,             law.dt};
+  const PairKernelData data = pair_kernel_data(s, law, ws);
   const PairDetails pair_details{ws.pair_fn.data(), ws.pair_ft.data(), ws.pair_ut.data(), ws.pair_fx.data(),
                                  ws.pair_fy.data(), reinterpret_cast<unsigned char*>(ws.pair_state.data())};
   const PairForce* out = ws.pair_force.data();

@@ -44,6 +44,9 @@ struct ForceWorkspace {
 // Re-derives the workspace from the state (after a load, a rebuild, or a change of masses).
 void attach_workspace(const SimState& s, const ContactLaw& law, ForceWorkspace& ws);
 
+// The pair kernel's view of the state and workspace (ws.pair_force sized for the pairs first).
+PairKernelData pair_kernel_data(SimState& s, const ContactLaw& law, ForceWorkspace& ws);
+
 struct ForceTotals {
   double dissipation_collisional = 0;  // power, all contacts
   double dissipation_sliding = 0;      // power, all contacts

@@ -55,7 +55,7 @@ void pair_kernel_scalar(const PairKernelData& d, std::int64_t begin, std::int64_
     const std::int32_t i = d.i[p], j = d.j[p];
     const double dx = minimum_image(d.x[j] - d.x[i], d.lx);
     const double dy = d.y[j] - d.y[i];
-    const double reach = d.radius[i] + d.radius[j];
+    const double reach = d.radius_i[p] + d.radius_j[p];
     if (dx * dx + dy * dy >= reach * reach) {  // open: the common case, kept cheap
       d.xi[p] = 0.0;
       d.out[p] = PairForce{0.0, 0.0, 0.0, 0.0};
@@ -65,7 +65,7 @@ void pair_kernel_scalar(const PairKernelData& d, std::int64_t begin, std::int64_
       }
       continue;
     }
-    const ContactResult r = evaluate_contact(law, dx, dy, d.radius[i], d.radius[j], d.vx[j] - d.vx[i],
+    const ContactResult r = evaluate_contact(law, dx, dy, d.radius_i[p], d.radius_j[p], d.vx[j] - d.vx[i],
                                              d.vy[j] - d.vy[i], d.w[i], d.w[j], d.damping[p], d.xi[p]);
     d.out[p] = PairForce{r.fx, r.fy, r.torque_i, r.torque_j};
     const int lane = static_cast<int>(p % kSumLanes);

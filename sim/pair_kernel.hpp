@@ -43,10 +43,10 @@ struct PairDetails {
 
 // Everything the kernel reads and writes: plain arrays of the particles and of the pairs.
 struct PairKernelData {
-  const double *x, *y, *vx, *vy, *w, *radius;  // per particle
+  const double *x, *y, *vx, *vy, *w;           // per particle
   const std::int32_t *i, *j;                   // per pair
   const double* damping;                       // per pair: g_n
-  const double *radius_i, *radius_j;           // per pair: radius[i], radius[j] (loads, not gathers)
+  const double *radius_i, *radius_j;           // per pair: R_i, R_j (lanes load them, not gather)
   double* xi;                                  // per pair: the history spring, updated
   PairForce* out;                              // per pair
   double lx;                                   // period in x
