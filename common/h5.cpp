@@ -44,6 +44,8 @@ std::string system_reason() {
   return reason;
 }
 
+}  // namespace
+
 [[noreturn]] void fail(const std::string& what, const std::string& file) {
   const std::string reason = system_reason();
   throw IoError(reason.empty() ? fmt::format("HDF5: cannot {} in '{}'", what, file)
@@ -58,6 +60,8 @@ hid_t check(hid_t id, const std::string& what, const std::string& file) {
 void check_status(herr_t status, const std::string& what, const std::string& file) {
   if (status < 0) fail(what, file);
 }
+
+namespace {
 
 Handle make_dataset(const File& f, const std::string& path, hid_t type, const std::vector<hsize_t>& dims) {
   Handle space(check(H5Screate_simple(static_cast<int>(dims.size()), dims.data(), nullptr), "create dataspace", f.path()));

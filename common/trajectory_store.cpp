@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <limits>
 #include <sstream>
 #include <type_traits>
@@ -19,13 +20,8 @@ namespace granflow {
 
 namespace {
 
-hid_t checked(hid_t id, const std::string& what, const std::string& file) {
-  if (id < 0) throw IoError(fmt::format("HDF5: cannot {} in '{}'", what, file));
-  return id;
-}
-void checked(herr_t st, const std::string& what, const std::string& file, int) {
-  if (st < 0) throw IoError(fmt::format("HDF5: cannot {} in '{}'", what, file));
-}
+hid_t checked(hid_t id, const std::string& what, const std::string& file) { return h5::check(id, what, file); }
+void checked(herr_t st, const std::string& what, const std::string& file, int) { h5::check_status(st, what, file); }
 
 // One dataset of the store: its path, element type and the shape of one frame or sample.
 struct Spec {
@@ -91,9 +87,98 @@ h5::Handle link_plist() {
   return lcpl;
 }
 
+// How one dataset of a segment is laid out and staged: its shape and chunk shape, whether it is
+// written a whole chunk at a time, the bytes of one row (frame or sample) and of a staging buffer.
+struct Layout {
+  std::vector<hsize_t> dims, maxdims, chunk;
+  bool direct = false;
+  std::size_t row_bytes = 0, staging_bytes = 0;
+};
+
+Layout layout_of(const Spec& s, const StoreSchema& schema) {
+  const hsize_t frame_chunk = static_cast<hsize_t>(std::max<std::int64_t>(1, schema.frame_chunk));
+  Layout l;
+  l.dims = {0};
+  l.maxdims = {H5S_UNLIMITED};
+  l.chunk = {s.per_frame ? frame_chunk : 256};
+  hsize_t inner_elements = 1;
+  for (hsize_t d : s.inner) {
+    l.dims.push_back(d);
+    l.maxdims.push_back(d);
+    l.chunk.push_back(d);
+    inner_elements *= d;
+  }
+  // About 1 MiB chunks: time x (a block of grains) x components.
+  if (s.inner.size() >= 1 && s.inner[0] > 1 && s.per_frame) {
+    const hsize_t per_grain = inner_elements / s.inner[0] * 8;
+    const hsize_t grains = std::max<hsize_t>(1, (1u << 20) / (per_grain * frame_chunk));
+    l.chunk[1] = std::min(s.inner[0], grains);
+  } else if (s.inner.empty()) {
+    l.chunk[0] = std::max<hsize_t>(l.chunk[0], 1024);
+  }
+  l.direct = s.per_frame && !s.inner.empty() && !schema.compress;
+  l.row_bytes = H5Tget_size(s.type) * static_cast<std::size_t>(inner_elements);
+  if (l.direct) {  // whole chunks: the last block of grains padded to a full chunk
+    const hsize_t blocks = (s.inner[0] + l.chunk[1] - 1) / l.chunk[1];
+    l.staging_bytes = static_cast<std::size_t>(blocks * frame_chunk * l.chunk[1]) * (l.row_bytes / s.inner[0]);
+  } else {  // whole chunk rows from the start: a buffer grown frame by frame is copied at each doubling
+    l.staging_bytes = static_cast<std::size_t>(s.per_frame ? frame_chunk : 1024) * l.row_bytes;
+  }
+  return l;
+}
+
+std::vector<Layout> layouts_of(const std::vector<Spec>& specs, const StoreSchema& schema) {
+  std::vector<Layout> v;
+  for (const Spec& s : specs) v.push_back(layout_of(s, schema));
+  return v;
+}
+
 }  // namespace
 
 std::string segment_name(std::int64_t index) { return fmt::format("{}/segment-{:06}.h5", kSegmentDir, index); }
+
+// Staging memory is not zeroed by the allocation (on the engine's thread): StagingMemory's own
+// thread writes every page first.
+template <class T>
+struct Uninitialized : std::allocator<T> {
+  using value_type = T;
+  template <class U>
+  struct rebind {
+    using other = Uninitialized<U>;
+  };
+  Uninitialized() = default;
+  template <class U>
+  Uninitialized(const Uninitialized<U>&) noexcept {}
+  template <class U>
+  void construct(U* p) noexcept {
+    ::new (static_cast<void*>(p)) U;
+  }
+};
+using StagingBuffer = std::vector<unsigned char, Uninitialized<unsigned char>>;
+
+// ---------------------------------------------------------------------------------------------
+struct StagingMemory::Buffers {
+  std::vector<StagingBuffer> pending, in_flight;  // per dataset, staging_bytes each
+  SerialWorker toucher{true};                     // faults the pages in; last member: joined first
+};
+
+StagingMemory::StagingMemory(const StoreSchema& schema) : schema_(schema), buffers_(new Buffers) {
+  try {
+    for (const Layout& l : layouts_of(store_specs(schema), schema)) {
+      buffers_->pending.emplace_back(l.staging_bytes);
+      buffers_->in_flight.emplace_back(l.staging_bytes);
+    }
+    buffers_->toucher.submit([b = buffers_] {
+      for (auto* set : {&b->pending, &b->in_flight})
+        for (StagingBuffer& buffer : *set) std::memset(buffer.data(), 0, buffer.size());
+    });
+  } catch (...) {
+    delete buffers_;
+    throw;
+  }
+}
+
+StagingMemory::~StagingMemory() { delete buffers_; }
 
 // ---------------------------------------------------------------------------------------------
 struct SegmentWriter::Impl {
@@ -106,16 +191,44 @@ struct SegmentWriter::Impl {
   // into a chunked dataset costs a partial-chunk operation per chunk it touches, which is slow.
   // A staged chunk row is handed to `worker`, which writes it while the engine goes on; the next
   // chunk row is staged meanwhile (two buffers per dataset: staging, in flight).
-  std::vector<std::vector<unsigned char>> pending, in_flight;
+  std::vector<StagingBuffer> pending, in_flight;
   std::vector<std::int64_t> written;  // rows already handed to the file, per dataset
   std::int64_t pending_frames = 0, pending_samples = 0, frame_chunk = 1;
+  // The per-frame grain datasets of an uncompressed segment are staged in chunk order (chunk
+  // after chunk of a row, each frames x its block of grains x components, as the file stores
+  // it) and written a whole chunk at a time with H5Dwrite_chunk: HDF5 then neither gathers the
+  // row into chunks nor caches them (one copy of the data less on the writer thread).
+  std::vector<Layout> layout;  // per dataset
+  // The staging buffers are `memory`'s while the segment is open (`own` when none was given).
+  StagingMemory* memory = nullptr;
+  std::unique_ptr<StagingMemory> own;
   // Last member: destroyed (joined) first, while the datasets it writes to are still open.
-  SerialWorker worker;
+  SerialWorker worker{true};
 
-  std::size_t row_bytes(std::size_t k) const {
-    std::size_t b = H5Tget_size(specs[k].type);
-    for (hsize_t d : specs[k].inner) b *= d;
-    return b;
+  // Sizes come from `layout`, computed once: the engine's thread makes no HDF5 call while it
+  // stages. libhdf5 is built thread-safe here, with one global lock that the writer thread holds
+  // for a whole chunk row; a call as small as H5Tget_size then stalled the engine for 15-60 ms
+  // once per row (PERFORMANCE.md).
+  std::size_t row_bytes(std::size_t k) const { return layout[k].row_bytes; }
+  bool direct(std::size_t k) const { return layout[k].direct; }
+  // Dataset k's chunks, of a direct dataset: grains per chunk, bytes per grain and per chunk.
+  std::size_t block_grains(std::size_t k) const { return static_cast<std::size_t>(layout[k].chunk[1]); }
+  std::size_t grain_bytes(std::size_t k) const { return row_bytes(k) / specs[k].inner[0]; }
+  std::size_t chunk_bytes(std::size_t k) const {
+    return static_cast<std::size_t>(frame_chunk) * block_grains(k) * grain_bytes(k);
+  }
+  std::size_t blocks(std::size_t k) const {
+    return (static_cast<std::size_t>(specs[k].inner[0]) + block_grains(k) - 1) / block_grains(k);
+  }
+  // Stages the next frame of per-grain dataset k: fill(out, first, last) writes grains
+  // [first, last) row by row from `out`, once for the whole frame or once per chunk.
+  template <class Fill>
+  void stage_grains(std::size_t k, Fill&& fill) {
+    const std::size_t n = specs[k].inner[0];
+    if (!direct(k)) return fill(room(k, 1), std::size_t{0}, n);
+    const std::size_t g = block_grains(k), row = static_cast<std::size_t>(pending_frames) * g * grain_bytes(k);
+    for (std::size_t b = 0, first = 0; first < n; ++b, first += g)
+      fill(pending[k].data() + b * chunk_bytes(k) + row, first, std::min(n, first + g));
   }
   // Room for `rows` more rows of dataset k in its staging buffer.
   unsigned char* room(std::size_t k, std::int64_t rows) {
@@ -136,14 +249,17 @@ struct SegmentWriter::Impl {
     for (std::size_t k = 0; k < specs.size(); ++k) {
       if (specs[k].per_frame != frames) continue;
       in_flight[k].swap(pending[k]);
-      pending[k].clear();  // keeps the capacity: no fresh pages for the next chunk row
+      if (!direct(k)) pending[k].clear();  // keeps the capacity: no fresh pages for the next chunk row
       batch.emplace_back(k, written[k]);
       written[k] += rows;
     }
     (frames ? pending_frames : pending_samples) = 0;
     worker.submit([this, batch = std::move(batch), rows, frames] {
       h5::quiet_errors_in_this_thread();
-      for (const auto& [k, at] : batch) append(k, at, rows, in_flight[k].data());
+      for (const auto& [k, at] : batch) {
+        if (direct(k)) write_chunks(k, at, rows);
+        else append(k, at, rows, in_flight[k].data());
+      }
       if (frames) start_writeback();
     });
   }
@@ -162,12 +278,39 @@ struct SegmentWriter::Impl {
     throw std::logic_error("unknown store dataset " + p);
   }
 
+  std::vector<hsize_t> extend(std::size_t k, std::int64_t rows) {
+    const Spec& s = specs[k];
+    std::vector<hsize_t> dims{static_cast<hsize_t>(rows)};
+    dims.insert(dims.end(), s.inner.begin(), s.inner.end());
+    checked(H5Dset_extent(datasets[k].id(), dims.data()), "extend " + s.path, path, 0);
+    return dims;
+  }
+  // Writes the chunk row of in_flight[k] (a direct dataset) at row `at`, whose first `rows` frames
+  // are data: the frames after them (a segment's last, partial row) are zeroed, never read.
+  void write_chunks(std::size_t k, std::int64_t at, std::int64_t rows) {
+    const Spec& s = specs[k];
+    extend(k, at + rows);
+    const std::size_t bytes = chunk_bytes(k), used = static_cast<std::size_t>(rows) * block_grains(k) * grain_bytes(k);
+    std::vector<hsize_t> offset(s.inner.size() + 1, 0);
+    offset[0] = static_cast<hsize_t>(at);
+    const std::size_t n = specs[k].inner[0], g = block_grains(k), frame_bytes = g * grain_bytes(k);
+    for (std::size_t b = 0; b < blocks(k); ++b) {
+      unsigned char* data = in_flight[k].data() + b * bytes;
+      std::fill(data + used, data + bytes, 0);
+      // Past the last grain: zero from StagingMemory and never staged; zeroed again all the same,
+      // since a file must not depend on where its buffers have been.
+      if (const std::size_t real = std::min(g, n - b * g) * grain_bytes(k); real < frame_bytes)
+        for (std::size_t f = 0; f < static_cast<std::size_t>(rows); ++f)
+          std::fill(data + f * frame_bytes + real, data + (f + 1) * frame_bytes, 0);
+      offset[1] = static_cast<hsize_t>(b * block_grains(k));
+      checked(H5Dwrite_chunk(datasets[k].id(), H5P_DEFAULT, 0, offset.data(), bytes, data), "write a chunk of " + s.path,
+              path, 0);
+    }
+  }
   void append(std::size_t k, std::int64_t at, std::int64_t rows, const void* data) {
     const Spec& s = specs[k];
     const hid_t ds = datasets[k].id();
-    std::vector<hsize_t> dims{static_cast<hsize_t>(at + rows)};
-    dims.insert(dims.end(), s.inner.begin(), s.inner.end());
-    checked(H5Dset_extent(ds, dims.data()), "extend " + s.path, path, 0);
+    const std::vector<hsize_t> dims = extend(k, at + rows);
     h5::Handle space(checked(H5Dget_space(ds), "get space of " + s.path, path));
     std::vector<hsize_t> start(dims.size(), 0), count = dims;
     start[0] = static_cast<hsize_t>(at);
@@ -179,48 +322,37 @@ struct SegmentWriter::Impl {
   }
 };
 
-SegmentWriter::SegmentWriter(const fs::path& file, const StoreSchema& schema) : impl_(new Impl) {
+SegmentWriter::SegmentWriter(const fs::path& file, const StoreSchema& schema, StagingMemory* memory)
+    : impl_(new Impl) {
   try {
+    if (memory != nullptr && !(memory->schema() == schema))
+      throw std::logic_error("SegmentWriter: staging memory of another schema");
     impl_->path = file.string();
     impl_->file = h5::File::create(file);
     impl_->specs = store_specs(schema);
-    impl_->pending.resize(impl_->specs.size());
-    impl_->in_flight.resize(impl_->specs.size());
+    impl_->layout = layouts_of(impl_->specs, schema);
     impl_->written.assign(impl_->specs.size(), 0);
     impl_->frame_chunk = std::max<std::int64_t>(1, schema.frame_chunk);
-    const hsize_t frame_chunk = static_cast<hsize_t>(std::max<std::int64_t>(1, schema.frame_chunk));
-    for (const Spec& s : impl_->specs) {
-      std::vector<hsize_t> dims{0}, maxdims{H5S_UNLIMITED}, chunk{s.per_frame ? frame_chunk : 256};
-      hsize_t inner_elements = 1;
-      for (hsize_t d : s.inner) {
-        dims.push_back(d);
-        maxdims.push_back(d);
-        chunk.push_back(d);
-        inner_elements *= d;
-      }
-      // About 1 MiB chunks: time x (a block of grains) x components.
-      if (s.inner.size() >= 1 && s.inner[0] > 1 && s.per_frame) {
-        const hsize_t per_grain = inner_elements / s.inner[0] * 8;
-        const hsize_t grains = std::max<hsize_t>(1, (1u << 20) / (per_grain * frame_chunk));
-        chunk[1] = std::min(s.inner[0], grains);
-      } else if (s.inner.empty()) {
-        chunk[0] = std::max<hsize_t>(chunk[0], 1024);
-      }
-      h5::Handle space(checked(H5Screate_simple(static_cast<int>(dims.size()), dims.data(), maxdims.data()), "dataspace",
-                               impl_->path));
+    for (std::size_t k = 0; k < impl_->specs.size(); ++k) {
+      const Spec& s = impl_->specs[k];
+      const Layout& l = impl_->layout[k];
+      h5::Handle space(checked(H5Screate_simple(static_cast<int>(l.dims.size()), l.dims.data(), l.maxdims.data()),
+                               "dataspace", impl_->path));
       h5::Handle dcpl(H5Pcreate(H5P_DATASET_CREATE));
-      H5Pset_chunk(dcpl.id(), static_cast<int>(chunk.size()), chunk.data());
+      H5Pset_chunk(dcpl.id(), static_cast<int>(l.chunk.size()), l.chunk.data());
       if (schema.compress) {
         H5Pset_shuffle(dcpl.id());
         H5Pset_deflate(dcpl.id(), 1);
       }
-      // Chunk cache: every chunk one frame touches, so that appending never re-reads a chunk.
+      // Chunk cache: every chunk one frame touches, so that appending never re-reads a chunk;
+      // none for the direct datasets, whose writes bypass it.
       hsize_t chunk_bytes = 8;
-      for (hsize_t c : chunk) chunk_bytes *= c;
+      for (hsize_t c : l.chunk) chunk_bytes *= c;
       hsize_t chunks_per_row = 1;
-      for (std::size_t d = 1; d < chunk.size(); ++d) chunks_per_row *= (dims[d] + chunk[d] - 1) / chunk[d];
+      for (std::size_t d = 1; d < l.chunk.size(); ++d) chunks_per_row *= (l.dims[d] + l.chunk[d] - 1) / l.chunk[d];
       h5::Handle dapl(H5Pcreate(H5P_DATASET_ACCESS));
-      H5Pset_chunk_cache(dapl.id(), 12421, static_cast<std::size_t>((chunks_per_row + 1) * chunk_bytes), 1.0);
+      H5Pset_chunk_cache(dapl.id(), 12421, l.direct ? 0 : static_cast<std::size_t>((chunks_per_row + 1) * chunk_bytes),
+                         1.0);
       h5::Handle lcpl = link_plist();
       impl_->datasets.emplace_back(checked(
           H5Dcreate2(impl_->file.id(), s.path.c_str(), s.type, space.id(), lcpl.id(), dcpl.id(), dapl.id()),
@@ -228,39 +360,57 @@ SegmentWriter::SegmentWriter(const fs::path& file, const StoreSchema& schema) : 
     }
     for (const auto& [target, link] : shared_links())
       h5::hard_link(impl_->file, target, link);
-    // Whole chunk rows from the start: growing a staging buffer frame by frame would copy it
-    // again at each doubling.
-    for (std::size_t k = 0; k < impl_->specs.size(); ++k) {
-      const std::size_t rows = impl_->specs[k].per_frame ? static_cast<std::size_t>(impl_->frame_chunk) : 1024;
-      impl_->pending[k].reserve(rows * impl_->row_bytes(k));
-      impl_->in_flight[k].reserve(rows * impl_->row_bytes(k));
-    }
+    if (memory == nullptr) memory = (impl_->own = std::make_unique<StagingMemory>(schema)).get();
+    if (memory->buffers_->pending.empty()) throw std::logic_error("SegmentWriter: staging memory in use");
+    memory->buffers_->toucher.wait();  // its pages are in (at once, when it was made in time)
+    impl_->pending.swap(memory->buffers_->pending);
+    impl_->in_flight.swap(memory->buffers_->in_flight);
+    impl_->memory = memory;
+    for (std::size_t k = 0; k < impl_->specs.size(); ++k)
+      if (!impl_->direct(k)) impl_->pending[k].clear(), impl_->in_flight[k].clear();  // capacity kept
   } catch (...) {
     delete impl_;
     throw;
   }
 }
 
-SegmentWriter::~SegmentWriter() { delete impl_; }
+SegmentWriter::~SegmentWriter() {
+  if (impl_->memory != nullptr) {  // the buffers back to the memory, once no write uses them
+    try {
+      impl_->worker.wait();
+    } catch (...) {  // a failed write: the owner has been told or is failing already
+    }
+    impl_->pending.swap(impl_->memory->buffers_->pending);
+    impl_->in_flight.swap(impl_->memory->buffers_->in_flight);
+  }
+  delete impl_;
+}
 
 void SegmentWriter::append_frame(const Frame& f) {
   Impl& m = *impl_;
-  const std::size_t n = m.specs[m.find("/particles/bulk/position/value")].inner[0];
   m.stage(m.find("/particles/bulk/position/step"), 1, &f.step);
   m.stage(m.find("/particles/bulk/position/time"), 1, &f.time);
   m.stage(m.find("/particles/bulk/position/strain"), 1, &f.strain);
   // (x, y) pairs interleaved straight into the staging buffers.
   auto interleave = [&](const char* path, const auto* a, const auto* b) {
     using T = std::remove_cv_t<std::remove_pointer_t<decltype(a)>>;
-    T* out = reinterpret_cast<T*>(m.room(m.find(path), 1));
-    for (std::size_t k = 0; k < n; ++k) out[2 * k] = a[k], out[2 * k + 1] = b ? b[k] : T{};
+    m.stage_grains(m.find(path), [&](unsigned char* to, std::size_t first, std::size_t last) {
+      T* out = reinterpret_cast<T*>(to);
+      for (std::size_t k = first; k < last; ++k, out += 2) out[0] = a[k], out[1] = b ? b[k] : T{};
+    });
+  };
+  auto copy = [&](const char* path, const void* from) {
+    const std::size_t k = m.find(path), bytes = m.grain_bytes(k);
+    m.stage_grains(k, [&](unsigned char* to, std::size_t first, std::size_t last) {
+      std::memcpy(to, static_cast<const unsigned char*>(from) + first * bytes, (last - first) * bytes);
+    });
   };
   interleave("/particles/bulk/position/value", f.x, f.y);
   interleave("/particles/bulk/velocity/value", f.vx, f.vy);
-  m.stage(m.find("/particles/bulk/angular_velocity/value"), 1, f.w);
+  copy("/particles/bulk/angular_velocity/value", f.w);
   interleave("/particles/bulk/image/value", f.image, static_cast<const std::int32_t*>(nullptr));
-  m.stage(m.find("/particles/walls/position/value"), 1, &f.wall_position[0][0]);
-  m.stage(m.find("/particles/walls/velocity/value"), 1, &f.wall_velocity[0][0]);
+  copy("/particles/walls/position/value", &f.wall_position[0][0]);
+  copy("/particles/walls/velocity/value", &f.wall_velocity[0][0]);
   ++frames_;
   if (++m.pending_frames == m.frame_chunk) m.flush(true);
 }

@@ -25,6 +25,26 @@ struct StoreSchema {
   int profile_bins = 0;           // velocity profile bins per sample
   std::int64_t frame_chunk = 64;  // frames per chunk along time
   bool compress = false;          // deflate (level 1) with shuffle
+  bool operator==(const StoreSchema&) const = default;
+};
+
+// The staging memory of a run's segments (two chunk rows of every dataset), kept from one segment
+// to the next and faulted in by a background thread as soon as it is made. The first touch of a
+// fresh page costs 5-10 us on the VMs measured (docs/PERFORMANCE.md), 0.1-0.2 s for the 92 MB of
+// 3700 grains, which the engine otherwise pays while it stages its first frames.
+class StagingMemory {
+ public:
+  explicit StagingMemory(const StoreSchema& schema);
+  ~StagingMemory();
+  StagingMemory(const StagingMemory&) = delete;
+  StagingMemory& operator=(const StagingMemory&) = delete;
+  const StoreSchema& schema() const { return schema_; }
+
+ private:
+  friend class SegmentWriter;
+  struct Buffers;
+  StoreSchema schema_;
+  Buffers* buffers_;
 };
 
 // One frame of the bulk grains and the walls.
@@ -41,7 +61,9 @@ struct Frame {
 // sealed (the process died) is discarded on resume.
 class SegmentWriter {
  public:
-  SegmentWriter(const std::filesystem::path& file, const StoreSchema& schema);
+  // Stages into `memory` (of the same schema) while open, and leaves it to the next segment;
+  // without it, the writer makes its own.
+  SegmentWriter(const std::filesystem::path& file, const StoreSchema& schema, StagingMemory* memory = nullptr);
   ~SegmentWriter();
   SegmentWriter(const SegmentWriter&) = delete;
   SegmentWriter& operator=(const SegmentWriter&) = delete;

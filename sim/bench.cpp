@@ -93,6 +93,7 @@ BenchResult run_bench(const BenchOptions& o) {
     fs::create_directories(dir / kSegmentDir);
     fs::create_directories(dir / "checkpoints");
     RunStore store(dir, tiled, StoreCounters{}, -1);
+    store.prepare_staging(sim.state());  // as `sim run` does at the checkpoint before production
     std::int64_t frames = 0;
     r.seconds_without_storage = r.seconds_with_storage = r.seconds_in_storage = r.seconds_in_checkpoint =
         std::numeric_limits<double>::infinity();

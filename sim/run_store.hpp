@@ -71,6 +71,15 @@ class RunStore {
     save_checkpoint(dir_ / "checkpoints", c);
     checkpoint_step_ = s.protocol.step;
     write_index(s);
+    // The stage-end checkpoint after compaction knows the production's frames: the staging
+    // memory is faulted in during the pre-strain, not while the first frames are staged.
+    if (s.protocol.stage == Stage::kPreStrain || s.protocol.stage == Stage::kProduction) prepare_staging(s);
+  }
+  // Makes (or remakes, for another schema) the segments' staging memory; a background thread
+  // faults its pages in.
+  void prepare_staging(const SimState& s) {
+    const StoreSchema schema = schema_of(s);
+    if (!staging_ || !(staging_->schema() == schema)) staging_ = std::make_unique<StagingMemory>(schema);
   }
   // The step of the newest checkpoint this process wrote or resumed from (-1: none yet).
   std::int64_t checkpoint_step() const { return checkpoint_step_; }
@@ -137,8 +146,9 @@ class RunStore {
  private:
   void open_segment(const SimState& s) {
     if (writer_) return;
-    StoreSchema schema = schema_of(s);
-    writer_ = std::make_unique<SegmentWriter>(dir_ / segment_name(counters_.next_segment()), schema);
+    prepare_staging(s);
+    writer_ = std::make_unique<SegmentWriter>(dir_ / segment_name(counters_.next_segment()), staging_->schema(),
+                                              staging_.get());
   }
   StoreSchema schema_of(const SimState& s) const {
     StoreSchema schema;
@@ -177,6 +187,7 @@ class RunStore {
   Parameters params_;
   StoreCounters counters_;
   std::int64_t checkpoint_step_;
+  std::unique_ptr<StagingMemory> staging_;  // before writer_: outlives it
   std::unique_ptr<SegmentWriter> writer_;
 };
 

@@ -1,0 +1,186 @@
+// The trajectory store's write path (common/trajectory_store.cpp) against values known in advance:
+// every per-frame dataset, through trajectory.h5, with segments whose ends cut a chunk row,
+// several chunk columns with a partial last one, direct chunk writes (uncompressed) and HDF5's
+// own filtered writes (compressed) alike.
+#include <gtest/gtest.h>
+#include <hdf5.h>
+#include <unistd.h>
+
+#include <cmath>
+#include <cstdint>
+#include <filesystem>
+#include <vector>
+
+#include "h5.hpp"
+#include "trajectory_store.hpp"
+
+namespace granflow {
+namespace {
+
+namespace fs = std::filesystem;
+
+// A value for (dataset, frame, grain, component) that no other element has.
+double value(int dataset, std::int64_t frame, std::int64_t grain, int component) {
+  return dataset * 1e7 + static_cast<double>(frame) * 1e3 + static_cast<double>(grain) + 0.25 * component;
+}
+
+struct Store {
+  std::int64_t grains = 300;  // 256 + 44: two chunk columns at 256 frames per chunk
+  std::int64_t frame_chunk = 256;
+  std::vector<std::int64_t> segment_frames{600, 10};  // 2 rows + 88 frames; then 10 frames
+  bool compress = false;
+};
+
+std::vector<std::int32_t> read_int32_dataset(const h5::File& f, const std::string& path) {
+  h5::Handle ds(H5Dopen2(f.id(), path.c_str(), H5P_DEFAULT));
+  h5::Handle space(H5Dget_space(ds.id()));
+  std::vector<std::int32_t> v(static_cast<std::size_t>(H5Sget_simple_extent_npoints(space.id())));
+  EXPECT_GE(H5Dread(ds.id(), H5T_NATIVE_INT32, H5S_ALL, H5S_ALL, H5P_DEFAULT, v.data()), 0) << path;
+  return v;
+}
+
+void write_and_check(const fs::path& dir, const Store& s) {
+  fs::create_directories(dir / kSegmentDir);
+  StoreSchema schema;
+  schema.grains = s.grains;
+  schema.profile_bins = 4;
+  schema.frame_chunk = s.frame_chunk;
+  schema.compress = s.compress;
+  const std::size_t n = static_cast<std::size_t>(s.grains);
+  std::vector<double> x(n), y(n), vx(n), vy(n), w(n);
+  std::vector<std::int32_t> image(n);
+  std::vector<SegmentExtent> extents;
+  std::int64_t frame = 0;
+  for (std::size_t seg = 0; seg < s.segment_frames.size(); ++seg) {
+    SegmentWriter writer(dir / segment_name(static_cast<std::int64_t>(seg)), schema);
+    for (std::int64_t t = 0; t < s.segment_frames[seg]; ++t, ++frame) {
+      for (std::size_t i = 0; i < n; ++i) {
+        const auto g = static_cast<std::int64_t>(i);
+        x[i] = value(0, frame, g, 0), y[i] = value(0, frame, g, 1);
+        vx[i] = value(1, frame, g, 0), vy[i] = value(1, frame, g, 1);
+        w[i] = value(2, frame, g, 0);
+        image[i] = static_cast<std::int32_t>(frame * 1000 + g);
+      }
+      Frame f;
+      f.step = 7 * frame;
+      f.time = 0.5 * static_cast<double>(frame);
+      f.strain = 1e-3 * static_cast<double>(frame);
+      f.x = x.data(), f.y = y.data(), f.vx = vx.data(), f.vy = vy.data(), f.w = w.data(), f.image = image.data();
+      for (int wall = 0; wall < 2; ++wall)
+        for (int c = 0; c < 2; ++c) {
+          f.wall_position[wall][c] = value(3, frame, wall, c);
+          f.wall_velocity[wall][c] = value(4, frame, wall, c);
+        }
+      writer.append_frame(f);
+    }
+    writer.seal();
+    extents.push_back({writer.frames(), writer.samples()});
+  }
+  TrajectoryHeader h;
+  h.run_ini = "grains = 300\n";
+  h.parameter_hash = "0";
+  h.creator_version = "test";
+  h.lx = 10, h.ly_compacted = 10, h.time_step = 0.5;
+  h.diameters.assign(n, 1.0);
+  h.masses.assign(n, 1.0);
+  h.wall_diameters.assign(4, 1.0);
+  h.wall_offsets.assign(8, 0.0);
+  h.schema = schema;
+  write_trajectory_index(dir, h, extents);
+
+  const std::int64_t frames = frame;
+  const TrajectoryReader reader(dir);
+  ASSERT_EQ(reader.frames(), frames);
+  for (std::int64_t t = 0; t < frames; ++t) ASSERT_EQ(reader.frame_steps()[static_cast<std::size_t>(t)], 7 * t);
+  const h5::File f = h5::File::open_read(dir / kTrajectoryFile);
+  const auto whole = [&](const std::string& path, hsize_t rows, hsize_t components) {
+    return h5::read_block(f, path, {0, 0, 0}, {static_cast<hsize_t>(frames), rows, components});
+  };
+  struct Per {
+    const char* path;
+    int dataset;
+    hsize_t rows, components;
+  };
+  for (const Per& d : {Per{"/particles/bulk/position/value", 0, n, 2}, Per{"/particles/bulk/velocity/value", 1, n, 2},
+                       Per{"/particles/walls/position/value", 3, 2, 2}, Per{"/particles/walls/velocity/value", 4, 2, 2}}) {
+    const std::vector<double> v = whole(d.path, d.rows, d.components);
+    std::size_t wrong = 0, k = 0;
+    for (std::int64_t t = 0; t < frames; ++t)
+      for (hsize_t g = 0; g < d.rows; ++g)
+        for (hsize_t c = 0; c < d.components; ++c, ++k)
+          wrong += v[k] != value(d.dataset, t, static_cast<std::int64_t>(g), static_cast<int>(c));
+    EXPECT_EQ(wrong, 0u) << d.path;
+  }
+  const std::vector<double> omega =
+      h5::read_block(f, "/particles/bulk/angular_velocity/value", {0, 0}, {static_cast<hsize_t>(frames), n});
+  const std::vector<std::int32_t> images = read_int32_dataset(f, "/particles/bulk/image/value");
+  ASSERT_EQ(images.size(), static_cast<std::size_t>(frames) * n * 2);
+  std::size_t wrong_omega = 0, wrong_image = 0;
+  for (std::int64_t t = 0; t < frames; ++t)
+    for (std::size_t g = 0; g < n; ++g) {
+      const std::size_t k = static_cast<std::size_t>(t) * n + g;
+      wrong_omega += omega[k] != value(2, t, static_cast<std::int64_t>(g), 0);
+      wrong_image += images[2 * k] != t * 1000 + static_cast<std::int64_t>(g) || images[2 * k + 1] != 0;
+    }
+  EXPECT_EQ(wrong_omega, 0u);
+  EXPECT_EQ(wrong_image, 0u);
+  // The reader's one-grain series crosses both segments and all chunk rows of the last column.
+  const std::vector<double> series = reader.grain_velocity_series(s.grains - 1);
+  ASSERT_EQ(series.size(), static_cast<std::size_t>(2 * frames));
+  for (std::int64_t t = 0; t < frames; ++t) {
+    EXPECT_EQ(series[2 * t], value(1, t, s.grains - 1, 0)) << t;
+    EXPECT_EQ(series[2 * t + 1], value(1, t, s.grains - 1, 1)) << t;
+  }
+}
+
+class TrajectoryStore : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = fs::temp_directory_path() / ("granflow-store-" + std::to_string(::getpid()) + "-" +
+                                        ::testing::UnitTest::GetInstance()->current_test_info()->name());
+    fs::remove_all(dir_);
+  }
+  void TearDown() override { fs::remove_all(dir_); }
+  fs::path dir_;
+};
+
+TEST_F(TrajectoryStore, DirectChunkWritesReadBackExactly) {
+  write_and_check(dir_, Store{});
+  // The segment holds whole chunks: 3 chunk rows x 2 columns of 256 x 256 x 2 doubles.
+  const h5::File seg = h5::File::open_read(dir_ / segment_name(0));
+  h5::Handle ds(H5Dopen2(seg.id(), "/particles/bulk/position/value", H5P_DEFAULT));
+  EXPECT_EQ(H5Dget_storage_size(ds.id()), 6u * 256 * 256 * 2 * 8);
+  // The last chunk (frames 512..599 of 768, grains 256..299 of 512) holds zeros, not leftover
+  // memory, past the data: the staging buffers are not zeroed when allocated.
+  std::vector<double> chunk(256 * 256 * 2, -1.0);
+  const hsize_t offset[3] = {512, 256, 0};
+  std::uint32_t filters = 0;
+  ASSERT_GE(H5Dread_chunk(ds.id(), H5P_DEFAULT, offset, &filters, chunk.data()), 0);
+  std::size_t data = 0, zeros = 0;
+  for (std::size_t f = 0; f < 256; ++f)
+    for (std::size_t g = 0; g < 256; ++g)
+      for (int c = 0; c < 2; ++c) {
+        const double v = chunk[(f * 256 + g) * 2 + c];
+        if (f < 88 && g < 44) data += v == value(0, 512 + static_cast<std::int64_t>(f), 256 + static_cast<std::int64_t>(g), c);
+        else zeros += v == 0.0 && !std::signbit(v);
+      }
+  EXPECT_EQ(data, 88u * 44 * 2);
+  EXPECT_EQ(zeros, 256u * 256 * 2 - 88u * 44 * 2);
+}
+
+TEST_F(TrajectoryStore, CompressedWritesReadBackExactly) {
+  Store s;
+  s.compress = true;
+  write_and_check(dir_, s);
+}
+
+TEST_F(TrajectoryStore, FewGrainsAndOneFrameSegments) {
+  Store s;
+  s.grains = 3;
+  s.frame_chunk = 4;
+  s.segment_frames = {1, 4, 9, 1};
+  write_and_check(dir_, s);
+}
+
+}  // namespace
+}  // namespace granflow
