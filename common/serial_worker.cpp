@@ -1,8 +1,5 @@
 #include "serial_worker.hpp"
 
-#include <pthread.h>
-#include <sched.h>
-
 #include <utility>
 
 namespace granflow {
@@ -38,10 +35,6 @@ void SerialWorker::submit(std::function<void()> job) {
 }
 
 void SerialWorker::loop() {
-  if (background_) {
-    const sched_param none{};
-    pthread_setschedparam(pthread_self(), SCHED_IDLE, &none);  // advisory: on failure it runs at normal priority
-  }
   std::unique_lock lock(mutex_);
   for (;;) {
     changed_.wait(lock, [&] { return busy_ || stop_; });

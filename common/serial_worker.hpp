@@ -13,10 +13,7 @@ namespace granflow {
 
 class SerialWorker {
  public:
-  // background: the thread runs under SCHED_IDLE, so that it never preempts the engine's threads
-  // and runs on a core they leave idle. Woken at normal priority, it was put on the engine's own
-  // core by the scheduler and stalled the engine for 20-150 ms per chunk row (PERFORMANCE.md).
-  explicit SerialWorker(bool background = false) : background_(background) {}
+  SerialWorker() = default;
   // Waits for the running job; a failure nobody waited for is dropped (the owner is failing anyway).
   ~SerialWorker();
   SerialWorker(const SerialWorker&) = delete;
@@ -35,7 +32,6 @@ class SerialWorker {
   std::condition_variable changed_;
   std::function<void()> job_;
   bool busy_ = false, stop_ = false;
-  const bool background_;
   std::exception_ptr error_;
   std::thread thread_;  // started by the first submit()
 };

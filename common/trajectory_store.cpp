@@ -4,6 +4,7 @@
 #include <fmt/format.h>
 
 #include <algorithm>
+#include <cerrno>
 #include <cmath>
 #include <cstring>
 #include <limits>
@@ -159,7 +160,7 @@ using StagingBuffer = std::vector<unsigned char, Uninitialized<unsigned char>>;
 // ---------------------------------------------------------------------------------------------
 struct StagingMemory::Buffers {
   std::vector<StagingBuffer> pending, in_flight;  // per dataset, staging_bytes each
-  SerialWorker toucher{true};                     // faults the pages in; last member: joined first
+  SerialWorker toucher;  // faults the pages in; last member: joined first
 };
 
 StagingMemory::StagingMemory(const StoreSchema& schema) : schema_(schema), buffers_(new Buffers) {
@@ -180,6 +181,9 @@ StagingMemory::StagingMemory(const StoreSchema& schema) : schema_(schema), buffe
 
 StagingMemory::~StagingMemory() { delete buffers_; }
 
+// Frames of the direct datasets handed to the writer thread at a time (2.8 MB for 3700 grains).
+constexpr std::int64_t kHandOffFrames = 16;
+
 // ---------------------------------------------------------------------------------------------
 struct SegmentWriter::Impl {
   std::string path;
@@ -194,16 +198,21 @@ struct SegmentWriter::Impl {
   std::vector<StagingBuffer> pending, in_flight;
   std::vector<std::int64_t> written;  // rows already handed to the file, per dataset
   std::int64_t pending_frames = 0, pending_samples = 0, frame_chunk = 1;
-  // The per-frame grain datasets of an uncompressed segment are staged in chunk order (chunk
+  // The per-grain datasets of an uncompressed segment ("direct") are staged in chunk order (chunk
   // after chunk of a row, each frames x its block of grains x components, as the file stores
-  // it) and written a whole chunk at a time with H5Dwrite_chunk: HDF5 then neither gathers the
-  // row into chunks nor caches them (one copy of the data less on the writer thread).
+  // it) and written kHandOffFrames frames at a time into their chunks' places (write_frames): no
+  // gather or chunk cache in HDF5, and at a seal only the last few frames are left to write.
   std::vector<Layout> layout;  // per dataset
+  bool any_direct = false;
+  std::int64_t handed_frames = 0;  // of the current chunk row, handed to the worker (direct datasets)
+  // File addresses of the chunks of the row last written (per direct dataset; worker thread only).
+  std::vector<std::vector<haddr_t>> chunk_address;
+  std::vector<std::int64_t> address_row;
   // The staging buffers are `memory`'s while the segment is open (`own` when none was given).
   StagingMemory* memory = nullptr;
   std::unique_ptr<StagingMemory> own;
   // Last member: destroyed (joined) first, while the datasets it writes to are still open.
-  SerialWorker worker{true};
+  SerialWorker worker;
 
   // Sizes come from `layout`, computed once: the engine's thread makes no HDF5 call while it
   // stages. libhdf5 is built thread-safe here, with one global lock that the writer thread holds
@@ -240,36 +249,79 @@ struct SegmentWriter::Impl {
     const auto* p = static_cast<const unsigned char*>(data);
     std::copy(p, p + static_cast<std::size_t>(rows) * row_bytes(k), room(k, rows));
   }
-  // Hands the staged frames (or samples) to the worker, once it has written the previous batch.
-  void flush(bool frames) {
-    const std::int64_t rows = frames ? pending_frames : pending_samples;
-    if (rows == 0) return;
-    worker.wait();  // the in-flight buffers are free again (rethrows a failed write)
-    std::vector<std::pair<std::size_t, std::int64_t>> batch;  // (dataset, first row)
-    for (std::size_t k = 0; k < specs.size(); ++k) {
-      if (specs[k].per_frame != frames) continue;
-      in_flight[k].swap(pending[k]);
-      if (!direct(k)) pending[k].clear();  // keeps the capacity: no fresh pages for the next chunk row
-      batch.emplace_back(k, written[k]);
-      written[k] += rows;
-    }
-    (frames ? pending_frames : pending_samples) = 0;
-    worker.submit([this, batch = std::move(batch), rows, frames] {
+  // One dataset's part of a hand-off to the worker: rows [from, to) of the chunk row that starts
+  // at row `at` (direct datasets), or rows `at` to `at + to` (the others, from = 0), from `data`.
+  struct Piece {
+    std::size_t k;
+    std::int64_t at, from, to;
+    const unsigned char* data;
+  };
+  void hand_off(std::vector<Piece> pieces, bool frames) {
+    worker.submit([this, pieces = std::move(pieces), frames] {
       h5::quiet_errors_in_this_thread();
-      for (const auto& [k, at] : batch) {
-        if (direct(k)) write_chunks(k, at, rows);
-        else append(k, at, rows, in_flight[k].data());
+      bool cached = false;
+      for (const Piece& p : pieces) {
+        if (direct(p.k)) write_frames(p.k, p.at, p.from, p.to, p.data);
+        else append(p.k, p.at, p.to, p.data), cached = true;
       }
-      if (frames) start_writeback();
+      if (frames) make_durable(cached);
     });
   }
-  // Hands the frames written so far to the kernel and starts their writeback to disk without
-  // waiting, so that the fsync when the segment is sealed finds little left to write.
-  void start_writeback() {
-    file.flush();
+  // Hands the direct datasets' frames staged since the last hand-off to the worker, once it is
+  // done with the previous one; at the end of a chunk row (or of the segment) also the other
+  // per-frame datasets' rows, and the staging buffers change places.
+  void hand_frames(bool row_done) {
+    const std::int64_t from = handed_frames, to = pending_frames;
+    if (!row_done && (!any_direct || to == from)) return;
+    worker.wait();  // the in-flight buffers are free again (rethrows a failed write)
+    std::vector<Piece> pieces;
+    for (std::size_t k = 0; k < specs.size(); ++k) {
+      if (!specs[k].per_frame) continue;
+      if (direct(k)) {
+        if (to > from) pieces.push_back({k, written[k] - from, from, to, pending[k].data()});
+        written[k] += to - from;
+        if (row_done) in_flight[k].swap(pending[k]);  // the data pointer handed over stays valid
+      } else if (row_done && to > 0) {
+        in_flight[k].swap(pending[k]);
+        pending[k].clear();  // keeps the capacity: no fresh pages for the next chunk row
+        pieces.push_back({k, written[k], 0, to, in_flight[k].data()});
+        written[k] += to;
+      }
+    }
+    handed_frames = row_done ? 0 : to;
+    if (row_done) pending_frames = 0;
+    if (!pieces.empty()) hand_off(std::move(pieces), true);
+  }
+  // Hands the staged samples to the worker, once it is done with the previous hand-off.
+  void hand_samples() {
+    if (pending_samples == 0) return;
+    worker.wait();
+    std::vector<Piece> pieces;
+    for (std::size_t k = 0; k < specs.size(); ++k) {
+      if (specs[k].per_frame) continue;
+      in_flight[k].swap(pending[k]);
+      pending[k].clear();
+      pieces.push_back({k, written[k], 0, pending_samples, in_flight[k].data()});
+      written[k] += pending_samples;
+    }
+    pending_samples = 0;
+    hand_off(std::move(pieces), false);
+  }
+  // Makes the frames written so far durable, on the writer thread, so that the fsync when the
+  // segment is sealed finds little left: on the VMs measured the host buffers what the guest
+  // writes, and a flush then costs in proportion to all the data since the last one (the seal's
+  // fsync took 35-90 ms after 107 MB handed over with sync_file_range's writeback alone).
+  // `cached`: HDF5's chunk cache holds rows too (the datasets that are not direct).
+  void make_durable(bool cached) {
+    if (cached) file.flush();
+    if (::fdatasync(vfd()) != 0)
+      throw IoError(fmt::format("cannot sync '{}': {}", path, std::strerror(errno)));
+  }
+  int vfd() const {
     void* handle = nullptr;
-    if (H5Fget_vfd_handle(file.id(), H5P_DEFAULT, &handle) >= 0 && handle != nullptr)
-      ::sync_file_range(*static_cast<int*>(handle), 0, 0, SYNC_FILE_RANGE_WRITE);  // advisory: the seal's fsync is checked
+    if (H5Fget_vfd_handle(file.id(), H5P_DEFAULT, &handle) < 0 || handle == nullptr)
+      throw IoError(fmt::format("HDF5: no file descriptor for '{}'", path));
+    return *static_cast<int*>(handle);
   }
 
   std::size_t find(const std::string& p) const {
@@ -285,26 +337,42 @@ struct SegmentWriter::Impl {
     checked(H5Dset_extent(datasets[k].id(), dims.data()), "extend " + s.path, path, 0);
     return dims;
   }
-  // Writes the chunk row of in_flight[k] (a direct dataset) at row `at`, whose first `rows` frames
-  // are data: the frames after them (a segment's last, partial row) are zeroed, never read.
-  void write_chunks(std::size_t k, std::int64_t at, std::int64_t rows) {
+  // Writes frames [from, to) of the chunk row at frame `row` of direct dataset k, from its
+  // chunk-ordered staging buffer, straight into the chunks' places in the file: the chunks are
+  // allocated (never filled) when the extent first reaches their row, so a frame's slice of each
+  // chunk has a fixed place, no chunk is written twice, and staged frames reach the kernel
+  // kHandOffFrames frames later instead of a whole chunk row later (what the seal then waits for).
+  void write_frames(std::size_t k, std::int64_t row, std::int64_t from, std::int64_t to, const unsigned char* data) {
     const Spec& s = specs[k];
-    extend(k, at + rows);
-    const std::size_t bytes = chunk_bytes(k), used = static_cast<std::size_t>(rows) * block_grains(k) * grain_bytes(k);
-    std::vector<hsize_t> offset(s.inner.size() + 1, 0);
-    offset[0] = static_cast<hsize_t>(at);
-    const std::size_t n = specs[k].inner[0], g = block_grains(k), frame_bytes = g * grain_bytes(k);
-    for (std::size_t b = 0; b < blocks(k); ++b) {
-      unsigned char* data = in_flight[k].data() + b * bytes;
-      std::fill(data + used, data + bytes, 0);
-      // Past the last grain: zero from StagingMemory and never staged; zeroed again all the same,
-      // since a file must not depend on where its buffers have been.
-      if (const std::size_t real = std::min(g, n - b * g) * grain_bytes(k); real < frame_bytes)
-        for (std::size_t f = 0; f < static_cast<std::size_t>(rows); ++f)
-          std::fill(data + f * frame_bytes + real, data + (f + 1) * frame_bytes, 0);
-      offset[1] = static_cast<hsize_t>(b * block_grains(k));
-      checked(H5Dwrite_chunk(datasets[k].id(), H5P_DEFAULT, 0, offset.data(), bytes, data), "write a chunk of " + s.path,
-              path, 0);
+    extend(k, row + to);
+    std::vector<haddr_t>& address = chunk_address[k];
+    if (address_row[k] != row) {
+      address.assign(blocks(k), HADDR_UNDEF);
+      std::vector<hsize_t> offset(s.inner.size() + 1, 0);
+      offset[0] = static_cast<hsize_t>(row);
+      for (std::size_t b = 0; b < blocks(k); ++b) {
+        offset[1] = static_cast<hsize_t>(b * block_grains(k));
+        unsigned filters = 0;
+        hsize_t size = 0;
+        checked(H5Dget_chunk_info_by_coord(datasets[k].id(), offset.data(), &filters, &address[b], &size),
+                "locate a chunk of " + s.path, path, 0);
+        if (address[b] == HADDR_UNDEF || size != chunk_bytes(k))
+          throw IoError(fmt::format("HDF5: a chunk of {} in '{}' was not allocated as expected", s.path, path));
+      }
+      address_row[k] = row;
+    }
+    const std::size_t frame_bytes = block_grains(k) * grain_bytes(k);
+    const auto first = static_cast<std::size_t>(from), count = static_cast<std::size_t>(to - from);
+    for (std::size_t b = 0; b < blocks(k); ++b)
+      write_at(data + b * chunk_bytes(k) + first * frame_bytes, count * frame_bytes, address[b] + first * frame_bytes);
+  }
+  void write_at(const unsigned char* p, std::size_t n, haddr_t at) {
+    const int fd = vfd();
+    while (n > 0) {
+      const ssize_t w = ::pwrite(fd, p, n, static_cast<off_t>(at));
+      if (w < 0 && errno == EINTR) continue;
+      if (w < 0) throw IoError(fmt::format("cannot write '{}': {}", path, std::strerror(errno)));
+      p += w, n -= static_cast<std::size_t>(w), at += static_cast<haddr_t>(w);
     }
   }
   void append(std::size_t k, std::int64_t at, std::int64_t rows, const void* data) {
@@ -331,6 +399,9 @@ SegmentWriter::SegmentWriter(const fs::path& file, const StoreSchema& schema, St
     impl_->file = h5::File::create(file);
     impl_->specs = store_specs(schema);
     impl_->layout = layouts_of(impl_->specs, schema);
+    for (const Layout& l : impl_->layout) impl_->any_direct = impl_->any_direct || l.direct;
+    impl_->chunk_address.resize(impl_->specs.size());
+    impl_->address_row.assign(impl_->specs.size(), -1);
     impl_->written.assign(impl_->specs.size(), 0);
     impl_->frame_chunk = std::max<std::int64_t>(1, schema.frame_chunk);
     for (std::size_t k = 0; k < impl_->specs.size(); ++k) {
@@ -343,6 +414,10 @@ SegmentWriter::SegmentWriter(const fs::path& file, const StoreSchema& schema, St
       if (schema.compress) {
         H5Pset_shuffle(dcpl.id());
         H5Pset_deflate(dcpl.id(), 1);
+      }
+      if (l.direct) {  // the chunks get their place in the file when the extent reaches them (write_frames)
+        H5Pset_alloc_time(dcpl.id(), H5D_ALLOC_TIME_EARLY);
+        H5Pset_fill_time(dcpl.id(), H5D_FILL_TIME_NEVER);
       }
       // Chunk cache: every chunk one frame touches, so that appending never re-reads a chunk;
       // none for the direct datasets, whose writes bypass it.
@@ -412,7 +487,8 @@ void SegmentWriter::append_frame(const Frame& f) {
   copy("/particles/walls/position/value", &f.wall_position[0][0]);
   copy("/particles/walls/velocity/value", &f.wall_velocity[0][0]);
   ++frames_;
-  if (++m.pending_frames == m.frame_chunk) m.flush(true);
+  if (++m.pending_frames == m.frame_chunk) m.hand_frames(true);
+  else if (m.pending_frames - m.handed_frames >= kHandOffFrames) m.hand_frames(false);
 }
 
 void SegmentWriter::append_samples(const ObservableSeries& series, std::size_t from) {
@@ -429,14 +505,14 @@ void SegmentWriter::append_samples(const ObservableSeries& series, std::size_t f
           series.velocity_profile.data() + from * static_cast<std::size_t>(series.profile_bins));
   samples_ += rows;
   m.pending_samples += rows;
-  if (m.pending_samples >= 1024) m.flush(false);
+  if (m.pending_samples >= 1024) m.hand_samples();
 }
 
 void SegmentWriter::seal() {
   Impl& m = *impl_;
   if (m.sealed) return;
-  m.flush(true);
-  m.flush(false);
+  m.hand_frames(true);
+  m.hand_samples();
   m.worker.wait();  // every row is in the file (rethrows a failed write)
   // Flush (checked) while the datasets are open: closing a dataset writes its cached chunks
   // without reporting a failure, so nothing may be left for the closes to write.

@@ -2,8 +2,6 @@
 // one at a time, and a failure reaches the owner instead of being lost.
 #include <gtest/gtest.h>
 
-#include <sched.h>
-
 #include <atomic>
 #include <chrono>
 #include <stdexcept>
@@ -74,23 +72,6 @@ TEST(SerialWorker, DestructionWaitsForTheRunningJobAndDoesNotThrow) {
   }
   EXPECT_TRUE(done.load());
   SerialWorker unused;  // never started: nothing to join
-}
-
-}  // namespace
-}  // namespace granflow
-
-namespace granflow {
-namespace {
-
-TEST(SerialWorker, ABackgroundWorkerRunsAtIdlePriority) {
-  int background_policy = -1, normal_policy = -1;
-  {
-    SerialWorker background(true), normal;
-    background.submit([&] { background_policy = sched_getscheduler(0); });
-    normal.submit([&] { normal_policy = sched_getscheduler(0); });
-  }
-  EXPECT_EQ(background_policy, SCHED_IDLE);
-  EXPECT_EQ(normal_policy, SCHED_OTHER);
 }
 
 }  // namespace

@@ -1,7 +1,8 @@
 // The trajectory store's write path (common/trajectory_store.cpp) against values known in advance:
 // every per-frame dataset, through trajectory.h5, with segments whose ends cut a chunk row,
-// several chunk columns with a partial last one, direct chunk writes (uncompressed) and HDF5's
-// own filtered writes (compressed) alike.
+// several chunk columns with a partial last one, the direct writes into the chunks' places
+// (uncompressed, handed over every 16 frames) and HDF5's own filtered writes (compressed) alike,
+// with staging memory of the writer's own or passed from one segment to the next.
 #include <gtest/gtest.h>
 #include <hdf5.h>
 #include <unistd.h>
@@ -29,6 +30,7 @@ struct Store {
   std::int64_t frame_chunk = 256;
   std::vector<std::int64_t> segment_frames{600, 10};  // 2 rows + 88 frames; then 10 frames
   bool compress = false;
+  bool shared_memory = false;  // one StagingMemory for all segments, as RunStore does
 };
 
 std::vector<std::int32_t> read_int32_dataset(const h5::File& f, const std::string& path) {
@@ -51,8 +53,10 @@ void write_and_check(const fs::path& dir, const Store& s) {
   std::vector<std::int32_t> image(n);
   std::vector<SegmentExtent> extents;
   std::int64_t frame = 0;
+  StagingMemory memory(schema);
   for (std::size_t seg = 0; seg < s.segment_frames.size(); ++seg) {
-    SegmentWriter writer(dir / segment_name(static_cast<std::int64_t>(seg)), schema);
+    SegmentWriter writer(dir / segment_name(static_cast<std::int64_t>(seg)), schema,
+                         s.shared_memory ? &memory : nullptr);
     for (std::int64_t t = 0; t < s.segment_frames[seg]; ++t, ++frame) {
       for (std::size_t i = 0; i < n; ++i) {
         const auto g = static_cast<std::int64_t>(i);
@@ -150,8 +154,8 @@ TEST_F(TrajectoryStore, DirectChunkWritesReadBackExactly) {
   const h5::File seg = h5::File::open_read(dir_ / segment_name(0));
   h5::Handle ds(H5Dopen2(seg.id(), "/particles/bulk/position/value", H5P_DEFAULT));
   EXPECT_EQ(H5Dget_storage_size(ds.id()), 6u * 256 * 256 * 2 * 8);
-  // The last chunk (frames 512..599 of 768, grains 256..299 of 512) holds zeros, not leftover
-  // memory, past the data: the staging buffers are not zeroed when allocated.
+  // The last chunk (frames 512..599 of 768, grains 256..299 of 512): past the data, file space
+  // that was never written (zeros), not what the staging buffers held before.
   std::vector<double> chunk(256 * 256 * 2, -1.0);
   const hsize_t offset[3] = {512, 256, 0};
   std::uint32_t filters = 0;
@@ -168,9 +172,17 @@ TEST_F(TrajectoryStore, DirectChunkWritesReadBackExactly) {
   EXPECT_EQ(zeros, 256u * 256 * 2 - 88u * 44 * 2);
 }
 
+TEST_F(TrajectoryStore, StagingMemoryPassedToTheNextSegmentLeavesNothingBehind) {
+  Store s;
+  s.shared_memory = true;
+  s.segment_frames = {600, 10, 300};  // the later segments stage over the earlier's frames
+  write_and_check(dir_, s);
+}
+
 TEST_F(TrajectoryStore, CompressedWritesReadBackExactly) {
   Store s;
   s.compress = true;
+  s.shared_memory = true;
   write_and_check(dir_, s);
 }
 
