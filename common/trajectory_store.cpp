@@ -15,6 +15,10 @@
 #include "run_directory.hpp"
 #include "serial_worker.hpp"
 
+#ifdef _OPENMP
+#include <omp.h>
+#endif
+
 namespace fs = std::filesystem;
 
 namespace granflow {
@@ -181,8 +185,10 @@ StagingMemory::StagingMemory(const StoreSchema& schema) : schema_(schema), buffe
 
 StagingMemory::~StagingMemory() { delete buffers_; }
 
-// Frames of the direct datasets handed to the writer thread at a time (2.8 MB for 3700 grains).
-constexpr std::int64_t kHandOffFrames = 16;
+// The direct datasets' frames are handed to the writer thread about this many bytes at a time
+// (16 frames of 3700 grains): each hand-off ends in an fdatasync, which a slow file system may
+// make long, so it is sized in bytes rather than frames.
+constexpr std::size_t kHandOffBytes = 3u << 20;
 
 // ---------------------------------------------------------------------------------------------
 struct SegmentWriter::Impl {
@@ -200,11 +206,12 @@ struct SegmentWriter::Impl {
   std::int64_t pending_frames = 0, pending_samples = 0, frame_chunk = 1;
   // The per-grain datasets of an uncompressed segment ("direct") are staged in chunk order (chunk
   // after chunk of a row, each frames x its block of grains x components, as the file stores
-  // it) and written kHandOffFrames frames at a time into their chunks' places (write_frames): no
+  // it) and written about kHandOffBytes at a time into their chunks' places (write_frames): no
   // gather or chunk cache in HDF5, and at a seal only the last few frames are left to write.
   std::vector<Layout> layout;  // per dataset
   bool any_direct = false;
   std::int64_t handed_frames = 0;  // of the current chunk row, handed to the worker (direct datasets)
+  std::int64_t hand_off_frames = 1;  // frames per hand-off: about kHandOffBytes
   // File addresses of the chunks of the row last written (per direct dataset; worker thread only).
   std::vector<std::vector<haddr_t>> chunk_address;
   std::vector<std::int64_t> address_row;
@@ -229,15 +236,17 @@ struct SegmentWriter::Impl {
   std::size_t blocks(std::size_t k) const {
     return (static_cast<std::size_t>(specs[k].inner[0]) + block_grains(k) - 1) / block_grains(k);
   }
-  // Stages the next frame of per-grain dataset k: fill(out, first, last) writes grains
-  // [first, last) row by row from `out`, once for the whole frame or once per chunk.
+  // Stages grains [lo, hi) of the next frame of per-grain dataset k: fill(out, first, last)
+  // writes grains [first, last) row by row from `out`, once per chunk they fall in (a direct
+  // dataset), or all grains at once into a buffer grown by a frame (lo = 0, hi = all only).
   template <class Fill>
-  void stage_grains(std::size_t k, Fill&& fill) {
-    const std::size_t n = specs[k].inner[0];
-    if (!direct(k)) return fill(room(k, 1), std::size_t{0}, n);
-    const std::size_t g = block_grains(k), row = static_cast<std::size_t>(pending_frames) * g * grain_bytes(k);
-    for (std::size_t b = 0, first = 0; first < n; ++b, first += g)
-      fill(pending[k].data() + b * chunk_bytes(k) + row, first, std::min(n, first + g));
+  void stage_grains(std::size_t k, std::size_t lo, std::size_t hi, Fill&& fill) {
+    if (!direct(k)) return fill(room(k, 1), lo, hi);
+    const std::size_t g = block_grains(k), gb = grain_bytes(k), row = static_cast<std::size_t>(pending_frames) * g * gb;
+    for (std::size_t b = lo / g; b * g < hi; ++b) {
+      const std::size_t first = std::max(lo, b * g), last = std::min(hi, (b + 1) * g);
+      fill(pending[k].data() + b * chunk_bytes(k) + row + (first - b * g) * gb, first, last);
+    }
   }
   // Room for `rows` more rows of dataset k in its staging buffer.
   unsigned char* room(std::size_t k, std::int64_t rows) {
@@ -341,7 +350,7 @@ struct SegmentWriter::Impl {
   // chunk-ordered staging buffer, straight into the chunks' places in the file: the chunks are
   // allocated (never filled) when the extent first reaches their row, so a frame's slice of each
   // chunk has a fixed place, no chunk is written twice, and staged frames reach the kernel
-  // kHandOffFrames frames later instead of a whole chunk row later (what the seal then waits for).
+  // a few frames later instead of a whole chunk row later (what the seal then waits for).
   void write_frames(std::size_t k, std::int64_t row, std::int64_t from, std::int64_t to, const unsigned char* data) {
     const Spec& s = specs[k];
     extend(k, row + to);
@@ -399,7 +408,12 @@ SegmentWriter::SegmentWriter(const fs::path& file, const StoreSchema& schema, St
     impl_->file = h5::File::create(file);
     impl_->specs = store_specs(schema);
     impl_->layout = layouts_of(impl_->specs, schema);
-    for (const Layout& l : impl_->layout) impl_->any_direct = impl_->any_direct || l.direct;
+    std::size_t frame_bytes = 0;
+    for (const Layout& l : impl_->layout) {
+      impl_->any_direct = impl_->any_direct || l.direct;
+      if (l.direct) frame_bytes += l.row_bytes;
+    }
+    impl_->hand_off_frames = static_cast<std::int64_t>(std::max<std::size_t>(1, kHandOffBytes / std::max<std::size_t>(1, frame_bytes)));
     impl_->chunk_address.resize(impl_->specs.size());
     impl_->address_row.assign(impl_->specs.size(), -1);
     impl_->written.assign(impl_->specs.size(), 0);
@@ -466,29 +480,51 @@ void SegmentWriter::append_frame(const Frame& f) {
   m.stage(m.find("/particles/bulk/position/step"), 1, &f.step);
   m.stage(m.find("/particles/bulk/position/time"), 1, &f.time);
   m.stage(m.find("/particles/bulk/position/strain"), 1, &f.strain);
+  const std::size_t position = m.find("/particles/bulk/position/value"), velocity = m.find("/particles/bulk/velocity/value"),
+                    omega = m.find("/particles/bulk/angular_velocity/value"), image = m.find("/particles/bulk/image/value");
   // (x, y) pairs interleaved straight into the staging buffers.
-  auto interleave = [&](const char* path, const auto* a, const auto* b) {
+  auto interleave = [&](std::size_t k, const auto* a, const auto* b, std::size_t lo, std::size_t hi) {
     using T = std::remove_cv_t<std::remove_pointer_t<decltype(a)>>;
-    m.stage_grains(m.find(path), [&](unsigned char* to, std::size_t first, std::size_t last) {
+    m.stage_grains(k, lo, hi, [&](unsigned char* to, std::size_t first, std::size_t last) {
       T* out = reinterpret_cast<T*>(to);
-      for (std::size_t k = first; k < last; ++k, out += 2) out[0] = a[k], out[1] = b ? b[k] : T{};
+      for (std::size_t q = first; q < last; ++q, out += 2) out[0] = a[q], out[1] = b ? b[q] : T{};
     });
   };
-  auto copy = [&](const char* path, const void* from) {
-    const std::size_t k = m.find(path), bytes = m.grain_bytes(k);
-    m.stage_grains(k, [&](unsigned char* to, std::size_t first, std::size_t last) {
+  auto copy = [&](std::size_t k, const void* from, std::size_t lo, std::size_t hi) {
+    const std::size_t bytes = m.grain_bytes(k);
+    m.stage_grains(k, lo, hi, [&](unsigned char* to, std::size_t first, std::size_t last) {
       std::memcpy(to, static_cast<const unsigned char*>(from) + first * bytes, (last - first) * bytes);
     });
   };
-  interleave("/particles/bulk/position/value", f.x, f.y);
-  interleave("/particles/bulk/velocity/value", f.vx, f.vy);
-  copy("/particles/bulk/angular_velocity/value", f.w);
-  interleave("/particles/bulk/image/value", f.image, static_cast<const std::int32_t*>(nullptr));
-  copy("/particles/walls/position/value", &f.wall_position[0][0]);
-  copy("/particles/walls/velocity/value", &f.wall_velocity[0][0]);
+  auto bulk = [&](std::size_t lo, std::size_t hi) {
+    interleave(position, f.x, f.y, lo, hi);
+    interleave(velocity, f.vx, f.vy, lo, hi);
+    copy(omega, f.w, lo, hi);
+    interleave(image, f.image, static_cast<const std::int32_t*>(nullptr), lo, hi);
+  };
+  const std::size_t n = m.specs[position].inner[0];
+  if (m.any_direct) {
+    // The engine's threads share the copy (they would wait for the first one meanwhile): each
+    // stages its own range of grains, into places fixed in advance in the chunk-ordered buffers.
+#pragma omp parallel
+    {
+#ifdef _OPENMP
+      const auto t = static_cast<std::size_t>(omp_get_thread_num()), threads = static_cast<std::size_t>(omp_get_num_threads());
+#else
+      const std::size_t t = 0, threads = 1;
+#endif
+      const std::size_t share = (n + threads - 1) / threads, lo = std::min(n, t * share);
+      bulk(lo, std::min(n, lo + share));
+    }
+  } else {
+    bulk(0, n);  // one buffer grown per frame (room()): one thread
+  }
+  const std::size_t walls = 2;
+  copy(m.find("/particles/walls/position/value"), &f.wall_position[0][0], 0, walls);
+  copy(m.find("/particles/walls/velocity/value"), &f.wall_velocity[0][0], 0, walls);
   ++frames_;
   if (++m.pending_frames == m.frame_chunk) m.hand_frames(true);
-  else if (m.pending_frames - m.handed_frames >= kHandOffFrames) m.hand_frames(false);
+  else if (m.pending_frames - m.handed_frames >= m.hand_off_frames) m.hand_frames(false);
 }
 
 void SegmentWriter::append_samples(const ObservableSeries& series, std::size_t from) {

@@ -1,11 +1,15 @@
 // The trajectory store's write path (common/trajectory_store.cpp) against values known in advance:
 // every per-frame dataset, through trajectory.h5, with segments whose ends cut a chunk row,
 // several chunk columns with a partial last one, the direct writes into the chunks' places
-// (uncompressed, handed over every 16 frames) and HDF5's own filtered writes (compressed) alike,
+// (uncompressed, handed over about every 3 MiB) and HDF5's own filtered writes (compressed) alike,
 // with staging memory of the writer's own or passed from one segment to the next.
 #include <gtest/gtest.h>
 #include <hdf5.h>
 #include <unistd.h>
+
+#ifdef _OPENMP
+#include <omp.h>
+#endif
 
 #include <cmath>
 #include <cstdint>
@@ -178,6 +182,15 @@ TEST_F(TrajectoryStore, StagingMemoryPassedToTheNextSegmentLeavesNothingBehind) 
   s.segment_frames = {600, 10, 300};  // the later segments stage over the earlier's frames
   write_and_check(dir_, s);
 }
+
+#ifdef _OPENMP
+TEST_F(TrajectoryStore, StagingSharedByThreadsWhoseRangesCutTheChunks) {
+  const int before = omp_get_max_threads();
+  omp_set_num_threads(3);  // grains 0-99, 100-199, 200-299: the third range cuts the chunk at 256
+  write_and_check(dir_, Store{});
+  omp_set_num_threads(before);
+}
+#endif
 
 TEST_F(TrajectoryStore, CompressedWritesReadBackExactly) {
   Store s;
