@@ -27,9 +27,10 @@ void SerialWorker::wait() {
 void SerialWorker::submit(std::function<void()> job) {
   std::unique_lock lock(mutex_);
   settle(lock);
+  // Started first: if it cannot start (throws), nothing is marked busy for the destructor to wait on.
+  if (!thread_.joinable()) thread_ = std::thread([this] { loop(); });
   job_ = std::move(job);
   busy_ = true;
-  if (!thread_.joinable()) thread_ = std::thread([this] { loop(); });
   lock.unlock();
   changed_.notify_all();
 }

@@ -186,7 +186,7 @@ StagingMemory::StagingMemory(const StoreSchema& schema) : schema_(schema), buffe
 StagingMemory::~StagingMemory() { delete buffers_; }
 
 // The direct datasets' frames are handed to the writer thread about this many bytes at a time
-// (16 frames of 3700 grains): each hand-off ends in an fdatasync, which a slow file system may
+// (17 frames of 3700 grains): each hand-off ends in an fdatasync, which a slow file system may
 // make long, so it is sized in bytes rather than frames.
 constexpr std::size_t kHandOffBytes = 3u << 20;
 
@@ -197,6 +197,23 @@ struct SegmentWriter::Impl {
   std::vector<Spec> specs;
   std::vector<h5::Handle> datasets;
   bool sealed = false;
+  // Set by a failed write (or hand-off): the segment is then missing rows, so every later call
+  // refuses instead of sealing a segment with holes (the run stops on the first failure anyway).
+  bool failed = false;
+  void usable() const {
+    if (failed) throw IoError(fmt::format("segment '{}' had a failed write: it cannot be continued or sealed", path));
+  }
+  // Runs `step`, marking the segment failed if it throws.
+  template <class Step>
+  void guarded(Step&& step) {
+    usable();
+    try {
+      step();
+    } catch (...) {
+      failed = true;
+      throw;
+    }
+  }
   // Rows are staged in memory and written a whole chunk of frames at a time: a one-frame write
   // into a chunked dataset costs a partial-chunk operation per chunk it touches, which is slow.
   // A staged chunk row is handed to `worker`, which writes it while the engine goes on; the next
@@ -326,6 +343,8 @@ struct SegmentWriter::Impl {
     if (::fdatasync(vfd()) != 0)
       throw IoError(fmt::format("cannot sync '{}': {}", path, std::strerror(errno)));
   }
+  // The segment's file descriptor: files are made by h5::File::create with the default (sec2)
+  // driver, no user block and native types, so an HDF5 address is the file offset of those bytes.
   int vfd() const {
     void* handle = nullptr;
     if (H5Fget_vfd_handle(file.id(), H5P_DEFAULT, &handle) < 0 || handle == nullptr)
@@ -477,6 +496,7 @@ SegmentWriter::~SegmentWriter() {
 
 void SegmentWriter::append_frame(const Frame& f) {
   Impl& m = *impl_;
+  m.usable();
   m.stage(m.find("/particles/bulk/position/step"), 1, &f.step);
   m.stage(m.find("/particles/bulk/position/time"), 1, &f.time);
   m.stage(m.find("/particles/bulk/position/strain"), 1, &f.strain);
@@ -523,12 +543,13 @@ void SegmentWriter::append_frame(const Frame& f) {
   copy(m.find("/particles/walls/position/value"), &f.wall_position[0][0], 0, walls);
   copy(m.find("/particles/walls/velocity/value"), &f.wall_velocity[0][0], 0, walls);
   ++frames_;
-  if (++m.pending_frames == m.frame_chunk) m.hand_frames(true);
-  else if (m.pending_frames - m.handed_frames >= m.hand_off_frames) m.hand_frames(false);
+  if (++m.pending_frames == m.frame_chunk) m.guarded([&] { m.hand_frames(true); });
+  else if (m.pending_frames - m.handed_frames >= m.hand_off_frames) m.guarded([&] { m.hand_frames(false); });
 }
 
 void SegmentWriter::append_samples(const ObservableSeries& series, std::size_t from) {
   Impl& m = *impl_;
+  m.usable();
   if (from >= series.samples()) return;
   const std::int64_t rows = static_cast<std::int64_t>(series.samples() - from);
   m.stage(m.find("/observables/strain/step"), rows, series.step.data() + from);
@@ -541,22 +562,24 @@ void SegmentWriter::append_samples(const ObservableSeries& series, std::size_t f
           series.velocity_profile.data() + from * static_cast<std::size_t>(series.profile_bins));
   samples_ += rows;
   m.pending_samples += rows;
-  if (m.pending_samples >= 1024) m.hand_samples();
+  if (m.pending_samples >= 1024) m.guarded([&] { m.hand_samples(); });
 }
 
 void SegmentWriter::seal() {
   Impl& m = *impl_;
   if (m.sealed) return;
-  m.hand_frames(true);
-  m.hand_samples();
-  m.worker.wait();  // every row is in the file (rethrows a failed write)
-  // Flush (checked) while the datasets are open: closing a dataset writes its cached chunks
-  // without reporting a failure, so nothing may be left for the closes to write.
-  m.file.flush();
-  m.datasets.clear();
-  m.file.close();
-  run_dir::fsync_path(m.path);
-  run_dir::fsync_path(fs::path(m.path).parent_path());  // the segment's name, too, before a checkpoint counts it
+  m.guarded([&] {
+    m.hand_frames(true);
+    m.hand_samples();
+    m.worker.wait();  // every row is in the file (rethrows a failed write)
+    // Flush (checked) while the datasets are open: closing a dataset writes its cached chunks
+    // without reporting a failure, so nothing may be left for the closes to write.
+    m.file.flush();
+    m.datasets.clear();
+    m.file.close();
+    run_dir::fsync_path(m.path);
+    run_dir::fsync_path(fs::path(m.path).parent_path());  // the segment's name, too, before a checkpoint counts it
+  });
   m.sealed = true;
 }
 

@@ -78,6 +78,7 @@ class RunStore {
   // Makes (or remakes, for another schema) the segments' staging memory; a background thread
   // faults its pages in.
   void prepare_staging(const SimState& s) {
+    if (writer_) return;  // the open segment stages into the current memory until it is sealed
     const StoreSchema schema = schema_of(s);
     if (!staging_ || !(staging_->schema() == schema)) staging_ = std::make_unique<StagingMemory>(schema);
   }

@@ -5,7 +5,11 @@
 // with staging memory of the writer's own or passed from one segment to the next.
 #include <gtest/gtest.h>
 #include <hdf5.h>
+#include <sys/resource.h>
 #include <unistd.h>
+
+#include <csignal>
+#include <string>
 
 #ifdef _OPENMP
 #include <omp.h>
@@ -16,6 +20,7 @@
 #include <filesystem>
 #include <vector>
 
+#include "error.hpp"
 #include "h5.hpp"
 #include "trajectory_store.hpp"
 
@@ -152,16 +157,16 @@ class TrajectoryStore : public ::testing::Test {
   fs::path dir_;
 };
 
-TEST_F(TrajectoryStore, DirectChunkWritesReadBackExactly) {
-  write_and_check(dir_, Store{});
-  // The segment holds whole chunks: 3 chunk rows x 2 columns of 256 x 256 x 2 doubles.
-  const h5::File seg = h5::File::open_read(dir_ / segment_name(0));
+// The position chunk of segment `segment` at chunk row `row` and grains 256..299 (the second
+// chunk column of 300 grains, 256 x 256 x 2 doubles): its first `frames` frames are the data of
+// frames `first_frame`..., the rest is file space never written (zeros), not what the staging
+// buffers held before.
+void expect_last_column_chunk(const fs::path& dir, std::int64_t segment, hsize_t row, std::size_t frames,
+                              std::int64_t first_frame) {
+  const h5::File seg = h5::File::open_read(dir / segment_name(segment));
   h5::Handle ds(H5Dopen2(seg.id(), "/particles/bulk/position/value", H5P_DEFAULT));
-  EXPECT_EQ(H5Dget_storage_size(ds.id()), 6u * 256 * 256 * 2 * 8);
-  // The last chunk (frames 512..599 of 768, grains 256..299 of 512): past the data, file space
-  // that was never written (zeros), not what the staging buffers held before.
   std::vector<double> chunk(256 * 256 * 2, -1.0);
-  const hsize_t offset[3] = {512, 256, 0};
+  const hsize_t offset[3] = {row, 256, 0};
   std::uint32_t filters = 0;
   ASSERT_GE(H5Dread_chunk(ds.id(), H5P_DEFAULT, offset, &filters, chunk.data()), 0);
   std::size_t data = 0, zeros = 0;
@@ -169,17 +174,47 @@ TEST_F(TrajectoryStore, DirectChunkWritesReadBackExactly) {
     for (std::size_t g = 0; g < 256; ++g)
       for (int c = 0; c < 2; ++c) {
         const double v = chunk[(f * 256 + g) * 2 + c];
-        if (f < 88 && g < 44) data += v == value(0, 512 + static_cast<std::int64_t>(f), 256 + static_cast<std::int64_t>(g), c);
+        if (f < frames && g < 44)
+          data += v == value(0, first_frame + static_cast<std::int64_t>(f), 256 + static_cast<std::int64_t>(g), c);
         else zeros += v == 0.0 && !std::signbit(v);
       }
-  EXPECT_EQ(data, 88u * 44 * 2);
-  EXPECT_EQ(zeros, 256u * 256 * 2 - 88u * 44 * 2);
+  EXPECT_EQ(data, frames * 44 * 2) << "segment " << segment << " row " << row;
+  EXPECT_EQ(zeros, 256u * 256 * 2 - frames * 44 * 2) << "segment " << segment << " row " << row;
+}
+
+TEST_F(TrajectoryStore, DirectChunkWritesReadBackExactly) {
+  write_and_check(dir_, Store{});
+  // The segment holds whole chunks: 3 chunk rows x 2 columns of 256 x 256 x 2 doubles.
+  const h5::File seg = h5::File::open_read(dir_ / segment_name(0));
+  h5::Handle ds(H5Dopen2(seg.id(), "/particles/bulk/position/value", H5P_DEFAULT));
+  EXPECT_EQ(H5Dget_storage_size(ds.id()), 6u * 256 * 256 * 2 * 8);
+  expect_last_column_chunk(dir_, 0, 512, 88, 512);  // frames 512..599 of a row of 256
 }
 
 TEST_F(TrajectoryStore, StagingMemoryPassedToTheNextSegmentLeavesNothingBehind) {
   Store s;
   s.shared_memory = true;
   s.segment_frames = {600, 10, 300};  // the later segments stage over the earlier's frames
+  write_and_check(dir_, s);
+  // Segment 2's second row holds 44 frames; its buffer held 256 frames of segment 0 before.
+  expect_last_column_chunk(dir_, 2, 256, 44, 610 + 256);
+}
+
+TEST_F(TrajectoryStore, SealsRightAfterAMidRowHandOff) {
+  Store s;  // 300 grains: a hand-off every 218 frames
+  s.shared_memory = true;
+  s.segment_frames = {230, 17, 218, 1};  // 218 + 12 sealed; 17 (none); exactly one hand-off; 1
+  write_and_check(dir_, s);
+  expect_last_column_chunk(dir_, 0, 0, 230, 0);
+  expect_last_column_chunk(dir_, 2, 0, 218, 247);
+}
+
+TEST_F(TrajectoryStore, ManyHandOffsPerRowAndFourChunkColumns) {
+  Store s;
+  s.grains = 3700;  // 4 columns of 1024 grains at 64 frames per chunk; a hand-off every 17 frames
+  s.frame_chunk = 64;
+  s.shared_memory = true;
+  s.segment_frames = {150, 35};
   write_and_check(dir_, s);
 }
 
@@ -191,6 +226,50 @@ TEST_F(TrajectoryStore, StagingSharedByThreadsWhoseRangesCutTheChunks) {
   omp_set_num_threads(before);
 }
 #endif
+
+TEST_F(TrajectoryStore, AFailedWriteLeavesTheSegmentRefusingEveryLaterCall) {
+  // Writes past 1 MiB fail (EFBIG) in this process while the limit holds.
+  std::signal(SIGXFSZ, SIG_IGN);
+  rlimit before{};
+  ASSERT_EQ(getrlimit(RLIMIT_FSIZE, &before), 0);
+  rlimit small = before;
+  small.rlim_cur = 1u << 20;
+  ASSERT_EQ(setrlimit(RLIMIT_FSIZE, &small), 0);
+  fs::create_directories(dir_ / kSegmentDir);
+  StoreSchema schema;
+  schema.grains = 300;
+  schema.profile_bins = 4;
+  schema.frame_chunk = 256;
+  std::vector<double> zeros(300, 0.0);
+  std::vector<std::int32_t> images(300, 0);
+  Frame f;
+  f.x = f.y = f.vx = f.vy = f.w = zeros.data();
+  f.image = images.data();
+  std::string first_error;
+  {
+    SegmentWriter writer(dir_ / segment_name(0), schema);
+    for (int t = 0; t < 600 && first_error.empty(); ++t) {
+      f.step = t;
+      try {
+        writer.append_frame(f);
+      } catch (const IoError& e) {
+        first_error = e.what();
+      }
+    }
+    if (first_error.empty()) {
+      try {
+        writer.seal();
+      } catch (const IoError& e) {
+        first_error = e.what();
+      }
+    }
+    EXPECT_NE(first_error.find("File too large"), std::string::npos) << first_error;
+    // Rows are missing now: neither more frames nor a seal may pass as a complete segment.
+    EXPECT_THROW(writer.append_frame(f), IoError);
+    EXPECT_THROW(writer.seal(), IoError);
+  }
+  setrlimit(RLIMIT_FSIZE, &before);
+}
 
 TEST_F(TrajectoryStore, CompressedWritesReadBackExactly) {
   Store s;
