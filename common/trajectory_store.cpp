@@ -214,10 +214,11 @@ struct SegmentWriter::Impl {
       throw;
     }
   }
-  // Rows are staged in memory and written a whole chunk of frames at a time: a one-frame write
-  // into a chunked dataset costs a partial-chunk operation per chunk it touches, which is slow.
-  // A staged chunk row is handed to `worker`, which writes it while the engine goes on; the next
-  // chunk row is staged meanwhile (two buffers per dataset: staging, in flight).
+  // Rows are staged in memory, two buffers per dataset (staging, in flight), and handed to
+  // `worker`, which writes them while the engine goes on: a one-frame write through HDF5 into a
+  // chunked dataset costs a partial-chunk operation per chunk it touches, which is slow. The
+  // direct datasets (below) are handed over about every kHandOffBytes, the others a whole chunk
+  // row (or 1024 samples) at a time.
   std::vector<StagingBuffer> pending, in_flight;
   std::vector<std::int64_t> written;  // rows already handed to the file, per dataset
   std::int64_t pending_frames = 0, pending_samples = 0, frame_chunk = 1;
@@ -240,8 +241,8 @@ struct SegmentWriter::Impl {
 
   // Sizes come from `layout`, computed once: the engine's thread makes no HDF5 call while it
   // stages. libhdf5 is built thread-safe here, with one global lock that the writer thread holds
-  // for a whole chunk row; a call as small as H5Tget_size then stalled the engine for 15-60 ms
-  // once per row (PERFORMANCE.md).
+  // while it writes; a call as small as H5Tget_size then stalled the engine for 15-150 ms once
+  // per chunk row (PERFORMANCE.md).
   std::size_t row_bytes(std::size_t k) const { return layout[k].row_bytes; }
   bool direct(std::size_t k) const { return layout[k].direct; }
   // Dataset k's chunks, of a direct dataset: grains per chunk, bytes per grain and per chunk.
