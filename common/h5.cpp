@@ -44,13 +44,13 @@ std::string system_reason() {
   return reason;
 }
 
-}  // namespace
-
 [[noreturn]] void fail(const std::string& what, const std::string& file) {
   const std::string reason = system_reason();
   throw IoError(reason.empty() ? fmt::format("HDF5: cannot {} in '{}'", what, file)
                                : fmt::format("HDF5: cannot {} in '{}': {}", what, file, reason));
 }
+
+}  // namespace
 
 hid_t check(hid_t id, const std::string& what, const std::string& file) {
   if (id < 0) fail(what, file);

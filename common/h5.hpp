@@ -37,9 +37,8 @@ class Handle {
 // reported as IoError, with the system's reason taken from the stack).
 void quiet_errors_in_this_thread();
 
-// IoError "HDF5: cannot <what> in '<file>'", with the system's reason where HDF5 has one ("No
-// space left on device"); check and check_status throw it for a failed call and pass the rest.
-[[noreturn]] void fail(const std::string& what, const std::string& file);
+// A failed call (id or status < 0) throws IoError "HDF5: cannot <what> in '<file>'", with the
+// system's reason where HDF5 has one ("No space left on device"); the rest pass through.
 hid_t check(hid_t id, const std::string& what, const std::string& file);
 void check_status(herr_t status, const std::string& what, const std::string& file);
 

@@ -25,9 +25,6 @@ namespace granflow {
 
 namespace {
 
-hid_t checked(hid_t id, const std::string& what, const std::string& file) { return h5::check(id, what, file); }
-void checked(herr_t st, const std::string& what, const std::string& file, int) { h5::check_status(st, what, file); }
-
 // One dataset of the store: its path, element type and the shape of one frame or sample.
 struct Spec {
   std::string path;
@@ -93,7 +90,8 @@ h5::Handle link_plist() {
 }
 
 // How one dataset of a segment is laid out and staged: its shape and chunk shape, whether it is
-// written a whole chunk at a time, the bytes of one row (frame or sample) and of a staging buffer.
+// staged in chunk order and written into its chunks' places ("direct"), the bytes of one row
+// (frame or sample) and of a staging buffer.
 struct Layout {
   std::vector<hsize_t> dims, maxdims, chunk;
   bool direct = false;
@@ -363,7 +361,7 @@ struct SegmentWriter::Impl {
     const Spec& s = specs[k];
     std::vector<hsize_t> dims{static_cast<hsize_t>(rows)};
     dims.insert(dims.end(), s.inner.begin(), s.inner.end());
-    checked(H5Dset_extent(datasets[k].id(), dims.data()), "extend " + s.path, path, 0);
+    h5::check_status(H5Dset_extent(datasets[k].id(), dims.data()), "extend " + s.path, path);
     return dims;
   }
   // Writes frames [from, to) of the chunk row at frame `row` of direct dataset k, from its
@@ -383,20 +381,20 @@ struct SegmentWriter::Impl {
         offset[1] = static_cast<hsize_t>(b * block_grains(k));
         unsigned filters = 0;
         hsize_t size = 0;
-        checked(H5Dget_chunk_info_by_coord(datasets[k].id(), offset.data(), &filters, &address[b], &size),
-                "locate a chunk of " + s.path, path, 0);
+        h5::check_status(H5Dget_chunk_info_by_coord(datasets[k].id(), offset.data(), &filters, &address[b], &size),
+                "locate a chunk of " + s.path, path);
         if (address[b] == HADDR_UNDEF || size != chunk_bytes(k))
           throw IoError(fmt::format("HDF5: a chunk of {} in '{}' was not allocated as expected", s.path, path));
       }
       address_row[k] = row;
     }
+    const int fd = vfd();
     const std::size_t frame_bytes = block_grains(k) * grain_bytes(k);
     const auto first = static_cast<std::size_t>(from), count = static_cast<std::size_t>(to - from);
     for (std::size_t b = 0; b < blocks(k); ++b)
-      write_at(data + b * chunk_bytes(k) + first * frame_bytes, count * frame_bytes, address[b] + first * frame_bytes);
+      write_at(fd, data + b * chunk_bytes(k) + first * frame_bytes, count * frame_bytes, address[b] + first * frame_bytes);
   }
-  void write_at(const unsigned char* p, std::size_t n, haddr_t at) {
-    const int fd = vfd();
+  void write_at(int fd, const unsigned char* p, std::size_t n, haddr_t at) {
     while (n > 0) {
       const ssize_t w = ::pwrite(fd, p, n, static_cast<off_t>(at));
       if (w < 0 && errno == EINTR) continue;
@@ -408,14 +406,14 @@ struct SegmentWriter::Impl {
     const Spec& s = specs[k];
     const hid_t ds = datasets[k].id();
     const std::vector<hsize_t> dims = extend(k, at + rows);
-    h5::Handle space(checked(H5Dget_space(ds), "get space of " + s.path, path));
+    h5::Handle space(h5::check(H5Dget_space(ds), "get space of " + s.path, path));
     std::vector<hsize_t> start(dims.size(), 0), count = dims;
     start[0] = static_cast<hsize_t>(at);
     count[0] = static_cast<hsize_t>(rows);
-    checked(H5Sselect_hyperslab(space.id(), H5S_SELECT_SET, start.data(), nullptr, count.data(), nullptr),
-            "select in " + s.path, path, 0);
-    h5::Handle mem(checked(H5Screate_simple(static_cast<int>(count.size()), count.data(), nullptr), "memory space", path));
-    checked(H5Dwrite(ds, s.type, mem.id(), space.id(), H5P_DEFAULT, data), "write " + s.path, path, 0);
+    h5::check_status(H5Sselect_hyperslab(space.id(), H5S_SELECT_SET, start.data(), nullptr, count.data(), nullptr),
+            "select in " + s.path, path);
+    h5::Handle mem(h5::check(H5Screate_simple(static_cast<int>(count.size()), count.data(), nullptr), "memory space", path));
+    h5::check_status(H5Dwrite(ds, s.type, mem.id(), space.id(), H5P_DEFAULT, data), "write " + s.path, path);
   }
 };
 
@@ -441,7 +439,7 @@ SegmentWriter::SegmentWriter(const fs::path& file, const StoreSchema& schema, St
     for (std::size_t k = 0; k < impl_->specs.size(); ++k) {
       const Spec& s = impl_->specs[k];
       const Layout& l = impl_->layout[k];
-      h5::Handle space(checked(H5Screate_simple(static_cast<int>(l.dims.size()), l.dims.data(), l.maxdims.data()),
+      h5::Handle space(h5::check(H5Screate_simple(static_cast<int>(l.dims.size()), l.dims.data(), l.maxdims.data()),
                                "dataspace", impl_->path));
       h5::Handle dcpl(H5Pcreate(H5P_DATASET_CREATE));
       H5Pset_chunk(dcpl.id(), static_cast<int>(l.chunk.size()), l.chunk.data());
@@ -463,7 +461,7 @@ SegmentWriter::SegmentWriter(const fs::path& file, const StoreSchema& schema, St
       H5Pset_chunk_cache(dapl.id(), 12421, l.direct ? 0 : static_cast<std::size_t>((chunks_per_row + 1) * chunk_bytes),
                          1.0);
       h5::Handle lcpl = link_plist();
-      impl_->datasets.emplace_back(checked(
+      impl_->datasets.emplace_back(h5::check(
           H5Dcreate2(impl_->file.id(), s.path.c_str(), s.type, space.id(), lcpl.id(), dcpl.id(), dapl.id()),
           "create " + s.path, impl_->path));
     }
@@ -645,7 +643,7 @@ void write_trajectory_index(const fs::path& run_dir, const TrajectoryHeader& hea
     for (const Spec& s : store_specs(header.schema)) {
       std::vector<hsize_t> dims{static_cast<hsize_t>(s.per_frame ? total_frames : total_samples)};
       dims.insert(dims.end(), s.inner.begin(), s.inner.end());
-      h5::Handle vspace(checked(H5Screate_simple(static_cast<int>(dims.size()), dims.data(), nullptr), "space", tmp.string()));
+      h5::Handle vspace(h5::check(H5Screate_simple(static_cast<int>(dims.size()), dims.data(), nullptr), "space", tmp.string()));
       h5::Handle dcpl(H5Pcreate(H5P_DATASET_CREATE));
       if (s.is_step) {
         const std::int64_t fill = kStepFill;
@@ -665,13 +663,13 @@ void write_trajectory_index(const fs::path& run_dir, const TrajectoryHeader& hea
         H5Sselect_hyperslab(vsel.id(), H5S_SELECT_SET, start.data(), nullptr, count.data(), nullptr);
         h5::Handle src(H5Screate_simple(static_cast<int>(count.size()), count.data(), nullptr));
         // Relative source names: resolved against the directory of trajectory.h5, so a moved run opens.
-        checked(H5Pset_virtual(dcpl.id(), vsel.id(), segment_name(static_cast<std::int64_t>(k)).c_str(), s.path.c_str(),
+        h5::check_status(H5Pset_virtual(dcpl.id(), vsel.id(), segment_name(static_cast<std::int64_t>(k)).c_str(), s.path.c_str(),
                                src.id()),
-                "map " + s.path, tmp.string(), 0);
+                "map " + s.path, tmp.string());
         offset += rows;
       }
       h5::Handle lcpl = link_plist();
-      h5::Handle ds(checked(H5Dcreate2(f.id(), s.path.c_str(), s.type, vspace.id(), lcpl.id(), dcpl.id(), H5P_DEFAULT),
+      h5::Handle ds(h5::check(H5Dcreate2(f.id(), s.path.c_str(), s.type, vspace.id(), lcpl.id(), dcpl.id(), H5P_DEFAULT),
                             "create virtual " + s.path, tmp.string()));
       ds.close();
       if (const char* unit = unit_of(s.path)) h5::set_attribute(f, s.path, "unit", std::string(unit));
@@ -732,28 +730,28 @@ void TrajectoryReader::check_virtual_sources() const {
   };
   for (const Spec& spec : store_specs(StoreSchema{})) {
     if (!h5::exists(file_, spec.path)) continue;  // the readers name a missing dataset themselves
-    h5::Handle ds(checked(H5Dopen2(file_.id(), spec.path.c_str(), H5P_DEFAULT), "open " + spec.path, file_.path()));
-    h5::Handle dcpl(checked(H5Dget_create_plist(ds.id()), "get the layout of " + spec.path, file_.path()));
+    h5::Handle ds(h5::check(H5Dopen2(file_.id(), spec.path.c_str(), H5P_DEFAULT), "open " + spec.path, file_.path()));
+    h5::Handle dcpl(h5::check(H5Dget_create_plist(ds.id()), "get the layout of " + spec.path, file_.path()));
     if (H5Pget_layout(dcpl.id()) != H5D_VIRTUAL) continue;
-    h5::Handle type(checked(H5Dget_type(ds.id()), "get the type of " + spec.path, file_.path()));
+    h5::Handle type(h5::check(H5Dget_type(ds.id()), "get the type of " + spec.path, file_.path()));
     std::size_t count = 0;
-    checked(H5Pget_virtual_count(dcpl.id(), &count), "read the mappings of " + spec.path, file_.path(), 0);
+    h5::check_status(H5Pget_virtual_count(dcpl.id(), &count), "read the mappings of " + spec.path, file_.path());
     if (count > 1'000'000) throw IoError(fmt::format("'{}': {} has {} mappings: it is damaged", file_.path(), spec.path, count));
     for (std::size_t k = 0; k < count; ++k) {
       Source src{text(H5Pget_virtual_dsetname, dcpl.id(), k), spec.path, {}, false, H5Tget_class(type.id())};
-      h5::Handle space(checked(H5Pget_virtual_srcspace(dcpl.id(), k), "read a mapping of " + spec.path, file_.path()));
+      h5::Handle space(h5::check(H5Pget_virtual_srcspace(dcpl.id(), k), "read a mapping of " + spec.path, file_.path()));
       // A mapping of the whole source (as granflow writes them) does not record the source's
       // shape: it is the shape of the block it fills in the virtual dataset.
       src.whole = H5Sget_select_type(space.id()) == H5S_SEL_ALL;
       if (src.whole)
-        space = h5::Handle(checked(H5Pget_virtual_vspace(dcpl.id(), k), "read a mapping of " + spec.path, file_.path()));
+        space = h5::Handle(h5::check(H5Pget_virtual_vspace(dcpl.id(), k), "read a mapping of " + spec.path, file_.path()));
       const int rank = H5Sget_simple_extent_ndims(space.id());
       if (rank < 0 || rank > 32) throw IoError(fmt::format("'{}': malformed mapping of {}", file_.path(), spec.path));
       if (H5Sget_select_npoints(space.id()) <= 0) continue;
       std::vector<hsize_t> first(static_cast<std::size_t>(rank));
       src.last.resize(static_cast<std::size_t>(rank));
-      checked(H5Sget_select_bounds(space.id(), first.data(), src.last.data()), "read a mapping of " + spec.path,
-              file_.path(), 0);
+      h5::check_status(H5Sget_select_bounds(space.id(), first.data(), src.last.data()), "read a mapping of " + spec.path,
+              file_.path());
       if (src.whole)
         for (std::size_t d = 0; d < first.size(); ++d) src.last[d] -= first[d];
       sources.emplace_back(text(H5Pget_virtual_filename, dcpl.id(), k), std::move(src));
