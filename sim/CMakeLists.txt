@@ -1,5 +1,5 @@
 add_library(granflow_sim
-  state.cpp contact_law.cpp neighbor_list.cpp pair_kernel.cpp forces.cpp integrator.cpp preparation.cpp sampling.cpp
+  state.cpp contact_law.cpp neighbor_list.cpp pair_kernel.cpp thread_balance.cpp forces.cpp integrator.cpp preparation.cpp sampling.cpp
   protocol.cpp checkpoint.cpp run.cpp bench.cpp campaign.cpp)
 # The pair kernel's lane builds (sim/pair_kernel.hpp), on x86-64: each file for its instruction
 # set (without FMA contraction, as everything: top-level CMakeLists.txt), so that every lane rounds as the

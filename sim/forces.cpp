@@ -1,5 +1,6 @@
 #include "forces.hpp"
 
+#include <chrono>
 #include <stdexcept>
 
 #include "periodic.hpp"
@@ -8,7 +9,8 @@ namespace granflow {
 
 namespace {
 constexpr std::int64_t kChunk = 256;  // pairs per reduction chunk, independent of threads (a multiple of 8)
-constexpr std::int64_t kGatherBlock = 512;  // particles per work item of the gather
+constexpr std::int64_t kGatherBlock = 512;   // particles per gather_block call (its passes stay in L1)
+constexpr std::int64_t kGatherAlign = 8;     // a thread's particles begin at a multiple (vector width)
 
 // Adds one gather entry (2 p + role, PairGather) to a particle's sums, without a branch on the
 // role: the force of pair p with sign -1 where the particle is i, +1 where it is j ((-1) a is -a
@@ -105,64 +107,84 @@ PairKernelData pair_kernel_data(SimState& s, const ContactLaw& law, ForceWorkspa
                         law.k_n, law.k_t, law.mu_p, law.dt};
 }
 
-ForceTotals compute_forces(SimState& s, const ContactLaw& law, ForceWorkspace& ws, bool details, double kick_time) {
-  Grains& g = s.grains;
-  PairList& pl = s.pairs;
-  const std::int64_t m = static_cast<std::int64_t>(pl.size());
-  const std::int64_t n = static_cast<std::int64_t>(g.size());
+ForcePass::ForcePass(SimState& s, const ContactLaw& law, ForceWorkspace& ws, bool details, double kick_time)
+    : s_(s), ws_(ws), details_(details), kick_time_(kick_time) {
+  const std::int64_t m = static_cast<std::int64_t>(s.pairs.size());
   ws.pair_force.resize(m + 1);
   ws.pair_force[m] = PairForce{0.0, 0.0, 0.0, 0.0};  // PairGather's zero record
   if (details) {
     for (auto* v : {&ws.pair_fn, &ws.pair_ft, &ws.pair_ut, &ws.pair_fx, &ws.pair_fy}) v->resize(m);
     ws.pair_state.resize(m);
   }
-  const std::int64_t nchunks = (m + kChunk - 1) / kChunk;
-  ws.chunk_dissipation_collisional.resize(nchunks);
-  ws.chunk_dissipation_sliding.resize(nchunks);
-  ws.chunk_spring_change.resize(nchunks);
-  const PairKernelData data = pair_kernel_data(s, law, ws);
-  const PairDetails pair_details{ws.pair_fn.data(), ws.pair_ft.data(), ws.pair_ut.data(), ws.pair_fx.data(),
-                                 ws.pair_fy.data(), reinterpret_cast<unsigned char*>(ws.pair_state.data())};
-  const PairForce* out = ws.pair_force.data();
+  nchunks_ = (m + kChunk - 1) / kChunk;
+  ws.chunk_dissipation_collisional.resize(nchunks_);
+  ws.chunk_dissipation_sliding.resize(nchunks_);
+  ws.chunk_spring_change.resize(nchunks_);
+  data_ = pair_kernel_data(s, law, ws);
+  pair_details_ = PairDetails{ws.pair_fn.data(), ws.pair_ft.data(), ws.pair_ut.data(), ws.pair_fx.data(),
+                              ws.pair_fy.data(), reinterpret_cast<unsigned char*>(ws.pair_state.data())};
+  ws.balance.prepare(team_size());
+}
 
-#pragma omp parallel
-  {
-#pragma omp for schedule(static)
-    for (std::int64_t c = 0; c < nchunks; ++c) {
-      LaneSums sums;
-      run_pair_kernel(ws.kernel, data, c * kChunk, std::min(m, (c + 1) * kChunk), sums, details ? &pair_details : nullptr);
-      const RangeSums r = reduce(sums);
-      ws.chunk_dissipation_collisional[c] = r.dissipation_collisional;
-      ws.chunk_dissipation_sliding[c] = r.dissipation_sliding;
-      ws.chunk_spring_change[c] = r.sliding_spring_energy_change;
-    }
-    // Each particle sums its own contacts (gather_block), in blocks independent of the threads.
-    const std::int64_t blocks = (n + kGatherBlock - 1) / kGatherBlock;
-#pragma omp for schedule(static)
-    for (std::int64_t b = 0; b < blocks; ++b)
-      gather_block(reinterpret_cast<const double*>(out), ws.gather.slots.data(), n, ws.gather.overflow_begin.data(),
-                   ws.gather.overflow.data(), b * kGatherBlock, std::min(n, (b + 1) * kGatherBlock), s.bulk_count,
-                   kick_time, ws.inverse_mass.data(), ws.inverse_inertia.data(), g.fx.data(), g.fy.data(),
-                   g.torque.data(), g.vx.data(), g.vy.data(), g.w.data());
+void ForcePass::run_in_team(int t, int threads) {
+  ForceWorkspace& ws = ws_;
+  Grains& g = s_.grains;
+  const std::int64_t m = static_cast<std::int64_t>(s_.pairs.size());
+  const std::int64_t n = static_cast<std::int64_t>(g.size());
+  const auto started = std::chrono::steady_clock::now();
+  const auto [c_begin, c_end] = ws.balance.range(t, threads, nchunks_, 1);
+  for (std::int64_t c = c_begin; c < c_end; ++c) {
+    LaneSums sums;
+    run_pair_kernel(ws.kernel, data_, c * kChunk, std::min(m, (c + 1) * kChunk), sums, details_ ? &pair_details_ : nullptr);
+    const RangeSums r = reduce(sums);
+    ws.chunk_dissipation_collisional[c] = r.dissipation_collisional;
+    ws.chunk_dissipation_sliding[c] = r.dissipation_sliding;
+    ws.chunk_spring_change[c] = r.sliding_spring_energy_change;
   }
+  const auto pairs_done = std::chrono::steady_clock::now();
+#pragma omp barrier
+  // Each particle sums its own contacts (gather_block), whichever thread has it.
+  const auto gather_started = std::chrono::steady_clock::now();
+  const auto [k_begin, k_end] = ws.balance.range(t, threads, n, kGatherAlign);
+  for (std::int64_t b = k_begin; b < k_end; b += kGatherBlock)
+    gather_block(reinterpret_cast<const double*>(ws.pair_force.data()), ws.gather.slots.data(), n,
+                 ws.gather.overflow_begin.data(), ws.gather.overflow.data(), b, std::min(k_end, b + kGatherBlock),
+                 s_.bulk_count, kick_time_, ws.inverse_mass.data(), ws.inverse_inertia.data(), g.fx.data(),
+                 g.fy.data(), g.torque.data(), g.vx.data(), g.vy.data(), g.w.data());
+  const std::chrono::duration<double> busy =
+      (pairs_done - started) + (std::chrono::steady_clock::now() - gather_started);
+  ws.balance.record(t, busy.count());
+}
 
+ForceTotals ForcePass::finish() {
   ForceTotals totals;
-  for (std::int64_t c = 0; c < nchunks; ++c) {
-    totals.dissipation_collisional += ws.chunk_dissipation_collisional[c];
-    totals.dissipation_sliding += ws.chunk_dissipation_sliding[c];
-    totals.sliding_spring_energy_change += ws.chunk_spring_change[c];
+  for (std::int64_t c = 0; c < nchunks_; ++c) {
+    totals.dissipation_collisional += ws_.chunk_dissipation_collisional[c];
+    totals.dissipation_sliding += ws_.chunk_dissipation_sliding[c];
+    totals.sliding_spring_energy_change += ws_.chunk_spring_change[c];
   }
+  const Grains& g = s_.grains;
   for (int wall = 0; wall < 2; ++wall) {
     double fx = 0, fy = 0;
-    const std::int64_t begin = s.bulk_count + static_cast<std::int64_t>(wall) * s.wall_count;
-    for (std::int64_t k = begin; k < begin + s.wall_count; ++k) {
+    const std::int64_t begin = s_.bulk_count + static_cast<std::int64_t>(wall) * s_.wall_count;
+    for (std::int64_t k = begin; k < begin + s_.wall_count; ++k) {
       fx += g.fx[k];
       fy += g.fy[k];
     }
-    s.walls[wall].force_x = fx;
-    s.walls[wall].force_y = fy;
+    s_.walls[wall].force_x = fx;
+    s_.walls[wall].force_y = fy;
   }
   return totals;
+}
+
+ForceTotals compute_forces(SimState& s, const ContactLaw& law, ForceWorkspace& ws, bool details, double kick_time) {
+  ForcePass pass(s, law, ws, details, kick_time);
+#pragma omp parallel
+  {
+    const auto [t, threads] = team_position();
+    pass.run_in_team(t, threads);
+  }
+  return pass.finish();
 }
 
 }  // namespace granflow

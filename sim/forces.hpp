@@ -8,6 +8,7 @@
 #include "neighbor_list.hpp"
 #include "pair_kernel.hpp"
 #include "state.hpp"
+#include "thread_balance.hpp"
 
 namespace granflow {
 
@@ -39,6 +40,8 @@ struct ForceWorkspace {
   std::vector<double> chunk_dissipation_collisional, chunk_dissipation_sliding, chunk_spring_change;
   // The build of the pair kernel (pair_kernel.hpp): all give the same bits; the widest by default.
   PairKernelKind kernel = best_pair_kernel();
+  // Each thread's share of the force loop and the kick-drift (timing only, never a result).
+  ThreadBalance balance;
 };
 
 // Re-derives the workspace from the state (after a load, a rebuild, or a change of masses).
@@ -51,6 +54,26 @@ struct ForceTotals {
   double dissipation_collisional = 0;  // power, all contacts
   double dissipation_sliding = 0;      // power, all contacts
   double sliding_spring_energy_change = 0;  // energy, all sliding contacts, this step
+};
+
+// One evaluation of the forces (compute_forces), in three parts, so that the integrator can run
+// the parallel part inside its own parallel region (one fork/join per step instead of two):
+// the constructor (one thread: sizes the workspace, updates the thread shares), run_in_team (every
+// thread of a parallel region; a barrier inside), finish (one thread, after the region).
+class ForcePass {
+ public:
+  ForcePass(SimState& s, const ContactLaw& law, ForceWorkspace& ws, bool details, double kick_time);
+  void run_in_team(int t, int threads);
+  ForceTotals finish();
+
+ private:
+  SimState& s_;
+  ForceWorkspace& ws_;
+  bool details_;
+  double kick_time_;
+  std::int64_t nchunks_ = 0;
+  PairKernelData data_{};
+  PairDetails pair_details_{};
 };
 
 // Evaluates every contact with the current positions and (half-step) velocities, updates the

@@ -1,6 +1,7 @@
 #include "integrator.hpp"
 
 #include <algorithm>
+#include <chrono>
 
 #include "periodic.hpp"
 
@@ -8,7 +9,7 @@ namespace granflow {
 
 namespace {
 
-constexpr std::int64_t kDriftBlock = 512;  // grains per work item of the kick-drift loop
+constexpr std::int64_t kDriftAlign = 8;  // a thread's grains begin at a multiple (vector width)
 
 // The bulk grains' first half-kick and drift over [begin, end), and the skin check. Branch-free,
 // so that each clone (one per instruction set, chosen when the program loads) is vectorised; the
@@ -50,6 +51,26 @@ bool finish_far_grains(Grains& g, const PairList& pairs, std::int64_t begin, std
     if (!(dx * dx + dy * dy <= limit2)) moved = true;  // NaN too: the rebuild reports it
   }
   return moved;
+}
+
+// The walls' first half-kick and drift (y under the bulk's force, the imposed force and damping;
+// x at the imposed velocity), their grains placed, and their skin check: true if one moved too far.
+bool drift_walls(SimState& s, const double* x_at_build, const double* y_at_build, double dt, double half,
+                 double limit2) {
+  for (Wall& wall : s.walls) {
+    wall.vy += (wall.force_y + wall.force_ext_y + wall.damping_force_y) / wall.mass * half;
+    wall.y += wall.vy * dt;
+    wall.x_shift += wall.vx * dt;
+    std::int32_t image = 0;
+    wrap_x(wall.x_shift, image, s.lx);
+  }
+  place_wall_grains(s);
+  const Grains& g = s.grains;
+  for (std::size_t k = static_cast<std::size_t>(s.bulk_count); k < g.size(); ++k) {
+    const double dx = minimum_image(g.x[k] - x_at_build[k], s.lx), dy = g.y[k] - y_at_build[k];
+    if (!(dx * dx + dy * dy <= limit2)) return true;
+  }
+  return false;
 }
 
 }  // namespace
@@ -94,38 +115,43 @@ StepResult advance(SimState& s, const ContactLaw& law, ForceWorkspace& ws, doubl
   const double* y_at_build = s.pairs.y_at_build.data();
   StepResult result;
 
-  // First half-kick and drift of the bulk grains, and the skin check.
-  bool moved_too_far = false;
-  const std::int64_t blocks = (nb + kDriftBlock - 1) / kDriftBlock;
-#pragma omp parallel for schedule(static) reduction(|| : moved_too_far)
-  for (std::int64_t b = 0; b < blocks; ++b) {
-    const std::int64_t begin = b * kDriftBlock, end = std::min(nb, begin + kDriftBlock);
+  // One parallel region per step in the common case (a fork/join costs ~2 barriers): the bulk
+  // grains' first half-kick and drift with the skin check, and on thread 0 the walls' (it needs
+  // nothing of the bulk's); after a barrier, if nothing moved too far, the forces.
+  ForcePass pass(s, law, ws, details, half);  // the forces' set-up, with the bulk grains' second half-kick
+  int moved_too_far = 0;
+#pragma omp parallel
+  {
+    const auto [t, threads] = team_position();
+    const auto started = std::chrono::steady_clock::now();
+    const auto [begin, end] = ws.balance.range(t, threads, nb, kDriftAlign);
     const int flags = kick_drift(g.x.data(), g.y.data(), g.vx.data(), g.vy.data(), g.w.data(), g.image.data(),
                                  g.fx.data(), g.fy.data(), g.torque.data(), inv_m, inv_inertia, x_at_build, y_at_build,
                                  begin, end, dt, half, lx, limit2);
-    if (flags & 1) moved_too_far = true;
-    if ((flags & 2) && finish_far_grains(g, s.pairs, begin, end, lx, limit2)) moved_too_far = true;
-  }
-  // Walls: y under the bulk, the imposed force and damping; x at the imposed velocity.
-  for (Wall& wall : s.walls) {
-    wall.vy += (wall.force_y + wall.force_ext_y + wall.damping_force_y) / wall.mass * half;
-    wall.y += wall.vy * dt;
-    wall.x_shift += wall.vx * dt;
-    std::int32_t image = 0;
-    wrap_x(wall.x_shift, image, lx);
-  }
-  place_wall_grains(s);
-  for (std::size_t k = static_cast<std::size_t>(nb); k < g.size() && !moved_too_far; ++k) {
-    const double dx = minimum_image(g.x[k] - x_at_build[k], lx), dy = g.y[k] - y_at_build[k];
-    if (!(dx * dx + dy * dy <= limit2)) moved_too_far = true;
+    bool moved = (flags & 1) != 0;
+    if ((flags & 2) && finish_far_grains(g, s.pairs, begin, end, lx, limit2)) moved = true;
+    if (t == 0 && drift_walls(s, x_at_build, y_at_build, dt, half, limit2)) moved = true;
+    const std::chrono::duration<double> busy = std::chrono::steady_clock::now() - started;
+    ws.balance.record(t, busy.count());
+    if (moved) {
+#pragma omp atomic write
+      moved_too_far = 1;
+    }
+#pragma omp barrier
+    int rebuild = 0;
+#pragma omp atomic read
+    rebuild = moved_too_far;
+    if (!rebuild) pass.run_in_team(t, threads);  // the same branch in every thread: read after the barrier
   }
 
   if (moved_too_far) {
     rebuild_pairs(g, s.bulk_count, lx, skin, s.pairs);
     attach_workspace(s, law, ws);
     result.rebuilt = true;
+    result.forces = compute_forces(s, law, ws, details, half);
+  } else {
+    result.forces = pass.finish();
   }
-  result.forces = compute_forces(s, law, ws, details, half);  // with the bulk grains' second half-kick
 
   for (Wall& wall : s.walls) {
     wall.damping_force_y = -wall.damping * wall.vy;

@@ -73,23 +73,8 @@ TEST(FastForces, MatchReferenceOnRandomDensePackings) {
     }
 }
 
-// A small sheared packing with walls, prepared once for the tests that need one.
-const Simulation& sheared_with_walls() {
-  static const Simulation* sim = [] {
-    Parameters p;
-    p.grains = 300;
-    p.delta = 1e-2;
-    p.inertial_number = 0.05;
-    p.pre_strain = 0.02;
-    auto* s = new Simulation(p);
-    while (s->state().protocol.stage != Stage::kProduction) s->step();
-    return s;
-  }();
-  return *sim;
-}
-
 TEST(FastForces, MatchReferenceWithWallsInShear) {
-  const Simulation& sim = sheared_with_walls();
+  const Simulation& sim = testing::sheared_with_walls();
   for (int threads : {1, 2}) expect_matches_reference(sim.state(), sim.law(), threads);
 }
 
@@ -201,7 +186,7 @@ TEST(PairKernel, EveryBuildGivesTheSameBitsAsTheScalarOne) {
 }
 
 TEST(PairKernel, ShearedPackingWithWallsGivesTheSameBits) {
-  const Simulation& sim = sheared_with_walls();
+  const Simulation& sim = testing::sheared_with_walls();
   const KernelRun scalar = run_kernel(sim.state(), sim.law(), PairKernelKind::kScalar, 1);
   for (PairKernelKind kind : {PairKernelKind::kAvx2, PairKernelKind::kAvx512}) {
     if (!pair_kernel_available(kind)) continue;

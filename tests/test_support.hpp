@@ -1,5 +1,6 @@
 #pragma once
-// Small hand-built states for physics tests: a few bulk grains, walls without grains far away.
+// Small hand-built states for physics tests: a few bulk grains, walls without grains far away;
+// and a small sheared packing with walls.
 #include <cmath>
 #include <numbers>
 #include <vector>
@@ -8,6 +9,7 @@
 #include "forces.hpp"
 #include "integrator.hpp"
 #include "parameters.hpp"
+#include "protocol.hpp"
 #include "state.hpp"
 
 namespace granflow::testing {
@@ -59,6 +61,21 @@ inline double kinetic_energy(const SimState& s) {
          0.25 * g.mass[k] * g.radius[k] * g.radius[k] * g.w[k] * g.w[k];
   }
   return e;
+}
+
+// A small sheared packing with walls (300 grains, in production), prepared once per test program.
+inline const Simulation& sheared_with_walls() {
+  static const Simulation* sim = [] {
+    Parameters p;
+    p.grains = 300;
+    p.delta = 1e-2;
+    p.inertial_number = 0.05;
+    p.pre_strain = 0.02;
+    auto* s = new Simulation(p);
+    while (s->state().protocol.stage != Stage::kProduction) s->step();
+    return s;
+  }();
+  return *sim;
 }
 
 }  // namespace granflow::testing
