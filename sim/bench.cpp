@@ -1,5 +1,6 @@
 #include "bench.hpp"
 
+#include <fmt/format.h>
 #include <omp.h>
 
 #include <algorithm>
@@ -125,14 +126,53 @@ BenchResult run_bench(const BenchOptions& o) {
     sim.on_frame = nullptr;  // the store goes out of scope here
     sim.on_sample = nullptr;
   }
-  const double seconds = timed([] {});
+  const auto ns_per_particle_step = [&](double seconds) {
+    return seconds * 1e9 / (static_cast<double>(o.steps) * static_cast<double>(sim.state().particle_count()));
+  };
+  if (o.alternate_threads.empty()) {
+    r.seconds = timed([] {});
+    r.ns_per_particle_step = ns_per_particle_step(r.seconds);
+  } else {
+    for (int threads : o.alternate_threads) r.alternation.push_back(ThreadRounds{threads, {}});
+    for (int round = 0; round < o.rounds; ++round)
+      for (ThreadRounds& t : r.alternation) {
+        omp_set_num_threads(t.threads);
+        t.ns_per_particle_step.push_back(ns_per_particle_step(timed([] {})));
+      }
+  }
   r.threads = omp_get_max_threads();
   r.particles = static_cast<std::int64_t>(sim.state().particle_count());
-  r.seconds = seconds;
-  r.ns_per_particle_step = seconds * 1e9 / (static_cast<double>(o.steps) * static_cast<double>(r.particles));
   r.bytes_per_particle = static_cast<double>(sim.memory_bytes()) / static_cast<double>(r.particles);
   r.pair_kernel = pair_kernel_name(best_pair_kernel());
   return r;
+}
+
+namespace {
+double median(std::vector<double> v) {
+  std::sort(v.begin(), v.end());
+  const std::size_t h = v.size() / 2;
+  return v.size() % 2 ? v[h] : 0.5 * (v[h - 1] + v[h]);
+}
+}  // namespace
+
+std::string alternation_report(const BenchResult& r) {
+  std::string out;
+  for (const ThreadRounds& t : r.alternation)
+    out += fmt::format("threads={} ns_per_particle_step_min={:.2f} ns_per_particle_step_median={:.2f} rounds={:.2f}\n",
+                       t.threads, *std::min_element(t.ns_per_particle_step.begin(), t.ns_per_particle_step.end()),
+                       median(t.ns_per_particle_step), fmt::join(t.ns_per_particle_step, ","));
+  const ThreadRounds& first = r.alternation.front();
+  for (std::size_t k = 1; k < r.alternation.size(); ++k) {
+    const ThreadRounds& t = r.alternation[k];
+    std::vector<double> ratios;
+    for (std::size_t q = 0; q < t.ns_per_particle_step.size(); ++q)
+      ratios.push_back(first.ns_per_particle_step[q] / t.ns_per_particle_step[q]);
+    const double of_minima = *std::min_element(first.ns_per_particle_step.begin(), first.ns_per_particle_step.end()) /
+                             *std::min_element(t.ns_per_particle_step.begin(), t.ns_per_particle_step.end());
+    out += fmt::format("speedup threads={}->{} of_minima={:.2f} median_of_rounds={:.2f}\n", first.threads, t.threads,
+                       of_minima, median(ratios));
+  }
+  return out;
 }
 
 }  // namespace granflow

@@ -2,6 +2,7 @@
 // `sim bench`: times steady shear on the benchmark case (mu_p = 0.3, I = 1e-2, Delta = 10^-3.8).
 #include <cstdint>
 #include <string>
+#include <vector>
 
 #include "state.hpp"
 
@@ -17,7 +18,16 @@ struct BenchOptions {
   // Non-empty: time `steps` without output and `steps` writing frames and samples into a run
   // store in this (new) directory, then sealing and checkpointing it, alternately `rounds` times.
   std::string storage_dir;
-  int rounds = 2;
+  int rounds = 2;  // with storage_dir or alternate_threads
+  // Non-empty: `rounds` rounds, each timing `steps` with each of these thread counts in turn, on
+  // the same prepared system: a host whose speed drifts then slows every count alike.
+  std::vector<int> alternate_threads;
+};
+
+// One thread count's rounds in an alternation (BenchOptions::alternate_threads).
+struct ThreadRounds {
+  int threads = 0;
+  std::vector<double> ns_per_particle_step;  // one per round, in order
 };
 
 struct BenchResult {
@@ -35,6 +45,7 @@ struct BenchResult {
   double seconds_in_storage = 0;
   double seconds_in_checkpoint = 0;  // of which the final seal, checkpoint and trajectory.h5 (least round)
   std::int64_t frames_per_round = 0;
+  std::vector<ThreadRounds> alternation;  // with alternate_threads, in its order
   double storage_overhead_percent() const {
     return 100.0 * (seconds_with_storage - seconds_without_storage) / seconds_without_storage;
   }
@@ -46,5 +57,10 @@ struct BenchResult {
 SimState tile_state(const SimState& s, int copies);
 
 BenchResult run_bench(const BenchOptions& o);
+
+// The alternation's report, one line per thread count (fastest and median round, every round)
+// and, for each count after the first, its speed-up over the first: of the fastest rounds, and
+// the median over rounds of the ratio within each round (the two timed a few seconds apart).
+std::string alternation_report(const BenchResult& r);
 
 }  // namespace granflow

@@ -2,6 +2,7 @@
 #include <fmt/format.h>
 
 #include <boost/program_options.hpp>
+#include <charconv>
 #include <filesystem>
 #include <iostream>
 #include <string>
@@ -110,6 +111,26 @@ int cmd_status(const std::vector<std::string>& args) {
   return print_status(vm["dir"].as<std::string>(), vm.count("json") > 0);
 }
 
+// "1,2,4": thread counts for --alternate-threads, each in [1, 1024].
+std::vector<int> thread_list(const std::string& text) {
+  std::vector<int> counts;
+  std::size_t at = 0;
+  while (at <= text.size()) {
+    const std::size_t comma = std::min(text.find(',', at), text.size());
+    const std::string item = text.substr(at, comma - at);
+    int value = 0;
+    const auto [end, error] = std::from_chars(item.data(), item.data() + item.size(), value);
+    if (item.empty() || error != std::errc{} || end != item.data() + item.size() || value < 1 || value > 1024)
+      throw InputError(fmt::format("--alternate-threads '{}': '{}' is not a thread count in [1, 1024] (expected a "
+                                   "list like 1,2)",
+                                   text, item));
+    counts.push_back(value);
+    at = comma + 1;
+  }
+  if (counts.size() < 2) throw InputError(fmt::format("--alternate-threads '{}': give at least two thread counts, like 1,2", text));
+  return counts;
+}
+
 int cmd_bench(const std::vector<std::string>& args) {
   BenchOptions o;
   po::options_description desc("sim bench (mu_p = 0.3, I = 1e-2, Delta = 10^-3.8, steady shear)");
@@ -125,7 +146,11 @@ int cmd_bench(const std::vector<std::string>& args) {
       "storage", po::value<std::string>(&o.storage_dir)->value_name("DIR"),
       "also time the trajectory and checkpoint output into the new directory DIR: rounds of --steps without and "
       "with it (44400 steps = the paper point's production of 0.3)")(
-      "rounds", po::value<int>(&o.rounds)->default_value(o.rounds), "with --storage: rounds of each kind (>= 1)");
+      "rounds", po::value<int>(&o.rounds)->default_value(o.rounds),
+      "with --storage or --alternate-threads: rounds of each kind (>= 1)")(
+      "alternate-threads", po::value<std::string>()->value_name("T1,T2,..."),
+      "time --steps with each of these thread counts in turn, --rounds times, on one prepared system (their "
+      "speed-ups from the same rounds, unlike separate runs on a machine whose speed drifts)");
   po::variables_map vm = parse(args, desc);
   if (vm.count("help")) {
     std::cout << desc << "\n";
@@ -139,9 +164,19 @@ int cmd_bench(const std::vector<std::string>& args) {
   if (!(o.prepare_strain >= 0))
     throw InputError(fmt::format("--prepare-strain = {} is outside its valid range [0, inf)", o.prepare_strain));
   if (o.rounds < 1) throw InputError(fmt::format("--rounds = {} is outside its valid range [1, inf)", o.rounds));
+  if (vm.count("alternate-threads")) {
+    o.alternate_threads = thread_list(vm["alternate-threads"].as<std::string>());
+    if (!o.storage_dir.empty()) throw InputError("--alternate-threads and --storage time different things: give one");
+  }
   if (!o.storage_dir.empty() && fs::exists(o.storage_dir) && !fs::is_empty(o.storage_dir))
     throw InputError(fmt::format("--storage '{}' exists and is not an empty directory: choose a new one", o.storage_dir));
   const BenchResult r = run_bench(o);
+  if (!r.alternation.empty()) {
+    std::cout << fmt::format("particles={} bytes_per_particle={:.0f} pair_kernel={} steps={}\n", r.particles,
+                             r.bytes_per_particle, r.pair_kernel, o.steps)
+              << alternation_report(r);
+    return kExitOk;
+  }
   std::cout << fmt::format("ns_per_particle_step={:.2f} threads={} particles={} bytes_per_particle={:.0f} pair_kernel={}\n",
                            r.ns_per_particle_step, r.threads, r.particles, r.bytes_per_particle, r.pair_kernel);
   if (!o.storage_dir.empty())

@@ -442,6 +442,11 @@ TEST_F(CliTest, BenchRejectsBadValues) {
   expect_rejected({"bench", "--grains", "abc"}, {"grains"});
   expect_rejected({"bench", "--no-such-option"}, {"--no-such-option"});
   expect_rejected({"bench", "--grains", "50", "--steps", "1", "extra"}, {"unexpected argument 'extra'"});
+  expect_rejected({"bench", "--alternate-threads", "1,x"}, {"--alternate-threads '1,x'", "'x' is not a thread count"});
+  expect_rejected({"bench", "--alternate-threads", "1,,2"}, {"'' is not a thread count"});
+  expect_rejected({"bench", "--alternate-threads", "1,0"}, {"'0' is not a thread count in [1, 1024]"});
+  expect_rejected({"bench", "--alternate-threads", "2"}, {"at least two thread counts"});
+  expect_rejected({"bench", "--alternate-threads", "1,2", "--storage", out_dir()}, {"--alternate-threads and --storage"});
 }
 
 TEST_F(CliTest, HelpSucceedsAndTouchesNothing) {
