@@ -7,6 +7,7 @@
 #include <chrono>
 #include <filesystem>
 #include <limits>
+#include <stdexcept>
 
 #include "neighbor_list.hpp"
 #include "pair_kernel.hpp"
@@ -133,12 +134,18 @@ BenchResult run_bench(const BenchOptions& o) {
     r.seconds = timed([] {});
     r.ns_per_particle_step = ns_per_particle_step(r.seconds);
   } else {
+    if (o.rounds < 1) throw std::invalid_argument("run_bench: an alternation needs at least one round");
+    const int saved = omp_get_max_threads();
     for (int threads : o.alternate_threads) r.alternation.push_back(ThreadRounds{threads, {}});
+    // Odd rounds run the counts backwards, so that no count always follows the same one (a
+    // change of count resets the threads' shares, thread_balance.hpp).
     for (int round = 0; round < o.rounds; ++round)
-      for (ThreadRounds& t : r.alternation) {
+      for (std::size_t k = 0; k < r.alternation.size(); ++k) {
+        ThreadRounds& t = r.alternation[round % 2 == 0 ? k : r.alternation.size() - 1 - k];
         omp_set_num_threads(t.threads);
         t.ns_per_particle_step.push_back(ns_per_particle_step(timed([] {})));
       }
+    omp_set_num_threads(saved);
   }
   r.threads = omp_get_max_threads();
   r.particles = static_cast<std::int64_t>(sim.state().particle_count());
@@ -156,7 +163,12 @@ double median(std::vector<double> v) {
 }  // namespace
 
 std::string alternation_report(const BenchResult& r) {
+  for (const ThreadRounds& t : r.alternation)
+    if (t.ns_per_particle_step.size() != r.alternation.front().ns_per_particle_step.size() ||
+        t.ns_per_particle_step.empty())
+      throw std::invalid_argument("alternation_report: every thread count needs the same, non-zero number of rounds");
   std::string out;
+  if (r.alternation.empty()) return out;
   for (const ThreadRounds& t : r.alternation)
     out += fmt::format("threads={} ns_per_particle_step_min={:.2f} ns_per_particle_step_median={:.2f} rounds={:.2f}\n",
                        t.threads, *std::min_element(t.ns_per_particle_step.begin(), t.ns_per_particle_step.end()),

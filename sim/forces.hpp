@@ -27,7 +27,8 @@ struct PairGather {
 };
 
 // Scratch and derived data of the force loop: everything here is recomputed from SimState
-// (attach_workspace after a load or a rebuild), so a checkpoint does not need it.
+// (attach_workspace after a load or a rebuild), or (the threads' shares) changes no result, so a
+// checkpoint does not need it.
 struct ForceWorkspace {
   PairGather gather;                 // per-particle pair lists, from the pair list
   std::vector<double> pair_damping;  // g_n of each pair, from the masses

@@ -24,6 +24,9 @@ inline void wrap_x_once(double& x, std::int32_t& image, double lx) {
 inline void wrap_x_far(double& x, std::int32_t& image, double lx) {
   if (x >= lx || x < 0) {
     const double k = std::floor(x / lx);
+    // Not a number, or more periods than an image counter holds: left as it is (no conversion
+    // of such a k to an integer), for the list rebuild to report the instability.
+    if (!(std::abs(k) < 2147483647.0)) return;
     x -= k * lx;
     image += static_cast<std::int32_t>(k);
     if (x >= lx) x = 0;  // x was a tiny negative number: x + lx rounded to lx

@@ -1,6 +1,8 @@
 #include "thread_balance.hpp"
 
 #include <algorithm>
+#include <cmath>
+#include <stdexcept>
 
 namespace granflow {
 
@@ -26,7 +28,11 @@ void ThreadBalance::prepare(int threads) {
 
 void ThreadBalance::assign(const std::vector<double>& shares) {
   double total = 0;
-  for (double f : shares) total += f;
+  for (double f : shares) {
+    if (!(f > 0) || !std::isfinite(f)) throw std::invalid_argument("ThreadBalance::assign: shares must be positive and finite");
+    total += f;
+  }
+  if (shares.empty()) throw std::invalid_argument("ThreadBalance::assign: no shares");
   slots_.assign(shares.size(), Slot{});
   bounds_.assign(shares.size() + 1, 0.0);
   for (std::size_t t = 0; t < shares.size(); ++t) {

@@ -55,14 +55,14 @@ class ThreadBalance {
     if (static_cast<std::size_t>(t) < slots_.size()) slots_[static_cast<std::size_t>(t)].seconds += seconds;
   }
 
-  // Sets the shares (normalised to 1) as if measured: tests use it to check that no result
-  // depends on them.
+  // Sets the shares (positive, normalised to 1) as if measured: tests use it to check that no
+  // result depends on them.
   void assign(const std::vector<double>& shares);
 
   double share(int t) const { return slots_[static_cast<std::size_t>(t)].share; }
   int threads() const { return static_cast<int>(slots_.size()); }
 
-  static constexpr int kPeriod = 8;  // steps between two updates of the shares
+  static constexpr int kPeriod = 8;  // prepare() calls (steps; two on a step that rebuilds the list) per update
 
  private:
   struct alignas(64) Slot {  // one cache line per thread: the threads record at the same time

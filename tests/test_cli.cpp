@@ -21,6 +21,7 @@
 #include <map>
 #include <optional>
 #include <sstream>
+#include <regex>
 #include <string>
 #include <vector>
 
@@ -447,6 +448,20 @@ TEST_F(CliTest, BenchRejectsBadValues) {
   expect_rejected({"bench", "--alternate-threads", "1,0"}, {"'0' is not a thread count in [1, 1024]"});
   expect_rejected({"bench", "--alternate-threads", "2"}, {"at least two thread counts"});
   expect_rejected({"bench", "--alternate-threads", "1,2", "--storage", out_dir()}, {"--alternate-threads and --storage"});
+}
+
+TEST_F(CliTest, BenchAlternatesThreadCounts) {
+  // A tiny system: what is checked is that both counts ran, each round, and the report's form.
+  const Result r = run_sim({"bench", "--grains", "50", "--steps", "2", "--prepare-strain", "0", "--alternate-threads",
+                            "1,2", "--rounds", "3"},
+                           work(), capture());
+  ASSERT_TRUE(r.exited && r.status == 0) << r.err;
+  const std::regex line_1(R"(\nthreads=1 ns_per_particle_step_min=[0-9.]+ ns_per_particle_step_median=[0-9.]+ rounds=[0-9.]+,[0-9.]+,[0-9.]+\n)");
+  const std::regex line_2(R"(\nthreads=2 ns_per_particle_step_min=[0-9.]+ ns_per_particle_step_median=[0-9.]+ rounds=[0-9.]+,[0-9.]+,[0-9.]+\n)");
+  EXPECT_TRUE(std::regex_search(r.out, line_1)) << r.out;
+  EXPECT_TRUE(std::regex_search(r.out, line_2)) << r.out;
+  EXPECT_TRUE(std::regex_search(r.out, std::regex(R"(\nspeedup threads=1->2 of_minima=[0-9.]+ median_of_rounds=[0-9.]+\n)")))
+      << r.out;
 }
 
 TEST_F(CliTest, HelpSucceedsAndTouchesNothing) {

@@ -5,11 +5,13 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <numbers>
 #include <cstring>
 #include <random>
 #include <set>
 
+#include "error.hpp"
 #include "neighbor_list.hpp"
 #include "observables.hpp"
 #include "periodic.hpp"
@@ -180,6 +182,31 @@ TEST(Periodic, DriftWrapsAndCountsImagesAsWrapX) {
   EXPECT_EQ(image[35], 0);
   EXPECT_EQ(std::count(image.begin(), image.end(), 0), 37);
   EXPECT_TRUE(r.rebuilt);  // they moved more than skin/2
+}
+
+TEST(Periodic, AnUnstableGrainStopsTheStepWithAClearError) {
+  // A grain whose velocity is not a number, or so large that it crosses more periods in one step
+  // than an image counter holds: the step throws InstabilityError naming the grain (from the
+  // list rebuild, outside any parallel region), with no undefined conversion on the way.
+  const double lx = 100.0;
+  const ContactLaw law = law_for(0.3, 0.1);
+  for (const double vx : {std::numeric_limits<double>::quiet_NaN(), 1e300, -1e300}) {
+    SCOPED_TRACE(vx);
+    std::vector<testing::GrainSpec> specs;
+    for (int k = 0; k < 20; ++k) specs.push_back({0.25 + 5.0 * k, 3.0, 0.0, 0.0, 0.0, 0.5});
+    SimState s = free_grains(specs, lx);
+    ForceWorkspace ws;
+    initialize_forces(s, law, ws, 0.3);
+    s.grains.vx[13] = vx;
+    try {
+      advance(s, law, ws, 0.3, false);
+      ADD_FAILURE() << "no InstabilityError";
+    } catch (const InstabilityError& e) {
+      EXPECT_NE(std::string(e.what()).find("grain 13 has a position that is not finite or far outside the box"),
+                std::string::npos)
+          << e.what();
+    }
+  }
 }
 
 // A random dense packing of n grains in a periodic box, for list tests.

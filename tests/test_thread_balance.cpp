@@ -5,6 +5,9 @@
 
 #include <fmt/format.h>
 
+#include <limits>
+#include <stdexcept>
+
 #include "forces.hpp"
 #include "integrator.hpp"
 #include "test_support.hpp"
@@ -60,6 +63,10 @@ TEST(ThreadBalance, EqualSharesAtFirstAndForAnotherTeamSize) {
   b.assign({3, 1});
   EXPECT_EQ(b.range(0, 2, 3820, 8).second, 2864);
   EXPECT_EQ(b.range(0, 3, 3820, 8).second, 1272);  // 3 threads asked, 2 known: thirds
+  EXPECT_THROW(b.assign({1, 0}), std::invalid_argument);
+  EXPECT_THROW(b.assign({1, -1}), std::invalid_argument);
+  EXPECT_THROW(b.assign({1, std::numeric_limits<double>::quiet_NaN()}), std::invalid_argument);
+  EXPECT_THROW(b.assign({}), std::invalid_argument);
 }
 
 TEST(ThreadBalance, SharesFollowTheMeasuredSpeed) {
@@ -95,6 +102,13 @@ auto in_team(int threads, const std::vector<double>& shares, Body body) {
   ws.balance.assign(shares);
   const int saved = omp_get_max_threads();
   omp_set_num_threads(threads);
+  int team = 0;
+#pragma omp parallel
+  {
+#pragma omp single
+    team = omp_get_num_threads();
+  }
+  EXPECT_EQ(team, threads) << "OpenMP gave a smaller team (OMP_THREAD_LIMIT, OMP_DYNAMIC?): the shares go untested";
   auto result = body(s, ws, sim.law());
   omp_set_num_threads(saved);
   return std::make_pair(std::move(s), result);
@@ -105,15 +119,21 @@ TEST(ThreadBalance, ForcesDoNotDependOnTheShares) {
     return compute_forces(s, law, ws, true, 0.5 * law.dt);
   };
   const auto [one, one_totals] = in_team(1, {1}, forces);
-  for (const std::vector<double>& shares : {std::vector<double>{0.9, 0.1}, {0.1, 0.9}, {0.2, 0.5, 0.3}}) {
+  // (0.99, 0.01): the second thread's particles begin past the bulk grains.
+  for (const std::vector<double>& shares :
+       {std::vector<double>{0.9, 0.1}, {0.1, 0.9}, {0.99, 0.01}, {0.2, 0.5, 0.3}}) {
     SCOPED_TRACE(fmt::format("shares {}", fmt::join(shares, ", ")));
     const auto [s, totals] = in_team(static_cast<int>(shares.size()), shares, forces);
     EXPECT_EQ(s.grains.fx, one.grains.fx);
     EXPECT_EQ(s.grains.fy, one.grains.fy);
     EXPECT_EQ(s.grains.torque, one.grains.torque);
     EXPECT_EQ(s.grains.vx, one.grains.vx);  // the fused half-kick
+    EXPECT_EQ(s.grains.vy, one.grains.vy);
+    EXPECT_EQ(s.grains.w, one.grains.w);
     EXPECT_EQ(s.pairs.xi, one.pairs.xi);
+    EXPECT_EQ(s.walls[0].force_y, one.walls[0].force_y);
     EXPECT_EQ(s.walls[1].force_x, one.walls[1].force_x);
+    EXPECT_EQ(totals.dissipation_collisional, one_totals.dissipation_collisional);
     EXPECT_EQ(totals.dissipation_sliding, one_totals.dissipation_sliding);
     EXPECT_EQ(totals.sliding_spring_energy_change, one_totals.sliding_spring_energy_change);
   }
@@ -122,15 +142,31 @@ TEST(ThreadBalance, ForcesDoNotDependOnTheShares) {
 TEST(ThreadBalance, StepsDoNotDependOnTheTeamOrItsShares) {
   // Whole steps (kick-drift, walls, rebuilds, forces) with 1 and 3 threads, the shares of the
   // 3 skewed and then left to the measured times.
-  const auto steps = [](SimState& s, ForceWorkspace& ws, const ContactLaw& law) {
+  struct Sums {
     int rebuilds = 0;
-    for (int k = 0; k < 400; ++k) rebuilds += advance(s, law, ws, Parameters{}.skin, k % 50 == 0).rebuilt;
-    return rebuilds;
+    double collisional = 0, sliding = 0, spring = 0, wall_damping = 0, external = 0;
+    bool operator==(const Sums&) const = default;
   };
-  const auto [one, one_rebuilds] = in_team(1, {1}, steps);
-  const auto [three, three_rebuilds] = in_team(3, {0.6, 0.1, 0.3}, steps);
-  EXPECT_GT(one_rebuilds, 0);
-  EXPECT_EQ(three_rebuilds, one_rebuilds);
+  const auto steps = [](SimState& s, ForceWorkspace& ws, const ContactLaw& law) {
+    Sums sums;
+    for (int k = 0; k < 400; ++k) {
+      const StepResult r = advance(s, law, ws, Parameters{}.skin, k % 50 == 0);
+      sums.rebuilds += r.rebuilt;
+      sums.collisional += r.forces.dissipation_collisional;
+      sums.sliding += r.forces.dissipation_sliding;
+      sums.spring += r.forces.sliding_spring_energy_change;
+      sums.wall_damping += r.wall_damping_power;
+      sums.external += r.external_power;
+    }
+    return sums;
+  };
+  const auto [one, one_sums] = in_team(1, {1}, steps);
+  const auto [three, three_sums] = in_team(3, {0.6, 0.1, 0.3}, steps);
+  EXPECT_GT(one_sums.rebuilds, 0);
+  EXPECT_GT(one_sums.sliding, 0);
+  EXPECT_TRUE(three_sums == one_sums);  // every step's powers, bitwise (summed in the same order)
+  EXPECT_EQ(three.grains.fx, one.grains.fx);
+  EXPECT_EQ(three.grains.torque, one.grains.torque);
   EXPECT_EQ(three.grains.x, one.grains.x);
   EXPECT_EQ(three.grains.vy, one.grains.vy);
   EXPECT_EQ(three.grains.w, one.grains.w);
