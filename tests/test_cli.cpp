@@ -10,6 +10,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <bit>
 #include <cerrno>
 #include <boost/program_options.hpp>
@@ -21,7 +22,6 @@
 #include <map>
 #include <optional>
 #include <sstream>
-#include <regex>
 #include <string>
 #include <vector>
 
@@ -456,12 +456,23 @@ TEST_F(CliTest, BenchAlternatesThreadCounts) {
                             "1,2", "--rounds", "3"},
                            work(), capture());
   ASSERT_TRUE(r.exited && r.status == 0) << r.err;
-  const std::regex line_1(R"(\nthreads=1 ns_per_particle_step_min=[0-9.]+ ns_per_particle_step_median=[0-9.]+ rounds=[0-9.]+,[0-9.]+,[0-9.]+\n)");
-  const std::regex line_2(R"(\nthreads=2 ns_per_particle_step_min=[0-9.]+ ns_per_particle_step_median=[0-9.]+ rounds=[0-9.]+,[0-9.]+,[0-9.]+\n)");
-  EXPECT_TRUE(std::regex_search(r.out, line_1)) << r.out;
-  EXPECT_TRUE(std::regex_search(r.out, line_2)) << r.out;
-  EXPECT_TRUE(std::regex_search(r.out, std::regex(R"(\nspeedup threads=1->2 of_minima=[0-9.]+ median_of_rounds=[0-9.]+\n)")))
-      << r.out;
+  // The line that begins with `prefix`, or "" (no std::regex: GCC 12's <regex> warns at -O1).
+  const auto line = [&](const std::string& prefix) {
+    std::istringstream lines(r.out);
+    for (std::string l; std::getline(lines, l);)
+      if (l.rfind(prefix, 0) == 0) return l;
+    return std::string{};
+  };
+  for (const std::string threads : {"1", "2"}) {
+    const std::string l = line("threads=" + threads + " ns_per_particle_step_min=");
+    ASSERT_FALSE(l.empty()) << r.out;
+    EXPECT_NE(l.find(" ns_per_particle_step_median="), std::string::npos) << l;
+    const std::size_t rounds = l.find(" rounds=");
+    ASSERT_NE(rounds, std::string::npos) << l;
+    EXPECT_EQ(std::count(l.begin() + static_cast<std::ptrdiff_t>(rounds), l.end(), ','), 2) << l;  // 3 rounds
+  }
+  const std::string speedup = line("speedup threads=1->2 of_minima=");
+  EXPECT_NE(speedup.find(" median_of_rounds="), std::string::npos) << r.out;
 }
 
 TEST_F(CliTest, HelpSucceedsAndTouchesNothing) {
