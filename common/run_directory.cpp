@@ -36,6 +36,17 @@ void fsync_path(const fs::path& p) {
   if (rc != 0) throw IoError(fmt::format("cannot sync '{}': {}", target.string(), std::strerror(errno)));
 }
 
+void pwrite_all(int fd, const void* data, std::size_t n, std::int64_t at, const std::string& what) {
+  const auto* p = static_cast<const unsigned char*>(data);
+  while (n > 0) {
+    const ssize_t w = ::pwrite(fd, p, n, static_cast<off_t>(at));
+    if (w < 0 && errno == EINTR) continue;
+    if (w <= 0)  // (0 for a positive count: nothing can be written, not a reason to retry forever)
+      throw IoError(fmt::format("cannot {}: {}", what, w < 0 ? std::strerror(errno) : "nothing was written"));
+    p += w, n -= static_cast<std::size_t>(w), at += w;
+  }
+}
+
 void write_durably(const fs::path& file, const std::function<void(const fs::path& tmp)>& write) {
   const fs::path tmp = file.parent_path() / fmt::format(".{}.tmp.{}", file.filename().string(), ::getpid());
   std::error_code ec;

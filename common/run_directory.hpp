@@ -1,5 +1,7 @@
 #pragma once
 // The files of one run directory (DESIGN.md §7) and safe ways to write them.
+#include <cstddef>
+#include <cstdint>
 #include <filesystem>
 #include <functional>
 #include <string>
@@ -26,6 +28,9 @@ void write_durably(const std::filesystem::path& file, const std::function<void(c
 void write_atomically(const std::filesystem::path& file, const std::string& content);
 // fsync of a file or a directory.
 void fsync_path(const std::filesystem::path& p);
+// Writes all n bytes at offset `at` of the open file fd (retrying after a signal or a short
+// write); a failure throws IoError "cannot <what>: <the system's reason>".
+void pwrite_all(int fd, const void* data, std::size_t n, std::int64_t at, const std::string& what);
 
 // Reads run.ini of a run directory (InputError naming the file when absent or malformed).
 Parameters read_parameters(const std::filesystem::path& dir);

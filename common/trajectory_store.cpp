@@ -12,12 +12,9 @@
 #include <type_traits>
 
 #include "error.hpp"
+#include "openmp_team.hpp"
 #include "run_directory.hpp"
 #include "serial_worker.hpp"
-
-#ifdef _OPENMP
-#include <omp.h>
-#endif
 
 namespace fs = std::filesystem;
 
@@ -292,6 +289,14 @@ struct SegmentWriter::Impl {
       if (frames) make_durable(cached);
     });
   }
+  // The `rows` staged rows of a dataset that is not direct become a piece of the next hand-off:
+  // its buffers change places (the emptied one keeps its capacity: no fresh pages next time).
+  void hand_rows(std::size_t k, std::int64_t rows, std::vector<Piece>& pieces) {
+    in_flight[k].swap(pending[k]);
+    pending[k].clear();
+    pieces.push_back({k, written[k], 0, rows, in_flight[k].data()});
+    written[k] += rows;
+  }
   // Hands the direct datasets' frames staged since the last hand-off to the worker, once it is
   // done with the previous one; at the end of a chunk row (or of the segment) also the other
   // per-frame datasets' rows, and the staging buffers change places.
@@ -307,10 +312,7 @@ struct SegmentWriter::Impl {
         written[k] += to - from;
         if (row_done) in_flight[k].swap(pending[k]);  // the data pointer handed over stays valid
       } else if (row_done && to > 0) {
-        in_flight[k].swap(pending[k]);
-        pending[k].clear();  // keeps the capacity: no fresh pages for the next chunk row
-        pieces.push_back({k, written[k], 0, to, in_flight[k].data()});
-        written[k] += to;
+        hand_rows(k, to, pieces);
       }
     }
     handed_frames = row_done ? 0 : to;
@@ -323,11 +325,7 @@ struct SegmentWriter::Impl {
     worker.wait();
     std::vector<Piece> pieces;
     for (std::size_t k = 0; k < specs.size(); ++k) {
-      if (specs[k].per_frame) continue;
-      in_flight[k].swap(pending[k]);
-      pending[k].clear();
-      pieces.push_back({k, written[k], 0, pending_samples, in_flight[k].data()});
-      written[k] += pending_samples;
+      if (!specs[k].per_frame) hand_rows(k, pending_samples, pieces);
     }
     pending_samples = 0;
     hand_off(std::move(pieces), false);
@@ -391,16 +389,10 @@ struct SegmentWriter::Impl {
     const int fd = vfd();
     const std::size_t frame_bytes = block_grains(k) * grain_bytes(k);
     const auto first = static_cast<std::size_t>(from), count = static_cast<std::size_t>(to - from);
+    const std::string what = fmt::format("write '{}'", path);
     for (std::size_t b = 0; b < blocks(k); ++b)
-      write_at(fd, data + b * chunk_bytes(k) + first * frame_bytes, count * frame_bytes, address[b] + first * frame_bytes);
-  }
-  void write_at(int fd, const unsigned char* p, std::size_t n, haddr_t at) {
-    while (n > 0) {
-      const ssize_t w = ::pwrite(fd, p, n, static_cast<off_t>(at));
-      if (w < 0 && errno == EINTR) continue;
-      if (w < 0) throw IoError(fmt::format("cannot write '{}': {}", path, std::strerror(errno)));
-      p += w, n -= static_cast<std::size_t>(w), at += static_cast<haddr_t>(w);
-    }
+      run_dir::pwrite_all(fd, data + b * chunk_bytes(k) + first * frame_bytes, count * frame_bytes,
+                          static_cast<std::int64_t>(address[b] + first * frame_bytes), what);
   }
   void append(std::size_t k, std::int64_t at, std::int64_t rows, const void* data) {
     const Spec& s = specs[k];
@@ -527,12 +519,9 @@ void SegmentWriter::append_frame(const Frame& f) {
     // stages its own range of grains, into places fixed in advance in the chunk-ordered buffers.
 #pragma omp parallel
     {
-#ifdef _OPENMP
-      const auto t = static_cast<std::size_t>(omp_get_thread_num()), threads = static_cast<std::size_t>(omp_get_num_threads());
-#else
-      const std::size_t t = 0, threads = 1;
-#endif
-      const std::size_t share = (n + threads - 1) / threads, lo = std::min(n, t * share);
+      const auto [t, threads] = team_position();
+      const std::size_t share = (n + static_cast<std::size_t>(threads) - 1) / static_cast<std::size_t>(threads);
+      const std::size_t lo = std::min(n, static_cast<std::size_t>(t) * share);
       bulk(lo, std::min(n, lo + share));
     }
   } else {

@@ -106,13 +106,7 @@ void append_file_checksum(const fs::path& file) {
   std::memcpy(t, kTrailerMagic, sizeof kTrailerMagic);
   put_u64(t + 16, static_cast<std::uint64_t>(end));
   put_u64(t + 24, hash_prefix(out.fd, static_cast<std::uint64_t>(end), file));
-  std::size_t done = 0;
-  while (done < kTrailerSize) {
-    const ssize_t n = ::pwrite(out.fd, t + done, kTrailerSize - done, end + static_cast<off_t>(done));
-    if (n < 0 && errno == EINTR) continue;
-    if (n <= 0) throw IoError(fmt::format("cannot write the file checksum of '{}': {}", file.string(), std::strerror(errno)));
-    done += static_cast<std::size_t>(n);
-  }
+  run_dir::pwrite_all(out.fd, t, kTrailerSize, end, fmt::format("write the file checksum of '{}'", file.string()));
 }
 
 class WriteArchive {

@@ -92,8 +92,7 @@ void rebuild_pairs(const Grains& g, std::int32_t bulk_count, double lx, double s
     return;
   }
   for (std::size_t k = 0; k < n; ++k)
-    // (more than 2^31 periods out: what wrap_x_far leaves unwrapped, as it would overflow the image counter)
-    if (!std::isfinite(g.x[k]) || !std::isfinite(g.y[k]) || !(std::abs(g.x[k]) < 2147483647.0 * lx))
+    if (!std::isfinite(g.x[k]) || !std::isfinite(g.y[k]) || !(std::abs(g.x[k]) < kMaxImagePeriods * lx))
       throw InstabilityError(fmt::format("{} {} has a position that is not finite or far outside the box (x = {}, y = {}): "
                                          "the integration became unstable",
                                          k < static_cast<std::size_t>(bulk_count) ? "grain" : "wall grain", k, g.x[k], g.y[k]));

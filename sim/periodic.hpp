@@ -20,13 +20,15 @@ inline void wrap_x_once(double& x, std::int32_t& image, double lx) {
   image += static_cast<std::int32_t>(high) - static_cast<std::int32_t>(low);
 }
 
+// The most periods an image counter (int32) holds: wrap_x_far leaves a position further out
+// unwrapped, for the list rebuild to report the instability.
+inline constexpr double kMaxImagePeriods = 2147483647.0;
+
 // wrap_x's rare case: x more than one period out after wrap_x_once. Never in a sane run.
 inline void wrap_x_far(double& x, std::int32_t& image, double lx) {
   if (x >= lx || x < 0) {
     const double k = std::floor(x / lx);
-    // Not a number, or more periods than an image counter holds: left as it is (no conversion
-    // of such a k to an integer), for the list rebuild to report the instability.
-    if (!(std::abs(k) < 2147483647.0)) return;
+    if (!(std::abs(k) < kMaxImagePeriods)) return;  // not a number, or too far out: left as it is
     x -= k * lx;
     image += static_cast<std::int32_t>(k);
     if (x >= lx) x = 0;  // x was a tiny negative number: x + lx rounded to lx

@@ -16,14 +16,16 @@ constexpr double kLow = 0.5, kHigh = 1.5;
 void ThreadBalance::prepare(int threads) {
   const auto n = static_cast<std::size_t>(std::max(threads, 1));
   if (slots_.size() != n) {
-    slots_.assign(n, Slot{});
-    for (Slot& s : slots_) s.share = 1.0 / static_cast<double>(n);
-    calls_ = 0;
+    assign(std::vector<double>(n, 1.0));
   } else if (++calls_ % kPeriod == 0) {
     rebalance();
+    set_bounds();
   }
-  bounds_.assign(n + 1, 0.0);
-  for (std::size_t t = 0; t < n; ++t) bounds_[t + 1] = bounds_[t] + slots_[t].share;
+}
+
+void ThreadBalance::set_bounds() {
+  bounds_.assign(slots_.size() + 1, 0.0);
+  for (std::size_t t = 0; t < slots_.size(); ++t) bounds_[t + 1] = bounds_[t] + slots_[t].share;
 }
 
 void ThreadBalance::assign(const std::vector<double>& shares) {
@@ -34,11 +36,8 @@ void ThreadBalance::assign(const std::vector<double>& shares) {
   }
   if (shares.empty()) throw std::invalid_argument("ThreadBalance::assign: no shares");
   slots_.assign(shares.size(), Slot{});
-  bounds_.assign(shares.size() + 1, 0.0);
-  for (std::size_t t = 0; t < shares.size(); ++t) {
-    slots_[t].share = shares[t] / total;
-    bounds_[t + 1] = bounds_[t] + slots_[t].share;
-  }
+  for (std::size_t t = 0; t < shares.size(); ++t) slots_[t].share = shares[t] / total;
+  set_bounds();
   calls_ = 0;
 }
 

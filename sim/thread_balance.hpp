@@ -14,29 +14,9 @@
 #include <utility>
 #include <vector>
 
-#ifdef _OPENMP
-#include <omp.h>
-#endif
+#include "openmp_team.hpp"
 
 namespace granflow {
-
-// Inside a parallel region: this thread's number and the team's size (0 and 1 without OpenMP).
-inline std::pair<int, int> team_position() {
-#ifdef _OPENMP
-  return {omp_get_thread_num(), omp_get_num_threads()};
-#else
-  return {0, 1};
-#endif
-}
-
-// The size of the next parallel region's team.
-inline int team_size() {
-#ifdef _OPENMP
-  return omp_get_max_threads();
-#else
-  return 1;
-#endif
-}
 
 class ThreadBalance {
  public:
@@ -70,6 +50,7 @@ class ThreadBalance {
     double seconds = 0;
   };
   void rebalance();
+  void set_bounds();  // bounds_ from the shares
   std::vector<Slot> slots_;
   std::vector<double> bounds_;  // threads + 1 cumulative shares, 0 ... 1
   int calls_ = 0;
