@@ -66,7 +66,7 @@ BenchResult run_bench(const BenchOptions& o) {
   Parameters p;
   p.mu_p = 0.3;
   p.inertial_number = 1e-2;
-  p.delta = 1.5848931924611134e-4;  // 10^-3.8
+  p.delta = o.delta;
   p.grains = o.grains;
   p.seed = o.seed;
   p.pre_strain = o.prepare_strain;

@@ -1,4 +1,10 @@
 find_package(GTest REQUIRED)
+# Every test runs with OpenMP's threads sleeping, not spinning, while they wait at a barrier.
+# ctest -j2 on a 2-core machine runs two processes of two threads each: a spinning thread then
+# burns the core that the thread it waits for needs, and a test of 1 s took 48-87 s (the whole
+# suite 345 s against 108 s passive; a CLI test passed its child's 20 s limit in CI, stop 14).
+# Results do not depend on it (the same bits either way); `sim` itself keeps OpenMP's default.
+set(GRANFLOW_TEST_ENVIRONMENT "OMP_WAIT_POLICY=passive")
 add_executable(granflow_tests
   test_contact_law.cpp
   test_engine.cpp
@@ -19,7 +25,7 @@ add_dependencies(granflow_tests sim)
 # test_campaign.cpp reads the presets in data/campaigns.
 target_compile_definitions(granflow_tests PRIVATE GRANFLOW_CAMPAIGN_PRESETS="${PROJECT_SOURCE_DIR}/data/campaigns")
 include(GoogleTest)
-gtest_discover_tests(granflow_tests DISCOVERY_TIMEOUT 60)
+gtest_discover_tests(granflow_tests DISCOVERY_TIMEOUT 60 PROPERTIES ENVIRONMENT "${GRANFLOW_TEST_ENVIRONMENT}")
 
 # Fault injection: an uninterrupted run and one killed (SIGKILL, SIGTERM) and resumed many times
 # must give identical trajectories (tests/fault/kill_resume.sh; a third argument replays a seed).
@@ -52,7 +58,7 @@ target_compile_options(granflow_analyze_tests PRIVATE ${GRANFLOW_WARNINGS})
 target_compile_definitions(granflow_analyze_tests PRIVATE GRANFLOW_ANALYZE_BINARY="$<TARGET_FILE:analyze>"
                            GRANFLOW_SIM_BINARY="$<TARGET_FILE:sim>" GRANFLOW_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
 add_dependencies(granflow_analyze_tests analyze sim)
-gtest_discover_tests(granflow_analyze_tests DISCOVERY_TIMEOUT 60)
+gtest_discover_tests(granflow_analyze_tests DISCOVERY_TIMEOUT 60 PROPERTIES ENVIRONMENT "${GRANFLOW_TEST_ENVIRONMENT}")
 
 # The committed quick-campaign results stay reproducible: `analyze report` and `analyze table`
 # on data/results/quick/summary.json must give the committed tables, fits and plot data byte for
@@ -61,3 +67,7 @@ add_test(NAME results_quick_reproducible
   COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/results/check_report.sh $<TARGET_FILE:analyze>
           ${PROJECT_SOURCE_DIR}/data/results/quick ${CMAKE_CURRENT_BINARY_DIR}/results-work)
 set_tests_properties(results_quick_reproducible PROPERTIES TIMEOUT 120)
+
+# The tests added here by add_test (gtest's are discovered at test time, above).
+get_property(granflow_added_tests DIRECTORY PROPERTY TESTS)
+set_tests_properties(${granflow_added_tests} PROPERTIES ENVIRONMENT "${GRANFLOW_TEST_ENVIRONMENT}")

@@ -440,6 +440,7 @@ TEST_F(CliTest, BenchRejectsBadValues) {
   expect_rejected({"bench", "--grains", "49"}, {"--grains", "[50, inf)"});
   expect_rejected({"bench", "--steps", "0"}, {"--steps", "[1, inf)"});
   expect_rejected({"bench", "--threads", "-1"}, {"--threads", "[0, 1024]"});
+  expect_rejected({"bench", "--delta", "0"}, {"delta", "(0, 0.1]"});
   expect_rejected({"bench", "--grains", "abc"}, {"grains"});
   expect_rejected({"bench", "--no-such-option"}, {"--no-such-option"});
   expect_rejected({"bench", "--grains", "50", "--steps", "1", "extra"}, {"unexpected argument 'extra'"});
@@ -451,9 +452,11 @@ TEST_F(CliTest, BenchRejectsBadValues) {
 }
 
 TEST_F(CliTest, BenchAlternatesThreadCounts) {
-  // A tiny system: what is checked is that both counts ran, each round, and the report's form.
-  const Result r = run_sim({"bench", "--grains", "50", "--steps", "2", "--prepare-strain", "0", "--alternate-threads",
-                            "1,2", "--rounds", "3"},
+  // A tiny, soft system (compaction at the benchmark's Delta = 10^-3.8 alone took 12-20 s here,
+  // past the child's time limit on a slow CI machine): what is checked is that both counts ran,
+  // each round, and the report's form.
+  const Result r = run_sim({"bench", "--grains", "50", "--delta", "1e-2", "--steps", "2", "--prepare-strain", "0",
+                            "--alternate-threads", "1,2", "--rounds", "3"},
                            work(), capture());
   ASSERT_TRUE(r.exited && r.status == 0) << r.err;
   // The line that begins with `prefix`, or "" (no std::regex: GCC 12's <regex> warns at -O1).
