@@ -93,7 +93,13 @@ struct Layout {
   std::vector<hsize_t> dims, maxdims, chunk;
   bool direct = false;
   std::size_t row_bytes = 0, staging_bytes = 0;
+  std::int64_t window_frames = 0;  // a direct dataset's frames per hand-off (layouts_of)
 };
+
+// The direct datasets' frames are handed to the writer thread about this many bytes at a time
+// (17 frames of 3700 grains): each hand-off ends in an fdatasync, which a slow file system may
+// make long, so it is sized in bytes rather than frames.
+constexpr std::size_t kHandOffBytes = 3u << 20;
 
 Layout layout_of(const Spec& s, const StoreSchema& schema) {
   const hsize_t frame_chunk = static_cast<hsize_t>(std::max<std::int64_t>(1, schema.frame_chunk));
@@ -118,18 +124,35 @@ Layout layout_of(const Spec& s, const StoreSchema& schema) {
   }
   l.direct = s.per_frame && !s.inner.empty() && !schema.compress;
   l.row_bytes = H5Tget_size(s.type) * static_cast<std::size_t>(inner_elements);
-  if (l.direct) {  // whole chunks: the last block of grains padded to a full chunk
-    const hsize_t blocks = (s.inner[0] + l.chunk[1] - 1) / l.chunk[1];
-    l.staging_bytes = static_cast<std::size_t>(blocks * frame_chunk * l.chunk[1]) * (l.row_bytes / s.inner[0]);
-  } else {  // whole chunk rows from the start: a buffer grown frame by frame is copied at each doubling
-    l.staging_bytes = static_cast<std::size_t>(s.per_frame ? frame_chunk : 1024) * l.row_bytes;
-  }
+  // Whole chunk rows from the start: a buffer grown frame by frame is copied at each doubling.
+  // (A direct dataset's buffer is sized by layouts_of.)
+  if (!l.direct) l.staging_bytes = static_cast<std::size_t>(s.per_frame ? frame_chunk : 1024) * l.row_bytes;
   return l;
 }
 
+// A direct dataset is staged one hand-off at a time: a window of window_frames frames of each of
+// its chunks (the last block of grains padded to a full chunk), in two buffers that take turns
+// with the writer thread: 6.4 MB at 3700 grains, 2 x max(~3 MiB, one frame) for any N,
+// where buffers of a whole chunk row took 92 MB (and 2 x 256 frames of every grain) and sent
+// every copy to fresh memory (PERFORMANCE.md, storage, session 7).
 std::vector<Layout> layouts_of(const std::vector<Spec>& specs, const StoreSchema& schema) {
   std::vector<Layout> v;
-  for (const Spec& s : specs) v.push_back(layout_of(s, schema));
+  std::size_t frame_bytes = 0;
+  for (const Spec& s : specs) {
+    v.push_back(layout_of(s, schema));
+    if (v.back().direct) frame_bytes += v.back().row_bytes;
+  }
+  const std::int64_t window = std::min<std::int64_t>(
+      std::max<std::int64_t>(1, schema.frame_chunk),
+      static_cast<std::int64_t>(std::max<std::size_t>(1, kHandOffBytes / std::max<std::size_t>(1, frame_bytes))));
+  for (std::size_t k = 0; k < specs.size(); ++k) {
+    Layout& l = v[k];
+    if (!l.direct) continue;
+    const hsize_t blocks = (specs[k].inner[0] + l.chunk[1] - 1) / l.chunk[1];
+    l.window_frames = window;
+    l.staging_bytes = static_cast<std::size_t>(blocks * static_cast<hsize_t>(window) * l.chunk[1]) *
+                      (l.row_bytes / specs[k].inner[0]);
+  }
   return v;
 }
 
@@ -180,11 +203,6 @@ StagingMemory::StagingMemory(const StoreSchema& schema) : schema_(schema), buffe
 
 StagingMemory::~StagingMemory() { delete buffers_; }
 
-// The direct datasets' frames are handed to the writer thread about this many bytes at a time
-// (17 frames of 3700 grains): each hand-off ends in an fdatasync, which a slow file system may
-// make long, so it is sized in bytes rather than frames.
-constexpr std::size_t kHandOffBytes = 3u << 20;
-
 // ---------------------------------------------------------------------------------------------
 struct SegmentWriter::Impl {
   std::string path;
@@ -224,7 +242,7 @@ struct SegmentWriter::Impl {
   std::vector<Layout> layout;  // per dataset
   bool any_direct = false;
   std::int64_t handed_frames = 0;  // of the current chunk row, handed to the worker (direct datasets)
-  std::int64_t hand_off_frames = 1;  // frames per hand-off: about kHandOffBytes
+  std::int64_t hand_off_frames = 1;  // frames per hand-off: about kHandOffBytes, a staging window
   // File addresses of the chunks of the row last written (per direct dataset; worker thread only).
   std::vector<std::vector<haddr_t>> chunk_address;
   std::vector<std::int64_t> address_row;
@@ -249,16 +267,21 @@ struct SegmentWriter::Impl {
   std::size_t blocks(std::size_t k) const {
     return (static_cast<std::size_t>(specs[k].inner[0]) + block_grains(k) - 1) / block_grains(k);
   }
+  // A direct dataset's staging window of one chunk: hand_off_frames frames of its block of grains.
+  std::size_t window_bytes(std::size_t k) const {
+    return static_cast<std::size_t>(hand_off_frames) * block_grains(k) * grain_bytes(k);
+  }
   // Stages grains [lo, hi) of the next frame of per-grain dataset k: fill(out, first, last)
   // writes grains [first, last) row by row from `out`, once per chunk they fall in (a direct
   // dataset), or all grains at once into a buffer grown by a frame (lo = 0, hi = all only).
   template <class Fill>
   void stage_grains(std::size_t k, std::size_t lo, std::size_t hi, Fill&& fill) {
     if (!direct(k)) return fill(room(k, 1), lo, hi);
-    const std::size_t g = block_grains(k), gb = grain_bytes(k), row = static_cast<std::size_t>(pending_frames) * g * gb;
+    const std::size_t g = block_grains(k), gb = grain_bytes(k);
+    const std::size_t row = static_cast<std::size_t>(pending_frames - handed_frames) * g * gb;  // in the window
     for (std::size_t b = lo / g; b * g < hi; ++b) {
       const std::size_t first = std::max(lo, b * g), last = std::min(hi, (b + 1) * g);
-      fill(pending[k].data() + b * chunk_bytes(k) + row + (first - b * g) * gb, first, last);
+      fill(pending[k].data() + b * window_bytes(k) + row + (first - b * g) * gb, first, last);
     }
   }
   // Room for `rows` more rows of dataset k in its staging buffer.
@@ -297,9 +320,9 @@ struct SegmentWriter::Impl {
     pieces.push_back({k, written[k], 0, rows, in_flight[k].data()});
     written[k] += rows;
   }
-  // Hands the direct datasets' frames staged since the last hand-off to the worker, once it is
-  // done with the previous one; at the end of a chunk row (or of the segment) also the other
-  // per-frame datasets' rows, and the staging buffers change places.
+  // Hands the direct datasets' frames staged since the last hand-off (their window) to the
+  // worker, once it is done with the previous one, and their staging buffers change places; at
+  // the end of a chunk row (or of the segment) also the other per-frame datasets' rows.
   void hand_frames(bool row_done) {
     const std::int64_t from = handed_frames, to = pending_frames;
     if (!row_done && (!any_direct || to == from)) return;
@@ -308,9 +331,11 @@ struct SegmentWriter::Impl {
     for (std::size_t k = 0; k < specs.size(); ++k) {
       if (!specs[k].per_frame) continue;
       if (direct(k)) {
-        if (to > from) pieces.push_back({k, written[k] - from, from, to, pending[k].data()});
+        if (to > from) {
+          pieces.push_back({k, written[k] - from, from, to, pending[k].data()});
+          in_flight[k].swap(pending[k]);  // the data pointer handed over stays valid
+        }
         written[k] += to - from;
-        if (row_done) in_flight[k].swap(pending[k]);  // the data pointer handed over stays valid
       } else if (row_done && to > 0) {
         hand_rows(k, to, pieces);
       }
@@ -363,7 +388,7 @@ struct SegmentWriter::Impl {
     return dims;
   }
   // Writes frames [from, to) of the chunk row at frame `row` of direct dataset k, from its
-  // chunk-ordered staging buffer, straight into the chunks' places in the file: the chunks are
+  // staging window (`data`, chunk after chunk), straight into the chunks' places in the file: the chunks are
   // allocated (never filled) when the extent first reaches their row, so a frame's slice of each
   // chunk has a fixed place, no chunk is written twice, and staged frames reach the kernel
   // a few frames later instead of a whole chunk row later (what the seal then waits for).
@@ -391,7 +416,7 @@ struct SegmentWriter::Impl {
     const auto first = static_cast<std::size_t>(from), count = static_cast<std::size_t>(to - from);
     const std::string what = fmt::format("write '{}'", path);
     for (std::size_t b = 0; b < blocks(k); ++b)
-      run_dir::pwrite_all(fd, data + b * chunk_bytes(k) + first * frame_bytes, count * frame_bytes,
+      run_dir::pwrite_all(fd, data + b * window_bytes(k), count * frame_bytes,
                           static_cast<std::int64_t>(address[b] + first * frame_bytes), what);
   }
   void append(std::size_t k, std::int64_t at, std::int64_t rows, const void* data) {
@@ -418,12 +443,10 @@ SegmentWriter::SegmentWriter(const fs::path& file, const StoreSchema& schema, St
     impl_->file = h5::File::create(file);
     impl_->specs = store_specs(schema);
     impl_->layout = layouts_of(impl_->specs, schema);
-    std::size_t frame_bytes = 0;
     for (const Layout& l : impl_->layout) {
       impl_->any_direct = impl_->any_direct || l.direct;
-      if (l.direct) frame_bytes += l.row_bytes;
+      if (l.direct) impl_->hand_off_frames = l.window_frames;
     }
-    impl_->hand_off_frames = static_cast<std::int64_t>(std::max<std::size_t>(1, kHandOffBytes / std::max<std::size_t>(1, frame_bytes)));
     impl_->chunk_address.resize(impl_->specs.size());
     impl_->address_row.assign(impl_->specs.size(), -1);
     impl_->written.assign(impl_->specs.size(), 0);

@@ -28,10 +28,10 @@ struct StoreSchema {
   bool operator==(const StoreSchema&) const = default;
 };
 
-// The staging memory of a run's segments (two chunk rows of every dataset), kept from one segment
-// to the next and faulted in by a background thread as soon as it is made. The first touch of a
-// fresh page costs 5-10 us on the VMs measured (docs/PERFORMANCE.md), 0.1-0.2 s for the 92 MB of
-// 3700 grains, which the engine otherwise pays while it stages its first frames.
+// The staging memory of a run's segments (two hand-off windows of each per-grain dataset, two
+// chunk rows of the others), kept from one segment to the next and faulted in by a background
+// thread as soon as it is made. The first touch of a fresh page costs 5-10 us on the VMs measured
+// (docs/PERFORMANCE.md), which the engine otherwise pays while it stages its first frames.
 class StagingMemory {
  public:
   explicit StagingMemory(const StoreSchema& schema);
