@@ -196,17 +196,30 @@ TEST_F(TrajectoryStore, StagingMemoryPassedToTheNextSegmentLeavesNothingBehind) 
   s.shared_memory = true;
   s.segment_frames = {600, 10, 300};  // the later segments stage over the earlier's frames
   write_and_check(dir_, s);
-  // Segment 2's second row holds 44 frames; its buffer held 256 frames of segment 0 before.
+  // Segment 2's second row holds 44 frames; its buffers held frames of segment 0 before.
   expect_last_column_chunk(dir_, 2, 256, 44, 610 + 256);
 }
 
 TEST_F(TrajectoryStore, SealsRightAfterAMidRowHandOff) {
-  Store s;  // 300 grains: a hand-off every 218 frames
+  Store s;  // 300 grains: a hand-off window of 217 frames (3 MiB / (300 x 48 + the walls' 64 bytes))
   s.shared_memory = true;
-  s.segment_frames = {230, 17, 218, 1};  // 218 + 12 sealed; 17 (none); exactly one hand-off; 1
+  s.segment_frames = {230, 17, 218, 1};  // 217 + 13 sealed; 17 (none); one hand-off + 1; 1
   write_and_check(dir_, s);
   expect_last_column_chunk(dir_, 0, 0, 230, 0);
   expect_last_column_chunk(dir_, 2, 0, 218, 247);
+}
+
+TEST_F(TrajectoryStore, SealsExactlyAtTheEdgesOfHandOffWindows) {
+  Store s;  // 300 grains, windows of 217 frames in rows of 256
+  s.shared_memory = true;
+  s.segment_frames = {217, 256 + 217, 1, 256};  // sealed with nothing staged since the last hand-off
+  write_and_check(dir_, s);
+  Store t;  // 3700 grains, windows of 17 frames in rows of 64 (the last window of a row 13)
+  t.grains = 3700;
+  t.frame_chunk = 64;
+  t.shared_memory = true;
+  t.segment_frames = {17, 34, 51, 64 + 51, 63, 65, 1};
+  write_and_check(dir_ / "3700", t);
 }
 
 TEST_F(TrajectoryStore, ManyHandOffsPerRowAndFourChunkColumns) {
@@ -223,6 +236,12 @@ TEST_F(TrajectoryStore, StagingSharedByThreadsWhoseRangesCutTheChunks) {
   const int before = omp_get_max_threads();
   omp_set_num_threads(3);  // grains 0-99, 100-199, 200-299: the third range cuts the chunk at 256
   write_and_check(dir_, Store{});
+  Store s;  // and with many hand-off windows per row (17 frames in rows of 64), ranges of 1234 grains
+  s.grains = 3700;
+  s.frame_chunk = 64;
+  s.shared_memory = true;
+  s.segment_frames = {150, 35, 17};
+  write_and_check(dir_ / "3700", s);
   omp_set_num_threads(before);
 }
 #endif
