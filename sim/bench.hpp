@@ -4,6 +4,7 @@
 #include <string>
 #include <vector>
 
+#include "parameters.hpp"
 #include "state.hpp"
 
 namespace granflow {
@@ -13,8 +14,9 @@ struct BenchOptions {
   std::int64_t steps = 2000;
   int threads = 0;               // 0 = OpenMP default
   double prepare_strain = 0.05;  // shear strain applied after compaction, before timing
-  // P / k_n: the benchmark case's 10^-3.8. A larger one compacts in far fewer steps (the tests).
-  double delta = 1.5848931924611134e-4;
+  // P / k_n: the benchmark case's 10^-3.8, the default of Parameters. A larger one compacts in
+  // far fewer steps (the tests).
+  double delta = Parameters{}.delta;
   std::uint64_t seed = 1;
   int tile = 1;  // copies of the prepared system side by side in x (for large N without a long preparation)
   // Non-empty: time `steps` without output and `steps` writing frames and samples into a run

@@ -141,8 +141,8 @@ int cmd_bench(const std::vector<std::string>& args) {
       "prepare-strain", po::value<double>(&o.prepare_strain)->default_value(o.prepare_strain),
       "shear strain after compaction before timing")(
       "delta", po::value<double>(&o.delta)->default_value(o.delta, "10^-3.8"),
-      "P / k_n (the benchmark case's 10^-3.8; a larger value compacts faster, for quick checks)")("seed", po::value<std::uint64_t>(&o.seed)->default_value(o.seed),
-                                                     "preparation seed")(
+      "P / k_n (the benchmark case's 10^-3.8; a larger value compacts faster, for quick checks)")(
+      "seed", po::value<std::uint64_t>(&o.seed)->default_value(o.seed), "preparation seed")(
       "tile", po::value<int>(&o.tile)->default_value(1),
       "time K copies of the prepared system side by side in x (K N grains, for large systems)")(
       "storage", po::value<std::string>(&o.storage_dir)->value_name("DIR"),
