@@ -82,7 +82,6 @@ void PairKernelBuild(benchmark::State& st) {
   const ContactLaw law = sheared(3700).law();
   ForceWorkspace ws;
   attach_workspace(s, law, ws);
-  ws.pair_force.resize(s.pairs.size());
   const PairKernelData d = pair_kernel_data(s, law, ws);
   for (auto _ : st) {
     LaneSums sums;

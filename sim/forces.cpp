@@ -1,6 +1,7 @@
 #include "forces.hpp"
 
 #include <chrono>
+#include <cstring>
 #include <stdexcept>
 
 #include "periodic.hpp"
@@ -10,41 +11,39 @@ namespace granflow {
 namespace {
 constexpr std::int64_t kChunk = 256;  // pairs per reduction chunk, independent of threads (a multiple of 8)
 constexpr std::int64_t kGatherBlock = 512;   // particles per gather_block call (its passes stay in L1)
-constexpr std::int64_t kGatherAlign = 8;     // a thread's particles begin at a multiple (vector width)
+constexpr std::int64_t kGatherAlign = 8;     // a thread's particles begin at a multiple (the kick loop's vector width)
 
-// Adds one gather entry (2 p + role, PairGather) to a particle's sums, without a branch on the
-// role: the force of pair p with sign -1 where the particle is i, +1 where it is j ((-1) a is -a
-// and (+1) a is a, exactly), and torque_i or torque_j. records: PairForce as 4 doubles each.
-inline void add_entry(const double* records, std::int32_t entry, double& sum_x, double& sum_y, double& sum_t) {
-  const std::int64_t r = 4 * static_cast<std::int64_t>(entry >> 1);
-  const int as_j = entry & 1;
-  const double sign = static_cast<double>(2 * as_j - 1);
-  sum_x += sign * records[r];
-  sum_y += sign * records[r + 1];
-  sum_t += records[r + 2 + as_j];
+// One record (kRecordDoubles: fx, fy, torque, 0) as one vector: the same IEEE additions lane by
+// lane as on its doubles one at a time.
+typedef double Record __attribute__((vector_size(kRecordDoubles * sizeof(double))));
+inline void add_record(Record& sum, const double* r) {  // (by reference: no vector in the ABI)
+  Record v;
+  std::memcpy(&v, r, sizeof v);
+  sum += v;
 }
 
-// Particles [begin, end) sum their contacts: first those where they are i (subtracting the
-// force: a - b is a + (-b) exactly), then those where they are j, then the zero record (slots,
-// PairGather), then any overflow (add_entry); then the bulk grains (k < kick_end) take the half-kick of
-// kick_time (if > 0) with their new force. records: PairForce as 4 doubles each. No branch on a
-// particle's pair count or a pair's role, so that each clone (one per instruction set, chosen
-// when the program loads) vectorises over particles: the same IEEE operations per particle.
+// Particles [begin, end) sum their records (PairGather): the slots in order, then any overflow;
+// then the bulk grains (k < kick_end) take the half-kick of kick_time (if > 0) with their new
+// force. Each clone (one per instruction set, chosen when the program loads) adds a record with
+// one 256-bit add (AVX2, AVX-512) or two 128-bit ones: the same IEEE operations per component.
 [[gnu::target_clones("avx512f", "avx2", "default")]] void gather_block(
-    const double* __restrict records, const std::int32_t* __restrict slots, std::int64_t n,
-    const std::int32_t* __restrict overflow_begin, const std::int32_t* __restrict overflow, std::int64_t begin,
-    std::int64_t end, std::int64_t kick_end, double kick_time, const double* __restrict inverse_mass,
-    const double* __restrict inverse_inertia, double* __restrict fx, double* __restrict fy,
-    double* __restrict torque, double* __restrict vx, double* __restrict vy, double* __restrict w) {
+    const double* __restrict records, std::int64_t n, const std::int32_t* __restrict overflow_begin,
+    std::int64_t begin, std::int64_t end, std::int64_t kick_end, double kick_time,
+    const double* __restrict inverse_mass, const double* __restrict inverse_inertia, double* __restrict fx,
+    double* __restrict fy, double* __restrict torque, double* __restrict vx, double* __restrict vy,
+    double* __restrict w) {
+  constexpr std::int64_t kSlotDoubles = kRecordDoubles * PairGather::kSlots;
+  const double* overflow = records + kSlotDoubles * n;
   for (std::int64_t k = begin; k < end; ++k) {
-    double sum_x = 0, sum_y = 0, sum_t = 0;
-    for (int slot = 0; slot < PairGather::kSlots; ++slot) add_entry(records, slots[slot * n + k], sum_x, sum_y, sum_t);
-    fx[k] = sum_x;
-    fy[k] = sum_y;
-    torque[k] = sum_t;
+    Record sum{};
+    for (int slot = 0; slot < PairGather::kSlots; ++slot)
+      add_record(sum, records + kSlotDoubles * k + kRecordDoubles * slot);
+    for (std::int64_t e = overflow_begin[k]; e < overflow_begin[k + 1]; ++e)
+      add_record(sum, overflow + kRecordDoubles * e);
+    fx[k] = sum[0];
+    fy[k] = sum[1];
+    torque[k] = sum[2];
   }
-  for (std::int64_t k = begin; k < end; ++k)
-    for (std::int32_t e = overflow_begin[k]; e < overflow_begin[k + 1]; ++e) add_entry(records, overflow[e], fx[k], fy[k], torque[k]);
   if (kick_time > 0.0)
     for (std::int64_t k = begin; k < std::min(end, kick_end); ++k) {
       vx[k] += fx[k] * inverse_mass[k] * kick_time;
@@ -56,25 +55,28 @@ inline void add_entry(const double* records, std::int32_t entry, double& sum_x, 
 
 void PairGather::build(const PairList& pairs, std::size_t n) {
   const std::size_t m = pairs.size();
-  if (m >= (std::size_t{1} << 30)) throw std::length_error("more than 2^30 pairs: the gather's 32-bit entries overflow");
   PairIndex index;
   index.build(pairs, n);
-  const auto zero_record = static_cast<std::int32_t>(2 * m + 1);
-  slots.assign(kSlots * n, zero_record);
+  record_i.resize(m);
+  record_j.resize(m);
   overflow_begin.assign(n + 1, 0);
-  overflow.clear();
+  const std::int64_t slot_records = static_cast<std::int64_t>(kSlots) * static_cast<std::int64_t>(n);
+  std::int64_t overflowing = 0;
   for (std::size_t k = 0; k < n; ++k) {
     int used = 0;
-    const auto put = [&](std::int64_t entry) {
-      if (used < kSlots)
-        slots[used++ * n + k] = static_cast<std::int32_t>(entry);
-      else
-        overflow.push_back(static_cast<std::int32_t>(entry));
+    const auto next_record = [&]() -> std::int64_t {
+      if (used < kSlots) return static_cast<std::int64_t>(k) * kSlots + used++;
+      return slot_records + overflowing++;
     };
-    for (std::int64_t p = index.first_begin[k]; p < index.first_begin[k + 1]; ++p) put(2 * p);
-    for (std::int64_t q = index.second_begin[k]; q < index.second_begin[k + 1]; ++q) put(2 * index.second_pairs[q] + 1);
-    overflow_begin[k + 1] = static_cast<std::int32_t>(overflow.size());
+    for (std::int64_t p = index.first_begin[k]; p < index.first_begin[k + 1]; ++p)
+      record_i[p] = static_cast<std::int32_t>(next_record());
+    for (std::int64_t q = index.second_begin[k]; q < index.second_begin[k + 1]; ++q)
+      record_j[index.second_pairs[q]] = static_cast<std::int32_t>(next_record());
+    if (slot_records + overflowing >= (std::int64_t{1} << 31))
+      throw std::length_error("more than 2^31 force records: the gather's 32-bit indices overflow");
+    overflow_begin[k + 1] = static_cast<std::int32_t>(overflowing);
   }
+  records.assign(static_cast<std::size_t>(kRecordDoubles * (slot_records + overflowing)), 0.0);
 }
 
 void attach_workspace(const SimState& s, const ContactLaw& law, ForceWorkspace& ws) {
@@ -103,15 +105,15 @@ PairKernelData pair_kernel_data(SimState& s, const ContactLaw& law, ForceWorkspa
   PairList& pl = s.pairs;
   return PairKernelData{g.x.data(),  g.y.data(),  g.vx.data(), g.vy.data(), g.w.data(),
                         pl.i.data(), pl.j.data(), ws.pair_damping.data(), ws.pair_radius_i.data(),
-                        ws.pair_radius_j.data(), pl.xi.data(), ws.pair_force.data(), s.lx,
-                        law.k_n, law.k_t, law.mu_p, law.dt};
+                        ws.pair_radius_j.data(), pl.xi.data(), ws.gather.record_i.data(), ws.gather.record_j.data(),
+                        ws.gather.records.data(), s.lx, law.k_n, law.k_t, law.mu_p, law.dt};
 }
 
 ForcePass::ForcePass(SimState& s, const ContactLaw& law, ForceWorkspace& ws, bool details, double kick_time)
     : s_(s), ws_(ws), details_(details), kick_time_(kick_time) {
   const std::int64_t m = static_cast<std::int64_t>(s.pairs.size());
-  ws.pair_force.resize(m + 1);
-  ws.pair_force[m] = PairForce{0.0, 0.0, 0.0, 0.0};  // PairGather's zero record
+  if (ws.gather.record_i.size() != s.pairs.size())
+    throw std::logic_error("ForcePass: attach_workspace was not called after the pair list changed");
   if (details) {
     for (auto* v : {&ws.pair_fn, &ws.pair_ft, &ws.pair_ut, &ws.pair_fx, &ws.pair_fy}) v->resize(m);
     ws.pair_state.resize(m);
@@ -147,8 +149,7 @@ void ForcePass::run_in_team(int t, int threads) {
   const auto gather_started = std::chrono::steady_clock::now();
   const auto [k_begin, k_end] = ws.balance.range(t, threads, n, kGatherAlign);
   for (std::int64_t b = k_begin; b < k_end; b += kGatherBlock)
-    gather_block(reinterpret_cast<const double*>(ws.pair_force.data()), ws.gather.slots.data(), n,
-                 ws.gather.overflow_begin.data(), ws.gather.overflow.data(), b, std::min(k_end, b + kGatherBlock),
+    gather_block(ws.gather.records.data(), n, ws.gather.overflow_begin.data(), b, std::min(k_end, b + kGatherBlock),
                  s_.bulk_count, kick_time_, ws.inverse_mass.data(), ws.inverse_inertia.data(), g.fx.data(),
                  g.fy.data(), g.torque.data(), g.vx.data(), g.vy.data(), g.w.data());
   const std::chrono::duration<double> busy =

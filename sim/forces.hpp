@@ -4,6 +4,8 @@
 // chunks in a fixed order, so results are bitwise independent of the number of threads.
 #include <vector>
 
+#include <boost/align/aligned_allocator.hpp>
+
 #include "contact_law.hpp"
 #include "neighbor_list.hpp"
 #include "pair_kernel.hpp"
@@ -12,17 +14,22 @@
 
 namespace granflow {
 
-// Per particle, its pairs in the order its sums run (those where it is i, then those where it
-// is j, each in pair order), as entries 2 p + role (role 1: it is j), in kSlots fixed slots
-// padded with the zero record (entry 2 m + 1, pair_force[m] = 0), so that the gather has no
-// branch on a particle's pair count; pairs past kSlots go to an overflow list. Adding the zero
-// record changes no sum: in round-to-nearest (the engine never changes the rounding mode) a sum
-// that starts at +0 is never -0, and x + 0 is x.
+// Where each pair's contact goes for the gather: every particle owns kSlots consecutive records
+// (fx, fy, torque, 0: pair_kernel.hpp), one per pair it belongs to, in the order its sums run
+// (those where it is i, then those where it is j, each in pair order); pairs past kSlots get
+// records in an overflow region after all the slots, in the same order. The pair kernel writes
+// each pair's two records in place (no entry list to follow back), and each particle adds its own
+// records, a whole record per 256-bit load, with no branch on its pair count: unused slots stay
+// zero. Adding them changes no sum: in round-to-nearest (the engine never changes the rounding
+// mode) a sum that starts at +0 is never -0, and x + 0 is x (nor does an open pair's -0).
 struct PairGather {
   static constexpr int kSlots = 6;  // most particles have 5 or 6 listed pairs
-  std::vector<std::int32_t> slots;           // kSlots * n, slot-major: slot s of particle k at s n + k
-  std::vector<std::int32_t> overflow_begin;  // n + 1
-  std::vector<std::int32_t> overflow;
+  std::vector<std::int32_t> record_i, record_j;  // per pair: the record it writes for i and for j
+  // n + 1: particle k's overflow records are kSlots n + [overflow_begin[k], overflow_begin[k + 1]).
+  std::vector<std::int32_t> overflow_begin;
+  // kRecordDoubles per record: kSlots n slot records (particle k's at kSlots k), then the overflow.
+  // Aligned to a cache line, so that no record straddles two.
+  std::vector<double, boost::alignment::aligned_allocator<double, 64>> records;
   void build(const PairList& pairs, std::size_t n);
 };
 
@@ -30,11 +37,10 @@ struct PairGather {
 // (attach_workspace after a load or a rebuild), or (the threads' shares) changes no result, so a
 // checkpoint does not need it.
 struct ForceWorkspace {
-  PairGather gather;                 // per-particle pair lists, from the pair list
+  PairGather gather;                 // where the pairs' records go, from the pair list; the records
   std::vector<double> pair_damping;  // g_n of each pair, from the masses
   std::vector<double> pair_radius_i, pair_radius_j;  // R_i and R_j of each pair
   std::vector<double> inverse_mass, inverse_inertia;  // per particle
-  std::vector<PairForce> pair_force;  // m + 1: the last is the zero record of PairGather
   // Per-pair details, filled only when asked for (sampling steps).
   std::vector<double> pair_fn, pair_ft, pair_ut, pair_fx, pair_fy;
   std::vector<ContactState> pair_state;
@@ -48,7 +54,7 @@ struct ForceWorkspace {
 // Re-derives the workspace from the state (after a load, a rebuild, or a change of masses).
 void attach_workspace(const SimState& s, const ContactLaw& law, ForceWorkspace& ws);
 
-// The pair kernel's view of the state and workspace (ws.pair_force sized for the pairs first).
+// The pair kernel's view of the state and workspace (attach_workspace first).
 PairKernelData pair_kernel_data(SimState& s, const ContactLaw& law, ForceWorkspace& ws);
 
 struct ForceTotals {

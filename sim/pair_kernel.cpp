@@ -44,6 +44,22 @@ PairKernelKind best_pair_kernel() {
   return best;
 }
 
+namespace {
+// Pair p's two records (pair_kernel.hpp): -F and torque_i for i, F and torque_j for j.
+inline void put_records(const PairKernelData& d, std::int64_t p, double fx, double fy, double torque_i, double torque_j) {
+  double* r_i = d.records + kRecordDoubles * static_cast<std::int64_t>(d.record_i[p]);
+  double* r_j = d.records + kRecordDoubles * static_cast<std::int64_t>(d.record_j[p]);
+  r_i[0] = -fx;
+  r_i[1] = -fy;
+  r_i[2] = torque_i;
+  r_i[3] = 0.0;
+  r_j[0] = fx;
+  r_j[1] = fy;
+  r_j[2] = torque_j;
+  r_j[3] = 0.0;
+}
+}  // namespace
+
 void pair_kernel_scalar(const PairKernelData& d, std::int64_t begin, std::int64_t end, LaneSums& sums,
                         const PairDetails* details) {
   ContactLaw law;
@@ -58,7 +74,7 @@ void pair_kernel_scalar(const PairKernelData& d, std::int64_t begin, std::int64_
     const double reach = d.radius_i[p] + d.radius_j[p];
     if (dx * dx + dy * dy >= reach * reach) {  // open: the common case, kept cheap
       d.xi[p] = 0.0;
-      d.out[p] = PairForce{0.0, 0.0, 0.0, 0.0};
+      put_records(d, p, 0.0, 0.0, 0.0, 0.0);
       if (details) {
         details->state[p] = static_cast<unsigned char>(ContactState::kOpen);
         details->f_n[p] = details->f_t[p] = details->u_t[p] = details->fx[p] = details->fy[p] = 0.0;
@@ -67,7 +83,7 @@ void pair_kernel_scalar(const PairKernelData& d, std::int64_t begin, std::int64_
     }
     const ContactResult r = evaluate_contact(law, dx, dy, d.radius_i[p], d.radius_j[p], d.vx[j] - d.vx[i],
                                              d.vy[j] - d.vy[i], d.w[i], d.w[j], d.damping[p], d.xi[p]);
-    d.out[p] = PairForce{r.fx, r.fy, r.torque_i, r.torque_j};
+    put_records(d, p, r.fx, r.fy, r.torque_i, r.torque_j);
     const int lane = static_cast<int>(p % kSumLanes);
     sums.collisional[lane] += r.dissipation_collisional;
     sums.sliding[lane] += r.dissipation_sliding;

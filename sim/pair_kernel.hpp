@@ -14,11 +14,10 @@
 
 namespace granflow {
 
-// One pair's result, kept together for the gather.
-struct PairForce {
-  double fx, fy;              // force on j
-  double torque_i, torque_j;
-};
+// One particle's share of one pair's contact, written by the pair kernel where the gather reads
+// it (PairGather in forces.hpp): the force on that particle and its torque, padded to 32 bytes
+// so that the gather adds a whole record with one 256-bit load. An open pair writes zeros.
+inline constexpr int kRecordDoubles = 4;  // fx, fy, torque, 0
 
 inline constexpr int kSumLanes = 8;  // partial sums per range, the same for every build
 
@@ -48,7 +47,8 @@ struct PairKernelData {
   const double* damping;                       // per pair: g_n
   const double *radius_i, *radius_j;           // per pair: R_i, R_j (lanes load them, not gather)
   double* xi;                                  // per pair: the history spring, updated
-  PairForce* out;                              // per pair
+  const std::int32_t *record_i, *record_j;     // per pair: where its records for i and j go
+  double* records;                             // kRecordDoubles per record: i gets -F, j gets F
   double lx;                                   // period in x
   double k_n, k_t, mu_p, dt;                   // the contact law (ContactLaw)
 };

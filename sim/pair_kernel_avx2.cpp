@@ -10,27 +10,26 @@ namespace {
 struct Avx2 {
   static constexpr int W = 4;
   typedef double V __attribute__((vector_size(32)));
-  static __m128i load_index(const std::int32_t* p) { return _mm_loadu_si128(reinterpret_cast<const __m128i*>(p)); }
-  // (The masked form: GCC 12 warns that the unmasked one's undefined source is uninitialised.)
-  static V gather(const double* base, __m128i index) {
-    const __m256d all = _mm256_castsi256_pd(_mm256_set1_epi64x(-1));
-    return (V)_mm256_mask_i32gather_pd(_mm256_setzero_pd(), base, index, all, 8);
+  // Four particles' values, one load each, not `vgatherdpd` (as in the AVX-512 build).
+  static V gather(const double* base, const std::int32_t* index) {
+    return V{base[index[0]], base[index[1]], base[index[2]], base[index[3]]};
   }
   static V load(const double* p) { return (V)_mm256_loadu_pd(p); }
   static void store(double* p, V v) { _mm256_storeu_pd(p, (__m256d)v); }
   static V sqrt(V v) { return (V)_mm256_sqrt_pd((__m256d)v); }
   static bool any(LaneMask<V> m) { return _mm256_movemask_pd((__m256d)m) != 0; }
-  // Four PairForce records {fx, fy, torque_i, torque_j}, from the four vectors.
-  static void store_forces(PairForce* out, V fx, V fy, V ti, V tj) {
-    const V a = __builtin_shufflevector(fx, fy, 0, 4, 2, 6);
-    const V b = __builtin_shufflevector(fx, fy, 1, 5, 3, 7);
-    const V c = __builtin_shufflevector(ti, tj, 0, 4, 2, 6);
-    const V e = __builtin_shufflevector(ti, tj, 1, 5, 3, 7);
-    double* o = reinterpret_cast<double*>(out);
-    store(o, __builtin_shufflevector(a, c, 0, 1, 4, 5));
-    store(o + 4, __builtin_shufflevector(b, e, 0, 1, 4, 5));
-    store(o + 8, __builtin_shufflevector(a, c, 2, 3, 6, 7));
-    store(o + 12, __builtin_shufflevector(b, e, 2, 3, 6, 7));
+  // The records {x, y, t, 0} of four pairs, each to its own place: record at[l] gets lane l.
+  static void store_records(double* records, const std::int32_t* at, V x, V y, V t) {
+    const V zero{};
+    const V a = __builtin_shufflevector(x, y, 0, 4, 2, 6);  // x0 y0 x2 y2
+    const V b = __builtin_shufflevector(x, y, 1, 5, 3, 7);  // x1 y1 x3 y3
+    const V c = __builtin_shufflevector(t, zero, 0, 4, 2, 6);  // t0 0 t2 0
+    const V e = __builtin_shufflevector(t, zero, 1, 5, 3, 7);
+    const auto record = [&](int l) { return records + kRecordDoubles * static_cast<std::int64_t>(at[l]); };
+    store(record(0), __builtin_shufflevector(a, c, 0, 1, 4, 5));
+    store(record(1), __builtin_shufflevector(b, e, 0, 1, 4, 5));
+    store(record(2), __builtin_shufflevector(a, c, 2, 3, 6, 7));
+    store(record(3), __builtin_shufflevector(b, e, 2, 3, 6, 7));
   }
 };
 

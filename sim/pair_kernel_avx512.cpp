@@ -10,26 +10,33 @@ namespace {
 struct Avx512 {
   static constexpr int W = 8;
   typedef double V __attribute__((vector_size(64)));
-  static __m256i load_index(const std::int32_t* p) { return _mm256_loadu_si256(reinterpret_cast<const __m256i*>(p)); }
-  // (Masked forms: GCC 12 warns that the unmasked ones' undefined sources are uninitialised.)
-  static V gather(const double* base, __m256i index) {
-    return (V)_mm512_mask_i32gather_pd(_mm512_setzero_pd(), 0xFF, index, base, 8);
+  // Eight particles' values, one load each, not `vgatherdpd`: on the Skylake-SP VM of session 8
+  // the gather instruction cost more than eight loads and inserts (docs/PERFORMANCE.md); GCC 12's
+  // default tuning does not emit gathers either.
+  static V gather(const double* base, const std::int32_t* index) {
+    return V{base[index[0]], base[index[1]], base[index[2]], base[index[3]],
+             base[index[4]], base[index[5]], base[index[6]], base[index[7]]};
   }
   static V load(const double* p) { return (V)_mm512_loadu_pd(p); }
   static void store(double* p, V v) { _mm512_storeu_pd(p, (__m512d)v); }
   static V sqrt(V v) { return (V)_mm512_maskz_sqrt_pd(0xFF, (__m512d)v); }
   static bool any(LaneMask<V> m) { return _mm512_test_epi64_mask((__m512i)m, (__m512i)m) != 0; }
-  // Eight PairForce records {fx, fy, torque_i, torque_j}, from the four vectors.
-  static void store_forces(PairForce* out, V fx, V fy, V ti, V tj) {
-    const V a = __builtin_shufflevector(fx, fy, 0, 8, 1, 9, 2, 10, 3, 11);
-    const V b = __builtin_shufflevector(fx, fy, 4, 12, 5, 13, 6, 14, 7, 15);
-    const V c = __builtin_shufflevector(ti, tj, 0, 8, 1, 9, 2, 10, 3, 11);
-    const V e = __builtin_shufflevector(ti, tj, 4, 12, 5, 13, 6, 14, 7, 15);
-    double* o = reinterpret_cast<double*>(out);
-    store(o, __builtin_shufflevector(a, c, 0, 1, 8, 9, 2, 3, 10, 11));
-    store(o + 8, __builtin_shufflevector(a, c, 4, 5, 12, 13, 6, 7, 14, 15));
-    store(o + 16, __builtin_shufflevector(b, e, 0, 1, 8, 9, 2, 3, 10, 11));
-    store(o + 24, __builtin_shufflevector(b, e, 4, 5, 12, 13, 6, 7, 14, 15));
+  // The records {x, y, t, 0} of eight pairs, each to its own place: record at[l] gets lane l.
+  static void store_records(double* records, const std::int32_t* at, V x, V y, V t) {
+    const V zero{};
+    const V a = __builtin_shufflevector(x, y, 0, 8, 1, 9, 2, 10, 3, 11);  // x0 y0 x1 y1 x2 y2 x3 y3
+    const V b = __builtin_shufflevector(x, y, 4, 12, 5, 13, 6, 14, 7, 15);
+    const V c = __builtin_shufflevector(t, zero, 0, 8, 1, 9, 2, 10, 3, 11);  // t0 0 t1 0 t2 0 t3 0
+    const V e = __builtin_shufflevector(t, zero, 4, 12, 5, 13, 6, 14, 7, 15);
+    const V pairs[4] = {__builtin_shufflevector(a, c, 0, 1, 8, 9, 2, 3, 10, 11),  // x0 y0 t0 0 x1 y1 t1 0
+                        __builtin_shufflevector(a, c, 4, 5, 12, 13, 6, 7, 14, 15),
+                        __builtin_shufflevector(b, e, 0, 1, 8, 9, 2, 3, 10, 11),
+                        __builtin_shufflevector(b, e, 4, 5, 12, 13, 6, 7, 14, 15)};
+    const auto record = [&](int l) { return records + kRecordDoubles * static_cast<std::int64_t>(at[l]); };
+    for (int k = 0; k < 4; ++k) {  // (masked extracts: GCC 12 warns that the unmasked one's source is undefined)
+      _mm256_storeu_pd(record(2 * k), _mm512_maskz_extractf64x4_pd(0xF, (__m512d)pairs[k], 0));
+      _mm256_storeu_pd(record(2 * k + 1), _mm512_maskz_extractf64x4_pd(0xF, (__m512d)pairs[k], 1));
+    }
   }
 };
 

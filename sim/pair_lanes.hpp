@@ -4,7 +4,8 @@
 // evaluate_contact's IEEE operations in its order, so that the results are bitwise those of the
 // scalar kernel: where the scalar law branches (open, sliding), both sides are computed and a
 // select keeps one. `Ops` supplies the vector type and the few instructions that GCC's vector
-// extensions do not: gathers, sqrt, "any lane", and the transposed store of the pair forces.
+// extensions do not: the loads of W particles' values, sqrt, "any lane", and the transposed
+// store of W pairs' records.
 // Everything here has internal linkage: it is compiled for another instruction set.
 #include "pair_kernel.hpp"
 
@@ -26,6 +27,14 @@ inline V lane_copysign(V magnitude, V sign_of) {
   return (V)(((LaneMask<V>)magnitude & ~sign) | ((LaneMask<V>)sign_of & sign));
 }
 
+// Pairs q .. q + W - 1 write their records (pair_kernel.hpp): -F and torque_i for i, F and
+// torque_j for j, as put_records does for one pair.
+template <class Ops, class V>
+inline void store_pair_records(const PairKernelData& d, std::int64_t q, V fx, V fy, V torque_i, V torque_j) {
+  Ops::store_records(d.records, d.record_i + q, -fx, -fy, torque_i);
+  Ops::store_records(d.records, d.record_j + q, fx, fy, torque_j);
+}
+
 template <class Ops>
 inline void pair_lanes(const PairKernelData& d, std::int64_t begin, std::int64_t end, LaneSums& sums) {
   using V = typename Ops::V;
@@ -43,7 +52,7 @@ inline void pair_lanes(const PairKernelData& d, std::int64_t begin, std::int64_t
   for (; p + kSumLanes <= end; p += kSumLanes) {
     for (int b = 0; b < kBlocks; ++b) {
       const std::int64_t q = p + b * W;
-      const auto ii = Ops::load_index(d.i + q), jj = Ops::load_index(d.j + q);
+      const std::int32_t *ii = d.i + q, *jj = d.j + q;
       V dx = Ops::gather(d.x, jj) - Ops::gather(d.x, ii);
       dx = (dx - ((dx > half) ? lx : zero)) + ((dx < -half) ? lx : zero);  // minimum_image
       const V dy = Ops::gather(d.y, jj) - Ops::gather(d.y, ii);
@@ -53,7 +62,7 @@ inline void pair_lanes(const PairKernelData& d, std::int64_t begin, std::int64_t
       const M touching = ~(dist2 >= reach * reach);
       if (!Ops::any(touching)) {  // all open
         Ops::store(d.xi + q, zero);
-        Ops::store_forces(d.out + q, zero, zero, zero, zero);
+        store_pair_records<Ops>(d, q, zero, zero, zero, zero);
         continue;
       }
       const V dvx = Ops::gather(d.vx, jj) - Ops::gather(d.vx, ii);
@@ -88,8 +97,8 @@ inline void pair_lanes(const PairKernelData& d, std::int64_t begin, std::int64_t
         collisional = sliding ? collisional : collisional + g_t * u_t * u_t;
       }
       Ops::store(d.xi + q, touching ? xi : zero);
-      Ops::store_forces(d.out + q, touching ? f_n * nx + f_t * tx : zero, touching ? f_n * ny + f_t * ty : zero,
-                        touching ? -l_i * f_t : zero, touching ? -l_j * f_t : zero);
+      store_pair_records<Ops>(d, q, touching ? f_n * nx + f_t * tx : zero, touching ? f_n * ny + f_t * ty : zero,
+                              touching ? -l_i * f_t : zero, touching ? -l_j * f_t : zero);
       acc_collisional[b] += touching ? collisional : zero;
       acc_sliding[b] += touching ? sliding_power : zero;
       acc_spring[b] += touching ? spring_change : zero;

@@ -202,8 +202,8 @@ double Simulation::elastic_energy() const {
 namespace granflow {
 
 namespace {
-template <class T>
-std::size_t bytes(const std::vector<T>& v) {
+template <class T, class A>
+std::size_t bytes(const std::vector<T, A>& v) {
   return v.capacity() * sizeof(T);
 }
 }  // namespace
@@ -217,8 +217,8 @@ std::size_t Simulation::memory_bytes() const {
     b += bytes(*v);
   b += bytes(g.image) + bytes(s.pairs.i) + bytes(s.pairs.j);
   const ForceWorkspace& w = workspace_;
-  b += bytes(w.gather.slots) + bytes(w.gather.overflow_begin) + bytes(w.gather.overflow);
-  b += bytes(w.pair_damping) + bytes(w.pair_radius_i) + bytes(w.pair_radius_j) + bytes(w.inverse_mass) + bytes(w.inverse_inertia) + bytes(w.pair_force);
+  b += bytes(w.gather.record_i) + bytes(w.gather.record_j) + bytes(w.gather.overflow_begin) + bytes(w.gather.records);
+  b += bytes(w.pair_damping) + bytes(w.pair_radius_i) + bytes(w.pair_radius_j) + bytes(w.inverse_mass) + bytes(w.inverse_inertia);
   for (const auto* v : {&w.pair_fn, &w.pair_ft, &w.pair_ut, &w.pair_fx, &w.pair_fy}) b += bytes(*v);
   b += bytes(w.pair_state);
   return b;

@@ -5,6 +5,11 @@
 
 #include <fmt/format.h>
 
+#include <sys/mman.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <array>
 #include <cstring>
 #include <random>
 
@@ -112,15 +117,15 @@ KernelRun run_kernel(const SimState& s, const ContactLaw& law, PairKernelKind ki
 }
 
 // Bit for bit (memcmp: +0 and -0 differ, and equal NaNs agree).
-template <class T>
-bool same_bits(const std::vector<T>& a, const std::vector<T>& b) {
+template <class T, class A>
+bool same_bits(const std::vector<T, A>& a, const std::vector<T, A>& b) {
   return a.size() == b.size() && std::memcmp(a.data(), b.data(), a.size() * sizeof(T)) == 0;
 }
 bool same_bits(double a, double b) { return std::memcmp(&a, &b, sizeof a) == 0; }
 
 void expect_same_bits(const KernelRun& a, const KernelRun& b) {
   EXPECT_TRUE(same_bits(a.state.pairs.xi, b.state.pairs.xi));
-  EXPECT_TRUE(same_bits(a.ws.pair_force, b.ws.pair_force));
+  EXPECT_TRUE(same_bits(a.ws.gather.records, b.ws.gather.records));
   EXPECT_TRUE(same_bits(a.state.grains.fx, b.state.grains.fx));
   EXPECT_TRUE(same_bits(a.state.grains.fy, b.state.grains.fy));
   EXPECT_TRUE(same_bits(a.state.grains.torque, b.state.grains.torque));
@@ -167,9 +172,10 @@ TEST(PairKernel, EveryBuildGivesTheSameBitsAsTheScalarOne) {
         const KernelRun scalar = run_kernel(s, law, PairKernelKind::kScalar, 1);
         cases += s.pairs.size() % 8 != 0;
         all_open_blocks += open_blocks(s);
-        overflowing += !scalar.ws.gather.overflow.empty();  // a particle with more pairs than slots
-        for (std::size_t k = 0; k < s.grains.size(); ++k)
-          without_pairs += scalar.ws.gather.slots[k] == static_cast<std::int32_t>(2 * s.pairs.size() + 1);
+        overflowing += scalar.ws.gather.overflow_begin.back() > 0;  // a particle with more pairs than slots
+        std::vector<int> pairs_of(s.grains.size(), 0);
+        for (std::size_t p = 0; p < s.pairs.size(); ++p) ++pairs_of[s.pairs.i[p]], ++pairs_of[s.pairs.j[p]];
+        without_pairs += static_cast<int>(std::count(pairs_of.begin(), pairs_of.end(), 0));
         for (PairKernelKind kind : lanes)
           for (int threads : {1, 2}) {
             SCOPED_TRACE(fmt::format("{} kernel, {} threads, mu_p {}, fraction {}, {} grains", pair_kernel_name(kind),
@@ -183,6 +189,91 @@ TEST(PairKernel, EveryBuildGivesTheSameBitsAsTheScalarOne) {
   EXPECT_GT(all_open_blocks, 0);
   EXPECT_GT(overflowing, 0);
   EXPECT_GT(without_pairs, 0);
+}
+
+// n doubles that end where an unreadable page begins: a read past the last one faults.
+class GuardedArray {
+ public:
+  explicit GuardedArray(std::size_t n) {
+    const std::size_t page = static_cast<std::size_t>(sysconf(_SC_PAGESIZE));
+    const std::size_t bytes = (n * sizeof(double) + page - 1) / page * page;
+    size_ = bytes + page;
+    base_ = mmap(nullptr, size_, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS, -1, 0);
+    if (base_ == MAP_FAILED || mprotect(static_cast<char*>(base_) + bytes, page, PROT_NONE) != 0)
+      throw std::runtime_error("GuardedArray: mmap/mprotect failed");
+    data_ = reinterpret_cast<double*>(static_cast<char*>(base_) + bytes) - n;
+  }
+  GuardedArray(const GuardedArray&) = delete;
+  GuardedArray& operator=(const GuardedArray&) = delete;
+  ~GuardedArray() { munmap(base_, size_); }
+  double* data() { return data_; }
+
+ private:
+  void* base_ = nullptr;
+  std::size_t size_ = 0;
+  double* data_ = nullptr;
+};
+
+TEST(PairKernel, HandMadeIndexBlocksGiveTheSameBits) {
+  // Hand-made blocks of 8 pairs among 64 overlapping grains whose values end at an unreadable
+  // page (a read past the arrays faults): indices consecutive, in runs, spread out, unsorted,
+  // one particle eight times, ending at the last particle, and a tail of 3 pairs. Every build
+  // gives the scalar kernel's bits, forces written for every pair.
+  constexpr int n = 64;
+  const std::vector<std::array<std::int32_t, 8>> block_i = {
+      {0, 0, 0, 1, 1, 2, 2, 3},         {5, 5, 6, 6, 7, 7, 7, 7},       {9, 3, 12, 4, 9, 10, 5, 11},
+      {20, 20, 20, 20, 20, 20, 20, 20}, {60, 61, 62, 63, 60, 61, 62, 63}, {0, 10, 20, 30, 40, 50, 60, 63},
+      {1, 2, 3, 60, 61, 62, 63, 63}};
+  const std::vector<std::array<std::int32_t, 8>> block_j = {
+      {1, 2, 40, 2, 41, 3, 42, 43},    {6, 50, 7, 51, 8, 9, 52, 63},  {14, 13, 15, 40, 16, 17, 45, 18},
+      {63, 62, 61, 60, 59, 58, 57, 56}, {0, 1, 2, 3, 30, 31, 32, 33}, {1, 11, 21, 31, 41, 51, 61, 62},
+      {63, 5, 6, 7, 8, 9, 10, 11}};
+  std::vector<std::int32_t> pair_i, pair_j;
+  for (std::size_t b = 0; b < block_i.size(); ++b) {
+    pair_i.insert(pair_i.end(), block_i[b].begin(), block_i[b].end());
+    pair_j.insert(pair_j.end(), block_j[b].begin(), block_j[b].end());
+  }
+  for (const auto& [i, j] : {std::pair{4, 5}, std::pair{63, 0}, std::pair{30, 31}}) pair_i.push_back(i), pair_j.push_back(j);
+  const std::size_t m = pair_i.size();
+
+  std::mt19937_64 rng(7);
+  std::uniform_real_distribution<double> near(0.0, 0.6), uv(-0.05, 0.05), uxi(-2e-3, 2e-3);
+  GuardedArray x(n), y(n), vx(n), vy(n), w(n);
+  for (int k = 0; k < n; ++k) x.data()[k] = near(rng), y.data()[k] = near(rng), vx.data()[k] = uv(rng), vy.data()[k] = uv(rng), w.data()[k] = uv(rng);
+  std::vector<double> damping(m), radius_i(m, 0.5), radius_j(m, 0.7), xi_start(m);
+  for (std::size_t p = 0; p < m; ++p) damping[p] = 0.1 + near(rng), xi_start[p] = uxi(rng);
+  std::vector<std::int32_t> record_i(m), record_j(m);
+  for (std::size_t p = 0; p < m; ++p) record_i[p] = static_cast<std::int32_t>(2 * p), record_j[p] = static_cast<std::int32_t>(2 * p + 1);
+  const ContactLaw law = testing::law_for(0.3, 0.1);
+
+  struct Result {
+    std::vector<double> xi, records;
+    LaneSums sums;
+  };
+  const auto run = [&](PairKernelKind kind) {
+    Result r{xi_start, std::vector<double>(kRecordDoubles * 2 * m, 1.0), {}};
+    const PairKernelData d{x.data(), y.data(), vx.data(), vy.data(), w.data(), pair_i.data(), pair_j.data(),
+                           damping.data(), radius_i.data(), radius_j.data(), r.xi.data(), record_i.data(),
+                           record_j.data(), r.records.data(), 1000.0, law.k_n, law.k_t, law.mu_p, law.dt};
+    run_pair_kernel(kind, d, 0, static_cast<std::int64_t>(m), r.sums, nullptr);
+    return r;
+  };
+  const Result scalar = run(PairKernelKind::kScalar);
+  std::size_t closed = 0;  // pairs whose record for j (the second of the pair's two) holds a force
+  for (std::size_t p = 0; p < m; ++p) closed += scalar.records[kRecordDoubles * (2 * p + 1)] != 0.0;
+  EXPECT_EQ(closed, m);
+  for (PairKernelKind kind : {PairKernelKind::kAvx2, PairKernelKind::kAvx512}) {
+    if (!pair_kernel_available(kind)) continue;
+    SCOPED_TRACE(pair_kernel_name(kind));
+    const Result lanes = run(kind);
+    EXPECT_TRUE(same_bits(scalar.xi, lanes.xi));
+    EXPECT_TRUE(same_bits(scalar.records, lanes.records));
+    for (int l = 0; l < kSumLanes; ++l) {
+      EXPECT_TRUE(same_bits(scalar.sums.collisional[l], lanes.sums.collisional[l]));
+      EXPECT_TRUE(same_bits(scalar.sums.sliding[l], lanes.sums.sliding[l]));
+      EXPECT_TRUE(same_bits(scalar.sums.spring_change[l], lanes.sums.spring_change[l]));
+    }
+  }
 }
 
 TEST(PairKernel, ShearedPackingWithWallsGivesTheSameBits) {
