@@ -1,5 +1,6 @@
 #include "forces.hpp"
 
+#include <algorithm>
 #include <chrono>
 #include <cstring>
 #include <stdexcept>
@@ -57,26 +58,32 @@ void PairGather::build(const PairList& pairs, std::size_t n) {
   const std::size_t m = pairs.size();
   PairIndex index;
   index.build(pairs, n);
+  // Count first, so that a list too large is refused before anything here changes.
+  const std::int64_t slot_records = static_cast<std::int64_t>(kSlots) * static_cast<std::int64_t>(n);
+  std::int64_t overflow_records = 0;
+  for (std::size_t k = 0; k < n; ++k) {
+    const std::int64_t count =
+        (index.first_begin[k + 1] - index.first_begin[k]) + (index.second_begin[k + 1] - index.second_begin[k]);
+    overflow_records += std::max<std::int64_t>(0, count - kSlots);
+  }
+  if (slot_records + overflow_records >= (std::int64_t{1} << 31))
+    throw std::length_error("more than 2^31 force records: the gather's 32-bit indices overflow");
   record_i.resize(m);
   record_j.resize(m);
   overflow_begin.assign(n + 1, 0);
-  const std::int64_t slot_records = static_cast<std::int64_t>(kSlots) * static_cast<std::int64_t>(n);
-  std::int64_t overflowing = 0;
+  std::int32_t overflowing = 0;
   for (std::size_t k = 0; k < n; ++k) {
     int used = 0;
-    const auto next_record = [&]() -> std::int64_t {
-      if (used < kSlots) return static_cast<std::int64_t>(k) * kSlots + used++;
-      return slot_records + overflowing++;
+    const auto next_record = [&]() -> std::int32_t {
+      if (used < kSlots) return static_cast<std::int32_t>(static_cast<std::int64_t>(k) * kSlots + used++);
+      return static_cast<std::int32_t>(slot_records + overflowing++);
     };
-    for (std::int64_t p = index.first_begin[k]; p < index.first_begin[k + 1]; ++p)
-      record_i[p] = static_cast<std::int32_t>(next_record());
+    for (std::int64_t p = index.first_begin[k]; p < index.first_begin[k + 1]; ++p) record_i[p] = next_record();
     for (std::int64_t q = index.second_begin[k]; q < index.second_begin[k + 1]; ++q)
-      record_j[index.second_pairs[q]] = static_cast<std::int32_t>(next_record());
-    if (slot_records + overflowing >= (std::int64_t{1} << 31))
-      throw std::length_error("more than 2^31 force records: the gather's 32-bit indices overflow");
-    overflow_begin[k + 1] = static_cast<std::int32_t>(overflowing);
+      record_j[index.second_pairs[q]] = next_record();
+    overflow_begin[k + 1] = overflowing;
   }
-  records.assign(static_cast<std::size_t>(kRecordDoubles * (slot_records + overflowing)), 0.0);
+  records.assign(static_cast<std::size_t>(kRecordDoubles * (slot_records + overflow_records)), 0.0);
 }
 
 void attach_workspace(const SimState& s, const ContactLaw& law, ForceWorkspace& ws) {
@@ -112,7 +119,7 @@ PairKernelData pair_kernel_data(SimState& s, const ContactLaw& law, ForceWorkspa
 ForcePass::ForcePass(SimState& s, const ContactLaw& law, ForceWorkspace& ws, bool details, double kick_time)
     : s_(s), ws_(ws), details_(details), kick_time_(kick_time) {
   const std::int64_t m = static_cast<std::int64_t>(s.pairs.size());
-  if (ws.gather.record_i.size() != s.pairs.size())
+  if (ws.gather.record_i.size() != s.pairs.size() || ws.gather.overflow_begin.size() != s.grains.size() + 1)
     throw std::logic_error("ForcePass: attach_workspace was not called after the pair list changed");
   if (details) {
     for (auto* v : {&ws.pair_fn, &ws.pair_ft, &ws.pair_ut, &ws.pair_fx, &ws.pair_fy}) v->resize(m);

@@ -1,6 +1,6 @@
 #pragma once
 // The inner kernel of the force loop: the contact law (contact_law.hpp) over a range of pairs,
-// one result per pair, and the dissipation sums of the range. Three builds of the same
+// two force records per pair (one for each particle), and the dissipation sums of the range. Three builds of the same
 // arithmetic: scalar (any CPU), 4 lanes (AVX2) and 8 lanes (AVX-512), chosen once from the CPU.
 // All three give bitwise the same results (tests/test_forces.cpp): every lane does the same IEEE
 // operations in the same order as evaluate_contact (no FMA contraction: -ffp-contract=off), and
@@ -16,7 +16,8 @@ namespace granflow {
 
 // One particle's share of one pair's contact, written by the pair kernel where the gather reads
 // it (PairGather in forces.hpp): the force on that particle and its torque, padded to 32 bytes
-// so that the gather adds a whole record with one 256-bit load. An open pair writes zeros.
+// so that the gather adds a whole record with one 256-bit load. An open pair writes zeros (-0 in
+// i's force, as -F is written for every pair; adding it changes no sum: forces.hpp).
 inline constexpr int kRecordDoubles = 4;  // fx, fy, torque, 0
 
 inline constexpr int kSumLanes = 8;  // partial sums per range, the same for every build

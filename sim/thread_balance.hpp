@@ -5,8 +5,9 @@
 // busy hyperthread sibling, other jobs on a node). With equal shares the fast thread waits for
 // the slow one at every barrier: on the development VM one of the two vCPUs was often 1.5 times
 // slower than the other, and each step's fast thread then waited ~30 % of its time
-// (docs/PERFORMANCE.md). Shares stay contiguous ranges, so that a thread's gather reads the pair
-// forces it computed itself (handing work out dynamically lost that locality and doubled the step).
+// (docs/PERFORMANCE.md). Shares stay contiguous ranges, so that a thread's gather reads mostly
+// the force records it wrote itself (handing work out dynamically lost that locality and doubled
+// the step).
 //
 // The shares decide only which thread computes what, never a result: every sum of the loops runs
 // per reduction chunk or per particle in a fixed order. So they are scratch, not restart state.

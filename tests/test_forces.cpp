@@ -99,6 +99,49 @@ TEST(FastForces, BitwiseIndependentOfThreads) {
   EXPECT_EQ(ta.dissipation_collisional, tb.dissipation_collisional);
 }
 
+// Bit for bit (memcmp: +0 and -0 differ, and equal NaNs agree).
+template <class T, class A>
+bool same_bits(const std::vector<T, A>& a, const std::vector<T, A>& b) {
+  return a.size() == b.size() && std::memcmp(a.data(), b.data(), a.size() * sizeof(T)) == 0;
+}
+bool same_bits(double a, double b) { return std::memcmp(&a, &b, sizeof a) == 0; }
+
+TEST(FastForces, EachParticleAddsItsPairsInTheDocumentedOrder) {
+  // Bit for bit: a particle's force is +0, plus -F of its pairs where it is i (in pair order),
+  // plus F of those where it is j (in pair order), one addition each (PairGather), also past the
+  // slots; its torque likewise. Every pair's two records hold -F and F.
+  SimState s = dense_packing(600, 5);
+  const ContactLaw law = testing::law_for(0.3, 0.1);
+  ForceWorkspace ws;
+  attach_workspace(s, law, ws);
+  compute_forces(s, law, ws, true);  // details: each pair's fx, fy
+  const PairGather& g = ws.gather;
+  ASSERT_GT(g.overflow_begin.back(), 0);  // some particle has more pairs than slots
+  const auto record = [&](std::int32_t r) { return g.records.data() + kRecordDoubles * static_cast<std::int64_t>(r); };
+  int wrong_records = 0;
+  for (std::size_t p = 0; p < s.pairs.size(); ++p) {
+    const double *r_i = record(g.record_i[p]), *r_j = record(g.record_j[p]);
+    wrong_records += !(same_bits(r_i[0], -ws.pair_fx[p]) && same_bits(r_i[1], -ws.pair_fy[p]) &&
+                       same_bits(r_j[0], ws.pair_fx[p]) && same_bits(r_j[1], ws.pair_fy[p]) && r_i[3] == 0 && r_j[3] == 0);
+  }
+  EXPECT_EQ(wrong_records, 0);
+  const std::size_t n = s.grains.size();
+  PairIndex index;
+  index.build(s.pairs, n);
+  int wrong_sums = 0;
+  for (std::size_t k = 0; k < n; ++k) {
+    double fx = 0, fy = 0, torque = 0;
+    for (std::int64_t p = index.first_begin[k]; p < index.first_begin[k + 1]; ++p)
+      fx += -ws.pair_fx[p], fy += -ws.pair_fy[p], torque += record(g.record_i[p])[2];
+    for (std::int64_t q = index.second_begin[k]; q < index.second_begin[k + 1]; ++q) {
+      const std::int64_t p = index.second_pairs[q];
+      fx += ws.pair_fx[p], fy += ws.pair_fy[p], torque += record(g.record_j[p])[2];
+    }
+    wrong_sums += !(same_bits(s.grains.fx[k], fx) && same_bits(s.grains.fy[k], fy) && same_bits(s.grains.torque[k], torque));
+  }
+  EXPECT_EQ(wrong_sums, 0);
+}
+
 // Runs compute_forces with the given build of the pair kernel on a copy of s.
 struct KernelRun {
   SimState state;
@@ -116,12 +159,6 @@ KernelRun run_kernel(const SimState& s, const ContactLaw& law, PairKernelKind ki
   return r;
 }
 
-// Bit for bit (memcmp: +0 and -0 differ, and equal NaNs agree).
-template <class T, class A>
-bool same_bits(const std::vector<T, A>& a, const std::vector<T, A>& b) {
-  return a.size() == b.size() && std::memcmp(a.data(), b.data(), a.size() * sizeof(T)) == 0;
-}
-bool same_bits(double a, double b) { return std::memcmp(&a, &b, sizeof a) == 0; }
 
 void expect_same_bits(const KernelRun& a, const KernelRun& b) {
   EXPECT_TRUE(same_bits(a.state.pairs.xi, b.state.pairs.xi));
@@ -217,8 +254,9 @@ class GuardedArray {
 TEST(PairKernel, HandMadeIndexBlocksGiveTheSameBits) {
   // Hand-made blocks of 8 pairs among 64 overlapping grains whose values end at an unreadable
   // page (a read past the arrays faults): indices consecutive, in runs, spread out, unsorted,
-  // one particle eight times, ending at the last particle, and a tail of 3 pairs. Every build
-  // gives the scalar kernel's bits, forces written for every pair.
+  // one particle eight times, ending at the last particle, and a tail of 3 pairs; some pairs
+  // open; records written backwards with gaps that must stay untouched. Every build gives the
+  // scalar kernel's bits.
   constexpr int n = 64;
   const std::vector<std::array<std::int32_t, 8>> block_i = {
       {0, 0, 0, 1, 1, 2, 2, 3},         {5, 5, 6, 6, 7, 7, 7, 7},       {9, 3, 12, 4, 9, 10, 5, 11},
@@ -240,10 +278,14 @@ TEST(PairKernel, HandMadeIndexBlocksGiveTheSameBits) {
   std::uniform_real_distribution<double> near(0.0, 0.6), uv(-0.05, 0.05), uxi(-2e-3, 2e-3);
   GuardedArray x(n), y(n), vx(n), vy(n), w(n);
   for (int k = 0; k < n; ++k) x.data()[k] = near(rng), y.data()[k] = near(rng), vx.data()[k] = uv(rng), vy.data()[k] = uv(rng), w.data()[k] = uv(rng);
+  for (int k = 40; k < 48; ++k) x.data()[k] += 50.0;  // far from the others: their pairs are open
   std::vector<double> damping(m), radius_i(m, 0.5), radius_j(m, 0.7), xi_start(m);
   for (std::size_t p = 0; p < m; ++p) damping[p] = 0.1 + near(rng), xi_start[p] = uxi(rng);
   std::vector<std::int32_t> record_i(m), record_j(m);
-  for (std::size_t p = 0; p < m; ++p) record_i[p] = static_cast<std::int32_t>(2 * p), record_j[p] = static_cast<std::int32_t>(2 * p + 1);
+  for (std::size_t p = 0; p < m; ++p) {  // backwards, with a record left out between i's and j's
+    record_i[p] = static_cast<std::int32_t>(3 * (m - 1 - p));
+    record_j[p] = static_cast<std::int32_t>(3 * (m - 1 - p) + 2);
+  }
   const ContactLaw law = testing::law_for(0.3, 0.1);
 
   struct Result {
@@ -251,7 +293,7 @@ TEST(PairKernel, HandMadeIndexBlocksGiveTheSameBits) {
     LaneSums sums;
   };
   const auto run = [&](PairKernelKind kind) {
-    Result r{xi_start, std::vector<double>(kRecordDoubles * 2 * m, 1.0), {}};
+    Result r{xi_start, std::vector<double>(kRecordDoubles * 3 * m, 1.0), {}};  // 1.0: never written
     const PairKernelData d{x.data(), y.data(), vx.data(), vy.data(), w.data(), pair_i.data(), pair_j.data(),
                            damping.data(), radius_i.data(), radius_j.data(), r.xi.data(), record_i.data(),
                            record_j.data(), r.records.data(), 1000.0, law.k_n, law.k_t, law.mu_p, law.dt};
@@ -259,12 +301,19 @@ TEST(PairKernel, HandMadeIndexBlocksGiveTheSameBits) {
     return r;
   };
   const Result scalar = run(PairKernelKind::kScalar);
-  std::size_t closed = 0;  // pairs whose record for j (the second of the pair's two) holds a force
-  for (std::size_t p = 0; p < m; ++p) closed += scalar.records[kRecordDoubles * (2 * p + 1)] != 0.0;
-  EXPECT_EQ(closed, m);
+  std::size_t closed = 0, untouched = 0;  // pairs whose record for j holds a force; records left out
+  for (std::size_t p = 0; p < m; ++p) {
+    closed += scalar.records[kRecordDoubles * static_cast<std::size_t>(record_j[p])] != 0.0;
+    for (int c = 0; c < kRecordDoubles; ++c) untouched += scalar.records[kRecordDoubles * (3 * p + 1) + c] == 1.0;
+  }
+  EXPECT_GT(closed, m / 2);
+  EXPECT_LT(closed, m);
+  EXPECT_EQ(untouched, kRecordDoubles * m);
+  int builds = 0;
   for (PairKernelKind kind : {PairKernelKind::kAvx2, PairKernelKind::kAvx512}) {
     if (!pair_kernel_available(kind)) continue;
     SCOPED_TRACE(pair_kernel_name(kind));
+    ++builds;
     const Result lanes = run(kind);
     EXPECT_TRUE(same_bits(scalar.xi, lanes.xi));
     EXPECT_TRUE(same_bits(scalar.records, lanes.records));
@@ -274,6 +323,7 @@ TEST(PairKernel, HandMadeIndexBlocksGiveTheSameBits) {
       EXPECT_TRUE(same_bits(scalar.sums.spring_change[l], lanes.sums.spring_change[l]));
     }
   }
+  if (builds == 0) GTEST_SKIP() << "this CPU runs the scalar pair kernel only";
 }
 
 TEST(PairKernel, ShearedPackingWithWallsGivesTheSameBits) {
