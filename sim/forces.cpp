@@ -12,7 +12,7 @@ namespace granflow {
 namespace {
 constexpr std::int64_t kChunk = 256;  // pairs per reduction chunk, independent of threads (a multiple of 8)
 constexpr std::int64_t kGatherBlock = 512;   // particles per gather_block call (its passes stay in L1)
-constexpr std::int64_t kGatherAlign = 8;     // a thread's particles begin at a multiple (the kick loop's vector width)
+constexpr std::int64_t kGatherAlign = 8;     // a thread's particles begin at a multiple (kick loop's vectors)
 
 // One record (kRecordDoubles: fx, fy, torque, 0) as one vector: the same IEEE additions lane by
 // lane as on its doubles one at a time.

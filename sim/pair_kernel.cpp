@@ -47,8 +47,7 @@ PairKernelKind best_pair_kernel() {
 namespace {
 // Pair p's two records (pair_kernel.hpp): -F and torque_i for i, F and torque_j for j.
 inline void put_records(const PairKernelData& d, std::int64_t p, double fx, double fy, double torque_i, double torque_j) {
-  double* r_i = d.records + kRecordDoubles * static_cast<std::int64_t>(d.record_i[p]);
-  double* r_j = d.records + kRecordDoubles * static_cast<std::int64_t>(d.record_j[p]);
+  double *r_i = force_record(d.records, d.record_i[p]), *r_j = force_record(d.records, d.record_j[p]);
   r_i[0] = -fx;
   r_i[1] = -fy;
   r_i[2] = torque_i;

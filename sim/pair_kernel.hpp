@@ -1,7 +1,8 @@
 #pragma once
 // The inner kernel of the force loop: the contact law (contact_law.hpp) over a range of pairs,
-// two force records per pair (one for each particle), and the dissipation sums of the range. Three builds of the same
-// arithmetic: scalar (any CPU), 4 lanes (AVX2) and 8 lanes (AVX-512), chosen once from the CPU.
+// two force records per pair (one for each particle), and the dissipation sums of the range.
+// Three builds of the same arithmetic: scalar (any CPU), 4 lanes (AVX2) and 8 lanes (AVX-512),
+// chosen once from the CPU.
 // All three give bitwise the same results (tests/test_forces.cpp): every lane does the same IEEE
 // operations in the same order as evaluate_contact (no FMA contraction: -ffp-contract=off), and
 // every build sums the dissipations into the same 8 partial sums (pair p into partial p mod 8)
@@ -19,6 +20,16 @@ namespace granflow {
 // so that the gather adds a whole record with one 256-bit load. An open pair writes zeros (-0 in
 // i's force, as -F is written for every pair; adding it changes no sum: forces.hpp).
 inline constexpr int kRecordDoubles = 4;  // fx, fy, torque, 0
+
+namespace {  // internal linkage: each build (instruction set) keeps its own copy
+// Record r of `records`.
+inline double* force_record(double* records, std::int32_t r) {
+  return records + kRecordDoubles * static_cast<std::int64_t>(r);
+}
+inline const double* force_record(const double* records, std::int32_t r) {
+  return records + kRecordDoubles * static_cast<std::int64_t>(r);
+}
+}  // namespace
 
 inline constexpr int kSumLanes = 8;  // partial sums per range, the same for every build
 

@@ -25,11 +25,10 @@ struct Avx2 {
     const V b = __builtin_shufflevector(x, y, 1, 5, 3, 7);  // x1 y1 x3 y3
     const V c = __builtin_shufflevector(t, zero, 0, 4, 2, 6);  // t0 0 t2 0
     const V e = __builtin_shufflevector(t, zero, 1, 5, 3, 7);
-    const auto record = [&](int l) { return records + kRecordDoubles * static_cast<std::int64_t>(at[l]); };
-    store(record(0), __builtin_shufflevector(a, c, 0, 1, 4, 5));
-    store(record(1), __builtin_shufflevector(b, e, 0, 1, 4, 5));
-    store(record(2), __builtin_shufflevector(a, c, 2, 3, 6, 7));
-    store(record(3), __builtin_shufflevector(b, e, 2, 3, 6, 7));
+    store(force_record(records, at[0]), __builtin_shufflevector(a, c, 0, 1, 4, 5));
+    store(force_record(records, at[1]), __builtin_shufflevector(b, e, 0, 1, 4, 5));
+    store(force_record(records, at[2]), __builtin_shufflevector(a, c, 2, 3, 6, 7));
+    store(force_record(records, at[3]), __builtin_shufflevector(b, e, 2, 3, 6, 7));
   }
 };
 

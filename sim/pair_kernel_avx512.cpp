@@ -32,10 +32,10 @@ struct Avx512 {
                         __builtin_shufflevector(a, c, 4, 5, 12, 13, 6, 7, 14, 15),
                         __builtin_shufflevector(b, e, 0, 1, 8, 9, 2, 3, 10, 11),
                         __builtin_shufflevector(b, e, 4, 5, 12, 13, 6, 7, 14, 15)};
-    const auto record = [&](int l) { return records + kRecordDoubles * static_cast<std::int64_t>(at[l]); };
-    for (int k = 0; k < 4; ++k) {  // (masked extracts: GCC 12 warns that the unmasked one's source is undefined)
-      _mm256_storeu_pd(record(2 * k), _mm512_maskz_extractf64x4_pd(0xF, (__m512d)pairs[k], 0));
-      _mm256_storeu_pd(record(2 * k + 1), _mm512_maskz_extractf64x4_pd(0xF, (__m512d)pairs[k], 1));
+    // (Masked extracts: GCC 12 warns that the unmasked one's source is undefined.)
+    for (int k = 0; k < 4; ++k) {
+      _mm256_storeu_pd(force_record(records, at[2 * k]), _mm512_maskz_extractf64x4_pd(0xF, (__m512d)pairs[k], 0));
+      _mm256_storeu_pd(force_record(records, at[2 * k + 1]), _mm512_maskz_extractf64x4_pd(0xF, (__m512d)pairs[k], 1));
     }
   }
 };

@@ -117,7 +117,7 @@ TEST(FastForces, EachParticleAddsItsPairsInTheDocumentedOrder) {
   compute_forces(s, law, ws, true);  // details: each pair's fx, fy
   const PairGather& g = ws.gather;
   ASSERT_GT(g.overflow_begin.back(), 0);  // some particle has more pairs than slots
-  const auto record = [&](std::int32_t r) { return g.records.data() + kRecordDoubles * static_cast<std::int64_t>(r); };
+  const auto record = [&](std::int32_t r) { return force_record(g.records.data(), r); };
   int wrong_records = 0;
   for (std::size_t p = 0; p < s.pairs.size(); ++p) {
     const double *r_i = record(g.record_i[p]), *r_j = record(g.record_j[p]);
@@ -303,7 +303,7 @@ TEST(PairKernel, HandMadeIndexBlocksGiveTheSameBits) {
   const Result scalar = run(PairKernelKind::kScalar);
   std::size_t closed = 0, untouched = 0;  // pairs whose record for j holds a force; records left out
   for (std::size_t p = 0; p < m; ++p) {
-    closed += scalar.records[kRecordDoubles * static_cast<std::size_t>(record_j[p])] != 0.0;
+    closed += *force_record(scalar.records.data(), record_j[p]) != 0.0;
     for (int c = 0; c < kRecordDoubles; ++c) untouched += scalar.records[kRecordDoubles * (3 * p + 1) + c] == 1.0;
   }
   EXPECT_GT(closed, m / 2);
