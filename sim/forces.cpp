@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cstring>
+#include <limits>
 #include <stdexcept>
 
 #include "periodic.hpp"
@@ -11,8 +12,6 @@ namespace granflow {
 
 namespace {
 constexpr std::int64_t kChunk = 256;  // pairs per reduction chunk, independent of threads (a multiple of 8)
-constexpr std::int64_t kGatherBlock = 512;   // particles per gather_block call (its passes stay in L1)
-constexpr std::int64_t kGatherAlign = 8;     // a thread's particles begin at a multiple (kick loop's vectors)
 
 // One record (kRecordDoubles: fx, fy, torque, 0) as one vector: the same IEEE additions lane by
 // lane as on its doubles one at a time.
@@ -52,7 +51,7 @@ inline void add_record(Record& sum, const double* r) {  // (by reference: no vec
       w[k] += torque[k] * inverse_inertia[k] * kick_time;
     }
 }
-}
+}  // namespace
 
 void PairGather::build(const PairList& pairs, std::size_t n) {
   const std::size_t m = pairs.size();
@@ -82,6 +81,21 @@ void PairGather::build(const PairList& pairs, std::size_t n) {
     for (std::int64_t q = index.second_begin[k]; q < index.second_begin[k + 1]; ++q)
       record_j[index.second_pairs[q]] = next_record();
     overflow_begin[k + 1] = overflowing;
+  }
+  const std::int64_t blocks = (static_cast<std::int64_t>(n) + kBlock - 1) / kBlock;
+  block_first_pair.assign(blocks, std::numeric_limits<std::int64_t>::max());
+  block_end_pair.assign(blocks, 0);
+  for (std::size_t k = 0; k < n; ++k) {
+    std::int64_t& first = block_first_pair[k / kBlock];
+    std::int64_t& end = block_end_pair[k / kBlock];
+    if (index.first_begin[k] < index.first_begin[k + 1]) {  // its pairs as i: a range
+      first = std::min(first, index.first_begin[k]);
+      end = std::max(end, index.first_begin[k + 1]);
+    }
+    if (index.second_begin[k] < index.second_begin[k + 1]) {  // as j: ascending
+      first = std::min(first, index.second_pairs[index.second_begin[k]]);
+      end = std::max(end, index.second_pairs[index.second_begin[k + 1] - 1] + 1);
+    }
   }
   records.assign(static_cast<std::size_t>(kRecordDoubles * (slot_records + overflow_records)), 0.0);
 }
@@ -138,27 +152,53 @@ ForcePass::ForcePass(SimState& s, const ContactLaw& law, ForceWorkspace& ws, boo
 void ForcePass::run_in_team(int t, int threads) {
   ForceWorkspace& ws = ws_;
   Grains& g = s_.grains;
+  const PairGather& pg = ws.gather;
   const std::int64_t m = static_cast<std::int64_t>(s_.pairs.size());
   const std::int64_t n = static_cast<std::int64_t>(g.size());
   const auto started = std::chrono::steady_clock::now();
   const auto [c_begin, c_end] = ws.balance.range(t, threads, nchunks_, 1);
+  const auto [k_begin, k_end] = ws.balance.range(t, threads, n, PairGather::kBlock);
+  const std::int64_t pairs_begin = std::min(m, c_begin * kChunk), pairs_end = std::min(m, c_end * kChunk);
+  const std::int64_t b_begin = k_begin / PairGather::kBlock;
+  const std::int64_t b_end = (k_end + PairGather::kBlock - 1) / PairGather::kBlock;
+  // Block b is this thread's to gather before the barrier if all its pairs are this thread's: it
+  // then reads only records this thread wrote, and no other thread reads its particles' values.
+  const auto own = [&](std::int64_t b) {
+    return pg.block_first_pair[b] >= pairs_begin && pg.block_end_pair[b] <= pairs_end;
+  };
+  const auto gather = [&](std::int64_t b) {
+    gather_block(pg.records.data(), n, pg.overflow_begin.data(), b * PairGather::kBlock,
+                 std::min(n, (b + 1) * PairGather::kBlock), s_.bulk_count, kick_time_, ws.inverse_mass.data(),
+                 ws.inverse_inertia.data(), g.fx.data(), g.fy.data(), g.torque.data(), g.vx.data(), g.vy.data(),
+                 g.w.data());
+  };
+  // This thread's own blocks, each as soon as its last pair has run (its records still in cache).
+  std::int64_t next = b_begin;
+  const auto gather_ready = [&](std::int64_t pairs_done) {
+    for (; next < b_end; ++next) {
+      if (!own(next)) continue;
+      if (pg.block_end_pair[next] > pairs_done) return;
+      gather(next);
+    }
+  };
+  gather_ready(pairs_begin);
   for (std::int64_t c = c_begin; c < c_end; ++c) {
     LaneSums sums;
-    run_pair_kernel(ws.kernel, data_, c * kChunk, std::min(m, (c + 1) * kChunk), sums, details_ ? &pair_details_ : nullptr);
+    const std::int64_t chunk_end = std::min(m, (c + 1) * kChunk);
+    run_pair_kernel(ws.kernel, data_, c * kChunk, chunk_end, sums, details_ ? &pair_details_ : nullptr);
     const RangeSums r = reduce(sums);
     ws.chunk_dissipation_collisional[c] = r.dissipation_collisional;
     ws.chunk_dissipation_sliding[c] = r.dissipation_sliding;
     ws.chunk_spring_change[c] = r.sliding_spring_energy_change;
+    gather_ready(chunk_end);
   }
+  gather_ready(pairs_end);  // (none left: an own block's pairs all lie in this thread's range)
   const auto pairs_done = std::chrono::steady_clock::now();
 #pragma omp barrier
-  // Each particle sums its own contacts (gather_block), whichever thread has it.
+  // The blocks that share a pair with another thread's range (its edges, the walls' grains).
   const auto gather_started = std::chrono::steady_clock::now();
-  const auto [k_begin, k_end] = ws.balance.range(t, threads, n, kGatherAlign);
-  for (std::int64_t b = k_begin; b < k_end; b += kGatherBlock)
-    gather_block(ws.gather.records.data(), n, ws.gather.overflow_begin.data(), b, std::min(k_end, b + kGatherBlock),
-                 s_.bulk_count, kick_time_, ws.inverse_mass.data(), ws.inverse_inertia.data(), g.fx.data(),
-                 g.fy.data(), g.torque.data(), g.vx.data(), g.vy.data(), g.w.data());
+  for (std::int64_t b = b_begin; b < b_end; ++b)
+    if (!own(b)) gather(b);
   const std::chrono::duration<double> busy =
       (pairs_done - started) + (std::chrono::steady_clock::now() - gather_started);
   ws.balance.record(t, busy.count());

@@ -148,6 +148,8 @@ void PairIndex::build(const PairList& pairs, std::size_t n) {
   for (std::size_t p = 0; p < m; ++p) {
     if (static_cast<std::size_t>(pairs.i[p]) >= n || static_cast<std::size_t>(pairs.j[p]) >= n)
       throw std::out_of_range("pair list refers to a particle that does not exist");
+    if (p > 0 && pairs.i[p] < pairs.i[p - 1])  // first_begin's ranges are ranges of the list
+      throw std::invalid_argument("pair list is not sorted by i");
     ++first_begin[pairs.i[p] + 1];
     ++second_begin[pairs.j[p] + 1];
   }

@@ -241,6 +241,37 @@ TEST_F(CheckpointTest, FutureFormatVersionIsRefusedNamingBothVersions) {
   }
 }
 
+TEST_F(CheckpointTest, PairListOutOfOrderOrRepeatedIsRefused) {
+  // The force loop relies on the list rebuild_pairs makes: sorted by (i, j), each pair once.
+  Simulation sim(tiny());
+  ASSERT_GT(sim.state().pairs.size(), 2u);
+  const auto refused = [&](const std::string& name, auto&& spoil) {
+    Checkpoint c = checkpoint_of(sim);
+    spoil(c.state.pairs);
+    write_checkpoint(dir_ / name, c);  // checksummed: only the check of the list can refuse it
+    try {
+      read_checkpoint(dir_ / name);
+      ADD_FAILURE() << name << ": expected CheckpointError";
+    } catch (const CheckpointError& e) {
+      const std::string msg = e.what();
+      EXPECT_NE(msg.find("out of order or repeated"), std::string::npos) << msg;
+      EXPECT_NE(msg.find(name), std::string::npos) << msg;
+    }
+  };
+  refused("swapped.h5", [](PairList& l) {
+    const std::size_t last = l.size() - 1;
+    std::swap(l.i[0], l.i[last]);
+    std::swap(l.j[0], l.j[last]);
+    std::swap(l.xi[0], l.xi[last]);
+  });
+  refused("repeated.h5", [](PairList& l) {
+    l.i[1] = l.i[0];
+    l.j[1] = l.j[0];
+  });
+  write_checkpoint(dir_ / "intact.h5", checkpoint_of(sim));
+  EXPECT_EQ(read_checkpoint(dir_ / "intact.h5").state.pairs.i, sim.state().pairs.i);
+}
+
 TEST_F(CheckpointTest, KillBetweenRenamesKeepsTheNewCheckpoint) {
   Simulation sim(tiny());
   save_checkpoint(dir_, checkpoint_of(sim));

@@ -11,6 +11,7 @@
 #include <algorithm>
 #include <array>
 #include <cstring>
+#include <limits>
 #include <random>
 
 #include "neighbor_list.hpp"
@@ -140,6 +141,37 @@ TEST(FastForces, EachParticleAddsItsPairsInTheDocumentedOrder) {
     wrong_sums += !(same_bits(s.grains.fx[k], fx) && same_bits(s.grains.fy[k], fy) && same_bits(s.grains.torque[k], torque));
   }
   EXPECT_EQ(wrong_sums, 0);
+}
+
+TEST(FastForces, EachGatherBlockKnowsThePairsThatWriteItsRecords) {
+  // The force pass gathers a block before the barrier only once every pair that writes one of
+  // its records has run: its [first, end) must hold them all, and be tight.
+  SimState s = dense_packing(700, 9);
+  s.grains.x[300] = s.grains.y[300] = -100.0;  // far from everyone: a block with a particle without pairs
+  rebuild_pairs(s.grains, s.bulk_count, s.lx, 0.3, s.pairs);
+  ForceWorkspace ws;
+  attach_workspace(s, testing::law_for(0.3, 0.1), ws);
+  const PairGather& g = ws.gather;
+  const std::size_t blocks = (s.grains.size() + PairGather::kBlock - 1) / PairGather::kBlock;
+  ASSERT_EQ(g.block_first_pair.size(), blocks);
+  std::vector<std::int64_t> first(blocks, std::numeric_limits<std::int64_t>::max()), end(blocks, 0);
+  for (std::size_t p = 0; p < s.pairs.size(); ++p)
+    for (const std::int32_t k : {s.pairs.i[p], s.pairs.j[p]}) {
+      first[k / PairGather::kBlock] = std::min<std::int64_t>(first[k / PairGather::kBlock], p);
+      end[k / PairGather::kBlock] = std::max<std::int64_t>(end[k / PairGather::kBlock], p + 1);
+    }
+  EXPECT_EQ(g.block_first_pair, first);
+  EXPECT_EQ(g.block_end_pair, end);
+  const std::int64_t b = 300 / PairGather::kBlock;  // a block in the middle: not the whole list
+  EXPECT_GT(first[b], 0);
+  EXPECT_LT(end[b], static_cast<std::int64_t>(s.pairs.size()));
+  EXPECT_EQ(std::count(s.pairs.i.begin(), s.pairs.i.end(), 300) + std::count(s.pairs.j.begin(), s.pairs.j.end(), 300), 0);
+
+  PairList unsorted = s.pairs;  // the gather's ranges are ranges of a list sorted by i
+  std::swap(unsorted.i.front(), unsorted.i.back());
+  std::swap(unsorted.j.front(), unsorted.j.back());
+  PairIndex index;
+  EXPECT_THROW(index.build(unsorted, s.grains.size()), std::invalid_argument);
 }
 
 // Runs compute_forces with the given build of the pair kernel on a copy of s.
