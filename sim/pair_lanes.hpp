@@ -35,6 +35,21 @@ inline void store_pair_records(const PairKernelData& d, std::int64_t q, V fx, V 
   Ops::store_records(d.records, d.record_j + q, fx, fy, torque_j);
 }
 
+// Asks for the cache lines of the per-pair arrays `ahead` pairs on. In large systems (61 120
+// particles, ~45 MB) these streams came from memory late; asking ahead made the step ~10 %
+// faster there and changed nothing at 3820 (docs/PERFORMANCE.md, session 9). A prefetch never
+// faults and changes no value.
+inline void prefetch_pairs(const PairKernelData& d, std::int64_t ahead) {
+  __builtin_prefetch(d.i + ahead);
+  __builtin_prefetch(d.j + ahead);
+  __builtin_prefetch(d.damping + ahead);
+  __builtin_prefetch(d.radius_i + ahead);
+  __builtin_prefetch(d.radius_j + ahead);
+  __builtin_prefetch(d.xi + ahead, 1);  // (read, then written)
+  __builtin_prefetch(d.record_i + ahead);
+  __builtin_prefetch(d.record_j + ahead);
+}
+
 template <class Ops>
 inline void pair_lanes(const PairKernelData& d, std::int64_t begin, std::int64_t end, LaneSums& sums) {
   using V = typename Ops::V;
@@ -49,7 +64,9 @@ inline void pair_lanes(const PairKernelData& d, std::int64_t begin, std::int64_t
   V acc_collisional[kBlocks] = {}, acc_sliding[kBlocks] = {}, acc_spring[kBlocks] = {};
 
   std::int64_t p = begin;
+  constexpr std::int64_t kPrefetchPairs = 64;
   for (; p + kSumLanes <= end; p += kSumLanes) {
+    if (p + kPrefetchPairs < end) prefetch_pairs(d, p + kPrefetchPairs);
     for (int b = 0; b < kBlocks; ++b) {
       const std::int64_t q = p + b * W;
       const std::int32_t *ii = d.i + q, *jj = d.j + q;
