@@ -31,9 +31,10 @@ struct PairGather {
   // Aligned to a cache line, so that no record straddles two.
   std::vector<double, boost::alignment::aligned_allocator<double, 64>> records;
   // The force pass gathers kBlock particles at a time. Per block (particles kBlock b ...): the
-  // pairs that write its records all lie in [block_first_pair, block_end_pair) (an empty block:
-  // INT64_MAX and 0). With the list sorted by i, they are also the only pairs that read its
-  // particles' positions and velocities (ForcePass::run_in_team).
+  // pairs that write its records, which are also the only pairs that read its particles'
+  // positions and velocities, all lie in [block_first_pair, block_end_pair) (an empty block:
+  // INT64_MAX and 0; ForcePass::run_in_team). Built from first_begin's ranges, which are ranges
+  // of the list because it is sorted by i.
   static constexpr std::int64_t kBlock = 64;
   std::vector<std::int64_t> block_first_pair, block_end_pair;
   void build(const PairList& pairs, std::size_t n);
