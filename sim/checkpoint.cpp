@@ -279,14 +279,15 @@ void check_sizes(const Checkpoint& c, const fs::path& file) {
   const std::size_t m = s.pairs.i.size();
   if (s.pairs.j.size() != m || s.pairs.xi.size() != m)
     throw CheckpointError(fmt::format("'{}': pair arrays differ in length", file.string()));
-  for (std::size_t q = 0; q < m; ++q)
-    if (s.pairs.i[q] < 0 || s.pairs.j[q] < 0 || static_cast<std::size_t>(s.pairs.i[q]) >= n ||
-        static_cast<std::size_t>(s.pairs.j[q]) >= n || s.pairs.i[q] >= s.pairs.j[q])
+  for (std::size_t q = 0; q < m; ++q) {
+    const std::int32_t i = s.pairs.i[q], j = s.pairs.j[q];
+    if (i < 0 || j < 0 || static_cast<std::size_t>(i) >= n || static_cast<std::size_t>(j) >= n || i >= j)
       throw CheckpointError(fmt::format("'{}': pair {} refers to invalid grains", file.string(), q));
-  for (std::size_t q = 1; q < m; ++q)  // as rebuild_pairs makes it: each pair once, sorted by (i, j)
-    if (s.pairs.i[q] < s.pairs.i[q - 1] || (s.pairs.i[q] == s.pairs.i[q - 1] && s.pairs.j[q] <= s.pairs.j[q - 1]))
+    // As rebuild_pairs makes the list: each pair once, sorted by (i, j).
+    if (q > 0 && (i < s.pairs.i[q - 1] || (i == s.pairs.i[q - 1] && j <= s.pairs.j[q - 1])))
       throw CheckpointError(fmt::format("'{}': pair {} is out of order or repeated (the list is sorted by (i, j))",
                                         file.string(), q));
+  }
   if (c.store.segment_frames.size() != c.store.segment_samples.size())
     throw CheckpointError(fmt::format("'{}': store counters differ in length", file.string()));
   const int stage = static_cast<int>(s.protocol.stage);

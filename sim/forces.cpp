@@ -190,9 +190,8 @@ void ForcePass::run_in_team(int t, int threads) {
     ws.chunk_dissipation_collisional[c] = r.dissipation_collisional;
     ws.chunk_dissipation_sliding[c] = r.dissipation_sliding;
     ws.chunk_spring_change[c] = r.sliding_spring_energy_change;
-    gather_ready(chunk_end);
+    gather_ready(chunk_end);  // (after the last chunk, none is left: an own block's pairs are all this thread's)
   }
-  gather_ready(pairs_end);  // (none left: an own block's pairs all lie in this thread's range)
   const auto pairs_done = std::chrono::steady_clock::now();
 #pragma omp barrier
   // The blocks that share a pair with another thread's range (its edges, the walls' grains).

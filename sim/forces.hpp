@@ -44,7 +44,7 @@ struct PairGather {
 // (attach_workspace after a load or a rebuild), or (the threads' shares) changes no result, so a
 // checkpoint does not need it.
 struct ForceWorkspace {
-  PairGather gather;                 // where the pairs' records go, from the pair list; the records
+  PairGather gather;                 // the records and where each pair writes them, from the pair list
   std::vector<double> pair_damping;  // g_n of each pair, from the masses
   std::vector<double> pair_radius_i, pair_radius_j;  // R_i and R_j of each pair
   std::vector<double> inverse_mass, inverse_inertia;  // per particle

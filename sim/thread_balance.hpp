@@ -26,8 +26,8 @@ class ThreadBalance {
   void prepare(int threads);
 
   // Thread t's part of `count` items, [begin, end): begins are multiples of `align` (vector
-  // width, reduction chunk, gather block), the last thread ends at count. Equal shares for a thread count that
-  // prepare() was not given.
+  // width, reduction chunk, gather block), the last thread ends at count. Equal shares for a
+  // thread count that prepare() was not given.
   std::pair<std::int64_t, std::int64_t> range(int t, int threads, std::int64_t count, std::int64_t align) const;
 
   // Thread t worked `seconds` on its ranges since the last prepare (called by each thread for
