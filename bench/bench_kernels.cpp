@@ -4,6 +4,9 @@
 #include <benchmark/benchmark.h>
 #include <omp.h>
 
+#include <fmt/format.h>
+
+#include <cmath>
 #include <map>
 #include <memory>
 #include <random>
@@ -71,7 +74,10 @@ void ForceLoop(benchmark::State& st) {
 BENCHMARK(ForceLoop)->Arg(1000)->Arg(3700);
 
 // The pair kernel alone over the whole pair list, one thread, for each build this CPU runs
-// (0 scalar, 1 AVX2, 2 AVX-512): what the lanes gain, apart from the gather of the forces.
+// (first argument: 0 scalar, 1 AVX2, 2 AVX-512): what the lanes gain, apart from the gather of
+// the forces. Second argument 1: k_t one ulp above k_n / 2, no longer a power of two, so that the
+// lanes divide by k_t instead of multiplying by its inverse (pair_lanes.hpp): what that costs.
+// Compare side by side: --benchmark_enable_random_interleaving=true --benchmark_repetitions=N.
 void PairKernelBuild(benchmark::State& st) {
   const auto kind = static_cast<PairKernelKind>(st.range(0));
   if (!pair_kernel_available(kind)) {
@@ -82,16 +88,17 @@ void PairKernelBuild(benchmark::State& st) {
   const ContactLaw law = sheared(3700).law();
   ForceWorkspace ws;
   attach_workspace(s, law, ws);
-  const PairKernelData d = pair_kernel_data(s, law, ws);
+  PairKernelData d = pair_kernel_data(s, law, ws);
+  if (st.range(1)) d.k_t = std::nextafter(d.k_t, 1.0);
+  st.SetLabel(fmt::format("{}{}", pair_kernel_name(kind), st.range(1) ? ", k_t not a power of two" : ""));
   for (auto _ : st) {
     LaneSums sums;
     run_pair_kernel(kind, d, 0, static_cast<std::int64_t>(s.pairs.size()), sums, nullptr);
     benchmark::DoNotOptimize(sums);
   }
-  st.SetLabel(pair_kernel_name(kind));
   st.SetItemsProcessed(st.iterations() * static_cast<std::int64_t>(s.pairs.size()));
 }
-BENCHMARK(PairKernelBuild)->DenseRange(0, 2);
+BENCHMARK(PairKernelBuild)->ArgsProduct({{0, 1, 2}, {0, 1}});
 
 void NeighbourRebuild(benchmark::State& st) {
   SimState s = sheared(static_cast<int>(st.range(0))).state();

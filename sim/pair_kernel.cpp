@@ -1,6 +1,7 @@
 #include "pair_kernel.hpp"
 
 #include <cassert>
+#include <cmath>
 
 #include "contact_law.hpp"
 #include "periodic.hpp"
@@ -10,6 +11,11 @@ namespace granflow {
 RangeSums reduce(const LaneSums& s) {
   const auto tree = [](const double* v) { return ((v[0] + v[1]) + (v[2] + v[3])) + ((v[4] + v[5]) + (v[6] + v[7])); };
   return {tree(s.collisional), tree(s.sliding), tree(s.spring_change)};
+}
+
+bool power_of_two_with_normal_inverse(double k) {
+  int exponent = 0;
+  return std::isnormal(k) && std::frexp(k, &exponent) == 0.5 && std::isnormal(1.0 / k);
 }
 
 const char* pair_kernel_name(PairKernelKind kind) {
@@ -100,10 +106,10 @@ void pair_kernel_scalar(const PairKernelData& d, std::int64_t begin, std::int64_
 
 #if !GRANFLOW_PAIR_LANES
 // Not built for this processor: never chosen (pair_kernel_available), kept for the linker.
-void pair_kernel_avx2(const PairKernelData& d, std::int64_t begin, std::int64_t end, LaneSums& sums) {
+void pair_kernel_avx2(const PairKernelData& d, std::int64_t begin, std::int64_t end, LaneSums& sums, bool) {
   pair_kernel_scalar(d, begin, end, sums, nullptr);
 }
-void pair_kernel_avx512(const PairKernelData& d, std::int64_t begin, std::int64_t end, LaneSums& sums) {
+void pair_kernel_avx512(const PairKernelData& d, std::int64_t begin, std::int64_t end, LaneSums& sums, bool) {
   pair_kernel_scalar(d, begin, end, sums, nullptr);
 }
 #endif
@@ -112,8 +118,9 @@ void run_pair_kernel(PairKernelKind kind, const PairKernelData& d, std::int64_t 
                      LaneSums& sums, const PairDetails* details) {
   assert(begin % kSumLanes == 0);
   if (details || kind == PairKernelKind::kScalar) return pair_kernel_scalar(d, begin, end, sums, details);
-  if (kind == PairKernelKind::kAvx512) return pair_kernel_avx512(d, begin, end, sums);
-  pair_kernel_avx2(d, begin, end, sums);
+  const bool k_t_power_of_two = power_of_two_with_normal_inverse(d.k_t);
+  if (kind == PairKernelKind::kAvx512) return pair_kernel_avx512(d, begin, end, sums, k_t_power_of_two);
+  pair_kernel_avx2(d, begin, end, sums, k_t_power_of_two);
 }
 
 }  // namespace granflow

@@ -75,8 +75,15 @@ bool pair_kernel_available(PairKernelKind kind);
 // zero on entry (the lane builds add their lane totals into it at the end).
 void pair_kernel_scalar(const PairKernelData& d, std::int64_t begin, std::int64_t end, LaneSums& sums,
                         const PairDetails* details);
-void pair_kernel_avx2(const PairKernelData& d, std::int64_t begin, std::int64_t end, LaneSums& sums);
-void pair_kernel_avx512(const PairKernelData& d, std::int64_t begin, std::int64_t end, LaneSums& sums);
+// k_t_power_of_two: k_t is a power of two with a normal inverse (power_of_two_with_normal_inverse),
+// so that the lanes may multiply by 1 / k_t where evaluate_contact divides by k_t (pair_lanes.hpp).
+void pair_kernel_avx2(const PairKernelData& d, std::int64_t begin, std::int64_t end, LaneSums& sums,
+                      bool k_t_power_of_two);
+void pair_kernel_avx512(const PairKernelData& d, std::int64_t begin, std::int64_t end, LaneSums& sums,
+                        bool k_t_power_of_two);
+// True if k is a power of two whose inverse is a normal number: then x / k == x * (1 / k) for
+// every x, both being x 2^-e rounded once (subnormal and infinite results included).
+bool power_of_two_with_normal_inverse(double k);
 // Runs the given build (the scalar one when details are asked for).
 void run_pair_kernel(PairKernelKind kind, const PairKernelData& d, std::int64_t begin, std::int64_t end,
                      LaneSums& sums, const PairDetails* details);

@@ -3,7 +3,7 @@
 // builds of the pair kernel (pair_kernel_avx2.cpp, pair_kernel_avx512.cpp) only. Each lane does
 // evaluate_contact's IEEE operations in its order, so that the results are bitwise those of the
 // scalar kernel: where the scalar law branches (open, sliding), both sides are computed and a
-// select keeps one. `Ops` supplies the vector type and the few instructions that GCC's vector
+// select keeps one. (One operation differs and gives the same number: kScaleByInverse below.) `Ops` supplies the vector type and the few instructions that GCC's vector
 // extensions do not: the loads of W particles' values, sqrt, "any lane", and the transposed
 // store of W pairs' records.
 // Everything here has internal linkage: it is compiled for another instruction set.
@@ -50,8 +50,12 @@ inline void prefetch_pairs(const PairKernelData& d, std::int64_t ahead) {
   __builtin_prefetch(d.record_j + ahead);
 }
 
-template <class Ops>
-inline void pair_lanes(const PairKernelData& d, std::int64_t begin, std::int64_t end, LaneSums& sums) {
+// kScaleByInverse: k_t is a power of two (DESIGN.md's k_t = k_n / 2 = 0.5), so that x / k_t and
+// x * (1 / k_t) are the same number, x scaled by a power of two and rounded once: the lanes
+// multiply (a vector division costs ~16 cycles of the divider on Skylake-SP, a multiplication
+// one). Otherwise they divide, as evaluate_contact does.
+template <class Ops, bool kScaleByInverse>
+inline void pair_lanes_for(const PairKernelData& d, std::int64_t begin, std::int64_t end, LaneSums& sums) {
   using V = typename Ops::V;
   using M = LaneMask<V>;
   constexpr int W = Ops::W;
@@ -60,6 +64,7 @@ inline void pair_lanes(const PairKernelData& d, std::int64_t begin, std::int64_t
   const V lx = zero + d.lx;
   const double half = 0.5 * d.lx;
   const double half_k_t = 0.5 * d.k_t;
+  const double inverse_k_t = 1.0 / d.k_t;  // exact where kScaleByInverse
   const bool friction = d.mu_p > 0.0;
   V acc_collisional[kBlocks] = {}, acc_sliding[kBlocks] = {}, acc_spring[kBlocks] = {};
 
@@ -106,7 +111,7 @@ inline void pair_lanes(const PairKernelData& d, std::int64_t begin, std::int64_t
         const V cap = d.mu_p * ((f_n < zero) ? zero : f_n);  // std::max(f_n, 0.0)
         const M sliding = lane_abs(f_t_trial) > cap;
         const V f_t_slide = lane_copysign(cap, f_t_trial);
-        const V xi_slide = -f_t_slide / d.k_t;
+        const V xi_slide = kScaleByInverse ? -f_t_slide * inverse_k_t : -f_t_slide / d.k_t;
         f_t = sliding ? f_t_slide : f_t_trial;
         xi = sliding ? xi_slide : xi_trial;
         sliding_power = sliding ? -f_t_slide * u_t : zero;
@@ -128,6 +133,15 @@ inline void pair_lanes(const PairKernelData& d, std::int64_t begin, std::int64_t
     sums.spring_change[l] += acc_spring[l / W][l % W];
   }
   pair_kernel_scalar(d, p, end, sums, nullptr);  // the last pairs, fewer than 8
+}
+
+template <class Ops>
+inline void pair_lanes(const PairKernelData& d, std::int64_t begin, std::int64_t end, LaneSums& sums,
+                       bool k_t_power_of_two) {
+  if (k_t_power_of_two)
+    pair_lanes_for<Ops, true>(d, begin, end, sums);
+  else
+    pair_lanes_for<Ops, false>(d, begin, end, sums);
 }
 
 }  // namespace

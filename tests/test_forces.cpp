@@ -10,6 +10,7 @@
 
 #include <algorithm>
 #include <array>
+#include <cmath>
 #include <cstring>
 #include <limits>
 #include <random>
@@ -232,26 +233,30 @@ TEST(PairKernel, EveryBuildGivesTheSameBitsAsTheScalarOne) {
     if (pair_kernel_available(kind)) lanes.push_back(kind);
   }
   if (lanes.empty()) GTEST_SKIP() << "this CPU runs the scalar pair kernel only";
+  // k_t: k_n / 2 as DESIGN.md has it, a power of two, where the lanes multiply by 1 / k_t, and
+  // one that is not, where they divide as evaluate_contact does.
   int cases = 0, all_open_blocks = 0, overflowing = 0, without_pairs = 0;
   for (double fraction : {0.9, 0.4})
     for (double mu_p : {0.0, 0.3, 10.0})
-      for (int n : {601, 1203}) {
-        const SimState s = dense_packing(n, static_cast<unsigned>(n), fraction, fraction < 0.5 ? 2.0 : 0.3);
-        const ContactLaw law = testing::law_for(mu_p, 0.1);
-        const KernelRun scalar = run_kernel(s, law, PairKernelKind::kScalar, 1);
-        cases += s.pairs.size() % 8 != 0;
-        all_open_blocks += open_blocks(s);
-        overflowing += scalar.ws.gather.overflow_begin.back() > 0;  // a particle with more pairs than slots
-        std::vector<int> pairs_of(s.grains.size(), 0);
-        for (std::size_t p = 0; p < s.pairs.size(); ++p) ++pairs_of[s.pairs.i[p]], ++pairs_of[s.pairs.j[p]];
-        without_pairs += static_cast<int>(std::count(pairs_of.begin(), pairs_of.end(), 0));
-        for (PairKernelKind kind : lanes)
-          for (int threads : {1, 2}) {
-            SCOPED_TRACE(fmt::format("{} kernel, {} threads, mu_p {}, fraction {}, {} grains", pair_kernel_name(kind),
-                                     threads, mu_p, fraction, n));
-            expect_same_bits(scalar, run_kernel(s, law, kind, threads));
-          }
-      }
+      for (double k_t : {0.5, 0.3})
+        for (int n : {601, 1203}) {
+          const SimState s = dense_packing(n, static_cast<unsigned>(n), fraction, fraction < 0.5 ? 2.0 : 0.3);
+          ContactLaw law = testing::law_for(mu_p, 0.1);
+          law.k_t = k_t;
+          const KernelRun scalar = run_kernel(s, law, PairKernelKind::kScalar, 1);
+          cases += s.pairs.size() % 8 != 0;
+          all_open_blocks += open_blocks(s);
+          overflowing += scalar.ws.gather.overflow_begin.back() > 0;  // a particle with more pairs than slots
+          std::vector<int> pairs_of(s.grains.size(), 0);
+          for (std::size_t p = 0; p < s.pairs.size(); ++p) ++pairs_of[s.pairs.i[p]], ++pairs_of[s.pairs.j[p]];
+          without_pairs += static_cast<int>(std::count(pairs_of.begin(), pairs_of.end(), 0));
+          for (PairKernelKind kind : lanes)
+            for (int threads : {1, 2}) {
+              SCOPED_TRACE(fmt::format("{} kernel, {} threads, mu_p {}, k_t {}, fraction {}, {} grains",
+                                       pair_kernel_name(kind), threads, mu_p, k_t, fraction, n));
+              expect_same_bits(scalar, run_kernel(s, law, kind, threads));
+            }
+        }
   // The cases are really there: pair counts not multiples of 8, whole blocks of open pairs,
   // the gather's overflow and particles without pairs.
   EXPECT_GT(cases, 0);
@@ -356,6 +361,34 @@ TEST(PairKernel, HandMadeIndexBlocksGiveTheSameBits) {
     }
   }
   if (builds == 0) GTEST_SKIP() << "this CPU runs the scalar pair kernel only";
+}
+
+TEST(PairKernel, DivisionByAPowerOfTwoIsMultiplicationByItsInverse) {
+  // What lets the lanes multiply by 1 / k_t: for k = 2^e with 2^-e normal, x / k and x * (1 / k)
+  // are the same double for every x, subnormal and overflowing results included.
+  for (const double k : {0.5, 1.0, 2.0, 0.25, 1024.0, std::ldexp(1.0, -1022), std::ldexp(1.0, 1021)})
+    EXPECT_TRUE(power_of_two_with_normal_inverse(k)) << k;
+  for (const double k : {0.3, 3.0, 0.0, -0.5, std::ldexp(1.0, 1023), std::ldexp(1.0, -1023),
+                         std::numeric_limits<double>::infinity(), std::numeric_limits<double>::quiet_NaN(),
+                         std::numeric_limits<double>::denorm_min()})
+    EXPECT_FALSE(power_of_two_with_normal_inverse(k)) << k;
+  std::mt19937_64 rng(11);
+  std::uniform_real_distribution<double> mantissa(-2.0, 2.0);
+  std::uniform_int_distribution<int> exponent(-1074, 1023);
+  std::int64_t differing = 0, subnormal = 0, overflowing = 0;
+  for (const double k : {0.5, std::ldexp(1.0, -1022), std::ldexp(1.0, 1021)}) {
+    const double inverse = 1.0 / k;
+    for (int t = 0; t < 200000; ++t) {
+      const double x = std::ldexp(mantissa(rng), exponent(rng));
+      const double by_division = x / k, by_multiplication = x * inverse;
+      differing += std::memcmp(&by_division, &by_multiplication, sizeof(double)) != 0;
+      subnormal += std::fpclassify(by_division) == FP_SUBNORMAL;
+      overflowing += std::isinf(by_division);
+    }
+  }
+  EXPECT_EQ(differing, 0);
+  EXPECT_GT(subnormal, 0);  // the cases are there
+  EXPECT_GT(overflowing, 0);
 }
 
 TEST(PairKernel, ShearedPackingWithWallsGivesTheSameBits) {
