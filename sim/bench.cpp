@@ -6,7 +6,6 @@
 #include <algorithm>
 #include <chrono>
 #include <filesystem>
-#include <limits>
 #include <stdexcept>
 
 #include "neighbor_list.hpp"
@@ -97,31 +96,42 @@ BenchResult run_bench(const BenchOptions& o) {
     RunStore store(dir, tiled, StoreCounters{}, -1);
     store.prepare_staging(sim.state());  // as `sim run` does at the checkpoint before production
     std::int64_t frames = 0;
-    r.seconds_without_storage = r.seconds_with_storage = r.seconds_in_storage = r.seconds_in_checkpoint =
-        std::numeric_limits<double>::infinity();
     for (int round = 0; round < o.rounds; ++round) {
-      sim.on_frame = nullptr;
-      sim.on_sample = nullptr;
-      r.seconds_without_storage = std::min(r.seconds_without_storage, timed([] {}));
-      frames = 0;
-      double in_store = 0;
-      auto store_call = [&](auto&& call) {
-        const auto t0 = std::chrono::steady_clock::now();
-        call();
-        in_store += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+      StorageRound sr;
+      const auto without = [&] {
+        sim.on_frame = nullptr;
+        sim.on_sample = nullptr;
+        sr.seconds_without = timed([] {});
       };
-      sim.on_frame = [&](const SimState& s) {
-        store_call([&] { store.frame(s); });
-        ++frames;
+      const auto with = [&] {
+        frames = 0;
+        double in_store = 0;
+        auto store_call = [&](auto&& call) {
+          const auto t0 = std::chrono::steady_clock::now();
+          call();
+          in_store += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+        };
+        sim.on_frame = [&](const SimState& s) {
+          store_call([&] { store.frame(s); });
+          ++frames;
+        };
+        sim.on_sample = [&](const ObservableSeries& series) { store_call([&] { store.sample(sim.state(), series); }); };
+        double before_checkpoint = 0;
+        sr.seconds_with = timed([&] {
+          before_checkpoint = in_store;
+          store_call([&] { store.checkpoint(sim.state()); });
+        });
+        sr.seconds_in_storage = in_store;
+        sr.seconds_in_checkpoint = in_store - before_checkpoint;
       };
-      sim.on_sample = [&](const ObservableSeries& series) { store_call([&] { store.sample(sim.state(), series); }); };
-      double before_checkpoint = 0;
-      r.seconds_with_storage = std::min(r.seconds_with_storage, timed([&] {
-        before_checkpoint = in_store;
-        store_call([&] { store.checkpoint(sim.state()); });
-      }));
-      r.seconds_in_storage = std::min(r.seconds_in_storage, in_store);
-      r.seconds_in_checkpoint = std::min(r.seconds_in_checkpoint, in_store - before_checkpoint);
+      if (round % 2 == 0) {
+        without();
+        with();
+      } else {
+        with();
+        without();
+      }
+      r.storage_rounds.push_back(sr);
     }
     r.frames_per_round = frames;
     sim.on_frame = nullptr;  // the store goes out of scope here
@@ -185,6 +195,31 @@ std::string alternation_report(const BenchResult& r) {
                        of_minima, median(ratios));
   }
   return out;
+}
+
+std::string storage_report(const BenchResult& r) {
+  if (r.storage_rounds.empty()) throw std::invalid_argument("storage_report: no rounds");
+  std::vector<double> without, with, in_storage, in_checkpoint, overhead, blocking;
+  for (const StorageRound& sr : r.storage_rounds) {
+    without.push_back(sr.seconds_without);
+    with.push_back(sr.seconds_with);
+    in_storage.push_back(sr.seconds_in_storage);
+    in_checkpoint.push_back(sr.seconds_in_checkpoint);
+    overhead.push_back(sr.overhead_percent());
+    blocking.push_back(sr.blocking_percent());
+  }
+  const auto least = [](const std::vector<double>& v) { return *std::min_element(v.begin(), v.end()); };
+  return fmt::format(
+             "storage_overhead_percent={:.2f} seconds_without={:.3f} seconds_with={:.3f} storage_blocking_percent={:.2f} "
+             "seconds_in_storage={:.3f} seconds_in_checkpoint={:.3f} frames_per_round={} rounds={}\n",
+             100.0 * (least(with) - least(without)) / least(without), least(without), least(with),
+             100.0 * least(in_storage) / least(without), least(in_storage), least(in_checkpoint), r.frames_per_round,
+             r.storage_rounds.size()) +
+         fmt::format("paired_overhead_percent_median={:.2f} paired_blocking_percent_median={:.2f}\n", median(overhead),
+                     median(blocking)) +
+         fmt::format("rounds_overhead_percent={:.2f} rounds_blocking_percent={:.2f} rounds_seconds_without={:.3f} "
+                     "rounds_seconds_with={:.3f}\n",
+                     fmt::join(overhead, ","), fmt::join(blocking, ","), fmt::join(without, ","), fmt::join(with, ","));
 }
 
 }  // namespace granflow

@@ -28,6 +28,20 @@ struct BenchOptions {
   std::vector<int> alternate_threads;
 };
 
+// One round of the output benchmark (BenchOptions::storage_dir): `steps` without output and
+// `steps` with it, timed one right after the other (odd rounds with output first, so that neither
+// kind always runs first).
+struct StorageRound {
+  double seconds_without = 0, seconds_with = 0;
+  // The time the engine waited inside the store's calls in the round with output (staging frames
+  // and samples, sealing, the checkpoint, trajectory.h5): the direct cost, far less sensitive to
+  // a noisy machine than the difference of two whole rounds; of which the final seal, checkpoint
+  // and trajectory.h5.
+  double seconds_in_storage = 0, seconds_in_checkpoint = 0;
+  double overhead_percent() const { return 100.0 * (seconds_with - seconds_without) / seconds_without; }
+  double blocking_percent() const { return 100.0 * seconds_in_storage / seconds_without; }
+};
+
 // One thread count's rounds in an alternation (BenchOptions::alternate_threads).
 struct ThreadRounds {
   int threads = 0;
@@ -41,19 +55,10 @@ struct BenchResult {
   double seconds = 0;
   double bytes_per_particle = 0;
   std::string pair_kernel;  // the build of the pair kernel that ran (pair_kernel.hpp)
-  // With storage_dir: the fastest round of each kind, and the frames one output round writes.
-  double seconds_without_storage = 0, seconds_with_storage = 0;
-  // The least time, over the output rounds, that the engine waited inside the store's calls
-  // (staging frames and samples, sealing, the checkpoint, trajectory.h5): the direct cost, far
-  // less sensitive to a noisy machine than the difference of two whole rounds.
-  double seconds_in_storage = 0;
-  double seconds_in_checkpoint = 0;  // of which the final seal, checkpoint and trajectory.h5 (least round)
+  // With storage_dir: every round in order, and the frames one output round writes.
+  std::vector<StorageRound> storage_rounds;
   std::int64_t frames_per_round = 0;
   std::vector<ThreadRounds> alternation;  // with alternate_threads, in its order
-  double storage_overhead_percent() const {
-    return 100.0 * (seconds_with_storage - seconds_without_storage) / seconds_without_storage;
-  }
-  double storage_blocking_percent() const { return 100.0 * seconds_in_storage / seconds_without_storage; }
 };
 
 // K copies of a state side by side in x: K N bulk grains, K Nw grains per wall, period K L_x;
@@ -66,5 +71,11 @@ BenchResult run_bench(const BenchOptions& o);
 // and, for each count after the first, its speed-up over the first: of the fastest rounds, and
 // the median over rounds of the ratio within each round (the two timed a few seconds apart).
 std::string alternation_report(const BenchResult& r);
+
+// The output benchmark's report: the fastest round of each kind and the least time in the store
+// (as a share of the fastest round without output); the medians over rounds of the paired shares
+// (each round's two halves timed seconds apart, so a drift of the host's speed cancels); and
+// every round.
+std::string storage_report(const BenchResult& r);
 
 }  // namespace granflow

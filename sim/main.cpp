@@ -181,13 +181,7 @@ int cmd_bench(const std::vector<std::string>& args) {
   }
   std::cout << fmt::format("ns_per_particle_step={:.2f} threads={} particles={} bytes_per_particle={:.0f} pair_kernel={}\n",
                            r.ns_per_particle_step, r.threads, r.particles, r.bytes_per_particle, r.pair_kernel);
-  if (!o.storage_dir.empty())
-    std::cout << fmt::format("storage_overhead_percent={:.2f} seconds_without={:.3f} seconds_with={:.3f} "
-                             "storage_blocking_percent={:.2f} seconds_in_storage={:.3f} seconds_in_checkpoint={:.3f} frames_per_round={} "
-                             "rounds={}\n",
-                             r.storage_overhead_percent(), r.seconds_without_storage, r.seconds_with_storage,
-                             r.storage_blocking_percent(), r.seconds_in_storage, r.seconds_in_checkpoint, r.frames_per_round,
-                             o.rounds);
+  if (!o.storage_dir.empty()) std::cout << storage_report(r);
   return kExitOk;
 }
 

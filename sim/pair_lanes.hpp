@@ -3,9 +3,10 @@
 // builds of the pair kernel (pair_kernel_avx2.cpp, pair_kernel_avx512.cpp) only. Each lane does
 // evaluate_contact's IEEE operations in its order, so that the results are bitwise those of the
 // scalar kernel: where the scalar law branches (open, sliding), both sides are computed and a
-// select keeps one. (One operation differs and gives the same number: kScaleByInverse below.) `Ops` supplies the vector type and the few instructions that GCC's vector
-// extensions do not: the loads of W particles' values, sqrt, "any lane", and the transposed
-// store of W pairs' records.
+// select keeps one. (One operation differs and gives the same number: kScaleByInverse below.)
+// `Ops` supplies the vector type and the few instructions that GCC's vector extensions do not:
+// the loads of W particles' values, sqrt, "any lane", and the transposed store of W pairs'
+// records.
 // Everything here has internal linkage: it is compiled for another instruction set.
 #include "pair_kernel.hpp"
 
