@@ -123,6 +123,8 @@ BenchResult run_bench(const BenchOptions& o) {
         });
         sr.seconds_in_storage = in_store;
         sr.seconds_in_checkpoint = in_store - before_checkpoint;
+        sim.on_frame = nullptr;  // (they refer to this call's locals)
+        sim.on_sample = nullptr;
       };
       if (round % 2 == 0) {
         without();

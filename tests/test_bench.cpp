@@ -34,22 +34,25 @@ TEST(BenchAlternation, EvenRoundCountsTakeTheMiddlePairsMean) {
 TEST(BenchStorage, ReportsLeastRoundsAndPairedMedians) {
   BenchResult r;
   r.frames_per_round = 600;
-  // Round 2 is slow (the host's phase) in both halves: the paired overhead does not see it, the
-  // difference of the fastest rounds of each kind mixes rounds 1 and 3.
-  r.storage_rounds = {StorageRound{10.0, 10.2, 0.15, 0.03}, StorageRound{20.0, 20.6, 0.4, 0.05},
-                      StorageRound{10.5, 10.6, 0.1, 0.02}};
+  // Round 2 is slow (the host's phase) in both halves: the paired overhead does not see it. The
+  // fastest round without output (3) and with it (1) are different rounds, and so are the least
+  // times in the store (2) and in the checkpoint (4).
+  r.storage_rounds = {StorageRound{10.4, 10.6, 0.3, 0.05}, StorageRound{20.0, 20.8, 0.6, 0.06},
+                      StorageRound{10.0, 10.7, 0.5, 0.04}, StorageRound{10.8, 10.9, 0.35, 0.02}};
   const std::string report = storage_report(r);
-  // fastest: 10.0 without, 10.2 with: 2 %; least time in the store 0.1 of 10.0: 1 %
-  EXPECT_NE(report.find("storage_overhead_percent=2.00 seconds_without=10.000 seconds_with=10.200 "
-                        "storage_blocking_percent=1.00 seconds_in_storage=0.100 seconds_in_checkpoint=0.020 "
-                        "frames_per_round=600 rounds=3\n"),
+  // fastest: 10.0 without, 10.6 with: 6 %; least time in the store 0.3 of 10.0: 3 %
+  EXPECT_NE(report.find("storage_overhead_percent=6.00 seconds_without=10.000 seconds_with=10.600 "
+                        "storage_blocking_percent=3.00 seconds_in_storage=0.300 seconds_in_checkpoint=0.020 "
+                        "frames_per_round=600 rounds=4\n"),
             std::string::npos)
       << report;
-  // paired: 2 %, 3 %, 0.952 %: median 2 %; blocked 1.5 %, 2 %, 0.952 %: median 1.5 %
-  EXPECT_NE(report.find("paired_overhead_percent_median=2.00 paired_blocking_percent_median=1.50\n"), std::string::npos)
+  // paired: 1.923, 4, 7, 0.926 %: median (1.923 + 4) / 2 = 2.96 %; blocked 2.885, 3, 5, 3.241 %:
+  // median (3 + 3.241) / 2 = 3.12 %
+  EXPECT_NE(report.find("paired_overhead_percent_median=2.96 paired_blocking_percent_median=3.12\n"), std::string::npos)
       << report;
-  EXPECT_NE(report.find("rounds_overhead_percent=2.00,3.00,0.95 rounds_blocking_percent=1.50,2.00,0.95 "
-                        "rounds_seconds_without=10.000,20.000,10.500 rounds_seconds_with=10.200,20.600,10.600\n"),
+  EXPECT_NE(report.find("rounds_overhead_percent=1.92,4.00,7.00,0.93 rounds_blocking_percent=2.88,3.00,5.00,3.24 "
+                        "rounds_seconds_without=10.400,20.000,10.000,10.800 "
+                        "rounds_seconds_with=10.600,20.800,10.700,10.900\n"),
             std::string::npos)
       << report;
   EXPECT_THROW(storage_report(BenchResult{}), std::invalid_argument);

@@ -451,6 +451,14 @@ TEST_F(CliTest, BenchRejectsBadValues) {
   expect_rejected({"bench", "--alternate-threads", "1,2", "--storage", out_dir()}, {"--alternate-threads and --storage"});
 }
 
+// The line of `out` that begins with `prefix`, or "" (no std::regex: GCC 12's <regex> warns at -O1).
+std::string line_starting(const std::string& out, const std::string& prefix) {
+  std::istringstream lines(out);
+  for (std::string l; std::getline(lines, l);)
+    if (l.rfind(prefix, 0) == 0) return l;
+  return std::string{};
+}
+
 TEST_F(CliTest, BenchAlternatesThreadCounts) {
   // A tiny, soft system (compaction at the benchmark's Delta = 10^-3.8 alone took 12-20 s here,
   // past the child's time limit on a slow CI machine): what is checked is that both counts ran,
@@ -459,13 +467,7 @@ TEST_F(CliTest, BenchAlternatesThreadCounts) {
                             "--alternate-threads", "1,2", "--rounds", "3"},
                            work(), capture());
   ASSERT_TRUE(r.exited && r.status == 0) << r.err;
-  // The line that begins with `prefix`, or "" (no std::regex: GCC 12's <regex> warns at -O1).
-  const auto line = [&](const std::string& prefix) {
-    std::istringstream lines(r.out);
-    for (std::string l; std::getline(lines, l);)
-      if (l.rfind(prefix, 0) == 0) return l;
-    return std::string{};
-  };
+  const auto line = [&](const std::string& prefix) { return line_starting(r.out, prefix); };
   for (const std::string threads : {"1", "2"}) {
     const std::string l = line("threads=" + threads + " ns_per_particle_step_min=");
     ASSERT_FALSE(l.empty()) << r.out;
@@ -476,6 +478,36 @@ TEST_F(CliTest, BenchAlternatesThreadCounts) {
   }
   const std::string speedup = line("speedup threads=1->2 of_minima=");
   EXPECT_NE(speedup.find(" median_of_rounds="), std::string::npos) << r.out;
+}
+
+TEST_F(CliTest, BenchTimesTheOutputInPairedRounds) {
+  // `--storage`: rounds without and with the output `sim run` writes, on a tiny soft system.
+  // What is checked: both kinds ran in every round, frames were written and sealed with a
+  // checkpoint, and the report's three lines.
+  const fs::path store = work() / "store";
+  const Result r = run_sim({"bench", "--grains", "50", "--delta", "1e-2", "--steps", "300", "--prepare-strain", "0",
+                            "--threads", "1", "--storage", store.string(), "--rounds", "2"},
+                           work(), capture());
+  ASSERT_TRUE(r.exited && r.status == 0) << r.err;
+  const std::string least = line_starting(r.out, "storage_overhead_percent=");
+  ASSERT_FALSE(least.empty()) << r.out;
+  EXPECT_NE(least.find(" storage_blocking_percent="), std::string::npos) << least;
+  EXPECT_NE(least.find(" rounds=2"), std::string::npos) << least;
+  EXPECT_EQ(least.find(" frames_per_round=0 "), std::string::npos) << least;  // frames were written
+  EXPECT_NE(line_starting(r.out, "paired_overhead_percent_median=").find(" paired_blocking_percent_median="),
+            std::string::npos)
+      << r.out;
+  const std::string rounds = line_starting(r.out, "rounds_overhead_percent=");
+  ASSERT_FALSE(rounds.empty()) << r.out;
+  for (const std::string field : {"rounds_overhead_percent=", "rounds_blocking_percent=", "rounds_seconds_without=",
+                                  "rounds_seconds_with="}) {
+    const std::size_t at = rounds.find(field);
+    ASSERT_NE(at, std::string::npos) << rounds;
+    const std::string values = rounds.substr(at + field.size(), rounds.find(' ', at) - at - field.size());
+    EXPECT_EQ(std::count(values.begin(), values.end(), ','), 1) << rounds;  // two rounds
+  }
+  EXPECT_FALSE(fs::is_empty(store / "checkpoints"));
+  EXPECT_FALSE(fs::is_empty(store / "segments"));
 }
 
 TEST_F(CliTest, HelpSucceedsAndTouchesNothing) {

@@ -13,6 +13,7 @@
 #include <cmath>
 #include <cstring>
 #include <limits>
+#include <map>
 #include <random>
 
 #include "neighbor_list.hpp"
@@ -236,6 +237,7 @@ TEST(PairKernel, EveryBuildGivesTheSameBitsAsTheScalarOne) {
   // k_t: k_n / 2 as DESIGN.md has it, a power of two, where the lanes multiply by 1 / k_t, and
   // one that is not, where they divide as evaluate_contact does.
   int cases = 0, all_open_blocks = 0, overflowing = 0, without_pairs = 0;
+  std::map<double, int> sliding_cases;  // per k_t: cases with sliding contacts (where xi = -f_t / k_t)
   for (double fraction : {0.9, 0.4})
     for (double mu_p : {0.0, 0.3, 10.0})
       for (double k_t : {0.5, 0.3})
@@ -244,6 +246,7 @@ TEST(PairKernel, EveryBuildGivesTheSameBitsAsTheScalarOne) {
           ContactLaw law = testing::law_for(mu_p, 0.1);
           law.k_t = k_t;
           const KernelRun scalar = run_kernel(s, law, PairKernelKind::kScalar, 1);
+          sliding_cases[k_t] += scalar.totals.dissipation_sliding != 0.0;
           cases += s.pairs.size() % 8 != 0;
           all_open_blocks += open_blocks(s);
           overflowing += scalar.ws.gather.overflow_begin.back() > 0;  // a particle with more pairs than slots
@@ -263,6 +266,8 @@ TEST(PairKernel, EveryBuildGivesTheSameBitsAsTheScalarOne) {
   EXPECT_GT(all_open_blocks, 0);
   EXPECT_GT(overflowing, 0);
   EXPECT_GT(without_pairs, 0);
+  EXPECT_GT(sliding_cases[0.5], 0);
+  EXPECT_GT(sliding_cases[0.3], 0);
 }
 
 // n doubles that end where an unreadable page begins: a read past the last one faults.
@@ -376,7 +381,10 @@ TEST(PairKernel, DivisionByAPowerOfTwoIsMultiplicationByItsInverse) {
   std::uniform_real_distribution<double> mantissa(-2.0, 2.0);
   std::uniform_int_distribution<int> exponent(-1074, 1023);
   std::int64_t differing = 0, subnormal = 0, overflowing = 0;
-  for (const double k : {0.5, std::ldexp(1.0, -1022), std::ldexp(1.0, 1021)}) {
+  for (const double power_of_two : {0.5, std::ldexp(1.0, -1022), std::ldexp(1.0, 1021)}) {
+    // (volatile: the compiler, knowing k, would turn x / k into x * (1 / k) itself)
+    const volatile double opaque = power_of_two;
+    const double k = opaque;
     const double inverse = 1.0 / k;
     for (int t = 0; t < 200000; ++t) {
       const double x = std::ldexp(mantissa(rng), exponent(rng));
