@@ -34,9 +34,10 @@ struct BenchOptions {
 struct StorageRound {
   double seconds_without = 0, seconds_with = 0;
   // The time the engine waited inside the store's calls in the round with output (staging frames
-  // and samples, sealing, the checkpoint, trajectory.h5): the direct cost, far less sensitive to
-  // a noisy machine than the difference of two whole rounds; of which the final seal, checkpoint
-  // and trajectory.h5.
+  // and samples, sealing, the checkpoint, trajectory.h5); of which the final seal, checkpoint and
+  // trajectory.h5. Steadier than the wall clock, but only the direct cost: the wall clock also
+  // counts what the writer thread and the kernel's writeback take from the engine's cores
+  // (docs/PERFORMANCE.md, storage, session 10).
   double seconds_in_storage = 0, seconds_in_checkpoint = 0;
   double overhead_percent() const { return 100.0 * (seconds_with - seconds_without) / seconds_without; }
   double blocking_percent() const { return 100.0 * seconds_in_storage / seconds_without; }

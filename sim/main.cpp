@@ -147,7 +147,8 @@ int cmd_bench(const std::vector<std::string>& args) {
       "time K copies of the prepared system side by side in x (K N grains, for large systems)")(
       "storage", po::value<std::string>(&o.storage_dir)->value_name("DIR"),
       "also time the trajectory and checkpoint output into the new directory DIR: rounds of --steps without and "
-      "with it (44400 steps = the paper point's production of 0.3)")(
+      "with it, each round's two halves one after the other (44400 steps = the paper point's production of 0.3; "
+      "an even --rounds balances which half runs first)")(
       "rounds", po::value<int>(&o.rounds)->default_value(o.rounds),
       "with --storage or --alternate-threads: rounds of each kind (>= 1)")(
       "alternate-threads", po::value<std::string>()->value_name("T1,T2,..."),
