@@ -98,11 +98,7 @@ BenchResult run_bench(const BenchOptions& o) {
     std::int64_t frames = 0;
     for (int round = 0; round < o.rounds; ++round) {
       StorageRound sr;
-      const auto without = [&] {
-        sim.on_frame = nullptr;
-        sim.on_sample = nullptr;
-        sr.seconds_without = timed([] {});
-      };
+      const auto without = [&] { sr.seconds_without = timed([] {}); };  // (no callbacks: `with` clears its own)
       const auto with = [&] {
         frames = 0;
         double in_store = 0;
@@ -123,7 +119,7 @@ BenchResult run_bench(const BenchOptions& o) {
         });
         sr.seconds_in_storage = in_store;
         sr.seconds_in_checkpoint = in_store - before_checkpoint;
-        sim.on_frame = nullptr;  // (they refer to this call's locals)
+        sim.on_frame = nullptr;  // (they refer to this call's locals, and to the store)
         sim.on_sample = nullptr;
       };
       if (round % 2 == 0) {
@@ -136,8 +132,6 @@ BenchResult run_bench(const BenchOptions& o) {
       r.storage_rounds.push_back(sr);
     }
     r.frames_per_round = frames;
-    sim.on_frame = nullptr;  // the store goes out of scope here
-    sim.on_sample = nullptr;
   }
   const auto ns_per_particle_step = [&](double seconds) {
     return seconds * 1e9 / (static_cast<double>(o.steps) * static_cast<double>(sim.state().particle_count()));
