@@ -110,30 +110,28 @@ void attach_workspace(const SimState& s, const ContactLaw& law, ForceWorkspace& 
     ws.inverse_mass[k] = 1.0 / g.mass[k];
     ws.inverse_inertia[k] = 2.0 / (g.mass[k] * g.radius[k] * g.radius[k]);
   }
-  ws.pair_damping.resize(m);
-  ws.pair_radius_i.resize(m);
-  ws.pair_radius_j.resize(m);
+  ws.pair_blocks.assign((m + kBlockPairs - 1) / kBlockPairs, PairBlock{});
   for (std::size_t p = 0; p < m; ++p) {
     const std::int32_t i = s.pairs.i[p], j = s.pairs.j[p];
-    ws.pair_radius_i[p] = g.radius[i];
-    ws.pair_radius_j[p] = g.radius[j];
-    ws.pair_damping[p] = law.damping_coefficient(g.mass[i] * g.mass[j] / (g.mass[i] + g.mass[j]));
+    put_pair_constants(ws.pair_blocks.data(), static_cast<std::int64_t>(p),
+                       {i, j, ws.gather.record_i[p], ws.gather.record_j[p],
+                        law.damping_coefficient(g.mass[i] * g.mass[j] / (g.mass[i] + g.mass[j])), g.radius[i],
+                        g.radius[j]});
   }
 }
 
 PairKernelData pair_kernel_data(SimState& s, const ContactLaw& law, ForceWorkspace& ws) {
   Grains& g = s.grains;
   PairList& pl = s.pairs;
-  return PairKernelData{g.x.data(),  g.y.data(),  g.vx.data(), g.vy.data(), g.w.data(),
-                        pl.i.data(), pl.j.data(), ws.pair_damping.data(), ws.pair_radius_i.data(),
-                        ws.pair_radius_j.data(), pl.xi.data(), ws.gather.record_i.data(), ws.gather.record_j.data(),
-                        ws.gather.records.data(), s.lx, law.k_n, law.k_t, law.mu_p, law.dt};
+  return PairKernelData{g.x.data(), g.y.data(), g.vx.data(), g.vy.data(), g.w.data(), ws.pair_blocks.data(),
+                        pl.xi.data(), ws.gather.records.data(), s.lx, law.k_n, law.k_t, law.mu_p, law.dt};
 }
 
 ForcePass::ForcePass(SimState& s, const ContactLaw& law, ForceWorkspace& ws, bool details, double kick_time)
     : s_(s), ws_(ws), details_(details), kick_time_(kick_time) {
   const std::int64_t m = static_cast<std::int64_t>(s.pairs.size());
-  if (ws.gather.record_i.size() != s.pairs.size() || ws.gather.overflow_begin.size() != s.grains.size() + 1)
+  if (ws.gather.record_i.size() != s.pairs.size() || ws.gather.overflow_begin.size() != s.grains.size() + 1 ||
+      ws.pair_blocks.size() != (s.pairs.size() + kBlockPairs - 1) / kBlockPairs)
     throw std::logic_error("ForcePass: attach_workspace was not called after the pair list changed");
   if (details) {
     for (auto* v : {&ws.pair_fn, &ws.pair_ft, &ws.pair_ut, &ws.pair_fx, &ws.pair_fy}) v->resize(m);

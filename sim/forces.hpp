@@ -45,8 +45,9 @@ struct PairGather {
 // checkpoint does not need it.
 struct ForceWorkspace {
   PairGather gather;                 // the records and where each pair writes them, from the pair list
-  std::vector<double> pair_damping;  // g_n of each pair, from the masses
-  std::vector<double> pair_radius_i, pair_radius_j;  // R_i and R_j of each pair
+  // Each pair's constants (pair_kernel.hpp): its particles, where its records go, g_n (from the
+  // masses), R_i and R_j; 8 pairs a block.
+  std::vector<PairBlock, boost::alignment::aligned_allocator<PairBlock, 64>> pair_blocks;
   std::vector<double> inverse_mass, inverse_inertia;  // per particle
   // Per-pair details, filled only when asked for (sampling steps).
   std::vector<double> pair_fn, pair_ft, pair_ut, pair_fx, pair_fy;

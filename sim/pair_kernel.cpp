@@ -50,10 +50,29 @@ PairKernelKind best_pair_kernel() {
   return best;
 }
 
+void put_pair_constants(PairBlock* blocks, std::int64_t p, const PairConstants& c) {
+  PairBlock& b = blocks[p / kBlockPairs];
+  const std::int64_t l = p % kBlockPairs;
+  b.i[l] = c.i;
+  b.j[l] = c.j;
+  b.record_i[l] = c.record_i;
+  b.record_j[l] = c.record_j;
+  b.damping[l] = c.damping;
+  b.radius_i[l] = c.radius_i;
+  b.radius_j[l] = c.radius_j;
+}
+
+PairConstants pair_constants(const PairBlock* blocks, std::int64_t p) {
+  const PairBlock& b = blocks[p / kBlockPairs];
+  const std::int64_t l = p % kBlockPairs;
+  return {b.i[l], b.j[l], b.record_i[l], b.record_j[l], b.damping[l], b.radius_i[l], b.radius_j[l]};
+}
+
 namespace {
-// Pair p's two records (pair_kernel.hpp): -F and torque_i for i, F and torque_j for j.
-inline void put_records(const PairKernelData& d, std::int64_t p, double fx, double fy, double torque_i, double torque_j) {
-  double *r_i = force_record(d.records, d.record_i[p]), *r_j = force_record(d.records, d.record_j[p]);
+// Pair c's two records (pair_kernel.hpp): -F and torque_i for i, F and torque_j for j.
+inline void put_records(const PairKernelData& d, const PairConstants& c, double fx, double fy, double torque_i,
+                        double torque_j) {
+  double *r_i = force_record(d.records, c.record_i), *r_j = force_record(d.records, c.record_j);
   r_i[0] = -fx;
   r_i[1] = -fy;
   r_i[2] = torque_i;
@@ -73,22 +92,23 @@ void pair_kernel_scalar(const PairKernelData& d, std::int64_t begin, std::int64_
   law.mu_p = d.mu_p;
   law.dt = d.dt;
   for (std::int64_t p = begin; p < end; ++p) {
-    const std::int32_t i = d.i[p], j = d.j[p];
+    const PairConstants c = pair_constants(d.pairs, p);
+    const std::int32_t i = c.i, j = c.j;
     const double dx = minimum_image(d.x[j] - d.x[i], d.lx);
     const double dy = d.y[j] - d.y[i];
-    const double reach = d.radius_i[p] + d.radius_j[p];
+    const double reach = c.radius_i + c.radius_j;
     if (dx * dx + dy * dy >= reach * reach) {  // open: the common case, kept cheap
       d.xi[p] = 0.0;
-      put_records(d, p, 0.0, 0.0, 0.0, 0.0);
+      put_records(d, c, 0.0, 0.0, 0.0, 0.0);
       if (details) {
         details->state[p] = static_cast<unsigned char>(ContactState::kOpen);
         details->f_n[p] = details->f_t[p] = details->u_t[p] = details->fx[p] = details->fy[p] = 0.0;
       }
       continue;
     }
-    const ContactResult r = evaluate_contact(law, dx, dy, d.radius_i[p], d.radius_j[p], d.vx[j] - d.vx[i],
-                                             d.vy[j] - d.vy[i], d.w[i], d.w[j], d.damping[p], d.xi[p]);
-    put_records(d, p, r.fx, r.fy, r.torque_i, r.torque_j);
+    const ContactResult r = evaluate_contact(law, dx, dy, c.radius_i, c.radius_j, d.vx[j] - d.vx[i],
+                                             d.vy[j] - d.vy[i], d.w[i], d.w[j], c.damping, d.xi[p]);
+    put_records(d, c, r.fx, r.fy, r.torque_i, r.torque_j);
     const int lane = static_cast<int>(p % kSumLanes);
     sums.collisional[lane] += r.dissipation_collisional;
     sums.sliding[lane] += r.dissipation_sliding;

@@ -52,14 +52,34 @@ struct PairDetails {
   unsigned char* state;  // ContactState
 };
 
+// What the kernel reads of one pair and never writes, fixed from one list build to the next.
+struct PairConstants {
+  std::int32_t i, j;                // the particles, i < j
+  std::int32_t record_i, record_j;  // where its records for i and j go
+  double damping;                   // g_n
+  double radius_i, radius_j;        // R_i, R_j (lanes load them, not gather)
+};
+
+// The constants of pairs 8b ... 8b + 7, each field 8 lanes wide: the lanes read one 320-byte
+// block (five cache lines) per 8 pairs, one stream, where seven arrays were seven streams. At
+// 61 120 particles, where the force loop waits on memory, this made it ~11 % faster
+// (docs/PERFORMANCE.md, session 11). A last block's lanes past the last pair are zero, never read.
+inline constexpr int kBlockPairs = 8;
+struct alignas(64) PairBlock {
+  std::int32_t i[kBlockPairs], j[kBlockPairs];
+  std::int32_t record_i[kBlockPairs], record_j[kBlockPairs];
+  double damping[kBlockPairs];
+  double radius_i[kBlockPairs], radius_j[kBlockPairs];
+};
+// Pair p's constants in `blocks` (the blocks of its list, ceil(pairs / 8) of them), and back.
+void put_pair_constants(PairBlock* blocks, std::int64_t p, const PairConstants& c);
+PairConstants pair_constants(const PairBlock* blocks, std::int64_t p);
+
 // Everything the kernel reads and writes: plain arrays of the particles and of the pairs.
 struct PairKernelData {
   const double *x, *y, *vx, *vy, *w;           // per particle
-  const std::int32_t *i, *j;                   // per pair
-  const double* damping;                       // per pair: g_n
-  const double *radius_i, *radius_j;           // per pair: R_i, R_j (lanes load them, not gather)
+  const PairBlock* pairs;                      // per 8 pairs: their constants
   double* xi;                                  // per pair: the history spring, updated
-  const std::int32_t *record_i, *record_j;     // per pair: where its records for i and j go
   double* records;                             // kRecordDoubles per record: i gets -F, j gets F
   double lx;                                   // period in x
   double k_n, k_t, mu_p, dt;                   // the contact law (ContactLaw)

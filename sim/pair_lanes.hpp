@@ -30,25 +30,22 @@ inline V lane_copysign(V magnitude, V sign_of) {
 
 // Pairs q .. q + W - 1 write their records (pair_kernel.hpp): -F and torque_i for i, F and
 // torque_j for j, as put_records does for one pair.
+// (record_i, record_j: the first of the W pairs' lanes in their PairBlock.)
 template <class Ops, class V>
-inline void store_pair_records(const PairKernelData& d, std::int64_t q, V fx, V fy, V torque_i, V torque_j) {
-  Ops::store_records(d.records, d.record_i + q, -fx, -fy, torque_i);
-  Ops::store_records(d.records, d.record_j + q, fx, fy, torque_j);
+inline void store_pair_records(const PairKernelData& d, const std::int32_t* record_i, const std::int32_t* record_j,
+                               V fx, V fy, V torque_i, V torque_j) {
+  Ops::store_records(d.records, record_i, -fx, -fy, torque_i);
+  Ops::store_records(d.records, record_j, fx, fy, torque_j);
 }
 
-// Asks for the cache lines of the per-pair arrays `ahead` pairs on. In large systems (61 120
-// particles, ~45 MB) these streams came from memory late; asking ahead made the step ~10 %
-// faster there and changed nothing at 3820 (docs/PERFORMANCE.md, session 9). A prefetch never
-// faults and changes no value.
+// Asks for the cache lines of the pairs' data `ahead` pairs on (a multiple of 8): their block
+// of constants and their history springs. In large systems (61 120 particles, ~45 MB) these
+// streams came from memory late; asking ahead made the step ~10 % faster there and changed
+// nothing at 3820 (docs/PERFORMANCE.md, session 9). A prefetch never faults and changes no value.
 inline void prefetch_pairs(const PairKernelData& d, std::int64_t ahead) {
-  __builtin_prefetch(d.i + ahead);
-  __builtin_prefetch(d.j + ahead);
-  __builtin_prefetch(d.damping + ahead);
-  __builtin_prefetch(d.radius_i + ahead);
-  __builtin_prefetch(d.radius_j + ahead);
+  const char* block = reinterpret_cast<const char*>(d.pairs + ahead / kBlockPairs);
+  for (int line = 0; line < static_cast<int>(sizeof(PairBlock)); line += 64) __builtin_prefetch(block + line);
   __builtin_prefetch(d.xi + ahead, 1);  // (read, then written)
-  __builtin_prefetch(d.record_i + ahead);
-  __builtin_prefetch(d.record_j + ahead);
 }
 
 // kScaleByInverse: k_t is a power of two (DESIGN.md's k_t = k_n / 2 = 0.5), so that x / k_t and
@@ -61,6 +58,7 @@ inline void pair_lanes_for(const PairKernelData& d, std::int64_t begin, std::int
   using M = LaneMask<V>;
   constexpr int W = Ops::W;
   constexpr int kBlocks = kSumLanes / W;
+  static_assert(kSumLanes == kBlockPairs, "one PairBlock per step of the loop");
   const V zero{};
   const V lx = zero + d.lx;
   const double half = 0.5 * d.lx;
@@ -73,25 +71,27 @@ inline void pair_lanes_for(const PairKernelData& d, std::int64_t begin, std::int
   constexpr std::int64_t kPrefetchPairs = 64;
   for (; p + kSumLanes <= end; p += kSumLanes) {
     if (p + kPrefetchPairs < end) prefetch_pairs(d, p + kPrefetchPairs);
+    const PairBlock& pairs = d.pairs[p / kBlockPairs];  // p is its first pair (kSumLanes == kBlockPairs)
     for (int b = 0; b < kBlocks; ++b) {
       const std::int64_t q = p + b * W;
-      const std::int32_t *ii = d.i + q, *jj = d.j + q;
+      const int lane = b * W;  // q's lane in the block
+      const std::int32_t *ii = pairs.i + lane, *jj = pairs.j + lane;
       V dx = Ops::gather(d.x, jj) - Ops::gather(d.x, ii);
       dx = (dx - ((dx > half) ? lx : zero)) + ((dx < -half) ? lx : zero);  // minimum_image
       const V dy = Ops::gather(d.y, jj) - Ops::gather(d.y, ii);
-      const V r_i = Ops::load(d.radius_i + q), r_j = Ops::load(d.radius_j + q);
+      const V r_i = Ops::load(pairs.radius_i + lane), r_j = Ops::load(pairs.radius_j + lane);
       const V dist2 = dx * dx + dy * dy;
       const V reach = r_i + r_j;
       const M touching = ~(dist2 >= reach * reach);
       if (!Ops::any(touching)) {  // all open
         Ops::store(d.xi + q, zero);
-        store_pair_records<Ops>(d, q, zero, zero, zero, zero);
+        store_pair_records<Ops>(d, pairs.record_i + lane, pairs.record_j + lane, zero, zero, zero, zero);
         continue;
       }
       const V dvx = Ops::gather(d.vx, jj) - Ops::gather(d.vx, ii);
       const V dvy = Ops::gather(d.vy, jj) - Ops::gather(d.vy, ii);
       const V w_i = Ops::gather(d.w, ii), w_j = Ops::gather(d.w, jj);
-      const V g_n = Ops::load(d.damping + q);
+      const V g_n = Ops::load(pairs.damping + lane);
       const V xi_before = Ops::load(d.xi + q);
 
       const V dist = Ops::sqrt(dist2);
@@ -120,8 +120,9 @@ inline void pair_lanes_for(const PairKernelData& d, std::int64_t begin, std::int
         collisional = sliding ? collisional : collisional + g_t * u_t * u_t;
       }
       Ops::store(d.xi + q, touching ? xi : zero);
-      store_pair_records<Ops>(d, q, touching ? f_n * nx + f_t * tx : zero, touching ? f_n * ny + f_t * ty : zero,
-                              touching ? -l_i * f_t : zero, touching ? -l_j * f_t : zero);
+      store_pair_records<Ops>(d, pairs.record_i + lane, pairs.record_j + lane, touching ? f_n * nx + f_t * tx : zero,
+                              touching ? f_n * ny + f_t * ty : zero, touching ? -l_i * f_t : zero,
+                              touching ? -l_j * f_t : zero);
       acc_collisional[b] += touching ? collisional : zero;
       acc_sliding[b] += touching ? sliding_power : zero;
       acc_spring[b] += touching ? spring_change : zero;

@@ -15,6 +15,7 @@
 #include <limits>
 #include <map>
 #include <random>
+#include <set>
 
 #include "neighbor_list.hpp"
 #include "periodic.hpp"
@@ -143,6 +144,31 @@ TEST(FastForces, EachParticleAddsItsPairsInTheDocumentedOrder) {
     wrong_sums += !(same_bits(s.grains.fx[k], fx) && same_bits(s.grains.fy[k], fy) && same_bits(s.grains.torque[k], torque));
   }
   EXPECT_EQ(wrong_sums, 0);
+}
+
+TEST(FastForces, EachPairsBlockHoldsThatPairsConstants) {
+  // The kernels read a pair's particles, records, g_n and radii from its PairBlock only: each
+  // must be those of the list, the gather and the grains (four sizes of grain: four masses).
+  SimState s = dense_packing(500, 3);
+  const ContactLaw law = testing::law_for(0.3, 0.1);
+  ForceWorkspace ws;
+  attach_workspace(s, law, ws);
+  const std::size_t m = s.pairs.size();
+  ASSERT_GT(m, 100u);
+  ASSERT_EQ(ws.pair_blocks.size(), (m + kBlockPairs - 1) / kBlockPairs);
+  const Grains& g = s.grains;
+  int wrong = 0;
+  for (std::size_t p = 0; p < m; ++p) {
+    const PairConstants c = pair_constants(ws.pair_blocks.data(), static_cast<std::int64_t>(p));
+    const std::int32_t i = s.pairs.i[p], j = s.pairs.j[p];
+    const double g_n = law.damping_coefficient(g.mass[i] * g.mass[j] / (g.mass[i] + g.mass[j]));
+    wrong += !(c.i == i && c.j == j && c.record_i == ws.gather.record_i[p] && c.record_j == ws.gather.record_j[p] &&
+               same_bits(c.damping, g_n) && same_bits(c.radius_i, g.radius[i]) && same_bits(c.radius_j, g.radius[j]));
+  }
+  EXPECT_EQ(wrong, 0);
+  std::set<double> damping;  // the masses differ, so the damping does too
+  for (std::size_t p = 0; p < m; ++p) damping.insert(pair_constants(ws.pair_blocks.data(), static_cast<std::int64_t>(p)).damping);
+  EXPECT_GE(damping.size(), 4u);
 }
 
 TEST(FastForces, EachGatherBlockKnowsThePairsThatWriteItsRecords) {
@@ -329,6 +355,10 @@ TEST(PairKernel, HandMadeIndexBlocksGiveTheSameBits) {
     record_j[p] = static_cast<std::int32_t>(3 * (m - 1 - p) + 2);
   }
   const ContactLaw law = testing::law_for(0.3, 0.1);
+  std::vector<PairBlock> blocks((m + kBlockPairs - 1) / kBlockPairs);
+  for (std::size_t p = 0; p < m; ++p)
+    put_pair_constants(blocks.data(), static_cast<std::int64_t>(p),
+                       {pair_i[p], pair_j[p], record_i[p], record_j[p], damping[p], radius_i[p], radius_j[p]});
 
   struct Result {
     std::vector<double> xi, records;
@@ -336,9 +366,8 @@ TEST(PairKernel, HandMadeIndexBlocksGiveTheSameBits) {
   };
   const auto run = [&](PairKernelKind kind) {
     Result r{xi_start, std::vector<double>(kRecordDoubles * 3 * m, 1.0), {}};  // 1.0: never written
-    const PairKernelData d{x.data(), y.data(), vx.data(), vy.data(), w.data(), pair_i.data(), pair_j.data(),
-                           damping.data(), radius_i.data(), radius_j.data(), r.xi.data(), record_i.data(),
-                           record_j.data(), r.records.data(), 1000.0, law.k_n, law.k_t, law.mu_p, law.dt};
+    const PairKernelData d{x.data(),  y.data(),         vx.data(),   vy.data(), w.data(), blocks.data(),
+                           r.xi.data(), r.records.data(), 1000.0, law.k_n,   law.k_t,  law.mu_p, law.dt};
     run_pair_kernel(kind, d, 0, static_cast<std::int64_t>(m), r.sums, nullptr);
     return r;
   };
