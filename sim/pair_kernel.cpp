@@ -1,7 +1,7 @@
 #include "pair_kernel.hpp"
 
-#include <cassert>
 #include <cmath>
+#include <stdexcept>
 
 #include "contact_law.hpp"
 #include "periodic.hpp"
@@ -136,7 +136,8 @@ void pair_kernel_avx512(const PairKernelData& d, std::int64_t begin, std::int64_
 
 void run_pair_kernel(PairKernelKind kind, const PairKernelData& d, std::int64_t begin, std::int64_t end,
                      LaneSums& sums, const PairDetails* details) {
-  assert(begin % kSumLanes == 0);
+  if (begin % kSumLanes != 0)  // (a lane build would read other pairs' constants)
+    throw std::invalid_argument("run_pair_kernel: the first pair must be a multiple of 8");
   if (details || kind == PairKernelKind::kScalar) return pair_kernel_scalar(d, begin, end, sums, details);
   const bool k_t_power_of_two = power_of_two_with_normal_inverse(d.k_t);
   if (kind == PairKernelKind::kAvx512) return pair_kernel_avx512(d, begin, end, sums, k_t_power_of_two);

@@ -54,7 +54,7 @@ struct PairDetails {
 
 // What the kernel reads of one pair and never writes, fixed from one list build to the next.
 struct PairConstants {
-  std::int32_t i, j;                // the particles, i < j
+  std::int32_t i, j;                // the particles
   std::int32_t record_i, record_j;  // where its records for i and j go
   double damping;                   // g_n
   double radius_i, radius_j;        // R_i, R_j (lanes load them, not gather)
@@ -62,7 +62,7 @@ struct PairConstants {
 
 // The constants of pairs 8b ... 8b + 7, each field 8 lanes wide: the lanes read one 320-byte
 // block (five cache lines) per 8 pairs, one stream, where seven arrays were seven streams. At
-// 61 120 particles, where the force loop waits on memory, this made it ~11 % faster
+// 61 120 particles, where the force loop waits on memory, this made the step ~8 % faster
 // (docs/PERFORMANCE.md, session 11). A last block's lanes past the last pair are zero, never read.
 inline constexpr int kBlockPairs = 8;
 struct alignas(64) PairBlock {
@@ -75,7 +75,7 @@ struct alignas(64) PairBlock {
 void put_pair_constants(PairBlock* blocks, std::int64_t p, const PairConstants& c);
 PairConstants pair_constants(const PairBlock* blocks, std::int64_t p);
 
-// Everything the kernel reads and writes: plain arrays of the particles and of the pairs.
+// Everything the kernel reads and writes: plain arrays of the particles, blocks and arrays of the pairs.
 struct PairKernelData {
   const double *x, *y, *vx, *vy, *w;           // per particle
   const PairBlock* pairs;                      // per 8 pairs: their constants
@@ -91,8 +91,9 @@ const char* pair_kernel_name(PairKernelKind kind);
 PairKernelKind best_pair_kernel();
 bool pair_kernel_available(PairKernelKind kind);
 
-// Pairs [begin, end); begin must be a multiple of 8 (the partial sums follow p mod 8) and `sums`
-// zero on entry (the lane builds add their lane totals into it at the end).
+// Pairs [begin, end); begin must be a multiple of 8 (the partial sums follow p mod 8, and the
+// lane builds read pairs p ... p + 7 from one PairBlock) and `sums` zero on entry (the lane builds
+// add their lane totals into it at the end). run_pair_kernel throws std::invalid_argument otherwise.
 void pair_kernel_scalar(const PairKernelData& d, std::int64_t begin, std::int64_t end, LaneSums& sums,
                         const PairDetails* details);
 // k_t_power_of_two: k_t is a power of two with a normal inverse (power_of_two_with_normal_inverse),

@@ -28,9 +28,8 @@ inline V lane_copysign(V magnitude, V sign_of) {
   return (V)(((LaneMask<V>)magnitude & ~sign) | ((LaneMask<V>)sign_of & sign));
 }
 
-// Pairs q .. q + W - 1 write their records (pair_kernel.hpp): -F and torque_i for i, F and
-// torque_j for j, as put_records does for one pair.
-// (record_i, record_j: the first of the W pairs' lanes in their PairBlock.)
+// W pairs write their records (pair_kernel.hpp): -F and torque_i for i, F and torque_j for j, as
+// put_records does for one pair. record_i, record_j: the W pairs' first lane in their PairBlock.
 template <class Ops, class V>
 inline void store_pair_records(const PairKernelData& d, const std::int32_t* record_i, const std::int32_t* record_j,
                                V fx, V fy, V torque_i, V torque_j) {

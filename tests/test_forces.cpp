@@ -16,6 +16,7 @@
 #include <map>
 #include <random>
 #include <set>
+#include <stdexcept>
 
 #include "neighbor_list.hpp"
 #include "periodic.hpp"
@@ -164,6 +165,12 @@ TEST(FastForces, EachPairsBlockHoldsThatPairsConstants) {
     const double g_n = law.damping_coefficient(g.mass[i] * g.mass[j] / (g.mass[i] + g.mass[j]));
     wrong += !(c.i == i && c.j == j && c.record_i == ws.gather.record_i[p] && c.record_j == ws.gather.record_j[p] &&
                same_bits(c.damping, g_n) && same_bits(c.radius_i, g.radius[i]) && same_bits(c.radius_j, g.radius[j]));
+    // The layout the lane builds read directly: pair p in lane p mod 8 of block p / 8.
+    const PairBlock& b = ws.pair_blocks[p / kBlockPairs];
+    const std::size_t l = p % kBlockPairs;
+    wrong += !(b.i[l] == i && b.j[l] == j && b.record_i[l] == c.record_i && b.record_j[l] == c.record_j &&
+               same_bits(b.damping[l], g_n) && same_bits(b.radius_i[l], g.radius[i]) &&
+               same_bits(b.radius_j[l], g.radius[j]));
   }
   EXPECT_EQ(wrong, 0);
   std::set<double> damping;  // the masses differ, so the damping does too
@@ -395,6 +402,15 @@ TEST(PairKernel, HandMadeIndexBlocksGiveTheSameBits) {
     }
   }
   if (builds == 0) GTEST_SKIP() << "this CPU runs the scalar pair kernel only";
+}
+
+TEST(PairKernel, ARangeMustBeginAtAMultipleOfEight) {
+  // A lane build reads pairs p ... p + 7 from one PairBlock: from pair 3 it would read pairs 0-7.
+  const PairKernelData d{};  // never read: refused first
+  for (PairKernelKind kind : {PairKernelKind::kScalar, PairKernelKind::kAvx2, PairKernelKind::kAvx512}) {
+    LaneSums sums;
+    EXPECT_THROW(run_pair_kernel(kind, d, 3, 3, sums, nullptr), std::invalid_argument) << pair_kernel_name(kind);
+  }
 }
 
 TEST(PairKernel, DivisionByAPowerOfTwoIsMultiplicationByItsInverse) {
