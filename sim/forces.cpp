@@ -53,7 +53,8 @@ inline void add_record(Record& sum, const double* r) {  // (by reference: no vec
 }
 }  // namespace
 
-void PairGather::build(const PairList& pairs, std::size_t n) {
+void PairGather::build(const PairList& pairs, std::size_t n, std::vector<std::int32_t>& record_i,
+                       std::vector<std::int32_t>& record_j) {
   const std::size_t m = pairs.size();
   PairIndex index;
   index.build(pairs, n);
@@ -98,12 +99,14 @@ void PairGather::build(const PairList& pairs, std::size_t n) {
     }
   }
   records.assign(static_cast<std::size_t>(kRecordDoubles * (slot_records + overflow_records)), 0.0);
+  pair_count = m;
 }
 
 void attach_workspace(const SimState& s, const ContactLaw& law, ForceWorkspace& ws) {
   const Grains& g = s.grains;
   const std::size_t n = g.size(), m = s.pairs.size();
-  ws.gather.build(s.pairs, n);
+  std::vector<std::int32_t> record_i, record_j;
+  ws.gather.build(s.pairs, n, record_i, record_j);
   ws.inverse_mass.resize(n);
   ws.inverse_inertia.resize(n);
   for (std::size_t k = 0; k < n; ++k) {
@@ -114,7 +117,7 @@ void attach_workspace(const SimState& s, const ContactLaw& law, ForceWorkspace& 
   for (std::size_t p = 0; p < m; ++p) {
     const std::int32_t i = s.pairs.i[p], j = s.pairs.j[p];
     put_pair_constants(ws.pair_blocks.data(), static_cast<std::int64_t>(p),
-                       {i, j, ws.gather.record_i[p], ws.gather.record_j[p],
+                       {i, j, record_i[p], record_j[p],
                         law.damping_coefficient(g.mass[i] * g.mass[j] / (g.mass[i] + g.mass[j])), g.radius[i],
                         g.radius[j]});
   }
@@ -130,7 +133,7 @@ PairKernelData pair_kernel_data(SimState& s, const ContactLaw& law, ForceWorkspa
 ForcePass::ForcePass(SimState& s, const ContactLaw& law, ForceWorkspace& ws, bool details, double kick_time)
     : s_(s), ws_(ws), details_(details), kick_time_(kick_time) {
   const std::int64_t m = static_cast<std::int64_t>(s.pairs.size());
-  if (ws.gather.record_i.size() != s.pairs.size() || ws.gather.overflow_begin.size() != s.grains.size() + 1 ||
+  if (ws.gather.pair_count != s.pairs.size() || ws.gather.overflow_begin.size() != s.grains.size() + 1 ||
       ws.pair_blocks.size() != (s.pairs.size() + kBlockPairs - 1) / kBlockPairs)
     throw std::logic_error("ForcePass: attach_workspace was not called after the pair list changed");
   if (details) {

@@ -24,7 +24,7 @@ namespace granflow {
 // mode) a sum that starts at +0 is never -0, and x + 0 is x (nor does an open pair's -0).
 struct PairGather {
   static constexpr int kSlots = 6;  // most particles have 5 or 6 listed pairs
-  std::vector<std::int32_t> record_i, record_j;  // per pair: the record it writes for i and for j
+  std::size_t pair_count = 0;  // the size of the list it was built for
   // n + 1: particle k's overflow records are kSlots n + [overflow_begin[k], overflow_begin[k + 1]).
   std::vector<std::int32_t> overflow_begin;
   // kRecordDoubles per record: kSlots n slot records (particle k's at kSlots k), then the overflow.
@@ -37,7 +37,10 @@ struct PairGather {
   // of the list because it is sorted by i.
   static constexpr std::int64_t kBlock = 64;
   std::vector<std::int64_t> block_first_pair, block_end_pair;
-  void build(const PairList& pairs, std::size_t n);
+  // Also gives each pair's record places for i and for j (attach_workspace keeps them only in
+  // the pairs' blocks, where the pair kernel reads them).
+  void build(const PairList& pairs, std::size_t n, std::vector<std::int32_t>& record_i,
+             std::vector<std::int32_t>& record_j);
 };
 
 // Scratch and derived data of the force loop: everything here is recomputed from SimState

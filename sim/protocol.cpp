@@ -217,7 +217,7 @@ std::size_t Simulation::memory_bytes() const {
     b += bytes(*v);
   b += bytes(g.image) + bytes(s.pairs.i) + bytes(s.pairs.j);
   const ForceWorkspace& w = workspace_;
-  b += bytes(w.gather.record_i) + bytes(w.gather.record_j) + bytes(w.gather.overflow_begin) + bytes(w.gather.records) +
+  b += bytes(w.gather.overflow_begin) + bytes(w.gather.records) +
        bytes(w.gather.block_first_pair) + bytes(w.gather.block_end_pair);
   b += bytes(w.pair_blocks) + bytes(w.inverse_mass) + bytes(w.inverse_inertia);
   for (const auto* v : {&w.pair_fn, &w.pair_ft, &w.pair_ut, &w.pair_fx, &w.pair_fy}) b += bytes(*v);

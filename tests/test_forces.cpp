@@ -123,9 +123,10 @@ TEST(FastForces, EachParticleAddsItsPairsInTheDocumentedOrder) {
   const PairGather& g = ws.gather;
   ASSERT_GT(g.overflow_begin.back(), 0);  // some particle has more pairs than slots
   const auto record = [&](std::int32_t r) { return force_record(g.records.data(), r); };
+  const auto constants = [&](std::size_t p) { return pair_constants(ws.pair_blocks.data(), static_cast<std::int64_t>(p)); };
   int wrong_records = 0;
   for (std::size_t p = 0; p < s.pairs.size(); ++p) {
-    const double *r_i = record(g.record_i[p]), *r_j = record(g.record_j[p]);
+    const double *r_i = record(constants(p).record_i), *r_j = record(constants(p).record_j);
     wrong_records += !(same_bits(r_i[0], -ws.pair_fx[p]) && same_bits(r_i[1], -ws.pair_fy[p]) &&
                        same_bits(r_j[0], ws.pair_fx[p]) && same_bits(r_j[1], ws.pair_fy[p]) && r_i[3] == 0 && r_j[3] == 0);
   }
@@ -137,10 +138,10 @@ TEST(FastForces, EachParticleAddsItsPairsInTheDocumentedOrder) {
   for (std::size_t k = 0; k < n; ++k) {
     double fx = 0, fy = 0, torque = 0;
     for (std::int64_t p = index.first_begin[k]; p < index.first_begin[k + 1]; ++p)
-      fx += -ws.pair_fx[p], fy += -ws.pair_fy[p], torque += record(g.record_i[p])[2];
+      fx += -ws.pair_fx[p], fy += -ws.pair_fy[p], torque += record(constants(p).record_i)[2];
     for (std::int64_t q = index.second_begin[k]; q < index.second_begin[k + 1]; ++q) {
       const std::int64_t p = index.second_pairs[q];
-      fx += ws.pair_fx[p], fy += ws.pair_fy[p], torque += record(g.record_j[p])[2];
+      fx += ws.pair_fx[p], fy += ws.pair_fy[p], torque += record(constants(p).record_j)[2];
     }
     wrong_sums += !(same_bits(s.grains.fx[k], fx) && same_bits(s.grains.fy[k], fy) && same_bits(s.grains.torque[k], torque));
   }
@@ -149,7 +150,8 @@ TEST(FastForces, EachParticleAddsItsPairsInTheDocumentedOrder) {
 
 TEST(FastForces, EachPairsBlockHoldsThatPairsConstants) {
   // The kernels read a pair's particles, records, g_n and radii from its PairBlock only: each
-  // must be those of the list, the gather and the grains (four sizes of grain: four masses).
+  // must be those of the list and the grains (four sizes of grain: four masses), and each record
+  // place one of its own (where the records go is tested by EachParticleAddsItsPairsInTheDocumentedOrder).
   SimState s = dense_packing(500, 3);
   const ContactLaw law = testing::law_for(0.3, 0.1);
   ForceWorkspace ws;
@@ -158,13 +160,18 @@ TEST(FastForces, EachPairsBlockHoldsThatPairsConstants) {
   ASSERT_GT(m, 100u);
   ASSERT_EQ(ws.pair_blocks.size(), (m + kBlockPairs - 1) / kBlockPairs);
   const Grains& g = s.grains;
+  const std::int64_t records = static_cast<std::int64_t>(ws.gather.records.size() / kRecordDoubles);
+  std::set<std::int32_t> places;
   int wrong = 0;
   for (std::size_t p = 0; p < m; ++p) {
     const PairConstants c = pair_constants(ws.pair_blocks.data(), static_cast<std::int64_t>(p));
     const std::int32_t i = s.pairs.i[p], j = s.pairs.j[p];
     const double g_n = law.damping_coefficient(g.mass[i] * g.mass[j] / (g.mass[i] + g.mass[j]));
-    wrong += !(c.i == i && c.j == j && c.record_i == ws.gather.record_i[p] && c.record_j == ws.gather.record_j[p] &&
-               same_bits(c.damping, g_n) && same_bits(c.radius_i, g.radius[i]) && same_bits(c.radius_j, g.radius[j]));
+    wrong += !(c.i == i && c.j == j && c.record_i >= 0 && c.record_i < records && c.record_j >= 0 &&
+               c.record_j < records && same_bits(c.damping, g_n) && same_bits(c.radius_i, g.radius[i]) &&
+               same_bits(c.radius_j, g.radius[j]));
+    places.insert(c.record_i);
+    places.insert(c.record_j);
     // The layout the lane builds read directly: pair p in lane p mod 8 of block p / 8.
     const PairBlock& b = ws.pair_blocks[p / kBlockPairs];
     const std::size_t l = p % kBlockPairs;
@@ -173,6 +180,7 @@ TEST(FastForces, EachPairsBlockHoldsThatPairsConstants) {
                same_bits(b.radius_j[l], g.radius[j]));
   }
   EXPECT_EQ(wrong, 0);
+  EXPECT_EQ(places.size(), 2 * m);  // no record written by two pairs, or twice by one
   std::set<double> damping;  // the masses differ, so the damping does too
   for (std::size_t p = 0; p < m; ++p) damping.insert(pair_constants(ws.pair_blocks.data(), static_cast<std::int64_t>(p)).damping);
   EXPECT_GE(damping.size(), 4u);
