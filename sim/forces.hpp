@@ -47,7 +47,7 @@ struct PairGather {
 // (attach_workspace after a load or a rebuild), or (the threads' shares) changes no result, so a
 // checkpoint does not need it.
 struct ForceWorkspace {
-  PairGather gather;                 // the records and where each pair writes them, from the pair list
+  PairGather gather;                 // the records, from the pair list (where each pair writes them: pair_blocks)
   // Each pair's constants (pair_kernel.hpp): its particles, where its records go, g_n (from the
   // masses), R_i and R_j; 8 pairs a block.
   std::vector<PairBlock, boost::alignment::aligned_allocator<PairBlock, 64>> pair_blocks;
