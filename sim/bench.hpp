@@ -36,8 +36,8 @@ struct StorageRound {
   // The time the engine waited inside the store's calls in the round with output (staging frames
   // and samples, sealing, the checkpoint, trajectory.h5); of which the final seal, checkpoint and
   // trajectory.h5. Steadier than the wall clock, but only the direct cost: the wall clock also
-  // counts what the writer thread and the kernel's writeback take from the engine's cores
-  // (docs/PERFORMANCE.md, storage, session 10).
+  // counts what writing to the device takes from the engine (on the VM measured, not CPU time in
+  // the guest: the same bytes to a tmpfs cost far less; docs/PERFORMANCE.md, storage, session 11).
   double seconds_in_storage = 0, seconds_in_checkpoint = 0;
   double overhead_percent() const { return 100.0 * (seconds_with - seconds_without) / seconds_without; }
   double blocking_percent() const { return 100.0 * seconds_in_storage / seconds_without; }

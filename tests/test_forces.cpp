@@ -162,6 +162,7 @@ TEST(FastForces, EachPairsBlockHoldsThatPairsConstants) {
   const Grains& g = s.grains;
   const std::int64_t records = static_cast<std::int64_t>(ws.gather.records.size() / kRecordDoubles);
   std::set<std::int32_t> places;
+  std::set<double> damping;  // the masses differ, so the damping does too
   int wrong = 0;
   for (std::size_t p = 0; p < m; ++p) {
     const PairConstants c = pair_constants(ws.pair_blocks.data(), static_cast<std::int64_t>(p));
@@ -172,6 +173,7 @@ TEST(FastForces, EachPairsBlockHoldsThatPairsConstants) {
                same_bits(c.radius_j, g.radius[j]));
     places.insert(c.record_i);
     places.insert(c.record_j);
+    damping.insert(c.damping);
     // The layout the lane builds read directly: pair p in lane p mod 8 of block p / 8.
     const PairBlock& b = ws.pair_blocks[p / kBlockPairs];
     const std::size_t l = p % kBlockPairs;
@@ -181,8 +183,6 @@ TEST(FastForces, EachPairsBlockHoldsThatPairsConstants) {
   }
   EXPECT_EQ(wrong, 0);
   EXPECT_EQ(places.size(), 2 * m);  // no record written by two pairs, or twice by one
-  std::set<double> damping;  // the masses differ, so the damping does too
-  for (std::size_t p = 0; p < m; ++p) damping.insert(pair_constants(ws.pair_blocks.data(), static_cast<std::int64_t>(p)).damping);
   EXPECT_GE(damping.size(), 4u);
 }
 
