@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <chrono>
 #include <filesystem>
+#include <memory>
 #include <stdexcept>
 
 #include "neighbor_list.hpp"
@@ -60,6 +61,59 @@ SimState tile_state(const SimState& s, int copies) {
   return t;
 }
 
+namespace {
+// `copies` copies of the prepared state as one simulation (tile_state), their seams let settle.
+std::unique_ptr<Simulation> tiled_simulation(const Parameters& p, const SimState& prepared, int copies) {
+  Parameters tiled = p;
+  tiled.grains = p.grains * copies;
+  SimState start = tile_state(prepared, copies);
+  if (copies > 1) rebuild_pairs(start.grains, start.bulk_count, start.lx, p.skin, start.pairs);
+  auto sim = std::make_unique<Simulation>(tiled, std::move(start));
+  for (std::int64_t k = 0; k < 200 && copies > 1; ++k) sim->step();
+  return sim;
+}
+
+double seconds_of_steps(Simulation& sim, std::int64_t steps) {
+  const auto t0 = std::chrono::steady_clock::now();
+  for (std::int64_t k = 0; k < steps; ++k) sim.step();
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+}
+
+double ns_per_particle_step(const Simulation& sim, std::int64_t steps, double seconds) {
+  return seconds * 1e9 / (static_cast<double>(steps) * static_cast<double>(sim.state().particle_count()));
+}
+
+// BenchOptions::alternate_tiles: every size built first, then the rounds (odd ones backwards, so
+// that no size always follows the same one).
+std::vector<SizeRounds> alternate_sizes(const BenchOptions& o, const Parameters& p, const SimState& prepared) {
+  if (o.rounds < 1) throw std::invalid_argument("run_bench: an alternation needs at least one round");
+  const int most = *std::max_element(o.alternate_tiles.begin(), o.alternate_tiles.end());
+  if (*std::min_element(o.alternate_tiles.begin(), o.alternate_tiles.end()) < 1)
+    throw std::invalid_argument("run_bench: a size needs at least one copy");
+  std::vector<std::unique_ptr<Simulation>> sims;
+  std::vector<SizeRounds> sizes;
+  for (int copies : o.alternate_tiles) {
+    sims.push_back(tiled_simulation(p, prepared, copies));
+    SizeRounds s;
+    s.tiles = copies;
+    s.particles = static_cast<std::int64_t>(sims.back()->state().particle_count());
+    s.steps = (o.steps * most + copies - 1) / copies;  // the same particle-steps as the largest
+    sizes.push_back(s);
+  }
+  for (int round = 0; round < o.rounds; ++round)
+    for (std::size_t q = 0; q < sizes.size(); ++q) {
+      const std::size_t k = round % 2 == 0 ? q : sizes.size() - 1 - q;
+      Simulation& sim = *sims[k];
+      sizes[k].ns_per_particle_step.push_back(
+          ns_per_particle_step(sim, sizes[k].steps, seconds_of_steps(sim, sizes[k].steps)));
+    }
+  for (std::size_t k = 0; k < sizes.size(); ++k)
+    sizes[k].bytes_per_particle =
+        static_cast<double>(sims[k]->memory_bytes()) / static_cast<double>(sizes[k].particles);
+  return sizes;
+}
+}  // namespace
+
 BenchResult run_bench(const BenchOptions& o) {
   if (o.threads > 0) omp_set_num_threads(o.threads);
   Parameters p;
@@ -73,21 +127,22 @@ BenchResult run_bench(const BenchOptions& o) {
   validate(p);
   Simulation prepared(p);
   while (prepared.state().protocol.stage != Stage::kProduction) prepared.step();
-  Parameters tiled = p;
-  tiled.grains = p.grains * o.tile;
-  SimState start = tile_state(prepared.state(), o.tile);
-  if (o.tile > 1) {
-    rebuild_pairs(start.grains, start.bulk_count, start.lx, p.skin, start.pairs);
+  BenchResult r;
+  r.pair_kernel = pair_kernel_name(best_pair_kernel());
+  if (!o.alternate_tiles.empty()) {
+    r.sizes = alternate_sizes(o, p, prepared.state());
+    r.threads = omp_get_max_threads();
+    return r;
   }
-  Simulation sim(tiled, std::move(start));
-  for (std::int64_t k = 0; k < 200 && o.tile > 1; ++k) sim.step();  // let the copies' seams settle
+  const std::unique_ptr<Simulation> simulation = tiled_simulation(p, prepared.state(), o.tile);
+  Simulation& sim = *simulation;
+  const Parameters& tiled = sim.parameters();
   auto timed = [&](auto&& after) {
     const auto t0 = std::chrono::steady_clock::now();
     for (std::int64_t k = 0; k < o.steps; ++k) sim.step();
     after();
     return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   };
-  BenchResult r;
   if (!o.storage_dir.empty()) {
     // The production stage's output as `sim run` writes it, against none, in alternate rounds.
     const fs::path dir = o.storage_dir;
@@ -133,12 +188,9 @@ BenchResult run_bench(const BenchOptions& o) {
     }
     r.frames_per_round = frames;
   }
-  const auto ns_per_particle_step = [&](double seconds) {
-    return seconds * 1e9 / (static_cast<double>(o.steps) * static_cast<double>(sim.state().particle_count()));
-  };
   if (o.alternate_threads.empty()) {
     r.seconds = timed([] {});
-    r.ns_per_particle_step = ns_per_particle_step(r.seconds);
+    r.ns_per_particle_step = ns_per_particle_step(sim, o.steps, r.seconds);
   } else {
     if (o.rounds < 1) throw std::invalid_argument("run_bench: an alternation needs at least one round");
     const int saved = omp_get_max_threads();
@@ -149,14 +201,13 @@ BenchResult run_bench(const BenchOptions& o) {
       for (std::size_t k = 0; k < r.alternation.size(); ++k) {
         ThreadRounds& t = r.alternation[round % 2 == 0 ? k : r.alternation.size() - 1 - k];
         omp_set_num_threads(t.threads);
-        t.ns_per_particle_step.push_back(ns_per_particle_step(timed([] {})));
+        t.ns_per_particle_step.push_back(ns_per_particle_step(sim, o.steps, timed([] {})));
       }
     omp_set_num_threads(saved);
   }
   r.threads = omp_get_max_threads();
   r.particles = static_cast<std::int64_t>(sim.state().particle_count());
   r.bytes_per_particle = static_cast<double>(sim.memory_bytes()) / static_cast<double>(r.particles);
-  r.pair_kernel = pair_kernel_name(best_pair_kernel());
   return r;
 }
 
@@ -190,6 +241,36 @@ std::string alternation_report(const BenchResult& r) {
     out += fmt::format("speedup threads={}->{} of_minima={:.2f} median_of_rounds={:.2f}\n", first.threads, t.threads,
                        of_minima, median(ratios));
   }
+  return out;
+}
+
+std::string size_report(const BenchResult& r) {
+  if (r.sizes.empty()) throw std::invalid_argument("size_report: no sizes");
+  for (const SizeRounds& s : r.sizes)
+    if (s.ns_per_particle_step.size() != r.sizes.front().ns_per_particle_step.size() || s.ns_per_particle_step.empty())
+      throw std::invalid_argument("size_report: every size needs the same, non-zero number of rounds");
+  const auto least = [](const std::vector<double>& v) { return *std::min_element(v.begin(), v.end()); };
+  std::string out;
+  std::vector<double> minima;
+  for (const SizeRounds& s : r.sizes) {
+    minima.push_back(least(s.ns_per_particle_step));
+    out += fmt::format(
+        "tiles={} particles={} steps={} bytes_per_particle={:.0f} ns_per_particle_step_min={:.2f} "
+        "ns_per_particle_step_median={:.2f} rounds={:.2f}\n",
+        s.tiles, s.particles, s.steps, s.bytes_per_particle, minima.back(), median(s.ns_per_particle_step),
+        fmt::join(s.ns_per_particle_step, ","));
+  }
+  std::vector<double> spreads;  // per round: its slowest size over its fastest
+  for (std::size_t q = 0; q < r.sizes.front().ns_per_particle_step.size(); ++q) {
+    std::vector<double> round;
+    for (const SizeRounds& s : r.sizes) round.push_back(s.ns_per_particle_step[q]);
+    spreads.push_back(*std::max_element(round.begin(), round.end()) / least(round));
+  }
+  const auto slowest = std::max_element(minima.begin(), minima.end()), fastest = std::min_element(minima.begin(), minima.end());
+  out += fmt::format("cost_in_n spread_of_minima={:.2f} (tiles={} over tiles={}) spread_median_of_rounds={:.2f} "
+                     "rounds_spread={:.2f}\n",
+                     *slowest / *fastest, r.sizes[slowest - minima.begin()].tiles, r.sizes[fastest - minima.begin()].tiles,
+                     median(spreads), fmt::join(spreads, ","));
   return out;
 }
 

@@ -26,6 +26,11 @@ struct BenchOptions {
   // Non-empty: `rounds` rounds, each timing `steps` with each of these thread counts in turn, on
   // the same prepared system: a host whose speed drifts then slows every count alike.
   std::vector<int> alternate_threads;
+  // Non-empty: these numbers of copies of the prepared system (tile_state), all built once, then
+  // `rounds` rounds, each timing every size in turn over the same number of particle-steps (the
+  // largest `steps` steps, a size of K copies steps * Kmax / K): the cost in N from timings a few
+  // seconds apart, so that a drift of the host's speed slows every size alike.
+  std::vector<int> alternate_tiles;
 };
 
 // One round of the output benchmark (BenchOptions::storage_dir): `steps` without output and
@@ -49,6 +54,15 @@ struct ThreadRounds {
   std::vector<double> ns_per_particle_step;  // one per round, in order
 };
 
+// One size's rounds in an alternation of sizes (BenchOptions::alternate_tiles).
+struct SizeRounds {
+  int tiles = 1;
+  std::int64_t particles = 0;  // bulk + wall grains
+  std::int64_t steps = 0;      // timed steps per round
+  double bytes_per_particle = 0;
+  std::vector<double> ns_per_particle_step;  // one per round, in order
+};
+
 struct BenchResult {
   double ns_per_particle_step = 0;
   int threads = 0;
@@ -60,6 +74,7 @@ struct BenchResult {
   std::vector<StorageRound> storage_rounds;
   std::int64_t frames_per_round = 0;
   std::vector<ThreadRounds> alternation;  // with alternate_threads, in its order
+  std::vector<SizeRounds> sizes;          // with alternate_tiles, in its order
 };
 
 // K copies of a state side by side in x: K N bulk grains, K Nw grains per wall, period K L_x;
@@ -72,6 +87,11 @@ BenchResult run_bench(const BenchOptions& o);
 // and, for each count after the first, its speed-up over the first: of the fastest rounds, and
 // the median over rounds of the ratio within each round (the two timed a few seconds apart).
 std::string alternation_report(const BenchResult& r);
+
+// The alternation of sizes' report: one line per size (its particles, memory, fastest and median
+// round, every round), then the spread of the cost in N, the slowest size's time over the fastest
+// size's: of the sizes' fastest rounds, and the median over rounds of the spread within each round.
+std::string size_report(const BenchResult& r);
 
 // The output benchmark's report: the fastest round of each kind and the least time in the store
 // (as a share of the fastest round without output); the medians over rounds of the paired shares

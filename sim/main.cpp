@@ -111,8 +111,10 @@ int cmd_status(const std::vector<std::string>& args) {
   return print_status(vm["dir"].as<std::string>(), vm.count("json") > 0);
 }
 
-// "1,2,4": thread counts for --alternate-threads, each in [1, 1024].
-std::vector<int> thread_list(const std::string& text) {
+// "1,2,4": the values of a list option (--alternate-threads, --alternate-tiles), each in
+// [1, 1024]; `what` names one value ("thread count"), `whats` several, `example` a valid list.
+std::vector<int> count_list(const std::string& option, const std::string& text, const std::string& what,
+                            const std::string& whats, const std::string& example) {
   std::vector<int> counts;
   std::size_t at = 0;
   while (at <= text.size()) {
@@ -121,13 +123,13 @@ std::vector<int> thread_list(const std::string& text) {
     int value = 0;
     const auto [end, error] = std::from_chars(item.data(), item.data() + item.size(), value);
     if (item.empty() || error != std::errc{} || end != item.data() + item.size() || value < 1 || value > 1024)
-      throw InputError(fmt::format("--alternate-threads '{}': '{}' is not a thread count in [1, 1024] (expected a "
-                                   "list like 1,2)",
-                                   text, item));
+      throw InputError(fmt::format("{} '{}': '{}' is not a {} in [1, 1024] (expected a list like {})", option, text,
+                                   item, what, example));
     counts.push_back(value);
     at = comma + 1;
   }
-  if (counts.size() < 2) throw InputError(fmt::format("--alternate-threads '{}': give at least two thread counts, like 1,2", text));
+  if (counts.size() < 2)
+    throw InputError(fmt::format("{} '{}': give at least two {}, like {}", option, text, whats, example));
   return counts;
 }
 
@@ -150,10 +152,14 @@ int cmd_bench(const std::vector<std::string>& args) {
       "with it, each round's two halves one after the other (44400 steps = the paper point's production of 0.3; "
       "an even --rounds balances which half runs first)")(
       "rounds", po::value<int>(&o.rounds)->default_value(o.rounds),
-      "with --storage or --alternate-threads: rounds of each kind (>= 1)")(
+      "with --storage, --alternate-threads or --alternate-tiles: rounds of each kind (>= 1)")(
       "alternate-threads", po::value<std::string>()->value_name("T1,T2,..."),
       "time --steps with each of these thread counts in turn, --rounds times, on one prepared system (their "
-      "speed-ups from the same rounds, unlike separate runs on a machine whose speed drifts)");
+      "speed-ups from the same rounds, unlike separate runs on a machine whose speed drifts)")(
+      "alternate-tiles", po::value<std::string>()->value_name("K1,K2,..."),
+      "build each of these numbers of copies of the prepared system side by side (K N grains), then time them in "
+      "turn, --rounds times, each over the same particle-steps (the largest --steps steps): the cost in N from "
+      "the same rounds");
   po::variables_map vm = parse(args, desc);
   if (vm.count("help")) {
     std::cout << desc << "\n";
@@ -168,12 +174,26 @@ int cmd_bench(const std::vector<std::string>& args) {
     throw InputError(fmt::format("--prepare-strain = {} is outside its valid range [0, inf)", o.prepare_strain));
   if (o.rounds < 1) throw InputError(fmt::format("--rounds = {} is outside its valid range [1, inf)", o.rounds));
   if (vm.count("alternate-threads")) {
-    o.alternate_threads = thread_list(vm["alternate-threads"].as<std::string>());
+    o.alternate_threads = count_list("--alternate-threads", vm["alternate-threads"].as<std::string>(), "thread count",
+                                     "thread counts", "1,2");
     if (!o.storage_dir.empty()) throw InputError("--alternate-threads and --storage time different things: give one");
+  }
+  if (vm.count("alternate-tiles")) {
+    o.alternate_tiles = count_list("--alternate-tiles", vm["alternate-tiles"].as<std::string>(), "number of copies",
+                                   "sizes", "1,4,16");
+    for (const char* other : {"alternate-threads", "storage"})
+      if (vm.count(other))
+        throw InputError(fmt::format("--alternate-tiles and --{} time different things: give one", other));
+    if (!vm["tile"].defaulted()) throw InputError("--alternate-tiles gives the sizes: leave out --tile");
   }
   if (!o.storage_dir.empty() && fs::exists(o.storage_dir) && !fs::is_empty(o.storage_dir))
     throw InputError(fmt::format("--storage '{}' exists and is not an empty directory: choose a new one", o.storage_dir));
   const BenchResult r = run_bench(o);
+  if (!r.sizes.empty()) {
+    std::cout << fmt::format("threads={} pair_kernel={} rounds={}\n", r.threads, r.pair_kernel, o.rounds)
+              << size_report(r);
+    return kExitOk;
+  }
   if (!r.alternation.empty()) {
     std::cout << fmt::format("particles={} bytes_per_particle={:.0f} pair_kernel={} steps={}\n", r.particles,
                              r.bytes_per_particle, r.pair_kernel, o.steps)

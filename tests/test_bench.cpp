@@ -1,6 +1,7 @@
 // `sim bench`'s reports. The alternation: per thread count its fastest and median round, and the
 // speed-ups over the first count, of the minima and as the median of the per-round ratios. The
-// output benchmark: the fastest rounds, the paired medians and every round.
+// output benchmark: the fastest rounds, the paired medians and every round. The alternation of
+// sizes: per size its fastest and median round, and the spread of the cost in N.
 #include <gtest/gtest.h>
 
 #include "bench.hpp"
@@ -29,6 +30,32 @@ TEST(BenchAlternation, EvenRoundCountsTakeTheMiddlePairsMean) {
   EXPECT_NE(report.find("threads=1 ns_per_particle_step_min=30.00 ns_per_particle_step_median=35.00"), std::string::npos)
       << report;
   EXPECT_NE(report.find("speedup threads=1->4 of_minima=3.00 median_of_rounds=3.50\n"), std::string::npos) << report;
+}
+
+TEST(BenchSizes, ReportsEachSizeAndTheSpreadOfTheCostInN) {
+  BenchResult r;
+  // Round 2 is slow for every size (the host's phase): the spread within a round does not see it.
+  r.sizes = {SizeRounds{1, 1064, 16000, 560.4, {50.0, 75.0, 52.0}},
+             SizeRounds{4, 4256, 4000, 548.0, {55.0, 80.0, 58.5}},
+             SizeRounds{16, 17024, 1000, 571.6, {60.0, 90.0, 57.2}}};
+  const std::string report = size_report(r);
+  EXPECT_NE(report.find("tiles=1 particles=1064 steps=16000 bytes_per_particle=560 ns_per_particle_step_min=50.00 "
+                        "ns_per_particle_step_median=52.00 rounds=50.00,75.00,52.00\n"),
+            std::string::npos)
+      << report;
+  EXPECT_NE(report.find("tiles=16 particles=17024 steps=1000 bytes_per_particle=572 ns_per_particle_step_min=57.20 "
+                        "ns_per_particle_step_median=60.00"),
+            std::string::npos)
+      << report;
+  // minima 50, 55, 57.2: 57.2 / 50 = 1.144 (the largest is the slowest of minima: tiles=16 over
+  // tiles=1); per round 60 / 50 = 1.2, 90 / 75 = 1.2, 58.5 / 52 = 1.125: median 1.2
+  EXPECT_NE(report.find("cost_in_n spread_of_minima=1.14 (tiles=16 over tiles=1) spread_median_of_rounds=1.20 "
+                        "rounds_spread=1.20,1.20,1.12\n"),
+            std::string::npos)
+      << report;
+  EXPECT_THROW(size_report(BenchResult{}), std::invalid_argument);
+  r.sizes[1].ns_per_particle_step.pop_back();
+  EXPECT_THROW(size_report(r), std::invalid_argument);
 }
 
 TEST(BenchStorage, ReportsLeastRoundsAndPairedMedians) {

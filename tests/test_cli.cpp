@@ -449,6 +449,13 @@ TEST_F(CliTest, BenchRejectsBadValues) {
   expect_rejected({"bench", "--alternate-threads", "1,0"}, {"'0' is not a thread count in [1, 1024]"});
   expect_rejected({"bench", "--alternate-threads", "2"}, {"at least two thread counts"});
   expect_rejected({"bench", "--alternate-threads", "1,2", "--storage", out_dir()}, {"--alternate-threads and --storage"});
+  expect_rejected({"bench", "--alternate-tiles", "1,x"}, {"--alternate-tiles '1,x'", "'x' is not a number of copies"});
+  expect_rejected({"bench", "--alternate-tiles", "0,4"}, {"'0' is not a number of copies in [1, 1024]"});
+  expect_rejected({"bench", "--alternate-tiles", "4"}, {"at least two sizes"});
+  expect_rejected({"bench", "--alternate-tiles", "1,4", "--alternate-threads", "1,2"},
+                  {"--alternate-tiles and --alternate-threads"});
+  expect_rejected({"bench", "--alternate-tiles", "1,4", "--storage", out_dir()}, {"--alternate-tiles and --storage"});
+  expect_rejected({"bench", "--alternate-tiles", "1,4", "--tile", "2"}, {"leave out --tile"});
 }
 
 // The line of `out` that begins with `prefix`, or "" (no std::regex: GCC 12's <regex> warns at -O1).
@@ -478,6 +485,34 @@ TEST_F(CliTest, BenchAlternatesThreadCounts) {
   }
   const std::string speedup = line("speedup threads=1->2 of_minima=");
   EXPECT_NE(speedup.find(" median_of_rounds="), std::string::npos) << r.out;
+}
+
+TEST_F(CliTest, BenchAlternatesSizes) {
+  // Three sizes of a tiny soft system, 2 steps of the largest a round: what is checked is that each
+  // size has its particles (K copies of 50 grains and their walls), ran the same particle-steps in
+  // each of the 3 rounds, and the report's form.
+  const Result r = run_sim({"bench", "--grains", "50", "--delta", "1e-2", "--steps", "2", "--prepare-strain", "0",
+                            "--threads", "1", "--alternate-tiles", "1,2,4", "--rounds", "3"},
+                           work(), capture());
+  ASSERT_TRUE(r.exited && r.status == 0) << r.err;
+  EXPECT_FALSE(line_starting(r.out, "threads=1 pair_kernel=").empty()) << r.out;
+  std::int64_t particles_of_one = 0;
+  for (const int copies : {1, 2, 4}) {
+    const std::string l = line_starting(r.out, "tiles=" + std::to_string(copies) + " particles=");
+    ASSERT_FALSE(l.empty()) << r.out;
+    const std::int64_t particles = std::stoll(l.substr(l.find("particles=") + 10));
+    const std::int64_t steps = std::stoll(l.substr(l.find(" steps=") + 7));
+    if (copies == 1) particles_of_one = particles;
+    EXPECT_GT(particles_of_one, 50) << l;  // the walls' grains too
+    EXPECT_EQ(particles, copies * particles_of_one) << l;
+    EXPECT_EQ(steps * copies, 2 * 4) << l;  // the largest's 2 steps' particle-steps
+    EXPECT_NE(l.find(" bytes_per_particle="), std::string::npos) << l;
+    const std::size_t rounds = l.find(" rounds=");
+    ASSERT_NE(rounds, std::string::npos) << l;
+    EXPECT_EQ(std::count(l.begin() + static_cast<std::ptrdiff_t>(rounds), l.end(), ','), 2) << l;  // 3 rounds
+  }
+  const std::string spread = line_starting(r.out, "cost_in_n spread_of_minima=");
+  EXPECT_NE(spread.find(" spread_median_of_rounds="), std::string::npos) << r.out;
 }
 
 TEST_F(CliTest, BenchTimesTheOutputInPairedRounds) {
