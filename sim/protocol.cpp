@@ -220,8 +220,12 @@ std::size_t Simulation::memory_bytes() const {
   b += bytes(w.gather.overflow_begin) + bytes(w.gather.records) +
        bytes(w.gather.block_first_pair) + bytes(w.gather.block_end_pair);
   b += bytes(w.pair_blocks) + bytes(w.inverse_mass) + bytes(w.inverse_inertia);
-  for (const auto* v : {&w.pair_fn, &w.pair_ft, &w.pair_ut, &w.pair_fx, &w.pair_fy}) b += bytes(*v);
-  b += bytes(w.pair_state);
+  // The per-pair details are made at the first sample step and kept: counted as a run that samples
+  // holds them, so that the figure does not depend on whether a sample step has run yet.
+  const std::size_t m = s.pairs.size();
+  for (const auto* v : {&w.pair_fn, &w.pair_ft, &w.pair_ut, &w.pair_fx, &w.pair_fy})
+    b += std::max(v->capacity(), m) * sizeof(double);
+  b += std::max(w.pair_state.capacity(), m) * sizeof(ContactState);
   return b;
 }
 
