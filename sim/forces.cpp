@@ -22,12 +22,28 @@ inline void add_record(Record& sum, const double* r) {  // (by reference: no vec
   sum += v;
 }
 
-// The half-kick of kick_time (if > 0) of the bulk grains (k < kick_end) among [begin, end) with
-// their new force.
-inline void half_kick(std::int64_t begin, std::int64_t end, std::int64_t kick_end, double kick_time,
-                      const double* __restrict inverse_mass, const double* __restrict inverse_inertia,
-                      const double* __restrict fx, const double* __restrict fy, const double* __restrict torque,
-                      double* __restrict vx, double* __restrict vy, double* __restrict w) {
+// Particles [begin, end) sum their records (PairGather): the slots in order, then any overflow;
+// then the bulk grains (k < kick_end) take the half-kick of kick_time (if > 0) with their new
+// force. Each clone (one per instruction set, chosen when the program loads) adds a record with
+// one 256-bit add (AVX2, AVX-512) or two 128-bit ones: the same IEEE operations per component.
+[[gnu::target_clones("avx512f", "avx2", "default")]] void gather_block(
+    const double* __restrict records, std::int64_t n, const std::int32_t* __restrict overflow_begin,
+    std::int64_t begin, std::int64_t end, std::int64_t kick_end, double kick_time,
+    const double* __restrict inverse_mass, const double* __restrict inverse_inertia, double* __restrict fx,
+    double* __restrict fy, double* __restrict torque, double* __restrict vx, double* __restrict vy,
+    double* __restrict w) {
+  constexpr std::int64_t kSlotDoubles = kRecordDoubles * PairGather::kSlots;
+  const double* overflow = records + kSlotDoubles * n;
+  for (std::int64_t k = begin; k < end; ++k) {
+    Record sum{};
+    for (int slot = 0; slot < PairGather::kSlots; ++slot)
+      add_record(sum, records + kSlotDoubles * k + kRecordDoubles * slot);
+    for (std::int64_t e = overflow_begin[k]; e < overflow_begin[k + 1]; ++e)
+      add_record(sum, overflow + kRecordDoubles * e);
+    fx[k] = sum[0];
+    fy[k] = sum[1];
+    torque[k] = sum[2];
+  }
   if (kick_time > 0.0)
     for (std::int64_t k = begin; k < std::min(end, kick_end); ++k) {
       vx[k] += fx[k] * inverse_mass[k] * kick_time;
@@ -35,155 +51,22 @@ inline void half_kick(std::int64_t begin, std::int64_t end, std::int64_t kick_en
       w[k] += torque[k] * inverse_inertia[k] * kick_time;
     }
 }
-
-// What the three steps of a block's gather share: the gather's places, the particles' arrays.
-struct GatherView {
-  const std::int32_t* slot_base;
-  const unsigned char* far;
-  const std::int32_t* overflow_begin;
-  std::int64_t overflow_at;
-  std::int64_t kick_end;
-  double kick_time;
-  const double *inverse_mass, *inverse_inertia;
-  double *fx, *fy, *torque, *vx, *vy, *w;
-};
-
-// Particles [begin, end), whose pairs all ran on this thread: each sums its records in `area`
-// (PairGather), the slots in order, then any overflow, and clears them; then the half-kick. Each
-// clone (one per instruction set, chosen when the program loads) adds a record with one 256-bit
-// add (AVX2, AVX-512) or two 128-bit ones: the same IEEE operations per component.
-[[gnu::target_clones("avx512f", "avx2", "default")]] void gather_own(const GatherView& v, double* __restrict area,
-                                                                     std::int64_t begin, std::int64_t end) {
-  constexpr std::size_t kSlotBytes = sizeof(double) * kRecordDoubles * PairGather::kSlots;
-  double* overflow = area + kRecordDoubles * v.overflow_at;
-  for (std::int64_t k = begin; k < end; ++k) {
-    Record sum{};
-    double* slots = area + kRecordDoubles * static_cast<std::int64_t>(v.slot_base[k]);
-    for (int slot = 0; slot < PairGather::kSlots; ++slot) add_record(sum, slots + kRecordDoubles * slot);
-    std::memset(slots, 0, kSlotBytes);
-    for (std::int64_t e = v.overflow_begin[k]; e < v.overflow_begin[k + 1]; ++e) {
-      add_record(sum, overflow + kRecordDoubles * e);
-      std::memset(overflow + kRecordDoubles * e, 0, sizeof(double) * kRecordDoubles);
-    }
-    v.fx[k] = sum[0];
-    v.fy[k] = sum[1];
-    v.torque[k] = sum[2];
-  }
-  half_kick(begin, end, v.kick_end, v.kick_time, v.inverse_mass, v.inverse_inertia, v.fx, v.fy, v.torque, v.vx, v.vy,
-            v.w);
-}
-
-// Particles [begin, end), some of whose pairs ran on other threads: this thread's records of their
-// slots move from `area` to `handed_over` (each particle's own), doubles that are not all zero
-// bits only: a slot has one pair, so another thread that hands over the same particle writes
-// other doubles. The overflow stays in the area (its places are its own).
-void hand_over(const GatherView& v, double* __restrict area, double* __restrict handed_over, std::int64_t begin,
-               std::int64_t end) {
-  constexpr int kSlotDoubles = kRecordDoubles * PairGather::kSlots;
-  for (std::int64_t k = begin; k < end; ++k) {
-    double* slots = area + kRecordDoubles * static_cast<std::int64_t>(v.slot_base[k]);
-    double* to = handed_over + kSlotDoubles * k;
-    for (int d = 0; d < kSlotDoubles; ++d) {
-      std::uint64_t bits;
-      std::memcpy(&bits, slots + d, sizeof bits);
-      if (bits != 0) {
-        to[d] = slots[d];
-        slots[d] = 0.0;
-      }
-    }
-  }
-}
-
-// Particles [begin, end) after the barrier, when every thread has run its pairs and handed its
-// records over: per slot, handed_over plus (a far particle) the slot in every area, one of them
-// the record and the others zero; per overflow record, every area's; all cleared; then the
-// half-kick. A particle in the ring has nothing left in any area (its slots there may be another
-// particle's), so its slots are read from handed_over only.
-void gather_shared(const GatherView& v, double* areas, std::int64_t area_doubles, int area_count,
-                   double* __restrict handed_over, std::int64_t begin, std::int64_t end) {
-  constexpr int kSlotDoubles = kRecordDoubles * PairGather::kSlots;
-  for (std::int64_t k = begin; k < end; ++k) {
-    Record sum{};
-    double* given = handed_over + kSlotDoubles * k;
-    for (int slot = 0; slot < PairGather::kSlots; ++slot) {
-      Record r{};
-      add_record(r, given + kRecordDoubles * slot);
-      if (v.far[k])
-        for (int a = 0; a < area_count; ++a) {
-          double* at = areas + area_doubles * a + kRecordDoubles * (static_cast<std::int64_t>(v.slot_base[k]) + slot);
-          add_record(r, at);
-          std::memset(at, 0, sizeof(double) * kRecordDoubles);
-        }
-      sum += r;
-    }
-    std::memset(given, 0, sizeof(double) * kSlotDoubles);
-    for (std::int64_t e = v.overflow_begin[k]; e < v.overflow_begin[k + 1]; ++e) {
-      Record r{};
-      for (int a = 0; a < area_count; ++a) {
-        double* at = areas + area_doubles * a + kRecordDoubles * (v.overflow_at + e);
-        add_record(r, at);
-        std::memset(at, 0, sizeof(double) * kRecordDoubles);
-      }
-      sum += r;
-    }
-    v.fx[k] = sum[0];
-    v.fy[k] = sum[1];
-    v.torque[k] = sum[2];
-  }
-  half_kick(begin, end, v.kick_end, v.kick_time, v.inverse_mass, v.inverse_inertia, v.fx, v.fy, v.torque, v.vx, v.vy,
-            v.w);
-}
 }  // namespace
 
-void PairGather::ensure_areas(int threads) {
-  const std::size_t needed = static_cast<std::size_t>(kRecordDoubles * area_records * std::max(threads, 1));
-  if (areas.size() < needed) areas.resize(needed, 0.0);  // (the existing areas are zero: between passes)
-}
-
 void PairGather::build(const PairList& pairs, std::size_t n, std::vector<std::int32_t>& record_i,
-                       std::vector<std::int32_t>& record_j, std::int64_t near_span_wanted) {
+                       std::vector<std::int32_t>& record_j) {
   const std::size_t m = pairs.size();
-  const std::int64_t nn = static_cast<std::int64_t>(n);
-  const int threads = std::max(1, area_count());  // (the areas this workspace had)
   PairIndex index;
   index.build(pairs, n);
-  // How far back each particle's pairs as j reach, and the most particles one chunk's pairs span.
-  std::vector<std::int64_t> reach_back(n, 0);
-  for (std::size_t p = 0; p < m; ++p) reach_back[pairs.j[p]] = std::max<std::int64_t>(reach_back[pairs.j[p]], pairs.j[p] - pairs.i[p]);
-  std::int64_t chunk_span = 0;
-  for (std::size_t c = 0; c < m; c += kChunk)
-    chunk_span = std::max<std::int64_t>(chunk_span, pairs.i[std::min(m, c + kChunk) - 1] - pairs.i[c]);
-  // Written but not yet read, at any moment of a thread's pass: particles within
-  // [first particle of the current chunk - 2 kBlock, last one + near_span] (its blocks are read in
-  // order, as soon as their last pair has run). The ring is longer, so that no two of them share
-  // a place; it keeps a margin of 2 kBlock more.
-  const auto ring_for = [&](std::int64_t span) { return chunk_span + span + 4 * kBlock + 1; };
-  const auto far_count = [&](std::int64_t span) {
-    return std::count_if(reach_back.begin(), reach_back.end(), [&](std::int64_t r) { return r > span; });
-  };
-  near_span = near_span_wanted;
-  if (near_span <= 0)
-    for (near_span = 64; ring_for(near_span) < nn && far_count(near_span) * 16 > nn;) near_span *= 2;
-  ring = std::min(ring_for(near_span), nn);
-  // Without a ring (ring = n) every particle's slots are its own: all are far.
-  const bool ringed = ring < nn;
-  slot_base.assign(n, 0);
-  far.assign(n, 0);
-  std::int64_t far_particles = 0;
-  for (std::size_t k = 0; k < n; ++k) {
-    const std::int64_t kk = static_cast<std::int64_t>(k);
-    far[k] = !ringed || reach_back[k] > near_span;
-    slot_base[k] = static_cast<std::int32_t>(kSlots * (!ringed ? kk : far[k] ? ring + far_particles++ : kk % ring));
-  }
-  overflow_at = kSlots * (ringed ? ring + far_particles : nn);
   // Count first, so that a list too large is refused before anything here changes.
+  const std::int64_t slot_records = static_cast<std::int64_t>(kSlots) * static_cast<std::int64_t>(n);
   std::int64_t overflow_records = 0;
   for (std::size_t k = 0; k < n; ++k) {
     const std::int64_t count =
         (index.first_begin[k + 1] - index.first_begin[k]) + (index.second_begin[k + 1] - index.second_begin[k]);
     overflow_records += std::max<std::int64_t>(0, count - kSlots);
   }
-  if (overflow_at + overflow_records >= (std::int64_t{1} << 31) || kSlots * nn >= (std::int64_t{1} << 31))
+  if (slot_records + overflow_records >= (std::int64_t{1} << 31))
     throw std::length_error("more than 2^31 force records: the gather's 32-bit indices overflow");
   record_i.resize(m);
   record_j.resize(m);
@@ -192,15 +75,15 @@ void PairGather::build(const PairList& pairs, std::size_t n, std::vector<std::in
   for (std::size_t k = 0; k < n; ++k) {
     int used = 0;
     const auto next_record = [&]() -> std::int32_t {
-      if (used < kSlots) return slot_base[k] + used++;
-      return static_cast<std::int32_t>(overflow_at + overflowing++);
+      if (used < kSlots) return static_cast<std::int32_t>(static_cast<std::int64_t>(k) * kSlots + used++);
+      return static_cast<std::int32_t>(slot_records + overflowing++);
     };
     for (std::int64_t p = index.first_begin[k]; p < index.first_begin[k + 1]; ++p) record_i[p] = next_record();
     for (std::int64_t q = index.second_begin[k]; q < index.second_begin[k + 1]; ++q)
       record_j[index.second_pairs[q]] = next_record();
     overflow_begin[k + 1] = overflowing;
   }
-  const std::int64_t blocks = (nn + kBlock - 1) / kBlock;
+  const std::int64_t blocks = (static_cast<std::int64_t>(n) + kBlock - 1) / kBlock;
   block_first_pair.assign(blocks, std::numeric_limits<std::int64_t>::max());
   block_end_pair.assign(blocks, 0);
   for (std::size_t k = 0; k < n; ++k) {
@@ -215,10 +98,7 @@ void PairGather::build(const PairList& pairs, std::size_t n, std::vector<std::in
       end = std::max(end, index.second_pairs[index.second_begin[k + 1] - 1] + 1);
     }
   }
-  area_records = (overflow_at + overflow_records + 1) / 2 * 2;
-  areas.assign(0, 0.0);
-  ensure_areas(threads);
-  handed_over.assign(static_cast<std::size_t>(kRecordDoubles * kSlots * nn), 0.0);
+  records.assign(static_cast<std::size_t>(kRecordDoubles * (slot_records + overflow_records)), 0.0);
   pair_count = m;
 }
 
@@ -226,7 +106,7 @@ void attach_workspace(const SimState& s, const ContactLaw& law, ForceWorkspace& 
   const Grains& g = s.grains;
   const std::size_t n = g.size(), m = s.pairs.size();
   std::vector<std::int32_t> record_i, record_j;
-  ws.gather.build(s.pairs, n, record_i, record_j, ws.near_span);
+  ws.gather.build(s.pairs, n, record_i, record_j);
   ws.inverse_mass.resize(n);
   ws.inverse_inertia.resize(n);
   for (std::size_t k = 0; k < n; ++k) {
@@ -247,7 +127,7 @@ PairKernelData pair_kernel_data(SimState& s, const ContactLaw& law, ForceWorkspa
   Grains& g = s.grains;
   PairList& pl = s.pairs;
   return PairKernelData{g.x.data(), g.y.data(), g.vx.data(), g.vy.data(), g.w.data(), ws.pair_blocks.data(),
-                        pl.xi.data(), ws.gather.area(0), s.lx, law.k_n, law.k_t, law.mu_p, law.dt};
+                        pl.xi.data(), ws.gather.records.data(), s.lx, law.k_n, law.k_t, law.mu_p, law.dt};
 }
 
 ForcePass::ForcePass(SimState& s, const ContactLaw& law, ForceWorkspace& ws, bool details, double kick_time)
@@ -264,7 +144,6 @@ ForcePass::ForcePass(SimState& s, const ContactLaw& law, ForceWorkspace& ws, boo
   ws.chunk_dissipation_collisional.resize(nchunks_);
   ws.chunk_dissipation_sliding.resize(nchunks_);
   ws.chunk_spring_change.resize(nchunks_);
-  ws.gather.ensure_areas(team_size());
   data_ = pair_kernel_data(s, law, ws);
   pair_details_ = PairDetails{ws.pair_fn.data(), ws.pair_ft.data(), ws.pair_ut.data(), ws.pair_fx.data(),
                               ws.pair_fy.data(), reinterpret_cast<unsigned char*>(ws.pair_state.data())};
@@ -274,7 +153,7 @@ ForcePass::ForcePass(SimState& s, const ContactLaw& law, ForceWorkspace& ws, boo
 void ForcePass::run_in_team(int t, int threads) {
   ForceWorkspace& ws = ws_;
   Grains& g = s_.grains;
-  PairGather& pg = ws.gather;
+  const PairGather& pg = ws.gather;
   const std::int64_t m = static_cast<std::int64_t>(s_.pairs.size());
   const std::int64_t n = static_cast<std::int64_t>(g.size());
   const auto started = std::chrono::steady_clock::now();
@@ -283,64 +162,43 @@ void ForcePass::run_in_team(int t, int threads) {
   const std::int64_t pairs_begin = std::min(m, c_begin * kChunk), pairs_end = std::min(m, c_end * kChunk);
   const std::int64_t b_begin = k_begin / PairGather::kBlock;
   const std::int64_t b_end = (k_end + PairGather::kBlock - 1) / PairGather::kBlock;
-  PairKernelData data = data_;
-  double* const area = pg.area(t);
-  data.records = area;
-  const GatherView view{pg.slot_base.data(), pg.far.data(), pg.overflow_begin.data(), pg.overflow_at, s_.bulk_count,
-                        kick_time_, ws.inverse_mass.data(), ws.inverse_inertia.data(), g.fx.data(), g.fy.data(),
-                        g.torque.data(), g.vx.data(), g.vy.data(), g.w.data()};
-  const auto particles = [&](std::int64_t b) {
-    return std::make_pair(b * PairGather::kBlock, std::min(n, (b + 1) * PairGather::kBlock));
-  };
-  // Block b is this thread's to gather as soon as its last pair has run if it is among this
-  // thread's particles and all its pairs are this thread's: it then reads only records this
-  // thread wrote, and no other thread reads its particles' values.
+  // Block b is this thread's to gather before the barrier if all its pairs are this thread's: it
+  // then reads only records this thread wrote, and no other thread reads its particles' values.
   const auto own = [&](std::int64_t b) {
-    return b >= b_begin && b < b_end && pg.block_first_pair[b] >= pairs_begin && pg.block_end_pair[b] <= pairs_end;
+    return pg.block_first_pair[b] >= pairs_begin && pg.block_end_pair[b] <= pairs_end;
   };
-  // The blocks this thread's pairs write in its ring (particles up to near_span past the last
-  // pair's i), and its own particles' blocks, in order: each, once this thread's last pair of it
-  // has run, gathered (own) or handed over. In order, so that the particles written and not yet
-  // read stay within the ring's span (PairGather).
-  std::int64_t window_begin = b_begin, window_end = b_end;
-  if (pairs_begin < pairs_end) {
-    window_begin = std::min(window_begin, static_cast<std::int64_t>(s_.pairs.i[pairs_begin]) / PairGather::kBlock);
-    const std::int64_t last = std::min(n - 1, s_.pairs.i[pairs_end - 1] + pg.near_span);
-    window_end = std::max(window_end, last / PairGather::kBlock + 1);
-  }
-  std::int64_t next = window_begin;
-  const auto settle_ready = [&](std::int64_t pairs_done) {
-    for (; next < window_end; ++next) {
-      if (std::min(pg.block_end_pair[next], pairs_end) > pairs_done) return;
-      const auto [begin, end] = particles(next);
-      if (own(next))
-        gather_own(view, area, begin, end);
-      else
-        hand_over(view, area, pg.handed_over.data(), begin, end);
+  const auto gather = [&](std::int64_t b) {
+    gather_block(pg.records.data(), n, pg.overflow_begin.data(), b * PairGather::kBlock,
+                 std::min(n, (b + 1) * PairGather::kBlock), s_.bulk_count, kick_time_, ws.inverse_mass.data(),
+                 ws.inverse_inertia.data(), g.fx.data(), g.fy.data(), g.torque.data(), g.vx.data(), g.vy.data(),
+                 g.w.data());
+  };
+  // This thread's own blocks, each as soon as its last pair has run (its records still in cache).
+  std::int64_t next = b_begin;
+  const auto gather_ready = [&](std::int64_t pairs_done) {
+    for (; next < b_end; ++next) {
+      if (!own(next)) continue;
+      if (pg.block_end_pair[next] > pairs_done) return;
+      gather(next);
     }
   };
-  settle_ready(pairs_begin);
+  gather_ready(pairs_begin);
   for (std::int64_t c = c_begin; c < c_end; ++c) {
     LaneSums sums;
     const std::int64_t chunk_end = std::min(m, (c + 1) * kChunk);
-    run_pair_kernel(ws.kernel, data, c * kChunk, chunk_end, sums, details_ ? &pair_details_ : nullptr);
+    run_pair_kernel(ws.kernel, data_, c * kChunk, chunk_end, sums, details_ ? &pair_details_ : nullptr);
     const RangeSums r = reduce(sums);
     ws.chunk_dissipation_collisional[c] = r.dissipation_collisional;
     ws.chunk_dissipation_sliding[c] = r.dissipation_sliding;
     ws.chunk_spring_change[c] = r.sliding_spring_energy_change;
-    settle_ready(chunk_end);
+    gather_ready(chunk_end);  // (after the last chunk, none is left: an own block's pairs are all this thread's)
   }
-  settle_ready(pairs_end);  // (all of the window: every block's last pair of this thread has run)
   const auto pairs_done = std::chrono::steady_clock::now();
 #pragma omp barrier
-  // This thread's particles' blocks that share a pair with another thread's range (its edges,
-  // the walls' grains), now that every thread has handed its records over.
+  // The blocks that share a pair with another thread's range (its edges, the walls' grains).
   const auto gather_started = std::chrono::steady_clock::now();
   for (std::int64_t b = b_begin; b < b_end; ++b)
-    if (!own(b)) {
-      const auto [begin, end] = particles(b);
-      gather_shared(view, pg.area(0), kRecordDoubles * pg.area_records, threads, pg.handed_over.data(), begin, end);
-    }
+    if (!own(b)) gather(b);
   const std::chrono::duration<double> busy =
       (pairs_done - started) + (std::chrono::steady_clock::now() - gather_started);
   ws.balance.record(t, busy.count());
