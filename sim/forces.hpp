@@ -14,33 +14,61 @@
 
 namespace granflow {
 
-// Where each pair's contact goes for the gather: every particle owns kSlots consecutive records
+// Where each pair's contact goes for the gather. Every particle has kSlots consecutive records
 // (fx, fy, torque, 0: pair_kernel.hpp), one per pair it belongs to, in the order its sums run
 // (those where it is i, then those where it is j, each in pair order); pairs past kSlots get
-// records in an overflow region after all the slots, in the same order. The pair kernel writes
-// each pair's two records in place (no entry list to follow back), and each particle adds its own
-// records, a whole record per 256-bit load, with no branch on its pair count: unused slots stay
-// zero. Adding them changes no sum: in round-to-nearest (the engine never changes the rounding
-// mode) a sum that starts at +0 is never -0, and x + 0 is x (nor does an open pair's -0).
+// overflow records, in the same order. The pair kernel writes each pair's two records in place,
+// and each particle adds its own records, a whole record per 256-bit load, with no branch on its
+// pair count: the slots past its count are masked to +0. Adding +0 changes no sum: in
+// round-to-nearest (the engine never changes the rounding mode) a sum that starts at +0 is never
+// -0, and x + 0 is x (nor does an open pair's -0).
+//
+// Large systems (ringed): the records live in one area per thread, and a particle whose pairs as j
+// reach back at most `near_span` particles (most: grains are numbered along rows) has its slots at
+// (k mod ring): a ring that stays in cache whatever N, where the records of all N particles
+// (192 bytes each) went to memory and back every step (docs/PERFORMANCE.md, session 12). The
+// ring is longer than the span of particles whose slots are written and not yet read at any
+// moment of a thread's pass (build()). The others ("far": the walls' grains, a periodic row's
+// seam) and the overflow have places of their own in every area. A thread adds a block's records
+// itself as soon as its last pair has run if all its pairs are its own; of the other blocks, it
+// copies the ring slots its own pairs wrote to `handed_over` (every particle's own places) once
+// its last pair of them has run; after the barrier those blocks read each slot where the thread
+// that ran its pair left it. Smaller systems (records under 6 MiB: ring = n): one area, every
+// particle's places its own, as the ring cost more than it saved there.
 struct PairGather {
   static constexpr int kSlots = 6;  // most particles have 5 or 6 listed pairs
+  static constexpr std::int64_t kBlock = 64;  // particles per gather block
   std::size_t pair_count = 0;  // the size of the list it was built for
-  // n + 1: particle k's overflow records are kSlots n + [overflow_begin[k], overflow_begin[k + 1]).
+  std::int64_t near_span = 0;  // a particle is far if a pair reaches back more than this to it as j
+  std::int64_t ring = 0;       // particles in an area's ring; n: no ring, one area
+  bool ringed() const { return ring < static_cast<std::int64_t>(slot_base.size()); }
+  std::int64_t overflow_at = 0;   // an area's first overflow record
+  std::int64_t area_records = 0;  // records in an area (a multiple of 2: areas begin on a cache line)
+  std::vector<std::int32_t> slot_base;  // per particle: its first slot's record in an area
+  std::vector<unsigned char> far;       // per particle: 1 if its slots are its own in every area
+  std::vector<std::int32_t> pair_count_of;  // per particle: its pairs (slots used, then overflow)
+  // n + 1: particle k's overflow records are overflow_at + [overflow_begin[k], overflow_begin[k + 1]).
   std::vector<std::int32_t> overflow_begin;
-  // kRecordDoubles per record: kSlots n slot records (particle k's at kSlots k), then the overflow.
-  // Aligned to a cache line, so that no record straddles two.
-  std::vector<double, boost::alignment::aligned_allocator<double, 64>> records;
-  // The force pass gathers kBlock particles at a time. Per block (particles kBlock b ...): the
-  // pairs that write its records, which are also the only pairs that read its particles'
-  // positions and velocities, all lie in [block_first_pair, block_end_pair) (an empty block:
-  // INT64_MAX and 0; ForcePass::run_in_team). Built from first_begin's ranges, which are ranges
-  // of the list because it is sorted by i.
-  static constexpr std::int64_t kBlock = 64;
+  PairIndex index;  // the pair of each slot (slot_pair)
+  // Per block (particles kBlock b ...): the pairs that write its records, which are also the only
+  // pairs that read its particles' positions and velocities, all lie in [block_first_pair,
+  // block_end_pair) (an empty block: INT64_MAX and 0). Built from first_begin's ranges, which
+  // are ranges of the list because it is sorted by i.
   std::vector<std::int64_t> block_first_pair, block_end_pair;
+  // kRecordDoubles per record; area t at area(t).
+  std::vector<double, boost::alignment::aligned_allocator<double, 64>> areas, handed_over;
+  double* area(int t) { return areas.data() + kRecordDoubles * area_records * t; }
+  void ensure_areas(int threads);  // at least `threads` areas when ringed, one otherwise
+  // The pair of particle k's record r (slots, then overflow: its sums' order).
+  std::int64_t slot_pair(std::int64_t k, std::int64_t r) const {
+    const std::int64_t as_i = index.first_begin[k + 1] - index.first_begin[k];
+    return r < as_i ? index.first_begin[k] + r : index.second_pairs[index.second_begin[k] + r - as_i];
+  }
   // Also gives each pair's record places for i and for j (attach_workspace keeps them only in
-  // the pairs' blocks, where the pair kernel reads them).
+  // the pairs' blocks, where the pair kernel reads them). near_span 0: the least of 64, 128, ...
+  // 1024 that leaves at most n / 8 particles far.
   void build(const PairList& pairs, std::size_t n, std::vector<std::int32_t>& record_i,
-             std::vector<std::int32_t>& record_j);
+             std::vector<std::int32_t>& record_j, std::int64_t near_span = 0);
 };
 
 // Scratch and derived data of the force loop: everything here is recomputed from SimState
@@ -58,6 +86,9 @@ struct ForceWorkspace {
   std::vector<double> chunk_dissipation_collisional, chunk_dissipation_sliding, chunk_spring_change;
   // The build of the pair kernel (pair_kernel.hpp): all give the same bits; the widest by default.
   PairKernelKind kernel = best_pair_kernel();
+  // The gather's near span (PairGather::build), 0: its own choice. Tests set a small one, so that
+  // small systems wrap their ring.
+  std::int64_t near_span = 0;
   // Each thread's share of the force loop and the kick-drift (timing only, never a result).
   ThreadBalance balance;
 };

@@ -14,6 +14,7 @@
 #include <cstring>
 #include <limits>
 #include <map>
+#include <numeric>
 #include <random>
 #include <set>
 #include <stdexcept>
@@ -37,6 +38,26 @@ SimState dense_packing(int n, unsigned seed, double packing_fraction = 0.9, doub
   for (int k = 0; k < n; ++k) specs.push_back({ux(rng), ux(rng), uv(rng), uv(rng), uv(rng), 0.5 * kDiameters[k % 4]});
   SimState s = testing::free_grains(specs, lx);
   rebuild_pairs(s.grains, s.bulk_count, lx, skin, s.pairs);
+  std::uniform_real_distribution<double> uxi(-2e-3, 2e-3);
+  for (auto& xi : s.pairs.xi) xi = uxi(rng);
+  return s;
+}
+
+// The same, numbered along rows of unit height (as preparation numbers grains): most pairs then
+// reach back less than two rows' worth of particles.
+SimState row_ordered_packing(int n, unsigned seed) {
+  const SimState random = dense_packing(n, seed);
+  std::vector<int> order(static_cast<std::size_t>(n));
+  std::iota(order.begin(), order.end(), 0);
+  const Grains& g = random.grains;
+  std::sort(order.begin(), order.end(), [&](int a, int b) {
+    return std::make_pair(std::floor(g.y[a]), g.x[a]) < std::make_pair(std::floor(g.y[b]), g.x[b]);
+  });
+  std::vector<testing::GrainSpec> specs;
+  for (int k : order) specs.push_back({g.x[k], g.y[k], g.vx[k], g.vy[k], g.w[k], g.radius[k]});
+  SimState s = testing::free_grains(specs, random.lx);
+  rebuild_pairs(s.grains, s.bulk_count, s.lx, 0.3, s.pairs);
+  std::mt19937_64 rng(seed);
   std::uniform_real_distribution<double> uxi(-2e-3, 2e-3);
   for (auto& xi : s.pairs.xi) xi = uxi(rng);
   return s;
@@ -117,12 +138,20 @@ TEST(FastForces, EachParticleAddsItsPairsInTheDocumentedOrder) {
   // slots; its torque likewise. Every pair's two records hold -F and F.
   SimState s = dense_packing(600, 5);
   const ContactLaw law = testing::law_for(0.3, 0.1);
+  // The records as the pair kernel writes them, on a copy (so that the check does not rest on
+  // the force pass leaving them in place).
+  SimState copy = s;
+  ForceWorkspace kernel_ws;
+  attach_workspace(copy, law, kernel_ws);
+  LaneSums lane_sums;
+  run_pair_kernel(PairKernelKind::kScalar, pair_kernel_data(copy, law, kernel_ws), 0,
+                  static_cast<std::int64_t>(copy.pairs.size()), lane_sums, nullptr);
   ForceWorkspace ws;
   attach_workspace(s, law, ws);
   compute_forces(s, law, ws, true);  // details: each pair's fx, fy
-  const PairGather& g = ws.gather;
+  const PairGather& g = kernel_ws.gather;
   ASSERT_GT(g.overflow_begin.back(), 0);  // some particle has more pairs than slots
-  const auto record = [&](std::int32_t r) { return force_record(g.records.data(), r); };
+  const auto record = [&](std::int32_t r) { return force_record(g.areas.data(), r); };
   const auto constants = [&](std::size_t p) { return pair_constants(ws.pair_blocks.data(), static_cast<std::int64_t>(p)); };
   int wrong_records = 0;
   for (std::size_t p = 0; p < s.pairs.size(); ++p) {
@@ -160,7 +189,8 @@ TEST(FastForces, EachPairsBlockHoldsThatPairsConstants) {
   ASSERT_GT(m, 100u);
   ASSERT_EQ(ws.pair_blocks.size(), (m + kBlockPairs - 1) / kBlockPairs);
   const Grains& g = s.grains;
-  const std::int64_t records = static_cast<std::int64_t>(ws.gather.records.size() / kRecordDoubles);
+  const std::int64_t records = ws.gather.area_records;
+  ASSERT_EQ(ws.gather.ring, static_cast<std::int64_t>(s.grains.size()));  // (random numbering: no ring, every place its own)
   std::set<std::int32_t> places;
   std::set<double> damping;  // the masses differ, so the damping does too
   int wrong = 0;
@@ -237,7 +267,6 @@ KernelRun run_kernel(const SimState& s, const ContactLaw& law, PairKernelKind ki
 
 void expect_same_bits(const KernelRun& a, const KernelRun& b) {
   EXPECT_TRUE(same_bits(a.state.pairs.xi, b.state.pairs.xi));
-  EXPECT_TRUE(same_bits(a.ws.gather.records, b.ws.gather.records));
   EXPECT_TRUE(same_bits(a.state.grains.fx, b.state.grains.fx));
   EXPECT_TRUE(same_bits(a.state.grains.fy, b.state.grains.fy));
   EXPECT_TRUE(same_bits(a.state.grains.torque, b.state.grains.torque));
@@ -263,6 +292,43 @@ int open_blocks(const SimState& s) {
     blocks += open;
   }
   return blocks;
+}
+
+TEST(FastForces, TheRingOfRecordsGivesTheSameBitsForAnyTeamAndShares) {
+  // With a small near span, the records' ring of 3000 row-numbered grains wraps many times and
+  // some grains are far: the pass must give the bits of the layout without a ring (every
+  // particle's places its own), for any team and shares (edges where threads hand records over
+  // in the middle of rows).
+  const SimState s = row_ordered_packing(3000, 11);
+  const std::int64_t n = static_cast<std::int64_t>(s.grains.size());
+  const ContactLaw law = testing::law_for(0.3, 0.1);
+  const auto run = [&](std::int64_t near_span, const std::vector<double>& shares, bool details) {
+    KernelRun r{s, {}, {}};
+    r.ws.near_span = near_span;
+    attach_workspace(r.state, law, r.ws);
+    r.ws.balance.assign(shares);
+    const int saved = omp_get_max_threads();
+    omp_set_num_threads(static_cast<int>(shares.size()));
+    r.totals = compute_forces(r.state, law, r.ws, details, 0.5 * law.dt);
+    omp_set_num_threads(saved);
+    return r;
+  };
+  const KernelRun plain = run(0, {1}, false);
+  ASSERT_EQ(plain.ws.gather.ring, n);  // (3000 particles' records: under the size that rings)
+  for (const bool details : {false, true})  // (details: the scalar kernel, on sampling steps)
+  for (const std::int64_t near_span : {32, 128})
+    for (const std::vector<double>& shares :
+         {std::vector<double>{1}, {0.5, 0.5}, {0.9, 0.1}, {0.05, 0.95}, {0.3, 0.3, 0.4}}) {
+      SCOPED_TRACE(fmt::format("near span {}, shares {}, details {}", near_span, fmt::join(shares, ", "), details));
+      const KernelRun r = run(near_span, shares, details);
+      ASSERT_TRUE(r.ws.gather.ringed());
+      ASSERT_LT(3 * r.ws.gather.ring, n);  // the ring wraps at least three times
+      const auto far = std::count(r.ws.gather.far.begin(), r.ws.gather.far.end(), 1);
+      EXPECT_GT(far, 0);
+      EXPECT_LT(far, n - n / 4);  // and most or many in the ring
+      expect_same_bits(plain, r);
+      EXPECT_EQ(r.state.grains.fx, plain.state.grains.fx);
+    }
 }
 
 TEST(PairKernel, EveryBuildGivesTheSameBitsAsTheScalarOne) {
