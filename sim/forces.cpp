@@ -181,7 +181,20 @@ void PairGather::build(const PairList& pairs, std::size_t n, std::vector<std::in
   const std::int64_t nn = static_cast<std::int64_t>(n);
   // (the areas this workspace had)
   const int threads = area_records > 0 ? static_cast<int>(areas.size() / (kRecordDoubles * area_records)) : 1;
-  index.build(pairs, n);
+  // Checked first, so that a list refused leaves the gather as it was.
+  PairIndex fresh;
+  fresh.build(pairs, n);
+  for (std::size_t p = 0; p < m; ++p)  // (the ring's windows rest on it: a pair's j lies at or past its i)
+    if (pairs.j[p] <= pairs.i[p]) throw std::invalid_argument("PairGather: a pair whose j is not past its i");
+  std::int64_t overflow_records = 0;
+  for (std::size_t k = 0; k < n; ++k) {
+    const std::int64_t count =
+        (fresh.first_begin[k + 1] - fresh.first_begin[k]) + (fresh.second_begin[k + 1] - fresh.second_begin[k]);
+    overflow_records += std::max<std::int64_t>(0, count - kSlots);
+  }
+  if (kSlots * nn + overflow_records >= (std::int64_t{1} << 31))
+    throw std::length_error("more than 2^31 force records: the gather's 32-bit indices overflow");
+  index = std::move(fresh);
   // How far back each particle's pairs as j reach, and the most particles one chunk's pairs span.
   std::vector<std::int64_t> reach_back(n, 0);
   for (std::size_t p = 0; p < m; ++p) reach_back[pairs.j[p]] = std::max<std::int64_t>(reach_back[pairs.j[p]], pairs.j[p] - pairs.i[p]);
@@ -202,7 +215,9 @@ void PairGather::build(const PairList& pairs, std::size_t n, std::vector<std::in
   // The ring pays only where the records of all particles would not stay in cache: on the VM of
   // session 12 it cost ~10 % at 1064 and ~5 % at 15 960 particles and saved ~10 % at 63 840
   // (docs/PERFORMANCE.md). A near span asked for (tests) rings any size.
-  const bool large = kRecordDoubles * sizeof(double) * kSlots * n > kRingAboveBytes;
+  // Nor where more than 1/8 of the particles would be far even at the widest span (a system not
+  // numbered along rows): every area would then hold most of the old records.
+  const bool large = kRecordDoubles * sizeof(double) * kSlots * n > kRingAboveBytes && far_count(near_span) * 8 <= nn;
   ring = large || near_span_wanted > 0 ? std::min(ring_for(near_span), nn) : nn;
   // Without a ring (ring = n) every particle's slots are its own, in one area.
   const bool ringed = ring < nn;
@@ -216,16 +231,9 @@ void PairGather::build(const PairList& pairs, std::size_t n, std::vector<std::in
     slot_base[k] = static_cast<std::int32_t>(kSlots * (!ringed ? kk : far[k] ? ring + far_particles++ : kk % ring));
   }
   overflow_at = kSlots * (ringed ? ring + far_particles : nn);
-  // Count first, so that a list too large is refused before anything here changes.
-  std::int64_t overflow_records = 0;
-  for (std::size_t k = 0; k < n; ++k) {
-    const std::int64_t count =
-        (index.first_begin[k + 1] - index.first_begin[k]) + (index.second_begin[k + 1] - index.second_begin[k]);
-    overflow_records += std::max<std::int64_t>(0, count - kSlots);
-    pair_count_of[k] = static_cast<std::int32_t>(count);
-  }
-  if (overflow_at + overflow_records >= (std::int64_t{1} << 31) || kSlots * nn >= (std::int64_t{1} << 31))
-    throw std::length_error("more than 2^31 force records: the gather's 32-bit indices overflow");
+  for (std::size_t k = 0; k < n; ++k)
+    pair_count_of[k] = static_cast<std::int32_t>((index.first_begin[k + 1] - index.first_begin[k]) +
+                                                 (index.second_begin[k + 1] - index.second_begin[k]));
   record_i.resize(m);
   record_j.resize(m);
   overflow_begin.assign(n + 1, 0);

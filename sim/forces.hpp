@@ -66,7 +66,7 @@ struct PairGather {
   }
   // Also gives each pair's record places for i and for j (attach_workspace keeps them only in
   // the pairs' blocks, where the pair kernel reads them). near_span 0: the least of 64, 128, ...
-  // 1024 that leaves at most n / 8 particles far.
+  // 1024 that leaves at most n / 8 particles far (no ring if none does).
   void build(const PairList& pairs, std::size_t n, std::vector<std::int32_t>& record_i,
              std::vector<std::int32_t>& record_j, std::int64_t near_span = 0);
 };

@@ -218,7 +218,8 @@ std::size_t Simulation::memory_bytes() const {
   b += bytes(g.image) + bytes(s.pairs.i) + bytes(s.pairs.j);
   const ForceWorkspace& w = workspace_;
   b += bytes(w.gather.overflow_begin) + bytes(w.gather.areas) + bytes(w.gather.handed_over) +
-       bytes(w.gather.slot_base) + bytes(w.gather.far) +
+       bytes(w.gather.slot_base) + bytes(w.gather.far) + bytes(w.gather.pair_count_of) +
+       bytes(w.gather.index.first_begin) + bytes(w.gather.index.second_begin) + bytes(w.gather.index.second_pairs) +
        bytes(w.gather.block_first_pair) + bytes(w.gather.block_end_pair);
   b += bytes(w.pair_blocks) + bytes(w.inverse_mass) + bytes(w.inverse_inertia);
   // The per-pair details are made at the first sample step and kept: counted as a run that samples

@@ -240,6 +240,18 @@ TEST(FastForces, EachGatherBlockKnowsThePairsThatWriteItsRecords) {
   EXPECT_LT(end[b], static_cast<std::int64_t>(s.pairs.size()));
   EXPECT_EQ(std::count(s.pairs.i.begin(), s.pairs.i.end(), 300) + std::count(s.pairs.j.begin(), s.pairs.j.end(), 300), 0);
 
+  // A pair whose j is not past its i (the ring's windows rest on j > i) is refused, and the
+  // refusal leaves the gather as it was.
+  PairList self_pair = s.pairs;
+  self_pair.j[5] = self_pair.i[5];
+  PairGather refusing = g;
+  std::vector<std::int32_t> record_i, record_j;
+  EXPECT_THROW(refusing.build(self_pair, s.grains.size(), record_i, record_j), std::invalid_argument);
+  EXPECT_EQ(refusing.slot_base, g.slot_base);
+  EXPECT_EQ(refusing.index.second_pairs, g.index.second_pairs);
+  EXPECT_EQ(refusing.block_end_pair, g.block_end_pair);
+  EXPECT_EQ(refusing.pair_count, g.pair_count);
+
   PairList unsorted = s.pairs;  // the gather's ranges are ranges of a list sorted by i
   std::swap(unsorted.i.front(), unsorted.i.back());
   std::swap(unsorted.j.front(), unsorted.j.back());
@@ -316,7 +328,7 @@ TEST(FastForces, TheRingOfRecordsGivesTheSameBitsForAnyTeamAndShares) {
   const KernelRun plain = run(0, {1}, false);
   ASSERT_EQ(plain.ws.gather.ring, n);  // (3000 particles' records: under the size that rings)
   for (const bool details : {false, true})  // (details: the scalar kernel, on sampling steps)
-  for (const std::int64_t near_span : {32, 128})
+  for (const std::int64_t near_span : {64, 128})
     for (const std::vector<double>& shares :
          {std::vector<double>{1}, {0.5, 0.5}, {0.9, 0.1}, {0.05, 0.95}, {0.3, 0.3, 0.4}}) {
       SCOPED_TRACE(fmt::format("near span {}, shares {}, details {}", near_span, fmt::join(shares, ", "), details));
