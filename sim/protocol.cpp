@@ -208,6 +208,11 @@ std::size_t bytes(const std::vector<T, A>& v) {
 }
 }  // namespace
 
+void Simulation::set_records_near_span(std::int64_t span) {
+  workspace_.near_span = span;
+  attach_workspace(state_, law_, workspace_);
+}
+
 std::size_t Simulation::memory_bytes() const {
   const SimState& s = state_;
   const Grains& g = s.grains;

@@ -48,6 +48,10 @@ class Simulation {
   bool compaction_capped() const { return state_.protocol.compaction_capped; }
   // Shear strain since shear began (0 before).
   double strain() const;
+  // Tests: the force records' near span (PairGather, ForceWorkspace::near_span; 0: the gather's
+  // own choice), which rings the records of any size. Changes no result.
+  void set_records_near_span(std::int64_t span);
+  const ForceWorkspace& workspace() const { return workspace_; }
 
   // Called on every stage change (from, to).
   std::function<void(Stage, Stage)> on_stage;

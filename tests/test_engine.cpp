@@ -400,6 +400,37 @@ TEST(Determinism, OneAndTwoThreadsGiveBitwiseIdenticalObservables) {
   EXPECT_EQ(0, std::memcmp(a.state().grains.x.data(), b.state().grains.x.data(), a.state().grains.x.size() * sizeof(double)));
 }
 
+TEST(Determinism, ARingOfForceRecordsGivesBitwiseTheSameRun) {
+  // The ring of force records (PairGather) rings only systems above 32 768 particles; a small near
+  // span rings this one, its walls, list rebuilds and every stage included, on two threads whose
+  // shares follow their speed: the run must be bitwise that of the one-area layout on one thread.
+  Parameters p = tiny_run();
+  p.grains = 1500;
+  p.pre_strain = 0.01;
+  p.production_strain = 0.01;
+  const int saved = omp_get_max_threads();
+  omp_set_num_threads(1);
+  Simulation a(p);
+  a.run();
+  omp_set_num_threads(2);
+  Simulation b(p);
+  b.set_records_near_span(64);
+  b.run();
+  omp_set_num_threads(saved);
+  ASSERT_FALSE(a.workspace().gather.ringed());
+  ASSERT_TRUE(b.workspace().gather.ringed());
+  ASSERT_LT(3 * b.workspace().gather.ring, static_cast<std::int64_t>(b.state().grains.size()));
+  ASSERT_GT(a.observables().samples(), 10u);
+  EXPECT_EQ(bytes_of(a.observables()), bytes_of(b.observables()));
+  const auto same = [](const std::vector<double>& u, const std::vector<double>& v) {
+    return u.size() == v.size() && std::memcmp(u.data(), v.data(), u.size() * sizeof(double)) == 0;
+  };
+  EXPECT_TRUE(same(a.state().grains.x, b.state().grains.x));
+  EXPECT_TRUE(same(a.state().grains.vx, b.state().grains.vx));
+  EXPECT_TRUE(same(a.state().grains.w, b.state().grains.w));
+  EXPECT_TRUE(same(a.state().pairs.xi, b.state().pairs.xi));
+}
+
 TEST(Protocol, TinyRunPassesAllStages) {
   Parameters p = small_shear();  // N = 200, Delta = 1e-2, I = 0.05
   Simulation sim(p);
