@@ -212,11 +212,11 @@ void PairGather::build(const PairList& pairs, std::size_t n, std::vector<std::in
   near_span = near_span_wanted;
   if (near_span <= 0)
     for (near_span = 64; near_span < 1024 && far_count(near_span) * 8 > nn;) near_span *= 2;
-  // The ring pays only where the records of all particles would not stay in cache: on the VM of
-  // session 12 it cost ~10 % at 1064 and ~5 % at 15 960 particles and saved ~10 % at 63 840
-  // (docs/PERFORMANCE.md). A near span asked for (tests) rings any size.
-  // Nor where more than 1/8 of the particles would be far even at the widest span (a system not
-  // numbered along rows): every area would then hold most of the old records.
+  // The ring pays only where the records of all particles would not stay in cache (on the VM of
+  // session 12 it cost ~10 % at 1064 and ~5 % at 15 960 particles and saved ~10 % at 63 840;
+  // docs/PERFORMANCE.md), and where at most 1/8 of the particles are far at the widest span (in a
+  // system not numbered along rows, every area would hold most of the old records). A near span
+  // asked for (tests) rings any size.
   const bool large = kRecordDoubles * sizeof(double) * kSlots * n > kRingAboveBytes && far_count(near_span) * 8 <= nn;
   ring = large || near_span_wanted > 0 ? std::min(ring_for(near_span), nn) : nn;
   // Without a ring (ring = n) every particle's slots are its own, in one area.
