@@ -137,11 +137,11 @@ BenchResult run_bench(const BenchOptions& o) {
   const std::unique_ptr<Simulation> simulation = tiled_simulation(p, prepared.state(), o.tile);
   Simulation& sim = *simulation;
   const Parameters& tiled = sim.parameters();
-  auto timed = [&](auto&& after) {
+  auto timed = [&](auto&& after) {  // --steps steps, then after(), timed together
+    const double stepping = seconds_of_steps(sim, o.steps);
     const auto t0 = std::chrono::steady_clock::now();
-    for (std::int64_t k = 0; k < o.steps; ++k) sim.step();
     after();
-    return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    return stepping + std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   };
   if (!o.storage_dir.empty()) {
     // The production stage's output as `sim run` writes it, against none, in alternate rounds.
@@ -217,6 +217,7 @@ double median(std::vector<double> v) {
   const std::size_t h = v.size() / 2;
   return v.size() % 2 ? v[h] : 0.5 * (v[h - 1] + v[h]);
 }
+double least(const std::vector<double>& v) { return *std::min_element(v.begin(), v.end()); }
 }  // namespace
 
 std::string alternation_report(const BenchResult& r) {
@@ -228,7 +229,7 @@ std::string alternation_report(const BenchResult& r) {
   if (r.alternation.empty()) return out;
   for (const ThreadRounds& t : r.alternation)
     out += fmt::format("threads={} ns_per_particle_step_min={:.2f} ns_per_particle_step_median={:.2f} rounds={:.2f}\n",
-                       t.threads, *std::min_element(t.ns_per_particle_step.begin(), t.ns_per_particle_step.end()),
+                       t.threads, least(t.ns_per_particle_step),
                        median(t.ns_per_particle_step), fmt::join(t.ns_per_particle_step, ","));
   const ThreadRounds& first = r.alternation.front();
   for (std::size_t k = 1; k < r.alternation.size(); ++k) {
@@ -236,8 +237,7 @@ std::string alternation_report(const BenchResult& r) {
     std::vector<double> ratios;
     for (std::size_t q = 0; q < t.ns_per_particle_step.size(); ++q)
       ratios.push_back(first.ns_per_particle_step[q] / t.ns_per_particle_step[q]);
-    const double of_minima = *std::min_element(first.ns_per_particle_step.begin(), first.ns_per_particle_step.end()) /
-                             *std::min_element(t.ns_per_particle_step.begin(), t.ns_per_particle_step.end());
+    const double of_minima = least(first.ns_per_particle_step) / least(t.ns_per_particle_step);
     out += fmt::format("speedup threads={}->{} of_minima={:.2f} median_of_rounds={:.2f}\n", first.threads, t.threads,
                        of_minima, median(ratios));
   }
@@ -249,7 +249,6 @@ std::string size_report(const BenchResult& r) {
   for (const SizeRounds& s : r.sizes)
     if (s.ns_per_particle_step.size() != r.sizes.front().ns_per_particle_step.size() || s.ns_per_particle_step.empty())
       throw std::invalid_argument("size_report: every size needs the same, non-zero number of rounds");
-  const auto least = [](const std::vector<double>& v) { return *std::min_element(v.begin(), v.end()); };
   std::string out;
   std::vector<double> minima;
   for (const SizeRounds& s : r.sizes) {
@@ -285,7 +284,6 @@ std::string storage_report(const BenchResult& r) {
     overhead.push_back(sr.overhead_percent());
     blocking.push_back(sr.blocking_percent());
   }
-  const auto least = [](const std::vector<double>& v) { return *std::min_element(v.begin(), v.end()); };
   return fmt::format(
              "storage_overhead_percent={:.2f} seconds_without={:.3f} seconds_with={:.3f} storage_blocking_percent={:.2f} "
              "seconds_in_storage={:.3f} seconds_in_checkpoint={:.3f} frames_per_round={} rounds={}\n",

@@ -12,8 +12,8 @@ namespace granflow {
 
 namespace {
 constexpr int kMaxTeam = 1024;  // threads (sim's --threads limit)
-constexpr std::int64_t kChunk = 256;
-constexpr std::size_t kRingAboveBytes = std::size_t{6} << 20;  // the records' size above which they are ringed (32 768 particles)  // pairs per reduction chunk, independent of threads (a multiple of 8)
+constexpr std::int64_t kChunk = 256;  // pairs per reduction chunk, independent of threads (a multiple of 8)
+constexpr std::size_t kRingAboveBytes = std::size_t{6} << 20;  // the records' size above which they are ringed (32 768 particles)
 
 // One record (kRecordDoubles: fx, fy, torque, 0) as one vector: the same IEEE additions lane by
 // lane as on its doubles one at a time.
@@ -186,44 +186,49 @@ void PairGather::build(const PairList& pairs, std::size_t n, std::vector<std::in
   fresh.build(pairs, n);
   for (std::size_t p = 0; p < m; ++p)  // (the ring's windows rest on it: a pair's j lies at or past its i)
     if (pairs.j[p] <= pairs.i[p]) throw std::invalid_argument("PairGather: a pair whose j is not past its i");
+  std::vector<std::int32_t> counts(n);  // each particle's pairs
   std::int64_t overflow_records = 0;
   for (std::size_t k = 0; k < n; ++k) {
     const std::int64_t count =
         (fresh.first_begin[k + 1] - fresh.first_begin[k]) + (fresh.second_begin[k + 1] - fresh.second_begin[k]);
+    counts[k] = static_cast<std::int32_t>(count);  // (kept only if the check below passes)
     overflow_records += std::max<std::int64_t>(0, count - kSlots);
   }
   if (kSlots * nn + overflow_records >= (std::int64_t{1} << 31))
     throw std::length_error("more than 2^31 force records: the gather's 32-bit indices overflow");
   index = std::move(fresh);
-  // How far back each particle's pairs as j reach, and the most particles one chunk's pairs span.
-  std::vector<std::int64_t> reach_back(n, 0);
-  for (std::size_t p = 0; p < m; ++p) reach_back[pairs.j[p]] = std::max<std::int64_t>(reach_back[pairs.j[p]], pairs.j[p] - pairs.i[p]);
-  std::int64_t chunk_span = 0;
-  for (std::size_t c = 0; c < m; c += kChunk)
-    chunk_span = std::max<std::int64_t>(chunk_span, pairs.i[std::min(m, c + kChunk) - 1] - pairs.i[c]);
-  // Written but not yet read, at any moment of a thread's pass: particles within
-  // [first particle of the current chunk - 2 kBlock, last one + near_span] (its blocks are read in
-  // order, as soon as their last pair has run). The ring is longer, so that no two of them share
-  // a place; it keeps a margin of 2 kBlock more.
-  const auto ring_for = [&](std::int64_t span) { return chunk_span + span + 4 * kBlock + 1; };
-  const auto far_count = [&](std::int64_t span) {
-    return std::count_if(reach_back.begin(), reach_back.end(), [&](std::int64_t r) { return r > span; });
-  };
-  near_span = near_span_wanted;
-  if (near_span <= 0)
-    for (near_span = 64; near_span < 1024 && far_count(near_span) * 8 > nn;) near_span *= 2;
   // The ring pays only where the records of all particles would not stay in cache (on the VM of
   // session 12 it cost ~10 % at 1064 and ~5 % at 15 960 particles and saved ~10 % at 63 840;
   // docs/PERFORMANCE.md), and where at most 1/8 of the particles are far at the widest span (in a
   // system not numbered along rows, every area would hold most of the old records). A near span
   // asked for (tests) rings any size.
-  const bool large = kRecordDoubles * sizeof(double) * kSlots * n > kRingAboveBytes && far_count(near_span) * 8 <= nn;
-  ring = large || near_span_wanted > 0 ? std::min(ring_for(near_span), nn) : nn;
+  near_span = 0;
+  ring = nn;
+  std::vector<std::int64_t> reach_back;  // how far back each particle's pairs as j reach
+  if (near_span_wanted > 0 || kRecordDoubles * sizeof(double) * kSlots * n > kRingAboveBytes) {
+    reach_back.assign(n, 0);
+    for (std::size_t p = 0; p < m; ++p)
+      reach_back[pairs.j[p]] = std::max<std::int64_t>(reach_back[pairs.j[p]], pairs.j[p] - pairs.i[p]);
+    std::int64_t chunk_span = 0;  // the most particles one chunk's pairs span
+    for (std::size_t c = 0; c < m; c += kChunk)
+      chunk_span = std::max<std::int64_t>(chunk_span, pairs.i[std::min(m, c + kChunk) - 1] - pairs.i[c]);
+    const auto far_count = [&](std::int64_t span) {
+      return std::count_if(reach_back.begin(), reach_back.end(), [&](std::int64_t r) { return r > span; });
+    };
+    near_span = near_span_wanted;
+    if (near_span <= 0)
+      for (near_span = 64; near_span < 1024 && far_count(near_span) * 8 > nn;) near_span *= 2;
+    // Written but not yet read, at any moment of a thread's pass: particles within
+    // [first particle of the current chunk - 2 kBlock, last one + near_span] (its blocks are read
+    // in order, as soon as their last pair has run). The ring is longer, so that no two of them
+    // share a place; it keeps a margin of 2 kBlock more.
+    if (near_span_wanted > 0 || far_count(near_span) * 8 <= nn)
+      ring = std::min(chunk_span + near_span + 4 * kBlock + 1, nn);
+  }
   // Without a ring (ring = n) every particle's slots are its own, in one area.
   const bool ringed = ring < nn;
   slot_base.assign(n, 0);
   far.assign(n, 0);
-  pair_count_of.assign(n, 0);
   std::int64_t far_particles = 0;
   for (std::size_t k = 0; k < n; ++k) {
     const std::int64_t kk = static_cast<std::int64_t>(k);
@@ -231,9 +236,7 @@ void PairGather::build(const PairList& pairs, std::size_t n, std::vector<std::in
     slot_base[k] = static_cast<std::int32_t>(kSlots * (!ringed ? kk : far[k] ? ring + far_particles++ : kk % ring));
   }
   overflow_at = kSlots * (ringed ? ring + far_particles : nn);
-  for (std::size_t k = 0; k < n; ++k)
-    pair_count_of[k] = static_cast<std::int32_t>((index.first_begin[k + 1] - index.first_begin[k]) +
-                                                 (index.second_begin[k + 1] - index.second_begin[k]));
+  pair_count_of = std::move(counts);
   record_i.resize(m);
   record_j.resize(m);
   overflow_begin.assign(n + 1, 0);
