@@ -201,11 +201,12 @@ void PairGather::build(const PairList& pairs, std::size_t n, std::vector<std::in
   // session 12 it cost ~10 % at 1064 and ~5 % at 15 960 particles and saved ~10 % at 63 840;
   // docs/PERFORMANCE.md), and where at most 1/8 of the particles are far at the widest span (in a
   // system not numbered along rows, every area would hold most of the old records). A near span
-  // asked for (tests) rings any size.
+  // asked for (tests) rings any size; a negative one (tests) rings none.
   near_span = 0;
   ring = nn;
   std::vector<std::int64_t> reach_back;  // how far back each particle's pairs as j reach
-  if (near_span_wanted > 0 || kRecordDoubles * sizeof(double) * kSlots * n > kRingAboveBytes) {
+  const bool large = kRecordDoubles * sizeof(double) * kSlots * n > kRingAboveBytes;
+  if (near_span_wanted > 0 || (near_span_wanted == 0 && large)) {
     reach_back.assign(n, 0);
     for (std::size_t p = 0; p < m; ++p)
       reach_back[pairs.j[p]] = std::max<std::int64_t>(reach_back[pairs.j[p]], pairs.j[p] - pairs.i[p]);

@@ -66,7 +66,8 @@ struct PairGather {
   }
   // Also gives each pair's record places for i and for j (attach_workspace keeps them only in
   // the pairs' blocks, where the pair kernel reads them). near_span 0: the least of 64, 128, ...
-  // 1024 that leaves at most n / 8 particles far (no ring if none does).
+  // 1024 that leaves at most n / 8 particles far (no ring if none does), if the records exceed
+  // 6 MiB; > 0: that span, whatever the size; < 0: no ring.
   void build(const PairList& pairs, std::size_t n, std::vector<std::int32_t>& record_i,
              std::vector<std::int32_t>& record_j, std::int64_t near_span = 0);
 };
@@ -87,7 +88,7 @@ struct ForceWorkspace {
   // The build of the pair kernel (pair_kernel.hpp): all give the same bits; the widest by default.
   PairKernelKind kernel = best_pair_kernel();
   // The gather's near span (PairGather::build), 0: its own choice. Tests set a small one, so that
-  // small systems wrap their ring.
+  // small systems wrap their ring, or a negative one, for the one-area layout of a large system.
   std::int64_t near_span = 0;
   // Each thread's share of the force loop and the kick-drift (timing only, never a result).
   ThreadBalance balance;

@@ -49,7 +49,7 @@ class Simulation {
   // Shear strain since shear began (0 before).
   double strain() const;
   // Tests: the force records' near span (PairGather, ForceWorkspace::near_span; 0: the gather's
-  // own choice), which rings the records of any size. Changes no result.
+  // own choice; > 0 rings the records of any size, < 0 of none). Changes no result.
   void set_records_near_span(std::int64_t span);
   const ForceWorkspace& workspace() const { return workspace_; }
 

@@ -11,6 +11,7 @@
 #include <random>
 #include <set>
 
+#include "bench.hpp"
 #include "error.hpp"
 #include "neighbor_list.hpp"
 #include "observables.hpp"
@@ -422,13 +423,63 @@ TEST(Determinism, ARingOfForceRecordsGivesBitwiseTheSameRun) {
   ASSERT_LT(3 * b.workspace().gather.ring, static_cast<std::int64_t>(b.state().grains.size()));
   ASSERT_GT(a.observables().samples(), 10u);
   EXPECT_EQ(bytes_of(a.observables()), bytes_of(b.observables()));
-  const auto same = [](const std::vector<double>& u, const std::vector<double>& v) {
-    return u.size() == v.size() && std::memcmp(u.data(), v.data(), u.size() * sizeof(double)) == 0;
+  EXPECT_TRUE(testing::same_bits(a.state().grains.x, b.state().grains.x));
+  EXPECT_TRUE(testing::same_bits(a.state().grains.vx, b.state().grains.vx));
+  EXPECT_TRUE(testing::same_bits(a.state().grains.w, b.state().grains.w));
+  EXPECT_TRUE(testing::same_bits(a.state().pairs.xi, b.state().pairs.xi));
+}
+
+TEST(Determinism, ALargeSystemRingsItsRecordsByItselfWithTheSameBits) {
+  // Above 32 768 particles the gather rings the force records by itself, with a near span of its
+  // own choice (PairGather::build): 70 copies of a sheared 500-grain system side by side (38 360
+  // particles with the walls' grains, the seams where copies meet) stepped on two threads whose
+  // shares follow their speed, list rebuilds and sampling steps included, must give bitwise the
+  // same steps as the one-area layout (near span -1) on one thread.
+  Parameters p = small_shear();
+  p.grains = 500;
+  p.pre_strain = 0.01;
+  p.production_strain = 1.0;  // (not reached)
+  Simulation prepared(p);
+  while (prepared.state().protocol.stage != Stage::kProduction) prepared.step();
+  constexpr int kCopies = 70;
+  Parameters tiled = p;
+  tiled.grains = p.grains * kCopies;
+  SimState start = tile_state(prepared.state(), kCopies);
+  rebuild_pairs(start.grains, start.bulk_count, start.lx, p.skin, start.pairs);
+  const auto steps_on = [&](int threads, std::int64_t near_span) {
+    const int saved = omp_get_max_threads();
+    omp_set_num_threads(threads);
+    auto sim = std::make_unique<Simulation>(tiled, start);
+    if (near_span != 0) sim->set_records_near_span(near_span);
+    for (int k = 0; k < 400; ++k) sim->step();
+    omp_set_num_threads(saved);
+    return sim;
   };
-  EXPECT_TRUE(same(a.state().grains.x, b.state().grains.x));
-  EXPECT_TRUE(same(a.state().grains.vx, b.state().grains.vx));
-  EXPECT_TRUE(same(a.state().grains.w, b.state().grains.w));
-  EXPECT_TRUE(same(a.state().pairs.xi, b.state().pairs.xi));
+  const auto ringed = steps_on(2, 0);
+  const auto one_area = steps_on(1, -1);
+  const PairGather& gather = ringed->workspace().gather;
+  const std::int64_t n = static_cast<std::int64_t>(ringed->state().grains.size());
+  ASSERT_GT(n, 32768);
+  ASSERT_TRUE(gather.ringed());
+  EXPECT_FALSE(one_area->workspace().gather.ringed());
+  EXPECT_GE(gather.near_span, 64);
+  EXPECT_LE(gather.near_span, 1024);
+  EXPECT_LT(10 * gather.ring, n);  // (the ring is a few hundred particles, whatever N)
+  const auto far = std::count(gather.far.begin(), gather.far.end(), 1);
+  EXPECT_GE(far, 2 * ringed->state().wall_count);  // the walls' grains at least,
+  EXPECT_LE(8 * far, n);                           // and at most an eighth
+  const SimState &a = ringed->state(), &b = one_area->state();
+  ASSERT_NE(a.pairs.x_at_build, start.pairs.x_at_build);  // the list was rebuilt on the way
+  ASSERT_GT(ringed->observables().samples(), 0u);
+  EXPECT_EQ(bytes_of(ringed->observables()), bytes_of(one_area->observables()));
+  EXPECT_TRUE(testing::same_bits(a.grains.x, b.grains.x));
+  EXPECT_TRUE(testing::same_bits(a.grains.y, b.grains.y));
+  EXPECT_TRUE(testing::same_bits(a.grains.vx, b.grains.vx));
+  EXPECT_TRUE(testing::same_bits(a.grains.vy, b.grains.vy));
+  EXPECT_TRUE(testing::same_bits(a.grains.w, b.grains.w));
+  EXPECT_TRUE(testing::same_bits(a.pairs.xi, b.pairs.xi));
+  EXPECT_TRUE(testing::same_bits(a.walls[0].y, b.walls[0].y));
+  EXPECT_TRUE(testing::same_bits(a.walls[1].force_x, b.walls[1].force_x));
 }
 
 TEST(Protocol, TinyRunPassesAllStages) {

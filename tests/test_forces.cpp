@@ -125,12 +125,7 @@ TEST(FastForces, BitwiseIndependentOfThreads) {
   EXPECT_EQ(ta.dissipation_collisional, tb.dissipation_collisional);
 }
 
-// Bit for bit (memcmp: +0 and -0 differ, and equal NaNs agree).
-template <class T, class A>
-bool same_bits(const std::vector<T, A>& a, const std::vector<T, A>& b) {
-  return a.size() == b.size() && std::memcmp(a.data(), b.data(), a.size() * sizeof(T)) == 0;
-}
-bool same_bits(double a, double b) { return std::memcmp(&a, &b, sizeof a) == 0; }
+using testing::same_bits;
 
 TEST(FastForces, EachParticleAddsItsPairsInTheDocumentedOrder) {
   // Bit for bit: a particle's force is +0, plus -F of its pairs where it is i (in pair order),
@@ -314,10 +309,12 @@ TEST(FastForces, TheRingOfRecordsGivesTheSameBitsForAnyTeamAndShares) {
   const SimState s = row_ordered_packing(3000, 11);
   const std::int64_t n = static_cast<std::int64_t>(s.grains.size());
   const ContactLaw law = testing::law_for(0.3, 0.1);
-  const auto run = [&](std::int64_t near_span, const std::vector<double>& shares, bool details) {
+  const auto run = [&](std::int64_t near_span, const std::vector<double>& shares, bool details,
+                       PairKernelKind kind = best_pair_kernel()) {
     KernelRun r{s, {}, {}};
     r.ws.near_span = near_span;
     attach_workspace(r.state, law, r.ws);
+    r.ws.kernel = kind;
     r.ws.balance.assign(shares);
     const int saved = omp_get_max_threads();
     omp_set_num_threads(static_cast<int>(shares.size()));
@@ -340,6 +337,15 @@ TEST(FastForces, TheRingOfRecordsGivesTheSameBitsForAnyTeamAndShares) {
       EXPECT_LT(far, n - n / 4);  // and most or many in the ring
       expect_same_bits(plain, r);
       EXPECT_EQ(r.state.grains.fx, plain.state.grains.fx);
+    }
+  // Every build of the pair kernel writes the ring's records (the AVX2 one runs where AVX-512 is
+  // the default only if asked for).
+  for (const PairKernelKind kind : {PairKernelKind::kScalar, PairKernelKind::kAvx2, PairKernelKind::kAvx512})
+    if (pair_kernel_available(kind)) {
+      SCOPED_TRACE(pair_kernel_name(kind));
+      const KernelRun r = run(64, {0.4, 0.6}, false, kind);
+      ASSERT_TRUE(r.ws.gather.ringed());
+      expect_same_bits(plain, r);
     }
 }
 

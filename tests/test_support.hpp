@@ -2,6 +2,7 @@
 // Small hand-built states for physics tests: a few bulk grains, walls without grains far away;
 // and a small sheared packing with walls.
 #include <cmath>
+#include <cstring>
 #include <numbers>
 #include <vector>
 
@@ -17,6 +18,13 @@ namespace granflow::testing {
 struct GrainSpec {
   double x, y, vx, vy, w, radius;
 };
+
+// Bit for bit (memcmp: +0 and -0 differ, and equal NaNs agree).
+template <class T, class A>
+bool same_bits(const std::vector<T, A>& a, const std::vector<T, A>& b) {
+  return a.size() == b.size() && std::memcmp(a.data(), b.data(), a.size() * sizeof(T)) == 0;
+}
+inline bool same_bits(double a, double b) { return std::memcmp(&a, &b, sizeof a) == 0; }
 
 inline double grain_mass(double radius) { return mass_density() * std::numbers::pi * radius * radius; }
 
