@@ -73,13 +73,11 @@ void ForceLoop(benchmark::State& st) {
 }
 BENCHMARK(ForceLoop)->Arg(1000)->Arg(3700);
 
-// The pair kernel alone over the whole pair list, one thread, for each build this CPU runs
-// (first argument: 0 scalar, 1 AVX2, 2 AVX-512): what the lanes gain, apart from the gather of
-// the forces. Second argument 1: k_t one ulp above k_n / 2, no longer a power of two, so that the
-// lanes divide by k_t instead of multiplying by its inverse (pair_lanes.hpp): what that costs.
-// Compare side by side: --benchmark_enable_random_interleaving=true --benchmark_repetitions=N.
-void PairKernelBuild(benchmark::State& st) {
-  const auto kind = static_cast<PairKernelKind>(st.range(0));
+// The pair kernel alone over the whole pair list, one thread, in the given build (0 scalar,
+// 1 AVX2, 2 AVX-512); k_t one ulp above k_n / 2 if asked (no longer a power of two, so that the
+// lanes divide by k_t instead of multiplying by its inverse: pair_lanes.hpp); with the per-pair
+// details of a sampling step if asked.
+void time_pair_kernel(benchmark::State& st, PairKernelKind kind, bool k_t_not_power_of_two, bool details) {
   if (!pair_kernel_available(kind)) {
     st.SkipWithError("this CPU cannot run this build");
     return;
@@ -89,16 +87,33 @@ void PairKernelBuild(benchmark::State& st) {
   ForceWorkspace ws;
   attach_workspace(s, law, ws);
   PairKernelData d = pair_kernel_data(s, law, ws);
-  if (st.range(1)) d.k_t = std::nextafter(d.k_t, 1.0);
-  st.SetLabel(fmt::format("{}{}", pair_kernel_name(kind), st.range(1) ? ", k_t not a power of two" : ""));
+  if (k_t_not_power_of_two) d.k_t = std::nextafter(d.k_t, 1.0);
+  const std::size_t m = s.pairs.size();
+  std::vector<double> f_n(m), f_t(m), u_t(m), fx(m), fy(m);
+  std::vector<unsigned char> state(m);
+  const PairDetails out{f_n.data(), f_t.data(), u_t.data(), fx.data(), fy.data(), state.data()};
+  st.SetLabel(fmt::format("{}{}{}", pair_kernel_name(kind), k_t_not_power_of_two ? ", k_t not a power of two" : "",
+                          details ? ", with details" : ""));
   for (auto _ : st) {
     LaneSums sums;
-    run_pair_kernel(kind, d, 0, static_cast<std::int64_t>(s.pairs.size()), sums, nullptr);
+    run_pair_kernel(kind, d, 0, static_cast<std::int64_t>(m), sums, details ? &out : nullptr);
     benchmark::DoNotOptimize(sums);
   }
-  st.SetItemsProcessed(st.iterations() * static_cast<std::int64_t>(s.pairs.size()));
+  st.SetItemsProcessed(st.iterations() * static_cast<std::int64_t>(m));
+}
+
+// What the lanes gain, apart from the gather of the forces; second argument 1: what dividing by
+// k_t costs. Compare side by side: --benchmark_enable_random_interleaving=true
+// --benchmark_repetitions=N.
+void PairKernelBuild(benchmark::State& st) {
+  time_pair_kernel(st, static_cast<PairKernelKind>(st.range(0)), st.range(1) != 0, false);
 }
 BENCHMARK(PairKernelBuild)->ArgsProduct({{0, 1, 2}, {0, 1}});
+
+// The same on a sampling step (every 5e-4 of strain, 74 steps at I = 1e-2), which also writes
+// each pair's f_n, f_t, u_t, fx, fy and state.
+void PairKernelDetails(benchmark::State& st) { time_pair_kernel(st, static_cast<PairKernelKind>(st.range(0)), false, true); }
+BENCHMARK(PairKernelDetails)->Arg(0)->Arg(1)->Arg(2);
 
 void NeighbourRebuild(benchmark::State& st) {
   SimState s = sheared(static_cast<int>(st.range(0))).state();

@@ -126,11 +126,13 @@ void pair_kernel_scalar(const PairKernelData& d, std::int64_t begin, std::int64_
 
 #if !GRANFLOW_PAIR_LANES
 // Not built for this processor: never chosen (pair_kernel_available), kept for the linker.
-void pair_kernel_avx2(const PairKernelData& d, std::int64_t begin, std::int64_t end, LaneSums& sums, bool) {
-  pair_kernel_scalar(d, begin, end, sums, nullptr);
+void pair_kernel_avx2(const PairKernelData& d, std::int64_t begin, std::int64_t end, LaneSums& sums, bool,
+                      const PairDetails* details) {
+  pair_kernel_scalar(d, begin, end, sums, details);
 }
-void pair_kernel_avx512(const PairKernelData& d, std::int64_t begin, std::int64_t end, LaneSums& sums, bool) {
-  pair_kernel_scalar(d, begin, end, sums, nullptr);
+void pair_kernel_avx512(const PairKernelData& d, std::int64_t begin, std::int64_t end, LaneSums& sums, bool,
+                        const PairDetails* details) {
+  pair_kernel_scalar(d, begin, end, sums, details);
 }
 #endif
 
@@ -138,10 +140,10 @@ void run_pair_kernel(PairKernelKind kind, const PairKernelData& d, std::int64_t 
                      LaneSums& sums, const PairDetails* details) {
   if (begin % kSumLanes != 0)  // (a lane build would read other pairs' constants)
     throw std::invalid_argument("run_pair_kernel: the first pair must be a multiple of 8");
-  if (details || kind == PairKernelKind::kScalar) return pair_kernel_scalar(d, begin, end, sums, details);
+  if (kind == PairKernelKind::kScalar) return pair_kernel_scalar(d, begin, end, sums, details);
   const bool k_t_power_of_two = power_of_two_with_normal_inverse(d.k_t);
-  if (kind == PairKernelKind::kAvx512) return pair_kernel_avx512(d, begin, end, sums, k_t_power_of_two);
-  pair_kernel_avx2(d, begin, end, sums, k_t_power_of_two);
+  if (kind == PairKernelKind::kAvx512) return pair_kernel_avx512(d, begin, end, sums, k_t_power_of_two, details);
+  pair_kernel_avx2(d, begin, end, sums, k_t_power_of_two, details);
 }
 
 }  // namespace granflow

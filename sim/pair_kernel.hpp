@@ -46,7 +46,7 @@ struct RangeSums {
 };
 RangeSums reduce(const LaneSums& s);
 
-// Per-pair details (sampling steps), or none. Only the scalar build fills them.
+// Per-pair details (sampling steps), or none. Every build fills them with the same bits.
 struct PairDetails {
   double *f_n, *f_t, *u_t, *fx, *fy;
   unsigned char* state;  // ContactState
@@ -99,13 +99,13 @@ void pair_kernel_scalar(const PairKernelData& d, std::int64_t begin, std::int64_
 // k_t_power_of_two: k_t is a power of two with a normal inverse (power_of_two_with_normal_inverse),
 // so that the lanes may multiply by 1 / k_t where evaluate_contact divides by k_t (pair_lanes.hpp).
 void pair_kernel_avx2(const PairKernelData& d, std::int64_t begin, std::int64_t end, LaneSums& sums,
-                      bool k_t_power_of_two);
+                      bool k_t_power_of_two, const PairDetails* details);
 void pair_kernel_avx512(const PairKernelData& d, std::int64_t begin, std::int64_t end, LaneSums& sums,
-                        bool k_t_power_of_two);
+                        bool k_t_power_of_two, const PairDetails* details);
 // True if k is a power of two whose inverse is a normal number: then x / k == x * (1 / k) for
 // every x, both being x 2^-e rounded once (subnormal and infinite results included).
 bool power_of_two_with_normal_inverse(double k);
-// Runs the given build (the scalar one when details are asked for).
+// Runs the given build.
 void run_pair_kernel(PairKernelKind kind, const PairKernelData& d, std::int64_t begin, std::int64_t end,
                      LaneSums& sums, const PairDetails* details);
 

@@ -35,8 +35,8 @@ struct Avx2 {
 }  // namespace
 
 void pair_kernel_avx2(const PairKernelData& d, std::int64_t begin, std::int64_t end, LaneSums& sums,
-                       bool k_t_power_of_two) {
-  pair_lanes<Avx2>(d, begin, end, sums, k_t_power_of_two);
+                      bool k_t_power_of_two, const PairDetails* details) {
+  pair_lanes<Avx2>(d, begin, end, sums, k_t_power_of_two, details);
 }
 
 }  // namespace granflow

@@ -43,8 +43,8 @@ struct Avx512 {
 }  // namespace
 
 void pair_kernel_avx512(const PairKernelData& d, std::int64_t begin, std::int64_t end, LaneSums& sums,
-                       bool k_t_power_of_two) {
-  pair_lanes<Avx512>(d, begin, end, sums, k_t_power_of_two);
+                        bool k_t_power_of_two, const PairDetails* details) {
+  pair_lanes<Avx512>(d, begin, end, sums, k_t_power_of_two, details);
 }
 
 }  // namespace granflow

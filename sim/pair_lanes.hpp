@@ -47,12 +47,31 @@ inline void prefetch_pairs(const PairKernelData& d, std::int64_t ahead) {
   __builtin_prefetch(d.xi + ahead, 1);  // (read, then written)
 }
 
+// Pairs q ... q + W - 1's details (sampling steps): the scalar kernel's values, lane by lane
+// (zeros and kOpen where open; kRolling or kSliding where touching).
+template <class Ops, class V>
+inline void store_details(const PairDetails& out, std::int64_t q, LaneMask<V> touching, LaneMask<V> sliding, V f_n,
+                          V f_t, V u_t, V fx, V fy) {
+  const V zero{};
+  Ops::store(out.f_n + q, touching ? f_n : zero);
+  Ops::store(out.f_t + q, touching ? f_t : zero);
+  Ops::store(out.u_t + q, touching ? u_t : zero);
+  Ops::store(out.fx + q, fx);
+  Ops::store(out.fy + q, fy);
+  // ContactState kOpen 0, kRolling 1, kSliding 2 (a mask's lane is all ones where true).
+  const LaneMask<V> state = touching & (1 + (sliding & 1));
+  typedef unsigned char Bytes __attribute__((vector_size(Ops::W)));
+  const Bytes bytes = __builtin_convertvector(state, Bytes);
+  __builtin_memcpy(out.state + q, &bytes, sizeof bytes);
+}
+
 // kScaleByInverse: k_t is a power of two (DESIGN.md's k_t = k_n / 2 = 0.5), so that x / k_t and
 // x * (1 / k_t) are the same number, x scaled by a power of two and rounded once: the lanes
 // multiply (a vector division costs ~16 cycles of the divider on Skylake-SP, a multiplication
 // one). Otherwise they divide, as evaluate_contact does.
 template <class Ops, bool kScaleByInverse>
-inline void pair_lanes_for(const PairKernelData& d, std::int64_t begin, std::int64_t end, LaneSums& sums) {
+inline void pair_lanes_for(const PairKernelData& d, std::int64_t begin, std::int64_t end, LaneSums& sums,
+                           const PairDetails* details) {
   using V = typename Ops::V;
   using M = LaneMask<V>;
   constexpr int W = Ops::W;
@@ -85,6 +104,7 @@ inline void pair_lanes_for(const PairKernelData& d, std::int64_t begin, std::int
       if (!Ops::any(touching)) {  // all open
         Ops::store(d.xi + q, zero);
         store_pair_records<Ops>(d, pairs.record_i + lane, pairs.record_j + lane, zero, zero, zero, zero);
+        if (details) store_details<Ops>(*details, q, touching, touching, zero, zero, zero, zero, zero);
         continue;
       }
       const V dvx = Ops::gather(d.vx, jj) - Ops::gather(d.vx, ii);
@@ -104,12 +124,13 @@ inline void pair_lanes_for(const PairKernelData& d, std::int64_t begin, std::int
       const V f_n = d.k_n * overlap - g_n * u_n;
       V collisional = g_n * u_n * u_n;
       V f_t = zero, xi = zero, sliding_power = zero, spring_change = zero;
+      M sliding = touching & ~touching;  // (no lane)
       if (friction) {
         const V g_t = 0.5 * g_n;
         const V xi_trial = xi_before + u_t * d.dt;
         const V f_t_trial = -d.k_t * xi_trial - g_t * u_t;
         const V cap = d.mu_p * ((f_n < zero) ? zero : f_n);  // std::max(f_n, 0.0)
-        const M sliding = lane_abs(f_t_trial) > cap;
+        sliding = lane_abs(f_t_trial) > cap;
         const V f_t_slide = lane_copysign(cap, f_t_trial);
         const V xi_slide = kScaleByInverse ? -f_t_slide * inverse_k_t : -f_t_slide / d.k_t;
         f_t = sliding ? f_t_slide : f_t_trial;
@@ -119,9 +140,10 @@ inline void pair_lanes_for(const PairKernelData& d, std::int64_t begin, std::int
         collisional = sliding ? collisional : collisional + g_t * u_t * u_t;
       }
       Ops::store(d.xi + q, touching ? xi : zero);
-      store_pair_records<Ops>(d, pairs.record_i + lane, pairs.record_j + lane, touching ? f_n * nx + f_t * tx : zero,
-                              touching ? f_n * ny + f_t * ty : zero, touching ? -l_i * f_t : zero,
+      const V fx = touching ? f_n * nx + f_t * tx : zero, fy = touching ? f_n * ny + f_t * ty : zero;
+      store_pair_records<Ops>(d, pairs.record_i + lane, pairs.record_j + lane, fx, fy, touching ? -l_i * f_t : zero,
                               touching ? -l_j * f_t : zero);
+      if (details) store_details<Ops>(*details, q, touching, sliding, f_n, f_t, u_t, fx, fy);
       acc_collisional[b] += touching ? collisional : zero;
       acc_sliding[b] += touching ? sliding_power : zero;
       acc_spring[b] += touching ? spring_change : zero;
@@ -133,16 +155,16 @@ inline void pair_lanes_for(const PairKernelData& d, std::int64_t begin, std::int
     sums.sliding[l] += acc_sliding[l / W][l % W];
     sums.spring_change[l] += acc_spring[l / W][l % W];
   }
-  pair_kernel_scalar(d, p, end, sums, nullptr);  // the last pairs, fewer than 8
+  pair_kernel_scalar(d, p, end, sums, details);  // the last pairs, fewer than 8
 }
 
 template <class Ops>
 inline void pair_lanes(const PairKernelData& d, std::int64_t begin, std::int64_t end, LaneSums& sums,
-                       bool k_t_power_of_two) {
+                       bool k_t_power_of_two, const PairDetails* details) {
   if (k_t_power_of_two)
-    pair_lanes_for<Ops, true>(d, begin, end, sums);
+    pair_lanes_for<Ops, true>(d, begin, end, sums, details);
   else
-    pair_lanes_for<Ops, false>(d, begin, end, sums);
+    pair_lanes_for<Ops, false>(d, begin, end, sums, details);
 }
 
 }  // namespace

@@ -260,13 +260,14 @@ struct KernelRun {
   ForceWorkspace ws;
   ForceTotals totals;
 };
-KernelRun run_kernel(const SimState& s, const ContactLaw& law, PairKernelKind kind, int threads) {
+KernelRun run_kernel(const SimState& s, const ContactLaw& law, PairKernelKind kind, int threads,
+                     bool details = false) {
   KernelRun r{s, {}, {}};
   attach_workspace(r.state, law, r.ws);
   r.ws.kernel = kind;
   const int saved = omp_get_max_threads();
   omp_set_num_threads(threads);
-  r.totals = compute_forces(r.state, law, r.ws, false, 0.5 * law.dt);
+  r.totals = compute_forces(r.state, law, r.ws, details, 0.5 * law.dt);
   omp_set_num_threads(saved);
   return r;
 }
@@ -283,6 +284,13 @@ void expect_same_bits(const KernelRun& a, const KernelRun& b) {
   EXPECT_TRUE(same_bits(a.totals.dissipation_collisional, b.totals.dissipation_collisional));
   EXPECT_TRUE(same_bits(a.totals.dissipation_sliding, b.totals.dissipation_sliding));
   EXPECT_TRUE(same_bits(a.totals.sliding_spring_energy_change, b.totals.sliding_spring_energy_change));
+  // The per-pair details of a sampling step (none, in both, on other steps).
+  EXPECT_TRUE(same_bits(a.ws.pair_fn, b.ws.pair_fn));
+  EXPECT_TRUE(same_bits(a.ws.pair_ft, b.ws.pair_ft));
+  EXPECT_TRUE(same_bits(a.ws.pair_ut, b.ws.pair_ut));
+  EXPECT_TRUE(same_bits(a.ws.pair_fx, b.ws.pair_fx));
+  EXPECT_TRUE(same_bits(a.ws.pair_fy, b.ws.pair_fy));
+  EXPECT_TRUE(same_bits(a.ws.pair_state, b.ws.pair_state));
 }
 
 // Aligned blocks of 8 pairs none of which touch (the lanes' all-open path).
@@ -322,9 +330,9 @@ TEST(FastForces, TheRingOfRecordsGivesTheSameBitsForAnyTeamAndShares) {
     omp_set_num_threads(saved);
     return r;
   };
-  const KernelRun plain = run(0, {1}, false);
+  const KernelRun plain = run(0, {1}, false), plain_details = run(0, {1}, true);
   ASSERT_EQ(plain.ws.gather.ring, n);  // (3000 particles' records: under the size that rings)
-  for (const bool details : {false, true})  // (details: the scalar kernel, on sampling steps)
+  for (const bool details : {false, true})  // (details: sampling steps)
   for (const std::int64_t near_span : {64, 128})
     for (const std::vector<double>& shares :
          {std::vector<double>{1}, {0.5, 0.5}, {0.9, 0.1}, {0.05, 0.95}, {0.3, 0.3, 0.4}}) {
@@ -335,7 +343,7 @@ TEST(FastForces, TheRingOfRecordsGivesTheSameBitsForAnyTeamAndShares) {
       const auto far = std::count(r.ws.gather.far.begin(), r.ws.gather.far.end(), 1);
       EXPECT_GT(far, 0);
       EXPECT_LT(far, n - n / 4);  // and most or many in the ring
-      expect_same_bits(plain, r);
+      expect_same_bits(details ? plain_details : plain, r);
       EXPECT_EQ(r.state.grains.fx, plain.state.grains.fx);
     }
   // Every build of the pair kernel writes the ring's records (the AVX2 one runs where AVX-512 is
@@ -350,10 +358,10 @@ TEST(FastForces, TheRingOfRecordsGivesTheSameBitsForAnyTeamAndShares) {
 }
 
 TEST(PairKernel, EveryBuildGivesTheSameBitsAsTheScalarOne) {
-  // The lane builds (AVX2, AVX-512) against the scalar kernel: forces, torques, histories and the
-  // dissipation sums bitwise, on dense packings and on dilute ones with a wide skin (where whole
-  // blocks of 8 pairs are open), with and without friction, with pair counts that are not
-  // multiples of 8.
+  // The lane builds (AVX2, AVX-512) against the scalar kernel: forces, torques, histories, the
+  // dissipation sums and (sampling steps) the per-pair details bitwise, on dense packings and on
+  // dilute ones with a wide skin (where whole blocks of 8 pairs are open), with and without
+  // friction, with pair counts that are not multiples of 8.
   std::vector<PairKernelKind> lanes;
   for (PairKernelKind kind : {PairKernelKind::kAvx2, PairKernelKind::kAvx512}) {
     if (pair_kernel_available(kind)) lanes.push_back(kind);
@@ -371,6 +379,7 @@ TEST(PairKernel, EveryBuildGivesTheSameBitsAsTheScalarOne) {
           ContactLaw law = testing::law_for(mu_p, 0.1);
           law.k_t = k_t;
           const KernelRun scalar = run_kernel(s, law, PairKernelKind::kScalar, 1);
+          const KernelRun scalar_details = run_kernel(s, law, PairKernelKind::kScalar, 1, true);
           sliding_cases[k_t] += scalar.totals.dissipation_sliding != 0.0;
           cases += s.pairs.size() % 8 != 0;
           all_open_blocks += open_blocks(s);
@@ -383,6 +392,7 @@ TEST(PairKernel, EveryBuildGivesTheSameBitsAsTheScalarOne) {
               SCOPED_TRACE(fmt::format("{} kernel, {} threads, mu_p {}, k_t {}, fraction {}, {} grains",
                                        pair_kernel_name(kind), threads, mu_p, k_t, fraction, n));
               expect_same_bits(scalar, run_kernel(s, law, kind, threads));
+              expect_same_bits(scalar_details, run_kernel(s, law, kind, threads, true));
             }
         }
   // The cases are really there: pair counts not multiples of 8, whole blocks of open pairs,
