@@ -1,5 +1,6 @@
 // Google Benchmark programs for the engine's kernels: the contact law alone, the force loop,
-// the neighbour-list rebuild and a whole time step, on a sheared dense packing with walls.
+// the neighbour-list rebuild, a sample of the observables and a whole time step, on a sheared
+// dense packing with walls.
 //   build/bench/bench_kernels [--benchmark_filter=...]
 #include <benchmark/benchmark.h>
 #include <omp.h>
@@ -16,6 +17,7 @@
 #include "integrator.hpp"
 #include "neighbor_list.hpp"
 #include "protocol.hpp"
+#include "sampling.hpp"
 
 namespace granflow {
 namespace {
@@ -121,6 +123,20 @@ void NeighbourRebuild(benchmark::State& st) {
   st.SetItemsProcessed(st.iterations() * static_cast<std::int64_t>(s.particle_count()));
 }
 BENCHMARK(NeighbourRebuild)->Arg(1000)->Arg(3700);
+
+// One sample of the observables (every 5e-4 of strain: 74 steps at I = 1e-2), from a force pass
+// with the per-pair details; one thread, between two steps' parallel regions.
+void SampleObservables(benchmark::State& st) {
+  const Simulation& base = sheared(static_cast<int>(st.range(0)));
+  SimState s = base.state();
+  ForceWorkspace ws;
+  attach_workspace(s, base.law(), ws);
+  compute_forces(s, base.law(), ws, true);
+  std::vector<double> profile;
+  for (auto _ : st) benchmark::DoNotOptimize(sample_observables(s, ws, base.parameters(), profile));
+  st.SetItemsProcessed(st.iterations() * static_cast<std::int64_t>(s.particle_count()));
+}
+BENCHMARK(SampleObservables)->Arg(3700);
 
 void TimeStep(benchmark::State& st) {
   const Simulation& base = sheared(static_cast<int>(st.range(0)));
