@@ -265,6 +265,12 @@ KernelRun run_kernel(const SimState& s, const ContactLaw& law, PairKernelKind ki
   KernelRun r{s, {}, {}};
   attach_workspace(r.state, law, r.ws);
   r.ws.kernel = kind;
+  if (details) {  // a pair whose details the kernel forgets keeps a NaN and a state no pair has
+    const std::size_t m = s.pairs.size();
+    for (auto* v : {&r.ws.pair_fn, &r.ws.pair_ft, &r.ws.pair_ut, &r.ws.pair_fx, &r.ws.pair_fy})
+      v->assign(m, std::numeric_limits<double>::quiet_NaN());
+    r.ws.pair_state.assign(m, static_cast<ContactState>(0xFF));
+  }
   const int saved = omp_get_max_threads();
   omp_set_num_threads(threads);
   r.totals = compute_forces(r.state, law, r.ws, details, 0.5 * law.dt);
