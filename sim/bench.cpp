@@ -124,6 +124,7 @@ BenchResult run_bench(const BenchOptions& o) {
   p.seed = o.seed;
   p.pre_strain = o.prepare_strain;
   p.production_strain = 1e6;  // never finishes while timing
+  p.compress_trajectory = o.compress_trajectory ? 1 : 0;
   validate(p);
   Simulation prepared(p);
   while (prepared.state().protocol.stage != Stage::kProduction) prepared.step();
@@ -187,6 +188,10 @@ BenchResult run_bench(const BenchOptions& o) {
       r.storage_rounds.push_back(sr);
     }
     r.frames_per_round = frames;
+    std::uintmax_t bytes = 0;
+    for (const fs::directory_entry& e : fs::recursive_directory_iterator(dir / kSegmentDir))
+      if (e.is_regular_file()) bytes += e.file_size();
+    r.segment_bytes_per_round = static_cast<double>(bytes) / o.rounds;
   }
   if (o.alternate_threads.empty()) {
     r.seconds = timed([] {});
@@ -286,10 +291,11 @@ std::string storage_report(const BenchResult& r) {
   }
   return fmt::format(
              "storage_overhead_percent={:.2f} seconds_without={:.3f} seconds_with={:.3f} storage_blocking_percent={:.2f} "
-             "seconds_in_storage={:.3f} seconds_in_checkpoint={:.3f} frames_per_round={} rounds={}\n",
+             "seconds_in_storage={:.3f} seconds_in_checkpoint={:.3f} frames_per_round={} segment_bytes_per_round={:.0f} "
+             "rounds={}\n",
              100.0 * (least(with) - least(without)) / least(without), least(without), least(with),
              100.0 * least(in_storage) / least(without), least(in_storage), least(in_checkpoint), r.frames_per_round,
-             r.storage_rounds.size()) +
+             r.segment_bytes_per_round, r.storage_rounds.size()) +
          fmt::format("paired_overhead_percent_median={:.2f} paired_blocking_percent_median={:.2f}\n", median(overhead),
                      median(blocking)) +
          fmt::format("rounds_overhead_percent={:.2f} rounds_blocking_percent={:.2f} rounds_seconds_without={:.3f} "

@@ -22,6 +22,7 @@ struct BenchOptions {
   // Non-empty: time `steps` without output and `steps` writing frames and samples into a run
   // store in this (new) directory, then sealing and checkpointing it, alternately `rounds` times.
   std::string storage_dir;
+  bool compress_trajectory = false;  // with storage_dir: deflate the segments (as `sim run --compress-trajectory 1`)
   int rounds = 2;  // with storage_dir or alternate_threads
   // Non-empty: `rounds` rounds, each timing `steps` with each of these thread counts in turn, on
   // the same prepared system: a host whose speed drifts then slows every count alike.
@@ -73,6 +74,7 @@ struct BenchResult {
   // With storage_dir: every round in order, and the frames one output round writes.
   std::vector<StorageRound> storage_rounds;
   std::int64_t frames_per_round = 0;
+  double segment_bytes_per_round = 0;  // the sealed segments' files, over the rounds
   std::vector<ThreadRounds> alternation;  // with alternate_threads, in its order
   std::vector<SizeRounds> sizes;          // with alternate_tiles, in its order
 };

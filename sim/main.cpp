@@ -151,6 +151,9 @@ int cmd_bench(const std::vector<std::string>& args) {
       "also time the trajectory and checkpoint output into the new directory DIR: rounds of --steps without and "
       "with it, each round's two halves one after the other (44400 steps = the paper point's production of 0.3; "
       "an even --rounds balances which half runs first)")(
+      "compress-trajectory", po::value<int>()->default_value(0),
+      "with --storage: 1 = deflate the trajectory segments, as sim run --compress-trajectory 1 does (its cost "
+      "against the bytes it saves: segment_bytes_per_round)")(
       "rounds", po::value<int>(&o.rounds)->default_value(o.rounds),
       "with --storage, --alternate-threads or --alternate-tiles: rounds of each kind (>= 1)")(
       "alternate-threads", po::value<std::string>()->value_name("T1,T2,..."),
@@ -173,6 +176,11 @@ int cmd_bench(const std::vector<std::string>& args) {
   if (!(o.prepare_strain >= 0))
     throw InputError(fmt::format("--prepare-strain = {} is outside its valid range [0, inf)", o.prepare_strain));
   if (o.rounds < 1) throw InputError(fmt::format("--rounds = {} is outside its valid range [1, inf)", o.rounds));
+  if (const int compress = vm["compress-trajectory"].as<int>(); compress != 0 && compress != 1)
+    throw InputError(fmt::format("--compress-trajectory = {} is not 0 or 1", compress));
+  o.compress_trajectory = vm["compress-trajectory"].as<int>() == 1;
+  if (o.compress_trajectory && o.storage_dir.empty())
+    throw InputError("--compress-trajectory 1 compresses the output that --storage times: give --storage DIR too");
   if (vm.count("alternate-threads")) {
     o.alternate_threads = count_list("--alternate-threads", vm["alternate-threads"].as<std::string>(), "thread count",
                                      "thread counts", "1,2");

@@ -61,6 +61,7 @@ TEST(BenchSizes, ReportsEachSizeAndTheSpreadOfTheCostInN) {
 TEST(BenchStorage, ReportsLeastRoundsAndPairedMedians) {
   BenchResult r;
   r.frames_per_round = 600;
+  r.segment_bytes_per_round = 1.4e8;
   // Round 2 is slow (the host's phase) in both halves: the paired overhead does not see it. The
   // fastest round without output (3) and with it (1) are different rounds, and so are the least
   // times in the store (2) and in the checkpoint (4).
@@ -70,7 +71,7 @@ TEST(BenchStorage, ReportsLeastRoundsAndPairedMedians) {
   // fastest: 10.0 without, 10.6 with: 6 %; least time in the store 0.3 of 10.0: 3 %
   EXPECT_NE(report.find("storage_overhead_percent=6.00 seconds_without=10.000 seconds_with=10.600 "
                         "storage_blocking_percent=3.00 seconds_in_storage=0.300 seconds_in_checkpoint=0.020 "
-                        "frames_per_round=600 rounds=4\n"),
+                        "frames_per_round=600 segment_bytes_per_round=140000000 rounds=4\n"),
             std::string::npos)
       << report;
   // paired: 1.923, 4, 7, 0.926 %: median (1.923 + 4) / 2 = 2.96 %; blocked 2.885, 3, 5, 3.241 %:

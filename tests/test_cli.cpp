@@ -456,6 +456,8 @@ TEST_F(CliTest, BenchRejectsBadValues) {
                   {"--alternate-tiles and --alternate-threads"});
   expect_rejected({"bench", "--alternate-tiles", "1,4", "--storage", out_dir()}, {"--alternate-tiles and --storage"});
   expect_rejected({"bench", "--alternate-tiles", "1,4", "--tile", "2"}, {"leave out --tile"});
+  expect_rejected({"bench", "--compress-trajectory", "1"}, {"--compress-trajectory 1", "give --storage DIR"});
+  expect_rejected({"bench", "--compress-trajectory", "2", "--storage", out_dir()}, {"--compress-trajectory = 2", "0 or 1"});
 }
 
 // The line of `out` that begins with `prefix`, or "" (no std::regex: GCC 12's <regex> warns at -O1).
@@ -543,6 +545,22 @@ TEST_F(CliTest, BenchTimesTheOutputInPairedRounds) {
   }
   EXPECT_FALSE(fs::is_empty(store / "checkpoints"));
   EXPECT_FALSE(fs::is_empty(store / "segments"));
+
+  // `--compress-trajectory 1`: the same output, deflated: fewer bytes in the segments.
+  const auto segment_bytes = [](const std::string& line) {
+    const std::string field = " segment_bytes_per_round=";
+    const std::size_t at = line.find(field);
+    return at == std::string::npos ? -1.0 : std::stod(line.substr(at + field.size()));
+  };
+  const Result deflated = run_sim({"bench", "--grains", "50", "--delta", "1e-2", "--steps", "300", "--prepare-strain",
+                                   "0", "--threads", "1", "--storage", (work() / "deflated").string(), "--rounds", "2",
+                                   "--compress-trajectory", "1"},
+                                  work(), capture());
+  ASSERT_TRUE(deflated.exited && deflated.status == 0) << deflated.err;
+  const double plain_bytes = segment_bytes(least), deflated_bytes =
+      segment_bytes(line_starting(deflated.out, "storage_overhead_percent="));
+  EXPECT_GT(deflated_bytes, 0.0) << deflated.out;
+  EXPECT_LT(deflated_bytes, plain_bytes) << least << "\n" << deflated.out;
 }
 
 TEST_F(CliTest, HelpSucceedsAndTouchesNothing) {
