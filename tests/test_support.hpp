@@ -19,10 +19,11 @@ struct GrainSpec {
   double x, y, vx, vy, w, radius;
 };
 
-// Bit for bit (memcmp: +0 and -0 differ, and equal NaNs agree).
+// Bit for bit (memcmp: +0 and -0 differ, and equal NaNs agree; no memcmp of empty vectors, whose
+// data() may be null).
 template <class T, class A>
 bool same_bits(const std::vector<T, A>& a, const std::vector<T, A>& b) {
-  return a.size() == b.size() && std::memcmp(a.data(), b.data(), a.size() * sizeof(T)) == 0;
+  return a.size() == b.size() && (a.empty() || std::memcmp(a.data(), b.data(), a.size() * sizeof(T)) == 0);
 }
 inline bool same_bits(double a, double b) { return std::memcmp(&a, &b, sizeof a) == 0; }
 
