@@ -256,17 +256,11 @@ void PairGather::build(const PairList& pairs, std::size_t n, std::vector<std::in
   const std::int64_t blocks = (nn + kBlock - 1) / kBlock;
   block_first_pair.assign(blocks, std::numeric_limits<std::int64_t>::max());
   block_end_pair.assign(blocks, 0);
-  for (std::size_t k = 0; k < n; ++k) {
-    std::int64_t& first = block_first_pair[k / kBlock];
-    std::int64_t& end = block_end_pair[k / kBlock];
-    if (index.first_begin[k] < index.first_begin[k + 1]) {  // its pairs as i: a range
-      first = std::min(first, index.first_begin[k]);
-      end = std::max(end, index.first_begin[k + 1]);
-    }
-    if (index.second_begin[k] < index.second_begin[k + 1]) {  // as j: ascending
-      first = std::min(first, index.second_pairs[index.second_begin[k]]);
-      end = std::max(end, index.second_pairs[index.second_begin[k + 1] - 1] + 1);
-    }
+  for (std::int64_t k = 0; k < nn; ++k) {
+    const auto [first, end] = pairs_of_particle(index, k);
+    if (first == end) continue;  // (no pairs)
+    block_first_pair[k / kBlock] = std::min(block_first_pair[k / kBlock], first);
+    block_end_pair[k / kBlock] = std::max(block_end_pair[k / kBlock], end);
   }
   area_records = (overflow_at + overflow_records + 1) / 2 * 2;
   areas.assign(0, 0.0);

@@ -28,6 +28,16 @@
 namespace granflow {
 namespace {
 
+// Free grains with their pair list (skin in D) and random history springs.
+SimState listed_with_histories(const std::vector<testing::GrainSpec>& specs, double lx, double skin,
+                               std::mt19937_64& rng) {
+  SimState s = testing::free_grains(specs, lx);
+  rebuild_pairs(s.grains, s.bulk_count, lx, skin, s.pairs);
+  std::uniform_real_distribution<double> uxi(-2e-3, 2e-3);
+  for (auto& xi : s.pairs.xi) xi = uxi(rng);
+  return s;
+}
+
 // Grains at random positions at packing fraction ~0.9 (many overlaps), random velocities and
 // spins, random history springs.
 SimState dense_packing(int n, unsigned seed, double packing_fraction = 0.9, double skin = 0.3) {
@@ -36,11 +46,7 @@ SimState dense_packing(int n, unsigned seed, double packing_fraction = 0.9, doub
   std::uniform_real_distribution<double> ux(0, lx), uv(-0.05, 0.05);
   std::vector<testing::GrainSpec> specs;
   for (int k = 0; k < n; ++k) specs.push_back({ux(rng), ux(rng), uv(rng), uv(rng), uv(rng), 0.5 * kDiameters[k % 4]});
-  SimState s = testing::free_grains(specs, lx);
-  rebuild_pairs(s.grains, s.bulk_count, lx, skin, s.pairs);
-  std::uniform_real_distribution<double> uxi(-2e-3, 2e-3);
-  for (auto& xi : s.pairs.xi) xi = uxi(rng);
-  return s;
+  return listed_with_histories(specs, lx, skin, rng);
 }
 
 // The same, numbered along rows of unit height (as preparation numbers grains): most pairs then
@@ -55,12 +61,8 @@ SimState row_ordered_packing(int n, unsigned seed) {
   });
   std::vector<testing::GrainSpec> specs;
   for (int k : order) specs.push_back({g.x[k], g.y[k], g.vx[k], g.vy[k], g.w[k], g.radius[k]});
-  SimState s = testing::free_grains(specs, random.lx);
-  rebuild_pairs(s.grains, s.bulk_count, s.lx, 0.3, s.pairs);
   std::mt19937_64 rng(seed);
-  std::uniform_real_distribution<double> uxi(-2e-3, 2e-3);
-  for (auto& xi : s.pairs.xi) xi = uxi(rng);
-  return s;
+  return listed_with_histories(specs, random.lx, 0.3, rng);
 }
 
 void expect_matches_reference(SimState s, const ContactLaw& law, int threads) {
@@ -260,11 +262,15 @@ struct KernelRun {
   ForceWorkspace ws;
   ForceTotals totals;
 };
+// With details (a sampling step), the gather's near span (0: its own choice), and the threads'
+// shares (empty: the balance's own; else one per thread).
 KernelRun run_kernel(const SimState& s, const ContactLaw& law, PairKernelKind kind, int threads,
-                     bool details = false) {
+                     bool details = false, std::int64_t near_span = 0, const std::vector<double>& shares = {}) {
   KernelRun r{s, {}, {}};
+  r.ws.near_span = near_span;
   attach_workspace(r.state, law, r.ws);
   r.ws.kernel = kind;
+  if (!shares.empty()) r.ws.balance.assign(shares);
   if (details) {  // a pair whose details the kernel forgets keeps a NaN and a state no pair has
     const std::size_t m = s.pairs.size();
     for (auto* v : {&r.ws.pair_fn, &r.ws.pair_ft, &r.ws.pair_ut, &r.ws.pair_fx, &r.ws.pair_fy})
@@ -325,16 +331,7 @@ TEST(FastForces, TheRingOfRecordsGivesTheSameBitsForAnyTeamAndShares) {
   const ContactLaw law = testing::law_for(0.3, 0.1);
   const auto run = [&](std::int64_t near_span, const std::vector<double>& shares, bool details,
                        PairKernelKind kind = best_pair_kernel()) {
-    KernelRun r{s, {}, {}};
-    r.ws.near_span = near_span;
-    attach_workspace(r.state, law, r.ws);
-    r.ws.kernel = kind;
-    r.ws.balance.assign(shares);
-    const int saved = omp_get_max_threads();
-    omp_set_num_threads(static_cast<int>(shares.size()));
-    r.totals = compute_forces(r.state, law, r.ws, details, 0.5 * law.dt);
-    omp_set_num_threads(saved);
-    return r;
+    return run_kernel(s, law, kind, static_cast<int>(shares.size()), details, near_span, shares);
   };
   const KernelRun plain = run(0, {1}, false), plain_details = run(0, {1}, true);
   ASSERT_EQ(plain.ws.gather.ring, n);  // (3000 particles' records: under the size that rings)
