@@ -317,6 +317,7 @@ ForcePass::ForcePass(SimState& s, const ContactLaw& law, ForceWorkspace& ws, boo
   pair_details_ = PairDetails{ws.pair_fn.data(), ws.pair_ft.data(), ws.pair_ut.data(), ws.pair_fx.data(),
                               ws.pair_fy.data(), reinterpret_cast<unsigned char*>(ws.pair_state.data())};
   ws.balance.prepare(team_size());
+  ws.barrier.reset(team_size());
 }
 
 void ForcePass::run_in_team(int t, int threads) {
@@ -397,7 +398,7 @@ void ForcePass::run_in_team(int t, int threads) {
   }
   settle_ready(pairs_end);  // (ringed: all of the window, every block's last pair of this thread has run)
   const auto pairs_done = std::chrono::steady_clock::now();
-#pragma omp barrier
+  step_barrier(ws, threads);
   // This thread's particles' blocks that share a pair with another thread's range (its edges,
   // the walls' grains), now that every thread has run its pairs (and handed its records over).
   const auto gather_started = std::chrono::steady_clock::now();

@@ -10,6 +10,7 @@
 #include "neighbor_list.hpp"
 #include "pair_kernel.hpp"
 #include "state.hpp"
+#include "team_barrier.hpp"
 #include "thread_balance.hpp"
 
 namespace granflow {
@@ -92,7 +93,18 @@ struct ForceWorkspace {
   std::int64_t near_span = 0;
   // Each thread's share of the force loop and the kick-drift (timing only, never a result).
   ThreadBalance balance;
+  TeamBarrier barrier;  // the step's barriers (step_barrier), set for the team by ForcePass
 };
+
+// A barrier of the step's parallel region: ws.barrier if ForcePass set it for a team of this
+// size, else OpenMP's (every thread of the team takes the same branch).
+inline void step_barrier(ForceWorkspace& ws, int threads) {
+  if (ws.barrier.threads() == threads) {
+    ws.barrier.wait();
+    return;
+  }
+#pragma omp barrier
+}
 
 // Re-derives the workspace from the state (after a load, a rebuild, or a change of masses).
 void attach_workspace(const SimState& s, const ContactLaw& law, ForceWorkspace& ws);

@@ -53,20 +53,22 @@ bool finish_far_grains(Grains& g, const PairList& pairs, std::int64_t begin, std
   return moved;
 }
 
-// The walls' first half-kick and drift (y under the bulk's force, the imposed force and damping;
-// x at the imposed velocity), their grains placed, and their skin check: true if one moved too far.
-bool drift_walls(SimState& s, const double* x_at_build, const double* y_at_build, double dt, double half,
-                 double limit2) {
-  for (Wall& wall : s.walls) {
-    wall.vy += (wall.force_y + wall.force_ext_y + wall.damping_force_y) / wall.mass * half;
-    wall.y += wall.vy * dt;
-    wall.x_shift += wall.vx * dt;
-    std::int32_t image = 0;
-    wrap_x(wall.x_shift, image, s.lx);
-  }
-  place_wall_grains(s);
+// Wall w's first half-kick and drift (y under the bulk's force, the imposed force and damping;
+// x at the imposed velocity), its grains placed, and their skin check: true if one moved too far.
+// One wall per thread where there are two (each wall's grains are read by the pairs of the
+// thread whose bulk grains are beside it: the bottom wall's by the first, the top's by the last).
+bool drift_wall(SimState& s, int w, const double* x_at_build, const double* y_at_build, double dt, double half,
+                double limit2) {
+  Wall& wall = s.walls[w];
+  wall.vy += (wall.force_y + wall.force_ext_y + wall.damping_force_y) / wall.mass * half;
+  wall.y += wall.vy * dt;
+  wall.x_shift += wall.vx * dt;
+  std::int32_t image = 0;
+  wrap_x(wall.x_shift, image, s.lx);
+  place_wall_grains(s, w);
   const Grains& g = s.grains;
-  for (std::size_t k = static_cast<std::size_t>(s.bulk_count); k < g.size(); ++k) {
+  const std::int64_t first = s.bulk_count + static_cast<std::int64_t>(w) * s.wall_count;
+  for (std::int64_t k = first; k < first + s.wall_count; ++k) {
     const double dx = minimum_image(g.x[k] - x_at_build[k], s.lx), dy = g.y[k] - y_at_build[k];
     if (!(dx * dx + dy * dy <= limit2)) return true;
   }
@@ -75,24 +77,26 @@ bool drift_walls(SimState& s, const double* x_at_build, const double* y_at_build
 
 }  // namespace
 
-void place_wall_grains(SimState& s) {
+void place_wall_grains(SimState& s, int w) {
   Grains& g = s.grains;
-  for (int w = 0; w < 2; ++w) {
-    const Wall& wall = s.walls[w];
-    const std::int64_t first = s.bulk_count + static_cast<std::int64_t>(w) * s.wall_count;
-    for (std::int64_t q = 0; q < s.wall_count; ++q) {
-      const std::size_t k = static_cast<std::size_t>(first + q);
-      const std::size_t o = static_cast<std::size_t>(w * s.wall_count + q);
-      double x = s.wall_dx[o] + wall.x_shift;
-      std::int32_t image = 0;
-      wrap_x(x, image, s.lx);
-      g.x[k] = x;
-      g.y[k] = wall.y + s.wall_dy[o];
-      g.vx[k] = wall.vx;
-      g.vy[k] = wall.vy;
-      g.w[k] = 0.0;
-    }
+  const Wall& wall = s.walls[w];
+  const std::int64_t first = s.bulk_count + static_cast<std::int64_t>(w) * s.wall_count;
+  for (std::int64_t q = 0; q < s.wall_count; ++q) {
+    const std::size_t k = static_cast<std::size_t>(first + q);
+    const std::size_t o = static_cast<std::size_t>(w * s.wall_count + q);
+    double x = s.wall_dx[o] + wall.x_shift;
+    std::int32_t image = 0;
+    wrap_x(x, image, s.lx);
+    g.x[k] = x;
+    g.y[k] = wall.y + s.wall_dy[o];
+    g.vx[k] = wall.vx;
+    g.vy[k] = wall.vy;
+    g.w[k] = 0.0;
   }
+}
+
+void place_wall_grains(SimState& s) {
+  for (int w = 0; w < 2; ++w) place_wall_grains(s, w);
 }
 
 void initialize_forces(SimState& s, const ContactLaw& law, ForceWorkspace& ws, double skin) {
@@ -130,14 +134,15 @@ StepResult advance(SimState& s, const ContactLaw& law, ForceWorkspace& ws, doubl
                                  begin, end, dt, half, lx, limit2);
     bool moved = (flags & 1) != 0;
     if ((flags & 2) && finish_far_grains(g, s.pairs, begin, end, lx, limit2)) moved = true;
-    if (t == 0 && drift_walls(s, x_at_build, y_at_build, dt, half, limit2)) moved = true;
+    if (t == 0 && drift_wall(s, 0, x_at_build, y_at_build, dt, half, limit2)) moved = true;
+    if (t == threads - 1 && drift_wall(s, 1, x_at_build, y_at_build, dt, half, limit2)) moved = true;
     const std::chrono::duration<double> busy = std::chrono::steady_clock::now() - started;
     ws.balance.record(t, busy.count());
     if (moved) {
 #pragma omp atomic write
       moved_too_far = 1;
     }
-#pragma omp barrier
+    step_barrier(ws, threads);
     int rebuild = 0;
 #pragma omp atomic read
     rebuild = moved_too_far;
@@ -160,9 +165,14 @@ StepResult advance(SimState& s, const ContactLaw& law, ForceWorkspace& ws, doubl
     result.external_power += wall.force_ext_y * wall.vy - wall.force_x * wall.vx;
   }
 
-  // Second half-kick of the walls (the bulk grains had theirs in compute_forces).
+  // Second half-kick of the walls (the bulk grains had theirs in compute_forces), and their grains'
+  // velocities (their places are the drift's: x_shift and y have not changed since).
   for (Wall& wall : s.walls) wall.vy += (wall.force_y + wall.force_ext_y + wall.damping_force_y) / wall.mass * half;
-  place_wall_grains(s);
+  for (int w = 0; w < 2; ++w) {
+    const std::int64_t first = s.bulk_count + static_cast<std::int64_t>(w) * s.wall_count;
+    std::fill(g.vx.begin() + first, g.vx.begin() + first + s.wall_count, s.walls[w].vx);
+    std::fill(g.vy.begin() + first, g.vy.begin() + first + s.wall_count, s.walls[w].vy);
+  }
   ++s.protocol.step;
   return result;
 }

@@ -16,6 +16,7 @@ struct StepResult {
 
 // Moves the wall grains with their walls (positions and velocities).
 void place_wall_grains(SimState& s);
+void place_wall_grains(SimState& s, int wall);  // one wall's grains
 
 // Builds the pair list and evaluates forces for a freshly prepared state.
 void initialize_forces(SimState& s, const ContactLaw& law, ForceWorkspace& ws, double skin);

@@ -15,6 +15,7 @@ add_executable(granflow_tests
   test_campaign.cpp
   test_serial_worker.cpp
   test_thread_balance.cpp
+  test_team_barrier.cpp
   test_bench.cpp
   test_trajectory_store.cpp)
 target_link_libraries(granflow_tests PRIVATE granflow_sim GTest::gtest_main)
