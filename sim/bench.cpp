@@ -13,6 +13,7 @@
 #include "pair_kernel.hpp"
 #include "protocol.hpp"
 #include "run_store.hpp"
+#include "thread_round_trip.hpp"
 
 namespace granflow {
 
@@ -202,12 +203,14 @@ BenchResult run_bench(const BenchOptions& o) {
     for (int threads : o.alternate_threads) r.alternation.push_back(ThreadRounds{threads, {}});
     // Odd rounds run the counts backwards, so that no count always follows the same one (a
     // change of count resets the threads' shares, thread_balance.hpp).
-    for (int round = 0; round < o.rounds; ++round)
+    for (int round = 0; round < o.rounds; ++round) {
+      r.round_trip_ns.push_back(thread_round_trip_ns());
       for (std::size_t k = 0; k < r.alternation.size(); ++k) {
         ThreadRounds& t = r.alternation[round % 2 == 0 ? k : r.alternation.size() - 1 - k];
         omp_set_num_threads(t.threads);
         t.ns_per_particle_step.push_back(ns_per_particle_step(sim, o.steps, timed([] {})));
       }
+    }
     omp_set_num_threads(saved);
   }
   r.threads = omp_get_max_threads();
@@ -246,6 +249,9 @@ std::string alternation_report(const BenchResult& r) {
     out += fmt::format("speedup threads={}->{} of_minima={:.2f} median_of_rounds={:.2f}\n", first.threads, t.threads,
                        of_minima, median(ratios));
   }
+  if (!r.round_trip_ns.empty())
+    out += fmt::format("thread_round_trip_ns_median={:.1f} rounds={:.1f}\n", median(r.round_trip_ns),
+                       fmt::join(r.round_trip_ns, ","));
   return out;
 }
 

@@ -76,6 +76,8 @@ struct BenchResult {
   std::int64_t frames_per_round = 0;
   double segment_bytes_per_round = 0;  // the sealed segments' files, over the rounds
   std::vector<ThreadRounds> alternation;  // with alternate_threads, in its order
+  // With alternate_threads: the threads' round trip (thread_round_trip.hpp) before each round, ns.
+  std::vector<double> round_trip_ns;
   std::vector<SizeRounds> sizes;          // with alternate_tiles, in its order
 };
 
@@ -87,7 +89,8 @@ BenchResult run_bench(const BenchOptions& o);
 
 // The alternation's report, one line per thread count (fastest and median round, every round)
 // and, for each count after the first, its speed-up over the first: of the fastest rounds, and
-// the median over rounds of the ratio within each round (the two timed a few seconds apart).
+// the median over rounds of the ratio within each round (the two timed a few seconds apart);
+// then, if measured, the threads' round trip before each round and its median.
 std::string alternation_report(const BenchResult& r);
 
 // The alternation of sizes' report: one line per size (its particles, memory, fastest and median

@@ -4,7 +4,11 @@
 // sizes: per size its fastest and median round, and the spread of the cost in N.
 #include <gtest/gtest.h>
 
+#include <chrono>
+#include <cmath>
+
 #include "bench.hpp"
+#include "thread_round_trip.hpp"
 
 namespace granflow {
 
@@ -21,6 +25,21 @@ TEST(BenchAlternation, ReportsMinimaMediansAndPairedSpeedUps) {
       << report;
   // of the minima 40 / 20; per round 2.0, 2.0, 1.5: median 2.0
   EXPECT_NE(report.find("speedup threads=1->2 of_minima=2.00 median_of_rounds=2.00\n"), std::string::npos) << report;
+  EXPECT_EQ(report.find("thread_round_trip"), std::string::npos) << report;  // (not measured)
+  r.round_trip_ns = {103.0, 421.5, 110.0};
+  EXPECT_NE(alternation_report(r).find("thread_round_trip_ns_median=110.0 rounds=103.0,421.5,110.0\n"), std::string::npos)
+      << alternation_report(r);
+}
+
+TEST(BenchAlternation, TheThreadsRoundTripIsMeasured) {
+  // Two threads hand a token back and forth: a time per round trip that is positive and finite,
+  // and within the time allowed (here 0.5 s however slow the hand-over on a loaded machine).
+  const auto started = std::chrono::steady_clock::now();
+  const double ns = thread_round_trip_ns(2000, 0.5);
+  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
+  EXPECT_GT(ns, 0.0);
+  EXPECT_TRUE(std::isfinite(ns));
+  EXPECT_LT(seconds, 5.0);
 }
 
 TEST(BenchAlternation, EvenRoundCountsTakeTheMiddlePairsMean) {

@@ -487,6 +487,9 @@ TEST_F(CliTest, BenchAlternatesThreadCounts) {
   }
   const std::string speedup = line("speedup threads=1->2 of_minima=");
   EXPECT_NE(speedup.find(" median_of_rounds="), std::string::npos) << r.out;
+  const std::string round_trip = line("thread_round_trip_ns_median=");  // one before each round
+  ASSERT_FALSE(round_trip.empty()) << r.out;
+  EXPECT_EQ(std::count(round_trip.begin(), round_trip.end(), ','), 2) << round_trip;
 }
 
 TEST_F(CliTest, BenchAlternatesSizes) {
