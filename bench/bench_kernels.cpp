@@ -124,6 +124,17 @@ void NeighbourRebuild(benchmark::State& st) {
 }
 BENCHMARK(NeighbourRebuild)->Arg(1000)->Arg(3700);
 
+// What a list rebuild costs besides the list: the gather's places and the pairs' constants
+// (attach_workspace, one thread, between the rebuild and the forces).
+void AttachWorkspace(benchmark::State& st) {
+  const Simulation& base = sheared(static_cast<int>(st.range(0)));
+  SimState s = base.state();
+  ForceWorkspace ws;
+  for (auto _ : st) attach_workspace(s, base.law(), ws);
+  st.SetItemsProcessed(st.iterations() * static_cast<std::int64_t>(s.particle_count()));
+}
+BENCHMARK(AttachWorkspace)->Arg(3700);
+
 // One sample of the observables (every 5e-4 of strain: 74 steps at I = 1e-2), from a force pass
 // with the per-pair details; one thread, between two steps' parallel regions.
 void SampleObservables(benchmark::State& st) {

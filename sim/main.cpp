@@ -2,6 +2,9 @@
 #include <fmt/format.h>
 
 #include <boost/program_options.hpp>
+#ifdef __GLIBC__
+#include <malloc.h>
+#endif
 #include <charconv>
 #include <filesystem>
 #include <iostream>
@@ -250,9 +253,23 @@ int cmd_campaign(const std::vector<std::string>& args) {
   return campaign::execute_campaign(o);
 }
 
+// Freed memory stays in the process. Each list rebuild frees and allocates ~1 MB of vectors (the
+// pair list, its index, the gather's places), and glibc returned the heap's top to the system
+// and faulted it in again: attach_workspace took 561 us in a run against 122 us on its own
+// (bench_kernels AttachWorkspace), 248 us with these settings, and two-thread steps ~2-4 %
+// longer (docs/PERFORMANCE.md, session 14). A run's memory is its peak either way.
+void keep_freed_memory() {
+#ifdef __GLIBC__
+  mallopt(M_TRIM_THRESHOLD, 1 << 30);    // never trim the heap's top
+  mallopt(M_TOP_PAD, 64 << 20);          // grow the heap 64 MiB at a time
+  mallopt(M_MMAP_THRESHOLD, 32 << 20);   // blocks up to 32 MiB from the heap (glibc's most), not mmap
+#endif
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
+  keep_freed_memory();
   std::vector<std::string> args(argv + 1, argv + argc);
   if (args.empty() || args[0] == "help" || args[0] == "--help" || args[0] == "-h") {
     (args.empty() ? std::cerr : std::cout) << kUsage;
