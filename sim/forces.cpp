@@ -442,11 +442,7 @@ ForceTotals ForcePass::finish() {
 
 ForceTotals compute_forces(SimState& s, const ContactLaw& law, ForceWorkspace& ws, bool details, double kick_time) {
   ForcePass pass(s, law, ws, details, kick_time);
-#pragma omp parallel
-  {
-    const auto [t, threads] = team_position();
-    pass.run_in_team(t, threads);
-  }
+  run_in_parallel([&](int t, int threads) { pass.run_in_team(t, threads); });
   return pass.finish();
 }
 

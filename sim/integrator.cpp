@@ -124,9 +124,7 @@ StepResult advance(SimState& s, const ContactLaw& law, ForceWorkspace& ws, doubl
   // nothing of the bulk's); after a barrier, if nothing moved too far, the forces.
   ForcePass pass(s, law, ws, details, half);  // the forces' set-up, with the bulk grains' second half-kick
   int moved_too_far = 0;
-#pragma omp parallel
-  {
-    const auto [t, threads] = team_position();
+  run_in_parallel([&](int t, int threads) {
     const auto started = std::chrono::steady_clock::now();
     const auto [begin, end] = ws.balance.range(t, threads, nb, kDriftAlign);
     const int flags = kick_drift(g.x.data(), g.y.data(), g.vx.data(), g.vy.data(), g.w.data(), g.image.data(),
@@ -147,7 +145,7 @@ StepResult advance(SimState& s, const ContactLaw& law, ForceWorkspace& ws, doubl
 #pragma omp atomic read
     rebuild = moved_too_far;
     if (!rebuild) pass.run_in_team(t, threads);  // the same branch in every thread: read after the barrier
-  }
+  });
 
   if (moved_too_far) {
     rebuild_pairs(g, s.bulk_count, lx, skin, s.pairs);
