@@ -29,8 +29,9 @@ inline int team_size() {
 
 // Runs body(t, threads) on every thread of a parallel region of team_size() threads, or on this
 // thread alone, without a region, where that team would be one thread: libgomp's region costs
-// ~1.2 us even then (its end makes a futex_wake system call; 1.7 % of a one-thread step at 3820
-// particles, docs/PERFORMANCE.md, session 14). Barriers inside body are OpenMP's or bind to it.
+// ~1.2 us even then (its end makes a futex_wake system call), and one-thread steps at 3820
+// particles ran ~5 % faster without it (docs/PERFORMANCE.md, session 14). Barriers inside body
+// are OpenMP's or bind to it.
 template <class Body>
 void run_in_parallel(Body&& body) {
 #ifdef _OPENMP

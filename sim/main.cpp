@@ -256,8 +256,9 @@ int cmd_campaign(const std::vector<std::string>& args) {
 // Freed memory stays in the process. Each list rebuild frees and allocates ~1 MB of vectors (the
 // pair list, its index, the gather's places), and glibc returned the heap's top to the system
 // and faulted it in again: attach_workspace took 561 us in a run against 122 us on its own
-// (bench_kernels AttachWorkspace), 248 us with these settings, and two-thread steps ~2-4 %
-// longer (docs/PERFORMANCE.md, session 14). A run's memory is its peak either way.
+// (bench_kernels AttachWorkspace), 248 us with these settings, and two-thread steps 2-5 %
+// longer (docs/PERFORMANCE.md, session 14). A run then keeps its peak memory, which after the
+// preparation hardly changes.
 void keep_freed_memory() {
 #ifdef __GLIBC__
   mallopt(M_TRIM_THRESHOLD, 1 << 30);    // never trim the heap's top
