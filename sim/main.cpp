@@ -161,7 +161,8 @@ int cmd_bench(const std::vector<std::string>& args) {
       "with --storage, --alternate-threads or --alternate-tiles: rounds of each kind (>= 1)")(
       "alternate-threads", po::value<std::string>()->value_name("T1,T2,..."),
       "time --steps with each of these thread counts in turn, --rounds times, on one prepared system (their "
-      "speed-ups from the same rounds, unlike separate runs on a machine whose speed drifts)")(
+      "speed-ups from the same rounds, unlike separate runs on a machine whose speed drifts); before each round, "
+      "the round trip of a cache line between two threads (thread_round_trip_ns)")(
       "alternate-tiles", po::value<std::string>()->value_name("K1,K2,..."),
       "build each of these numbers of copies of the prepared system side by side (K N grains), then time them in "
       "turn, --rounds times, each over the same particle-steps (the largest --steps steps): the cost in N from "

@@ -4,9 +4,9 @@
 //
 // Why `sim bench` measures it: the two threads of a step share data at every barrier and at the
 // edges of their ranges, and on the 2-core AMD EPYC VM of session 14 the round trip moved between
-// 0.10 and 0.44 us from one minute to the next (where the host placed the two vCPUs), and the
-// 1 -> 2 thread speed-up with it, between 1.4x and 2.0x (docs/PERFORMANCE.md). Printed beside the
-// timings, it tells which of those machines a figure was measured on.
+// 0.10 and 0.87 us within minutes (where the host placed the two vCPUs), and the 1 -> 2 thread
+// speed-up with it, between 1.3x and 2.0x (docs/PERFORMANCE.md). Printed beside the timings, it
+// tells which of those machines a figure was measured on.
 #include <cstdint>
 
 namespace granflow {
