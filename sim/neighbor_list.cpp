@@ -7,6 +7,7 @@
 #include <stdexcept>
 
 #include "error.hpp"
+#include "openmp_team.hpp"
 #include "periodic.hpp"
 
 namespace granflow {
@@ -104,13 +105,25 @@ void rebuild_pairs(const Grains& g, std::int32_t bulk_count, double lx, double s
   PairIndex old_index;
   old_index.build(pairs, n);
 
+  // One cell search: each thread lists the neighbours of its own range of i (in order), then,
+  // once the counts are summed, copies them to their places (the search ran twice, to count and
+  // to fill, before session 14: docs/PERFORMANCE.md).
+  const int team = team_size();
+  std::vector<std::vector<std::int32_t>> found(static_cast<std::size_t>(team));
+  std::vector<std::pair<std::int64_t, std::int64_t>> range_of(static_cast<std::size_t>(team), {0, 0});
   std::vector<std::int64_t> count(n + 1, 0);
-#pragma omp parallel for schedule(static)
-  for (std::int64_t i = 0; i < static_cast<std::int64_t>(n); ++i) {
-    std::int64_t c = 0;
-    for_each_neighbour(grid, g, bulk_count, lx, skin, static_cast<std::int32_t>(i), [&](std::int32_t) { ++c; });
-    count[i + 1] = c;
-  }
+  const auto nn = static_cast<std::int64_t>(n);
+  run_in_parallel([&](int t, int threads) {
+    const std::int64_t begin = nn * t / threads, end = nn * (t + 1) / threads;
+    range_of[static_cast<std::size_t>(t)] = {begin, end};
+    std::vector<std::int32_t>& mine = found[static_cast<std::size_t>(t)];
+    for (std::int64_t i = begin; i < end; ++i) {
+      const std::size_t before = mine.size();
+      for_each_neighbour(grid, g, bulk_count, lx, skin, static_cast<std::int32_t>(i),
+                         [&](std::int32_t j) { mine.push_back(j); });
+      count[i + 1] = static_cast<std::int64_t>(mine.size() - before);
+    }
+  });
   for (std::size_t i = 0; i < n; ++i) count[i + 1] += count[i];
   const std::int64_t total = count[n];
 
@@ -118,23 +131,25 @@ void rebuild_pairs(const Grains& g, std::int32_t bulk_count, double lx, double s
   next.i.resize(total);
   next.j.resize(total);
   next.xi.assign(total, 0.0);
-#pragma omp parallel for schedule(static)
-  for (std::int64_t i = 0; i < static_cast<std::int64_t>(n); ++i) {
-    std::int64_t at = count[i];
-    for_each_neighbour(grid, g, bulk_count, lx, skin, static_cast<std::int32_t>(i), [&](std::int32_t j) {
-      next.i[at] = static_cast<std::int32_t>(i);
-      next.j[at] = j;
-      ++at;
-    });
-    std::sort(next.j.begin() + count[i], next.j.begin() + count[i + 1]);
-    // Carry history: the old pairs of i are sorted by j, so merge.
-    std::int64_t o = old_index.first_begin[i];
-    const std::int64_t o_end = old_index.first_begin[i + 1];
-    for (std::int64_t p = count[i]; p < count[i + 1] && o < o_end; ++p) {
-      while (o < o_end && pairs.j[o] < next.j[p]) ++o;
-      if (o < o_end && pairs.j[o] == next.j[p]) next.xi[p] = pairs.xi[o];
+  run_in_parallel([&](int t, int threads) {
+    for (int u = t; u < team; u += threads) {  // each thread's list, wherever it ran
+      const auto [begin, end] = range_of[static_cast<std::size_t>(u)];
+      if (begin < end)
+        std::copy(found[static_cast<std::size_t>(u)].begin(), found[static_cast<std::size_t>(u)].end(),
+                  next.j.begin() + count[begin]);
+      for (std::int64_t i = begin; i < end; ++i) {
+        std::fill(next.i.begin() + count[i], next.i.begin() + count[i + 1], static_cast<std::int32_t>(i));
+        std::sort(next.j.begin() + count[i], next.j.begin() + count[i + 1]);
+        // Carry history: the old pairs of i are sorted by j, so merge.
+        std::int64_t o = old_index.first_begin[i];
+        const std::int64_t o_end = old_index.first_begin[i + 1];
+        for (std::int64_t p = count[i]; p < count[i + 1] && o < o_end; ++p) {
+          while (o < o_end && pairs.j[o] < next.j[p]) ++o;
+          if (o < o_end && pairs.j[o] == next.j[p]) next.xi[p] = pairs.xi[o];
+        }
+      }
     }
-  }
+  });
   // A pair that had history but is no longer within reach was open (xi = 0): nothing is lost.
   next.x_at_build = g.x;
   next.y_at_build = g.y;

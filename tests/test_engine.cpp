@@ -3,6 +3,8 @@
 #include <gtest/gtest.h>
 #include <omp.h>
 
+#include <fmt/format.h>
+
 #include <algorithm>
 #include <cmath>
 #include <limits>
@@ -243,13 +245,43 @@ TEST(NeighbourList, FindsExactlyThePairsWithinReach) {
   EXPECT_EQ(listed.size(), s.pairs.size());
 }
 
+// A random packing of 150 grains (L_x = 12) with its list (skin 0.3), each pair's history
+// labelled by its grains, then every grain moved up by 0.05: a rebuild carries most over.
+SimState listed_and_lifted(unsigned seed) {
+  SimState s = random_packing(150, 12.0, 10.0, seed);
+  rebuild_pairs(s.grains, s.bulk_count, 12.0, 0.3, s.pairs);
+  for (std::size_t p = 0; p < s.pairs.size(); ++p) s.pairs.xi[p] = 1e-3 * (s.pairs.i[p] + 0.001 * s.pairs.j[p]);
+  for (auto& y : s.grains.y) y += 0.05;
+  return s;
+}
+
+TEST(NeighbourList, TheSameListAndHistoriesForAnyTeam) {
+  // Each thread lists the neighbours of its own range of grains and copies them to their places
+  // (teams of 1 to 5 threads, more than this machine's cores; 150 grains: ranges of 30 to 150).
+  const double skin = 0.3, lx = 12.0;
+  const SimState s = listed_and_lifted(7);
+  const int saved = omp_get_max_threads();
+  std::vector<PairList> lists;
+  for (int threads : {1, 2, 3, 5}) {
+    omp_set_num_threads(threads);
+    PairList pairs = s.pairs;
+    rebuild_pairs(s.grains, s.bulk_count, lx, skin, pairs);
+    lists.push_back(pairs);
+  }
+  omp_set_num_threads(saved);
+  ASSERT_GT(lists[0].size(), 150u);
+  for (std::size_t k = 1; k < lists.size(); ++k) {
+    SCOPED_TRACE(fmt::format("team {} against one thread", k == 1 ? 2 : k == 2 ? 3 : 5));
+    EXPECT_EQ(lists[k].i, lists[0].i);
+    EXPECT_EQ(lists[k].j, lists[0].j);
+    EXPECT_EQ(lists[k].xi, lists[0].xi);
+  }
+}
+
 TEST(NeighbourList, RebuildKeepsTheHistoryOfPersistingPairs) {
   const double skin = 0.3, lx = 12.0;
-  SimState s = random_packing(150, lx, 10.0, 5);
-  rebuild_pairs(s.grains, s.bulk_count, lx, skin, s.pairs);
-  for (std::size_t p = 0; p < s.pairs.size(); ++p) s.pairs.xi[p] = 1e-3 * (s.pairs.i[p] + 0.001 * s.pairs.j[p]);
-  // Move every grain a little (not enough to change much) and rebuild.
-  for (auto& y : s.grains.y) y += 0.05;
+  SimState s = listed_and_lifted(5);
+  // Move every grain a little more (not enough to change much) and rebuild.
   for (std::size_t k = 0; k < s.grains.size(); ++k) s.grains.x[k] = std::fmod(s.grains.x[k] + 0.02 * (k % 3), lx);
   const PairList before = s.pairs;
   rebuild_pairs(s.grains, s.bulk_count, lx, skin, s.pairs);
