@@ -27,11 +27,12 @@ inline int team_size() {
 #endif
 }
 
-// Runs body(t, threads) on every thread of a parallel region of team_size() threads, or on this
-// thread alone, without a region, where that team would be one thread: libgomp's region costs
-// ~1.2 us even then (its end makes a futex_wake system call), and one-thread steps at 3820
-// particles ran ~5 % faster without it (docs/PERFORMANCE.md, session 14). Barriers inside body
-// are OpenMP's or bind to it.
+// Runs body(t, threads) on every thread of a new parallel region (team_size() threads asked for;
+// `threads` is the team OpenMP gave), or on this thread alone, without a region, where the team
+// asked for is one thread: libgomp's region costs ~1.2 us even then (its end makes a futex_wake
+// system call), and one-thread steps at 3820 particles ran ~5 % faster without it
+// (docs/PERFORMANCE.md, session 14). Without a region, an OpenMP barrier in body would bind to
+// the caller's region: body's barriers are step_barrier's TeamBarrier of one thread there.
 template <class Body>
 void run_in_parallel(Body&& body) {
 #ifdef _OPENMP

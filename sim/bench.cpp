@@ -5,7 +5,9 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <filesystem>
+#include <limits>
 #include <memory>
 #include <stdexcept>
 
@@ -249,9 +251,14 @@ std::string alternation_report(const BenchResult& r) {
     out += fmt::format("speedup threads={}->{} of_minima={:.2f} median_of_rounds={:.2f}\n", first.threads, t.threads,
                        of_minima, median(ratios));
   }
-  if (!r.round_trip_ns.empty())
-    out += fmt::format("thread_round_trip_ns_median={:.1f} rounds={:.1f}\n", median(r.round_trip_ns),
+  if (!r.round_trip_ns.empty()) {
+    std::vector<double> measured;  // (a round whose region got one thread has none: NaN)
+    for (double ns : r.round_trip_ns)
+      if (std::isfinite(ns)) measured.push_back(ns);
+    out += fmt::format("thread_round_trip_ns_median={:.1f} rounds={:.1f}\n",
+                       measured.empty() ? std::numeric_limits<double>::quiet_NaN() : median(measured),
                        fmt::join(r.round_trip_ns, ","));
+  }
   return out;
 }
 

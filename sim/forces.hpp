@@ -103,7 +103,9 @@ inline void step_barrier(ForceWorkspace& ws, int threads) {
     ws.barrier.wait();
     return;
   }
+#ifdef _OPENMP
 #pragma omp barrier
+#endif
 }
 
 // Re-derives the workspace from the state (after a load, a rebuild, or a change of masses).

@@ -120,8 +120,9 @@ StepResult advance(SimState& s, const ContactLaw& law, ForceWorkspace& ws, doubl
   StepResult result;
 
   // One parallel region per step in the common case (a fork/join costs ~2 barriers): the bulk
-  // grains' first half-kick and drift with the skin check, and on thread 0 the walls' (it needs
-  // nothing of the bulk's); after a barrier, if nothing moved too far, the forces.
+  // grains' first half-kick and drift with the skin check, and the walls' on the first and the
+  // last thread (they need nothing of the bulk's); after a barrier, if nothing moved too far,
+  // the forces.
   ForcePass pass(s, law, ws, details, half);  // the forces' set-up, with the bulk grains' second half-kick
   int moved_too_far = 0;
   run_in_parallel([&](int t, int threads) {

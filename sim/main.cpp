@@ -262,9 +262,8 @@ int cmd_campaign(const std::vector<std::string>& args) {
 // preparation hardly changes.
 void keep_freed_memory() {
 #ifdef __GLIBC__
-  mallopt(M_TRIM_THRESHOLD, 1 << 30);    // never trim the heap's top
-  mallopt(M_TOP_PAD, 64 << 20);          // grow the heap 64 MiB at a time
-  mallopt(M_MMAP_THRESHOLD, 32 << 20);   // blocks up to 32 MiB from the heap (glibc's most), not mmap
+  mallopt(M_TRIM_THRESHOLD, 1 << 30);   // never trim the heap's top
+  mallopt(M_MMAP_THRESHOLD, 32 << 20);  // blocks up to 32 MiB from the heap (glibc's most), not mmap
 #endif
 }
 

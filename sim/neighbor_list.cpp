@@ -116,13 +116,14 @@ void rebuild_pairs(const Grains& g, std::int32_t bulk_count, double lx, double s
   run_in_parallel([&](int t, int threads) {
     const std::int64_t begin = nn * t / threads, end = nn * (t + 1) / threads;
     range_of[static_cast<std::size_t>(t)] = {begin, end};
-    std::vector<std::int32_t>& mine = found[static_cast<std::size_t>(t)];
+    std::vector<std::int32_t> mine;  // (its own: the vectors in `found` share cache lines)
     for (std::int64_t i = begin; i < end; ++i) {
       const std::size_t before = mine.size();
       for_each_neighbour(grid, g, bulk_count, lx, skin, static_cast<std::int32_t>(i),
                          [&](std::int32_t j) { mine.push_back(j); });
       count[i + 1] = static_cast<std::int64_t>(mine.size() - before);
     }
+    found[static_cast<std::size_t>(t)] = std::move(mine);
   });
   for (std::size_t i = 0; i < n; ++i) count[i + 1] += count[i];
   const std::int64_t total = count[n];

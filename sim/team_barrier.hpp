@@ -10,13 +10,19 @@
 // The last thread to arrive releases the others with a new generation (release), which they read
 // (acquire): everything written before the barrier by any thread is visible after it to all.
 // A thread that waits spins at most spins() pauses, then sleeps in std::atomic::wait (a futex);
-// notify_all makes a system call only if a thread sleeps. As with OpenMP's own threads,
-// OMP_WAIT_POLICY=passive (the test suite's) sleeps at once, and a team larger than the cores
-// spins only briefly: a spinning thread would take the core the thread it waits for needs.
+// notify_all makes a system call only if some thread sleeps (libstdc++ counts the waiters of a
+// bucket of addresses). OMP_WAIT_POLICY=passive (the test suite's) sleeps at once, and a team
+// larger than the cores this process may use (its affinity mask, as libgomp counts them) spins
+// only briefly: a spinning thread would take the core the thread it waits for needs.
+#include <strings.h>
+
 #include <atomic>
 #include <cstdlib>
-#include <strings.h>
 #include <thread>
+
+#ifdef _OPENMP
+#include <omp.h>
+#endif
 
 namespace granflow {
 
@@ -38,7 +44,11 @@ class TeamBarrier {
     if (threads == threads_) return;  // (the core count costs system calls: not every step)
     threads_ = threads;
     const char* policy = std::getenv("OMP_WAIT_POLICY");
+#ifdef _OPENMP
+    const auto cores = static_cast<unsigned>(omp_get_num_procs());  // (the affinity mask's)
+#else
     const unsigned cores = std::thread::hardware_concurrency();
+#endif
     if (policy != nullptr && strcasecmp(policy, "passive") == 0)
       spins_ = 0;
     else if (cores != 0 && static_cast<unsigned>(threads) > cores)
@@ -67,7 +77,7 @@ class TeamBarrier {
   }
 
  private:
-  static constexpr int kSpins = 20000;              // ~0.1-0.5 ms of pause instructions
+  static constexpr int kSpins = 20000;  // pause instructions: ~0.4 ms on this Zen 5 VM, up to ~1 ms on Skylake
   static constexpr int kSpinsOversubscribed = 100;  // more threads than cores
   static void pause() {
 #if defined(__x86_64__) || defined(__i386__)

@@ -1,11 +1,11 @@
 #include "thread_round_trip.hpp"
 
-#include <omp.h>
-
 #include <atomic>
 #include <chrono>
 #include <limits>
 #include <thread>
+
+#include "openmp_team.hpp"
 
 namespace granflow {
 
@@ -19,8 +19,8 @@ double thread_round_trip_ns(std::int64_t round_trips, double most_seconds) {
   double seconds = 0;
 #pragma omp parallel num_threads(2)
   {
-    if (omp_get_num_threads() == 2) {
-      const int t = omp_get_thread_num();
+    const auto [t, threads] = team_position();
+    if (threads == 2) {
       // Thread 0 waits for 2k and writes 2k + 1; thread 1 waits for 2k + 1 and writes 2k + 2.
       const auto await = [&](std::int64_t value) {
         for (int spin = 0; token.value.load(std::memory_order_acquire) != value; ++spin) {

@@ -11,9 +11,10 @@
 
 namespace granflow {
 
-// The mean time of a round trip in ns, over at most `round_trips` of them or `most_seconds` (a
-// thread that waits spins a while, then yields: a team with more threads than cores still ends).
-// NaN if OpenMP gives the region fewer than two threads.
+// The mean time of a round trip in ns, over `round_trips` of them or, once `most_seconds` have
+// passed (looked at every 256), fewer. A thread that waits spins a while, then yields, so that it
+// ends with more threads than cores too, if later. NaN if the region gets fewer than two threads
+// (or the build has no OpenMP).
 double thread_round_trip_ns(std::int64_t round_trips = 20000, double most_seconds = 0.05);
 
 }  // namespace granflow

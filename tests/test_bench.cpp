@@ -6,6 +6,7 @@
 
 #include <chrono>
 #include <cmath>
+#include <limits>
 
 #include "bench.hpp"
 #include "thread_round_trip.hpp"
@@ -28,6 +29,11 @@ TEST(BenchAlternation, ReportsMinimaMediansAndPairedSpeedUps) {
   EXPECT_EQ(report.find("thread_round_trip"), std::string::npos) << report;  // (not measured)
   r.round_trip_ns = {103.0, 421.5, 110.0};
   EXPECT_NE(alternation_report(r).find("thread_round_trip_ns_median=110.0 rounds=103.0,421.5,110.0\n"), std::string::npos)
+      << alternation_report(r);
+  // A round whose region got one thread has no round trip (NaN): the median is of the others.
+  r.round_trip_ns = {103.0, std::numeric_limits<double>::quiet_NaN(), 421.5, 110.0, 99.0};
+  EXPECT_NE(alternation_report(r).find("thread_round_trip_ns_median=106.5 rounds=103.0,nan,421.5,110.0,99.0\n"),
+            std::string::npos)
       << alternation_report(r);
 }
 

@@ -82,7 +82,7 @@ TEST(TeamBarrier, NoThreadReadsBeforeAllHaveWritten) {
 }
 
 TEST(TeamBarrier, SpinsFollowTheWaitPolicyAndTheCores) {
-  const unsigned cores = std::thread::hardware_concurrency();
+  const int cores = omp_get_num_procs();  // (the affinity mask's, as the barrier counts them)
   {
     const ScopedEnvironment environment("OMP_WAIT_POLICY", "PASSIVE");
     TeamBarrier b;
@@ -93,7 +93,7 @@ TEST(TeamBarrier, SpinsFollowTheWaitPolicyAndTheCores) {
     const ScopedEnvironment environment("OMP_WAIT_POLICY", "active");
     TeamBarrier fits, larger;
     fits.reset(1);
-    larger.reset(static_cast<int>(cores) + 1);
+    larger.reset(cores + 1);
     EXPECT_GT(fits.spins(), 1000);
     EXPECT_LT(larger.spins(), fits.spins());  // more threads than cores: a brief spin, then sleep
     const TeamBarrier copy = larger;  // a copy: the same team, a new barrier
