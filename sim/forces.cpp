@@ -429,7 +429,7 @@ ForceTotals ForcePass::finish() {
   const Grains& g = s_.grains;
   for (int wall = 0; wall < 2; ++wall) {
     double fx = 0, fy = 0;
-    const std::int64_t begin = s_.bulk_count + static_cast<std::int64_t>(wall) * s_.wall_count;
+    const std::int64_t begin = s_.first_wall_grain(wall);
     for (std::int64_t k = begin; k < begin + s_.wall_count; ++k) {
       fx += g.fx[k];
       fy += g.fy[k];

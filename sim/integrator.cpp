@@ -67,7 +67,7 @@ bool drift_wall(SimState& s, int w, const double* x_at_build, const double* y_at
   wrap_x(wall.x_shift, image, s.lx);
   place_wall_grains(s, w);
   const Grains& g = s.grains;
-  const std::int64_t first = s.bulk_count + static_cast<std::int64_t>(w) * s.wall_count;
+  const std::int64_t first = s.first_wall_grain(w);
   for (std::int64_t k = first; k < first + s.wall_count; ++k) {
     const double dx = minimum_image(g.x[k] - x_at_build[k], s.lx), dy = g.y[k] - y_at_build[k];
     if (!(dx * dx + dy * dy <= limit2)) return true;
@@ -80,7 +80,7 @@ bool drift_wall(SimState& s, int w, const double* x_at_build, const double* y_at
 void place_wall_grains(SimState& s, int w) {
   Grains& g = s.grains;
   const Wall& wall = s.walls[w];
-  const std::int64_t first = s.bulk_count + static_cast<std::int64_t>(w) * s.wall_count;
+  const std::int64_t first = s.first_wall_grain(w);
   for (std::int64_t q = 0; q < s.wall_count; ++q) {
     const std::size_t k = static_cast<std::size_t>(first + q);
     const std::size_t o = static_cast<std::size_t>(w * s.wall_count + q);
@@ -168,7 +168,7 @@ StepResult advance(SimState& s, const ContactLaw& law, ForceWorkspace& ws, doubl
   // velocities (their places are the drift's: x_shift and y have not changed since).
   for (Wall& wall : s.walls) wall.vy += (wall.force_y + wall.force_ext_y + wall.damping_force_y) / wall.mass * half;
   for (int w = 0; w < 2; ++w) {
-    const std::int64_t first = s.bulk_count + static_cast<std::int64_t>(w) * s.wall_count;
+    const std::int64_t first = s.first_wall_grain(w);
     std::fill(g.vx.begin() + first, g.vx.begin() + first + s.wall_count, s.walls[w].vx);
     std::fill(g.vy.begin() + first, g.vy.begin() + first + s.wall_count, s.walls[w].vy);
   }

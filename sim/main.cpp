@@ -180,9 +180,10 @@ int cmd_bench(const std::vector<std::string>& args) {
   if (!(o.prepare_strain >= 0))
     throw InputError(fmt::format("--prepare-strain = {} is outside its valid range [0, inf)", o.prepare_strain));
   if (o.rounds < 1) throw InputError(fmt::format("--rounds = {} is outside its valid range [1, inf)", o.rounds));
-  if (const int compress = vm["compress-trajectory"].as<int>(); compress != 0 && compress != 1)
+  const int compress = vm["compress-trajectory"].as<int>();
+  if (compress != 0 && compress != 1)
     throw InputError(fmt::format("--compress-trajectory = {} is not 0 or 1", compress));
-  o.compress_trajectory = vm["compress-trajectory"].as<int>() == 1;
+  o.compress_trajectory = compress == 1;
   if (o.compress_trajectory && o.storage_dir.empty())
     throw InputError("--compress-trajectory 1 compresses the output that --storage times: give --storage DIR too");
   if (vm.count("alternate-threads")) {

@@ -108,20 +108,21 @@ void rebuild_pairs(const Grains& g, std::int32_t bulk_count, double lx, double s
   // One cell search: each thread lists the neighbours of its own range of i (in order), then,
   // once the counts are summed, copies them to their places (the search ran twice, to count and
   // to fill, before session 14: docs/PERFORMANCE.md).
+  struct Found {
+    std::int64_t begin = 0, end = 0;  // the grains i whose neighbours j these are, in order
+    std::vector<std::int32_t> j;
+  };
   const int team = team_size();
-  std::vector<std::vector<std::int32_t>> found(static_cast<std::size_t>(team));
-  std::vector<std::pair<std::int64_t, std::int64_t>> range_of(static_cast<std::size_t>(team), {0, 0});
+  std::vector<Found> found(static_cast<std::size_t>(team));  // (a team OpenMP made smaller leaves some empty)
   std::vector<std::int64_t> count(n + 1, 0);
   const auto nn = static_cast<std::int64_t>(n);
   run_in_parallel([&](int t, int threads) {
-    const std::int64_t begin = nn * t / threads, end = nn * (t + 1) / threads;
-    range_of[static_cast<std::size_t>(t)] = {begin, end};
-    std::vector<std::int32_t> mine;  // (its own: the vectors in `found` share cache lines)
-    for (std::int64_t i = begin; i < end; ++i) {
-      const std::size_t before = mine.size();
+    Found mine{nn * t / threads, nn * (t + 1) / threads, {}};  // (filled here: the vectors in `found` share cache lines)
+    for (std::int64_t i = mine.begin; i < mine.end; ++i) {
+      const std::size_t before = mine.j.size();
       for_each_neighbour(grid, g, bulk_count, lx, skin, static_cast<std::int32_t>(i),
-                         [&](std::int32_t j) { mine.push_back(j); });
-      count[i + 1] = static_cast<std::int64_t>(mine.size() - before);
+                         [&](std::int32_t j) { mine.j.push_back(j); });
+      count[i + 1] = static_cast<std::int64_t>(mine.j.size() - before);
     }
     found[static_cast<std::size_t>(t)] = std::move(mine);
   });
@@ -134,11 +135,9 @@ void rebuild_pairs(const Grains& g, std::int32_t bulk_count, double lx, double s
   next.xi.assign(total, 0.0);
   run_in_parallel([&](int t, int threads) {
     for (int u = t; u < team; u += threads) {  // each thread's list, wherever it ran
-      const auto [begin, end] = range_of[static_cast<std::size_t>(u)];
-      if (begin < end)
-        std::copy(found[static_cast<std::size_t>(u)].begin(), found[static_cast<std::size_t>(u)].end(),
-                  next.j.begin() + count[begin]);
-      for (std::int64_t i = begin; i < end; ++i) {
+      const Found& list = found[static_cast<std::size_t>(u)];
+      std::copy(list.j.begin(), list.j.end(), next.j.begin() + count[list.begin]);
+      for (std::int64_t i = list.begin; i < list.end; ++i) {
         std::fill(next.i.begin() + count[i], next.i.begin() + count[i + 1], static_cast<std::int32_t>(i));
         std::sort(next.j.begin() + count[i], next.j.begin() + count[i + 1]);
         // Carry history: the old pairs of i are sorted by j, so merge.

@@ -108,6 +108,8 @@ struct SimState {
   std::size_t particle_count() const { return grains.size(); }
   bool is_wall_grain(std::size_t k) const { return k >= static_cast<std::size_t>(bulk_count); }
   int wall_of(std::size_t k) const { return k < static_cast<std::size_t>(bulk_count + wall_count) ? 0 : 1; }
+  // Wall w's grains are particles [first_wall_grain(w), first_wall_grain(w) + wall_count).
+  std::int64_t first_wall_grain(int w) const { return bulk_count + static_cast<std::int64_t>(w) * wall_count; }
   double ly() const { return walls[1].y - walls[0].y; }
 };
 

@@ -261,8 +261,9 @@ TEST(NeighbourList, TheSameListAndHistoriesForAnyTeam) {
   const double skin = 0.3, lx = 12.0;
   const SimState s = listed_and_lifted(7);
   const int saved = omp_get_max_threads();
+  const std::vector<int> teams = {1, 2, 3, 5};
   std::vector<PairList> lists;
-  for (int threads : {1, 2, 3, 5}) {
+  for (int threads : teams) {
     omp_set_num_threads(threads);
     PairList pairs = s.pairs;
     rebuild_pairs(s.grains, s.bulk_count, lx, skin, pairs);
@@ -271,7 +272,7 @@ TEST(NeighbourList, TheSameListAndHistoriesForAnyTeam) {
   omp_set_num_threads(saved);
   ASSERT_GT(lists[0].size(), 150u);
   for (std::size_t k = 1; k < lists.size(); ++k) {
-    SCOPED_TRACE(fmt::format("team {} against one thread", k == 1 ? 2 : k == 2 ? 3 : 5));
+    SCOPED_TRACE(fmt::format("team {} against one thread", teams[k]));
     EXPECT_EQ(lists[k].i, lists[0].i);
     EXPECT_EQ(lists[k].j, lists[0].j);
     EXPECT_EQ(lists[k].xi, lists[0].xi);
