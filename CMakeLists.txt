@@ -47,6 +47,13 @@ find_package(Threads REQUIRED)
 find_package(Eigen3 REQUIRED NO_MODULE)
 if(GRANFLOW_OPENMP)
   find_package(OpenMP REQUIRED)
+else()
+  # The programs then run every loop on one thread: an OpenMP pragma is meant to be ignored.
+  # The tests and benchmarks set thread counts and need OpenMP.
+  list(APPEND GRANFLOW_WARNINGS -Wno-unknown-pragmas)
+  if(GRANFLOW_TESTS OR GRANFLOW_BENCHMARKS)
+    message(FATAL_ERROR "GRANFLOW_OPENMP=OFF builds sim and analyze only: configure with -DGRANFLOW_TESTS=OFF -DGRANFLOW_BENCHMARKS=OFF")
+  endif()
 endif()
 
 # Code version and git commit, recorded in every run directory (refreshed at every build).

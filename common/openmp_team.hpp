@@ -27,6 +27,15 @@ inline int team_size() {
 #endif
 }
 
+// Asks for teams of `threads` threads from now on (--threads). False where they will have fewer:
+// a build without OpenMP runs everything on one thread.
+inline bool set_team_size([[maybe_unused]] int threads) {
+#ifdef _OPENMP
+  omp_set_num_threads(threads);
+#endif
+  return team_size() == threads;
+}
+
 // Runs body(t, threads) on every thread of a new parallel region (team_size() threads asked for;
 // `threads` is the team OpenMP gave), or on this thread alone, without a region, where the team
 // asked for is one thread: libgomp's region costs ~1.2 us even then (its end makes a futex_wake

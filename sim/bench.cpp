@@ -1,7 +1,6 @@
 #include "bench.hpp"
 
 #include <fmt/format.h>
-#include <omp.h>
 
 #include <algorithm>
 #include <chrono>
@@ -12,6 +11,7 @@
 #include <stdexcept>
 
 #include "neighbor_list.hpp"
+#include "openmp_team.hpp"
 #include "pair_kernel.hpp"
 #include "protocol.hpp"
 #include "run_store.hpp"
@@ -118,7 +118,16 @@ std::vector<SizeRounds> alternate_sizes(const BenchOptions& o, const Parameters&
 }  // namespace
 
 BenchResult run_bench(const BenchOptions& o) {
-  if (o.threads > 0) omp_set_num_threads(o.threads);
+  // Before the preparation: a build without OpenMP cannot give a team of more than one.
+  const auto ask_for_threads = [](int threads) {
+    if (!set_team_size(threads))
+      throw std::invalid_argument(
+          fmt::format("{} threads asked: this build runs on {} (no OpenMP)", threads, team_size()));
+  };
+  const int asked_before = team_size();
+  for (int threads : o.alternate_threads) ask_for_threads(threads);
+  set_team_size(asked_before);
+  if (o.threads > 0) ask_for_threads(o.threads);
   Parameters p;
   p.mu_p = 0.3;
   p.inertial_number = 1e-2;
@@ -135,7 +144,7 @@ BenchResult run_bench(const BenchOptions& o) {
   r.pair_kernel = pair_kernel_name(best_pair_kernel());
   if (!o.alternate_tiles.empty()) {
     r.sizes = alternate_sizes(o, p, prepared.state());
-    r.threads = omp_get_max_threads();
+    r.threads = team_size();
     return r;
   }
   const std::unique_ptr<Simulation> simulation = tiled_simulation(p, prepared.state(), o.tile);
@@ -201,7 +210,7 @@ BenchResult run_bench(const BenchOptions& o) {
     r.ns_per_particle_step = ns_per_particle_step(sim, o.steps, r.seconds);
   } else {
     if (o.rounds < 1) throw std::invalid_argument("run_bench: an alternation needs at least one round");
-    const int saved = omp_get_max_threads();
+    const int saved = team_size();
     for (int threads : o.alternate_threads) r.alternation.push_back(ThreadRounds{threads, {}});
     // Odd rounds run the counts backwards, so that no count always follows the same one (a
     // change of count resets the threads' shares, thread_balance.hpp).
@@ -209,13 +218,13 @@ BenchResult run_bench(const BenchOptions& o) {
       r.round_trip_ns.push_back(thread_round_trip_ns());
       for (std::size_t k = 0; k < r.alternation.size(); ++k) {
         ThreadRounds& t = r.alternation[round % 2 == 0 ? k : r.alternation.size() - 1 - k];
-        omp_set_num_threads(t.threads);
+        set_team_size(t.threads);
         t.ns_per_particle_step.push_back(ns_per_particle_step(sim, o.steps, timed([] {})));
       }
     }
-    omp_set_num_threads(saved);
+    set_team_size(saved);
   }
-  r.threads = omp_get_max_threads();
+  r.threads = team_size();
   r.particles = static_cast<std::int64_t>(sim.state().particle_count());
   r.bytes_per_particle = static_cast<double>(sim.memory_bytes()) / static_cast<double>(r.particles);
   return r;

@@ -2,7 +2,6 @@
 
 #include <fmt/chrono.h>
 #include <fmt/format.h>
-#include <omp.h>
 #include <fcntl.h>
 #include <sys/file.h>
 #include <unistd.h>
@@ -17,6 +16,7 @@
 #include "campaign.hpp"
 #include "checkpoint.hpp"
 #include "error.hpp"
+#include "openmp_team.hpp"
 #include "parameter_options.hpp"
 #include "protocol.hpp"
 #include "run_store.hpp"
@@ -35,6 +35,13 @@ using Clock = std::chrono::steady_clock;
 volatile std::sig_atomic_t g_signal = 0;
 
 extern "C" void on_signal(int sig) { g_signal = sig; }
+
+// --threads: said on stderr where the build cannot give them (run.log records the team it got).
+void ask_for_threads(int threads) {
+  if (!set_team_size(threads))
+    std::cerr << fmt::format("sim: WARNING: --threads {} asked, {} thread(s) used (a build without OpenMP runs on one)\n",
+                             threads, team_size());
+}
 
 std::string now_text() {
   const auto t = std::chrono::system_clock::to_time_t(std::chrono::system_clock::now());
@@ -261,10 +268,10 @@ class RunLock {
 int start_fresh(const Parameters& p, const fs::path& out) {
   fs::create_directories(out / kSegmentDir);
   fs::create_directories(out / "checkpoints");
-  if (p.threads > 0) omp_set_num_threads(p.threads);
+  if (p.threads > 0) ask_for_threads(p.threads);
   run_dir::write_atomically(out / run_dir::kParameters, to_ini(p));
   RunLog log(out / run_dir::kLog);
-  log.line("granflow {} sim run, {} threads, parameter hash {}", creator_version(), omp_get_max_threads(),
+  log.line("granflow {} sim run, {} threads, parameter hash {}", creator_version(), team_size(),
            parameter_hash(p));
   Simulation sim(p);
   const auto& st = sim.state();
@@ -340,7 +347,7 @@ int execute_resume(const fs::path& dir, const ResumeOptions& o) {
     validate(p);
   }
   if (o.threads > 0) p.threads = o.threads;
-  if (p.threads > 0) omp_set_num_threads(p.threads);
+  if (p.threads > 0) ask_for_threads(p.threads);
   RunStore store(dir, p, loaded.checkpoint.store, loaded.checkpoint.state.protocol.step);
   store.verify_sealed();
   const RunLock lock(dir);
@@ -363,7 +370,7 @@ int execute_resume(const fs::path& dir, const ResumeOptions& o) {
     fail_write(e, dir, log, store.checkpoint_step());
   }
   log.line("granflow {} sim resume from {} at step {} ({}), {} threads", creator_version(), loaded.file.string(),
-           sim.state().protocol.step, stage_name(sim.state().protocol.stage), omp_get_max_threads());
+           sim.state().protocol.step, stage_name(sim.state().protocol.stage), team_size());
   if (sim.finished()) {
     std::cerr << fmt::format("sim resume: '{}' is already finished (pass a larger --production-strain to extend it)\n",
                              dir.string());
