@@ -78,7 +78,9 @@ std::unique_ptr<Simulation> tiled_simulation(const Parameters& p, const SimState
 
 double seconds_of_steps(Simulation& sim, std::int64_t steps) {
   const auto t0 = std::chrono::steady_clock::now();
-  for (std::int64_t k = 0; k < steps; ++k) sim.step();
+  // As `sim run` steps (Simulation::run: the plain steps in one parallel region).
+  std::int64_t done = 0;
+  if (steps > 0) sim.run([&] { return ++done == steps; });
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 }
 
@@ -139,7 +141,7 @@ BenchResult run_bench(const BenchOptions& o) {
   p.compress_trajectory = o.compress_trajectory ? 1 : 0;
   validate(p);
   Simulation prepared(p);
-  while (prepared.state().protocol.stage != Stage::kProduction) prepared.step();
+  prepared.run([&] { return prepared.state().protocol.stage == Stage::kProduction; });
   BenchResult r;
   r.pair_kernel = pair_kernel_name(best_pair_kernel());
   if (!o.alternate_tiles.empty()) {

@@ -297,7 +297,8 @@ PairKernelData pair_kernel_data(SimState& s, const ContactLaw& law, ForceWorkspa
                         pl.xi.data(), ws.gather.area(0), s.lx, law.k_n, law.k_t, law.mu_p, law.dt};
 }
 
-ForcePass::ForcePass(SimState& s, const ContactLaw& law, ForceWorkspace& ws, bool details, double kick_time)
+ForcePass::ForcePass(SimState& s, const ContactLaw& law, ForceWorkspace& ws, bool details, double kick_time,
+                     int threads)
     : s_(s), ws_(ws), details_(details), kick_time_(kick_time) {
   const std::int64_t m = static_cast<std::int64_t>(s.pairs.size());
   if (ws.gather.pair_count != s.pairs.size() || ws.gather.overflow_begin.size() != s.grains.size() + 1 ||
@@ -311,13 +312,12 @@ ForcePass::ForcePass(SimState& s, const ContactLaw& law, ForceWorkspace& ws, boo
   ws.chunk_dissipation_collisional.resize(nchunks_);
   ws.chunk_dissipation_sliding.resize(nchunks_);
   ws.chunk_spring_change.resize(nchunks_);
-  if (team_size() > kMaxTeam) throw std::length_error("ForcePass: more than 1024 threads");
-  ws.gather.ensure_areas(team_size());
+  if (threads > kMaxTeam) throw std::length_error("ForcePass: more than 1024 threads");
+  ws.gather.ensure_areas(threads);
   data_ = pair_kernel_data(s, law, ws);
   pair_details_ = PairDetails{ws.pair_fn.data(), ws.pair_ft.data(), ws.pair_ut.data(), ws.pair_fx.data(),
                               ws.pair_fy.data(), reinterpret_cast<unsigned char*>(ws.pair_state.data())};
-  ws.balance.prepare(team_size());
-  ws.barrier.reset(team_size());
+  ws.balance.prepare(threads);
 }
 
 void ForcePass::run_in_team(int t, int threads) {
@@ -441,7 +441,8 @@ ForceTotals ForcePass::finish() {
 }
 
 ForceTotals compute_forces(SimState& s, const ContactLaw& law, ForceWorkspace& ws, bool details, double kick_time) {
-  ForcePass pass(s, law, ws, details, kick_time);
+  ForcePass pass(s, law, ws, details, kick_time, team_size());
+  ws.barrier.reset(team_size());
   run_in_parallel([&](int t, int threads) { pass.run_in_team(t, threads); });
   return pass.finish();
 }

@@ -93,10 +93,10 @@ struct ForceWorkspace {
   std::int64_t near_span = 0;
   // Each thread's share of the force loop and the kick-drift (timing only, never a result).
   ThreadBalance balance;
-  TeamBarrier barrier;  // the step's barriers (step_barrier), set for the team by ForcePass
+  TeamBarrier barrier;  // the step's barriers (step_barrier), reset for the team before its region
 };
 
-// A barrier of the step's parallel region: ws.barrier if ForcePass set it for a team of this
+// A barrier of the step's parallel region: ws.barrier if it was reset for a team of this
 // size, else OpenMP's (every thread of the team takes the same branch).
 inline void step_barrier(ForceWorkspace& ws, int threads) {
   if (ws.barrier.threads() == threads) {
@@ -121,12 +121,13 @@ struct ForceTotals {
 };
 
 // One evaluation of the forces (compute_forces), in three parts, so that the integrator can run
-// the parallel part inside its own parallel region (one fork/join per step instead of two):
-// the constructor (one thread: sizes the workspace, updates the thread shares), run_in_team (every
-// thread of a parallel region; a barrier inside), finish (one thread, after the region).
+// the parallel part inside its own parallel region: the constructor (one thread, none in the
+// pass: sizes the workspace, updates the shares for a team of `threads`), run_in_team (every
+// thread of the team; a step_barrier inside, so ws.barrier must be reset for the team before its
+// region), finish (one thread, after the team's pass).
 class ForcePass {
  public:
-  ForcePass(SimState& s, const ContactLaw& law, ForceWorkspace& ws, bool details, double kick_time);
+  ForcePass(SimState& s, const ContactLaw& law, ForceWorkspace& ws, bool details, double kick_time, int threads);
   void run_in_team(int t, int threads);
   ForceTotals finish();
 

@@ -2,6 +2,8 @@
 
 #include <algorithm>
 #include <chrono>
+#include <exception>
+#include <optional>
 
 #include "periodic.hpp"
 
@@ -107,49 +109,57 @@ void initialize_forces(SimState& s, const ContactLaw& law, ForceWorkspace& ws, d
   for (Wall& wall : s.walls) wall.damping_force_y = -wall.damping * wall.vy;
 }
 
-StepResult advance(SimState& s, const ContactLaw& law, ForceWorkspace& ws, double skin, bool details) {
+namespace {
+
+// Thread t's part of the step before the forces: the first half-kick and drift of its share of the
+// bulk grains with their skin check, and of the walls on the first and the last thread (they need
+// nothing of the bulk's; each wall's grains are read by that thread's pairs). True if a particle
+// of its part moved more than skin/2 (or is no longer a number).
+bool drift_in_team(SimState& s, const ContactLaw& law, ForceWorkspace& ws, double skin, int t, int threads) {
   Grains& g = s.grains;
   const double dt = law.dt, half = 0.5 * dt;
-  const std::int64_t nb = s.bulk_count;
-  const double lx = s.lx;
   const double limit2 = 0.25 * skin * skin;  // rebuild once anything moved skin/2
-  const double* inv_m = ws.inverse_mass.data();
-  const double* inv_inertia = ws.inverse_inertia.data();
   const double* x_at_build = s.pairs.x_at_build.data();
   const double* y_at_build = s.pairs.y_at_build.data();
-  StepResult result;
+  const auto started = std::chrono::steady_clock::now();
+  const auto [begin, end] = ws.balance.range(t, threads, s.bulk_count, kDriftAlign);
+  const int flags = kick_drift(g.x.data(), g.y.data(), g.vx.data(), g.vy.data(), g.w.data(), g.image.data(),
+                               g.fx.data(), g.fy.data(), g.torque.data(), ws.inverse_mass.data(),
+                               ws.inverse_inertia.data(), x_at_build, y_at_build, begin, end, dt, half, s.lx, limit2);
+  bool moved = (flags & 1) != 0;
+  if ((flags & 2) && finish_far_grains(g, s.pairs, begin, end, s.lx, limit2)) moved = true;
+  if (t == 0 && drift_wall(s, 0, x_at_build, y_at_build, dt, half, limit2)) moved = true;
+  if (t == threads - 1 && drift_wall(s, 1, x_at_build, y_at_build, dt, half, limit2)) moved = true;
+  const std::chrono::duration<double> busy = std::chrono::steady_clock::now() - started;
+  ws.balance.record(t, busy.count());
+  return moved;
+}
 
-  // One parallel region per step in the common case (a fork/join costs ~2 barriers): the bulk
-  // grains' first half-kick and drift with the skin check, and the walls' on the first and the
-  // last thread (they need nothing of the bulk's); after a barrier, if nothing moved too far,
-  // the forces.
-  ForcePass pass(s, law, ws, details, half);  // the forces' set-up, with the bulk grains' second half-kick
-  int moved_too_far = 0;
-  run_in_parallel([&](int t, int threads) {
-    const auto started = std::chrono::steady_clock::now();
-    const auto [begin, end] = ws.balance.range(t, threads, nb, kDriftAlign);
-    const int flags = kick_drift(g.x.data(), g.y.data(), g.vx.data(), g.vy.data(), g.w.data(), g.image.data(),
-                                 g.fx.data(), g.fy.data(), g.torque.data(), inv_m, inv_inertia, x_at_build, y_at_build,
-                                 begin, end, dt, half, lx, limit2);
-    bool moved = (flags & 1) != 0;
-    if ((flags & 2) && finish_far_grains(g, s.pairs, begin, end, lx, limit2)) moved = true;
-    if (t == 0 && drift_wall(s, 0, x_at_build, y_at_build, dt, half, limit2)) moved = true;
-    if (t == threads - 1 && drift_wall(s, 1, x_at_build, y_at_build, dt, half, limit2)) moved = true;
-    const std::chrono::duration<double> busy = std::chrono::steady_clock::now() - started;
-    ws.balance.record(t, busy.count());
-    if (moved) {
+// Every thread: its drift, then a barrier; true on every thread if any moved too far (the list is
+// then rebuilt before the forces).
+bool drift_then_meet(SimState& s, const ContactLaw& law, ForceWorkspace& ws, double skin, int t, int threads,
+                     int& moved_too_far) {
+  if (drift_in_team(s, law, ws, skin, t, threads)) {
 #pragma omp atomic write
-      moved_too_far = 1;
-    }
-    step_barrier(ws, threads);
-    int rebuild = 0;
+    moved_too_far = 1;
+  }
+  step_barrier(ws, threads);
+  int rebuild = 0;
 #pragma omp atomic read
-    rebuild = moved_too_far;
-    if (!rebuild) pass.run_in_team(t, threads);  // the same branch in every thread: read after the barrier
-  });
+  rebuild = moved_too_far;
+  return rebuild != 0;  // (read after the barrier: the same on every thread)
+}
 
+// One thread, after every thread's drift and (if nothing moved too far) `pass`: the forces (after a
+// rebuild of the pair list if something moved too far), the walls' totals, damping and second
+// half-kick (the bulk grains had theirs in the pass), their grains' velocities, the step count.
+StepResult finish_step(SimState& s, const ContactLaw& law, ForceWorkspace& ws, double skin, bool details,
+                       ForcePass& pass, bool moved_too_far) {
+  Grains& g = s.grains;
+  const double half = 0.5 * law.dt;
+  StepResult result;
   if (moved_too_far) {
-    rebuild_pairs(g, s.bulk_count, lx, skin, s.pairs);
+    rebuild_pairs(g, s.bulk_count, s.lx, skin, s.pairs);
     attach_workspace(s, law, ws);
     result.rebuilt = true;
     result.forces = compute_forces(s, law, ws, details, half);
@@ -163,9 +173,7 @@ StepResult advance(SimState& s, const ContactLaw& law, ForceWorkspace& ws, doubl
     // The x driving force keeps the wall at vx against the bulk's force: F_drive = -force_x.
     result.external_power += wall.force_ext_y * wall.vy - wall.force_x * wall.vx;
   }
-
-  // Second half-kick of the walls (the bulk grains had theirs in compute_forces), and their grains'
-  // velocities (their places are the drift's: x_shift and y have not changed since).
+  // (The wall grains' places are the drift's: x_shift and y have not changed since.)
   for (Wall& wall : s.walls) wall.vy += (wall.force_y + wall.force_ext_y + wall.damping_force_y) / wall.mass * half;
   for (int w = 0; w < 2; ++w) {
     const std::int64_t first = s.first_wall_grain(w);
@@ -174,6 +182,69 @@ StepResult advance(SimState& s, const ContactLaw& law, ForceWorkspace& ws, doubl
   }
   ++s.protocol.step;
   return result;
+}
+
+}  // namespace
+
+StepResult advance(SimState& s, const ContactLaw& law, ForceWorkspace& ws, double skin, bool details) {
+  // One parallel region (a fork/join costs ~2 barriers): the drift, a barrier, then, if nothing
+  // moved too far, the forces.
+  const int threads_asked = team_size();
+  ForcePass pass(s, law, ws, details, 0.5 * law.dt, threads_asked);  // with the bulk grains' second half-kick
+  ws.barrier.reset(threads_asked);
+  int moved_too_far = 0;
+  run_in_parallel([&](int t, int threads) {
+    if (!drift_then_meet(s, law, ws, skin, t, threads, moved_too_far)) pass.run_in_team(t, threads);
+  });
+  return finish_step(s, law, ws, skin, details, pass, moved_too_far != 0);
+}
+
+std::int64_t advance_steps(SimState& s, const ContactLaw& law, ForceWorkspace& ws, double skin, std::int64_t steps,
+                           const std::function<bool(const StepResult&)>& after_step) {
+  const int threads_asked = team_size();
+  if (threads_asked == 1 || steps < 2) {
+    std::int64_t done = 0;
+    while (done < steps) {
+      ++done;
+      if (!after_step(advance(s, law, ws, skin, false))) break;
+    }
+    return done;
+  }
+  // One region for all the steps: thread 0 finishes each step and prepares the next one's pass
+  // while the others wait at a barrier, which costs less than a region's end and a new one's start
+  // (docs/PERFORMANCE.md, session 15). The same operations in the same order as advance().
+  std::optional<ForcePass> pass;
+  pass.emplace(s, law, ws, false, 0.5 * law.dt, threads_asked);
+  ws.barrier.reset(threads_asked);
+  std::int64_t done = 0;
+  int moved_too_far = 0;
+  bool stop = false;  // written by thread 0 before a barrier, read by all after it
+  std::exception_ptr failure;
+  run_in_parallel([&](int t, int threads) {
+    for (;;) {
+      if (drift_then_meet(s, law, ws, skin, t, threads, moved_too_far)) break;  // (the step ends after the region)
+      pass->run_in_team(t, threads);
+      step_barrier(ws, threads);
+      if (t == 0) {
+        try {  // (an exception must not leave the region)
+          ++done;
+          stop = !after_step(finish_step(s, law, ws, skin, false, *pass, false)) || done == steps;
+          if (!stop) pass.emplace(s, law, ws, false, 0.5 * law.dt, threads_asked);
+        } catch (...) {
+          failure = std::current_exception();
+          stop = true;
+        }
+      }
+      step_barrier(ws, threads);
+      if (stop) break;
+    }
+  });
+  if (failure) std::rethrow_exception(failure);
+  if (moved_too_far) {
+    ++done;
+    after_step(finish_step(s, law, ws, skin, false, *pass, true));
+  }
+  return done;
 }
 
 }  // namespace granflow

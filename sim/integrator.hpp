@@ -1,6 +1,9 @@
 #pragma once
 // Velocity Verlet for grains and walls. Velocity-dependent forces (contact damping, wall
 // damping, the history spring) use the half-step velocity, as in LAMMPS.
+#include <cstdint>
+#include <functional>
+
 #include "contact_law.hpp"
 #include "forces.hpp"
 #include "state.hpp"
@@ -23,5 +26,11 @@ void initialize_forces(SimState& s, const ContactLaw& law, ForceWorkspace& ws, d
 
 // One time step. `details` asks for per-pair details (for sampling).
 StepResult advance(SimState& s, const ContactLaw& law, ForceWorkspace& ws, double skin, bool details);
+
+// Up to `steps` steps without details, as many calls of advance() would run them (the same bits),
+// in one parallel region where the list is not rebuilt. after_step(result) is called after each,
+// on one thread, while the others wait; it returns false to stop. Returns the steps done.
+std::int64_t advance_steps(SimState& s, const ContactLaw& law, ForceWorkspace& ws, double skin, std::int64_t steps,
+                           const std::function<bool(const StepResult&)>& after_step);
 
 }  // namespace granflow

@@ -2,7 +2,9 @@
 
 #include <algorithm>
 #include <cmath>
+#include <stdexcept>
 
+#include "openmp_team.hpp"
 #include "periodic.hpp"
 #include "preparation.hpp"
 #include "sampling.hpp"
@@ -119,7 +121,13 @@ bool Simulation::step() {
   const Stage stage = pr.stage;
   const bool sample_now =
       stage == Stage::kProduction && (pr.step + 1 - pr.stage_start_step) % pr.sample_interval == 0;
-  const StepResult r = advance(state_, law_, workspace_, params_.skin, sample_now);
+  account(advance(state_, law_, workspace_, params_.skin, sample_now), sample_now);
+  return pr.stage != Stage::kFinished;
+}
+
+void Simulation::account(const StepResult& r, bool sample_now) {
+  Protocol& pr = state_.protocol;
+  const Stage stage = pr.stage;
   const double dt = params_.time_step();
   EnergyTotals& e = state_.energy;
   e.external_work += r.external_power * dt;
@@ -161,12 +169,42 @@ bool Simulation::step() {
       break;
     default: break;
   }
-  return pr.stage != Stage::kFinished;
+}
+
+std::int64_t Simulation::plain_steps_ahead() const {
+  const Protocol& pr = state_.protocol;
+  const std::int64_t after = pr.step + 1 - pr.stage_start_step;  // the next step's in_stage in account()
+  // Steps before the first k >= 0 with (after + k) a multiple of `every`.
+  const auto before_multiple = [after](std::int64_t every) { return (every - after % every) % every; };
+  switch (pr.stage) {
+    case Stage::kCompaction: return pr.window_steps - pr.window_count - 1;  // the last one ends a window
+    case Stage::kPreStrain: return std::max<std::int64_t>(0, pr.pre_strain_steps - after);
+    case Stage::kProduction: {
+      std::int64_t plain = std::min(before_multiple(pr.sample_interval), std::max<std::int64_t>(0, pr.production_steps - after));
+      if (on_frame) plain = std::min(plain, before_multiple(pr.frame_interval));
+      return plain;
+    }
+    default: return 0;
+  }
 }
 
 void Simulation::run(const std::function<bool()>& stop) {
-  while (step()) {
-    if (stop && stop()) break;
+  for (;;) {
+    const std::int64_t plain = plain_steps_ahead();
+    if (plain > 1 && team_size() > 1) {
+      bool stopped = false;
+      const Stage stage = state_.protocol.stage;
+      advance_steps(state_, law_, workspace_, params_.skin, plain, [&](const StepResult& r) {
+        account(r, false);
+        if (state_.protocol.stage != stage) throw std::logic_error("Simulation::run: a plain step changed the stage");
+        stopped = stop && stop();
+        return !stopped;
+      });
+      if (stopped) return;
+      continue;
+    }
+    if (!step()) return;
+    if (stop && stop()) return;
   }
 }
 

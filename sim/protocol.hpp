@@ -29,8 +29,13 @@ class Simulation {
 
   // Advances one time step, moving through the stages; returns false once finished.
   bool step();
-  // Advances until finished or until stop() returns true (checked after every step).
+  // Advances until finished or until stop() returns true (checked after every step). The same
+  // steps as step() in a loop, the same bits; with more than one thread, the steps between two
+  // that sample, write a frame, rebuild the list or change the stage run in one parallel region
+  // (advance_steps), stop() on one of its threads while the others wait.
   void run(const std::function<bool()>& stop = {});
+  // The steps from here that will sample nothing, call no callback and change no stage.
+  std::int64_t plain_steps_ahead() const;
 
   bool finished() const { return state_.protocol.stage == Stage::kFinished; }
   const SimState& state() const { return state_; }
@@ -64,6 +69,8 @@ class Simulation {
   void enter(Stage next);
   void start_shear();
   void compaction_window_done();
+  // The step's bookkeeping after advance(): energy and interval sums, stages, samples, frames.
+  void account(const StepResult& r, bool sample_now);
 
   Parameters params_;
   ContactLaw law_;

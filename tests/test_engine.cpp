@@ -434,6 +434,65 @@ TEST(Determinism, OneAndTwoThreadsGiveBitwiseIdenticalObservables) {
   EXPECT_EQ(0, std::memcmp(a.state().grains.x.data(), b.state().grains.x.data(), a.state().grains.x.size() * sizeof(double)));
 }
 
+TEST(Determinism, RunStepsAsStepDoesOnTwoThreads) {
+  // Simulation::run runs the plain steps of two threads in one parallel region (advance_steps):
+  // the same steps as step() in a loop, stop() after every one, the callbacks at the same steps.
+  const int saved = omp_get_max_threads();
+  omp_set_num_threads(2);
+  struct Trace {
+    std::vector<std::int64_t> frames, samples, stages, stops;
+  };
+  const auto traced = [](Simulation& sim, Trace& trace) {
+    // Outside any parallel region: the store's staging of a frame is a region of its own.
+    sim.on_frame = [&](const SimState& st) {
+      EXPECT_FALSE(omp_in_parallel());
+      trace.frames.push_back(st.protocol.step);
+    };
+    sim.on_sample = [&](const ObservableSeries& series) {
+      EXPECT_FALSE(omp_in_parallel());
+      trace.samples.push_back(series.step.back());
+    };
+    sim.on_stage = [&](Stage, Stage) { trace.stages.push_back(sim.state().protocol.step); };
+  };
+  Parameters p = tiny_run();
+  p.sample_strain = 1e-2;  // ~37 steps (~2 at the default): plain steps between samples
+  p.frame_strain = 3.3e-3;  // frames between samples, and on some
+  p.production_strain = 0.2;
+  Trace by_step, by_run;
+  Simulation a(p), b(p);
+  traced(a, by_step);
+  traced(b, by_run);
+  while (a.step()) by_step.stops.push_back(a.state().protocol.step);
+  b.run([&] {
+    by_run.stops.push_back(b.state().protocol.step);
+    return false;
+  });
+  ASSERT_GT(by_step.frames.size(), 10u);
+  ASSERT_GT(by_step.samples.size(), 10u);
+  EXPECT_EQ(by_run.frames, by_step.frames);
+  EXPECT_EQ(by_run.samples, by_step.samples);
+  EXPECT_EQ(by_run.stages, by_step.stages);
+  EXPECT_EQ(by_run.stops, by_step.stops);  // after every step but the last, which finished the run
+  EXPECT_EQ(bytes_of(a.observables()), bytes_of(b.observables()));
+  EXPECT_TRUE(testing::same_bits(a.state().grains.x, b.state().grains.x));
+  EXPECT_TRUE(testing::same_bits(a.state().grains.vy, b.state().grains.vy));
+  EXPECT_TRUE(testing::same_bits(a.state().pairs.xi, b.state().pairs.xi));
+  EXPECT_TRUE(testing::same_bits(a.state().walls[1].vy, b.state().walls[1].vy));
+  EXPECT_EQ(a.state().energy.dissipated_sliding, b.state().energy.dissipated_sliding);
+
+  // A stop inside a run of plain steps stops right there, and the run goes on from it.
+  Simulation c(p);
+  std::int64_t calls = 0;
+  c.run([&] { return ++calls == 1234; });
+  EXPECT_EQ(c.state().protocol.step, 1234);
+  c.run([&] { return ++calls == 1234 + 777; });
+  EXPECT_EQ(c.state().protocol.step, 1234 + 777);
+  // An exception from stop() inside the region reaches the caller, after the step it followed.
+  EXPECT_THROW(c.run([&]() -> bool { throw std::runtime_error("stop"); }), std::runtime_error);
+  EXPECT_EQ(c.state().protocol.step, 1234 + 777 + 1);
+  omp_set_num_threads(saved);
+}
+
 TEST(Determinism, ARingOfForceRecordsGivesBitwiseTheSameRun) {
   // The ring of force records (PairGather) rings only systems above 32 768 particles; a small near
   // span rings this one, its walls, list rebuilds and every stage included, on two threads whose
