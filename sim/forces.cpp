@@ -346,8 +346,7 @@ void ForcePass::run_in_team(int t, int threads) {
   const auto particles = [&](std::int64_t b) {
     return std::make_pair(b * PairGather::kBlock, std::min(n, (b + 1) * PairGather::kBlock));
   };
-  const auto gather = [&](std::int64_t b) {  // block b, all of whose records are in this thread's area
-    const auto [begin, end] = particles(b);
+  const auto gather = [&](std::int64_t begin, std::int64_t end) {  // ringed: all their records in this thread's area
     if (ringed)
       gather_own(view, area, begin, end);
     else
@@ -356,10 +355,13 @@ void ForcePass::run_in_team(int t, int threads) {
                    g.vx.data(), g.vy.data(), g.w.data());
   };
   // Block b is this thread's to gather as soon as its last pair has run if it is among this
-  // thread's particles and all its pairs are this thread's: it then reads only records this
-  // thread wrote, and no other thread reads its particles' values.
+  // thread's particles, all bulk grains, and all its pairs are this thread's: it then reads only
+  // records this thread wrote, and no other thread reads its particles' values. (Each wall's
+  // grains are gathered after the barrier by the thread that drifts the wall and ran their pairs.)
+  const std::int64_t nb = s_.bulk_count;
   const auto own = [&](std::int64_t b) {
-    return b >= b_begin && b < b_end && pg.block_first_pair[b] >= pairs_begin && pg.block_end_pair[b] <= pairs_end;
+    return b >= b_begin && b < b_end && particles(b).second <= nb && pg.block_first_pair[b] >= pairs_begin &&
+           pg.block_end_pair[b] <= pairs_end;
   };
   // In order: this thread's particles' blocks and (ringed) the blocks its pairs write in its ring
   // (particles up to near_span past its last pair's i), each once this thread's last pair of it
@@ -378,7 +380,8 @@ void ForcePass::run_in_team(int t, int threads) {
       if (!mine && !ringed) continue;  // (one area: read after the barrier, where it is)
       if (std::min(pg.block_end_pair[next], pairs_end) > pairs_done) return;
       if (mine) {
-        gather(next);
+        const auto [begin, end] = particles(next);
+        gather(begin, end);
       } else {
         const auto [begin, end] = particles(next);
         hand_over(view, pg, area, pg.handed_over.data(), begin, end, pairs_begin, pairs_end);
@@ -399,21 +402,36 @@ void ForcePass::run_in_team(int t, int threads) {
   settle_ready(pairs_end);  // (ringed: all of the window, every block's last pair of this thread has run)
   const auto pairs_done = std::chrono::steady_clock::now();
   step_barrier(ws, threads);
-  // This thread's particles' blocks that share a pair with another thread's range (its edges,
-  // the walls' grains), now that every thread has run its pairs (and handed its records over).
+  // Now that every thread has run its pairs (and handed its records over): this thread's bulk
+  // grains in blocks that share a pair with another thread's range (its edges), and the grains of
+  // the walls it drifts, with the walls' totals (so a wall's values stay on one thread's core).
   const auto gather_started = std::chrono::steady_clock::now();
   std::int64_t bounds[kMaxTeam + 1];
   if (ringed)
     for (int u = 0; u <= threads; ++u) bounds[u] = u < threads ? pairs_of(u).first : m;
-  for (std::int64_t b = b_begin; b < b_end; ++b)
-    if (!own(b)) {
-      const auto [begin, end] = particles(b);
-      if (ringed)
-        gather_shared(view, pg, pg.area(0), kRecordDoubles * pg.area_records, pg.handed_over.data(), bounds, threads,
-                      begin, end);
-      else
-        gather(b);
+  const auto gather_after_barrier = [&](std::int64_t begin, std::int64_t end) {
+    if (ringed)
+      gather_shared(view, pg, pg.area(0), kRecordDoubles * pg.area_records, pg.handed_over.data(), bounds, threads,
+                    begin, end);
+    else
+      gather(begin, end);
+  };
+  for (std::int64_t b = b_begin; b < b_end; ++b) {
+    const auto [begin, end] = particles(b);
+    if (!own(b) && begin < nb) gather_after_barrier(begin, std::min(end, nb));
+  }
+  for (int wall = 0; wall < 2; ++wall) {
+    if (t != wall_thread(wall, threads)) continue;
+    const std::int64_t begin = s_.first_wall_grain(wall), end = begin + s_.wall_count;
+    gather_after_barrier(begin, end);
+    double fx = 0, fy = 0;
+    for (std::int64_t k = begin; k < end; ++k) {
+      fx += g.fx[k];
+      fy += g.fy[k];
     }
+    s_.walls[wall].force_x = fx;
+    s_.walls[wall].force_y = fy;
+  }
   const std::chrono::duration<double> busy =
       (pairs_done - started) + (std::chrono::steady_clock::now() - gather_started);
   ws.balance.record(t, busy.count());
@@ -425,17 +443,6 @@ ForceTotals ForcePass::finish() {
     totals.dissipation_collisional += ws_.chunk_dissipation_collisional[c];
     totals.dissipation_sliding += ws_.chunk_dissipation_sliding[c];
     totals.sliding_spring_energy_change += ws_.chunk_spring_change[c];
-  }
-  const Grains& g = s_.grains;
-  for (int wall = 0; wall < 2; ++wall) {
-    double fx = 0, fy = 0;
-    const std::int64_t begin = s_.first_wall_grain(wall);
-    for (std::int64_t k = begin; k < begin + s_.wall_count; ++k) {
-      fx += g.fx[k];
-      fy += g.fy[k];
-    }
-    s_.walls[wall].force_x = fx;
-    s_.walls[wall].force_y = fy;
   }
   return totals;
 }

@@ -108,6 +108,10 @@ inline void step_barrier(ForceWorkspace& ws, int threads) {
 #endif
 }
 
+// The thread of a team that drifts wall w, gathers its grains' forces and kicks it: the one whose
+// pairs read its grains (the bottom wall's grains touch the first grains, the top's the last).
+inline int wall_thread(int w, int threads) { return w == 0 ? 0 : threads - 1; }
+
 // Re-derives the workspace from the state (after a load, a rebuild, or a change of masses).
 void attach_workspace(const SimState& s, const ContactLaw& law, ForceWorkspace& ws);
 
@@ -124,7 +128,8 @@ struct ForceTotals {
 // the parallel part inside its own parallel region: the constructor (one thread, none in the
 // pass: sizes the workspace, updates the shares for a team of `threads`), run_in_team (every
 // thread of the team; a step_barrier inside, so ws.barrier must be reset for the team before its
-// region), finish (one thread, after the team's pass).
+// region; each wall's grains and force totals on its wall_thread, which may use them at once),
+// finish (one thread, after the team's pass: the dissipation sums).
 class ForcePass {
  public:
   ForcePass(SimState& s, const ContactLaw& law, ForceWorkspace& ws, bool details, double kick_time, int threads);

@@ -1,6 +1,7 @@
 #include "integrator.hpp"
 
 #include <algorithm>
+#include <array>
 #include <chrono>
 #include <exception>
 #include <optional>
@@ -128,8 +129,8 @@ bool drift_in_team(SimState& s, const ContactLaw& law, ForceWorkspace& ws, doubl
                                ws.inverse_inertia.data(), x_at_build, y_at_build, begin, end, dt, half, s.lx, limit2);
   bool moved = (flags & 1) != 0;
   if ((flags & 2) && finish_far_grains(g, s.pairs, begin, end, s.lx, limit2)) moved = true;
-  if (t == 0 && drift_wall(s, 0, x_at_build, y_at_build, dt, half, limit2)) moved = true;
-  if (t == threads - 1 && drift_wall(s, 1, x_at_build, y_at_build, dt, half, limit2)) moved = true;
+  for (int w = 0; w < 2; ++w)
+    if (t == wall_thread(w, threads) && drift_wall(s, w, x_at_build, y_at_build, dt, half, limit2)) moved = true;
   const std::chrono::duration<double> busy = std::chrono::steady_clock::now() - started;
   ws.balance.record(t, busy.count());
   return moved;
@@ -150,35 +151,52 @@ bool drift_then_meet(SimState& s, const ContactLaw& law, ForceWorkspace& ws, dou
   return rebuild != 0;  // (read after the barrier: the same on every thread)
 }
 
-// One thread, after every thread's drift and (if nothing moved too far) `pass`: the forces (after a
-// rebuild of the pair list if something moved too far), the walls' totals, damping and second
-// half-kick (the bulk grains had theirs in the pass), their grains' velocities, the step count.
-StepResult finish_step(SimState& s, const ContactLaw& law, ForceWorkspace& ws, double skin, bool details,
-                       ForcePass& pass, bool moved_too_far) {
+// A wall's powers at this step (StepResult sums them over the walls in order), one cache line
+// each: the walls are kicked on two threads at once.
+struct alignas(64) WallPowers {
+  double damping = 0;   // eta v_y^2
+  double external = 0;  // of F_ext^y and of the x driving force
+};
+using StepWallPowers = std::array<WallPowers, 2>;
+
+// After the forces: wall w's damping and powers with its half-step velocity, its second half-kick,
+// and its grains' velocities (their places are the drift's: x_shift and y have not changed).
+void kick_wall(SimState& s, int w, double half, WallPowers& powers) {
+  Wall& wall = s.walls[w];
+  wall.damping_force_y = -wall.damping * wall.vy;
+  powers.damping = wall.damping * wall.vy * wall.vy;
+  // The x driving force keeps the wall at vx against the bulk's force: F_drive = -force_x.
+  powers.external = wall.force_ext_y * wall.vy - wall.force_x * wall.vx;
+  wall.vy += (wall.force_y + wall.force_ext_y + wall.damping_force_y) / wall.mass * half;
   Grains& g = s.grains;
-  const double half = 0.5 * law.dt;
+  const std::int64_t first = s.first_wall_grain(w);
+  std::fill(g.vx.begin() + first, g.vx.begin() + first + s.wall_count, wall.vx);
+  std::fill(g.vy.begin() + first, g.vy.begin() + first + s.wall_count, wall.vy);
+}
+
+// Thread t of a team, after its part of the pass: the walls it drifts (wall_thread), kicked.
+void kick_walls_in_team(SimState& s, const ContactLaw& law, int t, int threads, StepWallPowers& powers) {
+  for (int w = 0; w < 2; ++w)
+    if (t == wall_thread(w, threads)) kick_wall(s, w, 0.5 * law.dt, powers[w]);
+}
+
+// One thread, after every thread's drift and, if nothing moved too far, `pass` and the walls'
+// kicks: else the pair list rebuilt, the forces and the kicks; then the step's totals and count.
+StepResult finish_step(SimState& s, const ContactLaw& law, ForceWorkspace& ws, double skin, bool details,
+                       ForcePass& pass, bool moved_too_far, StepWallPowers& powers) {
   StepResult result;
   if (moved_too_far) {
-    rebuild_pairs(g, s.bulk_count, s.lx, skin, s.pairs);
+    rebuild_pairs(s.grains, s.bulk_count, s.lx, skin, s.pairs);
     attach_workspace(s, law, ws);
     result.rebuilt = true;
-    result.forces = compute_forces(s, law, ws, details, half);
+    result.forces = compute_forces(s, law, ws, details, 0.5 * law.dt);
+    kick_walls_in_team(s, law, 0, 1, powers);
   } else {
     result.forces = pass.finish();
   }
-
-  for (Wall& wall : s.walls) {
-    wall.damping_force_y = -wall.damping * wall.vy;
-    result.wall_damping_power += wall.damping * wall.vy * wall.vy;
-    // The x driving force keeps the wall at vx against the bulk's force: F_drive = -force_x.
-    result.external_power += wall.force_ext_y * wall.vy - wall.force_x * wall.vx;
-  }
-  // (The wall grains' places are the drift's: x_shift and y have not changed since.)
-  for (Wall& wall : s.walls) wall.vy += (wall.force_y + wall.force_ext_y + wall.damping_force_y) / wall.mass * half;
-  for (int w = 0; w < 2; ++w) {
-    const std::int64_t first = s.first_wall_grain(w);
-    std::fill(g.vx.begin() + first, g.vx.begin() + first + s.wall_count, s.walls[w].vx);
-    std::fill(g.vy.begin() + first, g.vy.begin() + first + s.wall_count, s.walls[w].vy);
+  for (const WallPowers& p : powers) {
+    result.wall_damping_power += p.damping;
+    result.external_power += p.external;
   }
   ++s.protocol.step;
   return result;
@@ -193,10 +211,13 @@ StepResult advance(SimState& s, const ContactLaw& law, ForceWorkspace& ws, doubl
   ForcePass pass(s, law, ws, details, 0.5 * law.dt, threads_asked);  // with the bulk grains' second half-kick
   ws.barrier.reset(threads_asked);
   int moved_too_far = 0;
+  StepWallPowers powers;
   run_in_parallel([&](int t, int threads) {
-    if (!drift_then_meet(s, law, ws, skin, t, threads, moved_too_far)) pass.run_in_team(t, threads);
+    if (drift_then_meet(s, law, ws, skin, t, threads, moved_too_far)) return;
+    pass.run_in_team(t, threads);
+    kick_walls_in_team(s, law, t, threads, powers);
   });
-  return finish_step(s, law, ws, skin, details, pass, moved_too_far != 0);
+  return finish_step(s, law, ws, skin, details, pass, moved_too_far != 0, powers);
 }
 
 std::int64_t advance_steps(SimState& s, const ContactLaw& law, ForceWorkspace& ws, double skin, std::int64_t steps,
@@ -220,15 +241,17 @@ std::int64_t advance_steps(SimState& s, const ContactLaw& law, ForceWorkspace& w
   int moved_too_far = 0;
   bool stop = false;  // written by thread 0 before a barrier, read by all after it
   std::exception_ptr failure;
+  StepWallPowers powers;
   run_in_parallel([&](int t, int threads) {
     for (;;) {
       if (drift_then_meet(s, law, ws, skin, t, threads, moved_too_far)) break;  // (the step ends after the region)
       pass->run_in_team(t, threads);
+      kick_walls_in_team(s, law, t, threads, powers);
       step_barrier(ws, threads);
       if (t == 0) {
         try {  // (an exception must not leave the region)
           ++done;
-          stop = !after_step(finish_step(s, law, ws, skin, false, *pass, false)) || done == steps;
+          stop = !after_step(finish_step(s, law, ws, skin, false, *pass, false, powers)) || done == steps;
           if (!stop) pass.emplace(s, law, ws, false, 0.5 * law.dt, threads_asked);
         } catch (...) {
           failure = std::current_exception();
@@ -242,7 +265,7 @@ std::int64_t advance_steps(SimState& s, const ContactLaw& law, ForceWorkspace& w
   if (failure) std::rethrow_exception(failure);
   if (moved_too_far) {
     ++done;
-    after_step(finish_step(s, law, ws, skin, false, *pass, true));
+    after_step(finish_step(s, law, ws, skin, false, *pass, true, powers));
   }
   return done;
 }

@@ -28,7 +28,7 @@ struct Grains {
   void resize(std::size_t n);
 };
 
-struct Wall {
+struct alignas(64) Wall {  // (cache lines of its own: the two walls move on two threads at once)
   double y = 0;           // position of the wall line (mean y of its grains' centres)
   double vy = 0;          // vertical velocity (full step)
   double x_shift = 0;     // rigid x displacement, wrapped into [0, Lx)
