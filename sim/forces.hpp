@@ -108,8 +108,10 @@ inline void step_barrier(ForceWorkspace& ws, int threads) {
 #endif
 }
 
-// The thread of a team that drifts wall w, gathers its grains' forces and kicks it: the one whose
-// pairs read its grains (the bottom wall's grains touch the first grains, the top's the last).
+// The thread of a team that drifts wall w, gathers its grains' forces and kicks it: the one that
+// runs most or all of their pairs (the bottom wall's grains touch the first grains, the top's the
+// last). Where other threads run some of them, the gather after the barrier reads those records
+// where those threads left them: only the speed depends on it.
 inline int wall_thread(int w, int threads) { return w == 0 ? 0 : threads - 1; }
 
 // Re-derives the workspace from the state (after a load, a rebuild, or a change of masses).

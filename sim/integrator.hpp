@@ -29,7 +29,10 @@ StepResult advance(SimState& s, const ContactLaw& law, ForceWorkspace& ws, doubl
 
 // Up to `steps` steps without details, as many calls of advance() would run them (the same bits),
 // in one parallel region where the list is not rebuilt. after_step(result) is called after each,
-// on one thread, while the others wait; it returns false to stop. Returns the steps done.
+// on one thread, while the others wait at a barrier (after the region, for a step that rebuilt
+// the list, which ends the region); it returns false to stop. It runs inside the region: it must
+// not step the simulation or start parallel work (a nested region would get one thread).
+// Returns the steps done.
 std::int64_t advance_steps(SimState& s, const ContactLaw& law, ForceWorkspace& ws, double skin, std::int64_t steps,
                            const std::function<bool(const StepResult&)>& after_step);
 

@@ -32,7 +32,10 @@ class Simulation {
   // Advances until finished or until stop() returns true (checked after every step). The same
   // steps as step() in a loop, the same bits; with more than one thread, the steps between two
   // that sample, write a frame, rebuild the list or change the stage run in one parallel region
-  // (advance_steps), stop() on one of its threads while the others wait.
+  // (advance_steps), stop() on one of its threads while the others wait. So stop() may read the
+  // state or write a checkpoint, but must not step the simulation, change the protocol (the
+  // production strain) or the callbacks: the count of plain steps is fixed when a region starts
+  // (a stage changed inside it throws std::logic_error).
   void run(const std::function<bool()>& stop = {});
   // The steps from here that will sample nothing, call no callback and change no stage.
   std::int64_t plain_steps_ahead() const;

@@ -5,7 +5,7 @@
 // Why not `#pragma omp barrier`: libgomp's last thread to arrive always calls futex_wake, even
 // when every other thread is spinning, and on a VM that system call is the barrier's cost:
 // 1.66 us a barrier against 0.26 us for this one on the 2-core AMD EPYC VM of session 14
-// (docs/PERFORMANCE.md), with two barriers in every step of ~40-60 us.
+// (docs/PERFORMANCE.md), with two to four barriers in every step of ~40-60 us.
 //
 // The last thread to arrive releases the others with a new generation (release), which they read
 // (acquire): everything written before the barrier by any thread is visible after it to all.

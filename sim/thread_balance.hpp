@@ -21,8 +21,9 @@ namespace granflow {
 
 class ThreadBalance {
  public:
-  // Called by one thread before a parallel region of `threads` threads: equal shares if the count
-  // changed; every kPeriod calls, shares re-derived from the times recorded since.
+  // Called by one thread while no other uses the shares (before a parallel region of `threads`
+  // threads, or inside one between two barriers): equal shares if the count changed; every
+  // kPeriod calls, shares re-derived from the times recorded since.
   void prepare(int threads);
 
   // Thread t's part of `count` items, [begin, end): begins are multiples of `align` (vector

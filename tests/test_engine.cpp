@@ -495,30 +495,45 @@ TEST(Determinism, RunStepsAsStepDoesOnTwoThreads) {
 
 TEST(Determinism, ARingOfForceRecordsGivesBitwiseTheSameRun) {
   // The ring of force records (PairGather) rings only systems above 32 768 particles; a small near
-  // span rings this one, its walls, list rebuilds and every stage included, on two threads whose
-  // shares follow their speed: the run must be bitwise that of the one-area layout on one thread.
+  // span rings this one, its walls, list rebuilds and every stage included, on teams whose shares
+  // follow their speed: the run must be bitwise that of the one-area layout on one thread. With a
+  // span of 64 every wall grain is far (places of its own); with 300 some of the top wall's are
+  // not, so their ring slots are handed over and read after the barrier by the wall's thread. (1480
+  // grains: 1560 particles, whose last gather block, 1536-1559, holds only top-wall grains.)
   Parameters p = tiny_run();
-  p.grains = 1500;
+  p.grains = 1480;
   p.pre_strain = 0.01;
   p.production_strain = 0.01;
   const int saved = omp_get_max_threads();
   omp_set_num_threads(1);
   Simulation a(p);
   a.run();
-  omp_set_num_threads(2);
-  Simulation b(p);
-  b.set_records_near_span(64);
-  b.run();
-  omp_set_num_threads(saved);
   ASSERT_FALSE(a.workspace().gather.ringed());
-  ASSERT_TRUE(b.workspace().gather.ringed());
-  ASSERT_LT(3 * b.workspace().gather.ring, static_cast<std::int64_t>(b.state().grains.size()));
   ASSERT_GT(a.observables().samples(), 10u);
-  EXPECT_EQ(bytes_of(a.observables()), bytes_of(b.observables()));
-  EXPECT_TRUE(testing::same_bits(a.state().grains.x, b.state().grains.x));
-  EXPECT_TRUE(testing::same_bits(a.state().grains.vx, b.state().grains.vx));
-  EXPECT_TRUE(testing::same_bits(a.state().grains.w, b.state().grains.w));
-  EXPECT_TRUE(testing::same_bits(a.state().pairs.xi, b.state().pairs.xi));
+  for (const auto& [threads, span] : {std::pair{2, 64}, std::pair{3, 300}}) {
+    SCOPED_TRACE(fmt::format("{} threads, near span {}", threads, span));
+    omp_set_num_threads(threads);
+    Simulation b(p);
+    b.set_records_near_span(span);
+    b.run();
+    const PairGather& gather = b.workspace().gather;
+    ASSERT_TRUE(gather.ringed());  // (ring < particles: each thread's ring is used again)
+    const auto top = gather.far.begin() + b.state().first_wall_grain(1);
+    const auto far_in_top_wall = std::count(top, top + b.state().wall_count, 1);
+    if (span == 64) {
+      EXPECT_LT(3 * gather.ring, static_cast<std::int64_t>(b.state().grains.size()));
+      EXPECT_EQ(far_in_top_wall, b.state().wall_count);
+    } else {
+      EXPECT_LT(far_in_top_wall, b.state().wall_count);
+    }
+    EXPECT_EQ(bytes_of(a.observables()), bytes_of(b.observables()));
+    EXPECT_TRUE(testing::same_bits(a.state().grains.x, b.state().grains.x));
+    EXPECT_TRUE(testing::same_bits(a.state().grains.vx, b.state().grains.vx));
+    EXPECT_TRUE(testing::same_bits(a.state().grains.w, b.state().grains.w));
+    EXPECT_TRUE(testing::same_bits(a.state().pairs.xi, b.state().pairs.xi));
+    EXPECT_TRUE(testing::same_bits(a.state().walls[1].vy, b.state().walls[1].vy));
+  }
+  omp_set_num_threads(saved);
 }
 
 TEST(Determinism, ALargeSystemRingsItsRecordsByItselfWithTheSameBits) {
