@@ -9,16 +9,26 @@
 //
 // The last thread to arrive releases the others with a new generation (release), which they read
 // (acquire): everything written before the barrier by any thread is visible after it to all.
-// A thread that waits spins at most spins() pauses, then sleeps in std::atomic::wait (a futex);
-// notify_all makes a system call only if some thread sleeps (libstdc++ counts the waiters of a
-// bucket of addresses). OMP_WAIT_POLICY=passive (the test suite's) sleeps at once, and a team
+// A thread that waits spins at most spins() pauses, then sleeps on a futex (Linux; elsewhere
+// std::atomic::wait); the last thread makes the wake-up system call only if some thread sleeps
+// (the barrier counts its sleepers: libstdc++ 12's own count is read after a release store, which
+// x86 may reorder; and each sleep lasts at most a millisecond before the sleeper looks again). OMP_WAIT_POLICY=passive (the test suite's) sleeps at once, and a team
 // larger than the cores this process may use (its affinity mask, as libgomp counts them) spins
 // only briefly: a spinning thread would take the core the thread it waits for needs.
 #include <strings.h>
 
 #include <atomic>
+#include <climits>
 #include <cstdlib>
 #include <thread>
+
+#ifdef __linux__
+#include <linux/futex.h>
+#include <sys/syscall.h>
+#include <unistd.h>
+
+#include <ctime>
+#endif
 
 #ifdef _OPENMP
 #include <omp.h>
@@ -64,28 +74,56 @@ class TeamBarrier {
     const unsigned generation = generation_.load(std::memory_order_acquire);
     if (arrived_.fetch_add(1, std::memory_order_acq_rel) == threads_ - 1) {
       arrived_.store(0, std::memory_order_relaxed);  // (no thread arrives again before the release)
-      generation_.store(generation + 1, std::memory_order_release);
-      generation_.notify_all();
+      // The new generation, then the count of sleepers, both seq_cst, as the sleepers count
+      // themselves, then read the generation: a thread either sees the new generation or is
+      // counted and woken. (A release store could pass the count's load on x86.)
+      generation_.store(generation + 1, std::memory_order_seq_cst);
+      if (sleepers_.load(std::memory_order_seq_cst) > 0) wake_all();
       return;
     }
     for (int spin = 0; spin < spins_; ++spin) {
       if (generation_.load(std::memory_order_acquire) != generation) return;
       pause();
     }
-    while (generation_.load(std::memory_order_acquire) == generation)
-      generation_.wait(generation, std::memory_order_acquire);
+    for (int k = 0; k < kYields; ++k) {  // (as std::atomic::wait does before it sleeps)
+      if (generation_.load(std::memory_order_acquire) != generation) return;
+      std::this_thread::yield();
+    }
+    sleepers_.fetch_add(1, std::memory_order_seq_cst);
+    while (generation_.load(std::memory_order_seq_cst) == generation) sleep_while(generation);
+    sleepers_.fetch_sub(1, std::memory_order_relaxed);
   }
 
  private:
   static constexpr int kSpins = 20000;  // pause instructions: ~0.4 ms on this Zen 5 VM, up to ~1 ms on Skylake
   static constexpr int kSpinsOversubscribed = 100;  // more threads than cores
+  static constexpr int kYields = 12;  // then yields of the core (each a system call), then sleep
   static void pause() {
 #if defined(__x86_64__) || defined(__i386__)
     __builtin_ia32_pause();
 #endif
   }
+  // Sleeps while the generation is `generation`, for at most a millisecond (then the caller looks
+  // again): a lost wake-up, should one ever happen, costs a millisecond, never a hang.
+  void sleep_while(unsigned generation) {
+#ifdef __linux__
+    const timespec most{0, 1000000};
+    syscall(SYS_futex, reinterpret_cast<unsigned*>(&generation_), FUTEX_WAIT_PRIVATE, generation, &most, nullptr, 0);
+#else
+    generation_.wait(generation, std::memory_order_seq_cst);
+#endif
+  }
+  void wake_all() {
+#ifdef __linux__
+    syscall(SYS_futex, reinterpret_cast<unsigned*>(&generation_), FUTEX_WAKE_PRIVATE, INT_MAX, nullptr, nullptr, 0);
+#else
+    generation_.notify_all();
+#endif
+  }
+  static_assert(sizeof(std::atomic<unsigned>) == sizeof(unsigned) && std::atomic<unsigned>::is_always_lock_free);
   alignas(64) std::atomic<int> arrived_{0};
   alignas(64) std::atomic<unsigned> generation_{0};
+  alignas(64) std::atomic<int> sleepers_{0};  // threads in (or about to enter) sleep_while
   int threads_ = 0;
   int spins_ = kSpins;
 };
