@@ -43,10 +43,11 @@ void ask_for_threads(int threads) {
                              threads, team_size());
 }
 
-std::string now_text() {
-  const auto t = std::chrono::system_clock::to_time_t(std::chrono::system_clock::now());
-  return fmt::format("{:%Y-%m-%d %H:%M:%S}", fmt::localtime(t));
+std::string time_text(std::chrono::system_clock::time_point when) {
+  return fmt::format("{:%Y-%m-%d %H:%M:%S}", fmt::localtime(std::chrono::system_clock::to_time_t(when)));
 }
+
+std::string now_text() { return time_text(std::chrono::system_clock::now()); }
 
 class RunLog {
  public:
@@ -374,6 +375,16 @@ int execute_resume(const fs::path& dir, const ResumeOptions& o) {
   if (sim.finished()) {
     std::cerr << fmt::format("sim resume: '{}' is already finished (pass a larger --production-strain to extend it)\n",
                              dir.string());
+    // A kill after the run's last checkpoint and before its status.json left that file saying
+    // unfinished: it is written again from the checkpoint.
+    try {
+      const auto written = std::chrono::time_point_cast<std::chrono::system_clock::duration>(
+          std::chrono::file_clock::to_sys(fs::last_write_time(loaded.file)));
+      const std::string last = fmt::format("{} (step {}, end)", time_text(written), sim.state().protocol.step);
+      run_dir::write_atomically(dir / run_dir::kStatus, status_json(sim, store, 0, last).dump(2) + "\n");
+    } catch (const IoError& e) {
+      fail_write(e, dir, log, store.checkpoint_step());
+    }
     const TrajectoryReader reader(dir);
     const Summary summary = summarize(p, reader.observables());
     log.line("already finished; summary: {}", to_json(summary).dump());

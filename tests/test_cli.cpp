@@ -416,10 +416,19 @@ TEST_F(CliResumeTest, RunInUseByAnotherProcessIsRefused) {
 
 TEST_F(CliResumeTest, FinishedRunIsReportedAndExtended) {
   make_run();
+  // As a kill after the last checkpoint and before status.json leaves it (kill_resume.sh, seed
+  // 4399): the resume finds the run finished and says so in status.json too.
+  const fs::path status = run() / "status.json";
+  std::string stale = slurp(status);
+  const auto at = stale.find("\"finished\": true");
+  ASSERT_NE(at, std::string::npos) << stale;
+  stale.replace(at, std::string("\"finished\": true").size(), "\"finished\": false");
+  { std::ofstream(status) << stale; }
   Result r = run_sim({"resume", run().string()}, work(), capture());
   ASSERT_TRUE(r.exited);
   EXPECT_EQ(r.status, 0);
   EXPECT_NE(r.err.find("already finished"), std::string::npos) << r.err;
+  EXPECT_NE(slurp(status).find("\"finished\": true"), std::string::npos) << slurp(status);
   r = run_sim({"resume", run().string(), "--production-strain", "0.02"}, work(), capture());
   ASSERT_TRUE(r.exited);
   EXPECT_EQ(r.status, 0) << r.err;
