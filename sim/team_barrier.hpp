@@ -9,10 +9,11 @@
 //
 // The last thread to arrive releases the others with a new generation (release), which they read
 // (acquire): everything written before the barrier by any thread is visible after it to all.
-// A thread that waits spins at most spins() pauses, then sleeps on a futex (Linux; elsewhere
-// std::atomic::wait); the last thread makes the wake-up system call only if some thread sleeps
-// (the barrier counts its sleepers: libstdc++ 12's own count is read after a release store, which
-// x86 may reorder; and each sleep lasts at most a millisecond before the sleeper looks again). OMP_WAIT_POLICY=passive (the test suite's) sleeps at once, and a team
+// A thread that waits spins at most spins() pauses, yields its core kYields times, then sleeps on
+// a futex (Linux; elsewhere std::atomic::wait), a millisecond at most before it looks again. The
+// last thread makes the wake-up system call only if some thread sleeps: the barrier counts its
+// sleepers itself (libstdc++ 12 reads its own count after a release store, which x86 may reorder:
+// docs/RELIABILITY.md). OMP_WAIT_POLICY=passive (the test suite's) does not spin, and a team
 // larger than the cores this process may use (its affinity mask, as libgomp counts them) spins
 // only briefly: a spinning thread would take the core the thread it waits for needs.
 #include <strings.h>
