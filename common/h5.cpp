@@ -226,13 +226,13 @@ bool exists(const File& f, const std::string& path) {
   return true;
 }
 
-void write(const File& f, const std::string& path, const std::vector<double>& v) {
+void write(const File& f, const std::string& path, std::span<const double> v) {
   write_array(f, path, H5T_NATIVE_DOUBLE, v.data(), {v.size()});
 }
-void write(const File& f, const std::string& path, const std::vector<std::int64_t>& v) {
+void write(const File& f, const std::string& path, std::span<const std::int64_t> v) {
   write_array(f, path, H5T_NATIVE_INT64, v.data(), {v.size()});
 }
-void write(const File& f, const std::string& path, const std::vector<std::int32_t>& v) {
+void write(const File& f, const std::string& path, std::span<const std::int32_t> v) {
   write_array(f, path, H5T_NATIVE_INT32, v.data(), {v.size()});
 }
 void write_matrix(const File& f, const std::string& path, const std::vector<double>& v, std::size_t rows,

@@ -5,6 +5,7 @@
 
 #include <cstdint>
 #include <filesystem>
+#include <span>
 #include <string>
 #include <vector>
 
@@ -60,9 +61,9 @@ class File {
 void create_group(const File& f, const std::string& path);
 bool exists(const File& f, const std::string& path);
 
-void write(const File& f, const std::string& path, const std::vector<double>& v);
-void write(const File& f, const std::string& path, const std::vector<std::int64_t>& v);
-void write(const File& f, const std::string& path, const std::vector<std::int32_t>& v);
+void write(const File& f, const std::string& path, std::span<const double> v);
+void write(const File& f, const std::string& path, std::span<const std::int64_t> v);
+void write(const File& f, const std::string& path, std::span<const std::int32_t> v);
 // Row-major rows x cols.
 void write_matrix(const File& f, const std::string& path, const std::vector<double>& v, std::size_t rows,
                   std::size_t cols);

@@ -112,8 +112,8 @@ void append_file_checksum(const fs::path& file) {
 class WriteArchive {
  public:
   explicit WriteArchive(const h5::File& f) : f_(f) {}
-  template <class T>
-  void array(const std::string& name, const std::vector<T>& v) {
+  template <class T, class Allocator>
+  void array(const std::string& name, const std::vector<T, Allocator>& v) {
     h5::write(f_, path(name), v);
     sum_.add(name);
     sum_.add(v.data(), v.size() * sizeof(T));
@@ -137,13 +137,20 @@ class WriteArchive {
 class ReadArchive {
  public:
   explicit ReadArchive(const h5::File& f) : f_(f) {}
-  template <class T>
-  void array(const std::string& name, std::vector<T>& v) {
-    if constexpr (std::is_same_v<T, double>) v = h5::read_doubles(f_, path(name));
-    else if constexpr (std::is_same_v<T, std::int64_t>) v = h5::read_int64s(f_, path(name));
+  template <class T, class Allocator>
+  void array(const std::string& name, std::vector<T, Allocator>& v) {
+    const auto read = [&] {
+      if constexpr (std::is_same_v<T, double>) return h5::read_doubles(f_, path(name));
+      else if constexpr (std::is_same_v<T, std::int64_t>) return h5::read_int64s(f_, path(name));
+      else {
+        static_assert(std::is_same_v<T, std::int32_t>, "checkpoints store double, int64 and int32 arrays");
+        return h5::read_int32s(f_, path(name));
+      }
+    };
+    if constexpr (std::is_same_v<std::vector<T, Allocator>, std::vector<T>>) v = read();
     else {
-      static_assert(std::is_same_v<T, std::int32_t>, "checkpoints store double, int64 and int32 arrays");
-      v = h5::read_int32s(f_, path(name));
+      const std::vector<T> values = read();
+      v.assign(values.begin(), values.end());
     }
     sum_.add(name);
     sum_.add(v.data(), v.size() * sizeof(T));

@@ -12,7 +12,7 @@ namespace granflow {
 
 namespace {
 
-constexpr std::int64_t kDriftAlign = 8;  // a thread's grains begin at a multiple (vector width)
+constexpr std::int64_t kDriftAlign = 16;  // a thread's grains begin at a multiple (vector width; a cache line of image)
 
 // The bulk grains' first half-kick and drift over [begin, end), and the skin check. Branch-free,
 // so that each clone (one per instruction set, chosen when the program loads) is vectorised; the

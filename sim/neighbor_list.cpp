@@ -151,8 +151,8 @@ void rebuild_pairs(const Grains& g, std::int32_t bulk_count, double lx, double s
     }
   });
   // A pair that had history but is no longer within reach was open (xi = 0): nothing is lost.
-  next.x_at_build = g.x;
-  next.y_at_build = g.y;
+  next.x_at_build.assign(g.x.begin(), g.x.end());
+  next.y_at_build.assign(g.y.begin(), g.y.end());
   pairs = std::move(next);
 }
 

@@ -256,9 +256,9 @@ std::size_t Simulation::memory_bytes() const {
   const Grains& g = s.grains;
   std::size_t b = 0;
   for (const auto* v : {&g.x, &g.y, &g.vx, &g.vy, &g.w, &g.fx, &g.fy, &g.torque, &g.radius, &g.mass, &s.pairs.xi,
-                        &s.pairs.x_at_build, &s.pairs.y_at_build, &s.wall_dx, &s.wall_dy})
+                        &s.pairs.x_at_build, &s.pairs.y_at_build})
     b += bytes(*v);
-  b += bytes(g.image) + bytes(s.pairs.i) + bytes(s.pairs.j);
+  b += bytes(s.wall_dx) + bytes(s.wall_dy) + bytes(g.image) + bytes(s.pairs.i) + bytes(s.pairs.j);
   const ForceWorkspace& w = workspace_;
   b += bytes(w.gather.overflow_begin) + bytes(w.gather.areas) + bytes(w.gather.handed_over) +
        bytes(w.gather.slot_base) + bytes(w.gather.far) + bytes(w.gather.pair_count_of) +

@@ -9,21 +9,30 @@
 #include <cstdint>
 #include <vector>
 
+#include <boost/align/aligned_allocator.hpp>
+
 namespace granflow {
 
 enum class Stage : int { kGas = 0, kCompaction = 1, kPreStrain = 2, kProduction = 3, kFinished = 4 };
 const char* stage_name(Stage s);
 
+// An array that begins on a cache line. The threads write contiguous ranges of the particle and
+// pair arrays, whose bounds are multiples of 8 items: on arrays that begin on a cache line, no
+// line then holds two threads' items, so none goes back and forth between their cores at every
+// step (docs/PERFORMANCE.md, session 16).
+template <class T>
+using CacheLineVector = std::vector<T, boost::alignment::aligned_allocator<T, 64>>;
+
 // Structure of arrays over all particles (bulk and wall grains).
 struct Grains {
-  std::vector<double> x, y;      // positions; x wrapped into [0, Lx)
-  std::vector<double> vx, vy;    // velocities (full step, after the second half-kick)
-  std::vector<double> w;         // angular velocity (0 for wall grains)
-  std::vector<double> fx, fy;    // contact force from the last evaluation
-  std::vector<double> torque;    // contact torque from the last evaluation
-  std::vector<double> radius;
-  std::vector<double> mass;      // grain mass; for wall grains the whole wall's mass M (used in m_eff)
-  std::vector<std::int32_t> image;  // periodic image count in x (unwrapped x = x + image Lx)
+  CacheLineVector<double> x, y;      // positions; x wrapped into [0, Lx)
+  CacheLineVector<double> vx, vy;    // velocities (full step, after the second half-kick)
+  CacheLineVector<double> w;         // angular velocity (0 for wall grains)
+  CacheLineVector<double> fx, fy;    // contact force from the last evaluation
+  CacheLineVector<double> torque;    // contact torque from the last evaluation
+  CacheLineVector<double> radius;
+  CacheLineVector<double> mass;      // grain mass; for wall grains the whole wall's mass M (used in m_eff)
+  CacheLineVector<std::int32_t> image;  // periodic image count in x (unwrapped x = x + image Lx)
   std::size_t size() const { return x.size(); }
   void resize(std::size_t n);
 };
@@ -43,9 +52,9 @@ struct alignas(64) Wall {  // (cache lines of its own: the two walls move on two
 
 // The Verlet pair list with the tangential history of every pair, sorted by (i, j), i < j.
 struct PairList {
-  std::vector<std::int32_t> i, j;
-  std::vector<double> xi;                   // history spring along t
-  std::vector<double> x_at_build, y_at_build;  // particle positions when the list was built
+  CacheLineVector<std::int32_t> i, j;
+  CacheLineVector<double> xi;                   // history spring along t
+  CacheLineVector<double> x_at_build, y_at_build;  // particle positions when the list was built
   std::size_t size() const { return i.size(); }
 };
 

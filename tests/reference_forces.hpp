@@ -21,7 +21,7 @@ inline ReferenceForces reference_forces(const SimState& s, const ContactLaw& law
   out.fx.assign(g.size(), 0.0);
   out.fy.assign(g.size(), 0.0);
   out.torque.assign(g.size(), 0.0);
-  out.xi = s.pairs.xi;
+  out.xi.assign(s.pairs.xi.begin(), s.pairs.xi.end());
   out.state.assign(s.pairs.size(), ContactState::kOpen);
   for (std::size_t p = 0; p < s.pairs.size(); ++p) {
     const int i = s.pairs.i[p], j = s.pairs.j[p];

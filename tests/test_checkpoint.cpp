@@ -11,11 +11,13 @@
 
 #include "checkpoint.hpp"
 #include "protocol.hpp"
+#include "test_support.hpp"
 
 namespace fs = std::filesystem;
 
 namespace granflow {
 namespace {
+using testing::same_bits;
 
 Parameters tiny() {
   Parameters p;
@@ -60,10 +62,6 @@ std::vector<double> all_values(const ObservableSeries& s) {
   return v;
 }
 
-bool same_bits(const std::vector<double>& a, const std::vector<double>& b) {
-  return a.size() == b.size() && (a.empty() || std::memcmp(a.data(), b.data(), a.size() * sizeof(double)) == 0);
-}
-
 TEST_F(CheckpointTest, RoundTripContinuesBitwiseInEveryStage) {
   Simulation reference(tiny());
   reference.run();
@@ -97,6 +95,26 @@ TEST_F(CheckpointTest, RoundTripContinuesBitwiseInEveryStage) {
     EXPECT_TRUE(same_bits(second.state().grains.w, reference.state().grains.w));
     EXPECT_TRUE(same_bits(second.state().pairs.xi, reference.state().pairs.xi));
     EXPECT_EQ(second.state().energy.external_work, reference.state().energy.external_work);
+  }
+}
+
+// The threads' ranges of the particle and pair arrays begin on cache lines only if the arrays do
+// (state.hpp), in a fresh run and in one read back from a checkpoint alike.
+TEST_F(CheckpointTest, ParticleAndPairArraysBeginOnACacheLine) {
+  Simulation fresh(tiny());
+  while (fresh.state().protocol.step < 50) fresh.step();
+  write_checkpoint(dir_ / "c.h5", checkpoint_of(fresh));
+  const Checkpoint c = read_checkpoint(dir_ / "c.h5");
+  const Simulation resumed(tiny(), c.state);
+  for (const SimState* s : std::initializer_list<const SimState*>{&fresh.state(), &c.state, &resumed.state()}) {
+    const Grains& g = s->grains;
+    const auto on_a_line = [](const void* p) { return reinterpret_cast<std::uintptr_t>(p) % 64 == 0; };
+    for (const auto* v : {&g.x, &g.y, &g.vx, &g.vy, &g.w, &g.fx, &g.fy, &g.torque, &g.radius, &g.mass, &s->pairs.xi,
+                          &s->pairs.x_at_build, &s->pairs.y_at_build}) {
+      ASSERT_FALSE(v->empty());
+      EXPECT_TRUE(on_a_line(v->data()));
+    }
+    for (const auto* v : {&g.image, &s->pairs.i, &s->pairs.j}) EXPECT_TRUE(on_a_line(v->data()));
   }
 }
 

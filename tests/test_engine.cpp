@@ -168,8 +168,8 @@ TEST(Periodic, DriftWrapsAndCountsImagesAsWrapX) {
   SimState s = free_grains(specs, lx);
   ForceWorkspace ws;
   initialize_forces(s, law, ws, 0.3);
-  std::vector<double> x = s.grains.x;
-  std::vector<std::int32_t> image = s.grains.image;
+  CacheLineVector<double> x = s.grains.x;
+  CacheLineVector<std::int32_t> image = s.grains.image;
   for (std::size_t k = 0; k < x.size(); ++k) {
     x[k] += s.grains.vx[k] * law.dt;
     wrap_x(x[k], image[k], lx);
