@@ -208,8 +208,21 @@ BenchResult run_bench(const BenchOptions& o) {
     r.segment_bytes_per_round = static_cast<double>(bytes) / o.rounds;
   }
   if (o.alternate_threads.empty()) {
+    if (o.phase_times) sim.phase_times().enable(team_size());
     r.seconds = timed([] {});
     r.ns_per_particle_step = ns_per_particle_step(sim, o.steps, r.seconds);
+    if (o.phase_times) {
+      const PhaseTimes& times = sim.phase_times();
+      sim.phase_times().disable();
+      r.steps = o.steps;
+      r.region_steps = times.threads() > 0 ? times.steps(0) : 0;
+      for (int t = 0; t < times.threads(); ++t) {
+        std::array<double, kStepPhases> per_step{};
+        for (int p = 0; p < kStepPhases; ++p)
+          per_step[static_cast<std::size_t>(p)] = times.seconds(t, static_cast<StepPhase>(p)) / static_cast<double>(o.steps);
+        r.phase_seconds_per_step.push_back(per_step);
+      }
+    }
   } else {
     if (o.rounds < 1) throw std::invalid_argument("run_bench: an alternation needs at least one round");
     const int saved = team_size();
@@ -299,6 +312,25 @@ std::string size_report(const BenchResult& r) {
                      "rounds_spread={:.2f}\n",
                      *slowest / *fastest, r.sizes[slowest - minima.begin()].tiles, r.sizes[fastest - minima.begin()].tiles,
                      median(spreads), fmt::join(spreads, ","));
+  return out;
+}
+
+std::string phase_report(const BenchResult& r) {
+  if (r.steps < 1) throw std::invalid_argument("phase_report: no timed steps");
+  std::string out = fmt::format("phase_times region_steps={} of steps={} us_per_step={:.2f}\n", r.region_steps, r.steps,
+                                1e6 * r.seconds / static_cast<double>(r.steps));
+  if (r.phase_seconds_per_step.empty() || r.region_steps == 0)
+    return out + "phase_times none: no timed step ran in a parallel region (one thread steps without one)\n";
+  for (std::size_t t = 0; t < r.phase_seconds_per_step.size(); ++t) {
+    out += fmt::format("phase_times thread={}", t);
+    double sum = 0;
+    for (int p = 0; p < kStepPhases; ++p) {
+      const double us = 1e6 * r.phase_seconds_per_step[t][static_cast<std::size_t>(p)];
+      out += fmt::format(" {}={:.2f}", step_phase_name(static_cast<StepPhase>(p)), us);
+      sum += us;
+    }
+    out += fmt::format(" sum={:.2f}\n", sum);
+  }
   return out;
 }
 

@@ -1,10 +1,12 @@
 #pragma once
 // `sim bench`: times steady shear on the benchmark case (mu_p = 0.3, I = 1e-2, Delta = 10^-3.8).
+#include <array>
 #include <cstdint>
 #include <string>
 #include <vector>
 
 #include "parameters.hpp"
+#include "phase_times.hpp"
 #include "state.hpp"
 
 namespace granflow {
@@ -32,6 +34,8 @@ struct BenchOptions {
   // largest `steps` steps, a size of K copies steps * Kmax / K): the cost in N from timings a few
   // seconds apart, so that a drift of the host's speed slows every size alike.
   std::vector<int> alternate_tiles;
+  // Also time each thread's phases of the steps that run in one parallel region (phase_times.hpp).
+  bool phase_times = false;
 };
 
 // One round of the output benchmark (BenchOptions::storage_dir): `steps` without output and
@@ -79,6 +83,10 @@ struct BenchResult {
   // With alternate_threads: the threads' round trip (thread_round_trip.hpp) before each round, ns.
   std::vector<double> round_trip_ns;
   std::vector<SizeRounds> sizes;          // with alternate_tiles, in its order
+  // With phase_times: each thread's seconds per timed step in each phase ([thread][phase]), over
+  // the timed steps that ran in one region (region_steps of `steps`).
+  std::vector<std::array<double, kStepPhases>> phase_seconds_per_step;
+  std::int64_t region_steps = 0, steps = 0;
 };
 
 // K copies of a state side by side in x: K N bulk grains, K Nw grains per wall, period K L_x;
@@ -97,6 +105,11 @@ std::string alternation_report(const BenchResult& r);
 // round, every round), then the spread of the cost in N, the slowest size's time over the fastest
 // size's: of the sizes' fastest rounds, and the median over rounds of the spread within each round.
 std::string size_report(const BenchResult& r);
+
+// With phase_times: per thread its microseconds per timed step in each phase and their sum, and
+// how many of the timed steps ran in one region (the others, which sample or rebuild the list,
+// are not split into phases).
+std::string phase_report(const BenchResult& r);
 
 // The output benchmark's report: the fastest round of each kind and the least time in the store
 // (as a share of the fastest round without output); the medians over rounds of the paired shares

@@ -401,7 +401,9 @@ void ForcePass::run_in_team(int t, int threads) {
   }
   settle_ready(pairs_end);  // (ringed: all of the window, every block's last pair of this thread has run)
   const auto pairs_done = std::chrono::steady_clock::now();
+  ws.phases.mark(t, StepPhase::kPairs);
   step_barrier(ws, threads);
+  ws.phases.mark(t, StepPhase::kWaitAfterPairs);
   // Now that every thread has run its pairs (and handed its records over): this thread's bulk
   // grains in blocks that share a pair with another thread's range (its edges), and the grains of
   // the walls it drifts, with the walls' totals (so a wall's values stay on one thread's core).

@@ -9,6 +9,7 @@
 #include "contact_law.hpp"
 #include "neighbor_list.hpp"
 #include "pair_kernel.hpp"
+#include "phase_times.hpp"
 #include "state.hpp"
 #include "team_barrier.hpp"
 #include "thread_balance.hpp"
@@ -93,6 +94,7 @@ struct ForceWorkspace {
   std::int64_t near_span = 0;
   // Each thread's share of the force loop and the kick-drift (timing only, never a result).
   ThreadBalance balance;
+  PhaseTimes phases;  // off unless `sim bench --phase-times` enables it
   TeamBarrier barrier;  // the step's barriers (step_barrier), reset for the team before its region
 };
 

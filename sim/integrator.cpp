@@ -144,7 +144,9 @@ bool drift_then_meet(SimState& s, const ContactLaw& law, ForceWorkspace& ws, dou
 #pragma omp atomic write
     moved_too_far = 1;
   }
+  ws.phases.mark(t, StepPhase::kDrift);
   step_barrier(ws, threads);
+  ws.phases.mark(t, StepPhase::kWaitAfterDrift);
   int rebuild = 0;
 #pragma omp atomic read
   rebuild = moved_too_far;
@@ -244,10 +246,13 @@ std::int64_t advance_steps(SimState& s, const ContactLaw& law, ForceWorkspace& w
   StepWallPowers powers;
   run_in_parallel([&](int t, int threads) {
     for (;;) {
+      ws.phases.start(t);
       if (drift_then_meet(s, law, ws, skin, t, threads, moved_too_far)) break;  // (the step ends after the region)
       pass->run_in_team(t, threads);
       kick_walls_in_team(s, law, t, threads, powers);
+      ws.phases.mark(t, StepPhase::kAfterPairs);
       step_barrier(ws, threads);
+      ws.phases.mark(t, StepPhase::kWaitAfterStep);
       if (t == 0) {
         try {  // (an exception must not leave the region)
           ++done;
@@ -258,9 +263,12 @@ std::int64_t advance_steps(SimState& s, const ContactLaw& law, ForceWorkspace& w
           stop = true;
         }
       }
+      ws.phases.mark(t, StepPhase::kStepEnd);
       step_barrier(ws, threads);
+      ws.phases.mark(t, StepPhase::kWaitForNextStep);
       if (stop) break;
     }
+    ws.phases.stop(t);
   });
   if (failure) std::rethrow_exception(failure);
   if (moved_too_far) {

@@ -166,7 +166,11 @@ int cmd_bench(const std::vector<std::string>& args) {
       "alternate-tiles", po::value<std::string>()->value_name("K1,K2,..."),
       "build each of these numbers of copies of the prepared system side by side (K N grains), then time them in "
       "turn, --rounds times, each over the same particle-steps (the largest --steps steps): the cost in N from "
-      "the same rounds");
+      "the same rounds")(
+      "phase-times", po::bool_switch(&o.phase_times),
+      "also print each thread's microseconds per step in each phase of the steps that run in one parallel region "
+      "(its work between the barriers, and its waits at them); two or more threads, without --storage or the "
+      "alternations");
   po::variables_map vm = parse(args, desc);
   if (vm.count("help")) {
     std::cout << desc << "\n";
@@ -199,6 +203,9 @@ int cmd_bench(const std::vector<std::string>& args) {
         throw InputError(fmt::format("--alternate-tiles and --{} time different things: give one", other));
     if (!vm["tile"].defaulted()) throw InputError("--alternate-tiles gives the sizes: leave out --tile");
   }
+  if (o.phase_times)
+    for (const char* other : {"alternate-threads", "alternate-tiles", "storage"})
+      if (vm.count(other)) throw InputError(fmt::format("--phase-times times the plain bench: leave out --{}", other));
   if (!o.storage_dir.empty() && fs::exists(o.storage_dir) && !fs::is_empty(o.storage_dir))
     throw InputError(fmt::format("--storage '{}' exists and is not an empty directory: choose a new one", o.storage_dir));
   const BenchResult r = run_bench(o);
@@ -216,6 +223,7 @@ int cmd_bench(const std::vector<std::string>& args) {
   std::cout << fmt::format("ns_per_particle_step={:.2f} threads={} particles={} bytes_per_particle={:.0f} pair_kernel={}\n",
                            r.ns_per_particle_step, r.threads, r.particles, r.bytes_per_particle, r.pair_kernel);
   if (!o.storage_dir.empty()) std::cout << storage_report(r);
+  if (o.phase_times) std::cout << phase_report(r);
   return kExitOk;
 }
 

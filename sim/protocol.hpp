@@ -60,6 +60,8 @@ class Simulation {
   // own choice; > 0 rings the records of any size, < 0 of none). Changes no result.
   void set_records_near_span(std::int64_t span);
   const ForceWorkspace& workspace() const { return workspace_; }
+  // `sim bench --phase-times`: each thread's time per phase of the steps in one parallel region.
+  PhaseTimes& phase_times() { return workspace_.phases; }
 
   // Called on every stage change (from, to).
   std::function<void(Stage, Stage)> on_stage;

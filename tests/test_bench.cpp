@@ -4,6 +4,7 @@
 // sizes: per size its fastest and median round, and the spread of the cost in N.
 #include <gtest/gtest.h>
 
+#include <array>
 #include <chrono>
 #include <cmath>
 #include <limits>
@@ -109,6 +110,61 @@ TEST(BenchStorage, ReportsLeastRoundsAndPairedMedians) {
             std::string::npos)
       << report;
   EXPECT_THROW(storage_report(BenchResult{}), std::invalid_argument);
+}
+
+TEST(BenchPhases, ReportsEachThreadsPhasesAndTheirSum) {
+  BenchResult r;
+  r.steps = 100;
+  r.seconds = 100 * 50e-6;
+  r.region_steps = 98;
+  std::array<double, kStepPhases> t0{}, t1{};
+  t0[static_cast<std::size_t>(StepPhase::kPairs)] = 30e-6;
+  t0[static_cast<std::size_t>(StepPhase::kWaitAfterDrift)] = 2e-6;
+  t1[static_cast<std::size_t>(StepPhase::kPairs)] = 28e-6;
+  t1[static_cast<std::size_t>(StepPhase::kWaitForNextStep)] = 1.25e-6;
+  r.phase_seconds_per_step = {t0, t1};
+  const std::string report = phase_report(r);
+  EXPECT_NE(report.find("phase_times region_steps=98 of steps=100 us_per_step=50.00\n"), std::string::npos) << report;
+  EXPECT_NE(report.find("phase_times thread=0 drift=0.00 wait_after_drift=2.00 pairs=30.00 wait_after_pairs=0.00 "
+                        "edges_and_wall=0.00 wait_after_step=0.00 step_end=0.00 wait_for_next_step=0.00 sum=32.00\n"),
+            std::string::npos)
+      << report;
+  EXPECT_NE(report.find("phase_times thread=1 drift=0.00 wait_after_drift=0.00 pairs=28.00 "), std::string::npos) << report;
+  EXPECT_NE(report.find("wait_for_next_step=1.25 sum=29.25\n"), std::string::npos) << report;
+  r.region_steps = 0;  // one thread: no region
+  EXPECT_NE(phase_report(r).find("phase_times none"), std::string::npos) << phase_report(r);
+  EXPECT_THROW(phase_report(BenchResult{}), std::invalid_argument);
+}
+
+// The phases of a real bench on two threads: every timed plain step runs in the region, each
+// phase takes some time or none, and no thread's phases add up to more than the timed steps took.
+TEST(BenchPhases, TwoThreadsPhasesFitInTheTimedSteps) {
+  BenchOptions o;
+  o.grains = 200;
+  o.delta = 1e-2;
+  o.prepare_strain = 0.01;
+  o.steps = 400;
+  o.threads = 2;
+  o.phase_times = true;
+  const BenchResult r = run_bench(o);
+  ASSERT_EQ(r.threads, 2);
+  ASSERT_EQ(r.phase_seconds_per_step.size(), 2u);
+  EXPECT_EQ(r.steps, 400);
+  EXPECT_GT(r.region_steps, 300);  // (the others sample, or rebuild the list and end outside)
+  EXPECT_LE(r.region_steps, 400);
+  const double per_step = r.seconds / static_cast<double>(r.steps);
+  for (const auto& phases : r.phase_seconds_per_step) {
+    double sum = 0;
+    for (double s : phases) {
+      EXPECT_GE(s, 0.0);
+      sum += s;
+    }
+    EXPECT_GT(phases[static_cast<std::size_t>(StepPhase::kPairs)], 0.0);
+    EXPECT_GT(phases[static_cast<std::size_t>(StepPhase::kDrift)], 0.0);
+    EXPECT_LE(sum, per_step);
+    EXPECT_GT(sum, 0.2 * per_step);  // (most of a step is in the region; generous for a loaded machine)
+  }
+  EXPECT_GT(r.phase_seconds_per_step[0][static_cast<std::size_t>(StepPhase::kStepEnd)], 0.0);  // thread 0's
 }
 
 }  // namespace granflow

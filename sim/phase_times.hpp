@@ -1,0 +1,93 @@
+#pragma once
+// Where each thread's time goes in the steps that run in one parallel region (advance_steps), for
+// `sim bench --phase-times`: its work between the step's barriers, and its waits at them. A
+// barrier's wait is the time one thread spends for the other to arrive (imbalance, preemption)
+// plus the hand-over itself (the cross-core round trip, thread_round_trip.hpp).
+//
+// Off unless enabled: each mark is then one branch. Timing only, never a result: scratch, not
+// restart state.
+#include <array>
+#include <chrono>
+#include <cstdint>
+#include <vector>
+
+namespace granflow {
+
+// In the order of a step (integrator.cpp, docs/ARCHITECTURE.md "One time step").
+enum class StepPhase : int {
+  kDrift = 0,           // half-kick and drift of the thread's grains, and of its wall
+  kWaitAfterDrift,      // the barrier before the forces
+  kPairs,               // its pairs, with the gathers of the blocks it owns
+  kWaitAfterPairs,      // the barrier after every thread's pairs
+  kAfterPairs,          // the gathers of its range's edges and its wall's grains, its wall's kick
+  kWaitAfterStep,       // the barrier before thread 0 ends the step
+  kStepEnd,             // thread 0: the step's totals, account(), stop(), the next step's pass
+  kWaitForNextStep,     // the barrier before the next drift
+  kCount
+};
+constexpr int kStepPhases = static_cast<int>(StepPhase::kCount);
+
+class PhaseTimes {
+ public:
+  // Called outside any parallel region: times from now on, for threads [0, threads).
+  void enable(int threads) {
+    rows_.assign(static_cast<std::size_t>(threads), Row{});
+    enabled_ = true;
+  }
+  void disable() { enabled_ = false; }
+  bool enabled() const { return enabled_; }
+
+  // Thread t begins a step of a region: the time until its next mark is that mark's phase.
+  void start(int t) {
+    if (!enabled_ || !has(t)) return;
+    Row& r = rows_[static_cast<std::size_t>(t)];
+    r.last = Clock::now();
+    r.running = true;
+    ++r.steps;
+  }
+  // Thread t leaves the region: marks outside one (advance() steps) count nothing.
+  void stop(int t) {
+    if (enabled_ && has(t)) rows_[static_cast<std::size_t>(t)].running = false;
+  }
+  // The time since thread t's last mark (or start) goes to phase p.
+  void mark(int t, StepPhase p) {
+    if (!enabled_ || !has(t)) return;
+    Row& r = rows_[static_cast<std::size_t>(t)];
+    if (!r.running) return;
+    const Clock::time_point now = Clock::now();
+    r.seconds[static_cast<std::size_t>(p)] += std::chrono::duration<double>(now - r.last).count();
+    r.last = now;
+  }
+
+  int threads() const { return static_cast<int>(rows_.size()); }
+  double seconds(int t, StepPhase p) const { return rows_[static_cast<std::size_t>(t)].seconds[static_cast<std::size_t>(p)]; }
+  std::int64_t steps(int t) const { return rows_[static_cast<std::size_t>(t)].steps; }
+
+ private:
+  using Clock = std::chrono::steady_clock;
+  bool has(int t) const { return t >= 0 && static_cast<std::size_t>(t) < rows_.size(); }
+  struct alignas(64) Row {  // one thread's, on lines of its own (the threads mark at once)
+    std::array<double, kStepPhases> seconds{};
+    Clock::time_point last{};
+    std::int64_t steps = 0;
+    bool running = false;
+  };
+  std::vector<Row> rows_;
+  bool enabled_ = false;
+};
+
+inline const char* step_phase_name(StepPhase p) {
+  switch (p) {
+    case StepPhase::kDrift: return "drift";
+    case StepPhase::kWaitAfterDrift: return "wait_after_drift";
+    case StepPhase::kPairs: return "pairs";
+    case StepPhase::kWaitAfterPairs: return "wait_after_pairs";
+    case StepPhase::kAfterPairs: return "edges_and_wall";
+    case StepPhase::kWaitAfterStep: return "wait_after_step";
+    case StepPhase::kStepEnd: return "step_end";
+    case StepPhase::kWaitForNextStep: return "wait_for_next_step";
+    default: return "?";
+  }
+}
+
+}  // namespace granflow
