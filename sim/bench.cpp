@@ -126,6 +126,8 @@ BenchResult run_bench(const BenchOptions& o) {
       throw std::invalid_argument(
           fmt::format("{} threads asked: this build runs on {} (no OpenMP)", threads, team_size()));
   };
+  if (o.phase_times && (!o.alternate_threads.empty() || !o.alternate_tiles.empty() || !o.storage_dir.empty()))
+    throw std::invalid_argument("run_bench: phase_times times the plain bench, not the alternations or the output");
   const int asked_before = team_size();
   for (int threads : o.alternate_threads) ask_for_threads(threads);
   set_team_size(asked_before);
@@ -215,11 +217,12 @@ BenchResult run_bench(const BenchOptions& o) {
       const PhaseTimes& times = sim.phase_times();
       sim.phase_times().disable();
       r.steps = o.steps;
-      r.region_steps = times.threads() > 0 ? times.steps(0) : 0;
-      for (int t = 0; t < times.threads(); ++t) {
+      r.region_steps = times.threads() > 0 ? times.steps(0) : 0;  // (every thread counts the same steps)
+      for (int t = 0; t < times.threads() && r.region_steps > 0; ++t) {
         std::array<double, kStepPhases> per_step{};
         for (int p = 0; p < kStepPhases; ++p)
-          per_step[static_cast<std::size_t>(p)] = times.seconds(t, static_cast<StepPhase>(p)) / static_cast<double>(o.steps);
+          per_step[static_cast<std::size_t>(p)] =
+              times.seconds(t, static_cast<StepPhase>(p)) / static_cast<double>(times.steps(t));
         r.phase_seconds_per_step.push_back(per_step);
       }
     }
@@ -317,8 +320,8 @@ std::string size_report(const BenchResult& r) {
 
 std::string phase_report(const BenchResult& r) {
   if (r.steps < 1) throw std::invalid_argument("phase_report: no timed steps");
-  std::string out = fmt::format("phase_times region_steps={} of steps={} us_per_step={:.2f}\n", r.region_steps, r.steps,
-                                1e6 * r.seconds / static_cast<double>(r.steps));
+  std::string out = fmt::format("phase_times region_steps={} of steps={} us_per_step={:.2f} (all timed steps, the timer on)\n",
+                                r.region_steps, r.steps, 1e6 * r.seconds / static_cast<double>(r.steps));
   if (r.phase_seconds_per_step.empty() || r.region_steps == 0)
     return out + "phase_times none: no timed step ran in a parallel region (one thread steps without one)\n";
   for (std::size_t t = 0; t < r.phase_seconds_per_step.size(); ++t) {
@@ -329,7 +332,7 @@ std::string phase_report(const BenchResult& r) {
       out += fmt::format(" {}={:.2f}", step_phase_name(static_cast<StepPhase>(p)), us);
       sum += us;
     }
-    out += fmt::format(" sum={:.2f}\n", sum);
+    out += fmt::format(" sum={:.2f} (us per region step)\n", sum);
   }
   return out;
 }

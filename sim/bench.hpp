@@ -83,8 +83,9 @@ struct BenchResult {
   // With alternate_threads: the threads' round trip (thread_round_trip.hpp) before each round, ns.
   std::vector<double> round_trip_ns;
   std::vector<SizeRounds> sizes;          // with alternate_tiles, in its order
-  // With phase_times: each thread's seconds per timed step in each phase ([thread][phase]), over
-  // the timed steps that ran in one region (region_steps of `steps`).
+  // With phase_times: each thread's seconds per step in each phase ([thread][phase]), over the
+  // timed steps that ran whole in one region (region_steps of `steps`; the others sample, or
+  // rebuild the list and end outside it).
   std::vector<std::array<double, kStepPhases>> phase_seconds_per_step;
   std::int64_t region_steps = 0, steps = 0;
 };
@@ -106,9 +107,8 @@ std::string alternation_report(const BenchResult& r);
 // size's: of the sizes' fastest rounds, and the median over rounds of the spread within each round.
 std::string size_report(const BenchResult& r);
 
-// With phase_times: per thread its microseconds per timed step in each phase and their sum, and
-// how many of the timed steps ran in one region (the others, which sample or rebuild the list,
-// are not split into phases).
+// With phase_times: how many of the timed steps ran whole in one region, and the mean time of all
+// timed steps; then per thread its microseconds per region step in each phase, and their sum.
 std::string phase_report(const BenchResult& r);
 
 // The output benchmark's report: the fastest round of each kind and the least time in the store

@@ -82,7 +82,7 @@ struct ForceWorkspace {
   // Each pair's constants (pair_kernel.hpp): its particles, where its records go, g_n (from the
   // masses), R_i and R_j; 8 pairs a block.
   std::vector<PairBlock, boost::alignment::aligned_allocator<PairBlock, 64>> pair_blocks;
-  std::vector<double> inverse_mass, inverse_inertia;  // per particle
+  CacheLineVector<double> inverse_mass, inverse_inertia;  // per particle (read in the threads' ranges)
   // Per-pair details, filled only when asked for (sampling steps).
   std::vector<double> pair_fn, pair_ft, pair_ut, pair_fx, pair_fy;
   std::vector<ContactState> pair_state;

@@ -168,9 +168,9 @@ int cmd_bench(const std::vector<std::string>& args) {
       "turn, --rounds times, each over the same particle-steps (the largest --steps steps): the cost in N from "
       "the same rounds")(
       "phase-times", po::bool_switch(&o.phase_times),
-      "also print each thread's microseconds per step in each phase of the steps that run in one parallel region "
-      "(its work between the barriers, and its waits at them); two or more threads, without --storage or the "
-      "alternations");
+      "also print each thread's microseconds per step in each phase of the steps that run whole in one parallel "
+      "region (its work between the barriers, and its waits at them; the timer's own cost is in the figures); "
+      "two or more threads, without --storage or the alternations");
   po::variables_map vm = parse(args, desc);
   if (vm.count("help")) {
     std::cout << desc << "\n";
@@ -203,9 +203,11 @@ int cmd_bench(const std::vector<std::string>& args) {
         throw InputError(fmt::format("--alternate-tiles and --{} time different things: give one", other));
     if (!vm["tile"].defaulted()) throw InputError("--alternate-tiles gives the sizes: leave out --tile");
   }
-  if (o.phase_times)
+  if (o.phase_times) {
     for (const char* other : {"alternate-threads", "alternate-tiles", "storage"})
       if (vm.count(other)) throw InputError(fmt::format("--phase-times times the plain bench: leave out --{}", other));
+    if (o.threads == 1) throw InputError("--phase-times splits the steps of two or more threads: give --threads 2 or more");
+  }
   if (!o.storage_dir.empty() && fs::exists(o.storage_dir) && !fs::is_empty(o.storage_dir))
     throw InputError(fmt::format("--storage '{}' exists and is not an empty directory: choose a new one", o.storage_dir));
   const BenchResult r = run_bench(o);

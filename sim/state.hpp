@@ -17,9 +17,11 @@ enum class Stage : int { kGas = 0, kCompaction = 1, kPreStrain = 2, kProduction 
 const char* stage_name(Stage s);
 
 // An array that begins on a cache line. The threads write contiguous ranges of the particle and
-// pair arrays, whose bounds are multiples of 8 items: on arrays that begin on a cache line, no
-// line then holds two threads' items, so none goes back and forth between their cores at every
-// step (docs/PERFORMANCE.md, session 16).
+// pair arrays, whose bounds are multiples of 16 items or more (a line of int32): on arrays that
+// begin on a cache line, no line then holds two threads' items, so none goes back and forth
+// between their cores at every step (docs/PERFORMANCE.md, session 16). The walls' grains are the
+// exception: the bottom wall's (thread 0's) begin at N, the top wall's (the last thread's) at
+// N + Nw, and the line at each of these that is not a multiple of 8 holds two threads' grains.
 template <class T>
 using CacheLineVector = std::vector<T, boost::alignment::aligned_allocator<T, 64>>;
 

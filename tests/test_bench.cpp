@@ -1,8 +1,10 @@
 // `sim bench`'s reports. The alternation: per thread count its fastest and median round, and the
 // speed-ups over the first count, of the minima and as the median of the per-round ratios. The
 // output benchmark: the fastest rounds, the paired medians and every round. The alternation of
-// sizes: per size its fastest and median round, and the spread of the cost in N.
+// sizes: per size its fastest and median round, and the spread of the cost in N. The phases of a
+// two-thread step: per thread, microseconds per step that ran whole in a region.
 #include <gtest/gtest.h>
+#include <omp.h>
 
 #include <array>
 #include <chrono>
@@ -124,21 +126,25 @@ TEST(BenchPhases, ReportsEachThreadsPhasesAndTheirSum) {
   t1[static_cast<std::size_t>(StepPhase::kWaitForNextStep)] = 1.25e-6;
   r.phase_seconds_per_step = {t0, t1};
   const std::string report = phase_report(r);
-  EXPECT_NE(report.find("phase_times region_steps=98 of steps=100 us_per_step=50.00\n"), std::string::npos) << report;
+  EXPECT_NE(report.find("phase_times region_steps=98 of steps=100 us_per_step=50.00 (all timed steps, the timer on)\n"),
+            std::string::npos)
+      << report;
   EXPECT_NE(report.find("phase_times thread=0 drift=0.00 wait_after_drift=2.00 pairs=30.00 wait_after_pairs=0.00 "
-                        "edges_and_wall=0.00 wait_after_step=0.00 step_end=0.00 wait_for_next_step=0.00 sum=32.00\n"),
+                        "edges_and_wall=0.00 wait_after_step=0.00 step_end=0.00 wait_for_next_step=0.00 sum=32.00 (us per region "
+                        "step)\n"),
             std::string::npos)
       << report;
   EXPECT_NE(report.find("phase_times thread=1 drift=0.00 wait_after_drift=0.00 pairs=28.00 "), std::string::npos) << report;
-  EXPECT_NE(report.find("wait_for_next_step=1.25 sum=29.25\n"), std::string::npos) << report;
+  EXPECT_NE(report.find("wait_for_next_step=1.25 sum=29.25 (us per region step)\n"), std::string::npos) << report;
   r.region_steps = 0;  // one thread: no region
   EXPECT_NE(phase_report(r).find("phase_times none"), std::string::npos) << phase_report(r);
   EXPECT_THROW(phase_report(BenchResult{}), std::invalid_argument);
 }
 
-// The phases of a real bench on two threads: every timed plain step runs in the region, each
-// phase takes some time or none, and no thread's phases add up to more than the timed steps took.
+// The phases of a real bench on two threads: the timed plain steps run in the region, each phase
+// takes some time or none, and no thread's phases add up to more than the timed steps took.
 TEST(BenchPhases, TwoThreadsPhasesFitInTheTimedSteps) {
+  const int saved = omp_get_max_threads();
   BenchOptions o;
   o.grains = 200;
   o.delta = 1e-2;
@@ -151,8 +157,8 @@ TEST(BenchPhases, TwoThreadsPhasesFitInTheTimedSteps) {
   ASSERT_EQ(r.phase_seconds_per_step.size(), 2u);
   EXPECT_EQ(r.steps, 400);
   EXPECT_GT(r.region_steps, 300);  // (the others sample, or rebuild the list and end outside)
-  EXPECT_LE(r.region_steps, 400);
-  const double per_step = r.seconds / static_cast<double>(r.steps);
+  EXPECT_LT(r.region_steps, 400);
+  const double regions = static_cast<double>(r.region_steps);
   for (const auto& phases : r.phase_seconds_per_step) {
     double sum = 0;
     for (double s : phases) {
@@ -161,10 +167,13 @@ TEST(BenchPhases, TwoThreadsPhasesFitInTheTimedSteps) {
     }
     EXPECT_GT(phases[static_cast<std::size_t>(StepPhase::kPairs)], 0.0);
     EXPECT_GT(phases[static_cast<std::size_t>(StepPhase::kDrift)], 0.0);
-    EXPECT_LE(sum, per_step);
-    EXPECT_GT(sum, 0.2 * per_step);  // (most of a step is in the region; generous for a loaded machine)
+    EXPECT_LE(sum * regions, r.seconds);  // the region steps' time, within all timed steps'
+    EXPECT_GT(sum * regions, 0.2 * r.seconds);  // (most of it; generous for a loaded machine)
   }
   EXPECT_GT(r.phase_seconds_per_step[0][static_cast<std::size_t>(StepPhase::kStepEnd)], 0.0);  // thread 0's
+  omp_set_num_threads(saved);
+  o.alternate_threads = {1, 2};  // (the alternation times other things: refused, before any preparation)
+  EXPECT_THROW(run_bench(o), std::invalid_argument);
 }
 
 }  // namespace granflow

@@ -114,7 +114,10 @@ TEST_F(CheckpointTest, ParticleAndPairArraysBeginOnACacheLine) {
       ASSERT_FALSE(v->empty());
       EXPECT_TRUE(on_a_line(v->data()));
     }
-    for (const auto* v : {&g.image, &s->pairs.i, &s->pairs.j}) EXPECT_TRUE(on_a_line(v->data()));
+    for (const auto* v : {&g.image, &s->pairs.i, &s->pairs.j}) {
+      ASSERT_FALSE(v->empty());
+      EXPECT_TRUE(on_a_line(v->data()));
+    }
   }
 }
 

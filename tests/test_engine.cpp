@@ -434,6 +434,39 @@ TEST(Determinism, OneAndTwoThreadsGiveBitwiseIdenticalObservables) {
   EXPECT_EQ(0, std::memcmp(a.state().grains.x.data(), b.state().grains.x.data(), a.state().grains.x.size() * sizeof(double)));
 }
 
+TEST(Determinism, PhaseTimesChangeNoResultAndCountOnlyStepsWholeInARegion) {
+  // `sim bench --phase-times`: the timer on changes no bit, steps outside a region (step())
+  // count nothing, and the threads count the same steps.
+  const int saved = omp_get_max_threads();
+  omp_set_num_threads(2);
+  Simulation a(tiny_run()), b(tiny_run());
+  b.phase_times().enable(2);
+  for (int k = 0; k < 20; ++k) {
+    a.step();
+    b.step();
+  }
+  for (int t = 0; t < 2; ++t) {
+    EXPECT_EQ(b.phase_times().steps(t), 0);
+    for (int p = 0; p < kStepPhases; ++p) EXPECT_EQ(b.phase_times().seconds(t, static_cast<StepPhase>(p)), 0.0);
+  }
+  std::int64_t left_a = 2000, left_b = 2000;
+  a.run([&] { return --left_a == 0; });
+  b.run([&] { return --left_b == 0; });
+  ASSERT_EQ(a.state().protocol.step, b.state().protocol.step);
+  EXPECT_TRUE(testing::same_bits(a.state().grains.x, b.state().grains.x));
+  EXPECT_TRUE(testing::same_bits(a.state().grains.w, b.state().grains.w));
+  EXPECT_TRUE(testing::same_bits(a.state().pairs.xi, b.state().pairs.xi));
+  EXPECT_EQ(bytes_of(a.observables()), bytes_of(b.observables()));
+  const PhaseTimes& times = b.phase_times();
+  EXPECT_GT(times.steps(0), 1000);  // (most steps are plain; those that rebuild the list end outside)
+  EXPECT_LT(times.steps(0), 2000);
+  EXPECT_EQ(times.steps(1), times.steps(0));
+  EXPECT_GT(times.seconds(0, StepPhase::kPairs), 0.0);
+  EXPECT_GT(times.seconds(1, StepPhase::kPairs), 0.0);
+  EXPECT_GT(times.seconds(0, StepPhase::kStepEnd), 0.0);
+  omp_set_num_threads(saved);
+}
+
 TEST(Determinism, RunStepsAsStepDoesOnTwoThreads) {
   // Simulation::run runs the plain steps of two threads in one parallel region (advance_steps):
   // the same steps as step() in a loop, stop() after every one, the callbacks at the same steps.
