@@ -144,6 +144,16 @@ nlohmann::json status_json(const Simulation& sim, const RunStore& store, double 
 
 int drive_unguarded(Simulation& sim, RunStore& store, const fs::path& dir, const Parameters& p, RunLog& log);
 
+// A finished run's last lines in run.log: its energy totals and its summary. A resume that finds
+// the run finished writes them again (a kill after the last checkpoint may have left them out).
+void log_totals(RunLog& log, const Simulation& sim, const Summary& summary) {
+  const auto& e = sim.state().energy;
+  log.line("energy since start: external work {:.8g}, dissipated collisional {:.8g}, sliding {:.8g}, wall {:.8g}, "
+           "spring energy stored while sliding {:.8g}",
+           e.external_work, e.dissipated_collisional, e.dissipated_sliding, e.dissipated_wall, e.sliding_spring_change);
+  log.line("summary: {}", to_json(summary).dump());
+}
+
 // Runs `sim` to the end or to a signal, with checkpoints; returns the exit status.
 int drive(Simulation& sim, RunStore& store, const fs::path& dir, const Parameters& p, RunLog& log) {
   try {
@@ -232,13 +242,9 @@ int drive_unguarded(Simulation& sim, RunStore& store, const fs::path& dir, const
   checkpoint("end");
   const TrajectoryReader reader(dir);
   const Summary summary = summarize(p, reader.observables());
-  const auto& e = sim.state().energy;
   log.line("finished at step {} ({:.1f} s in this session, {:.0f} steps/s); {} samples, {} frames",
            sim.state().protocol.step, elapsed, steps_per_second, summary.samples, reader.frames());
-  log.line("energy since start: external work {:.8g}, dissipated collisional {:.8g}, sliding {:.8g}, wall {:.8g}, "
-           "spring energy stored while sliding {:.8g}",
-           e.external_work, e.dissipated_collisional, e.dissipated_sliding, e.dissipated_wall, e.sliding_spring_change);
-  log.line("summary: {}", to_json(summary).dump());
+  log_totals(log, sim, summary);
   std::cout << to_json(summary).dump(2) << "\n";
   return kExitOk;
 }
@@ -387,7 +393,8 @@ int execute_resume(const fs::path& dir, const ResumeOptions& o) {
     }
     const TrajectoryReader reader(dir);
     const Summary summary = summarize(p, reader.observables());
-    log.line("already finished; summary: {}", to_json(summary).dump());
+    log.line("already finished at step {}", sim.state().protocol.step);
+    log_totals(log, sim, summary);
     std::cout << to_json(summary).dump(2) << "\n";
     return kExitOk;
   }

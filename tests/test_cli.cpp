@@ -424,11 +424,28 @@ TEST_F(CliResumeTest, FinishedRunIsReportedAndExtended) {
   ASSERT_NE(at, std::string::npos) << stale;
   stale.replace(at, std::string("\"finished\": true").size(), "\"finished\": false");
   { std::ofstream(status) << stale; }
+  // The same kill leaves run.log without its last lines (the energy totals and the summary): the
+  // resume writes them again, the same.
+  const fs::path log = run() / "run.log";
+  const std::string full = slurp(log);
+  const auto energy_at = full.find("] energy since start:");
+  ASSERT_NE(energy_at, std::string::npos) << full;
+  const auto line_end = [&](std::size_t from) { return full.find('\n', from); };
+  const std::string energy = full.substr(energy_at, line_end(energy_at) - energy_at);
+  const auto summary_at = full.find("] summary:", energy_at);
+  ASSERT_NE(summary_at, std::string::npos) << full;
+  const std::string summary = full.substr(summary_at, line_end(summary_at) - summary_at);
+  { std::ofstream(log) << full.substr(0, full.rfind('\n', energy_at) + 1); }
+  ASSERT_EQ(slurp(log).find("energy since start"), std::string::npos);
   Result r = run_sim({"resume", run().string()}, work(), capture());
   ASSERT_TRUE(r.exited);
   EXPECT_EQ(r.status, 0);
   EXPECT_NE(r.err.find("already finished"), std::string::npos) << r.err;
   EXPECT_NE(slurp(status).find("\"finished\": true"), std::string::npos) << slurp(status);
+  const std::string resumed = slurp(log);
+  EXPECT_NE(resumed.find("already finished at step"), std::string::npos) << resumed;
+  EXPECT_NE(resumed.find(energy), std::string::npos) << resumed;
+  EXPECT_NE(resumed.find(summary), std::string::npos) << resumed;
   r = run_sim({"resume", run().string(), "--production-strain", "0.02"}, work(), capture());
   ASSERT_TRUE(r.exited);
   EXPECT_EQ(r.status, 0) << r.err;

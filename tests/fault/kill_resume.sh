@@ -264,16 +264,16 @@ grep -q 'already finished' "$LAST_OUT.err" || fail "resume of the finished run d
 # finished) comes from the trajectory and must agree.
 cmp -s "$LOGS/ref.out" "$LAST_OUT.out" || fail "the summaries differ:
 $(diff "$LOGS/ref.out" "$LAST_OUT.out" || true)"
-# The energy totals are restart state too: the final log lines must agree. (A kill after the
-# last checkpoint but before these lines leaves none: the resume that finds the run finished
-# does not log them again.)
-# (grep finds no line there: `|| true`, or pipefail and set -e would end the script silently.)
+# The energy totals are restart state too: the final log lines must agree. A kill after the last
+# checkpoint but before these lines leaves none; the resumes that find the run finished (above)
+# write them again, from the checkpoint. (A grep that finds no line: `|| true`, or pipefail and
+# set -e would end the script silently.)
 for key in 'energy since start' 'summary'; do
   a=$({ grep "] $key" "$REF/run.log" || true; } | tail -n 1 | cut -d']' -f2-)
   b=$({ grep "] $key" "$INT/run.log" || true; } | tail -n 1 | cut -d']' -f2-)
   [[ -n $a ]] || fail "the reference run.log has no '$key' line"
   if [[ -z $b ]]; then
-    echo "kill_resume: note: the interrupted run.log has no '$key' line (killed after its last checkpoint)"
+    fail "the interrupted run.log has no '$key' line, though runs that found it finished followed"
   elif [[ $a != "$b" ]]; then
     fail "run.log '$key' differs:
   reference:   $a
