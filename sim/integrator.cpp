@@ -4,7 +4,6 @@
 #include <array>
 #include <chrono>
 #include <exception>
-#include <optional>
 
 #include "periodic.hpp"
 
@@ -233,11 +232,10 @@ std::int64_t advance_steps(SimState& s, const ContactLaw& law, ForceWorkspace& w
     }
     return done;
   }
-  // One region for all the steps: thread 0 finishes each step and prepares the next one's pass
-  // while the others wait at a barrier, which costs less than a region's end and a new one's start
-  // (docs/PERFORMANCE.md, session 15). The same operations in the same order as advance().
-  std::optional<ForcePass> pass;
-  pass.emplace(s, law, ws, false, 0.5 * law.dt, threads_asked);
+  // One region for all the steps: thread 0 finishes each step and updates the shares for the next
+  // one while the others wait at a barrier, which costs less than a region's end and a new one's
+  // start (docs/PERFORMANCE.md, session 15). The same operations in the same order as advance().
+  ForcePass pass(s, law, ws, false, 0.5 * law.dt, threads_asked);  // (one for all the steps: next_evaluation)
   ws.barrier.reset(threads_asked);
   std::int64_t done = 0;
   int moved_too_far = 0;
@@ -248,7 +246,7 @@ std::int64_t advance_steps(SimState& s, const ContactLaw& law, ForceWorkspace& w
     for (;;) {
       ws.phases.start(t);
       if (drift_then_meet(s, law, ws, skin, t, threads, moved_too_far)) break;  // (the step ends after the region)
-      pass->run_in_team(t, threads);
+      pass.run_in_team(t, threads);
       kick_walls_in_team(s, law, t, threads, powers);
       ws.phases.mark(t, StepPhase::kAfterPairs);
       step_barrier(ws, threads);
@@ -256,8 +254,8 @@ std::int64_t advance_steps(SimState& s, const ContactLaw& law, ForceWorkspace& w
       if (t == 0) {
         try {  // (an exception must not leave the region)
           ++done;
-          stop = !after_step(finish_step(s, law, ws, skin, false, *pass, false, powers)) || done == steps;
-          if (!stop) pass.emplace(s, law, ws, false, 0.5 * law.dt, threads_asked);
+          stop = !after_step(finish_step(s, law, ws, skin, false, pass, false, powers)) || done == steps;
+          if (!stop) pass.next_evaluation(threads_asked);
         } catch (...) {
           failure = std::current_exception();
           stop = true;
@@ -273,7 +271,7 @@ std::int64_t advance_steps(SimState& s, const ContactLaw& law, ForceWorkspace& w
   if (failure) std::rethrow_exception(failure);
   if (moved_too_far) {
     ++done;
-    after_step(finish_step(s, law, ws, skin, false, *pass, true, powers));
+    after_step(finish_step(s, law, ws, skin, false, pass, true, powers));
   }
   return done;
 }

@@ -23,7 +23,7 @@ enum class StepPhase : int {
   kWaitAfterPairs,      // the barrier after every thread's pairs
   kAfterPairs,          // the gathers of its range's edges and its wall's grains, its wall's kick
   kWaitAfterStep,       // the barrier before thread 0 ends the step
-  kStepEnd,             // thread 0: the step's totals, account(), stop(), the next step's pass
+  kStepEnd,             // thread 0: the step's totals, account(), stop(), the next step's shares
   kWaitForNextStep,     // the barrier before the next drift
   kCount
 };

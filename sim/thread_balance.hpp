@@ -55,7 +55,9 @@ class ThreadBalance {
   void set_bounds();  // bounds_ from the shares
   std::vector<Slot> slots_;
   std::vector<double> bounds_;  // threads + 1 cumulative shares, 0 ... 1
-  int calls_ = 0;
+  // Counted by one thread at every step, on a line of its own: bounds_ is read by every thread at
+  // every step, and a write to its line would send it back and forth between the cores.
+  alignas(64) int calls_ = 0;
 };
 
 }  // namespace granflow
