@@ -139,19 +139,15 @@ class ReadArchive {
   explicit ReadArchive(const h5::File& f) : f_(f) {}
   template <class T, class Allocator>
   void array(const std::string& name, std::vector<T, Allocator>& v) {
-    const auto read = [&] {
+    const std::vector<T> values = [&] {
       if constexpr (std::is_same_v<T, double>) return h5::read_doubles(f_, path(name));
       else if constexpr (std::is_same_v<T, std::int64_t>) return h5::read_int64s(f_, path(name));
       else {
         static_assert(std::is_same_v<T, std::int32_t>, "checkpoints store double, int64 and int32 arrays");
         return h5::read_int32s(f_, path(name));
       }
-    };
-    if constexpr (std::is_same_v<std::vector<T, Allocator>, std::vector<T>>) v = read();
-    else {
-      const std::vector<T> values = read();
-      v.assign(values.begin(), values.end());
-    }
+    }();
+    v.assign(values.begin(), values.end());  // (into the state's own allocator: CacheLineVector)
     sum_.add(name);
     sum_.add(v.data(), v.size() * sizeof(T));
   }

@@ -37,7 +37,6 @@ class PhaseTimes {
     enabled_ = true;
   }
   void disable() { enabled_ = false; }
-  bool enabled() const { return enabled_; }
 
   // Thread t begins a step of a region: the time until its next mark is that mark's phase.
   void start(int t) {
