@@ -175,7 +175,7 @@ void Handle::close() {
   id_ = H5I_INVALID_HID;
 }
 
-File File::create(const std::filesystem::path& path) {
+File File::create(const std::filesystem::path& path, hsize_t page_aligned_from) {
   File f;
   f.path_ = path.string();
   // The HDF5 1.10 file format (superblock 3, object headers 2, compact groups, fixed and
@@ -186,6 +186,8 @@ File File::create(const std::filesystem::path& path) {
   // still writes files that 1.10 reads.
   Handle fapl(check(H5Pcreate(H5P_FILE_ACCESS), "create a file access list", f.path_));
   check_status(H5Pset_libver_bounds(fapl.id(), H5F_LIBVER_V110, H5F_LIBVER_V110), "set the file format", f.path_);
+  if (page_aligned_from > 0)
+    check_status(H5Pset_alignment(fapl.id(), page_aligned_from, 4096), "set the file's alignment", f.path_);
   f.h_ = Handle(check(H5Fcreate(f.path_.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, fapl.id()), "create file", f.path_));
   return f;
 }

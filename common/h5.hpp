@@ -45,7 +45,9 @@ void check_status(herr_t status, const std::string& what, const std::string& fil
 
 class File {
  public:
-  static File create(const std::filesystem::path& path);  // truncates
+  // Truncates. With page_aligned_from > 0, every object of at least that many bytes (a chunk)
+  // starts at a multiple of 4096 bytes in the file (H5Pset_alignment).
+  static File create(const std::filesystem::path& path, hsize_t page_aligned_from = 0);
   static File open_read(const std::filesystem::path& path);
   hid_t id() const { return h_.id(); }
   const std::string& path() const { return path_; }

@@ -15,6 +15,9 @@
 #include "openmp_team.hpp"
 #include "run_directory.hpp"
 #include "serial_worker.hpp"
+#include "uncached_writes.hpp"
+
+#include <boost/align/aligned_allocator.hpp>
 
 namespace fs = std::filesystem;
 
@@ -116,8 +119,13 @@ Layout layout_of(const Spec& s, const StoreSchema& schema) {
   }
   // About 1 MiB chunks: time x (a block of grains) x components.
   if (s.inner.size() >= 1 && s.inner[0] > 1 && s.per_frame) {
-    const hsize_t per_grain = inner_elements / s.inner[0] * 8;
-    const hsize_t grains = std::max<hsize_t>(1, (1u << 20) / (per_grain * frame_chunk));
+    const hsize_t per_grain = inner_elements / s.inner[0] * H5Tget_size(s.type);
+    hsize_t grains = std::max<hsize_t>(1, (1u << 20) / (per_grain * frame_chunk));
+    // Whole pages of a chunk per frame, where a block is that large: a hand-off's frames of each
+    // chunk can then be written around the page cache (write_frames).
+    const hsize_t page = UncachedWrites::kAlignment;
+    const hsize_t page_grains = page % per_grain == 0 ? page / per_grain : 1;
+    if (grains >= page_grains) grains -= grains % page_grains;
     l.chunk[1] = std::min(s.inner[0], grains);
   } else if (s.inner.empty()) {
     l.chunk[0] = std::max<hsize_t>(l.chunk[0], 1024);
@@ -161,9 +169,9 @@ std::vector<Layout> layouts_of(const std::vector<Spec>& specs, const StoreSchema
 std::string segment_name(std::int64_t index) { return fmt::format("{}/segment-{:06}.h5", kSegmentDir, index); }
 
 // Staging memory is not zeroed by the allocation (on the engine's thread): StagingMemory's own
-// thread writes every page first.
+// thread writes every page first. It starts on a page, as writes around the page cache need.
 template <class T>
-struct Uninitialized : std::allocator<T> {
+struct Uninitialized : boost::alignment::aligned_allocator<T, UncachedWrites::kAlignment> {
   using value_type = T;
   template <class U>
   struct rebind {
@@ -182,6 +190,7 @@ using StagingBuffer = std::vector<unsigned char, Uninitialized<unsigned char>>;
 // ---------------------------------------------------------------------------------------------
 struct StagingMemory::Buffers {
   std::vector<StagingBuffer> pending, in_flight;  // per dataset, staging_bytes each
+  UncachedWrites uncached;  // the segment's writes around the page cache (its writer thread only)
   SerialWorker toucher;  // faults the pages in; last member: joined first
 };
 
@@ -246,6 +255,10 @@ struct SegmentWriter::Impl {
   // File addresses of the chunks of the row last written (per direct dataset; worker thread only).
   std::vector<std::vector<haddr_t>> chunk_address;
   std::vector<std::int64_t> address_row;
+  // The direct datasets' frames go around the page cache where they fill whole pages: `memory`'s
+  // (worker thread only; opened on this segment at the first write).
+  UncachedWrites* uncached = nullptr;
+  bool uncached_open = false;
   // The staging buffers are `memory`'s while the segment is open (`own` when none was given).
   StagingMemory* memory = nullptr;
   std::unique_ptr<StagingMemory> own;
@@ -309,6 +322,7 @@ struct SegmentWriter::Impl {
         if (direct(p.k)) write_frames(p.k, p.at, p.from, p.to, p.data);
         else append(p.k, p.at, p.to, p.data), cached = true;
       }
+      if (uncached_open) uncached->write_queued(vfd(), fmt::format("write '{}'", path));
       if (frames) make_durable(cached);
     });
   }
@@ -387,11 +401,12 @@ struct SegmentWriter::Impl {
     h5::check_status(H5Dset_extent(datasets[k].id(), dims.data()), "extend " + s.path, path);
     return dims;
   }
-  // Writes frames [from, to) of the chunk row at frame `row` of direct dataset k, from its
-  // staging window (`data`, chunk after chunk), straight into the chunks' places in the file: the chunks are
-  // allocated (never filled) when the extent first reaches their row, so a frame's slice of each
-  // chunk has a fixed place, no chunk is written twice, and staged frames reach the kernel
-  // a few frames later instead of a whole chunk row later (what the seal then waits for).
+  // Queues frames [from, to) of the chunk row at frame `row` of direct dataset k, from its
+  // staging window (`data`, chunk after chunk), for the chunks' places in the file (`uncached`
+  // writes the hand-off's pieces together): the chunks are allocated (never filled) when the
+  // extent first reaches their row, so a frame's slice of each chunk has a fixed place, no chunk
+  // is written twice, and staged frames reach the file a few frames later instead of a whole
+  // chunk row later (what the seal then waits for).
   void write_frames(std::size_t k, std::int64_t row, std::int64_t from, std::int64_t to, const unsigned char* data) {
     const Spec& s = specs[k];
     extend(k, row + to);
@@ -411,13 +426,12 @@ struct SegmentWriter::Impl {
       }
       address_row[k] = row;
     }
-    const int fd = vfd();
+    if (!uncached_open) uncached->open(path), uncached_open = true;
     const std::size_t frame_bytes = block_grains(k) * grain_bytes(k);
     const auto first = static_cast<std::size_t>(from), count = static_cast<std::size_t>(to - from);
-    const std::string what = fmt::format("write '{}'", path);
     for (std::size_t b = 0; b < blocks(k); ++b)
-      run_dir::pwrite_all(fd, data + b * window_bytes(k), count * frame_bytes,
-                          static_cast<std::int64_t>(address[b] + first * frame_bytes), what);
+      uncached->queue(data + b * window_bytes(k), count * frame_bytes,
+                      static_cast<std::int64_t>(address[b] + first * frame_bytes));
   }
   void append(std::size_t k, std::int64_t at, std::int64_t rows, const void* data) {
     const Spec& s = specs[k];
@@ -440,7 +454,8 @@ SegmentWriter::SegmentWriter(const fs::path& file, const StoreSchema& schema, St
     if (memory != nullptr && !(memory->schema() == schema))
       throw std::logic_error("SegmentWriter: staging memory of another schema");
     impl_->path = file.string();
-    impl_->file = h5::File::create(file);
+    // Chunks on pages: a frame's slice of a chunk then fills whole pages (UncachedWrites).
+    impl_->file = h5::File::create(file, UncachedWrites::kAlignment);
     impl_->specs = store_specs(schema);
     impl_->layout = layouts_of(impl_->specs, schema);
     for (const Layout& l : impl_->layout) {
@@ -488,6 +503,7 @@ SegmentWriter::SegmentWriter(const fs::path& file, const StoreSchema& schema, St
     impl_->pending.swap(memory->buffers_->pending);
     impl_->in_flight.swap(memory->buffers_->in_flight);
     impl_->memory = memory;
+    impl_->uncached = &memory->buffers_->uncached;
     for (std::size_t k = 0; k < impl_->specs.size(); ++k)
       if (!impl_->direct(k)) impl_->pending[k].clear(), impl_->in_flight[k].clear();  // capacity kept
   } catch (...) {
@@ -504,6 +520,7 @@ SegmentWriter::~SegmentWriter() {
     }
     impl_->pending.swap(impl_->memory->buffers_->pending);
     impl_->in_flight.swap(impl_->memory->buffers_->in_flight);
+    impl_->uncached->close();
   }
   delete impl_;
 }

@@ -17,7 +17,8 @@ add_executable(granflow_tests
   test_thread_balance.cpp
   test_team_barrier.cpp
   test_bench.cpp
-  test_trajectory_store.cpp)
+  test_trajectory_store.cpp
+  test_uncached_writes.cpp)
 target_link_libraries(granflow_tests PRIVATE granflow_sim GTest::gtest_main)
 target_compile_options(granflow_tests PRIVATE ${GRANFLOW_WARNINGS})
 # test_cli.cpp runs the `sim` program itself.

@@ -182,8 +182,42 @@ void expect_last_column_chunk(const fs::path& dir, std::int64_t segment, hsize_t
   EXPECT_EQ(zeros, 256u * 256 * 2 - frames * 44 * 2) << "segment " << segment << " row " << row;
 }
 
+// Every chunk of the per-grain datasets of a segment starts on a 4 KiB page (so that a frame's
+// slice of a chunk, in whole pages, can be written around the page cache); returns their chunk
+// shapes' grains.
+std::vector<hsize_t> expect_chunks_on_pages(const fs::path& dir, std::int64_t segment) {
+  const h5::File seg = h5::File::open_read(dir / segment_name(segment));
+  std::vector<hsize_t> grains;
+  for (const char* path : {"/particles/bulk/position/value", "/particles/bulk/velocity/value",
+                           "/particles/bulk/angular_velocity/value", "/particles/bulk/image/value"}) {
+    h5::Handle ds(H5Dopen2(seg.id(), path, H5P_DEFAULT));
+    h5::Handle space(H5Dget_space(ds.id()));
+    hsize_t chunks = 0;
+    EXPECT_GE(H5Dget_num_chunks(ds.id(), space.id(), &chunks), 0);
+    EXPECT_GT(chunks, 0u) << path;
+    for (hsize_t c = 0; c < chunks; ++c) {
+      haddr_t address = HADDR_UNDEF;
+      hsize_t size = 0, offset[3] = {};
+      unsigned filters = 0;
+      if (H5Dget_chunk_info(ds.id(), space.id(), c, offset, &filters, &address, &size) < 0) {
+        ADD_FAILURE() << path << ": no chunk " << c;
+        break;
+      }
+      EXPECT_EQ(address % 4096, 0u) << path << " chunk " << c << " at " << address;
+    }
+    h5::Handle dcpl(H5Dget_create_plist(ds.id()));
+    hsize_t shape[3] = {};
+    EXPECT_GE(H5Pget_chunk(dcpl.id(), 3, shape), 2);
+    grains.push_back(shape[1]);
+  }
+  return grains;
+}
+
 TEST_F(TrajectoryStore, DirectChunkWritesReadBackExactly) {
   write_and_check(dir_, Store{});
+  // 256 grains of 16 bytes and 300 (all) of 8 per chunk at 256 frames: the position and
+  // velocity slices fill a page per frame, the others (300 x 8 bytes) are written through the cache.
+  EXPECT_EQ(expect_chunks_on_pages(dir_, 0), (std::vector<hsize_t>{256, 256, 300, 300}));
   // The segment holds whole chunks: 3 chunk rows x 2 columns of 256 x 256 x 2 doubles.
   const h5::File seg = h5::File::open_read(dir_ / segment_name(0));
   h5::Handle ds(H5Dopen2(seg.id(), "/particles/bulk/position/value", H5P_DEFAULT));
@@ -229,6 +263,18 @@ TEST_F(TrajectoryStore, ManyHandOffsPerRowAndFourChunkColumns) {
   s.shared_memory = true;
   s.segment_frames = {150, 35};
   write_and_check(dir_, s);
+  // 2^20 / (64 x 16 bytes) and 2^20 / (64 x 8 bytes) grains: whole pages per frame.
+  EXPECT_EQ(expect_chunks_on_pages(dir_, 1), (std::vector<hsize_t>{1024, 1024, 2048, 2048}));
+}
+
+TEST_F(TrajectoryStore, ChunkBlocksAreWholePagesPerFrameWhereTheyCanBe) {
+  Store s;  // 2^20 / (100 x 16 bytes) = 655 grains, rounded down to 512 (2 pages per frame)
+  s.grains = 3700;
+  s.frame_chunk = 100;
+  s.shared_memory = true;
+  s.segment_frames = {130, 7};
+  write_and_check(dir_, s);
+  EXPECT_EQ(expect_chunks_on_pages(dir_, 0), (std::vector<hsize_t>{512, 512, 1024, 1024}));
 }
 
 #ifdef _OPENMP

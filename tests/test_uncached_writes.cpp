@@ -1,0 +1,154 @@
+// UncachedWrites (common/uncached_writes.hpp): what it writes reads back byte for byte; the
+// aligned pieces leave no page in the page cache (mincore), the others go through the caller's
+// descriptor; a failure names the write and the system's reason.
+#include <fcntl.h>
+#include <gtest/gtest.h>
+#include <sys/mman.h>
+#include <sys/resource.h>
+#include <unistd.h>
+
+#include <csignal>
+#include <cstdint>
+#include <cstdlib>
+#include <cstring>
+#include <filesystem>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "error.hpp"
+#include "uncached_writes.hpp"
+
+namespace granflow {
+namespace {
+
+namespace fs = std::filesystem;
+constexpr std::size_t kPage = UncachedWrites::kAlignment;
+
+class UncachedWritesTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
+    file_ = fs::temp_directory_path() / ("granflow-uncached-" + std::to_string(::getpid()) + "-" + info->name());
+    fd_ = ::open(file_.c_str(), O_RDWR | O_CREAT | O_TRUNC, 0644);
+    ASSERT_GE(fd_, 0);
+    void* p = nullptr;
+    ASSERT_EQ(::posix_memalign(&p, kPage, 16 * kPage), 0);
+    buffer_.reset(static_cast<unsigned char*>(p));
+    for (std::size_t i = 0; i < 16 * kPage; ++i) buffer_.get()[i] = static_cast<unsigned char>(i * 7 + i / kPage);
+  }
+  void TearDown() override {
+    if (fd_ >= 0) ::close(fd_);
+    std::error_code ec;
+    fs::remove(file_, ec);
+  }
+  std::vector<unsigned char> contents() const {
+    std::vector<unsigned char> v(fs::file_size(file_));
+    EXPECT_EQ(::pread(fd_, v.data(), v.size(), 0), static_cast<ssize_t>(v.size()));
+    return v;
+  }
+  // Whether each page of the file [0, pages) is in the page cache.
+  std::vector<bool> resident(std::size_t pages) const {
+    void* map = ::mmap(nullptr, pages * kPage, PROT_READ, MAP_SHARED, fd_, 0);
+    EXPECT_NE(map, MAP_FAILED);
+    std::vector<unsigned char> in(pages);
+    EXPECT_EQ(::mincore(map, pages * kPage, in.data()), 0);
+    ::munmap(map, pages * kPage);
+    std::vector<bool> v;
+    for (unsigned char c : in) v.push_back((c & 1) != 0);
+    return v;
+  }
+  const unsigned char* at(std::size_t offset) const { return buffer_.get() + offset; }
+  fs::path file_;
+  int fd_ = -1;
+  std::unique_ptr<unsigned char, decltype(&std::free)> buffer_{nullptr, &std::free};
+};
+
+TEST_F(UncachedWritesTest, AlignedPiecesBypassThePageCacheAndTheOthersDoNot) {
+  UncachedWrites w;
+  w.open(file_);
+  if (!w.available()) GTEST_SKIP() << "no O_DIRECT or AIO for " << file_;
+  // Pages 0, 2-3 and 6 around the cache, out of order and in one batch; then 100 bytes in page 9
+  // (unaligned) through the descriptor.
+  w.queue(at(6 * kPage), kPage, 6 * kPage);
+  w.queue(at(0), kPage, 0);
+  w.queue(at(2 * kPage), 2 * kPage, 2 * kPage);
+  w.write_queued(fd_, "write the test file");
+  ASSERT_EQ(fs::file_size(file_), 7 * kPage);
+  const std::vector<bool> before = resident(7);
+  for (std::size_t page : {0, 2, 3, 6}) EXPECT_FALSE(before[page]) << "page " << page << " is in the page cache";
+  w.queue(at(9 * kPage + 40), 100, 9 * kPage + 40);
+  w.write_queued(fd_, "write the test file");
+  EXPECT_TRUE(resident(10)[9]) << "the unaligned piece did not go through the page cache";
+
+  const std::vector<unsigned char> v = contents();
+  ASSERT_EQ(v.size(), 9 * kPage + 140);
+  for (std::size_t i = 0; i < v.size(); ++i) {
+    const std::size_t page = i / kPage;
+    const bool written = page == 0 || page == 2 || page == 3 || page == 6 || (i >= 9 * kPage + 40);
+    ASSERT_EQ(v[i], written ? buffer_.get()[i] : 0) << "byte " << i;
+  }
+}
+
+TEST_F(UncachedWritesTest, ManyMorePiecesThanTheQueueHoldsInOneCall) {
+  UncachedWrites w;
+  w.open(file_);
+  if (!w.available()) GTEST_SKIP() << "no O_DIRECT or AIO for " << file_;
+  // 300 one-page pieces (the queue holds 128 in flight), each page's bytes from buffer page p % 16.
+  for (std::size_t p = 0; p < 300; ++p) w.queue(at((p % 16) * kPage), kPage, static_cast<std::int64_t>(p * kPage));
+  w.write_queued(fd_, "write the test file");
+  const std::vector<unsigned char> v = contents();
+  ASSERT_EQ(v.size(), 300 * kPage);
+  for (std::size_t p = 0; p < 300; ++p)
+    ASSERT_EQ(std::memcmp(v.data() + p * kPage, at((p % 16) * kPage), kPage), 0) << "page " << p;
+}
+
+TEST_F(UncachedWritesTest, WithNoFileOpenEverythingGoesThroughTheDescriptor) {
+  UncachedWrites w;  // open() never called (as where the file system refuses O_DIRECT)
+  EXPECT_FALSE(w.available());
+  w.queue(at(0), 2 * kPage, 0);
+  w.queue(at(5 * kPage), 10, 5 * kPage);
+  w.write_queued(fd_, "write the test file");
+  EXPECT_TRUE(resident(2)[0]);
+  const std::vector<unsigned char> v = contents();
+  ASSERT_EQ(v.size(), 5 * kPage + 10);
+  EXPECT_EQ(std::memcmp(v.data(), at(0), 2 * kPage), 0);
+  EXPECT_EQ(std::memcmp(v.data() + 5 * kPage, at(5 * kPage), 10), 0);
+  // After close() too, and the queue of a closed writer is empty.
+  w.open(file_);
+  w.queue(at(0), kPage, 0);
+  w.close();
+  w.write_queued(-1, "write nothing");  // (a write through fd -1 would throw)
+}
+
+TEST_F(UncachedWritesTest, AFailedWriteNamesItAndTheSystemsReasonOnceNothingIsInFlight) {
+  UncachedWrites w;
+  w.open(file_);
+  const bool around_the_cache = w.available();
+  // Writes past 64 KiB fail (EFBIG) in this process while the limit holds.
+  std::signal(SIGXFSZ, SIG_IGN);
+  rlimit before{};
+  ASSERT_EQ(getrlimit(RLIMIT_FSIZE, &before), 0);
+  rlimit small = before;
+  small.rlim_cur = 16 * kPage;
+  ASSERT_EQ(setrlimit(RLIMIT_FSIZE, &small), 0);
+  std::string message;
+  for (std::size_t p : {0, 20, 1, 30})  // two within the limit, two past it
+    w.queue(at(p % 16 * kPage), kPage, static_cast<std::int64_t>(p * kPage));
+  try {
+    w.write_queued(fd_, "write 'the test file'");
+  } catch (const IoError& e) {
+    message = e.what();
+  }
+  setrlimit(RLIMIT_FSIZE, &before);
+  EXPECT_NE(message.find("cannot write 'the test file': File too large"), std::string::npos) << message;
+  // Around the cache, every piece was submitted before the failure was known: those within the
+  // limit are in the file. (Through the descriptor the first failure stops the writes.)
+  if (!around_the_cache) return;
+  const std::vector<unsigned char> v = contents();
+  ASSERT_GE(v.size(), 2 * kPage);
+  EXPECT_EQ(std::memcmp(v.data(), at(0), 2 * kPage), 0);
+}
+
+}  // namespace
+}  // namespace granflow
