@@ -15,3 +15,7 @@ target_compile_options(read_archive PRIVATE ${GRANFLOW_WARNINGS})
 add_executable(bench_autocorr bench_autocorr.cpp)
 target_link_libraries(bench_autocorr PRIVATE granflow_analyze benchmark::benchmark)
 target_compile_options(bench_autocorr PRIVATE ${GRANFLOW_WARNINGS})
+# What writing a trajectory costs computing threads, through the page cache or around it.
+add_executable(io_interference io_interference.cpp)
+target_link_libraries(io_interference PRIVATE granflow_common)
+target_compile_options(io_interference PRIVATE ${GRANFLOW_WARNINGS})
