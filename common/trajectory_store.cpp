@@ -2,6 +2,8 @@
 
 #include <fcntl.h>
 #include <fmt/format.h>
+#include <sys/stat.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <cerrno>
@@ -411,6 +413,7 @@ struct SegmentWriter::Impl {
     const Spec& s = specs[k];
     extend(k, row + to);
     std::vector<haddr_t>& address = chunk_address[k];
+    if (!uncached_open) uncached->open(path), uncached_open = true;
     if (address_row[k] != row) {
       address.assign(blocks(k), HADDR_UNDEF);
       std::vector<hsize_t> offset(s.inner.size() + 1, 0);
@@ -425,13 +428,26 @@ struct SegmentWriter::Impl {
           throw IoError(fmt::format("HDF5: a chunk of {} in '{}' was not allocated as expected", s.path, path));
       }
       address_row[k] = row;
+      // HDF5 places the row's chunks past the file's end without growing it. On ext4 a write
+      // around the cache that grows the file is done before io_submit returns (46 pieces:
+      // 40-140 ms), one inside the file is not: the file grows to the row's end at once.
+      if (uncached->available()) grow_file_to(*std::max_element(address.begin(), address.end()) + chunk_bytes(k));
     }
-    if (!uncached_open) uncached->open(path), uncached_open = true;
     const std::size_t frame_bytes = block_grains(k) * grain_bytes(k);
     const auto first = static_cast<std::size_t>(from), count = static_cast<std::size_t>(to - from);
     for (std::size_t b = 0; b < blocks(k); ++b)
       uncached->queue(data + b * window_bytes(k), count * frame_bytes,
                       static_cast<std::int64_t>(address[b] + first * frame_bytes));
+  }
+  // Grows the segment file to `bytes` (a hole: no block is allocated), if it is shorter. HDF5's
+  // own end of file (its EOA, which is past every chunk) is the larger: it sets the size at the
+  // seal.
+  void grow_file_to(haddr_t bytes) {
+    struct stat st {};
+    if (::fstat(vfd(), &st) != 0)
+      throw IoError(fmt::format("cannot read the size of '{}': {}", path, std::strerror(errno)));
+    if (static_cast<haddr_t>(st.st_size) < bytes && ::ftruncate(vfd(), static_cast<off_t>(bytes)) != 0)
+      throw IoError(fmt::format("cannot grow '{}': {}", path, std::strerror(errno)));
   }
   void append(std::size_t k, std::int64_t at, std::int64_t rows, const void* data) {
     const Spec& s = specs[k];
@@ -454,8 +470,9 @@ SegmentWriter::SegmentWriter(const fs::path& file, const StoreSchema& schema, St
     if (memory != nullptr && !(memory->schema() == schema))
       throw std::logic_error("SegmentWriter: staging memory of another schema");
     impl_->path = file.string();
-    // Chunks on pages: a frame's slice of a chunk then fills whole pages (UncachedWrites).
-    impl_->file = h5::File::create(file, UncachedWrites::kAlignment);
+    // Chunks on pages: a frame's slice of a chunk then fills whole pages (UncachedWrites). (Not
+    // the compressed chunks, which are written through HDF5.)
+    impl_->file = h5::File::create(file, schema.compress ? 0 : UncachedWrites::kAlignment);
     impl_->specs = store_specs(schema);
     impl_->layout = layouts_of(impl_->specs, schema);
     for (const Layout& l : impl_->layout) {

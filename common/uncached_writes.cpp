@@ -3,9 +3,11 @@
 #include <fcntl.h>
 #include <fmt/format.h>
 #include <linux/aio_abi.h>
+#include <sys/statfs.h>
 #include <sys/syscall.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cerrno>
 #include <cstring>
 
@@ -20,6 +22,17 @@ constexpr long kDepth = 128;  // pieces in flight at once (the AIO context's siz
 
 bool aligned(std::uint64_t v) { return v % UncachedWrites::kAlignment == 0; }
 
+// Local file systems whose O_DIRECT writes go to the device, around the page cache. Elsewhere
+// (tmpfs keeps the pages in memory anyway; NFS, Lustre and GPFS make each piece a synchronous
+// request to the server) the store writes through the page cache, as before session 17.
+bool writes_around_the_cache(const std::filesystem::path& file) {
+  struct statfs info {};
+  if (::statfs(file.c_str(), &info) != 0) return false;
+  constexpr long kExt4 = 0xEF53, kXfs = 0x58465342, kBtrfs = 0x9123683E;  // (linux/magic.h)
+  const long type = static_cast<long>(info.f_type);
+  return type == kExt4 || type == kXfs || type == kBtrfs;
+}
+
 }  // namespace
 
 UncachedWrites::UncachedWrites() {
@@ -29,12 +42,17 @@ UncachedWrites::UncachedWrites() {
 
 UncachedWrites::~UncachedWrites() {
   close();
-  if (context_ != 0) ::syscall(SYS_io_destroy, static_cast<aio_context_t>(context_));
+  abandon_context();
+}
+
+void UncachedWrites::abandon_context() {
+  if (context_ != 0) ::syscall(SYS_io_destroy, context_);  // (waits for any write in flight)
+  context_ = 0;
 }
 
 void UncachedWrites::open(const std::filesystem::path& file) {
   close();
-  if (context_ != 0) fd_ = ::open(file.c_str(), O_WRONLY | O_DIRECT | O_CLOEXEC);
+  if (context_ != 0 && writes_around_the_cache(file)) fd_ = ::open(file.c_str(), O_WRONLY | O_DIRECT | O_CLOEXEC);
 }
 
 void UncachedWrites::close() {
@@ -50,12 +68,21 @@ void UncachedWrites::queue(const void* data, std::size_t n, std::int64_t at) {
 void UncachedWrites::write_queued(int fd, const std::string& what) {
   std::vector<Piece> pieces;
   pieces.swap(queued_);
-  std::vector<Piece> buffered;  // what goes through fd
-  bool refused = false;         // the file system refused a write around the cache: no more
-  int failure = 0;              // errno of the first write that failed around the cache
+  // Everything allocated before the first submission: nothing below throws while a write is in
+  // flight, except where the context is abandoned first (which waits for them).
+  std::vector<Piece> buffered;  // what goes through fd: each piece, or its rest, at most once
+  buffered.reserve(pieces.size());
   std::vector<iocb> blocks;
+  blocks.reserve(kDepth);
   std::vector<iocb*> submit;
+  submit.reserve(kDepth);
   std::vector<io_event> events(kDepth);
+  bool refused = false;  // a write around the cache failed: the rest of the file goes through fd
+  const auto fail_in_flight = [&](const char* why, int error) {
+    abandon_context();  // waits for the writes in flight: none outlives this call
+    close();
+    throw IoError(fmt::format("cannot {}: {}{}", what, why, error != 0 ? std::strerror(error) : ""));
+  };
   for (std::size_t first = 0; first < pieces.size();) {
     // The next batch of aligned pieces (the others go through fd).
     blocks.clear();
@@ -77,14 +104,12 @@ void UncachedWrites::write_queued(int fd, const std::string& what) {
     }
     submit.clear();
     for (iocb& b : blocks) submit.push_back(&b);
-    // Submits the batch and waits for every piece submitted: none is in flight when this returns
-    // or throws.
+    // Submits the batch and waits for every piece submitted.
     std::size_t next = 0;  // the first piece of the batch not yet submitted
     long in_flight = 0;
     while (next < submit.size() || in_flight > 0) {
       if (next < submit.size() && !refused) {
-        const long r = ::syscall(SYS_io_submit, static_cast<aio_context_t>(context_),
-                                 static_cast<long>(submit.size() - next), submit.data() + next);
+        const long r = ::syscall(SYS_io_submit, context_, static_cast<long>(submit.size() - next), submit.data() + next);
         if (r > 0) {
           next += static_cast<std::size_t>(r), in_flight += r;
           continue;
@@ -98,29 +123,24 @@ void UncachedWrites::write_queued(int fd, const std::string& what) {
       if (in_flight == 0) continue;
       // All at once: one wake-up of this thread, which preempts the engine's (each wake-up also
       // costs them their caches).
-      const long got = ::syscall(SYS_io_getevents, static_cast<aio_context_t>(context_), in_flight, kDepth,
-                                 events.data(), nullptr);
+      const long got = ::syscall(SYS_io_getevents, context_, in_flight, kDepth, events.data(), nullptr);
       if (got < 0 && errno == EINTR) continue;
-      if (got < 0)  // not with a valid context; nothing can then be known of the pieces in flight
-        throw IoError(fmt::format("cannot {}: waiting for its writes failed: {}", what, std::strerror(errno)));
+      if (got < 0) fail_in_flight("waiting for its writes failed: ", errno);
       for (long e = 0; e < got; ++e, --in_flight) {
+        if (events[e].data >= pieces.size()) fail_in_flight("a write's completion names no piece of it", 0);
         const Piece& p = pieces[events[e].data];
         const auto res = static_cast<long long>(events[e].res);
         if (res == static_cast<long long>(p.n)) continue;
-        if (res >= 0) {  // short: the rest through fd
-          const auto done = static_cast<std::size_t>(res);
-          buffered.push_back({p.data + done, p.n - done, p.at + static_cast<std::int64_t>(done)});
-        } else if (res == -EINVAL) {  // refused after all: this one and every later one through fd
-          buffered.push_back(p);
-          refused = true;
-        } else if (failure == 0) {
-          failure = static_cast<int>(-res);
-        }
+        // Short, or failed: the rest through fd, where a failure that is the device's or the
+        // disk's (ENOSPC, EIO) is reported as pwrite_all reports it; after a failure, every
+        // later piece of this file too.
+        const auto done = static_cast<std::size_t>(std::max(0LL, res));
+        buffered.push_back({p.data + done, p.n - done, p.at + static_cast<std::int64_t>(done)});
+        if (res < 0) refused = true;
       }
     }
   }
   if (refused) close();
-  if (failure != 0) throw IoError(fmt::format("cannot {}: {}", what, std::strerror(failure)));
   for (const Piece& p : buffered) run_dir::pwrite_all(fd, p.data, p.n, p.at, what);
 }
 

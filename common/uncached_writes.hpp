@@ -6,6 +6,8 @@
 // The same pieces around the cache, one system call each, took 1.6-1.8 ms; submitted together,
 // 0.65 ms (docs/PERFORMANCE.md, storage, session 17). Durability is unchanged: fdatasync on any
 // descriptor of the file covers these writes too.
+#include <linux/aio_abi.h>
+
 #include <cstddef>
 #include <cstdint>
 #include <filesystem>
@@ -27,17 +29,17 @@ class UncachedWrites {
   UncachedWrites& operator=(const UncachedWrites&) = delete;
 
   // Opens `file` (which exists) a second time, for writing around the cache, until close() (or
-  // the next open); where its file system refuses (no O_DIRECT), its writes go through the
-  // caller's descriptor.
+  // the next open). Only on ext4, XFS and btrfs: elsewhere (tmpfs, NFS, Lustre, GPFS), or where
+  // the file system refuses O_DIRECT, its writes go through the caller's descriptor.
   void open(const std::filesystem::path& file);
   void close();
   // Queues n bytes from `data` (which stays valid until write_queued returns) for offset `at`.
   void queue(const void* data, std::size_t n, std::int64_t at);
   // Writes everything queued, and empties the queue: the pieces whose address, size and offset
   // are multiples of kAlignment around the cache, all submitted before any is waited for; the
-  // others (and any the file system refuses, or writes short) through `fd`, as
-  // run_dir::pwrite_all does. A failure throws IoError "cannot <what>: <the system's reason>",
-  // once no write is in flight.
+  // others, and the rest of any that fails or is written short around the cache, through `fd`,
+  // with run_dir::pwrite_all (after a failure, every later piece of the file too). A failure
+  // throws IoError "cannot <what>: <the system's reason>"; no write is in flight then.
   void write_queued(int fd, const std::string& what);
   // Whether the open file's writes go around the cache (false: all through the caller's descriptor).
   bool available() const { return fd_ >= 0; }
@@ -48,8 +50,9 @@ class UncachedWrites {
     std::size_t n;
     std::int64_t at;
   };
+  void abandon_context();  // io_destroy, which waits for the writes in flight
   int fd_ = -1;
-  unsigned long context_ = 0;  // the AIO context (aio_context_t); 0: none
+  aio_context_t context_ = 0;  // 0: none
   std::vector<Piece> queued_;
 };
 

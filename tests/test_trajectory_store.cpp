@@ -5,10 +5,13 @@
 // with staging memory of the writer's own or passed from one segment to the next.
 #include <gtest/gtest.h>
 #include <hdf5.h>
+#include <fcntl.h>
+#include <sys/mman.h>
 #include <sys/resource.h>
 #include <unistd.h>
 
 #include <csignal>
+#include <functional>
 #include <string>
 
 #ifdef _OPENMP
@@ -23,6 +26,7 @@
 #include "error.hpp"
 #include "h5.hpp"
 #include "trajectory_store.hpp"
+#include "uncached_writes.hpp"
 
 namespace granflow {
 namespace {
@@ -40,6 +44,7 @@ struct Store {
   std::vector<std::int64_t> segment_frames{600, 10};  // 2 rows + 88 frames; then 10 frames
   bool compress = false;
   bool shared_memory = false;  // one StagingMemory for all segments, as RunStore does
+  std::function<void()> after_sealing;  // once every segment is sealed, before anything is read
 };
 
 std::vector<std::int32_t> read_int32_dataset(const h5::File& f, const std::string& path) {
@@ -89,6 +94,7 @@ void write_and_check(const fs::path& dir, const Store& s) {
     writer.seal();
     extents.push_back({writer.frames(), writer.samples()});
   }
+  if (s.after_sealing) s.after_sealing();
   TrajectoryHeader h;
   h.run_ini = "grains = 300\n";
   h.parameter_hash = "0";
@@ -223,6 +229,65 @@ TEST_F(TrajectoryStore, DirectChunkWritesReadBackExactly) {
   h5::Handle ds(H5Dopen2(seg.id(), "/particles/bulk/position/value", H5P_DEFAULT));
   EXPECT_EQ(H5Dget_storage_size(ds.id()), 6u * 256 * 256 * 2 * 8);
   expect_last_column_chunk(dir_, 0, 512, 88, 512);  // frames 512..599 of a row of 256
+}
+
+// How many of the pages of dataset `path`'s chunks in a segment file are in the page cache, of
+// how many.
+std::pair<std::size_t, std::size_t> cached_chunk_pages(const fs::path& segment, const char* path) {
+  std::vector<std::pair<haddr_t, hsize_t>> chunks;
+  {
+    const h5::File seg = h5::File::open_read(segment);  // (metadata only: no chunk is read)
+    h5::Handle ds(H5Dopen2(seg.id(), path, H5P_DEFAULT));
+    h5::Handle space(H5Dget_space(ds.id()));
+    hsize_t n = 0;
+    EXPECT_GE(H5Dget_num_chunks(ds.id(), space.id(), &n), 0);
+    for (hsize_t c = 0; c < n; ++c) {
+      haddr_t address = HADDR_UNDEF;
+      hsize_t size = 0, offset[3] = {};
+      unsigned filters = 0;
+      EXPECT_GE(H5Dget_chunk_info(ds.id(), space.id(), c, offset, &filters, &address, &size), 0);
+      chunks.emplace_back(address, size);
+    }
+  }
+  const int fd = ::open(segment.c_str(), O_RDONLY);
+  EXPECT_GE(fd, 0);
+  const auto bytes = static_cast<std::size_t>(fs::file_size(segment));
+  void* map = ::mmap(nullptr, bytes, PROT_READ, MAP_SHARED, fd, 0);
+  EXPECT_NE(map, MAP_FAILED);
+  std::vector<unsigned char> in((bytes + 4095) / 4096);
+  EXPECT_EQ(::mincore(map, bytes, in.data()), 0);
+  ::munmap(map, bytes);
+  ::close(fd);
+  std::size_t cached = 0, pages = 0;
+  for (const auto& [address, size] : chunks)
+    for (haddr_t p = address / 4096; p < (address + size + 4095) / 4096 && p < in.size(); ++p, ++pages)
+      cached += in[p] & 1;
+  return {cached, pages};
+}
+
+TEST_F(TrajectoryStore, WholePageFramesGoAroundThePageCache) {
+  fs::create_directories(dir_);
+  {
+    UncachedWrites probe;  // can this file system write around the cache at all?
+    const fs::path file = dir_ / "probe";
+    ::close(::open(file.c_str(), O_WRONLY | O_CREAT, 0644));
+    probe.open(file);
+    if (!probe.available()) GTEST_SKIP() << "no O_DIRECT (or AIO) for " << dir_;
+  }
+  Store s;  // 300 grains: positions and velocities 256 per chunk (a page a frame), the others 300
+  s.segment_frames = {600};
+  s.after_sealing = [&] {
+    const fs::path seg = dir_ / "run" / segment_name(0);
+    for (const char* path : {"/particles/bulk/position/value", "/particles/bulk/velocity/value"}) {
+      const auto [cached, pages] = cached_chunk_pages(seg, path);
+      EXPECT_EQ(pages, 6u * 256 * 256 * 16 / 4096) << path;  // 3 rows x 2 columns of chunks
+      EXPECT_EQ(cached, 0u) << path << ": " << cached << " of " << pages << " pages in the page cache";
+    }
+    // 300 x 8 bytes a frame: not whole pages, written through the cache.
+    const auto [cached, pages] = cached_chunk_pages(seg, "/particles/bulk/angular_velocity/value");
+    EXPECT_GT(cached, pages / 2) << cached << " of " << pages;
+  };
+  write_and_check(dir_ / "run", s);
 }
 
 TEST_F(TrajectoryStore, StagingMemoryPassedToTheNextSegmentLeavesNothingBehind) {

@@ -5,6 +5,8 @@
 #include <gtest/gtest.h>
 #include <sys/mman.h>
 #include <sys/resource.h>
+#include <sys/statfs.h>
+#include <sys/syscall.h>
 #include <unistd.h>
 
 #include <csignal>
@@ -24,6 +26,27 @@ namespace {
 
 namespace fs = std::filesystem;
 constexpr std::size_t kPage = UncachedWrites::kAlignment;
+
+// Writes past `bytes` fail (EFBIG) in this process while it lives.
+class SmallFileLimit {
+ public:
+  explicit SmallFileLimit(std::size_t bytes) : signal_(std::signal(SIGXFSZ, SIG_IGN)) {
+    EXPECT_EQ(getrlimit(RLIMIT_FSIZE, &before_), 0);
+    rlimit small = before_;
+    small.rlim_cur = bytes;
+    EXPECT_EQ(setrlimit(RLIMIT_FSIZE, &small), 0);
+  }
+  ~SmallFileLimit() {
+    setrlimit(RLIMIT_FSIZE, &before_);
+    std::signal(SIGXFSZ, signal_);
+  }
+  SmallFileLimit(const SmallFileLimit&) = delete;
+  SmallFileLimit& operator=(const SmallFileLimit&) = delete;
+
+ private:
+  rlimit before_{};
+  void (*signal_)(int);
+};
 
 class UncachedWritesTest : public ::testing::Test {
  protected:
@@ -125,13 +148,7 @@ TEST_F(UncachedWritesTest, AFailedWriteNamesItAndTheSystemsReasonOnceNothingIsIn
   UncachedWrites w;
   w.open(file_);
   const bool around_the_cache = w.available();
-  // Writes past 64 KiB fail (EFBIG) in this process while the limit holds.
-  std::signal(SIGXFSZ, SIG_IGN);
-  rlimit before{};
-  ASSERT_EQ(getrlimit(RLIMIT_FSIZE, &before), 0);
-  rlimit small = before;
-  small.rlim_cur = 16 * kPage;
-  ASSERT_EQ(setrlimit(RLIMIT_FSIZE, &small), 0);
+  const SmallFileLimit limit(16 * kPage);
   std::string message;
   for (std::size_t p : {0, 20, 1, 30})  // two within the limit, two past it
     w.queue(at(p % 16 * kPage), kPage, static_cast<std::int64_t>(p * kPage));
@@ -140,7 +157,6 @@ TEST_F(UncachedWritesTest, AFailedWriteNamesItAndTheSystemsReasonOnceNothingIsIn
   } catch (const IoError& e) {
     message = e.what();
   }
-  setrlimit(RLIMIT_FSIZE, &before);
   EXPECT_NE(message.find("cannot write 'the test file': File too large"), std::string::npos) << message;
   // Around the cache, every piece was submitted before the failure was known: those within the
   // limit are in the file. (Through the descriptor the first failure stops the writes.)
@@ -148,6 +164,61 @@ TEST_F(UncachedWritesTest, AFailedWriteNamesItAndTheSystemsReasonOnceNothingIsIn
   const std::vector<unsigned char> v = contents();
   ASSERT_GE(v.size(), 2 * kPage);
   EXPECT_EQ(std::memcmp(v.data(), at(0), 2 * kPage), 0);
+}
+
+
+TEST_F(UncachedWritesTest, AShortWriteAroundTheCacheIsFinishedThroughTheDescriptor) {
+  UncachedWrites w;
+  w.open(file_);
+  if (!w.available()) GTEST_SKIP() << "no O_DIRECT or AIO for " << file_;
+  // Pages 12-19 in one piece, the limit at page 16: the kernel writes pages 12-15 and reports a
+  // short write; the rest, through the descriptor, fails as the limit says.
+  std::string message;
+  {
+    const SmallFileLimit limit(16 * kPage);
+    w.queue(at(0), 8 * kPage, 12 * kPage);
+    try {
+      w.write_queued(fd_, "write 'the test file'");
+    } catch (const IoError& e) {
+      message = e.what();
+    }
+  }
+  EXPECT_NE(message.find("cannot write 'the test file': File too large"), std::string::npos) << message;
+  const std::vector<unsigned char> v = contents();
+  ASSERT_EQ(v.size(), 16 * kPage);
+  EXPECT_EQ(std::memcmp(v.data() + 12 * kPage, at(0), 4 * kPage), 0);
+  // Later writes still work (the same descriptor and queue).
+  w.queue(at(3 * kPage), kPage, 2 * kPage);
+  w.write_queued(fd_, "write 'the test file'");
+  EXPECT_EQ(std::memcmp(contents().data() + 2 * kPage, at(3 * kPage), kPage), 0);
+}
+
+
+TEST_F(UncachedWritesTest, OnExt4XfsAndBtrfsWritesGoAroundTheCacheAndOnNothingElse) {
+  struct statfs info {};
+  ASSERT_EQ(::statfs(file_.c_str(), &info), 0);
+  const long type = static_cast<long>(info.f_type);
+  const bool local_disk = type == 0xEF53 || type == 0x58465342 || type == 0x9123683E;  // ext4, XFS, btrfs
+  aio_context_t context = 0;  // does the kernel give this process an AIO context?
+  const bool aio = ::syscall(SYS_io_setup, 1, &context) == 0;
+  if (aio) ::syscall(SYS_io_destroy, context);
+  UncachedWrites w;
+  w.open(file_);
+  if (local_disk && aio) {
+    EXPECT_TRUE(w.available()) << file_ << " is on ext4, XFS or btrfs";
+  } else {
+    EXPECT_FALSE(w.available()) << file_ << " is on a file system of type " << std::hex << type;
+  }
+  // tmpfs (where O_DIRECT keeps the pages in memory anyway, kernel >= 6.6) never.
+  const fs::path shm = "/dev/shm";
+  if (fs::is_directory(shm) && ::statfs(shm.c_str(), &info) == 0 && static_cast<long>(info.f_type) == 0x01021994) {
+    const fs::path there = shm / file_.filename();
+    ::close(::open(there.c_str(), O_WRONLY | O_CREAT, 0644));
+    w.open(there);
+    EXPECT_FALSE(w.available());
+    w.close();
+    fs::remove(there);
+  }
 }
 
 }  // namespace
