@@ -2,7 +2,8 @@
 //
 // Counts the bytes written to regular files (write, pwrite, writev: what libc, libstdc++ and
 // HDF5's sec2 driver use) and, once a budget is spent, fails every further write to them with
-// ENOSPC, as a full file system does. Writes to pipes and terminals (stderr) are not counted.
+// ENOSPC, as a full file system does. Writes to pipes and terminals (stderr) are not counted, nor
+// are the store's writes around the page cache (io_submit: docs/RELIABILITY.md, "A full disk").
 //
 //   GRANFLOW_FAULT_ENOSPC_AFTER=N    bytes that may still be written (unset: no fault, only counting)
 //   GRANFLOW_FAULT_ENOSPC_MATCH=S    count and fail only files whose path contains S
