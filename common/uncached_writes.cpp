@@ -35,10 +35,7 @@ bool writes_around_the_cache(const std::filesystem::path& file) {
 
 }  // namespace
 
-UncachedWrites::UncachedWrites() {
-  aio_context_t context = 0;
-  if (::syscall(SYS_io_setup, kDepth, &context) == 0) context_ = context;
-}
+UncachedWrites::UncachedWrites() = default;
 
 UncachedWrites::~UncachedWrites() {
   close();
@@ -52,7 +49,13 @@ void UncachedWrites::abandon_context() {
 
 void UncachedWrites::open(const std::filesystem::path& file) {
   close();
-  if (context_ != 0 && writes_around_the_cache(file)) fd_ = ::open(file.c_str(), O_WRONLY | O_DIRECT | O_CLOEXEC);
+  if (!writes_around_the_cache(file)) return;
+  if (!context_tried_) {  // (at the first file that can use it: a run that never does pays nothing)
+    context_tried_ = true;
+    aio_context_t context = 0;
+    if (::syscall(SYS_io_setup, kDepth, &context) == 0) context_ = context;
+  }
+  if (context_ != 0) fd_ = ::open(file.c_str(), O_WRONLY | O_DIRECT | O_CLOEXEC);
 }
 
 void UncachedWrites::close() {

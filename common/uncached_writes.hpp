@@ -20,9 +20,10 @@ class UncachedWrites {
  public:
   static constexpr std::size_t kAlignment = 4096;  // bytes: a page, and any disk's logical block
 
-  // Sets up the submission queue (an AIO context), once per run: tearing one down waits for the
-  // kernel's RCU grace period (30 ms measured), which a checkpoint would otherwise wait for.
-  // Where the kernel refuses, every write goes through the caller's descriptor.
+  // Its submission queue (an AIO context) is set up at the first open() of a file that can use
+  // it, and kept for every later one: tearing one down waits for the kernel's RCU grace period
+  // (30 ms measured), which a checkpoint would otherwise wait for. Where the kernel refuses, every
+  // write goes through the caller's descriptor.
   UncachedWrites();
   ~UncachedWrites();
   UncachedWrites(const UncachedWrites&) = delete;
@@ -53,6 +54,7 @@ class UncachedWrites {
   void abandon_context();  // io_destroy, which waits for the writes in flight
   int fd_ = -1;
   aio_context_t context_ = 0;  // 0: none
+  bool context_tried_ = false;
   std::vector<Piece> queued_;
 };
 
