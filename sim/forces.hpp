@@ -4,8 +4,6 @@
 // chunks in a fixed order, so results are bitwise independent of the number of threads.
 #include <vector>
 
-#include <boost/align/aligned_allocator.hpp>
-
 #include "contact_law.hpp"
 #include "neighbor_list.hpp"
 #include "pair_kernel.hpp"
@@ -58,7 +56,7 @@ struct PairGather {
   // are ranges of the list because it is sorted by i.
   std::vector<std::int64_t> block_first_pair, block_end_pair;
   // kRecordDoubles per record; area t at area(t).
-  std::vector<double, boost::alignment::aligned_allocator<double, 64>> areas, handed_over;
+  CacheLineVector<double> areas, handed_over;
   double* area(int t) { return areas.data() + kRecordDoubles * area_records * t; }
   void ensure_areas(int threads);  // at least `threads` areas when ringed, one otherwise
   // The pair of particle k's record r (slots, then overflow: its sums' order).
@@ -81,7 +79,7 @@ struct ForceWorkspace {
   PairGather gather;                 // the records, from the pair list (where each pair writes them: pair_blocks)
   // Each pair's constants (pair_kernel.hpp): its particles, where its records go, g_n (from the
   // masses), R_i and R_j; 8 pairs a block.
-  std::vector<PairBlock, boost::alignment::aligned_allocator<PairBlock, 64>> pair_blocks;
+  CacheLineVector<PairBlock> pair_blocks;
   CacheLineVector<double> inverse_mass, inverse_inertia;  // per particle (read in the threads' ranges)
   // Per-pair details, filled only when asked for (sampling steps).
   std::vector<double> pair_fn, pair_ft, pair_ut, pair_fx, pair_fy;
