@@ -79,8 +79,7 @@ std::unique_ptr<Simulation> tiled_simulation(const Parameters& p, const SimState
 double seconds_of_steps(Simulation& sim, std::int64_t steps) {
   const auto t0 = std::chrono::steady_clock::now();
   // As `sim run` steps (Simulation::run: the plain steps in one parallel region).
-  std::int64_t done = 0;
-  if (steps > 0) sim.run([&] { return ++done == steps; });
+  if (steps > 0) sim.run({}, steps);
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 }
 

@@ -131,17 +131,16 @@ struct ForceTotals {
 // pass: sizes the workspace, updates the shares for a team of `threads`), run_in_team (every
 // thread of the team; a step_barrier inside, so ws.barrier must be reset for the team before its
 // region; each wall's grains and force totals on its wall_thread, which may use them at once),
-// finish (one thread, after the team's pass: the dissipation sums). A pass serves the next
-// evaluation too, as long as the pair list and the workspace stay as they were (the plain steps
-// of advance_steps): next_evaluation, by one thread while none is in the pass, does what a new
-// pass's constructor would. So the pass's own cache lines stay unwritten from step to step, and
-// the other threads read them from their own caches.
+// finish (one thread, after the team's pass: the dissipation sums, which the next evaluation's
+// pairs overwrite). A pass serves the next evaluations too, with the same shares, as long as the
+// pair list and the workspace stay as they were (the plain steps of advance_steps). So the pass's
+// own cache lines stay unwritten from step to step, and the other threads read them from their
+// own caches.
 class alignas(64) ForcePass {  // (on lines of its own: read by every thread at every step)
  public:
   ForcePass(SimState& s, const ContactLaw& law, ForceWorkspace& ws, bool details, double kick_time, int threads);
   void run_in_team(int t, int threads);
   ForceTotals finish();
-  void next_evaluation(int threads) { ws_.balance.prepare(threads); }
 
  private:
   SimState& s_;

@@ -11,8 +11,6 @@ namespace granflow {
 
 namespace {
 
-constexpr std::int64_t kDriftAlign = 16;  // a thread's grains begin at a multiple (vector width; a cache line of image)
-
 // The bulk grains' first half-kick and drift over [begin, end), and the skin check. Branch-free,
 // so that each clone (one per instruction set, chosen when the program loads) is vectorised; the
 // same IEEE operations per grain in every clone (no FMA contraction: -ffp-contract=off).
@@ -122,7 +120,11 @@ bool drift_in_team(SimState& s, const ContactLaw& law, ForceWorkspace& ws, doubl
   const double* x_at_build = s.pairs.x_at_build.data();
   const double* y_at_build = s.pairs.y_at_build.data();
   const auto started = std::chrono::steady_clock::now();
-  const auto [begin, end] = ws.balance.range(t, threads, s.bulk_count, kDriftAlign);
+  // The bulk grains of the thread's gather blocks (ForcePass::run_in_team): a grain is drifted by
+  // the thread that kicked it at the step before, so that no barrier need part the two.
+  const auto [k_begin, k_end] = ws.balance.range(t, threads, static_cast<std::int64_t>(g.size()), PairGather::kBlock);
+  const std::int64_t begin = std::min<std::int64_t>(k_begin, s.bulk_count);
+  const std::int64_t end = std::min<std::int64_t>(k_end, s.bulk_count);
   const int flags = kick_drift(g.x.data(), g.y.data(), g.vx.data(), g.vy.data(), g.w.data(), g.image.data(),
                                g.fx.data(), g.fy.data(), g.torque.data(), ws.inverse_mass.data(),
                                ws.inverse_inertia.data(), x_at_build, y_at_build, begin, end, dt, half, s.lx, limit2);
@@ -152,22 +154,25 @@ bool drift_then_meet(SimState& s, const ContactLaw& law, ForceWorkspace& ws, dou
   return rebuild != 0;  // (read after the barrier: the same on every thread)
 }
 
-// A wall's powers at this step (StepResult sums them over the walls in order), one cache line
-// each: the walls are kicked on two threads at once.
-struct alignas(64) WallPowers {
+// A wall's values at the end of a step (StepResult sums the powers over the walls in order), one
+// cache line each: the walls are kicked on two threads at once. Its place is kept too: in a run of
+// plain steps the step's result is made while the next step's drift moves the walls.
+struct alignas(64) WallAtStepEnd {
   double damping = 0;   // eta v_y^2
   double external = 0;  // of F_ext^y and of the x driving force
+  double y = 0;
 };
-using StepWallPowers = std::array<WallPowers, 2>;
+using StepWalls = std::array<WallAtStepEnd, 2>;
 
 // After the forces: wall w's damping and powers with its half-step velocity, its second half-kick,
 // and its grains' velocities (their places are the drift's: x_shift and y have not changed).
-void kick_wall(SimState& s, int w, double half, WallPowers& powers) {
+void kick_wall(SimState& s, int w, double half, WallAtStepEnd& end) {
   Wall& wall = s.walls[w];
   wall.damping_force_y = -wall.damping * wall.vy;
-  powers.damping = wall.damping * wall.vy * wall.vy;
+  end.damping = wall.damping * wall.vy * wall.vy;
   // The x driving force keeps the wall at vx against the bulk's force: F_drive = -force_x.
-  powers.external = wall.force_ext_y * wall.vy - wall.force_x * wall.vx;
+  end.external = wall.force_ext_y * wall.vy - wall.force_x * wall.vx;
+  end.y = wall.y;
   wall.vy += (wall.force_y + wall.force_ext_y + wall.damping_force_y) / wall.mass * half;
   Grains& g = s.grains;
   const std::int64_t first = s.first_wall_grain(w);
@@ -176,31 +181,37 @@ void kick_wall(SimState& s, int w, double half, WallPowers& powers) {
 }
 
 // Thread t of a team, after its part of the pass: the walls it drifts (wall_thread), kicked.
-void kick_walls_in_team(SimState& s, const ContactLaw& law, int t, int threads, StepWallPowers& powers) {
+void kick_walls_in_team(SimState& s, const ContactLaw& law, int t, int threads, StepWalls& walls) {
   for (int w = 0; w < 2; ++w)
-    if (t == wall_thread(w, threads)) kick_wall(s, w, 0.5 * law.dt, powers[w]);
+    if (t == wall_thread(w, threads)) kick_wall(s, w, 0.5 * law.dt, walls[w]);
 }
 
-// One thread, after every thread's drift and, if nothing moved too far, `pass` and the walls'
-// kicks: else the pair list rebuilt, the forces and the kicks; then the step's totals and count.
-StepResult finish_step(SimState& s, const ContactLaw& law, ForceWorkspace& ws, double skin, bool details,
-                       ForcePass& pass, bool moved_too_far, StepWallPowers& powers) {
+constexpr double kStepEndCounted = 2e-6;  // s: at most this much of a step end counts as thread 0's work
+
+// One thread: the step's result from its contacts' totals and its walls' values, and its count.
+// Reads nothing that the next step's drift writes.
+StepResult end_step(SimState& s, const ForceTotals& forces, const StepWalls& walls, bool rebuilt) {
   StepResult result;
-  if (moved_too_far) {
-    rebuild_pairs(s.grains, s.bulk_count, s.lx, skin, s.pairs);
-    attach_workspace(s, law, ws);
-    result.rebuilt = true;
-    result.forces = compute_forces(s, law, ws, details, 0.5 * law.dt);
-    kick_walls_in_team(s, law, 0, 1, powers);
-  } else {
-    result.forces = pass.finish();
+  result.forces = forces;
+  result.rebuilt = rebuilt;
+  for (const WallAtStepEnd& w : walls) {
+    result.wall_damping_power += w.damping;
+    result.external_power += w.external;
   }
-  for (const WallPowers& p : powers) {
-    result.wall_damping_power += p.damping;
-    result.external_power += p.external;
-  }
+  result.ly = walls[1].y - walls[0].y;
   ++s.protocol.step;
   return result;
+}
+
+// One thread, after every thread's drift found a grain that moved too far: the pair list rebuilt,
+// the forces and the kicks, and the step's end.
+StepResult rebuild_and_end_step(SimState& s, const ContactLaw& law, ForceWorkspace& ws, double skin, bool details) {
+  rebuild_pairs(s.grains, s.bulk_count, s.lx, skin, s.pairs);
+  attach_workspace(s, law, ws);
+  const ForceTotals forces = compute_forces(s, law, ws, details, 0.5 * law.dt);
+  StepWalls walls;
+  kick_walls_in_team(s, law, 0, 1, walls);
+  return end_step(s, forces, walls, true);
 }
 
 }  // namespace
@@ -212,13 +223,14 @@ StepResult advance(SimState& s, const ContactLaw& law, ForceWorkspace& ws, doubl
   ForcePass pass(s, law, ws, details, 0.5 * law.dt, threads_asked);  // with the bulk grains' second half-kick
   ws.barrier.reset(threads_asked);
   int moved_too_far = 0;
-  StepWallPowers powers;
+  StepWalls walls;
   run_in_parallel([&](int t, int threads) {
     if (drift_then_meet(s, law, ws, skin, t, threads, moved_too_far)) return;
     pass.run_in_team(t, threads);
-    kick_walls_in_team(s, law, t, threads, powers);
+    kick_walls_in_team(s, law, t, threads, walls);
   });
-  return finish_step(s, law, ws, skin, details, pass, moved_too_far != 0, powers);
+  if (moved_too_far) return rebuild_and_end_step(s, law, ws, skin, details);
+  return end_step(s, pass.finish(), walls, false);
 }
 
 std::int64_t advance_steps(SimState& s, const ContactLaw& law, ForceWorkspace& ws, double skin, std::int64_t steps,
@@ -232,47 +244,62 @@ std::int64_t advance_steps(SimState& s, const ContactLaw& law, ForceWorkspace& w
     }
     return done;
   }
-  // One region for all the steps: thread 0 finishes each step and updates the shares for the next
-  // one while the others wait at a barrier, which costs less than a region's end and a new one's
-  // start (docs/PERFORMANCE.md, session 15). The same operations in the same order as advance().
-  ForcePass pass(s, law, ws, false, 0.5 * law.dt, threads_asked);  // (one for all the steps: next_evaluation)
+  // One region for all the steps, two barriers a step: after the drift and after the pairs. No
+  // barrier parts a step's kicks from the next step's drift: each thread drifts the grains it kicked
+  // (drift_in_team), with shares fixed for the region (one pass). Thread 0 ends step k (its result,
+  // after_step) after step k+1's drift barrier, while the others run their pairs: the contacts'
+  // totals it takes after step k's pairs, before any thread writes them again, and the walls' values
+  // are kept (WallAtStepEnd). So a stop asked for after step k comes after step k+1. The same
+  // operations in the same order as advance() (docs/PERFORMANCE.md, session 18).
+  ForcePass pass(s, law, ws, false, 0.5 * law.dt, threads_asked);
   ws.barrier.reset(threads_asked);
-  std::int64_t done = 0;
+  std::int64_t done = 0;  // steps ended (thread 0)
   int moved_too_far = 0;
-  bool stop = false;  // written by thread 0 before a barrier, read by all after it
+  bool stop = false;  // written by thread 0 between a step's two barriers, read by all after the second
   std::exception_ptr failure;
-  StepWallPowers powers;
+  StepWalls walls;
+  ForceTotals totals;  // of the step whose pairs ran last (thread 0)
+  bool pending = false;  // thread 0: a step whose forces are done and that is not yet ended
+  const auto end_pending_step = [&](StepResult result) {  // thread 0
+    pending = false;
+    ++done;
+    if (failure) return;  // (after a failure, no more after_step: the steps under way finish)
+    try {  // (an exception must not leave the region)
+      if (!after_step(result)) stop = true;
+    } catch (...) {
+      failure = std::current_exception();
+      stop = true;
+    }
+  };
   run_in_parallel([&](int t, int threads) {
+    std::int64_t ran = 0;  // steps whose pairs this thread ran
     for (;;) {
       ws.phases.start(t);
-      if (drift_then_meet(s, law, ws, skin, t, threads, moved_too_far)) break;  // (the step ends after the region)
-      pass.run_in_team(t, threads);
-      kick_walls_in_team(s, law, t, threads, powers);
-      ws.phases.mark(t, StepPhase::kAfterPairs);
-      step_barrier(ws, threads);
-      ws.phases.mark(t, StepPhase::kWaitAfterStep);
-      if (t == 0) {
-        try {  // (an exception must not leave the region)
-          ++done;
-          stop = !after_step(finish_step(s, law, ws, skin, false, pass, false, powers)) || done == steps;
-          if (!stop) pass.next_evaluation(threads_asked);
-        } catch (...) {
-          failure = std::current_exception();
-          stop = true;
-        }
+      const bool rebuild = drift_then_meet(s, law, ws, skin, t, threads, moved_too_far);
+      if (t == 0 && pending) {
+        const auto began = std::chrono::steady_clock::now();
+        end_pending_step(end_step(s, totals, walls, false));
+        // Counted as thread 0's work, so that its share shrinks by it; at most kStepEndCounted, so
+        // that a step end that writes a file (the run's status: milliseconds) moves no share.
+        const std::chrono::duration<double> took = std::chrono::steady_clock::now() - began;
+        ws.balance.record(0, std::min(took.count(), kStepEndCounted));
       }
       ws.phases.mark(t, StepPhase::kStepEnd);
-      step_barrier(ws, threads);
-      ws.phases.mark(t, StepPhase::kWaitForNextStep);
-      if (stop) break;
+      if (rebuild) break;  // (this step ends after the region)
+      pass.run_in_team(t, threads);
+      kick_walls_in_team(s, law, t, threads, walls);
+      if (t == 0) {
+        totals = pass.finish();
+        pending = true;
+      }
+      ws.phases.mark(t, StepPhase::kAfterPairs);
+      if (stop || ++ran == steps) break;
     }
     ws.phases.stop(t);
   });
+  if (pending) end_pending_step(end_step(s, totals, walls, false));
+  if (moved_too_far) end_pending_step(rebuild_and_end_step(s, law, ws, skin, false));
   if (failure) std::rethrow_exception(failure);
-  if (moved_too_far) {
-    ++done;
-    after_step(finish_step(s, law, ws, skin, false, pass, true, powers));
-  }
   return done;
 }
 

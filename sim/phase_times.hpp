@@ -19,12 +19,10 @@ namespace granflow {
 enum class StepPhase : int {
   kDrift = 0,           // half-kick and drift of the thread's grains, and of its wall
   kWaitAfterDrift,      // the barrier before the forces
+  kStepEnd,             // thread 0: the step before's result, account(), stop()
   kPairs,               // its pairs, with the gathers of the blocks it owns
   kWaitAfterPairs,      // the barrier after every thread's pairs
   kAfterPairs,          // the gathers of its range's edges and its wall's grains, its wall's kick
-  kWaitAfterStep,       // the barrier before thread 0 ends the step
-  kStepEnd,             // thread 0: the step's totals, account(), stop(), the next step's shares
-  kWaitForNextStep,     // the barrier before the next drift
   kCount
 };
 constexpr int kStepPhases = static_cast<int>(StepPhase::kCount);
@@ -60,7 +58,7 @@ class PhaseTimes {
     const Clock::time_point now = Clock::now();
     r.step[static_cast<std::size_t>(p)] += std::chrono::duration<double>(now - r.last).count();
     r.last = now;
-    if (p != StepPhase::kWaitForNextStep) return;
+    if (p != StepPhase::kAfterPairs) return;  // (the step's last phase)
     for (std::size_t q = 0; q < r.step.size(); ++q) r.seconds[q] += r.step[q];
     r.step = {};
     ++r.steps;
@@ -88,12 +86,10 @@ inline const char* step_phase_name(StepPhase p) {
   switch (p) {
     case StepPhase::kDrift: return "drift";
     case StepPhase::kWaitAfterDrift: return "wait_after_drift";
+    case StepPhase::kStepEnd: return "step_end";
     case StepPhase::kPairs: return "pairs";
     case StepPhase::kWaitAfterPairs: return "wait_after_pairs";
     case StepPhase::kAfterPairs: return "edges_and_wall";
-    case StepPhase::kWaitAfterStep: return "wait_after_step";
-    case StepPhase::kStepEnd: return "step_end";
-    case StepPhase::kWaitForNextStep: return "wait_for_next_step";
     default: return "?";
   }
 }

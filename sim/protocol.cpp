@@ -150,7 +150,7 @@ void Simulation::account(const StepResult& r, bool sample_now) {
   const std::int64_t in_stage = pr.step - pr.stage_start_step;
   switch (stage) {
     case Stage::kCompaction:
-      pr.window_ly_sum += state_.ly();
+      pr.window_ly_sum += r.ly;  // (state_.ly() would be the next step's in a run of plain steps)
       if (++pr.window_count == pr.window_steps) compaction_window_done();
       break;
     case Stage::kPreStrain:
@@ -188,21 +188,25 @@ std::int64_t Simulation::plain_steps_ahead() const {
   }
 }
 
-void Simulation::run(const std::function<bool()>& stop) {
+void Simulation::run(const std::function<bool()>& stop, std::int64_t max_steps) {
+  std::int64_t taken = 0;
   for (;;) {
-    const std::int64_t plain = plain_steps_ahead();
+    if (max_steps >= 0 && taken >= max_steps) return;
+    std::int64_t plain = plain_steps_ahead();
+    if (max_steps >= 0) plain = std::min(plain, max_steps - taken);
     if (plain > 1 && team_size() > 1) {
       bool stopped = false;
       const Stage stage = state_.protocol.stage;
-      advance_steps(state_, law_, workspace_, params_.skin, plain, [&](const StepResult& r) {
+      taken += advance_steps(state_, law_, workspace_, params_.skin, plain, [&](const StepResult& r) {
         account(r, false);
         if (state_.protocol.stage != stage) throw std::logic_error("Simulation::run: a plain step changed the stage");
-        stopped = stop && stop();
+        if (stop && stop()) stopped = true;  // (still called after the one more step that may follow)
         return !stopped;
       });
       if (stopped) return;
       continue;
     }
+    ++taken;
     if (!step()) return;
     if (stop && stop()) return;
   }

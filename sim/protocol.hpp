@@ -29,14 +29,19 @@ class Simulation {
 
   // Advances one time step, moving through the stages; returns false once finished.
   bool step();
-  // Advances until finished or until stop() returns true (checked after every step). The same
-  // steps as step() in a loop, the same bits; with more than one thread, the steps between two
-  // that sample, write a frame, rebuild the list or change the stage run in one parallel region
-  // (advance_steps), stop() on one of its threads while the others wait. So stop() may read the
-  // state or write a checkpoint, but must not step the simulation, change the protocol (the
-  // production strain) or the callbacks: the count of plain steps is fixed when a region starts
-  // (a stage changed inside it throws std::logic_error).
-  void run(const std::function<bool()>& stop = {});
+  // Advances until finished, until stop() returns true (checked after every step) or, if
+  // max_steps >= 0, for at most max_steps steps. The same steps as step() in a loop, the same
+  // bits. With more than one thread, the steps between two that sample, write a frame, rebuild the
+  // list or change the stage run in one parallel region (advance_steps): there stop() is called
+  // on one thread while the others already run the next step's forces, and a true from it takes
+  // effect after that next step (whose stop() is called too). So stop() may read the protocol (the
+  // step, the stage, strain()) and the observables, but not the particles, pairs or walls; it
+  // must not write a checkpoint (return true, write it, and call run again), step the simulation,
+  // change the protocol (the production strain) or the callbacks: the count of plain steps is
+  // fixed when a region starts (a stage changed inside it throws std::logic_error). After a step
+  // run on its own (one that sampled, wrote a frame or changed the stage, or one thread's), stop()
+  // is called with no step under way, and its true stops right there.
+  void run(const std::function<bool()>& stop = {}, std::int64_t max_steps = -1);
   // The steps from here that will sample nothing, call no callback and change no stage.
   std::int64_t plain_steps_ahead() const;
 

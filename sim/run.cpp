@@ -208,25 +208,37 @@ int drive_unguarded(Simulation& sim, RunStore& store, const fs::path& dir, const
     run_dir::write_atomically(dir / run_dir::kStatus, status_json(sim, store, steps_per_second, last_checkpoint).dump(2) + "\n");
     last_checkpoint_time = Clock::now();
   };
-  sim.run([&] {
+  // A checkpoint that stop() found due is written between two calls of sim.run, where no step is
+  // under way (Simulation::run: inside a run of plain steps the next step has begun when stop()
+  // is called).
+  const char* due = nullptr;
+  const auto stop = [&] {
     ++steps_done;
     if (g_signal) return true;
     if (stage_ended) {
       stage_ended = false;
-      checkpoint("stage end");
+      due = "stage end";
+      return true;
     }
     if (steps_done % 256 != 0) return false;
     const auto now = Clock::now();
     const double elapsed = std::chrono::duration<double>(now - start).count();
     steps_per_second = elapsed > 0 ? steps_done / elapsed : 0;
     progress.update(sim, steps_per_second);
-    if (now - last_checkpoint_time >= checkpoint_every) checkpoint("interval");
     if (now - last_status > std::chrono::seconds(10)) {
       run_dir::write_atomically(dir / run_dir::kStatus, status_json(sim, store, steps_per_second, last_checkpoint).dump(2) + "\n");
       last_status = now;
     }
-    return false;
-  });
+    if (now - last_checkpoint_time >= checkpoint_every) due = "interval";
+    return due != nullptr;
+  };
+  for (;;) {
+    sim.run(stop);
+    if (g_signal || !due) break;
+    checkpoint(due);
+    due = nullptr;
+    if (sim.finished()) break;
+  }
   progress.done();
   const double elapsed = std::chrono::duration<double>(Clock::now() - start).count();
   steps_per_second = elapsed > 0 ? steps_done / elapsed : 0;

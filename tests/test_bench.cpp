@@ -123,19 +123,19 @@ TEST(BenchPhases, ReportsEachThreadsPhasesAndTheirSum) {
   t0[static_cast<std::size_t>(StepPhase::kPairs)] = 30e-6;
   t0[static_cast<std::size_t>(StepPhase::kWaitAfterDrift)] = 2e-6;
   t1[static_cast<std::size_t>(StepPhase::kPairs)] = 28e-6;
-  t1[static_cast<std::size_t>(StepPhase::kWaitForNextStep)] = 1.25e-6;
+  t1[static_cast<std::size_t>(StepPhase::kAfterPairs)] = 1.25e-6;
   r.phase_seconds_per_step = {t0, t1};
   const std::string report = phase_report(r);
   EXPECT_NE(report.find("phase_times region_steps=98 of steps=100 us_per_step=50.00 (all timed steps, the timer on)\n"),
             std::string::npos)
       << report;
-  EXPECT_NE(report.find("phase_times thread=0 drift=0.00 wait_after_drift=2.00 pairs=30.00 wait_after_pairs=0.00 "
-                        "edges_and_wall=0.00 wait_after_step=0.00 step_end=0.00 wait_for_next_step=0.00 sum=32.00 (us per region "
-                        "step)\n"),
+  EXPECT_NE(report.find("phase_times thread=0 drift=0.00 wait_after_drift=2.00 step_end=0.00 pairs=30.00 "
+                        "wait_after_pairs=0.00 edges_and_wall=0.00 sum=32.00 (us per region step)\n"),
             std::string::npos)
       << report;
-  EXPECT_NE(report.find("phase_times thread=1 drift=0.00 wait_after_drift=0.00 pairs=28.00 "), std::string::npos) << report;
-  EXPECT_NE(report.find("wait_for_next_step=1.25 sum=29.25 (us per region step)\n"), std::string::npos) << report;
+  EXPECT_NE(report.find("phase_times thread=1 drift=0.00 wait_after_drift=0.00 step_end=0.00 pairs=28.00 "), std::string::npos)
+      << report;
+  EXPECT_NE(report.find("edges_and_wall=1.25 sum=29.25 (us per region step)\n"), std::string::npos) << report;
   r.region_steps = 0;  // one thread: no region
   EXPECT_NE(phase_report(r).find("phase_times none"), std::string::npos) << phase_report(r);
   EXPECT_THROW(phase_report(BenchResult{}), std::invalid_argument);

@@ -454,6 +454,39 @@ TEST_F(CliResumeTest, FinishedRunIsReportedAndExtended) {
   EXPECT_NE(r.out.find("\"finished\": true"), std::string::npos) << r.out;
 }
 
+// Checkpoints due by the wall clock are found inside runs of plain steps on two threads and written
+// between two steps (sim/run.cpp): many of them change nothing of the run's results.
+TEST_F(CliTest, IntervalCheckpointsChangeNoResult) {
+  const auto run_to = [&](const std::string& name, const std::vector<std::string>& extra) {
+    std::vector<std::string> args{"run", "--out", (work() / name).string(), "--grains", "60", "--delta", "1e-2",
+                                  "--inertial-number", "0.05", "--pre-strain", "0.01", "--production-strain", "0.01",
+                                  "--threads", "2"};
+    args.insert(args.end(), extra.begin(), extra.end());
+    const Result r = run_sim(args, work(), capture(), 600);
+    EXPECT_TRUE(r.exited);
+    EXPECT_EQ(r.status, 0) << r.err;
+    return slurp(work() / name / "run.log");
+  };
+  const std::string often = run_to("often", {"--checkpoint-every-minutes", "1e-7"});
+  const std::string never = run_to("never", {});
+  const auto count = [](const std::string& text, const std::string& what) {
+    std::size_t n = 0;
+    for (auto at = text.find(what); at != std::string::npos; at = text.find(what, at + 1)) ++n;
+    return n;
+  };
+  EXPECT_GE(count(often, "(interval)"), 3u) << often;  // (at every 256th step's check)
+  EXPECT_EQ(count(never, "(interval)"), 0u) << never;
+  const auto line_of = [](const std::string& text, const std::string& what) {
+    const auto at = text.find(what);
+    return at == std::string::npos ? std::string() : text.substr(at, text.find('\n', at) - at);
+  };
+  for (const char* what : {"] energy since start:", "] summary:", "] finished at step"}) {
+    const std::string a = line_of(often, what), b = line_of(never, what);
+    EXPECT_FALSE(a.empty()) << what << "\n" << often;
+    EXPECT_EQ(a.substr(0, a.find(" (")), b.substr(0, b.find(" (")));  // (the finish line's timing differs)
+  }
+}
+
 TEST_F(CliTest, UnknownSubcommandIsRejected) {
   expect_rejected({"frobnicate", "--out", out_dir()}, {"unknown command 'frobnicate'", "usage: sim"});
   expect_rejected({"--no-such-option"}, {"unknown command '--no-such-option'"});

@@ -513,16 +513,33 @@ TEST(Determinism, RunStepsAsStepDoesOnTwoThreads) {
   EXPECT_TRUE(testing::same_bits(a.state().walls[1].vy, b.state().walls[1].vy));
   EXPECT_EQ(a.state().energy.dissipated_sliding, b.state().energy.dissipated_sliding);
 
-  // A stop inside a run of plain steps stops right there, and the run goes on from it.
-  Simulation c(p);
+  // A stop inside a run of plain steps stops after the step under way (one more than asked,
+  // whose stop() is called too), and the run goes on from it; a count of steps stops exactly.
+  Simulation c(p), d(p);
   std::int64_t calls = 0;
   c.run([&] { return ++calls == 1234; });
-  EXPECT_EQ(c.state().protocol.step, 1234);
-  c.run([&] { return ++calls == 1234 + 777; });
-  EXPECT_EQ(c.state().protocol.step, 1234 + 777);
-  // An exception from stop() inside the region reaches the caller, after the step it followed.
+  EXPECT_EQ(c.state().protocol.step, calls);
+  EXPECT_GE(calls, 1234);
+  EXPECT_LE(calls, 1235);
+  c.run([&] { return ++calls >= 1234 + 777; });
+  EXPECT_EQ(c.state().protocol.step, calls);
+  EXPECT_GE(calls, 1234 + 777);
+  EXPECT_LE(calls, 1234 + 778);
+  d.run({}, calls);  // (the same steps in other regions: the same bits)
+  EXPECT_EQ(d.state().protocol.step, calls);
+  EXPECT_TRUE(testing::same_bits(c.state().grains.x, d.state().grains.x));
+  EXPECT_TRUE(testing::same_bits(c.state().grains.vx, d.state().grains.vx));
+  EXPECT_TRUE(testing::same_bits(c.state().pairs.xi, d.state().pairs.xi));
+  EXPECT_EQ(c.state().energy.dissipated_collisional, d.state().energy.dissipated_collisional);
+  EXPECT_EQ(bytes_of(c.observables()), bytes_of(d.observables()));
+  d.run({}, 1);
+  EXPECT_EQ(d.state().protocol.step, calls + 1);
+  // An exception from stop() inside the region reaches the caller, after the step it followed and
+  // at most the one under way.
+  const std::int64_t before = c.state().protocol.step;
   EXPECT_THROW(c.run([&]() -> bool { throw std::runtime_error("stop"); }), std::runtime_error);
-  EXPECT_EQ(c.state().protocol.step, 1234 + 777 + 1);
+  EXPECT_GE(c.state().protocol.step, before + 1);
+  EXPECT_LE(c.state().protocol.step, before + 2);
   omp_set_num_threads(saved);
 }
 

@@ -139,25 +139,42 @@ TEST(ThreadBalance, ForcesDoNotDependOnTheShares) {
   }
 }
 
+// Each step's powers and rebuilds, summed in step order.
+struct StepSums {
+  int steps = 0, rebuilds = 0;
+  double collisional = 0, sliding = 0, spring = 0, wall_damping = 0, external = 0, ly = 0;
+  void add(const StepResult& r) {
+    ++steps;
+    rebuilds += r.rebuilt;
+    collisional += r.forces.dissipation_collisional;
+    sliding += r.forces.dissipation_sliding;
+    spring += r.forces.sliding_spring_energy_change;
+    wall_damping += r.wall_damping_power;
+    external += r.external_power;
+    ly += r.ly;
+  }
+  bool operator==(const StepSums&) const = default;
+};
+
+void expect_same_state(const SimState& a, const SimState& b) {
+  EXPECT_EQ(a.protocol.step, b.protocol.step);
+  EXPECT_EQ(a.grains.fx, b.grains.fx);
+  EXPECT_EQ(a.grains.torque, b.grains.torque);
+  EXPECT_EQ(a.grains.x, b.grains.x);
+  EXPECT_EQ(a.grains.vx, b.grains.vx);
+  EXPECT_EQ(a.grains.vy, b.grains.vy);
+  EXPECT_EQ(a.grains.w, b.grains.w);
+  EXPECT_EQ(a.pairs.xi, b.pairs.xi);
+  EXPECT_EQ(a.walls[1].y, b.walls[1].y);
+  EXPECT_EQ(a.walls[0].vy, b.walls[0].vy);
+}
+
 TEST(ThreadBalance, StepsDoNotDependOnTheTeamOrItsShares) {
   // Whole steps (kick-drift, walls, rebuilds, forces) with 1 and 3 threads, the shares of the
   // 3 skewed and then left to the measured times.
-  struct Sums {
-    int rebuilds = 0;
-    double collisional = 0, sliding = 0, spring = 0, wall_damping = 0, external = 0;
-    bool operator==(const Sums&) const = default;
-  };
   const auto steps = [](SimState& s, ForceWorkspace& ws, const ContactLaw& law) {
-    Sums sums;
-    for (int k = 0; k < 400; ++k) {
-      const StepResult r = advance(s, law, ws, Parameters{}.skin, k % 50 == 0);
-      sums.rebuilds += r.rebuilt;
-      sums.collisional += r.forces.dissipation_collisional;
-      sums.sliding += r.forces.dissipation_sliding;
-      sums.spring += r.forces.sliding_spring_energy_change;
-      sums.wall_damping += r.wall_damping_power;
-      sums.external += r.external_power;
-    }
+    StepSums sums;
+    for (int k = 0; k < 400; ++k) sums.add(advance(s, law, ws, Parameters{}.skin, k % 50 == 0));
     return sums;
   };
   const auto [one, one_sums] = in_team(1, {1}, steps);
@@ -165,13 +182,58 @@ TEST(ThreadBalance, StepsDoNotDependOnTheTeamOrItsShares) {
   EXPECT_GT(one_sums.rebuilds, 0);
   EXPECT_GT(one_sums.sliding, 0);
   EXPECT_TRUE(three_sums == one_sums);  // every step's powers, bitwise (summed in the same order)
-  EXPECT_EQ(three.grains.fx, one.grains.fx);
-  EXPECT_EQ(three.grains.torque, one.grains.torque);
-  EXPECT_EQ(three.grains.x, one.grains.x);
-  EXPECT_EQ(three.grains.vy, one.grains.vy);
-  EXPECT_EQ(three.grains.w, one.grains.w);
-  EXPECT_EQ(three.pairs.xi, one.pairs.xi);
-  EXPECT_EQ(three.walls[1].y, one.walls[1].y);
+  expect_same_state(three, one);
+}
+
+TEST(ThreadBalance, StepsOfOneRegionDoNotDependOnTheTeamOrItsShares) {
+  // advance_steps: two barriers a step, none between a step's kicks and the next step's drift (each
+  // thread drifts the grains it kicked), each step ended by thread 0 while the others run the next
+  // one's pairs. 1, 2 and 3 threads, skewed shares: the same bits, every step's result in order.
+  const auto steps = [](SimState& s, ForceWorkspace& ws, const ContactLaw& law) {
+    StepSums sums;
+    int regions = 0;
+    while (sums.steps < 400) {
+      const std::int64_t before = sums.steps;
+      const std::int64_t done = advance_steps(s, law, ws, Parameters{}.skin, 400 - sums.steps, [&](const StepResult& r) {
+        sums.add(r);
+        return true;
+      });
+      EXPECT_EQ(done, sums.steps - before);  // after_step once for every step done
+      ++regions;
+    }
+    EXPECT_EQ(sums.steps, 400);
+    return std::make_pair(sums, regions);
+  };
+  const auto [one, one_run] = in_team(1, {1}, steps);
+  EXPECT_GT(one_run.first.rebuilds, 0);  // (a rebuild ends a region)
+  EXPECT_GT(one_run.first.sliding, 0);
+  for (const std::vector<double>& shares : {std::vector<double>{0.9, 0.1}, {0.1, 0.9}, {0.6, 0.1, 0.3}}) {
+    SCOPED_TRACE(fmt::format("shares {}", fmt::join(shares, ", ")));
+    const auto [many, many_run] = in_team(static_cast<int>(shares.size()), shares, steps);
+    EXPECT_TRUE(many_run.first == one_run.first);
+    EXPECT_GT(many_run.second, 1);
+    expect_same_state(many, one);
+  }
+}
+
+TEST(ThreadBalance, AStopInARegionEndsItAfterTheStepUnderWay) {
+  const auto steps = [](SimState& s, ForceWorkspace& ws, const ContactLaw& law) {
+    std::vector<std::int64_t> seen;
+    const std::int64_t done = advance_steps(s, law, ws, Parameters{}.skin, 100, [&](const StepResult&) {
+      seen.push_back(s.protocol.step);
+      return seen.size() < 10;  // stop asked for after the 10th
+    });
+    return std::make_pair(done, seen);
+  };
+  const std::int64_t start = testing::sheared_with_walls().state().protocol.step;
+  const auto [two, two_run] = in_team(2, {0.5, 0.5}, steps);
+  EXPECT_EQ(two_run.first, 11);  // (a rebuild in the 11 would end the region there too)
+  ASSERT_EQ(two_run.second.size(), 11u);
+  for (std::size_t k = 0; k < two_run.second.size(); ++k) EXPECT_EQ(two_run.second[k], start + 1 + static_cast<std::int64_t>(k));
+  EXPECT_EQ(two.protocol.step, start + 11);
+  const auto [one, one_run] = in_team(1, {1}, steps);
+  EXPECT_EQ(one_run.first, 10);  // one thread: no region, the stop at once
+  EXPECT_EQ(one.protocol.step, start + 10);
 }
 
 }  // namespace granflow
