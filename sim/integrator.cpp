@@ -161,6 +161,7 @@ struct alignas(64) WallAtStepEnd {
   double damping = 0;   // eta v_y^2
   double external = 0;  // of F_ext^y and of the x driving force
   double y = 0;
+  double force_x = 0, force_y = 0;  // from the bulk
 };
 using StepWalls = std::array<WallAtStepEnd, 2>;
 
@@ -173,6 +174,8 @@ void kick_wall(SimState& s, int w, double half, WallAtStepEnd& end) {
   // The x driving force keeps the wall at vx against the bulk's force: F_drive = -force_x.
   end.external = wall.force_ext_y * wall.vy - wall.force_x * wall.vx;
   end.y = wall.y;
+  end.force_x = wall.force_x;
+  end.force_y = wall.force_y;
   wall.vy += (wall.force_y + wall.force_ext_y + wall.damping_force_y) / wall.mass * half;
   Grains& g = s.grains;
   const std::int64_t first = s.first_wall_grain(w);
@@ -189,7 +192,7 @@ void kick_walls_in_team(SimState& s, const ContactLaw& law, int t, int threads, 
 constexpr double kStepEndCounted = 2e-6;  // s: at most this much of a step end counts as thread 0's work
 
 // One thread: the step's result from its contacts' totals and its walls' values, and its count.
-// Reads nothing that the next step's drift writes.
+// Reads nothing of the state but its step count: in a region of plain steps the next step runs.
 StepResult end_step(SimState& s, const ForceTotals& forces, const StepWalls& walls, bool rebuilt) {
   StepResult result;
   result.forces = forces;
@@ -199,6 +202,10 @@ StepResult end_step(SimState& s, const ForceTotals& forces, const StepWalls& wal
     result.external_power += w.external;
   }
   result.ly = walls[1].y - walls[0].y;
+  for (int w = 0; w < 2; ++w) {
+    result.wall_force_x[w] = walls[w].force_x;
+    result.wall_force_y[w] = walls[w].force_y;
+  }
   ++s.protocol.step;
   return result;
 }

@@ -1,6 +1,7 @@
 #pragma once
 // Velocity Verlet for grains and walls. Velocity-dependent forces (contact damping, wall
 // damping, the history spring) use the half-step velocity, as in LAMMPS.
+#include <array>
 #include <cstdint>
 #include <functional>
 
@@ -15,6 +16,7 @@ struct StepResult {
   double wall_damping_power = 0;  // sum over walls of eta v_y^2
   double external_power = 0;      // power of F_ext^y and of the x driving force on the walls
   double ly = 0;                  // the walls' distance L_y at the step's end
+  std::array<double, 2> wall_force_x{}, wall_force_y{};  // each wall's force from the bulk (Wall::force_x, force_y)
   bool rebuilt = false;
 };
 

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <exception>
 #include <stdexcept>
 
 #include "openmp_team.hpp"
@@ -137,10 +138,9 @@ void Simulation::account(const StepResult& r, bool sample_now) {
   e.sliding_spring_change += r.forces.sliding_spring_energy_change;
 
   IntervalSums& iv = state_.interval;
-  const Wall &bot = state_.walls[0], &top = state_.walls[1];
-  ++iv.steps;
-  iv.shear_force += 0.5 * (bot.force_x - top.force_x);
-  iv.normal_force += 0.5 * (top.force_y - bot.force_y);
+  ++iv.steps;  // (the walls' forces from the result: in a region of plain steps the next step runs)
+  iv.shear_force += 0.5 * (r.wall_force_x[0] - r.wall_force_x[1]);
+  iv.normal_force += 0.5 * (r.wall_force_y[1] - r.wall_force_y[0]);
   iv.dissipation_collisional += r.forces.dissipation_collisional;
   iv.dissipation_sliding += r.forces.dissipation_sliding;
   iv.wall_damping += r.wall_damping_power;
@@ -150,7 +150,7 @@ void Simulation::account(const StepResult& r, bool sample_now) {
   const std::int64_t in_stage = pr.step - pr.stage_start_step;
   switch (stage) {
     case Stage::kCompaction:
-      pr.window_ly_sum += r.ly;  // (state_.ly() would be the next step's in a run of plain steps)
+      pr.window_ly_sum += r.ly;
       if (++pr.window_count == pr.window_steps) compaction_window_done();
       break;
     case Stage::kPreStrain:
@@ -196,13 +196,22 @@ void Simulation::run(const std::function<bool()>& stop, std::int64_t max_steps) 
     if (max_steps >= 0) plain = std::min(plain, max_steps - taken);
     if (plain > 1 && team_size() > 1) {
       bool stopped = false;
+      std::exception_ptr stop_failure;  // (so that the step under way is accounted too)
       const Stage stage = state_.protocol.stage;
       taken += advance_steps(state_, law_, workspace_, params_.skin, plain, [&](const StepResult& r) {
         account(r, false);
         if (state_.protocol.stage != stage) throw std::logic_error("Simulation::run: a plain step changed the stage");
-        if (stop && stop()) stopped = true;  // (still called after the one more step that may follow)
+        if (stop && !stop_failure) {  // (still called after the one more step that may follow)
+          try {
+            if (stop()) stopped = true;
+          } catch (...) {
+            stop_failure = std::current_exception();
+            stopped = true;
+          }
+        }
         return !stopped;
       });
+      if (stop_failure) std::rethrow_exception(stop_failure);
       if (stopped) return;
       continue;
     }

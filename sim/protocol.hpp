@@ -40,7 +40,8 @@ class Simulation {
   // change the protocol (the production strain) or the callbacks: the count of plain steps is
   // fixed when a region starts (a stage changed inside it throws std::logic_error). After a step
   // run on its own (one that sampled, wrote a frame or changed the stage, or one thread's), stop()
-  // is called with no step under way, and its true stops right there.
+  // is called with no step under way, and its true stops right there. An exception from stop()
+  // reaches the caller in the same way, after the step under way, which is accounted.
   void run(const std::function<bool()>& stop = {}, std::int64_t max_steps = -1);
   // The steps from here that will sample nothing, call no callback and change no stage.
   std::int64_t plain_steps_ahead() const;

@@ -237,7 +237,6 @@ int drive_unguarded(Simulation& sim, RunStore& store, const fs::path& dir, const
     if (g_signal || !due) break;
     checkpoint(due);
     due = nullptr;
-    if (sim.finished()) break;
   }
   progress.done();
   const double elapsed = std::chrono::duration<double>(Clock::now() - start).count();

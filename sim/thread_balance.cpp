@@ -9,7 +9,7 @@ namespace granflow {
 namespace {
 constexpr double kBlend = 0.5;  // weight of the new measurement: follows a change within a few periods
 // A share stays within [kLow, kHigh] / threads: one preemption (milliseconds, against a period's
-// few hundred microseconds of work) must not hand one thread everything.
+// few hundred microseconds to tens of milliseconds of work) must not hand one thread everything.
 constexpr double kLow = 0.5, kHigh = 1.5;
 }  // namespace
 

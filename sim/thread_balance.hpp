@@ -21,9 +21,11 @@ namespace granflow {
 
 class ThreadBalance {
  public:
-  // Called by one thread while no other uses the shares (before a parallel region of `threads`
-  // threads, or inside one between two barriers): equal shares if the count changed; every
-  // kPeriod calls, shares re-derived from the times recorded since.
+  // Called by one thread before a parallel region of `threads` threads, while no other uses the
+  // shares: equal shares if the count changed; every kPeriod calls, shares re-derived from the
+  // times recorded since. Never inside a region of plain steps (advance_steps): there each thread
+  // drifts the grains it kicked at the step before, with no barrier between, so its ranges must not
+  // move until the region ends.
   void prepare(int threads);
 
   // Thread t's part of `count` items, [begin, end): begins are multiples of `align` (vector
@@ -44,7 +46,9 @@ class ThreadBalance {
   double share(int t) const { return slots_[static_cast<std::size_t>(t)].share; }
   int threads() const { return static_cast<int>(slots_.size()); }
 
-  static constexpr int kPeriod = 8;  // prepare() calls (steps; two on a step that rebuilds the list) per update
+  // prepare() calls per update: one per force pass, i.e. per step run on its own (two on one that
+  // rebuilds the list) and per region of plain steps (tens to hundreds of steps).
+  static constexpr int kPeriod = 8;
 
  private:
   struct alignas(64) Slot {  // one cache line per thread: the threads record at the same time

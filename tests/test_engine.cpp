@@ -535,11 +535,21 @@ TEST(Determinism, RunStepsAsStepDoesOnTwoThreads) {
   d.run({}, 1);
   EXPECT_EQ(d.state().protocol.step, calls + 1);
   // An exception from stop() inside the region reaches the caller, after the step it followed and
-  // at most the one under way.
+  // at most the one under way, which is accounted like any other: the run goes on from there as
+  // one that never stopped.
   const std::int64_t before = c.state().protocol.step;
   EXPECT_THROW(c.run([&]() -> bool { throw std::runtime_error("stop"); }), std::runtime_error);
   EXPECT_GE(c.state().protocol.step, before + 1);
   EXPECT_LE(c.state().protocol.step, before + 2);
+  c.run({}, 300);
+  d.run({}, c.state().protocol.step - d.state().protocol.step);
+  ASSERT_EQ(c.state().protocol.step, d.state().protocol.step);
+  EXPECT_TRUE(testing::same_bits(c.state().grains.vy, d.state().grains.vy));
+  EXPECT_EQ(c.state().energy.external_work, d.state().energy.external_work);
+  EXPECT_EQ(c.state().energy.dissipated_sliding, d.state().energy.dissipated_sliding);
+  EXPECT_EQ(c.state().interval.steps, d.state().interval.steps);
+  EXPECT_EQ(c.state().interval.shear_force, d.state().interval.shear_force);
+  EXPECT_EQ(bytes_of(c.observables()), bytes_of(d.observables()));
   omp_set_num_threads(saved);
 }
 
