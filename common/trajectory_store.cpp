@@ -196,6 +196,8 @@ struct StagingMemory::Buffers {
   SerialWorker toucher;  // faults the pages in; last member: joined first
 };
 
+std::string StagingMemory::whole_page_writes() const { return buffers_->uncached.path_taken(); }
+
 StagingMemory::StagingMemory(const StoreSchema& schema) : schema_(schema), buffers_(new Buffers) {
   try {
     for (const Layout& l : layouts_of(store_specs(schema), schema)) {

@@ -39,6 +39,10 @@ class StagingMemory {
   StagingMemory(const StagingMemory&) = delete;
   StagingMemory& operator=(const StagingMemory&) = delete;
   const StoreSchema& schema() const { return schema_; }
+  // How the last segment that staged here had its frames' whole-page pieces written
+  // (UncachedWrites::path_taken; empty if none was written yet). Only while no open segment
+  // stages here: its writer thread sets it.
+  std::string whole_page_writes() const;
 
  private:
   friend class SegmentWriter;

@@ -49,13 +49,30 @@ void UncachedWrites::abandon_context() {
 
 void UncachedWrites::open(const std::filesystem::path& file) {
   close();
-  if (!writes_around_the_cache(file)) return;
+  if (!writes_around_the_cache(file)) {
+    path_taken_ = "through the page cache (the file system is not ext4, XFS or btrfs)";
+    return;
+  }
   if (!context_tried_) {  // (at the first file that can use it: a run that never does pays nothing)
     context_tried_ = true;
     aio_context_t context = 0;
-    if (::syscall(SYS_io_setup, kDepth, &context) == 0) context_ = context;
+    if (::syscall(SYS_io_setup, kDepth, &context) == 0) {
+      context_ = context;
+    } else {
+      no_context_ = fmt::format(
+          "through the page cache (the kernel gave no AIO context: {}; /proc/sys/fs/aio-nr against aio-max-nr)",
+          std::strerror(errno));
+    }
   }
-  if (context_ != 0) fd_ = ::open(file.c_str(), O_WRONLY | O_DIRECT | O_CLOEXEC);
+  if (context_ == 0) {
+    path_taken_ = no_context_;
+    return;
+  }
+  fd_ = ::open(file.c_str(), O_WRONLY | O_DIRECT | O_CLOEXEC);
+  // (until a piece goes around the cache: one that is whole pages, write_queued)
+  path_taken_ = fd_ >= 0 ? "through the page cache (no piece was whole pages)"
+                         : fmt::format("through the page cache (O_DIRECT refused: {})", std::strerror(errno));
+  any_around_ = false;
 }
 
 void UncachedWrites::close() {
@@ -114,11 +131,17 @@ void UncachedWrites::write_queued(int fd, const std::string& what) {
       if (next < submit.size() && !refused) {
         const long r = ::syscall(SYS_io_submit, context_, static_cast<long>(submit.size() - next), submit.data() + next);
         if (r > 0) {
+          if (!any_around_) path_taken_ = "around the page cache, where a piece is whole pages (O_DIRECT, submitted together through Linux AIO; the rest through it)";
+          any_around_ = true;
           next += static_cast<std::size_t>(r), in_flight += r;
           continue;
         }
         if (r < 0 && errno == EINTR) continue;
-        if (!(r < 0 && errno == EAGAIN && in_flight > 0)) refused = true;  // (EAGAIN: wait for room)
+        if (!(r < 0 && errno == EAGAIN && in_flight > 0)) {  // (EAGAIN: wait for room)
+          refused = true;
+          path_taken_ = fmt::format("through the page cache after the kernel refused a submission ({})",
+                                    r < 0 ? std::strerror(errno) : "none taken");
+        }
       }
       if (refused) {
         for (; next < submit.size(); ++next) buffered.push_back(pieces[submit[next]->aio_data]);
@@ -139,7 +162,11 @@ void UncachedWrites::write_queued(int fd, const std::string& what) {
         // later piece of this file too.
         const auto done = static_cast<std::size_t>(std::max(0LL, res));
         buffered.push_back({p.data + done, p.n - done, p.at + static_cast<std::int64_t>(done)});
-        if (res < 0) refused = true;
+        if (res < 0 && !refused) {
+          refused = true;
+          path_taken_ = fmt::format("through the page cache after a write around it failed ({})",
+                                    std::strerror(static_cast<int>(-res)));
+        }
       }
     }
   }

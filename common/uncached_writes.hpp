@@ -44,6 +44,9 @@ class UncachedWrites {
   void write_queued(int fd, const std::string& what);
   // Whether the open file's writes go around the cache (false: all through the caller's descriptor).
   bool available() const { return fd_ >= 0; }
+  // How the last file opened had its whole-page pieces written, for the run's log: "around the
+  // page cache (...)", or "through the page cache (<why>)"; empty before the first open().
+  const std::string& path_taken() const { return path_taken_; }
 
  private:
   struct Piece {
@@ -55,6 +58,9 @@ class UncachedWrites {
   int fd_ = -1;
   aio_context_t context_ = 0;  // 0: none
   bool context_tried_ = false;
+  std::string path_taken_;
+  std::string no_context_;  // why io_setup failed, if it did
+  bool any_around_ = false;  // a piece of the open file went around the cache
   std::vector<Piece> queued_;
 };
 

@@ -205,6 +205,8 @@ int drive_unguarded(Simulation& sim, RunStore& store, const fs::path& dir, const
     last_checkpoint = fmt::format("{} (step {}, {})", now_text(), sim.state().protocol.step, why);
     log.line("checkpoint at step {} ({}): {} frames, {} samples sealed", sim.state().protocol.step, why,
              store.sealed_frames(), store.sealed_samples());
+    if (const std::string path = store.take_write_path_note(); !path.empty())
+      log.line("trajectory frames written {}", path);
     run_dir::write_atomically(dir / run_dir::kStatus, status_json(sim, store, steps_per_second, last_checkpoint).dump(2) + "\n");
     last_checkpoint_time = Clock::now();
   };

@@ -10,6 +10,7 @@
 #include <filesystem>
 #include <memory>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "checkpoint.hpp"
@@ -62,6 +63,10 @@ class RunStore {
       counters_.segment_frames.push_back(writer_->frames());
       counters_.segment_samples.push_back(writer_->samples());
       writer_.reset();
+      if (staging_) {
+        const std::string path = staging_->whole_page_writes();
+        if (!path.empty() && path != logged_write_path_) write_path_note_ = logged_write_path_ = path;
+      }
     }
     Checkpoint c;
     c.state = s;
@@ -82,6 +87,9 @@ class RunStore {
     const StoreSchema schema = schema_of(s);
     if (!staging_ || !(staging_->schema() == schema)) staging_ = std::make_unique<StagingMemory>(schema);
   }
+  // How the frames' whole-page pieces went to disk, once after the first segment sealed that
+  // wrote some, and again whenever that changes (for the run's log); empty otherwise.
+  std::string take_write_path_note() { return std::exchange(write_path_note_, std::string()); }
   // The step of the newest checkpoint this process wrote or resumed from (-1: none yet).
   std::int64_t checkpoint_step() const { return checkpoint_step_; }
 
@@ -189,6 +197,7 @@ class RunStore {
   StoreCounters counters_;
   std::int64_t checkpoint_step_;
   std::unique_ptr<StagingMemory> staging_;  // before writer_: outlives it
+  std::string logged_write_path_, write_path_note_;  // (the log's, not restart state)
   std::unique_ptr<SegmentWriter> writer_;
 };
 

@@ -476,6 +476,8 @@ TEST_F(CliTest, IntervalCheckpointsChangeNoResult) {
   };
   EXPECT_GE(count(often, "(interval)"), 3u) << often;  // (at every 256th step's check)
   EXPECT_EQ(count(never, "(interval)"), 0u) << never;
+  // How the frames went to disk, said once (its first segment with frames; the same for the rest).
+  EXPECT_EQ(count(never, "] trajectory frames written "), 1u) << never;
   const auto line_of = [](const std::string& text, const std::string& what) {
     const auto at = text.find(what);
     return at == std::string::npos ? std::string() : text.substr(at, text.find('\n', at) - at);

@@ -91,6 +91,8 @@ TEST_F(UncachedWritesTest, AlignedPiecesBypassThePageCacheAndTheOthersDoNot) {
   UncachedWrites w;
   w.open(file_);
   if (!w.available()) GTEST_SKIP() << "no O_DIRECT or AIO for " << file_;
+  // What the run's log says: nothing around the cache yet, then something.
+  EXPECT_EQ(w.path_taken(), "through the page cache (no piece was whole pages)");
   // Pages 0, 2-3 and 6 around the cache, out of order and in one batch; then 100 bytes in page 9
   // (unaligned) through the descriptor.
   w.queue(at(6 * kPage), kPage, 6 * kPage);
@@ -103,6 +105,7 @@ TEST_F(UncachedWritesTest, AlignedPiecesBypassThePageCacheAndTheOthersDoNot) {
   w.queue(at(9 * kPage + 40), 100, 9 * kPage + 40);
   w.write_queued(fd_, "write the test file");
   EXPECT_TRUE(resident(10)[9]) << "the unaligned piece did not go through the page cache";
+  EXPECT_EQ(w.path_taken().rfind("around the page cache, where a piece is whole pages (O_DIRECT", 0), 0u) << w.path_taken();
 
   const std::vector<unsigned char> v = contents();
   ASSERT_EQ(v.size(), 9 * kPage + 140);
@@ -164,6 +167,7 @@ TEST_F(UncachedWritesTest, AFailedWriteNamesItAndTheSystemsReasonOnceNothingIsIn
   const std::vector<unsigned char> v = contents();
   ASSERT_GE(v.size(), 2 * kPage);
   EXPECT_EQ(std::memcmp(v.data(), at(0), 2 * kPage), 0);
+  EXPECT_EQ(w.path_taken(), "through the page cache after a write around it failed (File too large)");
 }
 
 
@@ -208,6 +212,7 @@ TEST_F(UncachedWritesTest, OnExt4XfsAndBtrfsWritesGoAroundTheCacheAndOnNothingEl
     EXPECT_TRUE(w.available()) << file_ << " is on ext4, XFS or btrfs";
   } else {
     EXPECT_FALSE(w.available()) << file_ << " is on a file system of type " << std::hex << type;
+    EXPECT_EQ(w.path_taken().rfind("through the page cache (", 0), 0u) << w.path_taken();
   }
   // tmpfs (where O_DIRECT keeps the pages in memory anyway, kernel >= 6.6) never.
   const fs::path shm = "/dev/shm";
@@ -216,6 +221,7 @@ TEST_F(UncachedWritesTest, OnExt4XfsAndBtrfsWritesGoAroundTheCacheAndOnNothingEl
     ::close(::open(there.c_str(), O_WRONLY | O_CREAT, 0644));
     w.open(there);
     EXPECT_FALSE(w.available());
+    EXPECT_EQ(w.path_taken(), "through the page cache (the file system is not ext4, XFS or btrfs)");
     w.close();
     fs::remove(there);
   }
