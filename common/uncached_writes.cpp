@@ -19,6 +19,9 @@ namespace granflow {
 namespace {
 
 constexpr long kDepth = 128;  // pieces in flight at once (the AIO context's size)
+constexpr const char* kAroundTheCache =
+    "around the page cache, where a piece is whole pages (O_DIRECT, submitted together through Linux AIO; the "
+    "rest through it)";
 
 bool aligned(std::uint64_t v) { return v % UncachedWrites::kAlignment == 0; }
 
@@ -98,6 +101,11 @@ void UncachedWrites::write_queued(int fd, const std::string& what) {
   submit.reserve(kDepth);
   std::vector<io_event> events(kDepth);
   bool refused = false;  // a write around the cache failed: the rest of the file goes through fd
+  const auto refuse = [&](const std::string& what_failed, const char* reason) {
+    if (refused) return;
+    refused = true;
+    path_taken_ = fmt::format("through the page cache after {} ({})", what_failed, reason);
+  };
   const auto fail_in_flight = [&](const char* why, int error) {
     abandon_context();  // waits for the writes in flight: none outlives this call
     close();
@@ -131,17 +139,14 @@ void UncachedWrites::write_queued(int fd, const std::string& what) {
       if (next < submit.size() && !refused) {
         const long r = ::syscall(SYS_io_submit, context_, static_cast<long>(submit.size() - next), submit.data() + next);
         if (r > 0) {
-          if (!any_around_) path_taken_ = "around the page cache, where a piece is whole pages (O_DIRECT, submitted together through Linux AIO; the rest through it)";
+          if (!any_around_) path_taken_ = kAroundTheCache;
           any_around_ = true;
           next += static_cast<std::size_t>(r), in_flight += r;
           continue;
         }
         if (r < 0 && errno == EINTR) continue;
-        if (!(r < 0 && errno == EAGAIN && in_flight > 0)) {  // (EAGAIN: wait for room)
-          refused = true;
-          path_taken_ = fmt::format("through the page cache after the kernel refused a submission ({})",
-                                    r < 0 ? std::strerror(errno) : "none taken");
-        }
+        if (!(r < 0 && errno == EAGAIN && in_flight > 0))  // (EAGAIN: wait for room)
+          refuse("the kernel refused a submission", r < 0 ? std::strerror(errno) : "none taken");
       }
       if (refused) {
         for (; next < submit.size(); ++next) buffered.push_back(pieces[submit[next]->aio_data]);
@@ -162,11 +167,7 @@ void UncachedWrites::write_queued(int fd, const std::string& what) {
         // later piece of this file too.
         const auto done = static_cast<std::size_t>(std::max(0LL, res));
         buffered.push_back({p.data + done, p.n - done, p.at + static_cast<std::int64_t>(done)});
-        if (res < 0 && !refused) {
-          refused = true;
-          path_taken_ = fmt::format("through the page cache after a write around it failed ({})",
-                                    std::strerror(static_cast<int>(-res)));
-        }
+        if (res < 0) refuse("a write around it failed", std::strerror(static_cast<int>(-res)));
       }
     }
   }

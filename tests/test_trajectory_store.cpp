@@ -6,11 +6,8 @@
 #include <gtest/gtest.h>
 #include <hdf5.h>
 #include <fcntl.h>
-#include <sys/mman.h>
-#include <sys/resource.h>
 #include <unistd.h>
 
-#include <csignal>
 #include <functional>
 #include <string>
 
@@ -25,6 +22,7 @@
 
 #include "error.hpp"
 #include "h5.hpp"
+#include "file_support.hpp"
 #include "trajectory_store.hpp"
 #include "uncached_writes.hpp"
 
@@ -188,6 +186,30 @@ void expect_last_column_chunk(const fs::path& dir, std::int64_t segment, hsize_t
   EXPECT_EQ(zeros, 256u * 256 * 2 - frames * 44 * 2) << "segment " << segment << " row " << row;
 }
 
+// Where each stored chunk of dataset `ds` lies in its file (a failure for a chunk HDF5 does not
+// describe, which ends the list).
+struct ChunkPlace {
+  haddr_t address;
+  hsize_t size;
+};
+std::vector<ChunkPlace> chunk_places(const h5::Handle& ds, const char* path) {
+  h5::Handle space(H5Dget_space(ds.id()));
+  hsize_t n = 0;
+  EXPECT_GE(H5Dget_num_chunks(ds.id(), space.id(), &n), 0) << path;
+  std::vector<ChunkPlace> chunks;
+  for (hsize_t c = 0; c < n; ++c) {
+    haddr_t address = HADDR_UNDEF;
+    hsize_t size = 0, offset[3] = {};
+    unsigned filters = 0;
+    if (H5Dget_chunk_info(ds.id(), space.id(), c, offset, &filters, &address, &size) < 0) {
+      ADD_FAILURE() << path << ": no chunk " << c;
+      break;
+    }
+    chunks.push_back({address, size});
+  }
+  return chunks;
+}
+
 // Every chunk of the per-grain datasets of a segment starts on a 4 KiB page (so that a frame's
 // slice of a chunk, in whole pages, can be written around the page cache); returns their chunk
 // shapes' grains.
@@ -197,20 +219,10 @@ std::vector<hsize_t> expect_chunks_on_pages(const fs::path& dir, std::int64_t se
   for (const char* path : {"/particles/bulk/position/value", "/particles/bulk/velocity/value",
                            "/particles/bulk/angular_velocity/value", "/particles/bulk/image/value"}) {
     h5::Handle ds(H5Dopen2(seg.id(), path, H5P_DEFAULT));
-    h5::Handle space(H5Dget_space(ds.id()));
-    hsize_t chunks = 0;
-    EXPECT_GE(H5Dget_num_chunks(ds.id(), space.id(), &chunks), 0);
-    EXPECT_GT(chunks, 0u) << path;
-    for (hsize_t c = 0; c < chunks; ++c) {
-      haddr_t address = HADDR_UNDEF;
-      hsize_t size = 0, offset[3] = {};
-      unsigned filters = 0;
-      if (H5Dget_chunk_info(ds.id(), space.id(), c, offset, &filters, &address, &size) < 0) {
-        ADD_FAILURE() << path << ": no chunk " << c;
-        break;
-      }
-      EXPECT_EQ(address % 4096, 0u) << path << " chunk " << c << " at " << address;
-    }
+    const std::vector<ChunkPlace> chunks = chunk_places(ds, path);
+    EXPECT_GT(chunks.size(), 0u) << path;
+    for (std::size_t c = 0; c < chunks.size(); ++c)
+      EXPECT_EQ(chunks[c].address % 4096, 0u) << path << " chunk " << c << " at " << chunks[c].address;
     h5::Handle dcpl(H5Dget_create_plist(ds.id()));
     hsize_t shape[3] = {};
     EXPECT_GE(H5Pget_chunk(dcpl.id(), 3, shape), 2);
@@ -234,34 +246,20 @@ TEST_F(TrajectoryStore, DirectChunkWritesReadBackExactly) {
 // How many of the pages of dataset `path`'s chunks in a segment file are in the page cache, of
 // how many.
 std::pair<std::size_t, std::size_t> cached_chunk_pages(const fs::path& segment, const char* path) {
-  std::vector<std::pair<haddr_t, hsize_t>> chunks;
+  std::vector<ChunkPlace> chunks;
   {
     const h5::File seg = h5::File::open_read(segment);  // (metadata only: no chunk is read)
     h5::Handle ds(H5Dopen2(seg.id(), path, H5P_DEFAULT));
-    h5::Handle space(H5Dget_space(ds.id()));
-    hsize_t n = 0;
-    EXPECT_GE(H5Dget_num_chunks(ds.id(), space.id(), &n), 0);
-    for (hsize_t c = 0; c < n; ++c) {
-      haddr_t address = HADDR_UNDEF;
-      hsize_t size = 0, offset[3] = {};
-      unsigned filters = 0;
-      EXPECT_GE(H5Dget_chunk_info(ds.id(), space.id(), c, offset, &filters, &address, &size), 0);
-      chunks.emplace_back(address, size);
-    }
+    chunks = chunk_places(ds, path);
   }
   const int fd = ::open(segment.c_str(), O_RDONLY);
   EXPECT_GE(fd, 0);
-  const auto bytes = static_cast<std::size_t>(fs::file_size(segment));
-  void* map = ::mmap(nullptr, bytes, PROT_READ, MAP_SHARED, fd, 0);
-  EXPECT_NE(map, MAP_FAILED);
-  std::vector<unsigned char> in((bytes + 4095) / 4096);
-  EXPECT_EQ(::mincore(map, bytes, in.data()), 0);
-  ::munmap(map, bytes);
+  const std::vector<bool> in = testing::pages_in_cache(fd, static_cast<std::size_t>(fs::file_size(segment)));
   ::close(fd);
   std::size_t cached = 0, pages = 0;
-  for (const auto& [address, size] : chunks)
-    for (haddr_t p = address / 4096; p < (address + size + 4095) / 4096 && p < in.size(); ++p, ++pages)
-      cached += in[p] & 1;
+  for (const ChunkPlace& chunk : chunks)
+    for (haddr_t p = chunk.address / 4096; p < (chunk.address + chunk.size + 4095) / 4096 && p < in.size(); ++p, ++pages)
+      cached += in[p] ? 1 : 0;
   return {cached, pages};
 }
 
@@ -358,13 +356,7 @@ TEST_F(TrajectoryStore, StagingSharedByThreadsWhoseRangesCutTheChunks) {
 #endif
 
 TEST_F(TrajectoryStore, AFailedWriteLeavesTheSegmentRefusingEveryLaterCall) {
-  // Writes past 1 MiB fail (EFBIG) in this process while the limit holds.
-  std::signal(SIGXFSZ, SIG_IGN);
-  rlimit before{};
-  ASSERT_EQ(getrlimit(RLIMIT_FSIZE, &before), 0);
-  rlimit small = before;
-  small.rlim_cur = 1u << 20;
-  ASSERT_EQ(setrlimit(RLIMIT_FSIZE, &small), 0);
+  const testing::SmallFileLimit limit(1u << 20);  // writes past 1 MiB fail (EFBIG) while it holds
   fs::create_directories(dir_ / kSegmentDir);
   StoreSchema schema;
   schema.grains = 300;
@@ -398,7 +390,6 @@ TEST_F(TrajectoryStore, AFailedWriteLeavesTheSegmentRefusingEveryLaterCall) {
     EXPECT_THROW(writer.append_frame(f), IoError);
     EXPECT_THROW(writer.seal(), IoError);
   }
-  setrlimit(RLIMIT_FSIZE, &before);
 }
 
 TEST_F(TrajectoryStore, CompressedWritesReadBackExactly) {

@@ -3,13 +3,10 @@
 // descriptor; a failure names the write and the system's reason.
 #include <fcntl.h>
 #include <gtest/gtest.h>
-#include <sys/mman.h>
-#include <sys/resource.h>
 #include <sys/statfs.h>
 #include <sys/syscall.h>
 #include <unistd.h>
 
-#include <csignal>
 #include <cstdint>
 #include <cstdlib>
 #include <cstring>
@@ -19,6 +16,7 @@
 #include <vector>
 
 #include "error.hpp"
+#include "file_support.hpp"
 #include "uncached_writes.hpp"
 
 namespace granflow {
@@ -27,26 +25,7 @@ namespace {
 namespace fs = std::filesystem;
 constexpr std::size_t kPage = UncachedWrites::kAlignment;
 
-// Writes past `bytes` fail (EFBIG) in this process while it lives.
-class SmallFileLimit {
- public:
-  explicit SmallFileLimit(std::size_t bytes) : signal_(std::signal(SIGXFSZ, SIG_IGN)) {
-    EXPECT_EQ(getrlimit(RLIMIT_FSIZE, &before_), 0);
-    rlimit small = before_;
-    small.rlim_cur = bytes;
-    EXPECT_EQ(setrlimit(RLIMIT_FSIZE, &small), 0);
-  }
-  ~SmallFileLimit() {
-    setrlimit(RLIMIT_FSIZE, &before_);
-    std::signal(SIGXFSZ, signal_);
-  }
-  SmallFileLimit(const SmallFileLimit&) = delete;
-  SmallFileLimit& operator=(const SmallFileLimit&) = delete;
-
- private:
-  rlimit before_{};
-  void (*signal_)(int);
-};
+using testing::SmallFileLimit;
 
 class UncachedWritesTest : public ::testing::Test {
  protected:
@@ -71,16 +50,7 @@ class UncachedWritesTest : public ::testing::Test {
     return v;
   }
   // Whether each page of the file [0, pages) is in the page cache.
-  std::vector<bool> resident(std::size_t pages) const {
-    void* map = ::mmap(nullptr, pages * kPage, PROT_READ, MAP_SHARED, fd_, 0);
-    EXPECT_NE(map, MAP_FAILED);
-    std::vector<unsigned char> in(pages);
-    EXPECT_EQ(::mincore(map, pages * kPage, in.data()), 0);
-    ::munmap(map, pages * kPage);
-    std::vector<bool> v;
-    for (unsigned char c : in) v.push_back((c & 1) != 0);
-    return v;
-  }
+  std::vector<bool> resident(std::size_t pages) const { return testing::pages_in_cache(fd_, pages * kPage); }
   const unsigned char* at(std::size_t offset) const { return buffer_.get() + offset; }
   fs::path file_;
   int fd_ = -1;
