@@ -151,7 +151,35 @@ std::vector<RunRecord> load_summary_file(const fs::path& path) {
   return out;
 }
 
-std::vector<RunRecord> load_inputs(const std::vector<std::string>& inputs, const LoadOptions& o) {
+std::vector<std::string> drop_repeated_runs(std::vector<RunRecord>& runs) {
+  std::vector<std::string> notes;
+  std::vector<RunRecord> kept;
+  for (RunRecord& r : runs) {
+    // The hash, and the parameters a summary row carries beside it (a hand-made summary file may
+    // give every row one placeholder hash, as data/test-summaries does).
+    const auto same = std::find_if(kept.begin(), kept.end(), [&](const RunRecord& k) {
+      const Summary &a = k.summary, &b = r.summary;
+      return !r.parameter_hash.empty() && k.parameter_hash == r.parameter_hash && k.seed == r.seed &&
+             a.mu_p == b.mu_p && a.inertial_number_target == b.inertial_number_target && a.delta == b.delta &&
+             a.restitution == b.restitution && a.grains == b.grains;
+    });
+    if (same == kept.end()) {
+      kept.push_back(std::move(r));
+      continue;
+    }
+    const bool longer = r.summary.samples > same->summary.samples;  // (an extended run: keep its whole series)
+    const RunRecord& kept_one = longer ? r : *same;
+    notes.push_back(fmt::format("'{}' is the same run as '{}' (parameter hash {}): counted once, as '{}'",
+                                (longer ? *same : r).source, kept_one.source, kept_one.parameter_hash,
+                                kept_one.source));
+    if (longer) *same = std::move(r);
+  }
+  runs = std::move(kept);
+  return notes;
+}
+
+std::vector<RunRecord> load_inputs(const std::vector<std::string>& inputs, const LoadOptions& o,
+                                   std::vector<std::string>* notes) {
   if (inputs.empty()) throw InputError("no runs given");
   std::vector<RunRecord> out;
   for (const std::string& in : inputs) {
@@ -169,6 +197,8 @@ std::vector<RunRecord> load_inputs(const std::vector<std::string>& inputs, const
       out.push_back(load_run(p, o));
     }
   }
+  std::vector<std::string> repeated = drop_repeated_runs(out);
+  if (notes) notes->insert(notes->end(), repeated.begin(), repeated.end());
   return out;
 }
 

@@ -29,8 +29,19 @@ RunRecord load_run(const std::filesystem::path& path, const LoadOptions& o);
 // Summary files (JSON: an array of rows or {"runs": [...]}; CSV with csv_columns()).
 std::vector<RunRecord> load_summary_file(const std::filesystem::path& path);
 
-// All inputs in order; a summary file contributes all of its rows.
-std::vector<RunRecord> load_inputs(const std::vector<std::string>& inputs, const LoadOptions& o);
+// All inputs in order; a summary file contributes all of its rows. The same run given more than
+// once is kept once (drop_repeated_runs), with a note for each other in `notes` if given.
+std::vector<RunRecord> load_inputs(const std::vector<std::string>& inputs, const LoadOptions& o,
+                                   std::vector<std::string>* notes = nullptr);
+
+// Records of one parameter hash (and the same mu_p, I target, Delta, e, grains and seed) are one
+// run given again: its directory and its trajectory.h5, a
+// copy of it, or a summary file beside its runs. (The hash covers every parameter that decides
+// the physics, the seed included, and not the production strain; the engine is deterministic, so
+// such records hold one trajectory, or one the start of the other.) Counted twice, a run would be
+// two independent points of a fit and shrink its error bars. Keeps the record with the most
+// samples, in the place of the first; returns a note naming each record dropped and the one kept.
+std::vector<std::string> drop_repeated_runs(std::vector<RunRecord>& runs);
 
 // Fills the block-averaged errors, drifts and stationarity score of a record from its series.
 void add_estimates(RunRecord& r, const ObservableSeries& series);

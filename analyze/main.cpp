@@ -128,6 +128,15 @@ ExponentOptions exponent_options(const po::variables_map& vm) {
 }
 
 // Prints `text`, or writes it atomically to --out FILE.
+// The command's runs, each counted once: a run given again is named on stderr (drop_repeated_runs).
+std::vector<RunRecord> load_runs(const std::string& command, const std::vector<std::string>& inputs,
+                                 const LoadOptions& o) {
+  std::vector<std::string> notes;
+  std::vector<RunRecord> runs = load_inputs(inputs, o, &notes);
+  for (const std::string& note : notes) std::cerr << fmt::format("analyze {}: warning: {}\n", command, note);
+  return runs;
+}
+
 void emit(const po::variables_map& vm, const std::string& text) {
   if (vm.count("out")) write_output_file(vm["out"].as<std::string>(), text);
   else std::cout << text << std::flush;
@@ -192,12 +201,12 @@ int run(const std::string& command, const std::vector<std::string>& args) {
   }
   if (command == "summary") {
     if (vm.count("json") && vm.count("csv")) throw InputError("--json and --csv exclude each other");
-    const auto runs = load_inputs(p.inputs, load_options(vm, !vm.count("no-correlation")));
+    const auto runs = load_runs(command, p.inputs, load_options(vm, !vm.count("no-correlation")));
     emit(vm, render_summary(runs, vm.count("json") ? "json" : vm.count("csv") ? "csv" : "table"));
     return kExitOk;
   }
   if (command == "filter") {
-    const auto runs = load_inputs(p.inputs, load_options(vm, false));
+    const auto runs = load_runs(command, p.inputs, load_options(vm, false));
     emit(vm, render_filter(runs, filter_options(vm), vm.count("json") > 0));
     return kExitOk;
   }
@@ -207,7 +216,7 @@ int run(const std::string& command, const std::vector<std::string>& args) {
   if (out_dir && !vm.count("out")) throw InputError("--out DIR is required");
   std::unique_ptr<StagingDir> staging;
   if (out_dir) staging = std::make_unique<StagingDir>(vm["out"].as<std::string>());  // checks DIR first
-  const auto all = load_inputs(p.inputs, load_options(vm, true));
+  const auto all = load_runs(command, p.inputs, load_options(vm, true));
   const auto runs = kept_runs(all, fo, include_rejected);
   if (command == "fit") {
     emit(vm, render_fits(runs, fit_options(vm), vm.count("collapse") > 0, vm.count("json") > 0));

@@ -6,6 +6,7 @@
 #include <charconv>
 #include <cmath>
 #include <numbers>
+#include <sstream>
 
 #include "error.hpp"
 
@@ -147,6 +148,32 @@ std::string to_ini(const Parameters& p) {
   s += fmt::format("skin = {}\n", exact_decimal(p.skin));
   s += fmt::format("compress-trajectory = {}\n", p.compress_trajectory);
   return s;
+}
+
+std::vector<ParameterChange> parameter_changes(const std::string& before_ini, const std::string& after_ini) {
+  // "key = value" lines; comments and anything else are not parameters.
+  const auto entries = [](const std::string& ini) {
+    std::vector<std::pair<std::string, std::string>> out;
+    std::istringstream in(ini);
+    for (std::string line; std::getline(in, line);) {
+      const auto eq = line.find(" = ");
+      if (line.empty() || line[0] == '#' || eq == std::string::npos) continue;
+      out.emplace_back(line.substr(0, eq), line.substr(eq + 3));
+    }
+    return out;
+  };
+  const auto before = entries(before_ini), after = entries(after_ini);
+  const auto value_in = [](const auto& list, const std::string& key) -> std::string {
+    for (const auto& [k, v] : list)
+      if (k == key) return v;
+    return "(none)";
+  };
+  std::vector<ParameterChange> changes;
+  for (const auto& [key, value] : after)
+    if (const std::string old = value_in(before, key); old != value) changes.push_back({key, old, value});
+  for (const auto& [key, value] : before)
+    if (value_in(after, key) == "(none)") changes.push_back({key, value, "(none)"});
+  return changes;
 }
 
 std::string parameter_hash(const Parameters& p) {

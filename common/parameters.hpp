@@ -4,6 +4,7 @@
 #include <cstdint>
 #include <optional>
 #include <string>
+#include <vector>
 
 namespace granflow {
 
@@ -62,6 +63,14 @@ std::string to_ini(const Parameters& p);
 // A hash of the parameters that decide the physics (all of to_ini but production-strain, which
 // `sim resume` may extend, checkpoint-every-minutes and compress-trajectory), as 16 hex digits.
 std::string parameter_hash(const Parameters& p);
+
+// One parameter whose value differs between two INI texts as to_ini writes them.
+struct ParameterChange {
+  std::string key, before, after;
+};
+// The keys (in `after`'s order, then those only in `before`) whose values differ; a key missing
+// from one side reads as "(none)".
+std::vector<ParameterChange> parameter_changes(const std::string& before_ini, const std::string& after_ini);
 
 // Shortest decimal text that reads back to exactly the same double.
 std::string exact_decimal(double x);

@@ -28,10 +28,8 @@ void Simulation::set_production_strain(double strain) {
   params_.production_strain = strain;
   Protocol& pr = state_.protocol;
   if (pr.shear_start_step < 0) return;  // set when shear starts
-  const double strain_per_step = pr.shear_rate * params_.time_step();
   const std::int64_t done = pr.production_start_step >= 0 ? pr.step - pr.production_start_step : 0;
-  const std::int64_t steps =
-      std::max<std::int64_t>(1, std::llround(strain / (pr.sample_interval * strain_per_step))) * pr.sample_interval;
+  const std::int64_t steps = production_steps_for(pr, strain, params_.time_step());
   // Never below what is done, and always a whole number of sampling intervals.
   const std::int64_t done_rounded = (done + pr.sample_interval - 1) / pr.sample_interval * pr.sample_interval;
   pr.production_steps = std::max(steps, done_rounded);
@@ -40,6 +38,11 @@ void Simulation::set_production_strain(double strain) {
     pr.stage = Stage::kProduction;
     pr.stage_start_step = pr.production_start_step;
   }
+}
+
+std::int64_t Simulation::production_steps_for(const Protocol& pr, double strain, double time_step) {
+  const double strain_per_step = pr.shear_rate * time_step;
+  return std::max<std::int64_t>(1, std::llround(strain / (pr.sample_interval * strain_per_step))) * pr.sample_interval;
 }
 
 double Simulation::strain() const {

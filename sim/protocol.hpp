@@ -26,6 +26,9 @@ class Simulation {
   // Extends (or shortens, never below what is done) the production stage, e.g. on resume with a
   // larger --production-strain; reopens a finished run.
   void set_production_strain(double strain);
+  // The production stage's length in steps for `strain`: whole sampling intervals, at least one
+  // (what set_production_strain sets, before its floor of what is done). Needs the shear started.
+  static std::int64_t production_steps_for(const Protocol& pr, double strain, double time_step);
 
   // Advances one time step, moving through the stages; returns false once finished.
   bool step();

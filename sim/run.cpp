@@ -2,10 +2,13 @@
 
 #include <fmt/chrono.h>
 #include <fmt/format.h>
+#include <fmt/ranges.h>
 #include <fcntl.h>
 #include <sys/file.h>
 #include <unistd.h>
 
+#include <algorithm>
+#include <array>
 #include <chrono>
 #include <cmath>
 #include <csignal>
@@ -331,6 +334,17 @@ int execute_run(const Parameters& p, const fs::path& out) {
   return start_fresh(p, out);
 }
 
+namespace {
+// The parameters a resumed run follows when run.ini changes them (--allow-parameter-change): the
+// contact law's, read at every step, and the list's skin. The others the checkpoint's state has
+// fixed: the grains (their number, sizes and preparation), the walls (load, speed, mass, damping),
+// and the protocol's step counts (pre-strain, samples, frames, the time step they are counted in).
+constexpr std::array<const char*, 3> kFollowedOnResume = {"mu-p", "restitution", "skin"};
+bool followed_on_resume(const std::string& key) {
+  return std::find(kFollowedOnResume.begin(), kFollowedOnResume.end(), key) != kFollowedOnResume.end();
+}
+}  // namespace
+
 int execute_resume(const fs::path& dir, const ResumeOptions& o) {
   install_signal_handlers();
   // Every check comes before the first write, so a refused resume changes nothing.
@@ -362,9 +376,37 @@ int execute_resume(const fs::path& dir, const ResumeOptions& o) {
         "'{}' no longer matches the checkpoint (parameter hash {} in run.ini, {} in {}); restore run.ini or pass "
         "--allow-parameter-change",
         (dir / run_dir::kParameters).string(), hash, loaded.checkpoint.parameter_hash, loaded.file.string()));
+  std::string changed;  // the changes in the hash, for the warning
+  if (hash != loaded.checkpoint.parameter_hash) {
+    std::vector<std::string> refused;
+    for (const ParameterChange& c : parameter_changes(loaded.checkpoint.run_ini, to_ini(p))) {
+      if (c.key == "production-strain" || c.key == "checkpoint-every-minutes" || c.key == "compress-trajectory")
+        continue;  // (not in the hash: they may change without the flag)
+      const std::string text = fmt::format("{} {} -> {}", c.key, c.before, c.after);
+      changed += (changed.empty() ? "" : ", ") + text;
+      if (!followed_on_resume(c.key)) refused.push_back(text);
+    }
+    if (!refused.empty())
+      throw InputError(fmt::format(
+          "'{}' changes {}: the checkpoint's state has fixed {} (the grains and their preparation, the walls' load "
+          "and speed, the protocol's step counts), so a resumed run would not follow the change, even with "
+          "--allow-parameter-change (only {} can change); restore run.ini, or start a new run",
+          (dir / run_dir::kParameters).string(), fmt::join(refused, ", "), refused.size() == 1 ? "it" : "them",
+          fmt::join(kFollowedOnResume, ", ")));
+  }
   if (o.production_strain) {
     p.production_strain = *o.production_strain;
     validate(p);
+    // Never below what is done: run.ini would then name less production than the run has.
+    const Protocol& saved = loaded.checkpoint.state.protocol;
+    const std::int64_t done = saved.step - saved.production_start_step;
+    if (saved.production_start_step >= 0 &&
+        Simulation::production_steps_for(saved, p.production_strain, p.time_step()) < done)
+      throw InputError(fmt::format(
+          "'{}' has done {} steps of production (strain {:.6g}); --production-strain {} is less: a run's production "
+          "can be extended, not cut below what is done",
+          dir.string(), done, static_cast<double>(done) * saved.shear_rate * p.time_step(),
+          exact_decimal(p.production_strain)));
   }
   if (o.threads > 0) p.threads = o.threads;
   if (p.threads > 0) ask_for_threads(p.threads);
@@ -377,15 +419,28 @@ int execute_resume(const fs::path& dir, const ResumeOptions& o) {
     std::cerr << "sim resume: warning: " << w << "\n";
     log.line("WARNING: {}", w);
   }
-  if (hash != loaded.checkpoint.parameter_hash)
-    log.line("WARNING: parameters changed since the checkpoint (hash {} -> {}), continuing as asked",
-             loaded.checkpoint.parameter_hash, hash);
+  if (hash != loaded.checkpoint.parameter_hash) {
+    const std::string w = fmt::format("parameters changed since the checkpoint ({}; hash {} -> {}), continuing as asked",
+                                      changed, loaded.checkpoint.parameter_hash, hash);
+    std::cerr << "sim resume: warning: " << w << "\n";
+    log.line("WARNING: {}", w);
+  }
   Simulation sim(p, std::move(loaded.checkpoint.state));
   sim.set_production_strain(p.production_strain);
   try {
     run_dir::write_atomically(dir / run_dir::kParameters, to_ini(p));
     for (const auto& name : store.discard_unsealed()) log.line("discarded unsealed segment {}", name);
-    store.write_index(sim.state());
+    // A finished run's trajectory.h5 is left as its run wrote it (its creator is the code that
+    // computed it), unless it no longer opens (a kill while it was replaced): then it is rewritten.
+    const auto index_opens = [&] {
+      try {
+        const TrajectoryReader reader(dir);
+        return true;
+      } catch (const IoError&) {
+        return false;
+      }
+    };
+    if (!sim.finished() || !index_opens()) store.write_index(sim.state());
   } catch (const IoError& e) {
     fail_write(e, dir, log, store.checkpoint_step());
   }
@@ -419,8 +474,12 @@ int print_status(const fs::path& dir, bool json) {
   const Parameters p = run_dir::read_parameters(dir);
   nlohmann::json j = run_dir::read_status(dir);
   if (fs::exists(dir / kTrajectoryFile)) {
-    const TrajectoryReader reader(dir);
-    const ObservableSeries series = reader.observables();
+    ObservableSeries series;
+    try {
+      series = TrajectoryReader(dir).observables();
+    } catch (const IoError& e) {  // a damaged or missing file is bad input (exit 2), as for analyze
+      throw InputError(e.what());
+    }
     if (series.samples() > 0) {
       // The summary's `strain` is the production strain; status keeps the total shear strain.
       nlohmann::json summary = to_json(summarize(p, series));

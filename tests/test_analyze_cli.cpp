@@ -151,8 +151,8 @@ TEST_F(AnalyzeCli, OptionErrorsNamingBoostPlaceholdersExit2) {
   EXPECT_NE(value.err.find("('%value%')"), std::string::npos) << value.err;
 }
 
-TEST_F(AnalyzeCli, EndToEndOnSyntheticArchives) {
-  // Three runs of one mu_p with AR(1) velocities decorrelating over different numbers of frames.
+// Three runs of one mu_p with AR(1) velocities decorrelating over different numbers of frames.
+std::vector<std::string> three_synthetic_runs(const fs::path& dir) {
   std::vector<std::string> runs;
   const double frame_strain[] = {2e-4, 4e-4, 8e-4};
   for (int k = 0; k < 3; ++k) {
@@ -163,10 +163,15 @@ TEST_F(AnalyzeCli, EndToEndOnSyntheticArchives) {
     s.frame_strain = frame_strain[k];
     s.lever = 4.0 / (1 << k);
     s.noise_seed = 10 + k;
-    const fs::path d = dir_ / ("run" + std::to_string(k));
+    const fs::path d = dir / ("run" + std::to_string(k));
     granflow::testing::write_synthetic_run(d, s);
     runs.push_back(d.string());
   }
+  return runs;
+}
+
+TEST_F(AnalyzeCli, EndToEndOnSyntheticArchives) {
+  const std::vector<std::string> runs = three_synthetic_runs(dir_);
   const std::string all = runs[0] + " " + runs[1] + " " + runs[2];
   Result r = run("summary " + all + " --json --out " + (dir_ / "s.json").string());
   ASSERT_EQ(r.status, 0) << r.err;
@@ -201,4 +206,29 @@ TEST_F(AnalyzeCli, EndToEndOnSyntheticArchives) {
   r = run("plot " + all + " --out " + (dir_ / "report").string());
   EXPECT_EQ(r.status, 2);
   EXPECT_TRUE(fs::exists(dir_ / "report" / "index.md"));
+}
+
+// The same run given again (its trajectory.h5, a copy of its directory, a summary file beside its
+// runs) is counted once, and each repeat is named on stderr: counted twice, it would be two
+// independent points of every fit (smaller error bars, or a singular fit from copies alone).
+TEST_F(AnalyzeCli, ARunGivenAgainIsCountedOnce) {
+  const std::vector<std::string> runs = three_synthetic_runs(dir_);
+  const std::string all = runs[0] + " " + runs[1] + " " + runs[2];
+  const fs::path copy = dir_ / "copy-of-run0";
+  fs::copy(runs[0], copy, fs::copy_options::recursive);
+  const Result once = run("exponents " + all + " --json");
+  ASSERT_EQ(once.status, 0) << once.err;
+  EXPECT_EQ(once.err, "");
+  const Result again = run("exponents " + all + " " + runs[0] + "/trajectory.h5 " + copy.string() + " --json");
+  ASSERT_EQ(again.status, 0) << again.err;
+  EXPECT_EQ(again.out, once.out);
+  for (const std::string& repeat : {runs[0] + "/trajectory.h5", copy.string()})
+    EXPECT_NE(again.err.find("warning: '" + repeat + "' is the same run as '" + runs[0] + "'"), std::string::npos)
+        << again.err;
+  Result r = run("summary " + all + " --json --out " + (dir_ / "s.json").string());
+  ASSERT_EQ(r.status, 0) << r.err;
+  r = run("exponents " + (dir_ / "s.json").string() + " " + all + " --json");
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_EQ(r.out, once.out);
+  EXPECT_NE(r.err.find("is the same run as"), std::string::npos) << r.err;
 }

@@ -389,6 +389,38 @@ TEST_F(CliResumeTest, ChangedParametersAreRefusedUnlessAllowed) {
   ini.replace(at, 10, "mu-p = 0.5");
   write_text(run() / "run.ini", ini);
   expect_rejected({"resume", run().string()}, {"no longer matches the checkpoint", "--allow-parameter-change"});
+  // A parameter the checkpoint's state has fixed is refused even when allowed: the resumed run
+  // would simulate the old grains while run.ini, the archive and the summary named the new count.
+  std::string fixed = ini;
+  const auto grains_at = fixed.find("grains = 60");
+  ASSERT_NE(grains_at, std::string::npos);
+  fixed.replace(grains_at, 11, "grains = 80");
+  write_text(run() / "run.ini", fixed);
+  expect_rejected({"resume", run().string(), "--allow-parameter-change"},
+                  {"run.ini' changes grains 60 -> 80", "even with --allow-parameter-change", "mu-p, restitution, skin"});
+  // The contact law's mu-p, allowed: the run goes on (here: it is extended), saying what changed.
+  write_text(run() / "run.ini", ini);
+  const Result r =
+      run_sim({"resume", run().string(), "--allow-parameter-change", "--production-strain", "0.02"}, work(), capture(), 600);
+  ASSERT_TRUE(r.exited);
+  EXPECT_EQ(r.status, 0) << r.err;
+  const std::string warning = "parameters changed since the checkpoint (mu-p 0.3 -> 0.5;";
+  EXPECT_NE(r.err.find(warning), std::string::npos) << r.err;
+  EXPECT_NE(slurp(run() / "run.log").find("WARNING: " + warning), std::string::npos) << slurp(run() / "run.log");
+}
+
+// sim status on a run whose archive is damaged or incomplete: bad input (exit 2, the file named),
+// as analyze has it, not an internal error (exit 1).
+TEST_F(CliResumeTest, StatusOfADamagedArchiveExits2NamingTheFile) {
+  make_run();
+  const fs::path segment = run() / "segments" / "segment-000000.h5";
+  const fs::path kept = work() / "segment.kept";
+  fs::rename(segment, kept);
+  expect_rejected({"status", run().string(), "--json"}, {"segment-000000.h5", "missing or unreadable"});
+  fs::rename(kept, segment);
+  const fs::path index = run() / "trajectory.h5";
+  fs::resize_file(index, 2000);
+  expect_rejected({"status", run().string()}, {"trajectory.h5"});
 }
 
 TEST_F(CliResumeTest, BadProductionStrainIsRejected) {
@@ -437,6 +469,7 @@ TEST_F(CliResumeTest, FinishedRunIsReportedAndExtended) {
   const std::string summary = full.substr(summary_at, line_end(summary_at) - summary_at);
   { std::ofstream(log) << full.substr(0, full.rfind('\n', energy_at) + 1); }
   ASSERT_EQ(slurp(log).find("energy since start"), std::string::npos);
+  const std::string index = slurp(run() / "trajectory.h5");
   Result r = run_sim({"resume", run().string()}, work(), capture());
   ASSERT_TRUE(r.exited);
   EXPECT_EQ(r.status, 0);
@@ -446,6 +479,10 @@ TEST_F(CliResumeTest, FinishedRunIsReportedAndExtended) {
   EXPECT_NE(resumed.find("already finished at step"), std::string::npos) << resumed;
   EXPECT_NE(resumed.find(energy), std::string::npos) << resumed;
   EXPECT_NE(resumed.find(summary), std::string::npos) << resumed;
+  // Its archive is left as the run wrote it: /h5md/creator names the code that computed it.
+  EXPECT_TRUE(slurp(run() / "trajectory.h5") == index) << "a resume of a finished run rewrote trajectory.h5";
+  // A shorter production would leave run.ini naming less than was done: refused, changing nothing.
+  expect_rejected({"resume", run().string(), "--production-strain", "0.005"}, {"steps of production", "not cut below what is done"});
   r = run_sim({"resume", run().string(), "--production-strain", "0.02"}, work(), capture());
   ASSERT_TRUE(r.exited);
   EXPECT_EQ(r.status, 0) << r.err;
