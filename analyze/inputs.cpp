@@ -151,28 +151,36 @@ std::vector<RunRecord> load_summary_file(const fs::path& path) {
   return out;
 }
 
-std::vector<std::string> drop_repeated_runs(std::vector<RunRecord>& runs) {
+std::vector<std::string> drop_repeated_runs(std::vector<RunRecord>& runs, const std::vector<std::string>& origins) {
+  const auto same_bits = [](double a, double b) { return a == b || (std::isnan(a) && std::isnan(b)); };
+  const auto repeats = [&](const RunRecord& a, const RunRecord& b) {
+    const Summary &x = a.summary, &y = b.summary;
+    return !a.parameter_hash.empty() && a.parameter_hash == b.parameter_hash && a.seed == b.seed &&
+           x.mu_p == y.mu_p && x.inertial_number_target == y.inertial_number_target && x.delta == y.delta &&
+           x.restitution == y.restitution && x.grains == y.grains && x.samples == y.samples && same_bits(x.mu, y.mu);
+  };
+  const auto rank = [](const RunRecord& r) { return r.correlation ? 2 : r.fit ? 1 : 0; };  // (what a table can use)
   std::vector<std::string> notes;
   std::vector<RunRecord> kept;
-  for (RunRecord& r : runs) {
-    // The hash, and the parameters a summary row carries beside it (a hand-made summary file may
-    // give every row one placeholder hash, as data/test-summaries does).
-    const auto same = std::find_if(kept.begin(), kept.end(), [&](const RunRecord& k) {
-      const Summary &a = k.summary, &b = r.summary;
-      return !r.parameter_hash.empty() && k.parameter_hash == r.parameter_hash && k.seed == r.seed &&
-             a.mu_p == b.mu_p && a.inertial_number_target == b.inertial_number_target && a.delta == b.delta &&
-             a.restitution == b.restitution && a.grains == b.grains;
-    });
-    if (same == kept.end()) {
+  std::vector<std::string> kept_origin;
+  for (std::size_t k = 0; k < runs.size(); ++k) {
+    RunRecord& r = runs[k];
+    const std::string origin = k < origins.size() ? origins[k] : fmt::format("'{}'", r.source);
+    std::size_t at = 0;
+    while (at < kept.size() && !repeats(kept[at], r)) ++at;
+    if (at == kept.size()) {
       kept.push_back(std::move(r));
+      kept_origin.push_back(origin);
       continue;
     }
-    const bool longer = r.summary.samples > same->summary.samples;  // (an extended run: keep its whole series)
-    const RunRecord& kept_one = longer ? r : *same;
-    notes.push_back(fmt::format("'{}' is the same run as '{}' (parameter hash {}): counted once, as '{}'",
-                                (longer ? *same : r).source, kept_one.source, kept_one.parameter_hash,
-                                kept_one.source));
-    if (longer) *same = std::move(r);
+    const bool better = rank(r) > rank(kept[at]);
+    const std::string& keeps = better ? origin : kept_origin[at];
+    notes.push_back(fmt::format("{} is the same run as {} (parameter hash {}): counted once, as {}",
+                                better ? kept_origin[at] : origin, keeps, r.parameter_hash, keeps));
+    if (better) {
+      kept[at] = std::move(r);
+      kept_origin[at] = origin;
+    }
   }
   runs = std::move(kept);
   return notes;
@@ -182,6 +190,7 @@ std::vector<RunRecord> load_inputs(const std::vector<std::string>& inputs, const
                                    std::vector<std::string>* notes) {
   if (inputs.empty()) throw InputError("no runs given");
   std::vector<RunRecord> out;
+  std::vector<std::string> origins;  // each record's input, for the notes on repeats
   for (const std::string& in : inputs) {
     const fs::path p(in);
     std::error_code ec;
@@ -191,13 +200,15 @@ std::vector<RunRecord> load_inputs(const std::vector<std::string>& inputs, const
       for (RunRecord& r : load_summary_file(p)) {
         // A summary row with a correlation curve but no fit is fitted with the current options.
         if (r.correlation && !r.fit) r.fit = fit_decorrelation(*r.correlation, o.fit);
+        origins.push_back(fmt::format("'{}' (a row of '{}')", r.source, in));
         out.push_back(std::move(r));
       }
     } else {
       out.push_back(load_run(p, o));
+      origins.push_back(fmt::format("'{}'", in));
     }
   }
-  std::vector<std::string> repeated = drop_repeated_runs(out);
+  std::vector<std::string> repeated = drop_repeated_runs(out, origins);
   if (notes) notes->insert(notes->end(), repeated.begin(), repeated.end());
   return out;
 }

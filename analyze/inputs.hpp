@@ -34,14 +34,14 @@ std::vector<RunRecord> load_summary_file(const std::filesystem::path& path);
 std::vector<RunRecord> load_inputs(const std::vector<std::string>& inputs, const LoadOptions& o,
                                    std::vector<std::string>* notes = nullptr);
 
-// Records of one parameter hash (and the same mu_p, I target, Delta, e, grains and seed) are one
-// run given again: its directory and its trajectory.h5, a
-// copy of it, or a summary file beside its runs. (The hash covers every parameter that decides
-// the physics, the seed included, and not the production strain; the engine is deterministic, so
-// such records hold one trajectory, or one the start of the other.) Counted twice, a run would be
-// two independent points of a fit and shrink its error bars. Keeps the record with the most
-// samples, in the place of the first; returns a note naming each record dropped and the one kept.
-std::vector<std::string> drop_repeated_runs(std::vector<RunRecord>& runs);
+// One run given again: its directory and its trajectory.h5, a copy of it, or a summary file beside
+// its runs. Such records have the same parameter hash, seed, mu_p, I target, Delta, e and grains,
+// and the same samples and mu, bit for bit. (Counted twice, a run would be two independent points
+// of a fit and shrink its error bars. Equal values, not only equal parameters: a run resumed with
+// a new mu-p has the hash of a fresh run at that mu-p.) Keeps one of each, in the place of the
+// first: the one with a correlation curve, else a fit, else the first. `origins` (one per record,
+// quoted, or empty: their sources) name them in the notes returned, one for each record dropped.
+std::vector<std::string> drop_repeated_runs(std::vector<RunRecord>& runs, const std::vector<std::string>& origins = {});
 
 // Fills the block-averaged errors, drifts and stationarity score of a record from its series.
 void add_estimates(RunRecord& r, const ObservableSeries& series);

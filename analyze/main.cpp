@@ -127,7 +127,6 @@ ExponentOptions exponent_options(const po::variables_map& vm) {
   return e;
 }
 
-// Prints `text`, or writes it atomically to --out FILE.
 // The command's runs, each counted once: a run given again is named on stderr (drop_repeated_runs).
 std::vector<RunRecord> load_runs(const std::string& command, const std::vector<std::string>& inputs,
                                  const LoadOptions& o) {
@@ -137,6 +136,7 @@ std::vector<RunRecord> load_runs(const std::string& command, const std::vector<s
   return runs;
 }
 
+// Prints `text`, or writes it atomically to --out FILE.
 void emit(const po::variables_map& vm, const std::string& text) {
   if (vm.count("out")) write_output_file(vm["out"].as<std::string>(), text);
   else std::cout << text << std::flush;

@@ -78,7 +78,8 @@ int cmd_resume(const std::vector<std::string>& args) {
   desc.add_options()("help,h", "show this help")("dir", po::value<std::string>()->value_name("DIR"), "run directory")(
       "production-strain", po::value<std::string>()->value_name("X"),
       "set the production strain (a larger value extends a finished run)")(
-      "allow-parameter-change", "continue although run.ini no longer matches the checkpoint")(
+      "allow-parameter-change",
+      "continue although run.ini changes mu-p or restitution since the checkpoint (any other change is refused)")(
       "threads", po::value<std::string>()->value_name("N"), "OpenMP threads (results do not depend on it)");
   po::positional_options_description pos;
   pos.add("dir", 1);

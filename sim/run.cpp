@@ -336,10 +336,12 @@ int execute_run(const Parameters& p, const fs::path& out) {
 
 namespace {
 // The parameters a resumed run follows when run.ini changes them (--allow-parameter-change): the
-// contact law's, read at every step, and the list's skin. The others the checkpoint's state has
-// fixed: the grains (their number, sizes and preparation), the walls (load, speed, mass, damping),
-// and the protocol's step counts (pre-strain, samples, frames, the time step they are counted in).
-constexpr std::array<const char*, 3> kFollowedOnResume = {"mu-p", "restitution", "skin"};
+// contact law's, read at every step (each pair's damping is re-derived from it on loading). The
+// others the checkpoint's state has fixed, or fixes once shear starts: the grains (their number,
+// sizes and preparation), the walls (load, speed, mass, damping), the protocol's step counts
+// (pre-strain, samples, frames, the time step they are counted in), and the pair list, built with
+// the skin (a larger one would let contacts close before the next rebuild).
+constexpr std::array<const char*, 2> kFollowedOnResume = {"mu-p", "restitution"};
 bool followed_on_resume(const std::string& key) {
   return std::find(kFollowedOnResume.begin(), kFollowedOnResume.end(), key) != kFollowedOnResume.end();
 }
@@ -388,25 +390,35 @@ int execute_resume(const fs::path& dir, const ResumeOptions& o) {
     }
     if (!refused.empty())
       throw InputError(fmt::format(
-          "'{}' changes {}: the checkpoint's state has fixed {} (the grains and their preparation, the walls' load "
-          "and speed, the protocol's step counts), so a resumed run would not follow the change, even with "
+          "'{}' changes {}: the checkpoint's state has fixed {} (the grains and their preparation, the walls, the "
+          "protocol's step counts, the pair list's skin), so a resumed run would not follow the change, even with "
           "--allow-parameter-change (only {} can change); restore run.ini, or start a new run",
           (dir / run_dir::kParameters).string(), fmt::join(refused, ", "), refused.size() == 1 ? "it" : "them",
-          fmt::join(kFollowedOnResume, ", ")));
+          fmt::join(kFollowedOnResume, " and ")));
   }
   if (o.production_strain) {
     p.production_strain = *o.production_strain;
     validate(p);
-    // Never below what is done: run.ini would then name less production than the run has.
+  }
+  {
+    // Never below what is done (from --production-strain or run.ini): run.ini would then name less
+    // production than the run has.
     const Protocol& saved = loaded.checkpoint.state.protocol;
     const std::int64_t done = saved.step - saved.production_start_step;
-    if (saved.production_start_step >= 0 &&
-        Simulation::production_steps_for(saved, p.production_strain, p.time_step()) < done)
+    const bool started = saved.production_start_step >= 0;
+    const std::int64_t asked = started ? Simulation::production_steps_for(saved, p.production_strain, p.time_step()) : 0;
+    if (started && asked < done)
       throw InputError(fmt::format(
-          "'{}' has done {} steps of production (strain {:.6g}); --production-strain {} is less: a run's production "
-          "can be extended, not cut below what is done",
+          "'{}' has done {} steps of production (strain {:.6g}); a production strain of {} ({}) is less: a run's "
+          "production can be extended, not cut below what is done",
           dir.string(), done, static_cast<double>(done) * saved.shear_rate * p.time_step(),
-          exact_decimal(p.production_strain)));
+          exact_decimal(p.production_strain), o.production_strain ? "--production-strain" : "run.ini"));
+    // A finished run that is not extended simulates nothing more: a change would only relabel it.
+    if (hash != loaded.checkpoint.parameter_hash && saved.stage == Stage::kFinished && asked <= done)
+      throw InputError(fmt::format(
+          "'{}' is finished and this resume does not extend it: run.ini's change ({}) would be simulated nowhere, "
+          "and would relabel the run; restore run.ini, or pass a larger --production-strain to go on with it",
+          dir.string(), changed));
   }
   if (o.threads > 0) p.threads = o.threads;
   if (p.threads > 0) ask_for_threads(p.threads);
@@ -431,16 +443,18 @@ int execute_resume(const fs::path& dir, const ResumeOptions& o) {
     run_dir::write_atomically(dir / run_dir::kParameters, to_ini(p));
     for (const auto& name : store.discard_unsealed()) log.line("discarded unsealed segment {}", name);
     // A finished run's trajectory.h5 is left as its run wrote it (its creator is the code that
-    // computed it), unless it no longer opens (a kill while it was replaced): then it is rewritten.
-    const auto index_opens = [&] {
+    // computed it) if it maps every sealed segment. A kill between the last checkpoint and the
+    // index's replacement leaves the one before, which lacks the last segment: that is rewritten.
+    const auto index_current = [&] {
       try {
         const TrajectoryReader reader(dir);
-        return true;
+        return reader.frames() == store.sealed_frames() &&
+               static_cast<std::int64_t>(reader.observables().samples()) == store.sealed_samples();
       } catch (const IoError&) {
         return false;
       }
     };
-    if (!sim.finished() || !index_opens()) store.write_index(sim.state());
+    if (!sim.finished() || !index_current()) store.write_index(sim.state());
   } catch (const IoError& e) {
     fail_write(e, dir, log, store.checkpoint_step());
   }
@@ -477,8 +491,12 @@ int print_status(const fs::path& dir, bool json) {
     ObservableSeries series;
     try {
       series = TrajectoryReader(dir).observables();
+    } catch (const InputError&) {
+      throw;
     } catch (const IoError& e) {  // a damaged or missing file is bad input (exit 2), as for analyze
       throw InputError(e.what());
+    } catch (const std::exception& e) {  // (its messages name the file; these may not)
+      throw InputError(fmt::format("'{}': {}", (dir / kTrajectoryFile).string(), e.what()));
     }
     if (series.samples() > 0) {
       // The summary's `strain` is the production strain; status keeps the total shear strain.

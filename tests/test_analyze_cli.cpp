@@ -230,5 +230,32 @@ TEST_F(AnalyzeCli, ARunGivenAgainIsCountedOnce) {
   r = run("exponents " + (dir_ / "s.json").string() + " " + all + " --json");
   ASSERT_EQ(r.status, 0) << r.err;
   EXPECT_EQ(r.out, once.out);
-  EXPECT_NE(r.err.find("is the same run as"), std::string::npos) << r.err;
+  // (the JSON rows carry their curves: kept, as the first)
+  EXPECT_NE(r.err.find("'" + runs[1] + "' is the same run as '" + runs[1] + "' (a row of '" + (dir_ / "s.json").string() +
+                       "')"),
+            std::string::npos)
+      << r.err;
+  // A CSV row carries no correlation curve: its run, given after it, takes its place, so Table II
+  // (the collapse fits of the curves) is the one of the runs alone.
+  r = run("summary " + all + " --csv --out " + (dir_ / "s.csv").string());
+  ASSERT_EQ(r.status, 0) << r.err;
+  const Result table = run("table " + all + " --format csv");
+  ASSERT_EQ(table.status, 0) << table.err;
+  r = run("table " + (dir_ / "s.csv").string() + " " + all + " --format csv");
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_EQ(r.out, table.out);
+  EXPECT_NE(r.err.find("counted once, as '" + runs[2] + "'"), std::string::npos) << r.err;
+  // Two different runs of one parameter hash (a run resumed with a new mu-p has the hash of a fresh
+  // run at that mu-p) are both counted: their values differ.
+  granflow::testing::SyntheticRun other;
+  other.p.grains = 60;
+  other.p.inertial_number = 1e-3;
+  other.frames = 400;
+  other.frame_strain = 2e-4;
+  other.lever = 4.0;
+  other.noise_seed = 99;
+  granflow::testing::write_synthetic_run(dir_ / "other", other);
+  r = run("summary " + runs[0] + " " + (dir_ / "other").string() + " --json");
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_EQ(r.err, "");
 }

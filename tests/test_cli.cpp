@@ -397,7 +397,19 @@ TEST_F(CliResumeTest, ChangedParametersAreRefusedUnlessAllowed) {
   fixed.replace(grains_at, 11, "grains = 80");
   write_text(run() / "run.ini", fixed);
   expect_rejected({"resume", run().string(), "--allow-parameter-change"},
-                  {"run.ini' changes grains 60 -> 80", "even with --allow-parameter-change", "mu-p, restitution, skin"});
+                  {"run.ini' changes grains 60 -> 80", "even with --allow-parameter-change", "mu-p and restitution"});
+  // The skin too: the saved pair list was built with the old one, and a larger one would let
+  // contacts close before the next rebuild.
+  std::string skin = ini;
+  const auto skin_at = skin.find("skin = 0.3");
+  ASSERT_NE(skin_at, std::string::npos);
+  skin.replace(skin_at, 10, "skin = 0.5");
+  write_text(run() / "run.ini", skin);
+  expect_rejected({"resume", run().string(), "--allow-parameter-change"}, {"changes skin 0.3 -> 0.5"});
+  // A finished run that the resume does not extend would only be relabelled by the new mu-p.
+  write_text(run() / "run.ini", ini);
+  expect_rejected({"resume", run().string(), "--allow-parameter-change"},
+                  {"is finished and this resume does not extend it", "mu-p 0.3 -> 0.5"});
   // The contact law's mu-p, allowed: the run goes on (here: it is extended), saying what changed.
   write_text(run() / "run.ini", ini);
   const Result r =
@@ -469,7 +481,10 @@ TEST_F(CliResumeTest, FinishedRunIsReportedAndExtended) {
   const std::string summary = full.substr(summary_at, line_end(summary_at) - summary_at);
   { std::ofstream(log) << full.substr(0, full.rfind('\n', energy_at) + 1); }
   ASSERT_EQ(slurp(log).find("energy since start"), std::string::npos);
-  const std::string index = slurp(run() / "trajectory.h5");
+  // (an old time: a rewrite within the same second would leave the bytes alike, HDF5's object
+  // times having a resolution of one second)
+  const auto index_time = fs::file_time_type::clock::now() - std::chrono::hours(24);
+  fs::last_write_time(run() / "trajectory.h5", index_time);
   Result r = run_sim({"resume", run().string()}, work(), capture());
   ASSERT_TRUE(r.exited);
   EXPECT_EQ(r.status, 0);
@@ -480,7 +495,8 @@ TEST_F(CliResumeTest, FinishedRunIsReportedAndExtended) {
   EXPECT_NE(resumed.find(energy), std::string::npos) << resumed;
   EXPECT_NE(resumed.find(summary), std::string::npos) << resumed;
   // Its archive is left as the run wrote it: /h5md/creator names the code that computed it.
-  EXPECT_TRUE(slurp(run() / "trajectory.h5") == index) << "a resume of a finished run rewrote trajectory.h5";
+  EXPECT_TRUE(fs::last_write_time(run() / "trajectory.h5") == index_time)
+      << "a resume of a finished run rewrote trajectory.h5";
   // A shorter production would leave run.ini naming less than was done: refused, changing nothing.
   expect_rejected({"resume", run().string(), "--production-strain", "0.005"}, {"steps of production", "not cut below what is done"});
   r = run_sim({"resume", run().string(), "--production-strain", "0.02"}, work(), capture());
