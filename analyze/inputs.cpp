@@ -62,6 +62,12 @@ RunRecord load_run(const fs::path& path, const LoadOptions& o) {
     r.seed = p.seed;
     r.parameter_hash = parameter_hash(p);
     r.code_version = reader.creator_version();
+    if (fs::exists(dir / run_dir::kStatus)) {
+      const nlohmann::json status = run_dir::read_status(dir);
+      if (status.contains("finished") && status["finished"] == false)
+        r.unfinished = fmt::format("stage {}, {} samples so far; sim resume {} continues it",
+                                   status.value("stage", std::string("unknown")), series.samples(), dir.string());
+    }
     if (o.correlate && reader.frames() >= 3) {
       AutocorrOptions ao = o.autocorr;
       const AutocorrResult c = autocorrelate_run(path, ao);
@@ -209,7 +215,14 @@ std::vector<RunRecord> load_inputs(const std::vector<std::string>& inputs, const
     }
   }
   std::vector<std::string> repeated = drop_repeated_runs(out, origins);
-  if (notes) notes->insert(notes->end(), repeated.begin(), repeated.end());
+  if (notes) {
+    notes->insert(notes->end(), repeated.begin(), repeated.end());
+    for (const RunRecord& r : out)
+      if (!r.unfinished.empty())
+        notes->push_back(fmt::format("'{}' is not finished ({}): its values are of the samples so far, and the "
+                                     "filter rejects it",
+                                     r.source, r.unfinished));
+  }
   return out;
 }
 

@@ -30,7 +30,8 @@ RunRecord load_run(const std::filesystem::path& path, const LoadOptions& o);
 std::vector<RunRecord> load_summary_file(const std::filesystem::path& path);
 
 // All inputs in order; a summary file contributes all of its rows. The same run given more than
-// once is kept once (drop_repeated_runs), with a note for each other in `notes` if given.
+// once is kept once (drop_repeated_runs), with a note for each other in `notes` if given, and one
+// for each run that is not finished (RunRecord::unfinished).
 std::vector<RunRecord> load_inputs(const std::vector<std::string>& inputs, const LoadOptions& o,
                                    std::vector<std::string>* notes = nullptr);
 

@@ -45,11 +45,13 @@ struct Parsed {
 };
 
 Parsed parse(const std::string& command, const std::vector<std::string>& args, po::options_description& desc) {
-  desc.add_options()("help,h", "show this help")("inputs", po::value<std::vector<std::string>>(), "runs");
+  desc.add_options()("help,h", "show this help");
+  po::options_description all;  // (the runs: positional, not listed in the help)
+  all.add(desc).add_options()("inputs", po::value<std::vector<std::string>>(), "runs");
   po::positional_options_description pos;
   pos.add("inputs", -1);
   Parsed p;
-  po::store(po::command_line_parser(args).options(desc).positional(pos).run(), p.vm);
+  po::store(po::command_line_parser(args).options(all).positional(pos).run(), p.vm);
   po::notify(p.vm);
   if (p.vm.count("inputs")) p.inputs = p.vm["inputs"].as<std::vector<std::string>>();
   (void)command;
@@ -58,24 +60,25 @@ Parsed parse(const std::string& command, const std::vector<std::string>& args, p
 
 void add_fit_options(po::options_description& d) {
   d.add_options()("nu", po::value<std::string>()->default_value("1.1"), "nu of the fit: a number, or 'free'")(
-      "max-strain", po::value<double>()->default_value(0.01), "fit C~ on 0 < eps <= this")(
+      "max-strain", po::value<double>()->default_value(0.01, "0.01"), "fit C~ on 0 < eps <= this")(
       "max-lag", po::value<long>()->default_value(-1), "largest lag in frames (-1: half the series)");
 }
 
 void add_filter_options(po::options_description& d) {
-  d.add_options()("shear-band-threshold", po::value<double>()->default_value(kShearBandThreshold),
+  d.add_options()("shear-band-threshold", po::value<double>()->default_value(kShearBandThreshold, fmt::format("{}", kShearBandThreshold)),
                   "reject shear-band score s above this")(
-      "resonance-threshold", po::value<double>()->default_value(kWallResonanceThreshold),
+      "resonance-threshold", po::value<double>()->default_value(kWallResonanceThreshold, fmt::format("{}", kWallResonanceThreshold)),
       "reject wall-resonance score RMS(O) I above this")(
       "max-drift", po::value<double>(), "also reject runs whose stationarity score exceeds this")(
       "include-rejected", "let runs that fail the filter enter exponents and tables");
 }
 
 void add_exponent_options(po::options_description& d) {
-  d.add_options()("i-min", po::value<double>()->default_value(0.0), "smallest I for b, c, d")(
-      "i-max", po::value<double>()->default_value(1e300), "largest I for b, c, d")(
-      "alpha-i-min", po::value<double>()->default_value(std::pow(10.0, -2.5)), "smallest I for alpha_mu")(
-      "rolling-mu-p", po::value<double>()->default_value(1.0),
+  d.add_options()("i-min", po::value<double>()->default_value(0.0, "0"), "smallest I for b, c, d")(
+      "i-max", po::value<double>()->default_value(1e300, "1e300: none"), "largest I for b, c, d")(
+      "alpha-i-min", po::value<double>()->default_value(std::pow(10.0, -2.5), "10^-2.5 = 0.0031623"),
+      "smallest I for alpha_mu (a plain number)")(
+      "rolling-mu-p", po::value<double>()->default_value(1.0, "1"),
       "runs with D_slid < D_coll at mu_p >= this are 'rolling', below it 'frictionless'");
 }
 
@@ -181,6 +184,7 @@ int run(const std::string& command, const std::vector<std::string>& args) {
     return kExitOk;
   }
   if (p.inputs.empty()) throw InputError("no RUN given");
+  if (!out_dir && vm.count("out")) check_output_file(vm["out"].as<std::string>());  // (before the work)
 
   if (command == "autocorr") {
     if (p.inputs.size() != 1) throw InputError("autocorr takes exactly one RUN");

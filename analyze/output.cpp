@@ -10,10 +10,15 @@ namespace granflow::analyze {
 
 namespace fs = std::filesystem;
 
-void write_output_file(const fs::path& file, const std::string& content) {
+void check_output_file(const fs::path& file) {
   const fs::path parent = file.has_parent_path() ? file.parent_path() : fs::path(".");
   std::error_code ec;
   if (!fs::is_directory(parent, ec)) throw InputError(fmt::format("'{}': folder '{}' does not exist", file.string(), parent.string()));
+  if (fs::is_directory(file, ec)) throw InputError(fmt::format("'{}' is a folder: --out names the file to write", file.string()));
+}
+
+void write_output_file(const fs::path& file, const std::string& content) {
+  check_output_file(file);
   run_dir::write_atomically(file, content);
 }
 

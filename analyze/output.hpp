@@ -7,7 +7,10 @@
 
 namespace granflow::analyze {
 
-// Atomic replace of `file` by `content` (common/run_directory's write_atomically).
+// InputError unless `file` can be written: its folder exists, and it is not a folder itself.
+void check_output_file(const std::filesystem::path& file);
+
+// Atomic replace of `file` by `content` (common/run_directory's write_atomically), checked first.
 void write_output_file(const std::filesystem::path& file, const std::string& content);
 
 // A folder under construction: files go into path(); commit() renames it to the target, which

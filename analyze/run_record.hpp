@@ -33,6 +33,9 @@ struct RunRecord {
   std::optional<DecorrelationFit> fit;          // the per-run fit (one eps_v)
   std::uint64_t seed = 0;
   std::string parameter_hash, code_version;
+  // Why the run is not finished (its status.json: stage, samples so far); empty if it is, or if
+  // that is not known (a summary row without it). The filter rejects an unfinished run.
+  std::string unfinished;
 
   double value(const std::string& field) const;  // a summary field by name (NaN when unknown)
   double error(const std::string& field) const;  // its standard error (NaN when unknown)

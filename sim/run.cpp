@@ -12,6 +12,9 @@
 #include <chrono>
 #include <cmath>
 #include <csignal>
+#include <cerrno>
+#include <thread>
+#include <cstring>
 #include <fstream>
 #include <iostream>
 #include <memory>
@@ -272,8 +275,15 @@ class RunLock {
   explicit RunLock(const fs::path& dir) {
     const fs::path file = dir / ".lock";
     fd_ = ::open(file.c_str(), O_RDWR | O_CREAT, 0644);
-    if (fd_ < 0) throw IoError(fmt::format("cannot open '{}'", file.string()));
-    if (::flock(fd_, LOCK_EX | LOCK_NB) != 0) {
+    if (fd_ < 0) throw IoError(fmt::format("cannot open '{}': {}", file.string(), std::strerror(errno)));
+    // A second or so of tries: `sim status` takes the lock shared for a moment to see whether a
+    // process holds it, and must not make a resume that starts then fail.
+    bool locked = false;
+    for (int attempt = 0; attempt < 20 && !locked; ++attempt) {
+      locked = ::flock(fd_, LOCK_EX | LOCK_NB) == 0;
+      if (!locked) std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    }
+    if (!locked) {
       ::close(fd_);
       throw InputError(fmt::format("'{}' is in use by another sim process (see its status.json); wait for it to stop",
                                    dir.string()));
@@ -483,10 +493,42 @@ int execute_resume(const fs::path& dir, const ResumeOptions& o) {
   return drive(sim, store, dir, p, log);
 }
 
+namespace {
+// Whether a sim process holds the run's lock (RunLock) now: a shared lock is refused while it
+// does. Opens nothing for writing, and creates no file (no lock file: no process ever ran it).
+bool run_in_progress(const fs::path& dir) {
+  const int fd = ::open((dir / ".lock").c_str(), O_RDONLY);
+  if (fd < 0) return false;
+  const bool held = ::flock(fd, LOCK_SH | LOCK_NB) != 0 && errno == EWOULDBLOCK;
+  ::close(fd);  // (releases the shared lock, if taken)
+  return held;
+}
+}  // namespace
+
 int print_status(const fs::path& dir, bool json) {
   if (campaign::is_campaign_dir(dir)) return campaign::print_campaign_status(dir, json);
   const Parameters p = run_dir::read_parameters(dir);
+  const bool running = run_in_progress(dir);
+  if (!fs::exists(dir / run_dir::kStatus) && fs::is_directory(dir / "checkpoints")) {
+    // A run in its preparation (or stopped there): status.json comes with the first checkpoint.
+    const nlohmann::json j = {{"stage", "preparation"}, {"finished", false}, {"running", running},
+                              {"strain", 0.0},          {"step", 0},         {"last_checkpoint", nullptr},
+                              {"steps_per_second", nullptr}};
+    if (json) {
+      std::cout << j.dump(2) << "\n";
+    } else {
+      for (auto it = j.begin(); it != j.end(); ++it) std::cout << fmt::format("{:<26} {}\n", it.key(), it.value().dump());
+      if (!running)
+        std::cout << fmt::format("not running, stopped before its first checkpoint: sim resume {} starts it\n",
+                                 dir.string());
+    }
+    return kExitOk;
+  }
   nlohmann::json j = run_dir::read_status(dir);
+  // status.json is the last a process wrote: whether that process still runs, only the lock says.
+  j["running"] = running;
+  const bool finished = j.contains("finished") && j["finished"] == true;
+  if (!running && !finished) j["eta_seconds"] = nullptr;  // (the ETA of a process that is gone)
   if (fs::exists(dir / kTrajectoryFile)) {
     ObservableSeries series;
     try {
@@ -510,6 +552,9 @@ int print_status(const fs::path& dir, bool json) {
     std::cout << j.dump(2) << "\n";
   } else {
     for (auto it = j.begin(); it != j.end(); ++it) std::cout << fmt::format("{:<26} {}\n", it.key(), it.value().dump());
+    if (!running && !finished)
+      std::cout << fmt::format("not running (no sim process holds {}): continue with: sim resume {}\n",
+                               (dir / ".lock").string(), dir.string());
   }
   return kExitOk;
 }

@@ -259,3 +259,38 @@ TEST_F(AnalyzeCli, ARunGivenAgainIsCountedOnce) {
   ASSERT_EQ(r.status, 0) << r.err;
   EXPECT_EQ(r.err, "");
 }
+
+// A run that is not finished (its status.json says so) is named on stderr and rejected by the
+// filter, from its directory and from a summary file written from it; a finished one is kept.
+TEST_F(AnalyzeCli, AnUnfinishedRunIsNamedAndRejected) {
+  const std::vector<std::string> runs = three_synthetic_runs(dir_);
+  const std::string all = runs[0] + " " + runs[1] + " " + runs[2];
+  Result r = run("filter " + all);
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_EQ(r.out.find("unfinished"), std::string::npos) << r.out;
+  { std::ofstream(fs::path(runs[1]) / "status.json") << R"({"finished": false, "stage": "production"})"; }
+  r = run("filter " + all);
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_NE(r.out.find("reject  " + runs[1]), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("unfinished: stage production"), std::string::npos) << r.out;
+  EXPECT_NE(r.err.find("warning: '" + runs[1] + "' is not finished (stage production"), std::string::npos) << r.err;
+  r = run("summary " + all + " --json --out " + (dir_ / "s.json").string());
+  ASSERT_EQ(r.status, 0) << r.err;
+  r = run("filter " + (dir_ / "s.json").string());
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_NE(r.out.find("unfinished: stage production"), std::string::npos) << r.out;
+  EXPECT_EQ(r.out.find("reject  " + runs[0]), std::string::npos) << r.out;
+}
+
+// --out FILE naming a folder: bad input (exit 2) named before any run is read, not a failed rename
+// after the work (exit 1).
+TEST_F(AnalyzeCli, AnOutFileThatIsAFolderIsRefused) {
+  const std::vector<std::string> runs = three_synthetic_runs(dir_);
+  fs::create_directory(dir_ / "folder");
+  for (const std::string c : {"summary", "fit", "filter", "exponents", "table", "phase"}) {
+    const Result r = run(c + " " + runs[0] + " --out " + (dir_ / "folder").string());
+    EXPECT_EQ(r.status, 2) << c << ": " << r.err;
+    EXPECT_NE(r.err.find("is a folder: --out names the file to write"), std::string::npos) << c << ": " << r.err;
+    EXPECT_TRUE(fs::is_empty(dir_ / "folder")) << c;
+  }
+}

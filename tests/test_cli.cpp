@@ -322,10 +322,21 @@ TEST_F(CliTest, StatusOfEmptyDirectoryIsRejected) {
   expect_rejected({"status", "empty"}, {"not a run directory"});
 }
 
-TEST_F(CliTest, StatusWithoutStatusJsonIsRejected) {
+TEST_F(CliTest, StatusWithoutStatusJsonIsRejectedUnlessInPreparation) {
   fs::create_directory(work() / "run");
   write_text(work() / "run" / "run.ini", to_ini(Parameters{}));
   expect_rejected({"status", "run"}, {"not a run directory", "status.json"});
+  // With its checkpoints folder, as sim run makes it before it prepares the grains: a run in its
+  // preparation (or killed there), which status describes.
+  fs::create_directory(work() / "run" / "checkpoints");
+  const Result r = run_sim({"status", "run", "--json"}, work(), capture());
+  ASSERT_TRUE(r.exited);
+  EXPECT_EQ(r.status, 0) << r.err;
+  EXPECT_NE(r.out.find("\"stage\": \"preparation\""), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("\"finished\": false"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("\"running\": false"), std::string::npos) << r.out;
+  const Result text = run_sim({"status", "run"}, work(), capture());
+  EXPECT_NE(text.out.find("sim resume run starts it"), std::string::npos) << text.out;
 }
 
 TEST_F(CliTest, StatusWithMalformedFilesIsRejected) {
@@ -433,6 +444,35 @@ TEST_F(CliResumeTest, StatusOfADamagedArchiveExits2NamingTheFile) {
   const fs::path index = run() / "trajectory.h5";
   fs::resize_file(index, 2000);
   expect_rejected({"status", run().string()}, {"trajectory.h5"});
+}
+
+// sim status says whether a process runs the run now (it holds DIR/.lock), and for an unfinished
+// run that none runs (killed, preempted), how to go on, with no stale ETA.
+TEST_F(CliResumeTest, StatusSaysWhetherAProcessRunsIt) {
+  make_run();
+  Result r = run_sim({"status", run().string(), "--json"}, work(), capture());
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_NE(r.out.find("\"running\": false"), std::string::npos) << r.out;
+  const int fd = ::open((run() / ".lock").c_str(), O_RDWR | O_CREAT, 0644);
+  ASSERT_GE(fd, 0);
+  ASSERT_EQ(::flock(fd, LOCK_EX | LOCK_NB), 0);
+  r = run_sim({"status", run().string(), "--json"}, work(), capture());
+  EXPECT_NE(r.out.find("\"running\": true"), std::string::npos) << r.out;
+  ::close(fd);
+  // As a kill in production leaves it: status.json says unfinished, with an ETA.
+  std::string status = slurp(run() / "status.json");
+  for (const auto& [from, to] : {std::pair<std::string, std::string>{"\"finished\": true", "\"finished\": false"},
+                                 {"\"eta_seconds\": 0.0", "\"eta_seconds\": 12.5"}}) {
+    const auto at = status.find(from);
+    ASSERT_NE(at, std::string::npos) << status;
+    status.replace(at, from.size(), to);
+  }
+  write_text(run() / "status.json", status);
+  r = run_sim({"status", run().string()}, work(), capture());
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_NE(r.out.find("not running (no sim process holds"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("continue with: sim resume " + run().string()), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("eta_seconds                null"), std::string::npos) << r.out;
 }
 
 TEST_F(CliResumeTest, BadProductionStrainIsRejected) {
