@@ -62,11 +62,14 @@ RunRecord load_run(const fs::path& path, const LoadOptions& o) {
     r.seed = p.seed;
     r.parameter_hash = parameter_hash(p);
     r.code_version = reader.creator_version();
-    if (fs::exists(dir / run_dir::kStatus)) {
-      const nlohmann::json status = run_dir::read_status(dir);
-      if (status.contains("finished") && status["finished"] == false)
-        r.unfinished = fmt::format("stage {}, {} samples so far; sim resume {} continues it",
-                                   status.value("stage", std::string("unknown")), series.samples(), dir.string());
+    try {  // (a status.json that cannot be read leaves it unknown: the archive is what is analysed)
+      if (fs::exists(dir / run_dir::kStatus)) {
+        const nlohmann::json status = run_dir::read_status(dir);
+        if (status.contains("finished") && status["finished"] == false)
+          r.unfinished = fmt::format("stage {}, {} samples so far; still running, or stopped: sim resume {} continues it",
+                                     status.value("stage", std::string("unknown")), series.samples(), dir.string());
+      }
+    } catch (const std::exception&) {
     }
     if (o.correlate && reader.frames() >= 3) {
       AutocorrOptions ao = o.autocorr;
@@ -165,7 +168,23 @@ std::vector<std::string> drop_repeated_runs(std::vector<RunRecord>& runs, const 
            x.mu_p == y.mu_p && x.inertial_number_target == y.inertial_number_target && x.delta == y.delta &&
            x.restitution == y.restitution && x.grains == y.grains && x.samples == y.samples && same_bits(x.mu, y.mu);
   };
-  const auto rank = [](const RunRecord& r) { return r.correlation ? 2 : r.fit ? 1 : 0; };  // (what a table can use)
+  // The same run directory too: a summary row written before the run was extended has other values.
+  const auto run_dir_of = [](const std::string& source) {
+    std::error_code ec;
+    const fs::path p(source);
+    const fs::path dir = fs::is_directory(p, ec) ? p : p.parent_path();
+    const fs::path canonical = fs::canonical(dir, ec);
+    return ec || !fs::exists(canonical / run_dir::kParameters, ec) ? std::string() : canonical.string();
+  };
+  const auto one_run = [&](const RunRecord& a, const RunRecord& b) {
+    if (repeats(a, b)) return true;
+    const std::string da = run_dir_of(a.source);
+    return !da.empty() && da == run_dir_of(b.source);
+  };
+  // The longest series, then what a table can use.
+  const auto rank = [](const RunRecord& r) {
+    return std::make_pair(r.summary.samples, r.correlation ? 2 : r.fit ? 1 : 0);
+  };
   std::vector<std::string> notes;
   std::vector<RunRecord> kept;
   std::vector<std::string> kept_origin;
@@ -173,7 +192,7 @@ std::vector<std::string> drop_repeated_runs(std::vector<RunRecord>& runs, const 
     RunRecord& r = runs[k];
     const std::string origin = k < origins.size() ? origins[k] : fmt::format("'{}'", r.source);
     std::size_t at = 0;
-    while (at < kept.size() && !repeats(kept[at], r)) ++at;
+    while (at < kept.size() && !one_run(kept[at], r)) ++at;
     if (at == kept.size()) {
       kept.push_back(std::move(r));
       kept_origin.push_back(origin);

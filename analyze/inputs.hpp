@@ -36,12 +36,14 @@ std::vector<RunRecord> load_inputs(const std::vector<std::string>& inputs, const
                                    std::vector<std::string>* notes = nullptr);
 
 // One run given again: its directory and its trajectory.h5, a copy of it, or a summary file beside
-// its runs. Such records have the same parameter hash, seed, mu_p, I target, Delta, e and grains,
-// and the same samples and mu, bit for bit. (Counted twice, a run would be two independent points
-// of a fit and shrink its error bars. Equal values, not only equal parameters: a run resumed with
-// a new mu-p has the hash of a fresh run at that mu-p.) Keeps one of each, in the place of the
-// first: the one with a correlation curve, else a fit, else the first. `origins` (one per record,
-// quoted, or empty: their sources) name them in the notes returned, one for each record dropped.
+// its runs. Such records come from one run directory (a summary row names the one it was made
+// from), or have the same parameter hash, seed, mu_p, I target, Delta, e and grains, and the same
+// samples and mu, bit for bit. (Counted twice, a run would be two independent points of a fit and
+// shrink its error bars. Equal values, not only equal parameters: a run resumed with a new mu-p
+// has the hash of a fresh run at that mu-p.) Keeps one of each, in the place of the first: the one
+// with the most samples (a row written before the run was extended has fewer), then one with a
+// correlation curve, else a fit, else the first. `origins` (one per record, quoted, or empty:
+// their sources) name them in the notes returned, one for each record dropped.
 std::vector<std::string> drop_repeated_runs(std::vector<RunRecord>& runs, const std::vector<std::string>& origins = {});
 
 // Fills the block-averaged errors, drifts and stationarity score of a record from its series.

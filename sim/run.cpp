@@ -281,7 +281,13 @@ class RunLock {
     bool locked = false;
     for (int attempt = 0; attempt < 20 && !locked; ++attempt) {
       locked = ::flock(fd_, LOCK_EX | LOCK_NB) == 0;
-      if (!locked) std::this_thread::sleep_for(std::chrono::milliseconds(50));
+      if (locked) break;
+      if (errno != EWOULDBLOCK) {  // (no lock to be had here: say why, not "in use")
+        const int error = errno;
+        ::close(fd_);
+        throw IoError(fmt::format("cannot lock '{}': {}", file.string(), std::strerror(error)));
+      }
+      std::this_thread::sleep_for(std::chrono::milliseconds(50));
     }
     if (!locked) {
       ::close(fd_);
@@ -460,7 +466,7 @@ int execute_resume(const fs::path& dir, const ResumeOptions& o) {
         const TrajectoryReader reader(dir);
         return reader.frames() == store.sealed_frames() &&
                static_cast<std::int64_t>(reader.observables().samples()) == store.sealed_samples();
-      } catch (const IoError&) {
+      } catch (const std::exception&) {  // (damaged in any way: written again)
         return false;
       }
     };
@@ -494,23 +500,37 @@ int execute_resume(const fs::path& dir, const ResumeOptions& o) {
 }
 
 namespace {
-// Whether a sim process holds the run's lock (RunLock) now: a shared lock is refused while it
-// does. Opens nothing for writing, and creates no file (no lock file: no process ever ran it).
-bool run_in_progress(const fs::path& dir) {
-  const int fd = ::open((dir / ".lock").c_str(), O_RDONLY);
-  if (fd < 0) return false;
-  const bool held = ::flock(fd, LOCK_SH | LOCK_NB) != 0 && errno == EWOULDBLOCK;
-  ::close(fd);  // (releases the shared lock, if taken)
-  return held;
+// Whether a sim process runs the run now: true if one holds its lock (RunLock; a shared lock is
+// refused while it does), false if none does and status.json, which a running process rewrites
+// every 10 s, is older than a minute. Otherwise unknown (null): on a file system where locks are
+// local to a node (Lustre's localflock, some GPFS set-ups) or refused, a process on another node
+// holds none that this one sees, and only the file's age tells (as sim campaign judges it). Opens
+// nothing for writing, and creates no file (no lock file: no process ever ran it here).
+nlohmann::json run_in_progress(const fs::path& dir) {
+  bool lock_free = true;  // (no lock file: none taken here)
+  if (const int fd = ::open((dir / ".lock").c_str(), O_RDONLY); fd >= 0) {
+    const int locked = ::flock(fd, LOCK_SH | LOCK_NB);
+    const int error = errno;
+    ::close(fd);  // (releases the shared lock, if taken)
+    if (locked != 0 && error == EWOULDBLOCK) return true;
+    lock_free = locked == 0;
+  }
+  std::error_code ec;
+  const auto written = fs::last_write_time(dir / run_dir::kStatus, ec);
+  const bool stale = ec || fs::file_time_type::clock::now() - written > std::chrono::seconds(60);
+  if (lock_free && stale) return false;
+  return nullptr;
 }
 }  // namespace
 
 int print_status(const fs::path& dir, bool json) {
   if (campaign::is_campaign_dir(dir)) return campaign::print_campaign_status(dir, json);
   const Parameters p = run_dir::read_parameters(dir);
-  const bool running = run_in_progress(dir);
+  const nlohmann::json running = run_in_progress(dir);
   if (!fs::exists(dir / run_dir::kStatus) && fs::is_directory(dir / "checkpoints")) {
-    // A run in its preparation (or stopped there): status.json comes with the first checkpoint.
+    // A run in its preparation (or stopped there): status.json comes after the first checkpoint.
+    const bool checkpointed = fs::exists(dir / "checkpoints" / "checkpoint.h5") ||
+                              fs::exists(dir / "checkpoints" / "checkpoint.prev.h5");
     const nlohmann::json j = {{"stage", "preparation"}, {"finished", false}, {"running", running},
                               {"strain", 0.0},          {"step", 0},         {"last_checkpoint", nullptr},
                               {"steps_per_second", nullptr}};
@@ -518,17 +538,17 @@ int print_status(const fs::path& dir, bool json) {
       std::cout << j.dump(2) << "\n";
     } else {
       for (auto it = j.begin(); it != j.end(); ++it) std::cout << fmt::format("{:<26} {}\n", it.key(), it.value().dump());
-      if (!running)
-        std::cout << fmt::format("not running, stopped before its first checkpoint: sim resume {} starts it\n",
-                                 dir.string());
+      if (running == false)
+        std::cout << fmt::format("not running, stopped {} its first checkpoint: sim resume {} {} it\n",
+                                 checkpointed ? "after" : "before", dir.string(), checkpointed ? "continues" : "starts");
     }
     return kExitOk;
   }
   nlohmann::json j = run_dir::read_status(dir);
-  // status.json is the last a process wrote: whether that process still runs, only the lock says.
+  // status.json is the last a process wrote: whether that process still runs, the lock says.
   j["running"] = running;
   const bool finished = j.contains("finished") && j["finished"] == true;
-  if (!running && !finished) j["eta_seconds"] = nullptr;  // (the ETA of a process that is gone)
+  if (running == false && !finished) j["eta_seconds"] = nullptr;  // (the ETA of a process that is gone)
   if (fs::exists(dir / kTrajectoryFile)) {
     ObservableSeries series;
     try {
@@ -552,9 +572,13 @@ int print_status(const fs::path& dir, bool json) {
     std::cout << j.dump(2) << "\n";
   } else {
     for (auto it = j.begin(); it != j.end(); ++it) std::cout << fmt::format("{:<26} {}\n", it.key(), it.value().dump());
-    if (!running && !finished)
+    if (running == false && !finished)
       std::cout << fmt::format("not running (no sim process holds {}): continue with: sim resume {}\n",
                                (dir / ".lock").string(), dir.string());
+    else if (running.is_null() && !finished)
+      std::cout << fmt::format("running unknown: no process here holds {}, but status.json is under a minute old "
+                               "(a process on another node, or one just stopped)\n",
+                               (dir / ".lock").string());
   }
   return kExitOk;
 }

@@ -9,6 +9,8 @@
 #include <fstream>
 #include <sstream>
 
+#include <nlohmann/json.hpp>
+
 #include "analyze_fixtures.hpp"
 #include "h5.hpp"
 
@@ -235,6 +237,22 @@ TEST_F(AnalyzeCli, ARunGivenAgainIsCountedOnce) {
                        "')"),
             std::string::npos)
       << r.err;
+  // A row written before its run was extended: other samples and values, the same run directory.
+  // The run, with more samples, is kept.
+  {
+    nlohmann::json rows = nlohmann::json::parse(slurp(dir_ / "s.json"));
+    nlohmann::json& list = rows.is_array() ? rows : rows["runs"];
+    ASSERT_TRUE(list.is_array() && list.size() == 3) << rows.dump();
+    for (nlohmann::json& row : list) {
+      row["samples"] = row["samples"].get<double>() - 1;
+      row["mu"] = row["mu"].get<double>() * 1.01;
+    }
+    std::ofstream(dir_ / "older.json") << rows.dump();
+  }
+  r = run("exponents " + (dir_ / "older.json").string() + " " + all + " --json");
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_EQ(r.out, once.out);
+  EXPECT_NE(r.err.find("counted once, as '" + runs[0] + "'"), std::string::npos) << r.err;
   // A CSV row carries no correlation curve: its run, given after it, takes its place, so Table II
   // (the collapse fits of the curves) is the one of the runs alone.
   r = run("summary " + all + " --csv --out " + (dir_ / "s.csv").string());

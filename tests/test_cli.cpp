@@ -450,7 +450,16 @@ TEST_F(CliResumeTest, StatusOfADamagedArchiveExits2NamingTheFile) {
 // run that none runs (killed, preempted), how to go on, with no stale ETA.
 TEST_F(CliResumeTest, StatusSaysWhetherAProcessRunsIt) {
   make_run();
+  // Just written, with no lock held here: a process on another node (whose locks this node may not
+  // see) could be writing it, so "running" is unknown.
   Result r = run_sim({"status", run().string(), "--json"}, work(), capture());
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_NE(r.out.find("\"running\": null"), std::string::npos) << r.out;
+  const auto age = [&] {  // (older than the minute in which a running process rewrites it)
+    fs::last_write_time(run() / "status.json", fs::file_time_type::clock::now() - std::chrono::hours(1));
+  };
+  age();
+  r = run_sim({"status", run().string(), "--json"}, work(), capture());
   ASSERT_EQ(r.status, 0) << r.err;
   EXPECT_NE(r.out.find("\"running\": false"), std::string::npos) << r.out;
   const int fd = ::open((run() / ".lock").c_str(), O_RDWR | O_CREAT, 0644);
@@ -468,6 +477,10 @@ TEST_F(CliResumeTest, StatusSaysWhetherAProcessRunsIt) {
     status.replace(at, from.size(), to);
   }
   write_text(run() / "status.json", status);
+  r = run_sim({"status", run().string()}, work(), capture());
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_NE(r.out.find("running unknown: no process here holds"), std::string::npos) << r.out;
+  age();
   r = run_sim({"status", run().string()}, work(), capture());
   ASSERT_EQ(r.status, 0) << r.err;
   EXPECT_NE(r.out.find("not running (no sim process holds"), std::string::npos) << r.out;
@@ -539,12 +552,40 @@ TEST_F(CliResumeTest, FinishedRunIsReportedAndExtended) {
       << "a resume of a finished run rewrote trajectory.h5";
   // A shorter production would leave run.ini naming less than was done: refused, changing nothing.
   expect_rejected({"resume", run().string(), "--production-strain", "0.005"}, {"steps of production", "not cut below what is done"});
+  {  // the same from run.ini (production-strain is not in the hash: no flag would be asked for)
+    const std::string ini = slurp(run() / "run.ini");
+    std::string shorter = ini;
+    const auto at = shorter.find("production-strain = 0.01");
+    ASSERT_NE(at, std::string::npos) << ini;
+    shorter.replace(at, 24, "production-strain = 0.005");
+    write_text(run() / "run.ini", shorter);
+    expect_rejected({"resume", run().string()}, {"a production strain of 0.005 (run.ini) is less"});
+    write_text(run() / "run.ini", ini);
+  }
+  const std::string index_before_extension = slurp(run() / "trajectory.h5");
   r = run_sim({"resume", run().string(), "--production-strain", "0.02"}, work(), capture());
   ASSERT_TRUE(r.exited);
   EXPECT_EQ(r.status, 0) << r.err;
   EXPECT_NE(slurp(run() / "run.ini").find("production-strain = 0.02"), std::string::npos);
   r = run_sim({"status", run().string(), "--json"}, work(), capture());
   EXPECT_NE(r.out.find("\"finished\": true"), std::string::npos) << r.out;
+  // An index that lacks the last sealed segment (as a kill between the last checkpoint and the
+  // index's replacement leaves it: the one before): a resume that finds the run finished writes
+  // it again.
+  const auto samples_in = [&](const std::string& json) {
+    const auto at = json.find("\"samples\": ");
+    return at == std::string::npos ? std::string() : json.substr(at, json.find_first_of(",\n", at) - at);
+  };
+  const std::string samples = samples_in(r.out);
+  ASSERT_FALSE(samples.empty()) << r.out;
+  write_text(run() / "trajectory.h5", index_before_extension);
+  r = run_sim({"status", run().string(), "--json"}, work(), capture());
+  ASSERT_NE(samples_in(r.out), samples) << "the old index should map fewer samples: " << r.out;
+  r = run_sim({"resume", run().string()}, work(), capture());
+  ASSERT_TRUE(r.exited);
+  EXPECT_EQ(r.status, 0) << r.err;
+  r = run_sim({"status", run().string(), "--json"}, work(), capture());
+  EXPECT_EQ(samples_in(r.out), samples) << r.out;
 }
 
 // Checkpoints due by the wall clock are found inside runs of plain steps on two threads and written

@@ -233,8 +233,8 @@ threads_used+="$threads "
 [[ $(status_field "$INT" finished) == true ]] || fail "the interrupted run is not finished after the final resume"
 echo "kill_resume: final resume --threads $threads: finished at step $(status_field "$INT" step)"
 
-# A kill while the run is already finished (resume rewrites the trajectory index before it sees
-# that there is nothing left to do) must leave it intact.
+# A kill while the run is already finished (resume rewrites run.ini, and the trajectory index if it
+# lacks a sealed segment, before it sees that there is nothing left to do) must leave it intact.
 for k in 1 2; do
   launch resume 1
   rand_between 0 150
