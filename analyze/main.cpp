@@ -118,6 +118,10 @@ FilterOptions filter_options(const po::variables_map& vm) {
   f.shear_band_threshold = vm["shear-band-threshold"].as<double>();
   f.resonance_threshold = vm["resonance-threshold"].as<double>();
   if (vm.count("max-drift")) f.max_drift = vm["max-drift"].as<double>();
+  // Scores are >= 0: a negative threshold would reject every run, and NaN would keep every one.
+  for (const auto& [name, value] : {std::pair<const char*, double>{"shear-band-threshold", f.shear_band_threshold},
+                                    {"resonance-threshold", f.resonance_threshold}, {"max-drift", f.max_drift}})
+    if (!(value >= 0)) throw InputError(fmt::format("--{} {}: a threshold must be a number >= 0", name, value));
   return f;
 }
 
@@ -210,8 +214,9 @@ int run(const std::string& command, const std::vector<std::string>& args) {
     return kExitOk;
   }
   if (command == "filter") {
+    const FilterOptions fo = filter_options(vm);  // (checked before the work)
     const auto runs = load_runs(command, p.inputs, load_options(vm, false));
-    emit(vm, render_filter(runs, filter_options(vm), vm.count("json") > 0));
+    emit(vm, render_filter(runs, fo, vm.count("json") > 0));
     return kExitOk;
   }
 
@@ -272,7 +277,7 @@ int run(const std::string& command, const std::vector<std::string>& args) {
 
 int main(int argc, char** argv) {
   if (argc < 2 || std::string(argv[1]) == "--help" || std::string(argv[1]) == "-h") {
-    std::cout << kUsage;
+    (argc < 2 ? std::cerr : std::cout) << kUsage;  // (bad usage: nothing on stdout, as sim does)
     return argc < 2 ? kExitBadInput : kExitOk;
   }
   const std::string command = argv[1];

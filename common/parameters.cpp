@@ -101,10 +101,15 @@ void validate(const Parameters& p) {
   require(p.compress_trajectory == 0 || p.compress_trajectory == 1, "compress-trajectory", p.compress_trajectory);
   // The sampling intervals must each span at least one time step.
   const double strain_per_step = p.shear_rate() * p.time_step();
+  // (The defaults fall below it at large I and Delta: the message says what to set.)
   require(p.sample_strain >= strain_per_step, "sample-strain", p.sample_strain,
-          fmt::format("[{}, production-strain] (at least one time step)", exact_decimal(strain_per_step)));
+          fmt::format("[{0}, production-strain] (at least one time step; at this inertial-number and delta, "
+                      "set --sample-strain {0} or more)",
+                      exact_decimal(strain_per_step)));
   require(p.resolved_frame_strain() >= strain_per_step, "frame-strain", p.resolved_frame_strain(),
-          fmt::format("[{}, production-strain] (at least one time step)", exact_decimal(strain_per_step)));
+          fmt::format("[{0}, production-strain] (at least one time step; at this inertial-number and delta, "
+                      "set --frame-strain {0} or more)",
+                      exact_decimal(strain_per_step)));
   // Step counters are 64-bit integers and strains are step counts times a double: keep the
   // run's length where both are exact.
   const double sheared_steps = (p.resolved_pre_strain() + p.production_strain) / strain_per_step;

@@ -8,6 +8,7 @@
 #include <charconv>
 #include <filesystem>
 #include <iostream>
+#include <set>
 #include <string>
 #include <vector>
 
@@ -65,10 +66,24 @@ int cmd_run(const std::vector<std::string>& args) {
     std::cout << all << "\n";
     return kExitOk;
   }
+  std::set<std::string> on_command_line;  // (the rest of the values given came from --config)
+  for (const auto& [key, value] : vm)
+    if (!value.defaulted()) on_command_line.insert(key);
   if (vm.count("config")) parse_config_file(vm["config"].as<std::string>(), params, vm);
   po::notify(vm);
   if (!vm.count("out")) throw InputError("--out DIR is required");
-  const Parameters p = parameters_from(vm);
+  Parameters p;
+  try {
+    p = parameters_from(vm);
+  } catch (const InputError& e) {
+    // A bad value from the config file: name the file (as for its unknown keys).
+    const std::string what = e.what();
+    for (const auto& [key, value] : vm)
+      if (vm.count("config") && !value.defaulted() && !on_command_line.count(key) &&
+          (what.find("--" + key + ":") != std::string::npos || what.find("parameter " + key + " ") != std::string::npos))
+        throw InputError(fmt::format("config file '{}': {}", vm["config"].as<std::string>(), what));
+    throw;
+  }
   return execute_run(p, vm["out"].as<std::string>());
 }
 

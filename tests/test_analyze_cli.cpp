@@ -129,7 +129,15 @@ TEST_F(AnalyzeCli, BadInputsExit2NamingTheFileWithoutOutput) {
 }
 
 TEST_F(AnalyzeCli, UsageErrorsExit2) {
-  EXPECT_EQ(run("").status, 2);
+  const Result none = run("");
+  EXPECT_EQ(none.status, 2);
+  EXPECT_EQ(none.out, "") << "bad usage must print nothing on stdout";
+  EXPECT_NE(none.err.find("usage: analyze"), std::string::npos) << none.err;
+  for (const std::string bad : {"--shear-band-threshold -1", "--resonance-threshold nan", "--max-drift -0.5"}) {
+    const Result r = run("filter " + dir_.string() + " " + bad);
+    EXPECT_EQ(r.status, 2) << bad;
+    EXPECT_NE(r.err.find("a threshold must be a number >= 0"), std::string::npos) << bad << ": " << r.err;
+  }
   EXPECT_EQ(run("nonsense x").status, 2);
   EXPECT_EQ(run("summary").status, 2);
   EXPECT_EQ(run("fit x --nu banana").status, 2);

@@ -180,7 +180,7 @@ INSTANTIATE_TEST_SUITE_P(
         BadValue{"SampleStrainAboveProduction",
                  {"--sample-strain", "0.5", "--production-strain", "0.3"},
                  {"sample-strain", "(0, production-strain]"}},
-        BadValue{"SampleStrainBelowOneStep", {"--sample-strain", "1e-9"}, {"sample-strain", "(at least one time step)"}},
+        BadValue{"SampleStrainBelowOneStep", {"--sample-strain", "1e-9"}, {"sample-strain", "(at least one time step;", "set --sample-strain"}},
         BadValue{"FrameStrainZero", {"--frame-strain", "0"}, {"frame-strain", "(0, production-strain] or auto"}},
         BadValue{"FrameStrainAboveProduction",
                  {"--frame-strain", "1", "--production-strain", "0.3"},
@@ -252,12 +252,21 @@ INSTANTIATE_TEST_SUITE_P(
     ::testing::Values(
         BadConfig{"GarbageLine", "mu-p = 0.3\nthis is not ini\n", {"bad.ini", "invalid line", "this is not ini"}},
         BadConfig{"UnknownKey", "foo = 1\n", {"bad.ini", "foo"}},
-        BadConfig{"MalformedValue", "mu-p = notanumber\n", {"mu-p", "'notanumber'", "not a valid number"}},
-        BadConfig{"ValueOutOfRange", "restitution = 1.5\n", {"restitution", "(0, 1]"}},
+        BadConfig{"MalformedValue", "mu-p = notanumber\n", {"bad.ini", "mu-p", "'notanumber'", "not a valid number"}},
+        BadConfig{"ValueOutOfRange", "restitution = 1.5\n", {"bad.ini", "restitution", "(0, 1]"}},
         BadConfig{"KeyInSection", "[run]\nmu-p = 0.3\n", {"bad.ini", "run.mu-p"}},
         BadConfig{"DuplicateKey", "mu-p = 0.3\nmu-p = 0.4\n", {"bad.ini", "mu-p", "more than once"}},
         BadConfig{"OutInConfig", "out = somewhere\n", {"bad.ini", "out"}}),
     config_case_name);
+
+// A bad value on the command line beside a good config file: the message names the option, not
+// the file.
+TEST_F(CliTest, ABadCommandLineValueBesideAConfigDoesNotBlameTheFile) {
+  const fs::path config = work() / "good.ini";
+  write_text(config, "mu-p = 0.3\n");
+  const Result r = expect_rejected(run_args({"--config", config.string(), "--restitution", "1.5"}), {"restitution", "(0, 1]"});
+  EXPECT_EQ(r.err.find("good.ini"), std::string::npos) << r.err;
+}
 
 // ----------------------------------------------------------------------------------------------
 // The output directory.
