@@ -471,6 +471,13 @@ int execute_resume(const fs::path& dir, const ResumeOptions& o) {
       }
     };
     if (!sim.finished() || !index_current()) store.write_index(sim.state());
+    // An accepted change is checkpointed at once, at the step the run resumes from: a kill before
+    // its next checkpoint would otherwise leave run.ini and the newest checkpoint's hash apart,
+    // and a plain `sim resume` (a SLURM requeue's) would refuse to go on.
+    if (hash != loaded.checkpoint.parameter_hash) {
+      store.checkpoint(sim.state());
+      log.line("checkpoint at step {} with the changed parameters", sim.state().protocol.step);
+    }
   } catch (const IoError& e) {
     fail_write(e, dir, log, store.checkpoint_step());
   }

@@ -15,6 +15,7 @@
 #include <cerrno>
 #include <boost/program_options.hpp>
 #include <cmath>
+#include <csignal>
 #include <cstdint>
 #include <filesystem>
 #include <fstream>
@@ -23,6 +24,7 @@
 #include <optional>
 #include <sstream>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include "error.hpp"
@@ -383,6 +385,18 @@ class CliResumeTest : public CliTest {
     ASSERT_EQ(r.status, 0) << r.err;
   }
   fs::path run() const { return work() / "run"; }
+  // Writes run.ini back with `from` replaced by `to`; returns the new text.
+  std::string edit_run_ini(const std::string& from, const std::string& to) const {
+    std::string ini = slurp(run() / "run.ini");
+    const auto at = ini.find(from);
+    if (at == std::string::npos) {
+      ADD_FAILURE() << "run.ini has no '" << from << "':\n" << ini;
+      return ini;
+    }
+    ini.replace(at, from.size(), to);
+    write_text(run() / "run.ini", ini);
+    return ini;
+  }
 };
 
 TEST_F(CliResumeTest, NotARunIsRejected) {
@@ -403,28 +417,17 @@ TEST_F(CliResumeTest, BothCheckpointsCorruptIsRejectedNamingBothAndDeletingNothi
 
 TEST_F(CliResumeTest, ChangedParametersAreRefusedUnlessAllowed) {
   make_run();
-  std::string ini = slurp(run() / "run.ini");
-  const auto at = ini.find("mu-p = 0.3");
-  ASSERT_NE(at, std::string::npos);
-  ini.replace(at, 10, "mu-p = 0.5");
-  write_text(run() / "run.ini", ini);
+  const std::string ini = edit_run_ini("mu-p = 0.3", "mu-p = 0.5");
   expect_rejected({"resume", run().string()}, {"no longer matches the checkpoint", "--allow-parameter-change"});
   // A parameter the checkpoint's state has fixed is refused even when allowed: the resumed run
   // would simulate the old grains while run.ini, the archive and the summary named the new count.
-  std::string fixed = ini;
-  const auto grains_at = fixed.find("grains = 60");
-  ASSERT_NE(grains_at, std::string::npos);
-  fixed.replace(grains_at, 11, "grains = 80");
-  write_text(run() / "run.ini", fixed);
+  edit_run_ini("grains = 60", "grains = 80");
   expect_rejected({"resume", run().string(), "--allow-parameter-change"},
                   {"run.ini' changes grains 60 -> 80", "even with --allow-parameter-change", "mu-p and restitution"});
   // The skin too: the saved pair list was built with the old one, and a larger one would let
   // contacts close before the next rebuild.
-  std::string skin = ini;
-  const auto skin_at = skin.find("skin = 0.3");
-  ASSERT_NE(skin_at, std::string::npos);
-  skin.replace(skin_at, 10, "skin = 0.5");
-  write_text(run() / "run.ini", skin);
+  write_text(run() / "run.ini", ini);
+  edit_run_ini("skin = 0.3", "skin = 0.5");
   expect_rejected({"resume", run().string(), "--allow-parameter-change"}, {"changes skin 0.3 -> 0.5"});
   // A finished run that the resume does not extend would only be relabelled by the new mu-p.
   write_text(run() / "run.ini", ini);
@@ -497,6 +500,29 @@ TEST_F(CliResumeTest, StatusSaysWhetherAProcessRunsIt) {
   EXPECT_NE(r.out.find("eta_seconds                null"), std::string::npos) << r.out;
 }
 
+// An accepted change is checkpointed before the resumed run steps: killed right after its start,
+// the run goes on with a plain resume (a SLURM requeue's), with no flag to give again.
+TEST_F(CliResumeTest, AnAcceptedChangeSurvivesAKillBeforeTheNextCheckpoint) {
+  make_run();
+  edit_run_ini("mu-p = 0.3", "mu-p = 0.5");
+  const pid_t pid = granflow::testing::spawn_sim(
+      {"resume", run().string(), "--allow-parameter-change", "--production-strain", "2"}, work(), capture(), 600);
+  bool started = false;
+  for (int k = 0; k < 2000 && !started; ++k) {  // (up to 20 s)
+    started = slurp(run() / "run.log").find("sim resume from") != std::string::npos;
+    if (!started) std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  ::kill(pid, SIGKILL);
+  granflow::testing::wait_status(pid);
+  ASSERT_TRUE(started) << slurp(run() / "run.log");
+  ASSERT_EQ(slurp(run() / "run.log").find("sim: the run"), std::string::npos);
+  // The next one: plain, and with a production strain it finishes soon.
+  const Result r = run_sim({"resume", run().string(), "--production-strain", "0.02"}, work(), capture(), 600);
+  ASSERT_TRUE(r.exited);
+  EXPECT_EQ(r.status, 0) << r.err;
+  EXPECT_EQ(r.err.find("no longer matches the checkpoint"), std::string::npos) << r.err;
+}
+
 TEST_F(CliResumeTest, BadProductionStrainIsRejected) {
   make_run();
   expect_rejected({"resume", run().string(), "--production-strain", "-1"}, {"production-strain", "(0, inf)"});
@@ -563,11 +589,7 @@ TEST_F(CliResumeTest, FinishedRunIsReportedAndExtended) {
   expect_rejected({"resume", run().string(), "--production-strain", "0.005"}, {"steps of production", "not cut below what is done"});
   {  // the same from run.ini (production-strain is not in the hash: no flag would be asked for)
     const std::string ini = slurp(run() / "run.ini");
-    std::string shorter = ini;
-    const auto at = shorter.find("production-strain = 0.01");
-    ASSERT_NE(at, std::string::npos) << ini;
-    shorter.replace(at, 24, "production-strain = 0.005");
-    write_text(run() / "run.ini", shorter);
+    edit_run_ini("production-strain = 0.01", "production-strain = 0.005");
     expect_rejected({"resume", run().string()}, {"a production strain of 0.005 (run.ini) is less"});
     write_text(run() / "run.ini", ini);
   }
