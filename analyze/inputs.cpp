@@ -168,46 +168,44 @@ std::vector<std::string> drop_repeated_runs(std::vector<RunRecord>& runs, const 
            x.mu_p == y.mu_p && x.inertial_number_target == y.inertial_number_target && x.delta == y.delta &&
            x.restitution == y.restitution && x.grains == y.grains && x.samples == y.samples && same_bits(x.mu, y.mu);
   };
-  // The same run directory too: a summary row written before the run was extended has other values.
+  // The same run directory too: a summary row written before the run was extended has other
+  // values. (Resolved once per record: a path, its folder if it is a file, canonical; empty if
+  // that holds no run.ini.)
   const auto run_dir_of = [](const std::string& source) {
     std::error_code ec;
     const fs::path p(source);
-    const fs::path dir = fs::is_directory(p, ec) ? p : p.parent_path();
-    const fs::path canonical = fs::canonical(dir, ec);
+    const fs::path canonical = fs::canonical(fs::is_directory(p, ec) ? p : p.parent_path(), ec);
     return ec || !fs::exists(canonical / run_dir::kParameters, ec) ? std::string() : canonical.string();
-  };
-  const auto one_run = [&](const RunRecord& a, const RunRecord& b) {
-    if (repeats(a, b)) return true;
-    const std::string da = run_dir_of(a.source);
-    return !da.empty() && da == run_dir_of(b.source);
   };
   // The longest series, then what a table can use.
   const auto rank = [](const RunRecord& r) {
     return std::make_pair(r.summary.samples, r.correlation ? 2 : r.fit ? 1 : 0);
   };
+  struct Kept {
+    RunRecord record;
+    std::string origin, dir;
+  };
   std::vector<std::string> notes;
-  std::vector<RunRecord> kept;
-  std::vector<std::string> kept_origin;
+  std::vector<Kept> kept;
   for (std::size_t k = 0; k < runs.size(); ++k) {
     RunRecord& r = runs[k];
     const std::string origin = k < origins.size() ? origins[k] : fmt::format("'{}'", r.source);
-    std::size_t at = 0;
-    while (at < kept.size() && !one_run(kept[at], r)) ++at;
-    if (at == kept.size()) {
-      kept.push_back(std::move(r));
-      kept_origin.push_back(origin);
+    const std::string dir = run_dir_of(r.source);
+    const auto same = std::find_if(kept.begin(), kept.end(), [&](const Kept& c) {
+      return repeats(c.record, r) || (!dir.empty() && dir == c.dir);
+    });
+    if (same == kept.end()) {
+      kept.push_back({std::move(r), origin, dir});
       continue;
     }
-    const bool better = rank(r) > rank(kept[at]);
-    const std::string& keeps = better ? origin : kept_origin[at];
+    const bool better = rank(r) > rank(same->record);
+    const std::string& keeps = better ? origin : same->origin;
     notes.push_back(fmt::format("{} is the same run as {} (parameter hash {}): counted once, as {}",
-                                better ? kept_origin[at] : origin, keeps, r.parameter_hash, keeps));
-    if (better) {
-      kept[at] = std::move(r);
-      kept_origin[at] = origin;
-    }
+                                better ? same->origin : origin, keeps, r.parameter_hash, keeps));
+    if (better) *same = {std::move(r), origin, dir};
   }
-  runs = std::move(kept);
+  runs.clear();
+  for (Kept& c : kept) runs.push_back(std::move(c.record));
   return notes;
 }
 

@@ -182,7 +182,8 @@ std::vector<ParameterChange> parameter_changes(const std::string& before_ini, co
 }
 
 std::string parameter_hash(const Parameters& p) {
-  // FNV-1a over the canonical INI text: stable across platforms and builds.
+  // FNV-1a over the canonical INI text: stable across platforms and builds. The fields of
+  // kKeysOutsideTheHash set to fixed values.
   Parameters q = p;
   q.production_strain = 1;
   q.checkpoint_every_minutes = 1;

@@ -60,9 +60,13 @@ std::string valid_range(const std::string& option);
 // `threads` is left out: it does not change results.
 std::string to_ini(const Parameters& p);
 
-// A hash of the parameters that decide the physics (all of to_ini but production-strain, which
-// `sim resume` may extend, checkpoint-every-minutes and compress-trajectory), as 16 hex digits.
+// A hash of the parameters that decide the physics (all of to_ini but kKeysOutsideTheHash), as 16
+// hex digits.
 std::string parameter_hash(const Parameters& p);
+// The to_ini keys parameter_hash leaves out: production-strain, which `sim resume` may extend, and
+// two that change no result. (It sets their fields to fixed values: keep the two lists alike.)
+inline constexpr const char* kKeysOutsideTheHash[] = {"production-strain", "checkpoint-every-minutes",
+                                                      "compress-trajectory"};
 
 // One parameter whose value differs between two INI texts as to_ini writes them.
 struct ParameterChange {

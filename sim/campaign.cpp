@@ -25,6 +25,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "checkpoint.hpp"
 #include "error.hpp"
 #include "parameter_options.hpp"
 #include "preparation.hpp"
@@ -253,13 +254,6 @@ std::string format_duration(double s) {
   if (!std::isfinite(s)) return "--";
   const long t = std::lround(s);
   return fmt::format("{}:{:02}:{:02}", t / 3600, (t / 60) % 60, t % 60);
-}
-
-bool has_checkpoint(const fs::path& run) {
-  std::error_code ec;
-  for (const char* f : {"checkpoint.h5", "checkpoint.prev.h5", "checkpoint.new.h5"})
-    if (fs::exists(run / "checkpoints" / f, ec)) return true;
-  return false;
 }
 
 // A run's state as seen from its files.
@@ -907,7 +901,7 @@ int run_local(const Campaign& c, const Options& o) {
       const RunView& v = todo[next++];
       const fs::path run = c.out / "runs" / v.name;
       std::error_code ec;
-      const bool resume = has_checkpoint(run);
+      const bool resume = any_checkpoint(run / "checkpoints");
       if (!resume && fs::exists(run, ec)) {
         // It stopped before its first checkpoint (a crash during preparation): nothing to keep.
         std::cerr << fmt::format("sim campaign: {} has no checkpoint: starting it again\n", v.name);

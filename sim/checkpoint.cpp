@@ -385,10 +385,20 @@ void reseal_checkpoint(const fs::path& file) {
 
 fs::path newest_checkpoint_path(const fs::path& dir) { return dir / "checkpoint.h5"; }
 fs::path previous_checkpoint_path(const fs::path& dir) { return dir / "checkpoint.prev.h5"; }
+namespace {
+fs::path incoming_checkpoint_path(const fs::path& dir) { return dir / "checkpoint.new.h5"; }
+}  // namespace
+
+bool any_checkpoint(const fs::path& dir) {
+  std::error_code ec;
+  for (const fs::path& p : {newest_checkpoint_path(dir), previous_checkpoint_path(dir), incoming_checkpoint_path(dir)})
+    if (fs::exists(p, ec)) return true;
+  return false;
+}
 
 void save_checkpoint(const fs::path& dir, const Checkpoint& c) {
   const fs::path newest = newest_checkpoint_path(dir), previous = previous_checkpoint_path(dir);
-  const fs::path incoming = dir / "checkpoint.new.h5";
+  const fs::path incoming = incoming_checkpoint_path(dir);
   write_checkpoint(incoming, c);  // complete and synced before anything else moves
   std::error_code ec;
   if (fs::exists(newest)) {
@@ -404,7 +414,7 @@ LoadedCheckpoint load_checkpoint(const fs::path& dir) {
   // A kill between the two renames of save_checkpoint leaves a complete checkpoint.new.h5 (it is
   // renamed into place only once synced) beside the previous generation.
   std::vector<fs::path> candidates;
-  for (const fs::path& p : {dir / "checkpoint.new.h5", newest_checkpoint_path(dir), previous_checkpoint_path(dir)})
+  for (const fs::path& p : {incoming_checkpoint_path(dir), newest_checkpoint_path(dir), previous_checkpoint_path(dir)})
     if (fs::exists(p)) candidates.push_back(p);
   if (candidates.empty()) throw CheckpointError(fmt::format("no checkpoint in '{}'", dir.string()));
   std::vector<std::string> problems;

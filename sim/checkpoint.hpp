@@ -51,6 +51,9 @@ Checkpoint read_checkpoint(const std::filesystem::path& file);
 // Two generations in a directory: checkpoint.h5 (newest) and checkpoint.prev.h5.
 std::filesystem::path newest_checkpoint_path(const std::filesystem::path& dir);
 std::filesystem::path previous_checkpoint_path(const std::filesystem::path& dir);
+// Whether `dir` holds any checkpoint file (newest, previous, or one a kill left between the two
+// renames of save_checkpoint, which load_checkpoint also considers), valid or not.
+bool any_checkpoint(const std::filesystem::path& dir);
 // Writes a new generation: the newest becomes the previous one, atomically at each step.
 void save_checkpoint(const std::filesystem::path& dir, const Checkpoint& c);
 

@@ -369,10 +369,7 @@ int execute_resume(const fs::path& dir, const ResumeOptions& o) {
   Parameters p = run_dir::read_parameters(dir);
   if (!fs::is_directory(dir / "checkpoints"))
     throw InputError(fmt::format("'{}' has no checkpoints directory: not a resumable run", dir.string()));
-  const bool any_checkpoint = fs::exists(dir / "checkpoints" / "checkpoint.h5") ||
-                              fs::exists(dir / "checkpoints" / "checkpoint.prev.h5") ||
-                              fs::exists(dir / "checkpoints" / "checkpoint.new.h5");
-  if (!any_checkpoint && fs::is_empty(dir / kSegmentDir)) {
+  if (!any_checkpoint(dir / "checkpoints") && fs::is_empty(dir / kSegmentDir)) {
     // Killed during preparation, before its first checkpoint: nothing was computed; start over.
     const RunLock lock(dir);
     if (o.production_strain) p.production_strain = *o.production_strain;
@@ -389,17 +386,19 @@ int execute_resume(const fs::path& dir, const ResumeOptions& o) {
     throw InputError(e.what());
   }
   const std::string hash = parameter_hash(p);
-  if (hash != loaded.checkpoint.parameter_hash && !o.allow_parameter_change)
+  const bool parameters_changed = hash != loaded.checkpoint.parameter_hash;
+  if (parameters_changed && !o.allow_parameter_change)
     throw InputError(fmt::format(
         "'{}' no longer matches the checkpoint (parameter hash {} in run.ini, {} in {}); restore run.ini or pass "
         "--allow-parameter-change",
         (dir / run_dir::kParameters).string(), hash, loaded.checkpoint.parameter_hash, loaded.file.string()));
   std::string changed;  // the changes in the hash, for the warning
-  if (hash != loaded.checkpoint.parameter_hash) {
+  if (parameters_changed) {
     std::vector<std::string> refused;
     for (const ParameterChange& c : parameter_changes(loaded.checkpoint.run_ini, to_ini(p))) {
-      if (c.key == "production-strain" || c.key == "checkpoint-every-minutes" || c.key == "compress-trajectory")
-        continue;  // (not in the hash: they may change without the flag)
+      if (std::find_if(std::begin(kKeysOutsideTheHash), std::end(kKeysOutsideTheHash),
+                       [&](const char* key) { return c.key == key; }) != std::end(kKeysOutsideTheHash))
+        continue;  // (they may change without the flag)
       const std::string text = fmt::format("{} {} -> {}", c.key, c.before, c.after);
       changed += (changed.empty() ? "" : ", ") + text;
       if (!followed_on_resume(c.key)) refused.push_back(text);
@@ -430,7 +429,7 @@ int execute_resume(const fs::path& dir, const ResumeOptions& o) {
           dir.string(), done, static_cast<double>(done) * saved.shear_rate * p.time_step(),
           exact_decimal(p.production_strain), o.production_strain ? "--production-strain" : "run.ini"));
     // A finished run that is not extended simulates nothing more: a change would only relabel it.
-    if (hash != loaded.checkpoint.parameter_hash && saved.stage == Stage::kFinished && asked <= done)
+    if (parameters_changed && saved.stage == Stage::kFinished && asked <= done)
       throw InputError(fmt::format(
           "'{}' is finished and this resume does not extend it: run.ini's change ({}) would be simulated nowhere, "
           "and would relabel the run; restore run.ini, or pass a larger --production-strain to go on with it",
@@ -447,7 +446,7 @@ int execute_resume(const fs::path& dir, const ResumeOptions& o) {
     std::cerr << "sim resume: warning: " << w << "\n";
     log.line("WARNING: {}", w);
   }
-  if (hash != loaded.checkpoint.parameter_hash) {
+  if (parameters_changed) {
     const std::string w = fmt::format("parameters changed since the checkpoint ({}; hash {} -> {}), continuing as asked",
                                       changed, loaded.checkpoint.parameter_hash, hash);
     std::cerr << "sim resume: warning: " << w << "\n";
@@ -474,7 +473,7 @@ int execute_resume(const fs::path& dir, const ResumeOptions& o) {
     // An accepted change is checkpointed at once, at the step the run resumes from: a kill before
     // its next checkpoint would otherwise leave run.ini and the newest checkpoint's hash apart,
     // and a plain `sim resume` (a SLURM requeue's) would refuse to go on.
-    if (hash != loaded.checkpoint.parameter_hash) {
+    if (parameters_changed) {
       store.checkpoint(sim.state());
       log.line("checkpoint at step {} with the changed parameters", sim.state().protocol.step);
     }
@@ -534,58 +533,55 @@ int print_status(const fs::path& dir, bool json) {
   if (campaign::is_campaign_dir(dir)) return campaign::print_campaign_status(dir, json);
   const Parameters p = run_dir::read_parameters(dir);
   const nlohmann::json running = run_in_progress(dir);
+  nlohmann::json j;
+  std::string hint;  // (a line after the fields of the text output)
   if (!fs::exists(dir / run_dir::kStatus) && fs::is_directory(dir / "checkpoints")) {
     // A run in its preparation (or stopped there): status.json comes after the first checkpoint.
-    const bool checkpointed = fs::exists(dir / "checkpoints" / "checkpoint.h5") ||
-                              fs::exists(dir / "checkpoints" / "checkpoint.prev.h5");
-    const nlohmann::json j = {{"stage", "preparation"}, {"finished", false}, {"running", running},
-                              {"strain", 0.0},          {"step", 0},         {"last_checkpoint", nullptr},
-                              {"steps_per_second", nullptr}};
-    if (json) {
-      std::cout << j.dump(2) << "\n";
-    } else {
-      for (auto it = j.begin(); it != j.end(); ++it) std::cout << fmt::format("{:<26} {}\n", it.key(), it.value().dump());
-      if (running == false)
-        std::cout << fmt::format("not running, stopped {} its first checkpoint: sim resume {} {} it\n",
-                                 checkpointed ? "after" : "before", dir.string(), checkpointed ? "continues" : "starts");
+    j = {{"stage", "preparation"}, {"finished", false}, {"running", running},         {"strain", 0.0},
+         {"step", 0},              {"last_checkpoint", nullptr}, {"steps_per_second", nullptr}};
+    const bool checkpointed = any_checkpoint(dir / "checkpoints");
+    if (running == false)
+      hint = fmt::format("not running, stopped {} its first checkpoint: sim resume {} {} it",
+                         checkpointed ? "after" : "before", dir.string(), checkpointed ? "continues" : "starts");
+  } else {
+    j = run_dir::read_status(dir);
+    // status.json is the last a process wrote: whether that process still runs, the lock says.
+    j["running"] = running;
+    const bool finished = j.contains("finished") && j["finished"] == true;
+    if (running == false && !finished) {
+      j["eta_seconds"] = nullptr;  // (the ETA of a process that is gone)
+      hint = fmt::format("not running (no sim process holds {}): continue with: sim resume {}",
+                         (dir / ".lock").string(), dir.string());
+    } else if (running.is_null() && !finished) {
+      hint = fmt::format("running unknown: no process here holds {}, but status.json is under a minute old (a "
+                         "process on another node, or one just stopped)",
+                         (dir / ".lock").string());
     }
-    return kExitOk;
-  }
-  nlohmann::json j = run_dir::read_status(dir);
-  // status.json is the last a process wrote: whether that process still runs, the lock says.
-  j["running"] = running;
-  const bool finished = j.contains("finished") && j["finished"] == true;
-  if (running == false && !finished) j["eta_seconds"] = nullptr;  // (the ETA of a process that is gone)
-  if (fs::exists(dir / kTrajectoryFile)) {
-    ObservableSeries series;
-    try {
-      series = TrajectoryReader(dir).observables();
-    } catch (const InputError&) {
-      throw;
-    } catch (const IoError& e) {  // a damaged or missing file is bad input (exit 2), as for analyze
-      throw InputError(e.what());
-    } catch (const std::exception& e) {  // (its messages name the file; these may not)
-      throw InputError(fmt::format("'{}': {}", (dir / kTrajectoryFile).string(), e.what()));
-    }
-    if (series.samples() > 0) {
-      // The summary's `strain` is the production strain; status keeps the total shear strain.
-      nlohmann::json summary = to_json(summarize(p, series));
-      summary["production_strain"] = summary["strain"];
-      summary.erase("strain");
-      j.update(summary);
+    if (fs::exists(dir / kTrajectoryFile)) {
+      ObservableSeries series;
+      try {
+        series = TrajectoryReader(dir).observables();
+      } catch (const InputError&) {
+        throw;
+      } catch (const IoError& e) {  // a damaged or missing file is bad input (exit 2), as for analyze
+        throw InputError(e.what());
+      } catch (const std::exception& e) {  // (its messages name the file; these may not)
+        throw InputError(fmt::format("'{}': {}", (dir / kTrajectoryFile).string(), e.what()));
+      }
+      if (series.samples() > 0) {
+        // The summary's `strain` is the production strain; status keeps the total shear strain.
+        nlohmann::json summary = to_json(summarize(p, series));
+        summary["production_strain"] = summary["strain"];
+        summary.erase("strain");
+        j.update(summary);
+      }
     }
   }
   if (json) {
     std::cout << j.dump(2) << "\n";
   } else {
     for (auto it = j.begin(); it != j.end(); ++it) std::cout << fmt::format("{:<26} {}\n", it.key(), it.value().dump());
-    if (running == false && !finished)
-      std::cout << fmt::format("not running (no sim process holds {}): continue with: sim resume {}\n",
-                               (dir / ".lock").string(), dir.string());
-    else if (running.is_null() && !finished)
-      std::cout << fmt::format("running unknown: no process here holds {}, but status.json is under a minute old "
-                               "(a process on another node, or one just stopped)\n",
-                               (dir / ".lock").string());
+    if (!hint.empty()) std::cout << hint << "\n";
   }
   return kExitOk;
 }

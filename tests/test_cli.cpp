@@ -986,6 +986,29 @@ TEST(CliRunIni, RoundTripIsExact) {
   expect_identical(Parameters{}, round_trip(Parameters{}));
 }
 
+// kKeysOutsideTheHash (what sim resume lets change without --allow-parameter-change) is what
+// parameter_hash leaves out: changing those three fields changes exactly those keys and not the
+// hash; any other key, here mu-p, changes the hash.
+TEST(CliRunIni, TheKeysOutsideTheHashAreThoseItIgnores) {
+  const Parameters a;
+  Parameters b = a;
+  b.production_strain = 0.7;
+  b.checkpoint_every_minutes = 3;
+  b.compress_trajectory = 1;
+  EXPECT_EQ(parameter_hash(b), parameter_hash(a));
+  std::vector<std::string> changed;
+  for (const ParameterChange& c : parameter_changes(to_ini(a), to_ini(b))) changed.push_back(c.key);
+  EXPECT_EQ(changed, std::vector<std::string>(std::begin(kKeysOutsideTheHash), std::end(kKeysOutsideTheHash)));
+  Parameters c = a;
+  c.mu_p = 0.5;
+  EXPECT_NE(parameter_hash(c), parameter_hash(a));
+  const auto mu = parameter_changes(to_ini(a), to_ini(c));
+  ASSERT_EQ(mu.size(), 1u);
+  EXPECT_EQ(mu[0].key, "mu-p");
+  EXPECT_EQ(mu[0].before, "0.3");
+  EXPECT_EQ(mu[0].after, "0.5");
+}
+
 TEST(CliRunIni, RoundTripGoesThroughTheConfigPath) {
   // run.ini is re-usable as --config: reading it as a config gives the same parameters.
   Parameters a;
