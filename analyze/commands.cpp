@@ -2,6 +2,7 @@
 
 #include <fmt/format.h>
 
+#include <algorithm>
 #include <cmath>
 #include <sstream>
 
@@ -17,8 +18,46 @@ nlohmann::json num(double x) { return std::isfinite(x) ? nlohmann::json(x) : nlo
 
 std::string g(double x, int digits = 4) { return std::isfinite(x) ? fmt::format("{:.{}g}", x, digits) : "nan"; }
 
+// Characters, not bytes: "±" and "…" are two and three bytes of UTF-8 but one column each.
+std::size_t display_width(const std::string& s) {
+  std::size_t n = 0;
+  for (const char c : s) n += (static_cast<unsigned char>(c) & 0xC0) != 0x80;
+  return n;
+}
+
+// Each column as wide as its widest cell, so that no value pushes the rest of its row aside;
+// `align` has '<' (left) or '>' (right) for each column.
+std::string aligned_columns(const std::vector<std::vector<std::string>>& rows, const std::string& align) {
+  std::vector<std::size_t> width(align.size(), 0);
+  for (const auto& row : rows)
+    for (std::size_t k = 0; k < row.size(); ++k) width[k] = std::max(width[k], display_width(row[k]));
+  std::string out;
+  for (const auto& row : rows) {
+    std::string line;
+    for (std::size_t k = 0; k < row.size(); ++k) {
+      const std::string pad(width[k] - display_width(row[k]), ' ');
+      const bool last = k + 1 == row.size();
+      if (k) line += ' ';
+      line += align[k] == '<' ? row[k] + (last ? "" : pad) : pad + row[k];
+    }
+    out += line + '\n';
+  }
+  return out;
+}
+
 std::string with_err(const RunRecord& r, const std::string& field) {
   return format_with_error(r.value(field), r.error(field));
+}
+
+// A record has no curve when it comes from a CSV summary row, from a JSON one written with
+// --no-correlation, or from a run with fewer than 3 frames; the record cannot tell which.
+const CorrelationCurve& curve_to_fit(const RunRecord& r) {
+  if (!r.correlation)
+    throw InputError(fmt::format("'{}': no correlation curve to fit. A CSV summary carries none, a JSON summary "
+                                 "only when written without --no-correlation, and a run needs 3 velocity frames "
+                                 "or more: give the run directories, or a JSON summary",
+                                 r.source));
+  return *r.correlation;
 }
 
 nlohmann::json fit_json(const DecorrelationFit& f) {
@@ -50,17 +89,17 @@ std::string render_summary(const std::vector<RunRecord>& runs, const std::string
     o << '\n';
     for (const RunRecord& r : runs) o << to_csv_row(r) << '\n';
   } else {
-    o << fmt::format("{:<28} {:>6} {:>10} {:>18} {:>18} {:>16} {:>18} {:>14} {:>7} {:>6} {:>6} {}\n", "run", "mu_p", "I",
-                     "mu", "phi", "L", "chi", "eps_v", "Ds/Dc", "s", "drift", "homogeneous");
+    std::vector<std::vector<std::string>> rows = {
+        {"run", "mu_p", "I", "mu", "phi", "L", "chi", "eps_v", "Ds/Dc", "s", "drift", "homogeneous"}};
     for (const RunRecord& r : runs) {
       std::string src = r.source;
       if (src.size() > 28) src = "…" + src.substr(src.size() - 27);
-      o << fmt::format("{:<28} {:>6} {:>10} {:>18} {:>18} {:>16} {:>18} {:>14} {:>7} {:>6} {:>6} {}\n", src,
-                       g(r.summary.mu_p, 3), g(r.summary.inertial_number, 4), with_err(r, "mu"), with_err(r, "phi"),
-                       with_err(r, "lever"), with_err(r, "sliding_fraction"), with_err(r, "eps_v"),
-                       g(r.summary.dissipation_ratio, 3), g(r.summary.shear_band_score, 2), g(r.stationarity_score, 2),
-                       r.summary.homogeneous ? "yes" : "no");
+      rows.push_back({src, g(r.summary.mu_p, 3), g(r.summary.inertial_number, 4), with_err(r, "mu"), with_err(r, "phi"),
+                      with_err(r, "lever"), with_err(r, "sliding_fraction"), with_err(r, "eps_v"),
+                      g(r.summary.dissipation_ratio, 3), g(r.summary.shear_band_score, 2), g(r.stationarity_score, 2),
+                      r.summary.homogeneous ? "yes" : "no"});
     }
+    o << aligned_columns(rows, "<>>>>>>>>>><");
     o << "(errors: block-averaged standard errors; drift: largest |second half - first half| / its standard error)\n";
   }
   return o.str();
@@ -88,8 +127,7 @@ std::string render_fits(const std::vector<RunRecord>& runs, const FitOptions& fo
   if (!json) header();
   if (!collapse) {
     for (const RunRecord& r : runs) {
-      if (!r.correlation) throw InputError(fmt::format("'{}': no correlation curve to fit (no velocity frames)", r.source));
-      const DecorrelationFit f = fit_decorrelation(*r.correlation, fo);
+      const DecorrelationFit f = fit_decorrelation(curve_to_fit(r), fo);
       if (json) {
         nlohmann::json j = fit_json(f);
         j["source"] = r.source;
@@ -110,10 +148,7 @@ std::string render_fits(const std::vector<RunRecord>& runs, const FitOptions& fo
   } else {
     for (const auto& group : group_by_mu_p(runs)) {
       std::vector<CorrelationCurve> curves;
-      for (const RunRecord& r : group) {
-        if (!r.correlation) throw InputError(fmt::format("'{}': no correlation curve to fit (no velocity frames)", r.source));
-        curves.push_back(*r.correlation);
-      }
+      for (const RunRecord& r : group) curves.push_back(curve_to_fit(r));
       const DecorrelationFit f = fit_collapse(curves, fo);
       if (json) {
         nlohmann::json j = fit_json(f);

@@ -9,6 +9,7 @@ namespace granflow::analyze {
 FilterDecision decide(const RunRecord& r, const FilterOptions& o) {
   std::vector<std::string> why;
   if (!r.unfinished.empty()) why.push_back("unfinished: " + r.unfinished);
+  if (!r.mixed_parameters.empty()) why.push_back("parameters changed during production: " + r.mixed_parameters);
   const double s = r.summary.shear_band_score, w = r.summary.wall_resonance_score;
   if (!std::isfinite(s)) why.push_back("no shear-band score");
   else if (s > o.shear_band_threshold) why.push_back(fmt::format("shear band: s = {:.3g} > {:.3g}", s, o.shear_band_threshold));

@@ -48,6 +48,26 @@ void add_estimates(RunRecord& r, const ObservableSeries& series) {
   r.stationarity_score = worst;
 }
 
+// The changes of a parameter history (Checkpoint::parameter_history) made in production, or in a
+// finished run that the resume then extended, as "mu-p 0.3 -> 0.5 at step 12345"; empty if none.
+// A change before production (in the pre-strain, say) leaves every sample at the new values.
+std::string changes_during_production(const std::string& history, const fs::path& path) {
+  if (history.empty()) return "";
+  std::string out;
+  try {
+    for (const auto& c : nlohmann::json::parse(history)) {
+      const std::string stage = c.at("stage").get<std::string>();
+      if (stage != "production" && stage != "finished") continue;
+      out += fmt::format("{}{} {} -> {} at step {}", out.empty() ? "" : ", ", c.at("key").get<std::string>(),
+                         c.at("before").get<std::string>(), c.at("after").get<std::string>(),
+                         c.at("step").get<std::int64_t>());
+    }
+  } catch (const nlohmann::json::exception& e) {
+    throw InputError(fmt::format("'{}': its parameter history is malformed ({})", path.string(), e.what()));
+  }
+  return out;
+}
+
 RunRecord load_run(const fs::path& path, const LoadOptions& o) {
   const fs::path dir = run_directory_of(path);
   RunRecord r;
@@ -71,6 +91,7 @@ RunRecord load_run(const fs::path& path, const LoadOptions& o) {
       }
     } catch (const std::exception&) {
     }
+    r.mixed_parameters = changes_during_production(reader.reader().parameter_history(), path);
     if (o.correlate && reader.frames() >= 3) {
       AutocorrOptions ao = o.autocorr;
       const AutocorrResult c = autocorrelate_run(path, ao);
@@ -234,11 +255,16 @@ std::vector<RunRecord> load_inputs(const std::vector<std::string>& inputs, const
   std::vector<std::string> repeated = drop_repeated_runs(out, origins);
   if (notes) {
     notes->insert(notes->end(), repeated.begin(), repeated.end());
-    for (const RunRecord& r : out)
+    for (const RunRecord& r : out) {
       if (!r.unfinished.empty())
         notes->push_back(fmt::format("'{}' is not finished ({}): its values are of the samples so far, and the "
                                      "filter rejects it",
                                      r.source, r.unfinished));
+      if (!r.mixed_parameters.empty())
+        notes->push_back(fmt::format("'{}' was resumed with changed parameters during its production ({}): its "
+                                     "averages mix two parameter sets, and the filter rejects it",
+                                     r.source, r.mixed_parameters));
+    }
   }
   return out;
 }

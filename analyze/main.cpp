@@ -64,13 +64,15 @@ void add_fit_options(po::options_description& d) {
       "max-lag", po::value<long>()->default_value(-1), "largest lag in frames (-1: half the series)");
 }
 
-void add_filter_options(po::options_description& d) {
+// `filter` itself lists every run with its verdict, so --include-rejected means nothing there.
+void add_filter_options(po::options_description& d, bool with_include_rejected = true) {
   d.add_options()("shear-band-threshold", po::value<double>()->default_value(kShearBandThreshold, fmt::format("{}", kShearBandThreshold)),
                   "reject shear-band score s above this")(
       "resonance-threshold", po::value<double>()->default_value(kWallResonanceThreshold, fmt::format("{}", kWallResonanceThreshold)),
       "reject wall-resonance score RMS(O) I above this")(
-      "max-drift", po::value<double>(), "also reject runs whose stationarity score exceeds this")(
-      "include-rejected", "let runs that fail the filter enter exponents and tables");
+      "max-drift", po::value<double>(), "also reject runs whose stationarity score exceeds this");
+  if (with_include_rejected)
+    d.add_options()("include-rejected", "let runs that fail the filter enter exponents and tables");
 }
 
 void add_exponent_options(po::options_description& d) {
@@ -167,7 +169,7 @@ int run(const std::string& command, const std::vector<std::string>& args) {
     add_filter_options(desc);
   } else if (command == "filter") {
     desc.add_options()("json", "JSON output");
-    add_filter_options(desc);
+    add_filter_options(desc, false);
   } else if (command == "exponents" || command == "phase" || command == "table" || command == "plot" ||
              command == "report") {
     add_fit_options(desc);

@@ -94,6 +94,7 @@ nlohmann::json to_json(const RunRecord& r) {
   j["parameter_hash"] = r.parameter_hash;
   j["code_version"] = r.code_version;
   if (!r.unfinished.empty()) j["unfinished"] = r.unfinished;  // (only then: finished runs' rows stay as they were)
+  if (!r.mixed_parameters.empty()) j["mixed_parameters"] = r.mixed_parameters;  // (likewise)
   if (r.fit) {
     const DecorrelationFit& f = *r.fit;
     j["fit_ok"] = f.ok;
@@ -133,6 +134,7 @@ RunRecord record_from_json(const nlohmann::json& j, const std::string& source) {
   if (j.contains("parameter_hash") && j["parameter_hash"].is_string()) r.parameter_hash = j["parameter_hash"];
   if (j.contains("code_version") && j["code_version"].is_string()) r.code_version = j["code_version"];
   if (j.contains("unfinished") && j["unfinished"].is_string()) r.unfinished = j["unfinished"];
+  if (j.contains("mixed_parameters") && j["mixed_parameters"].is_string()) r.mixed_parameters = j["mixed_parameters"];
   if (j.contains("fit_ok")) {
     DecorrelationFit f;
     f.ok = j["fit_ok"].is_boolean() && j["fit_ok"].get<bool>();

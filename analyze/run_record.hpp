@@ -36,6 +36,10 @@ struct RunRecord {
   // Why the run is not finished (its status.json: stage, samples so far); empty if it is, or if
   // that is not known (a summary row without it). The filter rejects an unfinished run.
   std::string unfinished;
+  // The parameter changes a resume made during production (Checkpoint::parameter_history, from
+  // trajectory.h5), as text: its averages mix two parameter sets, so the filter rejects it. Empty
+  // when there were none, or when that is not known (a summary row without it).
+  std::string mixed_parameters;
 
   double value(const std::string& field) const;  // a summary field by name (NaN when unknown)
   double error(const std::string& field) const;  // its standard error (NaN when unknown)

@@ -6,6 +6,7 @@
 #include <charconv>
 #include <map>
 #include <fstream>
+#include <sstream>
 
 #include "error.hpp"
 
@@ -143,15 +144,43 @@ Parameters parameters_from(const po::variables_map& vm) {
   return p;
 }
 
+std::string without_ini_comment(const std::string& line) {
+  for (std::size_t k = 0; k < line.size(); ++k)
+    if ((line[k] == '#' || line[k] == ';') && (k == 0 || line[k - 1] == ' ' || line[k - 1] == '\t'))
+      return line.substr(0, k);
+  return line;
+}
+
 void parse_config_file(const std::filesystem::path& file, const po::options_description& desc, po::variables_map& vm) {
   std::ifstream in(file);
   // A directory opens as an ifstream but reads as nothing: it must not pass for an empty config.
   std::error_code ec;
   if (!in || std::filesystem::is_directory(file, ec))
     throw InputError(fmt::format("cannot read config file '{}'", file.string()));
+  // Boost's parser knows '#' comments only, and reads a section's keys as "section.key": the
+  // comments go first, and the [run] header with them, line for line.
+  std::string text, raw;
+  int n = 0;
+  while (std::getline(in, raw)) {
+    ++n;
+    std::string line = without_ini_comment(raw);
+    const auto first = line.find_first_not_of(" \t\r");
+    if (first != std::string::npos && line[first] == '[') {
+      const auto last = line.find_last_not_of(" \t\r");
+      const std::string header = line.substr(first, last - first + 1);
+      if (header != "[run]")
+        throw InputError(fmt::format("config file '{}', line {}: section {} is not part of a run config (its keys "
+                                     "stand before any section or under [run]; [campaign] and [grid] belong in a "
+                                     "campaign file, for sim campaign)",
+                                     file.string(), n, header));
+      line.clear();
+    }
+    text += line + '\n';
+  }
+  if (in.bad()) throw InputError(fmt::format("cannot read config file '{}'", file.string()));
   try {
-    const po::parsed_options parsed = po::parse_config_file(in, desc, /*allow_unregistered=*/false);
-    if (in.bad()) throw InputError(fmt::format("cannot read config file '{}'", file.string()));
+    std::istringstream stripped(text);
+    const po::parsed_options parsed = po::parse_config_file(stripped, desc, /*allow_unregistered=*/false);
     po::store(parsed, vm);
   } catch (const po::error& e) {
     throw InputError(fmt::format("config file '{}': {}", file.string(), option_error_message(e)));

@@ -3,6 +3,7 @@
 // The option names are those of DESIGN.md §9, and run.ini uses the same keys.
 #include <boost/program_options.hpp>
 #include <filesystem>
+#include <string>
 #include <vector>
 
 #include "parameters.hpp"
@@ -16,8 +17,14 @@ boost::program_options::options_description parameter_options();
 // Throws InputError naming the offending option.
 Parameters parameters_from(const boost::program_options::variables_map& vm);
 
+// `line` without its comment: from a '#' or ';' that starts the line or follows a blank. The
+// same rule for run configs and campaign files, so that a [run] section can move between them.
+std::string without_ini_comment(const std::string& line);
+
 // Parses a config file into `vm` (values already present, e.g. from the command line, win).
-// Throws InputError for an unreadable file, an unknown key or a malformed value, naming the file.
+// Comments as without_ini_comment; keys may stand under a [run] section header (as in a campaign
+// file) or before any. Throws InputError for an unreadable file, another section, an unknown key
+// or a malformed value, naming the file.
 void parse_config_file(const std::filesystem::path& file, const boost::program_options::options_description& desc,
                        boost::program_options::variables_map& vm);
 

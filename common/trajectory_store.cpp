@@ -168,6 +168,17 @@ std::vector<Layout> layouts_of(const std::vector<Spec>& specs, const StoreSchema
 
 }  // namespace
 
+std::int64_t frame_bytes(const StoreSchema& schema) {
+  std::int64_t bytes = 0;
+  for (const Spec& s : store_specs(schema)) {
+    if (!s.per_frame) continue;
+    std::int64_t elements = 1;
+    for (const hsize_t d : s.inner) elements *= static_cast<std::int64_t>(d);
+    bytes += elements * static_cast<std::int64_t>(H5Tget_size(s.type));
+  }
+  return bytes;
+}
+
 std::string segment_name(std::int64_t index) { return fmt::format("{}/segment-{:06}.h5", kSegmentDir, index); }
 
 // Staging memory is not zeroed by the allocation (on the engine's thread): StagingMemory's own
@@ -685,6 +696,8 @@ void write_trajectory_index(const fs::path& run_dir, const TrajectoryHeader& hea
     for (const auto& s : sealed) frames.push_back(s.frames), samples.push_back(s.samples);
     h5::write(f, "/granflow/segments/frames", frames);
     h5::write(f, "/granflow/segments/samples", samples);
+    // (only where a resume changed parameters: the archives of other runs stay as they were)
+    if (!header.parameter_history.empty()) h5::write_string(f, "/granflow/parameter_history", header.parameter_history);
     // Virtual datasets over the sealed segments.
     std::int64_t total_frames = 0, total_samples = 0;
     for (const auto& s : sealed) total_frames += s.frames, total_samples += s.samples;
@@ -896,5 +909,10 @@ std::vector<double> TrajectoryReader::frame_velocities(std::int64_t frame) const
 }
 
 std::string TrajectoryReader::parameters_ini() const { return h5::read_string_attribute(file_, "/parameters", "run.ini"); }
+
+std::string TrajectoryReader::parameter_history() const {
+  return h5::exists(file_, "/granflow/parameter_history") ? h5::read_string(file_, "/granflow/parameter_history")
+                                                           : std::string();
+}
 
 }  // namespace granflow

@@ -28,6 +28,10 @@ struct StoreSchema {
   bool operator==(const StoreSchema&) const = default;
 };
 
+// The bytes one frame adds to the segments, uncompressed (every per-frame dataset's element), for
+// estimating an archive's size before a run: 48 per bulk grain plus 88.
+std::int64_t frame_bytes(const StoreSchema& schema);
+
 // The staging memory of a run's segments (two hand-off windows of each per-grain dataset, two
 // chunk rows of the others), kept from one segment to the next and faulted in by a background
 // thread as soon as it is made. The first touch of a fresh page costs 5-10 us on the VMs measured
@@ -87,6 +91,8 @@ class SegmentWriter {
 // What trajectory.h5 says about the run besides the data.
 struct TrajectoryHeader {
   std::string run_ini, parameter_hash, creator_version;
+  // The parameter changes a resume accepted (JSON array text, empty: none): /granflow/parameter_history.
+  std::string parameter_history;
   double lx = 0, ly_compacted = 0, time_step = 0;
   std::vector<double> diameters;        // bulk grains, by id
   std::vector<double> masses;           // bulk grains, by id
@@ -120,6 +126,8 @@ class TrajectoryReader {
   // One frame's velocities (vx, vy interleaved) of all grains.
   std::vector<double> frame_velocities(std::int64_t frame) const;
   std::string parameters_ini() const;
+  // TrajectoryHeader::parameter_history (empty: no change, or an archive older than it).
+  std::string parameter_history() const;
   const std::string& path() const { return file_.path(); }
 
  private:

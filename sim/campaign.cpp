@@ -161,14 +161,7 @@ Sections read_sections(const fs::path& file, std::string& text) {
   int n = 0;
   while (std::getline(lines, raw)) {
     ++n;
-    std::string line = raw;
-    // Comments: a line starting with # or ;, or " #" / " ;" after a value.
-    for (std::size_t k = 0; k < line.size(); ++k)
-      if ((line[k] == '#' || line[k] == ';') && (k == 0 || line[k - 1] == ' ' || line[k - 1] == '\t')) {
-        line.resize(k);
-        break;
-      }
-    line = trim(line);
+    const std::string line = trim(without_ini_comment(raw));
     if (line.empty()) continue;
     const std::string at = fmt::format("campaign file '{}', line {}", file.string(), n);
     if (line.front() == '[') {
@@ -591,13 +584,16 @@ int dry_run(const Campaign& c, const Options& o) {
   std::cout << fmt::format("{:>4}  {:<{}} {:>6} {:>10} {:>6} {:>10} {:>5} {:>5} {:>9} {:>11} {:>11} {:>9} {:>8}\n", "#",
                            "name", width, "mu_p", "I", "N", "delta", "e", "seed", "particles", "compaction", "shear steps",
                            "p-steps", "hours");
-  double total = 0;
+  double total = 0, bytes = 0;
+  bool compressed = false;
   std::vector<double> seconds;
   for (std::size_t k = 0; k < c.points.size(); ++k) {
     const Point& p = c.points[k];
     const Cost cost = estimate_cost(p.params);
     const double s = cost.particle_steps() * speed.ns_per_particle_step * 1e-9;
     total += cost.particle_steps();
+    bytes += cost.stored_bytes(p.params.compress_trajectory);
+    compressed = compressed || p.params.compress_trajectory;
     seconds.push_back(s);
     std::cout << fmt::format("{:>4}  {:<{}} {:>6g} {:>10.4g} {:>6} {:>10.4g} {:>5g} {:>5} {:>9} {:>11} {:>11} {:>9.3g} {:>8.3g}\n",
                              k, p.name, width, p.params.mu_p, p.params.inertial_number, p.params.grains, p.params.delta,
@@ -610,7 +606,19 @@ int dry_run(const Campaign& c, const Options& o) {
   std::cout << fmt::format("wall time with --jobs {}: about {:.2f} h (longest runs first, {} cores here; assumes the jobs "
                            "do not slow each other)\n",
                            o.jobs, schedule_seconds(seconds, o.jobs) / 3600, cores());
-  std::cout << "(compaction steps are an estimate; shear steps follow from I, Delta, dt and the strains)\n";
+  // The campaign folder may not exist yet: the free space is that of its nearest existing parent.
+  fs::path existing = fs::absolute(c.out);
+  std::error_code ec;
+  while (!fs::exists(existing, ec) && existing.has_parent_path() && existing != existing.parent_path())
+    existing = existing.parent_path();
+  const fs::space_info space = fs::space(existing, ec);
+  std::cout << fmt::format("trajectories: about {} in all{}; {}\n", format_bytes(bytes),
+                           compressed ? " (compressed runs counted at half, roughly)" : "",
+                           ec ? "free space unknown" : format_bytes(static_cast<double>(space.available)) + " free there");
+  if (!ec && bytes > static_cast<double>(space.available))
+    std::cout << "WARNING: the trajectories will not fit: runs stop when the disk is full (a larger frame-strain in "
+                 "[run] writes fewer frames)\n";
+  std::cout << "(compaction steps are an estimate; shear steps and frames follow from I, Delta, dt and the strains)\n";
   std::cout << "dry run: nothing written\n";
   return kExitOk;
 }
@@ -1070,33 +1078,6 @@ Campaign load_campaign(const fs::path& file, const std::optional<fs::path>& out)
       index[a] = 0;
     }
   }
-  return c;
-}
-
-Cost estimate_cost(const Parameters& p) {
-  Cost c;
-  const int nw = wall_grain_count(p.grains);
-  c.particles = p.grains + 2 * static_cast<std::int64_t>(nw);
-  // Shear: exactly the protocol's rounding (Simulation::start_shear).
-  const double strain_per_step = p.shear_rate() * p.time_step();
-  const std::int64_t sample_interval = std::max<std::int64_t>(1, std::llround(p.sample_strain / strain_per_step));
-  const std::int64_t production =
-      std::max<std::int64_t>(1, std::llround(p.production_strain / (sample_interval * strain_per_step))) * sample_interval;
-  c.shear_steps = std::llround(p.resolved_pre_strain() / strain_per_step) + production;
-  // Compaction (an estimate): the walls close from the gas (area fraction 0.5) to about 0.82 at
-  // their terminal speed P L_x / eta (eta raised as in Simulation::enter), then settle for a few
-  // windows of 2 D / sqrt(P/rho). kClosing is fitted to measured runs (see campaign tests).
-  constexpr double kClosing = 1.35, kSettleWindows = 5;
-  const double rho = mass_density(), P = p.pressure(), lx = nw;  // mean diameter 1
-  double mean_area = 0;
-  for (double d : kDiameters) mean_area += std::numbers::pi * d * d / 16.0;
-  const double area = p.grains * mean_area;
-  const double distance = area / (kGasPackingFraction * lx) - area / (0.82 * lx);
-  const double eta = std::max(p.wall_damping, std::sqrt(P * rho) * lx);
-  const double speed = P * lx / eta;
-  const double window_time = std::max(200.0 * p.time_step(), 2.0 / std::sqrt(P / rho));
-  const double windows = std::min(400.0, std::ceil(kClosing * distance / (2 * speed) / window_time + kSettleWindows));
-  c.compaction_steps = static_cast<std::int64_t>(windows * std::round(window_time / p.time_step()));
   return c;
 }
 

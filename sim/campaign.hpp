@@ -22,6 +22,7 @@
 #include <string>
 #include <vector>
 
+#include "cost.hpp"
 #include "parameters.hpp"
 
 namespace granflow::campaign {
@@ -51,16 +52,6 @@ std::vector<double> parse_values(const std::string& text, const std::string& whe
 // Reads and expands a campaign file (InputError naming the file, line and key for any mistake).
 // `out` overrides [campaign] out. Reads only.
 Campaign load_campaign(const std::filesystem::path& file, const std::optional<std::filesystem::path>& out = {});
-
-// Estimated cost of one run of the protocol.
-struct Cost {
-  std::int64_t particles = 0;          // bulk + wall grains
-  std::int64_t compaction_steps = 0;   // estimate (see campaign.cpp)
-  std::int64_t shear_steps = 0;        // pre-strain + production, exact up to rounding
-  std::int64_t steps() const { return compaction_steps + shear_steps; }
-  double particle_steps() const { return static_cast<double>(particles) * static_cast<double>(steps()); }
-};
-Cost estimate_cost(const Parameters& p);
 
 // The wall time of running runs of the given costs (seconds each) K at a time, longest first.
 double schedule_seconds(std::vector<double> seconds, int jobs);

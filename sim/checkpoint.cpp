@@ -174,7 +174,7 @@ class ReadArchive {
 // The one list of everything a checkpoint holds. Reading and writing both go through it, so
 // they cannot drift apart. `a` is a WriteArchive or ReadArchive; `c` is const for writing.
 template <class A, class C>
-void visit(A& a, C& c) {
+void visit(A& a, C& c, std::int64_t version = kCheckpointFormat) {
   auto& s = c.state;
   auto& g = s.grains;
   auto i64 = [&](const std::string& name, auto& field) {
@@ -267,6 +267,7 @@ void visit(A& a, C& c) {
   a.array("store/segment_samples", c.store.segment_samples);
   a.text("run_ini", c.run_ini);
   a.text("parameter_hash", c.parameter_hash);
+  if (version >= 3) a.text("parameter_history", c.parameter_history);
 }
 
 void check_sizes(const Checkpoint& c, const fs::path& file) {
@@ -298,6 +299,21 @@ void check_sizes(const Checkpoint& c, const fs::path& file) {
     throw CheckpointError(fmt::format("'{}': unknown protocol stage {}", file.string(), stage));
 }
 
+std::int64_t format_version(const h5::File& f, const fs::path& file) {
+  std::int64_t version = 0;
+  h5::Handle root(H5Oopen(f.id(), kRoot, H5P_DEFAULT));
+  if (H5Aexists(root.id(), "format_version") <= 0)
+    throw CheckpointError(fmt::format("'{}' has no format version", file.string()));
+  h5::Handle attr(H5Aopen(root.id(), "format_version", H5P_DEFAULT));
+  const h5::Handle type(attr.id() < 0 ? H5I_INVALID_HID : H5Aget_type(attr.id()));
+  const h5::Handle space(attr.id() < 0 ? H5I_INVALID_HID : H5Aget_space(attr.id()));
+  // One integer: H5Aread writes every element of the attribute into `version`.
+  if (type.id() < 0 || space.id() < 0 || H5Tget_class(type.id()) != H5T_INTEGER ||
+      H5Sget_simple_extent_npoints(space.id()) != 1 || H5Aread(attr.id(), H5T_NATIVE_INT64, &version) < 0)
+    throw CheckpointError(fmt::format("'{}': cannot read the format version", file.string()));
+  return version;
+}
+
 }  // namespace
 
 void write_checkpoint(const fs::path& file, const Checkpoint& c) {
@@ -320,25 +336,15 @@ Checkpoint read_checkpoint(const fs::path& file) {
   try {
     const h5::File f = h5::File::open_read(file);
     if (!h5::exists(f, kRoot)) throw CheckpointError(fmt::format("'{}' is not a granflow checkpoint", file.string()));
-    std::int64_t version = 0;
-    {
-      h5::Handle root(H5Oopen(f.id(), kRoot, H5P_DEFAULT));
-      if (H5Aexists(root.id(), "format_version") <= 0)
-        throw CheckpointError(fmt::format("'{}' has no format version", file.string()));
-      h5::Handle attr(H5Aopen(root.id(), "format_version", H5P_DEFAULT));
-      const h5::Handle type(attr.id() < 0 ? H5I_INVALID_HID : H5Aget_type(attr.id()));
-      const h5::Handle space(attr.id() < 0 ? H5I_INVALID_HID : H5Aget_space(attr.id()));
-      // One integer: H5Aread writes every element of the attribute into `version`.
-      if (type.id() < 0 || space.id() < 0 || H5Tget_class(type.id()) != H5T_INTEGER ||
-          H5Sget_simple_extent_npoints(space.id()) != 1 || H5Aread(attr.id(), H5T_NATIVE_INT64, &version) < 0)
-        throw CheckpointError(fmt::format("'{}': cannot read the format version", file.string()));
-    }
-    if (version != kCheckpointFormat)
-      throw CheckpointError(fmt::format("'{}' has checkpoint format version {}, but this granflow reads version {}",
-                                        file.string(), version, kCheckpointFormat));
+    const std::int64_t version = format_version(f, file);
+    if (version < kOldestCheckpointFormatRead || version > kCheckpointFormat)
+      throw CheckpointError(fmt::format(
+          "'{}' has checkpoint format version {}, but this granflow reads version {}{}", file.string(), version,
+          kCheckpointFormat,
+          kOldestCheckpointFormatRead < kCheckpointFormat ? fmt::format(" (and {})", kOldestCheckpointFormatRead) : ""));
     const std::string stored = h5::read_string_attribute(f, kRoot, "checksum");
     ReadArchive a(f);
-    visit(a, c);
+    visit(a, c, version);
     if (stored != fmt::format("{:016x}", a.checksum()))
       throw CheckpointError(fmt::format("'{}': checksum mismatch (stored {}, computed {:016x}): the file is corrupt",
                                         file.string(), stored, a.checksum()));
@@ -357,7 +363,7 @@ void reseal_checkpoint(const fs::path& file) {
     const h5::File f = h5::File::open_read(file);
     Checkpoint c;
     ReadArchive a(f);
-    visit(a, c);
+    visit(a, c, format_version(f, file));
     checksum = fmt::format("{:016x}", a.checksum());
   } catch (const std::exception&) {
     // Fields missing or malformed: the reader refuses them before it compares checksums.

@@ -15,7 +15,9 @@
 namespace granflow {
 
 // 2: the file checksum trailer. Version 1 files (without it) are refused, naming the version.
-inline constexpr std::int64_t kCheckpointFormat = 2;
+// 3: the parameter history. Version 2 files are read with an empty one.
+inline constexpr std::int64_t kCheckpointFormat = 3;
+inline constexpr std::int64_t kOldestCheckpointFormatRead = 2;
 
 // What the trajectory store has sealed at the time of the checkpoint.
 struct StoreCounters {
@@ -29,6 +31,10 @@ struct Checkpoint {
   StoreCounters store;
   std::string run_ini;         // the parameters the run was started (or last resumed) with
   std::string parameter_hash;  // hash of the physics parameters
+  // The changes `sim resume --allow-parameter-change` accepted, oldest first, as a JSON array of
+  // {"step", "stage", "key", "before", "after"} (empty: none); trajectory.h5 carries it too, so
+  // that analyze can tell a run whose production mixes two parameter sets.
+  std::string parameter_history;
 };
 
 // A checkpoint that cannot be used: unreadable, truncated, checksum mismatch, or a format from

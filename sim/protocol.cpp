@@ -73,6 +73,18 @@ void Simulation::enter(Stage next) {
   if (on_stage) on_stage(from, next);
 }
 
+ShearSchedule shear_schedule(const Parameters& p) {
+  const double strain_per_step = p.shear_rate() * p.time_step();
+  ShearSchedule s;
+  s.pre_strain_steps = std::llround(p.resolved_pre_strain() / strain_per_step);
+  s.sample_interval = std::max<std::int64_t>(1, std::llround(p.sample_strain / strain_per_step));
+  s.production_steps =
+      std::max<std::int64_t>(1, std::llround(p.production_strain / (s.sample_interval * strain_per_step))) *
+      s.sample_interval;
+  s.frame_interval = std::max<std::int64_t>(1, std::llround(p.resolved_frame_strain() / strain_per_step));
+  return s;
+}
+
 void Simulation::start_shear() {
   Protocol& pr = state_.protocol;
   const double ly0 = pr.window_ly_means.back();
@@ -80,13 +92,11 @@ void Simulation::start_shear() {
   pr.shear_rate = params_.shear_rate();
   pr.wall_speed = 0.5 * pr.shear_rate * ly0;
   pr.shear_start_step = pr.step;
-  const double strain_per_step = pr.shear_rate * params_.time_step();
-  pr.pre_strain_steps = std::llround(params_.resolved_pre_strain() / strain_per_step);
-  pr.sample_interval = std::max<std::int64_t>(1, std::llround(params_.sample_strain / strain_per_step));
-  pr.production_steps =
-      std::max<std::int64_t>(1, std::llround(params_.production_strain / (pr.sample_interval * strain_per_step))) *
-      pr.sample_interval;
-  pr.frame_interval = std::max<std::int64_t>(1, std::llround(params_.resolved_frame_strain() / strain_per_step));
+  const ShearSchedule schedule = shear_schedule(params_);
+  pr.pre_strain_steps = schedule.pre_strain_steps;
+  pr.sample_interval = schedule.sample_interval;
+  pr.production_steps = schedule.production_steps;
+  pr.frame_interval = schedule.frame_interval;
   pr.profile_bins = std::max(1, static_cast<int>(std::lround(ly0)));
   series_.profile_bins = pr.profile_bins;
 

@@ -16,6 +16,16 @@ namespace granflow {
 inline constexpr double kCompactionTolerance = 1e-4;
 inline constexpr int kCompactionMinWindows = 4;
 
+// The shear stages' step counts for `p` (DESIGN.md §3), rounded as the protocol runs them: they
+// follow from gdot dt alone, so they are known before the compaction (estimate_cost uses them).
+struct ShearSchedule {
+  std::int64_t pre_strain_steps = 0;
+  std::int64_t sample_interval = 1;   // steps between samples
+  std::int64_t production_steps = 0;  // whole sampling intervals, at least one
+  std::int64_t frame_interval = 1;    // steps between frames
+};
+ShearSchedule shear_schedule(const Parameters& p);
+
 class Simulation {
  public:
   // Prepares the gas (stage 0) and enters compaction.

@@ -21,6 +21,7 @@
 
 #include "campaign.hpp"
 #include "checkpoint.hpp"
+#include "cost.hpp"
 #include "error.hpp"
 #include "openmp_team.hpp"
 #include "parameter_options.hpp"
@@ -80,7 +81,9 @@ class Progress {
  public:
   Progress() : tty_(::isatty(STDERR_FILENO) != 0), last_print_(Clock::now()) {}
 
-  void update(const Simulation& sim, double steps_per_second) {
+  // `last`: the final line, printed whatever the interval (without it a run's progress ended at
+  // the last multiple of 256 steps, 95 % on a pipe).
+  void update(const Simulation& sim, double steps_per_second, bool last = false) {
     const auto& pr = sim.state().protocol;
     const double f = sim.stage_progress();
     const auto now = Clock::now();
@@ -88,20 +91,18 @@ class Progress {
     const std::string text = fmt::format("{:<11} {:5.1f}%  strain {:.4f}  {:.0f} steps/s  ETA {}", stage_name(pr.stage),
                                          100 * f, sim.strain(), steps_per_second, format_eta(eta));
     if (tty_) {
-      if (now - last_print_ < std::chrono::milliseconds(500)) return;
-      std::cerr << "\r" << text << "\033[K" << std::flush;
+      if (!last && now - last_print_ < std::chrono::milliseconds(500)) return;
+      std::cerr << "\r" << text << "\033[K" << (last ? "\n" : "") << std::flush;
     } else {
       const int bucket = static_cast<int>(f * 20);
-      if (pr.stage == last_stage_ && bucket == last_bucket_) return;
-      if (pr.stage == Stage::kCompaction && pr.stage == last_stage_ && now - last_print_ < std::chrono::seconds(30)) return;
+      if (!last && pr.stage == last_stage_ && bucket == last_bucket_) return;
+      if (!last && pr.stage == Stage::kCompaction && pr.stage == last_stage_ && now - last_print_ < std::chrono::seconds(30))
+        return;
       last_bucket_ = bucket;
       last_stage_ = pr.stage;
       std::cerr << text << "\n";
     }
     last_print_ = now;
-  }
-  void done() {
-    if (tty_) std::cerr << "\n";
   }
   static std::string format_eta(double s) {
     if (!std::isfinite(s)) return "--";
@@ -246,9 +247,9 @@ int drive_unguarded(Simulation& sim, RunStore& store, const fs::path& dir, const
     checkpoint(due);
     due = nullptr;
   }
-  progress.done();
   const double elapsed = std::chrono::duration<double>(Clock::now() - start).count();
   steps_per_second = elapsed > 0 ? steps_done / elapsed : 0;
+  progress.update(sim, steps_per_second, /*last=*/true);
   if (g_signal) {
     const int sig = g_signal;
     checkpoint("signal");
@@ -312,6 +313,22 @@ int start_fresh(const Parameters& p, const fs::path& out) {
   RunLog log(out / run_dir::kLog);
   log.line("granflow {} sim run, {} threads, parameter hash {}", creator_version(), team_size(),
            parameter_hash(p));
+  const Cost cost = estimate_cost(p);
+  const ShearSchedule shear = shear_schedule(p);
+  const std::string estimate = fmt::format(
+      "{} steps of shear (pre-strain {}, production {}) after a compaction of roughly {:.2g}; {} frames, {} of "
+      "trajectory{}",
+      cost.shear_steps, shear.pre_strain_steps, shear.production_steps, static_cast<double>(cost.compaction_steps),
+      cost.frames, format_bytes(cost.trajectory_bytes), p.compress_trajectory ? " before compression" : "");
+  log.line("estimated: {}", estimate);
+  std::cerr << "sim: " << estimate << "\n";
+  std::error_code ec;
+  const fs::space_info space = fs::space(out, ec);
+  for (const std::string& w :
+       cost_warnings(cost, ec ? INFINITY : static_cast<double>(space.available), p.compress_trajectory)) {
+    log.line("WARNING: {}", w);
+    std::cerr << "sim: WARNING: " << w << "\n";
+  }
   Simulation sim(p);
   const auto& st = sim.state();
   log.line("prepared: N = {} bulk grains, 2 x {} wall grains, Lx = {:.6g}, gas Ly = {:.6g}, seed {}", st.bulk_count,
@@ -361,6 +378,15 @@ constexpr std::array<const char*, 2> kFollowedOnResume = {"mu-p", "restitution"}
 bool followed_on_resume(const std::string& key) {
   return std::find(kFollowedOnResume.begin(), kFollowedOnResume.end(), key) != kFollowedOnResume.end();
 }
+
+// Checkpoint::parameter_history with `changes` appended, made at the protocol's current step.
+std::string with_changes(const std::string& history, const std::vector<ParameterChange>& changes, const Protocol& at) {
+  if (changes.empty()) return history;
+  nlohmann::json h = history.empty() ? nlohmann::json::array() : nlohmann::json::parse(history);
+  for (const ParameterChange& c : changes)
+    h.push_back({{"step", at.step}, {"stage", stage_name(at.stage)}, {"key", c.key}, {"before", c.before}, {"after", c.after}});
+  return h.dump();
+}
 }  // namespace
 
 int execute_resume(const fs::path& dir, const ResumeOptions& o) {
@@ -393,6 +419,7 @@ int execute_resume(const fs::path& dir, const ResumeOptions& o) {
         "--allow-parameter-change",
         (dir / run_dir::kParameters).string(), hash, loaded.checkpoint.parameter_hash, loaded.file.string()));
   std::string changed;  // the changes in the hash, for the warning
+  std::vector<ParameterChange> accepted;  // ... and for the parameter history
   if (parameters_changed) {
     std::vector<std::string> refused;
     for (const ParameterChange& c : parameter_changes(loaded.checkpoint.run_ini, to_ini(p))) {
@@ -401,6 +428,7 @@ int execute_resume(const fs::path& dir, const ResumeOptions& o) {
         continue;  // (they may change without the flag)
       const std::string text = fmt::format("{} {} -> {}", c.key, c.before, c.after);
       changed += (changed.empty() ? "" : ", ") + text;
+      accepted.push_back(c);
       if (!followed_on_resume(c.key)) refused.push_back(text);
     }
     if (!refused.empty())
@@ -422,12 +450,21 @@ int execute_resume(const fs::path& dir, const ResumeOptions& o) {
     const std::int64_t done = saved.step - saved.production_start_step;
     const bool started = saved.production_start_step >= 0;
     const std::int64_t asked = started ? Simulation::production_steps_for(saved, p.production_strain, p.time_step()) : 0;
-    if (started && asked < done)
+    if (started && asked < done) {
+      const double strain_per_step = saved.shear_rate * p.time_step();
+      // The least strain that is not less: what is done, up to whole sampling intervals (as
+      // production_steps_for rounds). (run.ini names less than is done where code before
+      // 109df0c cut a run short by clamping.)
+      const std::int64_t intervals = (done + saved.sample_interval - 1) / saved.sample_interval;
+      const double enough = static_cast<double>(intervals * saved.sample_interval) * strain_per_step;
       throw InputError(fmt::format(
           "'{}' has done {} steps of production (strain {:.6g}); a production strain of {} ({}) is less: a run's "
-          "production can be extended, not cut below what is done",
-          dir.string(), done, static_cast<double>(done) * saved.shear_rate * p.time_step(),
-          exact_decimal(p.production_strain), o.production_strain ? "--production-strain" : "run.ini"));
+          "production can be extended, not cut below what is done. To go on, pass --production-strain {:.6g} or "
+          "more{}",
+          dir.string(), done, static_cast<double>(done) * strain_per_step, exact_decimal(p.production_strain),
+          o.production_strain ? "--production-strain" : "run.ini", enough,
+          o.production_strain ? "" : " (or set production-strain in run.ini to that)"));
+    }
     // A finished run that is not extended simulates nothing more: a change would only relabel it.
     if (parameters_changed && saved.stage == Stage::kFinished && asked <= done)
       throw InputError(fmt::format(
@@ -438,6 +475,8 @@ int execute_resume(const fs::path& dir, const ResumeOptions& o) {
   if (o.threads > 0) p.threads = o.threads;
   if (p.threads > 0) ask_for_threads(p.threads);
   RunStore store(dir, p, loaded.checkpoint.store, loaded.checkpoint.state.protocol.step);
+  store.set_parameter_history(
+      with_changes(loaded.checkpoint.parameter_history, accepted, loaded.checkpoint.state.protocol));
   store.verify_sealed();
   const RunLock lock(dir);
 
@@ -560,7 +599,11 @@ int print_status(const fs::path& dir, bool json) {
     if (fs::exists(dir / kTrajectoryFile)) {
       ObservableSeries series;
       try {
-        series = TrajectoryReader(dir).observables();
+        const TrajectoryReader reader(dir);
+        series = reader.observables();
+        const std::string history = reader.parameter_history();
+        // The changes a resume accepted: where they fall in production, its averages mix them.
+        if (!history.empty()) j["parameter_changes"] = nlohmann::json::parse(history);
       } catch (const InputError&) {
         throw;
       } catch (const IoError& e) {  // a damaged or missing file is bad input (exit 2), as for analyze

@@ -73,6 +73,7 @@ class RunStore {
     c.store = counters_;
     c.run_ini = to_ini(params_);
     c.parameter_hash = parameter_hash(params_);
+    c.parameter_history = parameter_history_;
     save_checkpoint(dir_ / "checkpoints", c);
     checkpoint_step_ = s.protocol.step;
     write_index(s);
@@ -151,6 +152,9 @@ class RunStore {
     return n;
   }
   void set_parameters(const Parameters& p) { params_ = p; }
+  // Checkpoint::parameter_history: carried from checkpoint to checkpoint, and into trajectory.h5.
+  const std::string& parameter_history() const { return parameter_history_; }
+  void set_parameter_history(std::string history) { parameter_history_ = std::move(history); }
 
  private:
   void open_segment(const SimState& s) {
@@ -175,6 +179,7 @@ class RunStore {
     TrajectoryHeader h;
     h.run_ini = to_ini(params_);
     h.parameter_hash = parameter_hash(params_);
+    h.parameter_history = parameter_history_;
     h.creator_version = creator_version();
     h.lx = s.lx;
     h.ly_compacted = s.protocol.ly_compacted;
@@ -195,6 +200,7 @@ class RunStore {
   std::filesystem::path dir_;
   Parameters params_;
   StoreCounters counters_;
+  std::string parameter_history_;
   std::int64_t checkpoint_step_;
   std::unique_ptr<StagingMemory> staging_;  // before writer_: outlives it
   std::string logged_write_path_, write_path_note_;  // (the log's, not restart state)

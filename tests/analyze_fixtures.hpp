@@ -31,6 +31,7 @@ struct SyntheticRun {
   double uneven_at = -1;  // a frame index whose strain is shifted (uneven spacing)
   int segment_frames = 0;       // frames per segment (the last one takes the rest); 0 = one segment
   std::int64_t frame_chunk = 16;  // frames per chunk (StoreSchema::frame_chunk)
+  std::string parameter_history;  // TrajectoryHeader::parameter_history
 };
 
 inline std::vector<std::vector<double>> ar1(int grains, int frames, double a, std::uint64_t seed) {
@@ -134,6 +135,7 @@ inline void write_synthetic_run(const std::filesystem::path& dir, const Syntheti
   TrajectoryHeader h;
   h.run_ini = to_ini(s.p);
   h.parameter_hash = parameter_hash(s.p);
+  h.parameter_history = s.parameter_history;
   h.creator_version = "synthetic test run";
   h.lx = s.lx;
   h.ly_compacted = s.ly;

@@ -196,6 +196,14 @@ TEST_F(AnalyzeCli, EndToEndOnSyntheticArchives) {
   const Result t1_csv = run("table " + (dir_ / "s.csv").string() + " --format csv --which 1");
   const Result t1_runs = run("table " + all + " --format csv --which 1");
   EXPECT_EQ(t1_csv.out, t1_runs.out);
+  // ... and `fit` on it says why there is nothing to fit, not that the runs had no frames.
+  r = run("fit " + (dir_ / "s.csv").string());
+  EXPECT_EQ(r.status, 2);
+  EXPECT_NE(r.err.find("A CSV summary carries none"), std::string::npos) << r.err;
+  // `filter` lists every run with its verdict: --include-rejected would do nothing there.
+  r = run("filter " + all + " --include-rejected");
+  EXPECT_EQ(r.status, 2);
+  EXPECT_NE(r.err.find("include-rejected"), std::string::npos) << r.err;
   for (const std::string c : {"fit", "filter", "exponents", "phase"}) {
     r = run(c + " " + all);
     EXPECT_EQ(r.status, 0) << c << ": " << r.err;
@@ -306,6 +314,35 @@ TEST_F(AnalyzeCli, AnUnfinishedRunIsNamedAndRejected) {
   ASSERT_EQ(r.status, 0) << r.err;
   EXPECT_NE(r.out.find("unfinished: stage production"), std::string::npos) << r.out;
   EXPECT_EQ(r.out.find("reject  " + runs[0]), std::string::npos) << r.out;
+}
+
+// A run resumed with a changed mu-p during its production (its trajectory.h5's parameter history)
+// is named on stderr and rejected by the filter, also from a summary file; a change before the
+// production (in the pre-strain) leaves every sample at the new value, and the run is kept.
+TEST_F(AnalyzeCli, ARunWhoseParametersChangedInProductionIsNamedAndRejected) {
+  const auto run_with = [&](const std::string& name, const std::string& stage, std::uint64_t seed) {
+    granflow::testing::SyntheticRun s;
+    s.p.grains = 60;
+    s.p.seed = seed;  // (two runs, not one given twice)
+    s.p.mu_p = 0.5;
+    s.parameter_history =
+        R"([{"after":"0.5","before":"0.3","key":"mu-p","stage":")" + stage + R"(","step":1234}])";
+    granflow::testing::write_synthetic_run(dir_ / name, s);
+    return (dir_ / name).string();
+  };
+  const std::string mixed = run_with("mixed", "production", 1), clean = run_with("clean", "pre-strain", 2);
+  Result r = run("filter " + mixed + " " + clean);
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_NE(r.out.find("reject  " + mixed), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("parameters changed during production: mu-p 0.3 -> 0.5 at step 1234"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("keep    " + clean), std::string::npos) << r.out;
+  EXPECT_NE(r.err.find("'" + mixed + "' was resumed with changed parameters during its production"), std::string::npos)
+      << r.err;
+  EXPECT_EQ(r.err.find(clean), std::string::npos) << r.err;
+  r = run("summary " + mixed + " --json --no-correlation --out " + (dir_ / "s.json").string());
+  ASSERT_EQ(r.status, 0) << r.err;
+  r = run("filter " + (dir_ / "s.json").string());
+  EXPECT_NE(r.out.find("parameters changed during production"), std::string::npos) << r.out;
 }
 
 // --out FILE naming a folder: bad input (exit 2) named before any run is read, not a failed rename

@@ -6,6 +6,7 @@
 #include <fstream>
 #include <sstream>
 
+#include "commands.hpp"
 #include "homogeneity.hpp"
 #include "inputs.hpp"
 #include "tables.hpp"
@@ -50,4 +51,33 @@ TEST(AnalyzeTables, ErrorsToTwoDigits) {
   EXPECT_EQ(format_with_error(0.4837, 0.0312), "0.484 ± 0.031");
   EXPECT_EQ(format_with_error(1.2, 0.31), "1.20 ± 0.31");
   EXPECT_EQ(format_with_error(12.34, 1.5), "12.3 ± 1.5");
+}
+
+// The text summary's columns line up whatever the widths of the values ("0.849258 ± 0.000032"
+// overflowed a fixed width and pushed the rest of its row aside): every row's last column starts
+// where the header's does, counted in characters ("±" is two bytes).
+TEST(AnalyzeTables, TextSummaryColumnsLineUp) {
+  auto all = load_inputs({kDir + "summaries.json"}, {});
+  ASSERT_FALSE(all.empty());
+  all[0].summary.phi = 0.849258;
+  all[0].estimates["phi"].error = 0.000032;
+  all[1].source = "a/run/directory/with/a/very/long/name/indeed";
+  const std::string text = render_summary(all, "table");
+  auto chars_before = [](const std::string& line, std::size_t byte) {
+    std::size_t n = 0;
+    for (std::size_t k = 0; k < byte; ++k) n += (static_cast<unsigned char>(line[k]) & 0xC0) != 0x80;
+    return n;
+  };
+  std::istringstream in(text);
+  std::string header, line;
+  std::getline(in, header);
+  const std::size_t column = chars_before(header, header.find("homogeneous"));
+  std::size_t rows = 0;
+  while (std::getline(in, line) && line.rfind("(errors", 0) != 0) {
+    const std::size_t last = line.find_last_of(' ') + 1;
+    EXPECT_EQ(chars_before(line, last), column) << line;
+    ++rows;
+  }
+  EXPECT_EQ(rows, all.size());
+  EXPECT_NE(text.find("0.849258 ± 0.000032"), std::string::npos);
 }

@@ -207,6 +207,36 @@ TEST(CampaignCost, ShearStepsFollowTheProtocolAndCompactionIsRoughlyRight) {
   EXPECT_NEAR(static_cast<double>(estimate_cost(p).shear_steps), strain * 1481 / 1e-3, 1e-3 * strain * 1481 / 1e-3);
 }
 
+TEST(CampaignCost, FramesAndTheirBytes) {
+  Parameters p;  // the README's run: 44 400 production steps, a frame every 74
+  p.grains = 1000;
+  const Cost c = estimate_cost(p);
+  EXPECT_EQ(c.frames, 600);
+  EXPECT_EQ(c.trajectory_bytes, 600.0 * (48 * 1000 + 88));  // x, y, vx, vy, w, 2 images; step, time, strain, walls
+  EXPECT_EQ(c.stored_bytes(true), 0.5 * c.trajectory_bytes);
+  EXPECT_EQ(format_bytes(0), "0 B");
+  EXPECT_EQ(format_bytes(999), "999 B");
+  EXPECT_EQ(format_bytes(1000), "1.0 kB");
+  EXPECT_EQ(format_bytes(c.trajectory_bytes), "29 MB");
+  EXPECT_EQ(format_bytes(1.78e14), "178 TB");
+}
+
+TEST(CampaignCost, WarningsForARunThatWillNotFitOrNotEnd) {
+  Parameters p;
+  p.grains = 1000;
+  const Cost c = estimate_cost(p);
+  EXPECT_TRUE(cost_warnings(c, 1e12, false).empty());
+  const auto full = cost_warnings(c, 1e6, false);
+  ASSERT_EQ(full.size(), 1u);
+  EXPECT_NE(full[0].find("29 MB"), std::string::npos) << full[0];
+  EXPECT_NE(full[0].find("1.0 MB free"), std::string::npos) << full[0];
+  EXPECT_EQ(cost_warnings(c, 0.6 * c.trajectory_bytes, true).size(), 0u);  // compressed, it fits
+  p.inertial_number = 1e-8;  // ~7e10 steps of shear, 8e13 particle-steps
+  const auto slow = cost_warnings(estimate_cost(p), 1e30, false);
+  ASSERT_EQ(slow.size(), 1u);
+  EXPECT_NE(slow[0].find("days of one core"), std::string::npos) << slow[0];
+}
+
 TEST(CampaignCost, ScheduleRunsLongestFirst) {
   EXPECT_EQ(schedule_seconds({2, 3, 2, 3, 2}, 2), 7.0);
   EXPECT_EQ(schedule_seconds({2, 3, 2, 3, 2}, 1), 12.0);

@@ -55,6 +55,19 @@ Checkpoint checkpoint_of(const Simulation& sim) {
   return c;
 }
 
+// Rewrites a checkpoint's format version and reseals it (both checksums), as a granflow of that
+// version would have written it.
+void set_format_version(const fs::path& file, std::int64_t version) {
+  hid_t f = H5Fopen(file.c_str(), H5F_ACC_RDWR, H5P_DEFAULT);
+  hid_t root = H5Oopen(f, "/checkpoint", H5P_DEFAULT);
+  hid_t attr = H5Aopen(root, "format_version", H5P_DEFAULT);
+  H5Awrite(attr, H5T_NATIVE_INT64, &version);
+  H5Aclose(attr);
+  H5Oclose(root);
+  H5Fclose(f);
+  reseal_checkpoint(file);
+}
+
 std::vector<double> all_values(const ObservableSeries& s) {
   std::vector<double> v(s.strain);
   for (const auto& x : s.values) v.insert(v.end(), x.begin(), x.end());
@@ -241,17 +254,7 @@ TEST_F(CheckpointTest, CorruptNewestFallsBackToThePreviousWithAWarning) {
 TEST_F(CheckpointTest, FutureFormatVersionIsRefusedNamingBothVersions) {
   Simulation sim(tiny());
   write_checkpoint(dir_ / "c.h5", checkpoint_of(sim));
-  {
-    hid_t f = H5Fopen((dir_ / "c.h5").c_str(), H5F_ACC_RDWR, H5P_DEFAULT);
-    hid_t root = H5Oopen(f, "/checkpoint", H5P_DEFAULT);
-    hid_t attr = H5Aopen(root, "format_version", H5P_DEFAULT);
-    const std::int64_t future = kCheckpointFormat + 1;
-    H5Awrite(attr, H5T_NATIVE_INT64, &future);
-    H5Aclose(attr);
-    H5Oclose(root);
-    H5Fclose(f);
-  }
-  reseal_checkpoint(dir_ / "c.h5");  // as a future granflow would have written it
+  set_format_version(dir_ / "c.h5", kCheckpointFormat + 1);  // as a future granflow would have written it
   try {
     read_checkpoint(dir_ / "c.h5");
     FAIL() << "expected CheckpointError";
@@ -260,6 +263,30 @@ TEST_F(CheckpointTest, FutureFormatVersionIsRefusedNamingBothVersions) {
     EXPECT_NE(msg.find("version " + std::to_string(kCheckpointFormat + 1)), std::string::npos) << msg;
     EXPECT_NE(msg.find("version " + std::to_string(kCheckpointFormat)), std::string::npos) << msg;
   }
+}
+
+// The parameter history (format 3) round-trips; a version-2 checkpoint, which has none, is still
+// read, with an empty one, so that runs checkpointed before it can be resumed.
+TEST_F(CheckpointTest, ParameterHistoryRoundTripsAndVersion2IsReadWithoutIt) {
+  Simulation sim(tiny());
+  Checkpoint c = checkpoint_of(sim);
+  c.parameter_history = R"([{"after":"0.5","before":"0.3","key":"mu-p","stage":"production","step":42}])";
+  write_checkpoint(dir_ / "c.h5", c);
+  EXPECT_EQ(read_checkpoint(dir_ / "c.h5").parameter_history, c.parameter_history);
+  // As granflow of format 2 wrote it: no history, version 2.
+  {
+    hid_t f = H5Fopen((dir_ / "c.h5").c_str(), H5F_ACC_RDWR, H5P_DEFAULT);
+    ASSERT_GE(H5Ldelete(f, "/checkpoint/parameter_history", H5P_DEFAULT), 0);
+    H5Fclose(f);
+  }
+  set_format_version(dir_ / "c.h5", 2);
+  const Checkpoint back = read_checkpoint(dir_ / "c.h5");
+  EXPECT_EQ(back.parameter_history, "");
+  EXPECT_TRUE(same_bits(back.state.grains.x, c.state.grains.x));
+  EXPECT_EQ(back.run_ini, c.run_ini);
+  // A version-3 file without its history is damaged, not old: refused.
+  set_format_version(dir_ / "c.h5", 3);
+  EXPECT_THROW(read_checkpoint(dir_ / "c.h5"), CheckpointError);
 }
 
 TEST_F(CheckpointTest, PairListOutOfOrderOrRepeatedIsRefused) {

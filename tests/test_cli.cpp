@@ -4,6 +4,7 @@
 // file. Plus the library side of the same contract: validation bounds, the command line winning
 // over a config file, and run.ini round trips. No test here runs a simulation.
 #include <fcntl.h>
+#include <fmt/format.h>
 #include <gtest/gtest.h>
 #include <stdlib.h>
 #include <sys/file.h>
@@ -26,6 +27,8 @@
 #include <string>
 #include <thread>
 #include <vector>
+
+#include <nlohmann/json.hpp>
 
 #include "error.hpp"
 #include "parameter_options.hpp"
@@ -256,7 +259,7 @@ INSTANTIATE_TEST_SUITE_P(
         BadConfig{"UnknownKey", "foo = 1\n", {"bad.ini", "foo"}},
         BadConfig{"MalformedValue", "mu-p = notanumber\n", {"bad.ini", "mu-p", "'notanumber'", "not a valid number"}},
         BadConfig{"ValueOutOfRange", "restitution = 1.5\n", {"bad.ini", "restitution", "(0, 1]"}},
-        BadConfig{"KeyInSection", "[run]\nmu-p = 0.3\n", {"bad.ini", "run.mu-p"}},
+        BadConfig{"CampaignSection", "mu-p = 0.3\n[grid]\nmu-p = 0.3\n", {"bad.ini", "line 2", "[grid]", "campaign file"}},
         BadConfig{"DuplicateKey", "mu-p = 0.3\nmu-p = 0.4\n", {"bad.ini", "mu-p", "more than once"}},
         BadConfig{"OutInConfig", "out = somewhere\n", {"bad.ini", "out"}}),
     config_case_name);
@@ -377,12 +380,14 @@ TEST_F(CliTest, StatusUsageErrorsAreRejected) {
 class CliResumeTest : public CliTest {
  protected:
   // A small finished run in work/run.
-  void make_run() {
+  // Returns what the run printed (stderr: the estimate, the progress).
+  std::string make_run() {
     const Result r = run_sim({"run", "--out", (work() / "run").string(), "--grains", "60", "--delta", "1e-2",
                               "--inertial-number", "0.05", "--pre-strain", "0.01", "--production-strain", "0.01"},
                              work(), capture(), 600);  // a real run: slow under sanitizers on a busy machine
-    ASSERT_TRUE(r.exited);
-    ASSERT_EQ(r.status, 0) << r.err;
+    EXPECT_TRUE(r.exited);
+    EXPECT_EQ(r.status, 0) << r.err;
+    return r.err;
   }
   fs::path run() const { return work() / "run"; }
   // Writes run.ini back with `from` replaced by `to`; returns the new text.
@@ -398,6 +403,30 @@ class CliResumeTest : public CliTest {
     return ini;
   }
 };
+
+// `sim run` says first what the run will cost, with the shear's steps and the frames exactly as
+// the run then takes them, and its progress (a pipe here: a line per 5 %) ends at 100 %.
+TEST_F(CliResumeTest, ARunSaysItsCostFirstAndItsProgressEndsAtTheEnd) {
+  const std::string err = make_run();
+  const std::string log = slurp(run() / "run.log");
+  const auto number_after = [](const std::string& text, const std::string& what) -> long {
+    const auto at = text.find(what);
+    return at == std::string::npos ? -1 : std::stol(text.substr(at + what.size()));
+  };
+  const long pre = number_after(log, "pre-strain "), production = number_after(log, ", production ");
+  const long frame_every = number_after(log, "frame every ");
+  ASSERT_GT(pre, 0) << log;
+  ASSERT_GT(frame_every, 0) << log;
+  EXPECT_EQ(err.rfind("sim: ", 0), 0u) << err;
+  EXPECT_NE(err.find(fmt::format("{} steps of shear (pre-strain {}, production {})", pre + production, pre, production)),
+            std::string::npos)
+      << err << log;
+  EXPECT_NE(err.find(fmt::format("; {} frames, ", production / frame_every)), std::string::npos) << err;
+  EXPECT_EQ(number_after(log, "samples, "), production / frame_every) << log;  // ("N samples, M frames")
+  EXPECT_NE(log.find("] estimated: "), std::string::npos) << log;
+  const std::string last = err.substr(err.rfind('\n', err.size() - 2) + 1);
+  EXPECT_EQ(last.rfind("finished    100.0%", 0), 0u) << err;
+}
 
 TEST_F(CliResumeTest, NotARunIsRejected) {
   fs::create_directory(work() / "notarun");
@@ -442,6 +471,21 @@ TEST_F(CliResumeTest, ChangedParametersAreRefusedUnlessAllowed) {
   const std::string warning = "parameters changed since the checkpoint (mu-p 0.3 -> 0.5;";
   EXPECT_NE(r.err.find(warning), std::string::npos) << r.err;
   EXPECT_NE(slurp(run() / "run.log").find("WARNING: " + warning), std::string::npos) << slurp(run() / "run.log");
+  // The change stays on record, for sim status and analyze (in trajectory.h5), across later resumes.
+  for (int pass = 0; pass < 2; ++pass) {
+    const Result status = run_sim({"status", run().string(), "--json"}, work(), capture());
+    ASSERT_EQ(status.status, 0) << status.err;
+    const auto changes = nlohmann::json::parse(status.out).at("parameter_changes");
+    ASSERT_EQ(changes.size(), 1u) << status.out;
+    EXPECT_EQ(changes[0].at("key"), "mu-p");
+    EXPECT_EQ(changes[0].at("before"), "0.3");
+    EXPECT_EQ(changes[0].at("after"), "0.5");
+    EXPECT_EQ(changes[0].at("stage"), "finished");  // (the finished run, then extended)
+    if (pass == 0) {
+      const Result again = run_sim({"resume", run().string(), "--production-strain", "0.03"}, work(), capture(), 600);
+      ASSERT_EQ(again.status, 0) << again.err;
+    }
+  }
 }
 
 // sim status on a run whose archive is damaged or incomplete: bad input (exit 2, the file named),
@@ -590,7 +634,15 @@ TEST_F(CliResumeTest, FinishedRunIsReportedAndExtended) {
   {  // the same from run.ini (production-strain is not in the hash: no flag would be asked for)
     const std::string ini = slurp(run() / "run.ini");
     edit_run_ini("production-strain = 0.01", "production-strain = 0.005");
-    expect_rejected({"resume", run().string()}, {"a production strain of 0.005 (run.ini) is less"});
+    const Result refused = expect_rejected({"resume", run().string()},
+                                           {"a production strain of 0.005 (run.ini) is less", "run.ini to that"});
+    // ... and says what to pass to go on, which works.
+    const std::string hint = "To go on, pass --production-strain ";
+    const auto at = refused.err.find(hint);
+    ASSERT_NE(at, std::string::npos) << refused.err;
+    const std::string enough = refused.err.substr(at + hint.size(), refused.err.find(' ', at + hint.size()) - at - hint.size());
+    const Result went_on = run_sim({"resume", run().string(), "--production-strain", enough}, work(), capture());
+    EXPECT_EQ(went_on.status, 0) << enough << ": " << went_on.err;
     write_text(run() / "run.ini", ini);
   }
   const std::string index_before_extension = slurp(run() / "trajectory.h5");
@@ -902,6 +954,18 @@ TEST(CliConfigPrecedence, CommandLineWinsOverConfigFile) {
   write_text(config, "mu-p = -1\n");
   EXPECT_EQ(parameters_like_cmd_run({"--out", "x", "--config", config.string(), "--mu-p", "0.2"}).mu_p, 0.2);
   EXPECT_THROW(parameters_like_cmd_run({"--out", "x", "--config", config.string()}), InputError);
+}
+
+// A campaign file's [run] section, comments and all, is a run config as it stands: keys under
+// [run] or before any section, comments from '#' or ';' at a line's start or after a blank.
+TEST(CliConfigPrecedence, ARunSectionAndSemicolonCommentsAreUnderstood) {
+  TempDir dir;
+  const fs::path config = dir.path() / "run.ini";
+  write_text(config, "; from a campaign file\nrestitution = 0.5\n[run]\nmu-p = 0.5 ; the paper's\ngrains = 1000 # N\n");
+  const Parameters p = parameters_like_cmd_run({"--out", "x", "--config", config.string()});
+  EXPECT_EQ(p.mu_p, 0.5);
+  EXPECT_EQ(p.grains, 1000);
+  EXPECT_EQ(p.restitution, 0.5);
 }
 
 // Every field that to_ini writes, compared bit for bit (threads is not part of run.ini).

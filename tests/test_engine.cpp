@@ -14,6 +14,7 @@
 #include <set>
 
 #include "bench.hpp"
+#include "cost.hpp"
 #include "error.hpp"
 #include "neighbor_list.hpp"
 #include "observables.hpp"
@@ -504,6 +505,11 @@ TEST(Determinism, RunStepsAsStepDoesOnTwoThreads) {
   ASSERT_GT(by_step.samples.size(), 10u);
   EXPECT_EQ(by_run.frames, by_step.frames);
   EXPECT_EQ(by_run.samples, by_step.samples);
+  // What `sim run` and `sim campaign` estimate before the run: its shear steps and frames exactly.
+  const Cost cost = estimate_cost(p);
+  EXPECT_EQ(static_cast<std::int64_t>(by_step.frames.size()), cost.frames);
+  EXPECT_EQ(cost.shear_steps, a.state().protocol.pre_strain_steps + a.state().protocol.production_steps);
+  EXPECT_EQ(cost.trajectory_bytes, static_cast<double>(cost.frames) * static_cast<double>(48 * p.grains + 88));
   EXPECT_EQ(by_run.stages, by_step.stages);
   EXPECT_EQ(by_run.stops, by_step.stops);  // after every step but the last, which finished the run
   EXPECT_EQ(bytes_of(a.observables()), bytes_of(b.observables()));

@@ -10,7 +10,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   fuzz::write_file(file, data, size);
   fuzz::expect_clean_rejection("fuzz_campaign_ini", [&] {
     const campaign::Campaign c = campaign::load_campaign(file, fuzz::scratch() / "campaign-out");
-    for (const auto& p : c.points) (void)campaign::estimate_cost(p.params);
+    for (const auto& p : c.points) (void)estimate_cost(p.params);
   });
   return 0;
 }

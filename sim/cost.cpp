@@ -1,0 +1,70 @@
+#include "cost.hpp"
+
+#include <fmt/format.h>
+
+#include <algorithm>
+#include <cmath>
+#include <numbers>
+
+#include "preparation.hpp"
+#include "protocol.hpp"
+#include "trajectory_store.hpp"
+
+namespace granflow {
+
+Cost estimate_cost(const Parameters& p) {
+  Cost c;
+  const int nw = wall_grain_count(p.grains);
+  c.particles = p.grains + 2 * static_cast<std::int64_t>(nw);
+  // Shear: the protocol's own step counts.
+  const ShearSchedule shear = shear_schedule(p);
+  c.shear_steps = shear.pre_strain_steps + shear.production_steps;
+  c.frames = shear.production_steps / shear.frame_interval;
+  StoreSchema schema;
+  schema.grains = p.grains;
+  c.trajectory_bytes = static_cast<double>(c.frames) * static_cast<double>(frame_bytes(schema));
+  // Compaction (an estimate): the walls close from the gas (area fraction 0.5) to about 0.82 at
+  // their terminal speed P L_x / eta (eta raised as in Simulation::enter), then settle for a few
+  // windows of 2 D / sqrt(P/rho). kClosing is fitted to measured runs (see campaign tests).
+  constexpr double kClosing = 1.35, kSettleWindows = 5;
+  const double rho = mass_density(), P = p.pressure(), lx = nw;  // mean diameter 1
+  double mean_area = 0;
+  for (double d : kDiameters) mean_area += std::numbers::pi * d * d / 16.0;
+  const double area = p.grains * mean_area;
+  const double distance = area / (kGasPackingFraction * lx) - area / (0.82 * lx);
+  const double eta = std::max(p.wall_damping, std::sqrt(P * rho) * lx);
+  const double speed = P * lx / eta;
+  const double window_time = std::max(200.0 * p.time_step(), 2.0 / std::sqrt(P / rho));
+  const double windows = std::min(400.0, std::ceil(kClosing * distance / (2 * speed) / window_time + kSettleWindows));
+  c.compaction_steps = static_cast<std::int64_t>(windows * std::round(window_time / p.time_step()));
+  return c;
+}
+
+std::string format_bytes(double bytes) {
+  const char* units[] = {"B", "kB", "MB", "GB", "TB", "PB", "EB"};
+  int k = 0;
+  while (bytes >= 999.5 && k < 6) bytes /= 1000, ++k;
+  return fmt::format("{:.{}f} {}", bytes, bytes < 9.95 && k > 0 ? 1 : 0, units[k]);
+}
+
+std::vector<std::string> cost_warnings(const Cost& c, double available_bytes, bool compressed) {
+  std::vector<std::string> w;
+  const double needed = c.stored_bytes(compressed);
+  if (needed > available_bytes)
+    w.push_back(fmt::format("the trajectory will take about {}{} and its file system has {} free: the run will stop "
+                            "when the disk is full (its last checkpoint stays usable: free space, then sim resume); "
+                            "a larger --frame-strain writes fewer frames",
+                            format_bytes(needed), compressed ? " (compressed, roughly)" : "",
+                            format_bytes(available_bytes)));
+  // 20 ns per particle-step is one core of the machines in PERFORMANCE.md, rounded up.
+  constexpr double kNsPerParticleStep = 20, kWeek = 7 * 24 * 3600.0;
+  const double seconds = c.particle_steps() * kNsPerParticleStep * 1e-9;
+  if (seconds > kWeek)
+    w.push_back(fmt::format("{:.3g} steps of {} particles ({:.3g} particle-steps) take about {:.0f} days of one "
+                            "core at {} ns per particle-step; the steps per unit strain grow as 1/I",
+                            static_cast<double>(c.steps()), c.particles, c.particle_steps(), seconds / 86400,
+                            kNsPerParticleStep));
+  return w;
+}
+
+}  // namespace granflow
