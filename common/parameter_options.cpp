@@ -168,7 +168,11 @@ void parse_config_file(const std::filesystem::path& file, const po::options_desc
     if (first != std::string::npos && line[first] == '[') {
       const auto last = line.find_last_not_of(" \t\r");
       const std::string header = line.substr(first, last - first + 1);
-      if (header != "[run]")
+      // (the campaign reader's way: blanks inside the brackets do not count)
+      const auto name_first = header.find_first_not_of(" \t", 1), name_last = header.find_last_not_of(" \t]");
+      const bool run_section = header.back() == ']' && name_first != std::string::npos && name_last != std::string::npos &&
+                               name_last >= name_first && header.substr(name_first, name_last - name_first + 1) == "run";
+      if (!run_section)
         throw InputError(fmt::format("config file '{}', line {}: section {} is not part of a run config (its keys "
                                      "stand before any section or under [run]; [campaign] and [grid] belong in a "
                                      "campaign file, for sim campaign)",

@@ -47,7 +47,7 @@ std::string format_bytes(double bytes) {
   return fmt::format("{:.{}f} {}", bytes, bytes < 9.95 && k > 0 ? 1 : 0, units[k]);
 }
 
-std::vector<std::string> cost_warnings(const Cost& c, double available_bytes, bool compressed) {
+std::vector<std::string> cost_warnings(const Cost& c, double available_bytes, bool compressed, int threads) {
   std::vector<std::string> w;
   const double needed = c.stored_bytes(compressed);
   if (needed > available_bytes)
@@ -56,14 +56,17 @@ std::vector<std::string> cost_warnings(const Cost& c, double available_bytes, bo
                             "a larger --frame-strain writes fewer frames",
                             format_bytes(needed), compressed ? " (compressed, roughly)" : "",
                             format_bytes(available_bytes)));
-  // 20 ns per particle-step is one core of the machines in PERFORMANCE.md, rounded up.
+  // 20 ns per particle-step is one core of the machines in PERFORMANCE.md, rounded up; threads
+  // counted as if they scaled perfectly (an optimistic wall time).
   constexpr double kNsPerParticleStep = 20, kWeek = 7 * 24 * 3600.0;
-  const double seconds = c.particle_steps() * kNsPerParticleStep * 1e-9;
+  const int cores = std::max(1, threads);
+  const double seconds = c.particle_steps() * kNsPerParticleStep * 1e-9 / cores;
   if (seconds > kWeek)
-    w.push_back(fmt::format("{:.3g} steps of {} particles ({:.3g} particle-steps) take about {:.0f} days of one "
-                            "core at {} ns per particle-step; the steps per unit strain grow as 1/I",
-                            static_cast<double>(c.steps()), c.particles, c.particle_steps(), seconds / 86400,
-                            kNsPerParticleStep));
+    w.push_back(fmt::format("{:.3g} steps of {} particles ({:.3g} particle-steps) take about {:.0f} days on {} "
+                            "thread{} at {} ns per particle-step and core, at best; the steps per unit strain grow "
+                            "as 1/I",
+                            static_cast<double>(c.steps()), c.particles, c.particle_steps(), seconds / 86400, cores,
+                            cores == 1 ? "" : "s", kNsPerParticleStep));
   return w;
 }
 

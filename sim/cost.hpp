@@ -27,7 +27,7 @@ Cost estimate_cost(const Parameters& p);
 std::string format_bytes(double bytes);
 
 // The warnings a run of this cost deserves before it starts, each a sentence: a trajectory larger
-// than the `available_bytes` of its file system, a run beyond weeks of one core.
-std::vector<std::string> cost_warnings(const Cost& c, double available_bytes, bool compressed);
+// than the `available_bytes` of its file system, a run beyond a week on `threads` cores.
+std::vector<std::string> cost_warnings(const Cost& c, double available_bytes, bool compressed, int threads = 1);
 
 }  // namespace granflow

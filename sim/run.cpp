@@ -304,6 +304,14 @@ class RunLock {
   int fd_ = -1;
 };
 
+// 34567 -> "35000": an estimate's digits, no more.
+std::string two_digits(std::int64_t n) {
+  if (n < 100) return std::to_string(n);
+  std::int64_t scale = 1;
+  while (n / scale >= 100) scale *= 10;
+  return std::to_string((n + scale / 2) / scale * scale);
+}
+
 // Prepares the gas and runs the whole protocol in `out` (created, holding run.ini).
 int start_fresh(const Parameters& p, const fs::path& out) {
   fs::create_directories(out / kSegmentDir);
@@ -316,16 +324,16 @@ int start_fresh(const Parameters& p, const fs::path& out) {
   const Cost cost = estimate_cost(p);
   const ShearSchedule shear = shear_schedule(p);
   const std::string estimate = fmt::format(
-      "{} steps of shear (pre-strain {}, production {}) after a compaction of roughly {:.2g}; {} frames, {} of "
+      "{} steps of shear (pre-strain {}, production {}) after a compaction of roughly {} steps; {} frames, {} of "
       "trajectory{}",
-      cost.shear_steps, shear.pre_strain_steps, shear.production_steps, static_cast<double>(cost.compaction_steps),
+      cost.shear_steps, shear.pre_strain_steps, shear.production_steps, two_digits(cost.compaction_steps),
       cost.frames, format_bytes(cost.trajectory_bytes), p.compress_trajectory ? " before compression" : "");
   log.line("estimated: {}", estimate);
   std::cerr << "sim: " << estimate << "\n";
   std::error_code ec;
   const fs::space_info space = fs::space(out, ec);
   for (const std::string& w :
-       cost_warnings(cost, ec ? INFINITY : static_cast<double>(space.available), p.compress_trajectory)) {
+       cost_warnings(cost, ec ? INFINITY : static_cast<double>(space.available), p.compress_trajectory, team_size())) {
     log.line("WARNING: {}", w);
     std::cerr << "sim: WARNING: " << w << "\n";
   }
@@ -456,10 +464,13 @@ int execute_resume(const fs::path& dir, const ResumeOptions& o) {
       // production_steps_for rounds). (run.ini names less than is done where code before
       // 109df0c cut a run short by clamping.)
       const std::int64_t intervals = (done + saved.sample_interval - 1) / saved.sample_interval;
-      const double enough = static_cast<double>(intervals * saved.sample_interval) * strain_per_step;
+      const double least = static_cast<double>(intervals * saved.sample_interval) * strain_per_step;
+      // Six digits where they read back to enough steps, else every digit.
+      std::string enough = fmt::format("{:.6g}", least);
+      if (Simulation::production_steps_for(saved, std::stod(enough), p.time_step()) < done) enough = exact_decimal(least);
       throw InputError(fmt::format(
           "'{}' has done {} steps of production (strain {:.6g}); a production strain of {} ({}) is less: a run's "
-          "production can be extended, not cut below what is done. To go on, pass --production-strain {:.6g} or "
+          "production can be extended, not cut below what is done. To go on, pass --production-strain {} or "
           "more{}",
           dir.string(), done, static_cast<double>(done) * strain_per_step, exact_decimal(p.production_strain),
           o.production_strain ? "--production-strain" : "run.ini", enough,

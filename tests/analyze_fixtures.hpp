@@ -32,6 +32,7 @@ struct SyntheticRun {
   int segment_frames = 0;       // frames per segment (the last one takes the rest); 0 = one segment
   std::int64_t frame_chunk = 16;  // frames per chunk (StoreSchema::frame_chunk)
   std::string parameter_history;  // TrajectoryHeader::parameter_history
+  std::int64_t first_sample_step = 0;  // samples every 10 steps from it
 };
 
 inline std::vector<std::vector<double>> ar1(int grains, int frames, double a, std::uint64_t seed) {
@@ -126,7 +127,7 @@ inline void write_synthetic_run(const std::filesystem::path& dir, const Syntheti
       std::vector<double> profile(schema.profile_bins);
       for (int b = 0; b < schema.profile_bins; ++b)
         profile[b] = gdot * ((b + 0.5) / schema.profile_bins * s.ly - s.ly / 2);
-      series.append(10 * k, 0.6 * k, 5e-4 * k, scalars, profile);
+      series.append(s.first_sample_step + 10 * k, 0.6 * k, 5e-4 * k, scalars, profile);
     }
     w->append_samples(series, 0);
     w->seal();

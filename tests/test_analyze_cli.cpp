@@ -317,20 +317,21 @@ TEST_F(AnalyzeCli, AnUnfinishedRunIsNamedAndRejected) {
 }
 
 // A run resumed with a changed mu-p during its production (its trajectory.h5's parameter history)
-// is named on stderr and rejected by the filter, also from a summary file; a change before the
-// production (in the pre-strain) leaves every sample at the new value, and the run is kept.
+// is named on stderr and rejected by the filter, also from a summary file. A change that every
+// sample follows is not: here one made at the checkpoint that ends the pre-strain, whose stage is
+// already "production" (Simulation::enter), before the first sample.
 TEST_F(AnalyzeCli, ARunWhoseParametersChangedInProductionIsNamedAndRejected) {
-  const auto run_with = [&](const std::string& name, const std::string& stage, std::uint64_t seed) {
+  const auto run_with = [&](const std::string& name, std::int64_t first_sample_step, std::uint64_t seed) {
     granflow::testing::SyntheticRun s;
     s.p.grains = 60;
-    s.p.seed = seed;  // (two runs, not one given twice)
     s.p.mu_p = 0.5;
-    s.parameter_history =
-        R"([{"after":"0.5","before":"0.3","key":"mu-p","stage":")" + stage + R"(","step":1234}])";
+    s.p.seed = seed;  // (two runs, not one given twice)
+    s.first_sample_step = first_sample_step;
+    s.parameter_history = R"([{"after":"0.5","before":"0.3","key":"mu-p","stage":"production","step":1234}])";
     granflow::testing::write_synthetic_run(dir_ / name, s);
     return (dir_ / name).string();
   };
-  const std::string mixed = run_with("mixed", "production", 1), clean = run_with("clean", "pre-strain", 2);
+  const std::string mixed = run_with("mixed", 1000, 1), clean = run_with("clean", 1235, 2);
   Result r = run("filter " + mixed + " " + clean);
   ASSERT_EQ(r.status, 0) << r.err;
   EXPECT_NE(r.out.find("reject  " + mixed), std::string::npos) << r.out;

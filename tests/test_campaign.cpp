@@ -234,7 +234,8 @@ TEST(CampaignCost, WarningsForARunThatWillNotFitOrNotEnd) {
   p.inertial_number = 1e-8;  // ~7e10 steps of shear, 8e13 particle-steps
   const auto slow = cost_warnings(estimate_cost(p), 1e30, false);
   ASSERT_EQ(slow.size(), 1u);
-  EXPECT_NE(slow[0].find("days of one core"), std::string::npos) << slow[0];
+  EXPECT_NE(slow[0].find("days on 1 thread at 20 ns"), std::string::npos) << slow[0];
+  EXPECT_TRUE(cost_warnings(estimate_cost(p), 1e30, false, 16).empty());  // ~1.2 days on 16
 }
 
 TEST(CampaignCost, ScheduleRunsLongestFirst) {

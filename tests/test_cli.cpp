@@ -413,8 +413,9 @@ TEST_F(CliResumeTest, ARunSaysItsCostFirstAndItsProgressEndsAtTheEnd) {
     const auto at = text.find(what);
     return at == std::string::npos ? -1 : std::stol(text.substr(at + what.size()));
   };
-  const long pre = number_after(log, "pre-strain "), production = number_after(log, ", production ");
-  const long frame_every = number_after(log, "frame every ");
+  const std::string shear = log.substr(std::min(log.size(), log.find("] shear: gdot")));  // (the run's own counts)
+  const long pre = number_after(shear, "pre-strain "), production = number_after(shear, ", production ");
+  const long frame_every = number_after(shear, "frame every ");
   ASSERT_GT(pre, 0) << log;
   ASSERT_GT(frame_every, 0) << log;
   EXPECT_EQ(err.rfind("sim: ", 0), 0u) << err;
@@ -486,6 +487,17 @@ TEST_F(CliResumeTest, ChangedParametersAreRefusedUnlessAllowed) {
       ASSERT_EQ(again.status, 0) << again.err;
     }
   }
+  // A second change is appended to the first.
+  edit_run_ini("restitution = 0.1", "restitution = 0.2");
+  const Result second = run_sim({"resume", run().string(), "--allow-parameter-change", "--production-strain", "0.04"},
+                                work(), capture(), 600);
+  ASSERT_EQ(second.status, 0) << second.err;
+  const Result status = run_sim({"status", run().string(), "--json"}, work(), capture());
+  const auto changes = nlohmann::json::parse(status.out).at("parameter_changes");
+  ASSERT_EQ(changes.size(), 2u) << status.out;
+  EXPECT_EQ(changes[0].at("key"), "mu-p");
+  EXPECT_EQ(changes[1].at("key"), "restitution");
+  EXPECT_GT(changes[1].at("step").get<std::int64_t>(), changes[0].at("step").get<std::int64_t>());
 }
 
 // sim status on a run whose archive is damaged or incomplete: bad input (exit 2, the file named),
@@ -961,7 +973,7 @@ TEST(CliConfigPrecedence, CommandLineWinsOverConfigFile) {
 TEST(CliConfigPrecedence, ARunSectionAndSemicolonCommentsAreUnderstood) {
   TempDir dir;
   const fs::path config = dir.path() / "run.ini";
-  write_text(config, "; from a campaign file\nrestitution = 0.5\n[run]\nmu-p = 0.5 ; the paper's\ngrains = 1000 # N\n");
+  write_text(config, "; from a campaign file\nrestitution = 0.5\n[ run ]\r\nmu-p = 0.5 ; the paper's\r\ngrains = 1000 # N\n");
   const Parameters p = parameters_like_cmd_run({"--out", "x", "--config", config.string()});
   EXPECT_EQ(p.mu_p, 0.5);
   EXPECT_EQ(p.grains, 1000);
