@@ -55,8 +55,9 @@ bool emit(const Plot& p, const fs::path& dir, std::ostringstream& script) {
   script << "set xlabel " << quote(p.xlabel) << "\nset ylabel " << quote(p.ylabel) << "\nplot ";
   for (std::size_t k = 0; k < nonempty.size(); ++k) {
     const bool err = nonempty[k]->rows.front().size() >= 3;
+    const std::string err_style = p.style == "linespoints" ? "yerrorlines" : "yerrorbars";
     script << (k ? ", \\\n     " : "") << quote(p.name + ".dat") << " index " << k << " using 1:2"
-           << (err ? ":3 with yerrorbars" : " with " + p.style) << " title " << quote(nonempty[k]->title);
+           << (err ? ":3 with " + err_style : " with " + p.style) << " title " << quote(nonempty[k]->title);
   }
   script << "\n\n";
   return true;
@@ -97,11 +98,14 @@ std::vector<std::string> write_plots(const std::vector<RunRecord>& runs, const f
         curves.push_back(*r.correlation);
         with_curve.push_back(&r);
       }
-      sl.rows.push_back({i, r.summary.lever});
-      if (std::isfinite(r.eps_v())) se.rows.push_back({i, r.eps_v()});
-      if (r.summary.sliding_fraction > 0) sc.rows.push_back({i, r.summary.sliding_fraction});
-      sm.rows.push_back({i, r.summary.mu});
-      sp.rows.push_back({i, r.summary.phi});
+      // Each point with its standard error (block averages; eps_v: the fit's), 0 where unknown.
+      const auto err = [](double e) { return std::isfinite(e) ? e : 0.0; };
+      sl.rows.push_back({i, r.summary.lever, err(r.error("lever"))});
+      if (std::isfinite(r.eps_v())) se.rows.push_back({i, r.eps_v(), err(r.eps_v_error())});
+      if (r.summary.sliding_fraction > 0)
+        sc.rows.push_back({i, r.summary.sliding_fraction, err(r.error("sliding_fraction"))});
+      sm.rows.push_back({i, r.summary.mu, err(r.error("mu"))});
+      sp.rows.push_back({i, r.summary.phi, err(r.error("phi"))});
       if (r.summary.mu_p > 0) {
         if (r.summary.dissipation_ratio > 0) all_ratio.rows.push_back({r.summary.mu_p, r.summary.dissipation_ratio});
         const std::string reg = regime_of(r);

@@ -220,6 +220,23 @@ TEST_F(AnalyzeCli, EndToEndOnSyntheticArchives) {
   EXPECT_TRUE(fs::exists(dir_ / "report" / "table1.tex"));
   EXPECT_TRUE(fs::exists(dir_ / "report" / "plots" / "c_tilde.png"));
   EXPECT_NE(slurp(dir_ / "report" / "index.md").find("Provenance"), std::string::npos);
+  // The plots of a quantity against I carry each point's standard error as an error bar.
+  EXPECT_NE(slurp(dir_ / "report" / "plots" / "plots.gp").find("\"mu.dat\" index 0 using 1:2:3 with yerrorlines"),
+            std::string::npos);
+  {
+    std::istringstream dat(slurp(dir_ / "report" / "plots" / "mu.dat"));
+    int points = 0, with_error = 0;
+    for (std::string line; std::getline(dat, line);) {
+      if (line.empty() || line[0] == '#') continue;
+      std::istringstream cols(line);
+      double i = 0, mu = 0, error = -1;
+      ASSERT_TRUE(cols >> i >> mu >> error) << line;
+      ++points;
+      with_error += error > 0 && error < mu;
+    }
+    EXPECT_EQ(points, 3);
+    EXPECT_EQ(with_error, 3);
+  }
   // An existing non-empty --out folder is refused, untouched.
   r = run("plot " + all + " --out " + (dir_ / "report").string());
   EXPECT_EQ(r.status, 2);

@@ -70,11 +70,11 @@ set logscale x
 set logscale y
 set xlabel "I"
 set ylabel "L"
-plot "lever.dat" index 0 using 1:2 with linespoints title "mu_p = 0", \
-     "lever.dat" index 1 using 1:2 with linespoints title "mu_p = 0.02", \
-     "lever.dat" index 2 using 1:2 with linespoints title "mu_p = 0.3", \
-     "lever.dat" index 3 using 1:2 with linespoints title "mu_p = 2", \
-     "lever.dat" index 4 using 1:2 with linespoints title "mu_p = 10"
+plot "lever.dat" index 0 using 1:2:3 with yerrorlines title "mu_p = 0", \
+     "lever.dat" index 1 using 1:2:3 with yerrorlines title "mu_p = 0.02", \
+     "lever.dat" index 2 using 1:2:3 with yerrorlines title "mu_p = 0.3", \
+     "lever.dat" index 3 using 1:2:3 with yerrorlines title "mu_p = 2", \
+     "lever.dat" index 4 using 1:2:3 with yerrorlines title "mu_p = 10"
 
 set output "eps_v.png"
 unset logscale
@@ -82,11 +82,11 @@ set logscale x
 set logscale y
 set xlabel "I"
 set ylabel "eps_v"
-plot "eps_v.dat" index 0 using 1:2 with linespoints title "mu_p = 0", \
-     "eps_v.dat" index 1 using 1:2 with linespoints title "mu_p = 0.02", \
-     "eps_v.dat" index 2 using 1:2 with linespoints title "mu_p = 0.3", \
-     "eps_v.dat" index 3 using 1:2 with linespoints title "mu_p = 2", \
-     "eps_v.dat" index 4 using 1:2 with linespoints title "mu_p = 10"
+plot "eps_v.dat" index 0 using 1:2:3 with yerrorlines title "mu_p = 0", \
+     "eps_v.dat" index 1 using 1:2:3 with yerrorlines title "mu_p = 0.02", \
+     "eps_v.dat" index 2 using 1:2:3 with yerrorlines title "mu_p = 0.3", \
+     "eps_v.dat" index 3 using 1:2:3 with yerrorlines title "mu_p = 2", \
+     "eps_v.dat" index 4 using 1:2:3 with yerrorlines title "mu_p = 10"
 
 set output "chi.png"
 unset logscale
@@ -94,10 +94,10 @@ set logscale x
 set logscale y
 set xlabel "I"
 set ylabel "chi (sliding fraction)"
-plot "chi.dat" index 0 using 1:2 with linespoints title "mu_p = 0.02", \
-     "chi.dat" index 1 using 1:2 with linespoints title "mu_p = 0.3", \
-     "chi.dat" index 2 using 1:2 with linespoints title "mu_p = 2", \
-     "chi.dat" index 3 using 1:2 with linespoints title "mu_p = 10"
+plot "chi.dat" index 0 using 1:2:3 with yerrorlines title "mu_p = 0.02", \
+     "chi.dat" index 1 using 1:2:3 with yerrorlines title "mu_p = 0.3", \
+     "chi.dat" index 2 using 1:2:3 with yerrorlines title "mu_p = 2", \
+     "chi.dat" index 3 using 1:2:3 with yerrorlines title "mu_p = 10"
 
 set output "dissipation_ratio.png"
 unset logscale
@@ -112,22 +112,22 @@ unset logscale
 set logscale x
 set xlabel "I"
 set ylabel "mu"
-plot "mu.dat" index 0 using 1:2 with linespoints title "mu_p = 0", \
-     "mu.dat" index 1 using 1:2 with linespoints title "mu_p = 0.02", \
-     "mu.dat" index 2 using 1:2 with linespoints title "mu_p = 0.3", \
-     "mu.dat" index 3 using 1:2 with linespoints title "mu_p = 2", \
-     "mu.dat" index 4 using 1:2 with linespoints title "mu_p = 10"
+plot "mu.dat" index 0 using 1:2:3 with yerrorlines title "mu_p = 0", \
+     "mu.dat" index 1 using 1:2:3 with yerrorlines title "mu_p = 0.02", \
+     "mu.dat" index 2 using 1:2:3 with yerrorlines title "mu_p = 0.3", \
+     "mu.dat" index 3 using 1:2:3 with yerrorlines title "mu_p = 2", \
+     "mu.dat" index 4 using 1:2:3 with yerrorlines title "mu_p = 10"
 
 set output "phi.png"
 unset logscale
 set logscale x
 set xlabel "I"
 set ylabel "phi"
-plot "phi.dat" index 0 using 1:2 with linespoints title "mu_p = 0", \
-     "phi.dat" index 1 using 1:2 with linespoints title "mu_p = 0.02", \
-     "phi.dat" index 2 using 1:2 with linespoints title "mu_p = 0.3", \
-     "phi.dat" index 3 using 1:2 with linespoints title "mu_p = 2", \
-     "phi.dat" index 4 using 1:2 with linespoints title "mu_p = 10"
+plot "phi.dat" index 0 using 1:2:3 with yerrorlines title "mu_p = 0", \
+     "phi.dat" index 1 using 1:2:3 with yerrorlines title "mu_p = 0.02", \
+     "phi.dat" index 2 using 1:2:3 with yerrorlines title "mu_p = 0.3", \
+     "phi.dat" index 3 using 1:2:3 with yerrorlines title "mu_p = 2", \
+     "phi.dat" index 4 using 1:2:3 with yerrorlines title "mu_p = 10"
 
 set output "phase_diagram.png"
 unset logscale
