@@ -107,7 +107,8 @@ std::vector<std::string> write_plots(const std::vector<RunRecord>& runs, const f
       sm.rows.push_back({i, r.summary.mu, err(r.error("mu"))});
       sp.rows.push_back({i, r.summary.phi, err(r.error("phi"))});
       if (r.summary.mu_p > 0) {
-        if (r.summary.dissipation_ratio > 0) all_ratio.rows.push_back({r.summary.mu_p, r.summary.dissipation_ratio});
+        if (r.summary.dissipation_ratio > 0)
+          all_ratio.rows.push_back({r.summary.mu_p, r.summary.dissipation_ratio, err(r.error("dissipation_ratio"))});
         const std::string reg = regime_of(r);
         (reg == "sliding" ? sliding : reg == "rolling" ? rolling : frictionless).rows.push_back({r.summary.mu_p, i});
       }

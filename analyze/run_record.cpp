@@ -169,7 +169,9 @@ std::vector<std::string> csv_columns() {
   c.insert(c.end(), {"grains", "samples", "homogeneous"});
   for (const std::string& f : estimated_fields()) c.push_back(f + "_error"), c.push_back(f + "_drift");
   c.insert(c.end(), {"stationarity_score", "fit_ok", "eps_v", "eps_v_error", "eta", "eta_error", "nu", "nu_error",
-                     "fit_chi2_dof", "seed", "parameter_hash", "code_version", "source"});
+                     "fit_chi2_dof", "seed", "parameter_hash", "code_version", "source",
+                     // (empty but for a run the filter rejects for them; a CSV without them reads as empty)
+                     "unfinished", "mixed_parameters"});
   return c;
 }
 
@@ -211,7 +213,8 @@ RunRecord record_from_csv(const std::vector<std::string>& header, const std::vec
     } else if (h == "homogeneous" || h == "fit_ok") {
       if (v != "true" && v != "false") throw InputError(fmt::format("'{}': column {} is '{}', not true/false", source, h, v));
       j[h] = v == "true";
-    } else if (h == "source" || h == "parameter_hash" || h == "code_version" || h == "fit_status") {
+    } else if (h == "source" || h == "parameter_hash" || h == "code_version" || h == "fit_status" ||
+               h == "unfinished" || h == "mixed_parameters") {
       j[h] = v;
     } else if (h == "seed") {
       std::uint64_t seed = 0;

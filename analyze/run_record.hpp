@@ -51,7 +51,8 @@ nlohmann::json to_json(const RunRecord& r);
 // Throws InputError naming `source` on a missing or malformed field.
 RunRecord record_from_json(const nlohmann::json& j, const std::string& source);
 
-// CSV: one header line, one row per run; the correlation curve is not stored in CSV.
+// CSV: one header line, one row per run; the correlation curve is not stored in CSV. Columns
+// are found by their header, so a CSV written before a column was added still reads.
 std::vector<std::string> csv_columns();
 std::string to_csv_row(const RunRecord& r);
 RunRecord record_from_csv(const std::vector<std::string>& header, const std::vector<std::string>& row,

@@ -172,6 +172,9 @@ void parse_config_file(const std::filesystem::path& file, const po::options_desc
       const auto name_first = header.find_first_not_of(" \t", 1), name_last = header.find_last_not_of(" \t]");
       const bool run_section = header.back() == ']' && name_first != std::string::npos && name_last != std::string::npos &&
                                name_last >= name_first && header.substr(name_first, name_last - name_first + 1) == "run";
+      if (header.back() != ']')
+        throw InputError(fmt::format("config file '{}', line {}: malformed section header '{}' (no closing ']')",
+                                     file.string(), n, header));
       if (!run_section)
         throw InputError(fmt::format("config file '{}', line {}: section {} is not part of a run config (its keys "
                                      "stand before any section or under [run]; [campaign] and [grid] belong in a "

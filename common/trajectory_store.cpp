@@ -168,15 +168,25 @@ std::vector<Layout> layouts_of(const std::vector<Spec>& specs, const StoreSchema
 
 }  // namespace
 
-std::int64_t frame_bytes(const StoreSchema& schema) {
+namespace {
+std::int64_t record_bytes(const StoreSchema& schema, bool per_frame) {
   std::int64_t bytes = 0;
   for (const Spec& s : store_specs(schema)) {
-    if (!s.per_frame) continue;
+    if (s.per_frame != per_frame) continue;
     std::int64_t elements = 1;
     for (const hsize_t d : s.inner) elements *= static_cast<std::int64_t>(d);
     bytes += elements * static_cast<std::int64_t>(H5Tget_size(s.type));
   }
   return bytes;
+}
+}  // namespace
+
+std::int64_t frame_bytes(const StoreSchema& schema) { return record_bytes(schema, true); }
+std::int64_t sample_bytes(const StoreSchema& schema) { return record_bytes(schema, false); }
+
+std::int64_t frame_chunk_for(std::int64_t frames, std::int64_t grains) {
+  const std::int64_t row_bytes = 48 * std::max<std::int64_t>(1, grains);
+  return std::clamp<std::int64_t>(std::min<std::int64_t>(frames, (64 << 20) / row_bytes), 1, 256);
 }
 
 std::string segment_name(std::int64_t index) { return fmt::format("{}/segment-{:06}.h5", kSegmentDir, index); }

@@ -29,8 +29,14 @@ struct StoreSchema {
 };
 
 // The bytes one frame adds to the segments, uncompressed (every per-frame dataset's element), for
-// estimating an archive's size before a run: 48 per bulk grain plus 88.
+// estimating an archive's size before a run: 48 per bulk grain plus 88. And one sample's.
 std::int64_t frame_bytes(const StoreSchema& schema);
+std::int64_t sample_bytes(const StoreSchema& schema);
+
+// Frames per chunk along time (StoreSchema::frame_chunk) for a production of `frames` frames of
+// `grains` grains: at most 256 frames or about 64 MiB of a chunk row, staged whole in memory.
+// A segment's last chunk row is allocated whole, however few of its frames are written.
+std::int64_t frame_chunk_for(std::int64_t frames, std::int64_t grains);
 
 // The staging memory of a run's segments (two hand-off windows of each per-grain dataset, two
 // chunk rows of the others), kept from one segment to the next and faulted in by a background

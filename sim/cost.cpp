@@ -12,6 +12,22 @@
 
 namespace granflow {
 
+namespace {
+
+// The segments' data for `frames` frames and `samples` samples, in one segment: its last chunk
+// row allocated whole. (Each further segment pads its own; HDF5's metadata comes on top.)
+double trajectory_bytes(std::int64_t grains, std::int64_t frames, std::int64_t samples) {
+  StoreSchema schema;
+  schema.grains = grains;
+  schema.profile_bins = static_cast<int>(std::lround(std::sqrt(grains / 0.8)));  // ~L_y in D, roughly square
+  const std::int64_t chunk = frame_chunk_for(frames, grains);
+  const std::int64_t rows = (frames + chunk - 1) / chunk;
+  return static_cast<double>(rows * chunk) * static_cast<double>(frame_bytes(schema)) +
+         static_cast<double>(samples) * static_cast<double>(sample_bytes(schema));
+}
+
+}  // namespace
+
 Cost estimate_cost(const Parameters& p) {
   Cost c;
   const int nw = wall_grain_count(p.grains);
@@ -20,9 +36,7 @@ Cost estimate_cost(const Parameters& p) {
   const ShearSchedule shear = shear_schedule(p);
   c.shear_steps = shear.pre_strain_steps + shear.production_steps;
   c.frames = shear.production_steps / shear.frame_interval;
-  StoreSchema schema;
-  schema.grains = p.grains;
-  c.trajectory_bytes = static_cast<double>(c.frames) * static_cast<double>(frame_bytes(schema));
+  c.trajectory_bytes = trajectory_bytes(p.grains, c.frames, shear.production_steps / shear.sample_interval);
   // Compaction (an estimate): the walls close from the gas (area fraction 0.5) to about 0.82 at
   // their terminal speed P L_x / eta (eta raised as in Simulation::enter), then settle for a few
   // windows of 2 D / sqrt(P/rho). kClosing is fitted to measured runs (see campaign tests).
@@ -68,6 +82,19 @@ std::vector<std::string> cost_warnings(const Cost& c, double available_bytes, bo
                             static_cast<double>(c.steps()), c.particles, c.particle_steps(), seconds / 86400, cores,
                             cores == 1 ? "" : "s", kNsPerParticleStep));
   return w;
+}
+
+Cost remaining_cost(const Parameters& p, const SimState& s) {
+  const Protocol& pr = s.protocol;
+  if (pr.shear_start_step < 0) return estimate_cost(p);  // (still compacting: all of it)
+  Cost c;
+  c.particles = static_cast<std::int64_t>(s.particle_count());
+  c.shear_steps = std::max<std::int64_t>(0, pr.shear_start_step + pr.pre_strain_steps + pr.production_steps - pr.step);
+  const std::int64_t done = pr.production_start_step >= 0 ? pr.step - pr.production_start_step : 0;
+  c.frames = std::max<std::int64_t>(0, pr.production_steps / pr.frame_interval - done / pr.frame_interval);
+  const std::int64_t samples = std::max<std::int64_t>(0, (pr.production_steps - done) / pr.sample_interval);
+  c.trajectory_bytes = trajectory_bytes(s.bulk_count, c.frames, samples);
+  return c;
 }
 
 }  // namespace granflow

@@ -57,7 +57,8 @@ int cmd_run(const std::vector<std::string>& args) {
   general.add_options()("help,h", "show this help")("out", po::value<std::string>()->value_name("DIR"),
                                                      "run directory to create (must be new or empty)")(
       "config", po::value<std::string>()->value_name("FILE.ini"),
-      "read parameters from an INI file (keys are the option names; the command line wins)");
+      "read parameters from an INI file: 'key = value' lines, keys the option names, at the top or under "
+      "[run]; comments after '#' or ' ;'; the command line wins");
   po::options_description params = parameter_options();
   po::options_description all;
   all.add(general).add(params);

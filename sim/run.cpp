@@ -304,6 +304,21 @@ class RunLock {
   int fd_ = -1;
 };
 
+// The estimate of what a run (or what is left of it) will take, and its warnings (cost_warnings),
+// on stderr and in run.log, before the work.
+void say_cost(const Cost& cost, const std::string& estimate, const Parameters& p, const fs::path& dir, RunLog& log,
+              const char* program) {
+  log.line("estimated: {}", estimate);
+  std::cerr << program << ": " << estimate << "\n";
+  std::error_code ec;
+  const fs::space_info space = fs::space(dir, ec);
+  for (const std::string& w :
+       cost_warnings(cost, ec ? INFINITY : static_cast<double>(space.available), p.compress_trajectory, team_size())) {
+    log.line("WARNING: {}", w);
+    std::cerr << program << ": WARNING: " << w << "\n";
+  }
+}
+
 // 34567 -> "35000": an estimate's digits, no more.
 std::string two_digits(std::int64_t n) {
   if (n < 100) return std::to_string(n);
@@ -328,15 +343,7 @@ int start_fresh(const Parameters& p, const fs::path& out) {
       "trajectory{}",
       cost.shear_steps, shear.pre_strain_steps, shear.production_steps, two_digits(cost.compaction_steps),
       cost.frames, format_bytes(cost.trajectory_bytes), p.compress_trajectory ? " before compression" : "");
-  log.line("estimated: {}", estimate);
-  std::cerr << "sim: " << estimate << "\n";
-  std::error_code ec;
-  const fs::space_info space = fs::space(out, ec);
-  for (const std::string& w :
-       cost_warnings(cost, ec ? INFINITY : static_cast<double>(space.available), p.compress_trajectory, team_size())) {
-    log.line("WARNING: {}", w);
-    std::cerr << "sim: WARNING: " << w << "\n";
-  }
+  say_cost(cost, estimate, p, out, log, "sim");
   Simulation sim(p);
   const auto& st = sim.state();
   log.line("prepared: N = {} bulk grains, 2 x {} wall grains, Lx = {:.6g}, gas Ly = {:.6g}, seed {}", st.bulk_count,
@@ -421,15 +428,10 @@ int execute_resume(const fs::path& dir, const ResumeOptions& o) {
   }
   const std::string hash = parameter_hash(p);
   const bool parameters_changed = hash != loaded.checkpoint.parameter_hash;
-  if (parameters_changed && !o.allow_parameter_change)
-    throw InputError(fmt::format(
-        "'{}' no longer matches the checkpoint (parameter hash {} in run.ini, {} in {}); restore run.ini or pass "
-        "--allow-parameter-change",
-        (dir / run_dir::kParameters).string(), hash, loaded.checkpoint.parameter_hash, loaded.file.string()));
-  std::string changed;  // the changes in the hash, for the warning
+  std::string changed;  // the changes in the hash, for the messages
   std::vector<ParameterChange> accepted;  // ... and for the parameter history
+  std::vector<std::string> refused;
   if (parameters_changed) {
-    std::vector<std::string> refused;
     for (const ParameterChange& c : parameter_changes(loaded.checkpoint.run_ini, to_ini(p))) {
       if (std::find_if(std::begin(kKeysOutsideTheHash), std::end(kKeysOutsideTheHash),
                        [&](const char* key) { return c.key == key; }) != std::end(kKeysOutsideTheHash))
@@ -439,14 +441,21 @@ int execute_resume(const fs::path& dir, const ResumeOptions& o) {
       accepted.push_back(c);
       if (!followed_on_resume(c.key)) refused.push_back(text);
     }
-    if (!refused.empty())
-      throw InputError(fmt::format(
-          "'{}' changes {}: the checkpoint's state has fixed {} (the grains and their preparation, the walls, the "
-          "protocol's step counts, the pair list's skin), so a resumed run would not follow the change, even with "
-          "--allow-parameter-change (only {} can change); restore run.ini, or start a new run",
-          (dir / run_dir::kParameters).string(), fmt::join(refused, ", "), refused.size() == 1 ? "it" : "them",
-          fmt::join(kFollowedOnResume, " and ")));
   }
+  if (parameters_changed && !o.allow_parameter_change)
+    throw InputError(fmt::format(
+        "'{}' no longer matches the checkpoint: it changes {} (parameter hash {} in run.ini, {} in {}); restore "
+        "run.ini{}",
+        (dir / run_dir::kParameters).string(), changed.empty() ? "nothing named" : changed, hash,
+        loaded.checkpoint.parameter_hash, loaded.file.string(),
+        refused.empty() ? " or pass --allow-parameter-change" : ""));
+  if (!refused.empty())
+    throw InputError(fmt::format(
+        "'{}' changes {}: the checkpoint's state has fixed {} (the grains and their preparation, the walls, the "
+        "protocol's step counts, the pair list's skin), so a resumed run would not follow the change, even with "
+        "--allow-parameter-change (only {} can change); restore run.ini, or start a new run",
+        (dir / run_dir::kParameters).string(), fmt::join(refused, ", "), refused.size() == 1 ? "it" : "them",
+        fmt::join(kFollowedOnResume, " and ")));
   if (o.production_strain) {
     p.production_strain = *o.production_strain;
     validate(p);
@@ -470,8 +479,8 @@ int execute_resume(const fs::path& dir, const ResumeOptions& o) {
       if (Simulation::production_steps_for(saved, std::stod(enough), p.time_step()) < done) enough = exact_decimal(least);
       throw InputError(fmt::format(
           "'{}' has done {} steps of production (strain {:.6g}); a production strain of {} ({}) is less: a run's "
-          "production can be extended, not cut below what is done. To go on, pass --production-strain {} or "
-          "more{}",
+          "production can be extended, not cut below what is done. To resume it as it is, pass "
+          "--production-strain {} (what is done) or more{}",
           dir.string(), done, static_cast<double>(done) * strain_per_step, exact_decimal(p.production_strain),
           o.production_strain ? "--production-strain" : "run.ini", enough,
           o.production_strain ? "" : " (or set production-strain in run.ini to that)"));
@@ -492,6 +501,12 @@ int execute_resume(const fs::path& dir, const ResumeOptions& o) {
   const RunLock lock(dir);
 
   RunLog log(dir / run_dir::kLog);
+  const std::string checkpoint_file = loaded.file.string();
+  Simulation sim(p, std::move(loaded.checkpoint.state));
+  sim.set_production_strain(p.production_strain);
+  // (the stage it goes on in: an extended finished run's is production)
+  log.line("granflow {} sim resume from {} at step {} ({}), {} threads", creator_version(), checkpoint_file,
+           sim.state().protocol.step, stage_name(sim.state().protocol.stage), team_size());
   for (const auto& w : loaded.warnings) {
     std::cerr << "sim resume: warning: " << w << "\n";
     log.line("WARNING: {}", w);
@@ -502,8 +517,12 @@ int execute_resume(const fs::path& dir, const ResumeOptions& o) {
     std::cerr << "sim resume: warning: " << w << "\n";
     log.line("WARNING: {}", w);
   }
-  Simulation sim(p, std::move(loaded.checkpoint.state));
-  sim.set_production_strain(p.production_strain);
+  if (!sim.finished()) {  // (an extension, or the rest of an interrupted run)
+    const Cost left = remaining_cost(p, sim.state());
+    say_cost(left, fmt::format("{} steps to go, {} frames, {} of trajectory{}", left.steps(), left.frames,
+                               format_bytes(left.trajectory_bytes), p.compress_trajectory ? " before compression" : ""),
+             p, dir, log, "sim resume");
+  }
   try {
     run_dir::write_atomically(dir / run_dir::kParameters, to_ini(p));
     for (const auto& name : store.discard_unsealed()) log.line("discarded unsealed segment {}", name);
@@ -530,8 +549,6 @@ int execute_resume(const fs::path& dir, const ResumeOptions& o) {
   } catch (const IoError& e) {
     fail_write(e, dir, log, store.checkpoint_step());
   }
-  log.line("granflow {} sim resume from {} at step {} ({}), {} threads", creator_version(), loaded.file.string(),
-           sim.state().protocol.step, stage_name(sim.state().protocol.stage), team_size());
   if (sim.finished()) {
     std::cerr << fmt::format("sim resume: '{}' is already finished (pass a larger --production-strain to extend it)\n",
                              dir.string());
@@ -614,7 +631,7 @@ int print_status(const fs::path& dir, bool json) {
         series = reader.observables();
         const std::string history = reader.parameter_history();
         // The changes a resume accepted: where they fall in production, its averages mix them.
-        if (!history.empty()) j["parameter_changes"] = nlohmann::json::parse(history);
+        j["parameter_changes"] = history.empty() ? nlohmann::json::array() : nlohmann::json::parse(history);
       } catch (const InputError&) {
         throw;
       } catch (const IoError& e) {  // a damaged or missing file is bad input (exit 2), as for analyze

@@ -168,10 +168,7 @@ class RunStore {
     schema.grains = s.bulk_count;
     schema.profile_bins = s.protocol.profile_bins;
     const std::int64_t frames = s.protocol.frame_interval > 0 ? s.protocol.production_steps / s.protocol.frame_interval : 1;
-    // Frames are staged in memory a chunk row at a time: at most 256 frames or about 64 MiB per
-    // row, and two rows at most (one staged, one being written).
-    const std::int64_t frame_bytes = 48 * static_cast<std::int64_t>(s.bulk_count);
-    schema.frame_chunk = std::clamp<std::int64_t>(std::min<std::int64_t>(frames, (64 << 20) / frame_bytes), 1, 256);
+    schema.frame_chunk = frame_chunk_for(frames, s.bulk_count);
     schema.compress = params_.compress_trajectory != 0;
     return schema;
   }

@@ -331,6 +331,10 @@ TEST_F(AnalyzeCli, AnUnfinishedRunIsNamedAndRejected) {
   ASSERT_EQ(r.status, 0) << r.err;
   EXPECT_NE(r.out.find("unfinished: stage production"), std::string::npos) << r.out;
   EXPECT_EQ(r.out.find("reject  " + runs[0]), std::string::npos) << r.out;
+  r = run("summary " + all + " --csv --out " + (dir_ / "s.csv").string());
+  ASSERT_EQ(r.status, 0) << r.err;
+  r = run("filter " + (dir_ / "s.csv").string());
+  EXPECT_NE(r.out.find("unfinished: stage production"), std::string::npos) << r.out;
 }
 
 // A run resumed with a changed mu-p during its production (its trajectory.h5's parameter history)
@@ -357,10 +361,15 @@ TEST_F(AnalyzeCli, ARunWhoseParametersChangedInProductionIsNamedAndRejected) {
   EXPECT_NE(r.err.find("'" + mixed + "' was resumed with changed parameters during its production"), std::string::npos)
       << r.err;
   EXPECT_EQ(r.err.find(clean), std::string::npos) << r.err;
-  r = run("summary " + mixed + " --json --no-correlation --out " + (dir_ / "s.json").string());
-  ASSERT_EQ(r.status, 0) << r.err;
-  r = run("filter " + (dir_ / "s.json").string());
-  EXPECT_NE(r.out.find("parameters changed during production"), std::string::npos) << r.out;
+  for (const char* format : {"json", "csv"}) {  // (a summary keeps it, in either format)
+    const std::string file = (dir_ / (std::string("s.") + format)).string();
+    r = run("summary " + mixed + " " + clean + " --no-correlation --" + format + " --out " + file);
+    ASSERT_EQ(r.status, 0) << r.err;
+    r = run("filter " + file);
+    EXPECT_NE(r.out.find("parameters changed during production: mu-p 0.3 -> 0.5 at step 1234"), std::string::npos)
+        << format << ": " << r.out;
+    EXPECT_NE(r.out.find("keep    " + clean), std::string::npos) << format << ": " << r.out;
+  }
 }
 
 // --out FILE naming a folder: bad input (exit 2) named before any run is read, not a failed rename

@@ -212,12 +212,15 @@ TEST(CampaignCost, FramesAndTheirBytes) {
   p.grains = 1000;
   const Cost c = estimate_cost(p);
   EXPECT_EQ(c.frames, 600);
-  EXPECT_EQ(c.trajectory_bytes, 600.0 * (48 * 1000 + 88));  // x, y, vx, vy, w, 2 images; step, time, strain, walls
+  // x, y, vx, vy, w, 2 images; step, time, strain, walls: 48088 bytes a frame, in chunk rows of
+  // 256 frames, the third allocated whole; then 600 samples of the observables (~0.5 kB each).
+  EXPECT_GE(c.trajectory_bytes, 768.0 * (48 * 1000 + 88));
+  EXPECT_LE(c.trajectory_bytes, 768.0 * (48 * 1000 + 88) + 600 * 1000.0);
   EXPECT_EQ(c.stored_bytes(true), 0.5 * c.trajectory_bytes);
   EXPECT_EQ(format_bytes(0), "0 B");
   EXPECT_EQ(format_bytes(999), "999 B");
   EXPECT_EQ(format_bytes(1000), "1.0 kB");
-  EXPECT_EQ(format_bytes(c.trajectory_bytes), "29 MB");
+  EXPECT_EQ(format_bytes(c.trajectory_bytes), "37 MB");
   EXPECT_EQ(format_bytes(1.78e14), "178 TB");
 }
 
@@ -228,7 +231,7 @@ TEST(CampaignCost, WarningsForARunThatWillNotFitOrNotEnd) {
   EXPECT_TRUE(cost_warnings(c, 1e12, false).empty());
   const auto full = cost_warnings(c, 1e6, false);
   ASSERT_EQ(full.size(), 1u);
-  EXPECT_NE(full[0].find("29 MB"), std::string::npos) << full[0];
+  EXPECT_NE(full[0].find("37 MB"), std::string::npos) << full[0];
   EXPECT_NE(full[0].find("1.0 MB free"), std::string::npos) << full[0];
   EXPECT_EQ(cost_warnings(c, 0.6 * c.trajectory_bytes, true).size(), 0u);  // compressed, it fits
   p.inertial_number = 1e-8;  // ~7e10 steps of shear, 8e13 particle-steps

@@ -260,6 +260,7 @@ INSTANTIATE_TEST_SUITE_P(
         BadConfig{"MalformedValue", "mu-p = notanumber\n", {"bad.ini", "mu-p", "'notanumber'", "not a valid number"}},
         BadConfig{"ValueOutOfRange", "restitution = 1.5\n", {"bad.ini", "restitution", "(0, 1]"}},
         BadConfig{"CampaignSection", "mu-p = 0.3\n[grid]\nmu-p = 0.3\n", {"bad.ini", "line 2", "[grid]", "campaign file"}},
+        BadConfig{"UnclosedSection", "[run\nmu-p = 0.3\n", {"bad.ini", "line 1", "malformed section header '[run'"}},
         BadConfig{"DuplicateKey", "mu-p = 0.3\nmu-p = 0.4\n", {"bad.ini", "mu-p", "more than once"}},
         BadConfig{"OutInConfig", "out = somewhere\n", {"bad.ini", "out"}}),
     config_case_name);
@@ -448,7 +449,8 @@ TEST_F(CliResumeTest, BothCheckpointsCorruptIsRejectedNamingBothAndDeletingNothi
 TEST_F(CliResumeTest, ChangedParametersAreRefusedUnlessAllowed) {
   make_run();
   const std::string ini = edit_run_ini("mu-p = 0.3", "mu-p = 0.5");
-  expect_rejected({"resume", run().string()}, {"no longer matches the checkpoint", "--allow-parameter-change"});
+  expect_rejected({"resume", run().string()},
+                  {"no longer matches the checkpoint: it changes mu-p 0.3 -> 0.5", "--allow-parameter-change"});
   // A parameter the checkpoint's state has fixed is refused even when allowed: the resumed run
   // would simulate the old grains while run.ini, the archive and the summary named the new count.
   edit_run_ini("grains = 60", "grains = 80");
@@ -565,7 +567,7 @@ TEST_F(CliResumeTest, AnAcceptedChangeSurvivesAKillBeforeTheNextCheckpoint) {
       {"resume", run().string(), "--allow-parameter-change", "--production-strain", "2"}, work(), capture(), 600);
   bool started = false;
   for (int k = 0; k < 2000 && !started; ++k) {  // (up to 20 s)
-    started = slurp(run() / "run.log").find("sim resume from") != std::string::npos;
+    started = slurp(run() / "run.log").find("with the changed parameters") != std::string::npos;  // (checkpointed)
     if (!started) std::this_thread::sleep_for(std::chrono::milliseconds(10));
   }
   ::kill(pid, SIGKILL);
@@ -649,7 +651,7 @@ TEST_F(CliResumeTest, FinishedRunIsReportedAndExtended) {
     const Result refused = expect_rejected({"resume", run().string()},
                                            {"a production strain of 0.005 (run.ini) is less", "run.ini to that"});
     // ... and says what to pass to go on, which works.
-    const std::string hint = "To go on, pass --production-strain ";
+    const std::string hint = "To resume it as it is, pass --production-strain ";
     const auto at = refused.err.find(hint);
     ASSERT_NE(at, std::string::npos) << refused.err;
     const std::string enough = refused.err.substr(at + hint.size(), refused.err.find(' ', at + hint.size()) - at - hint.size());

@@ -105,7 +105,7 @@ set logscale x
 set logscale y
 set xlabel "mu_p"
 set ylabel "D_slid / D_coll"
-plot "dissipation_ratio.dat" index 0 using 1:2 with points title "runs"
+plot "dissipation_ratio.dat" index 0 using 1:2:3 with yerrorbars title "runs"
 
 set output "mu.png"
 unset logscale
