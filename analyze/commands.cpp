@@ -40,6 +40,7 @@ std::string aligned_columns(const std::vector<std::vector<std::string>>& rows, c
       if (k) line += ' ';
       line += align[k] == '<' ? row[k] + (last ? "" : pad) : pad + row[k];
     }
+    line.erase(line.find_last_not_of(' ') + 1);  // (an empty last cell leaves no blanks behind)
     out += line + '\n';
   }
   return out;
@@ -90,16 +91,20 @@ std::string render_summary(const std::vector<RunRecord>& runs, const std::string
     for (const RunRecord& r : runs) o << to_csv_row(r) << '\n';
   } else {
     std::vector<std::vector<std::string>> rows = {
-        {"run", "mu_p", "I", "mu", "phi", "L", "chi", "eps_v", "Ds/Dc", "s", "drift", "homogeneous"}};
+        {"run", "mu_p", "I", "mu", "phi", "L", "chi", "eps_v", "Ds/Dc", "s", "drift", "homogeneous", "note"}};
     for (const RunRecord& r : runs) {
       std::string src = r.source;
       if (src.size() > 28) src = "…" + src.substr(src.size() - 27);
       rows.push_back({src, g(r.summary.mu_p, 3), g(r.summary.inertial_number, 4), with_err(r, "mu"), with_err(r, "phi"),
                       with_err(r, "lever"), with_err(r, "sliding_fraction"), with_err(r, "eps_v"),
                       g(r.summary.dissipation_ratio, 3), g(r.summary.shear_band_score, 2), g(r.stationarity_score, 2),
-                      r.summary.homogeneous ? "yes" : "no"});
+                      r.summary.homogeneous ? "yes" : "no",
+                      // (what the filter rejects a run for besides its scores; stderr says more)
+                      !r.unfinished.empty()         ? "unfinished"
+                      : !r.mixed_parameters.empty() ? "parameters changed in production"
+                                                    : ""});
     }
-    o << aligned_columns(rows, "<>>>>>>>>>><");
+    o << aligned_columns(rows, "<>>>>>>>>>><<");
     o << "(errors: block-averaged standard errors; drift: largest |second half - first half| / its standard error)\n";
   }
   return o.str();

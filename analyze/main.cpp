@@ -262,7 +262,10 @@ int run(const std::string& command, const std::vector<std::string>& args) {
   PlotOptions po_;
   po_.fit = to.fit;
   if (command == "plot") {
-    write_plots(runs, staging->path(), po_);
+    std::vector<std::string> not_drawn;
+    write_plots(runs, staging->path(), po_, &not_drawn);
+    for (const std::string& name : not_drawn)
+      std::cerr << fmt::format("analyze plot: note: no {}\n", name);
   } else {
     ReportOptions ro;
     ro.filter = fo;

@@ -26,6 +26,7 @@ struct Plot {
   bool logx = false, logy = false;
   std::string style = "linespoints";
   std::vector<Series> series;
+  std::string why_empty = "no run has the values";  // (said when it has nothing to draw)
 };
 
 std::string quote(const std::string& s) {
@@ -41,6 +42,8 @@ bool emit(const Plot& p, const fs::path& dir, std::ostringstream& script) {
     if (!s.rows.empty()) nonempty.push_back(&s);
   if (nonempty.empty()) return false;
   std::ofstream dat(dir / (p.name + ".dat"));
+  dat << "# columns: " << p.xlabel << ", " << p.ylabel
+      << (nonempty.front()->rows.front().size() >= 3 ? ", its standard error" : "") << '\n';  // (no blank line: gnuplot's index counts blocks)
   for (const Series* s : nonempty) {
     dat << "# " << s->title << '\n';
     for (const auto& r : s->rows) {
@@ -67,7 +70,8 @@ std::string mu_p_title(double m) { return fmt::format("mu_p = {}", m); }
 
 }  // namespace
 
-std::vector<std::string> write_plots(const std::vector<RunRecord>& runs, const fs::path& dir, const PlotOptions& o) {
+std::vector<std::string> write_plots(const std::vector<RunRecord>& runs, const fs::path& dir, const PlotOptions& o,
+                                     std::vector<std::string>* not_drawn) {
   std::vector<Plot> plots;
   const auto groups = group_by_mu_p(runs);
 
@@ -132,6 +136,11 @@ std::vector<std::string> write_plots(const std::vector<RunRecord>& runs, const f
       for (const BoundaryPoint& b : phase_boundary(g))
         if (b.found) boundary.rows.push_back({b.mu_p, b.i_c, std::isfinite(b.i_c_error) ? b.i_c_error : 0.0});
   }
+  ct.why_empty = "no run has a correlation curve: a CSV summary carries none";
+  col.why_empty = "no collapse fit succeeded, or no curves";
+  epsv.why_empty = "no run has a good decorrelation fit";
+  chi.why_empty = "no run has sliding contacts";
+  ratio.why_empty = phase.why_empty = "no frictional run (mu_p > 0)";
   ratio.series.push_back(all_ratio);
   phase.series = {frictionless, sliding, rolling, boundary};
 
@@ -140,6 +149,7 @@ std::vector<std::string> write_plots(const std::vector<RunRecord>& runs, const f
   std::vector<std::string> written;
   for (const Plot* p : {&ct, &col, &lever, &epsv, &chi, &ratio, &mu, &phi, &phase})
     if (emit(*p, dir, script)) written.push_back(p->name + ".png");
+    else if (not_drawn) not_drawn->push_back(fmt::format("{}.png ({})", p->name, p->why_empty));
   {
     std::ofstream gp(dir / "plots.gp");
     gp << script.str();

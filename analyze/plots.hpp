@@ -17,8 +17,12 @@ struct PlotOptions {
   std::string gnuplot = "gnuplot";
 };
 
-// Writes into `dir` (which exists); returns the PNG file names written. Throws on a gnuplot failure.
+// Writes into `dir` (which exists); returns the PNG file names written, and in `not_drawn` (if
+// given) those left out for having nothing to draw, each with why ("eps_v.png (no run has a good
+// decorrelation fit)").
+// Throws on a gnuplot failure.
 std::vector<std::string> write_plots(const std::vector<RunRecord>& runs, const std::filesystem::path& dir,
-                                     const PlotOptions& o);
+                                     const PlotOptions& o,
+                                     std::vector<std::string>* not_drawn = nullptr);
 
 }  // namespace granflow::analyze

@@ -200,6 +200,11 @@ TEST_F(AnalyzeCli, EndToEndOnSyntheticArchives) {
   r = run("fit " + (dir_ / "s.csv").string());
   EXPECT_EQ(r.status, 2);
   EXPECT_NE(r.err.find("A CSV summary carries none"), std::string::npos) << r.err;
+  // ... and `plot` from it says which pictures it cannot draw, and why.
+  r = run("plot " + (dir_ / "s.csv").string() + " --out " + (dir_ / "csv-plots").string());
+  EXPECT_EQ(r.status, 0) << r.err;
+  EXPECT_NE(r.err.find("note: no c_tilde.png (no run has a correlation curve"), std::string::npos) << r.err;
+  EXPECT_TRUE(fs::exists(dir_ / "csv-plots" / "mu.png"));
   // `filter` lists every run with its verdict: --include-rejected would do nothing there.
   r = run("filter " + all + " --include-rejected");
   EXPECT_EQ(r.status, 2);
@@ -361,6 +366,16 @@ TEST_F(AnalyzeCli, ARunWhoseParametersChangedInProductionIsNamedAndRejected) {
   EXPECT_NE(r.err.find("'" + mixed + "' was resumed with changed parameters during its production"), std::string::npos)
       << r.err;
   EXPECT_EQ(r.err.find(clean), std::string::npos) << r.err;
+  r = run("summary " + mixed + " " + clean + " --no-correlation");  // (the text table says it too)
+  ASSERT_EQ(r.status, 0) << r.err;
+  const auto row_of = [&](const std::string& name) {
+    const auto at = r.out.find(name + " ");
+    return at == std::string::npos ? std::string() : r.out.substr(at, r.out.find('\n', at) - at);
+  };
+  const std::string note = "parameters changed in production";
+  EXPECT_EQ(row_of("/mixed").rfind(note), row_of("/mixed").size() - note.size()) << r.out;
+  EXPECT_EQ(row_of("/clean").find(note), std::string::npos) << r.out;
+  EXPECT_FALSE(row_of("/clean").empty()) << r.out;
   for (const char* format : {"json", "csv"}) {  // (a summary keeps it, in either format)
     const std::string file = (dir_ / (std::string("s.") + format)).string();
     r = run("summary " + mixed + " " + clean + " --no-correlation --" + format + " --out " + file);
