@@ -160,11 +160,20 @@ void parse_config_file(const std::filesystem::path& file, const po::options_desc
   // Boost's parser knows '#' comments only, and reads a section's keys as "section.key": the
   // comments go first, and the [run] header with them, line for line.
   std::string text, raw;
+  std::map<std::string, int> key_lines;  // (a key given twice is named with both lines)
   int n = 0;
   while (std::getline(in, raw)) {
     ++n;
+    if (n == 1 && raw.rfind("\xEF\xBB\xBF", 0) == 0) raw.erase(0, 3);  // a UTF-8 byte-order mark
     std::string line = without_ini_comment(raw);
     const auto first = line.find_first_not_of(" \t\r");
+    if (const auto eq = line.find('='); first != std::string::npos && line[first] != '[' && eq != std::string::npos) {
+      std::string key = line.substr(first, eq - first);
+      key.erase(key.find_last_not_of(" \t") + 1);
+      if (const auto [at, fresh] = key_lines.emplace(key, n); !fresh)
+        throw InputError(fmt::format("config file '{}', line {}: {} is given again (first on line {})", file.string(), n,
+                                     key, at->second));
+    }
     if (first != std::string::npos && line[first] == '[') {
       const auto last = line.find_last_not_of(" \t\r");
       const std::string header = line.substr(first, last - first + 1);

@@ -153,6 +153,7 @@ Sections read_sections(const fs::path& file, std::string& text) {
   std::stringstream ss;
   ss << in.rdbuf();
   text = ss.str();
+  if (text.rfind("\xEF\xBB\xBF", 0) == 0) text.erase(0, 3);  // a UTF-8 byte-order mark
   Sections s;
   std::map<std::string, Entry>* current = nullptr;
   std::string section;
@@ -601,9 +602,9 @@ int dry_run(const Campaign& c, const Options& o) {
                              cost.particle_steps(), s / 3600);
   }
   const double serial = total * speed.ns_per_particle_step * 1e-9;
-  std::cout << fmt::format("total: {:.4g} particle-steps = {:.2f} run-hours at {} thread(s) per run\n", total, serial / 3600,
+  std::cout << fmt::format("total: {:.4g} particle-steps = {:.3g} run-hours at {} thread(s) per run\n", total, serial / 3600,
                            threads);
-  std::cout << fmt::format("wall time with --jobs {}: about {:.2f} h (longest runs first, {} cores here; assumes the jobs "
+  std::cout << fmt::format("wall time with --jobs {}: about {:.3g} h (longest runs first, {} cores here; assumes the jobs "
                            "do not slow each other)\n",
                            o.jobs, schedule_seconds(seconds, o.jobs) / 3600, cores());
   // The campaign folder may not exist yet: the free space is that of its nearest existing parent.

@@ -248,6 +248,12 @@ TEST(CampaignCost, ScheduleRunsLongestFirst) {
   EXPECT_EQ(schedule_seconds({}, 2), 0.0);
 }
 
+// A file saved with a UTF-8 byte-order mark (as some Windows editors do) reads as without it.
+TEST_F(CampaignFiles, AByteOrderMarkIsNotPartOfTheFirstLine) {
+  const Campaign c = load_campaign(file("\xEF\xBB\xBF# saved by an editor that marks UTF-8\n[grid]\nmu-p = 0.1, 0.5\n"));
+  EXPECT_EQ(c.points.size(), 2u);
+}
+
 TEST_F(CampaignFiles, DryRunPrintsTheCostAndWritesNothing) {
   const fs::path f = file("[grid]\nmu-p = 0.1, 0.5\ngrains = 1000\ninertial-number = 1e-2\n");
   const auto before = listing(work());
@@ -265,7 +271,7 @@ TEST_F(CampaignFiles, DryRunPrintsTheCostAndWritesNothing) {
   std::snprintf(total, sizeof total, "%.4g particle-steps", 2 * c.particle_steps());
   EXPECT_NE(r.out.find(total), std::string::npos) << r.out;
   char hours[64];  // two equal runs on two jobs: the wall time of one
-  std::snprintf(hours, sizeof hours, "about %.2f h", c.particle_steps() * 100e-9 / 3600);
+  std::snprintf(hours, sizeof hours, "about %.3g h", c.particle_steps() * 100e-9 / 3600);
   EXPECT_NE(r.out.find(hours), std::string::npos) << r.out;
   EXPECT_NE(r.out.find("nothing written"), std::string::npos);
 }

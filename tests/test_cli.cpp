@@ -261,7 +261,7 @@ INSTANTIATE_TEST_SUITE_P(
         BadConfig{"ValueOutOfRange", "restitution = 1.5\n", {"bad.ini", "restitution", "(0, 1]"}},
         BadConfig{"CampaignSection", "mu-p = 0.3\n[grid]\nmu-p = 0.3\n", {"bad.ini", "line 2", "[grid]", "campaign file"}},
         BadConfig{"UnclosedSection", "[run\nmu-p = 0.3\n", {"bad.ini", "line 1", "malformed section header '[run'"}},
-        BadConfig{"DuplicateKey", "mu-p = 0.3\nmu-p = 0.4\n", {"bad.ini", "mu-p", "more than once"}},
+        BadConfig{"DuplicateKey", "mu-p = 0.3\n[run]\nmu-p = 0.4\n", {"bad.ini", "line 3: mu-p is given again (first on line 1)"}},
         BadConfig{"OutInConfig", "out = somewhere\n", {"bad.ini", "out"}}),
     config_case_name);
 
@@ -975,7 +975,9 @@ TEST(CliConfigPrecedence, CommandLineWinsOverConfigFile) {
 TEST(CliConfigPrecedence, ARunSectionAndSemicolonCommentsAreUnderstood) {
   TempDir dir;
   const fs::path config = dir.path() / "run.ini";
-  write_text(config, "; from a campaign file\nrestitution = 0.5\n[ run ]\r\nmu-p = 0.5 ; the paper's\r\ngrains = 1000 # N\n");
+  write_text(config,
+             "\xEF\xBB\xBF; from a campaign file, saved with a byte-order mark\nrestitution = 0.5\n[ run ]\r\nmu-p = 0.5 ; "
+             "the paper's\r\ngrains = 1000 # N\n");
   const Parameters p = parameters_like_cmd_run({"--out", "x", "--config", config.string()});
   EXPECT_EQ(p.mu_p, 0.5);
   EXPECT_EQ(p.grains, 1000);
