@@ -104,7 +104,29 @@ std::string render_summary(const std::vector<RunRecord>& runs, const std::string
                       : !r.mixed_parameters.empty() ? "parameters changed in production"
                                                     : ""});
     }
-    o << aligned_columns(rows, "<>>>>>>>>>><<");
+    // "value ± error" as two columns, the value right-aligned and its error left, so that the ±
+    // signs of a column line up.
+    const auto with_error = [](std::size_t column) { return column >= 3 && column <= 7; };  // mu to eps_v
+    std::vector<std::vector<std::string>> split;
+    std::string align;
+    for (std::size_t k = 0; k < rows.front().size(); ++k) {
+      align += k == 0 || k >= 11 ? "<" : ">";  // (the run, homogeneous and note to the left)
+      if (with_error(k)) align += "<";
+    }
+    for (const auto& row : rows) {
+      std::vector<std::string> out;
+      for (std::size_t k = 0; k < row.size(); ++k) {
+        if (!with_error(k)) {
+          out.push_back(row[k]);
+          continue;
+        }
+        const auto pm = row[k].find(" ± ");
+        out.push_back(pm == std::string::npos ? row[k] : row[k].substr(0, pm));
+        out.push_back(pm == std::string::npos ? "" : row[k].substr(pm + 1));
+      }
+      split.push_back(out);
+    }
+    o << aligned_columns(split, align);
     o << "(errors: block-averaged standard errors; drift: largest |second half - first half| / its standard error)\n";
   }
   return o.str();
