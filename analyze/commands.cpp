@@ -46,10 +46,6 @@ std::string aligned_columns(const std::vector<std::vector<std::string>>& rows, c
   return out;
 }
 
-std::string with_err(const RunRecord& r, const std::string& field) {
-  return format_with_error(r.value(field), r.error(field));
-}
-
 // A record has no curve when it comes from a CSV summary row, from a JSON one written with
 // --no-correlation, or from a run with fewer than 3 frames; the record cannot tell which.
 const CorrelationCurve& curve_to_fit(const RunRecord& r) {
@@ -90,43 +86,33 @@ std::string render_summary(const std::vector<RunRecord>& runs, const std::string
     o << '\n';
     for (const RunRecord& r : runs) o << to_csv_row(r) << '\n';
   } else {
-    std::vector<std::vector<std::string>> rows = {
-        {"run", "mu_p", "I", "mu", "phi", "L", "chi", "eps_v", "Ds/Dc", "s", "drift", "homogeneous", "note"}};
+    // Each "value ± error" in two columns, the value right-aligned and its error left, so that
+    // the ± signs of a column line up.
+    const std::vector<std::pair<const char*, const char*>> estimated = {
+        {"mu", "mu"}, {"phi", "phi"}, {"L", "lever"}, {"chi", "sliding_fraction"}, {"eps_v", "eps_v"}};
+    std::vector<std::string> header = {"run", "mu_p", "I"};
+    std::string align = "<>>";
+    for (const auto& [label, field] : estimated) header.insert(header.end(), {label, ""}), align += "><";
+    header.insert(header.end(), {"Ds/Dc", "s", "drift", "homogeneous", "note"});
+    align += ">>><<";
+    std::vector<std::vector<std::string>> rows = {header};
     for (const RunRecord& r : runs) {
       std::string src = r.source;
       if (src.size() > 28) src = "…" + src.substr(src.size() - 27);
-      rows.push_back({src, g(r.summary.mu_p, 3), g(r.summary.inertial_number, 4), with_err(r, "mu"), with_err(r, "phi"),
-                      with_err(r, "lever"), with_err(r, "sliding_fraction"), with_err(r, "eps_v"),
-                      g(r.summary.dissipation_ratio, 3), g(r.summary.shear_band_score, 2), g(r.stationarity_score, 2),
-                      r.summary.homogeneous ? "yes" : "no",
-                      // (what the filter rejects a run for besides its scores; stderr says more)
-                      !r.unfinished.empty()         ? "unfinished"
-                      : !r.mixed_parameters.empty() ? "parameters changed in production"
-                                                    : ""});
-    }
-    // "value ± error" as two columns, the value right-aligned and its error left, so that the ±
-    // signs of a column line up.
-    const auto with_error = [](std::size_t column) { return column >= 3 && column <= 7; };  // mu to eps_v
-    std::vector<std::vector<std::string>> split;
-    std::string align;
-    for (std::size_t k = 0; k < rows.front().size(); ++k) {
-      align += k == 0 || k >= 11 ? "<" : ">";  // (the run, homogeneous and note to the left)
-      if (with_error(k)) align += "<";
-    }
-    for (const auto& row : rows) {
-      std::vector<std::string> out;
-      for (std::size_t k = 0; k < row.size(); ++k) {
-        if (!with_error(k)) {
-          out.push_back(row[k]);
-          continue;
-        }
-        const auto pm = row[k].find(" ± ");
-        out.push_back(pm == std::string::npos ? row[k] : row[k].substr(0, pm));
-        out.push_back(pm == std::string::npos ? "" : row[k].substr(pm + 1));
+      std::vector<std::string> row = {src, g(r.summary.mu_p, 3), g(r.summary.inertial_number, 4)};
+      for (const auto& [label, field] : estimated) {
+        const auto [value, error] = value_and_error(r.value(field), r.error(field));
+        row.insert(row.end(), {value, error.empty() ? "" : "± " + error});
       }
-      split.push_back(out);
+      row.insert(row.end(), {g(r.summary.dissipation_ratio, 3), g(r.summary.shear_band_score, 2),
+                             g(r.stationarity_score, 2), r.summary.homogeneous ? "yes" : "no",
+                             // (what the filter rejects a run for besides its scores; stderr says more)
+                             !r.unfinished.empty()         ? "unfinished"
+                             : !r.mixed_parameters.empty() ? "parameters changed in production"
+                                                           : ""});
+      rows.push_back(row);
     }
-    o << aligned_columns(split, align);
+    o << aligned_columns(rows, align);
     o << "(errors: block-averaged standard errors; drift: largest |second half - first half| / its standard error)\n";
   }
   return o.str();

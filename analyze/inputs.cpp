@@ -52,20 +52,12 @@ void add_estimates(RunRecord& r, const ObservableSeries& series) {
 // precede, as "mu-p 0.3 -> 0.5 at step 12345"; empty if none. A sample at a step up to the
 // change's was taken with the old values. (The history's stage does not tell: the checkpoint at
 // the pre-strain's end is already in production, before any sample.)
-std::string changes_during_production(const std::string& history, const ObservableSeries& series,
-                                      const fs::path& path) {
-  if (history.empty() || series.samples() == 0) return "";
+std::string changes_during_production(const std::string& history, const ObservableSeries& series) {
   std::string out;
-  try {
-    for (const auto& c : nlohmann::json::parse(history)) {
-      const std::int64_t step = c.at("step").get<std::int64_t>();
-      if (series.step.front() > step) continue;
-      out += fmt::format("{}{} {} -> {} at step {}", out.empty() ? "" : ", ", c.at("key").get<std::string>(),
-                         c.at("before").get<std::string>(), c.at("after").get<std::string>(), step);
-    }
-  } catch (const nlohmann::json::exception& e) {
-    throw InputError(fmt::format("'{}': its parameter history is malformed ({})", path.string(), e.what()));
-  }
+  for (const RecordedChange& c : recorded_changes(history))
+    if (series.samples() > 0 && series.step.front() <= c.step)
+      out += fmt::format("{}{} {} -> {} at step {}", out.empty() ? "" : ", ", c.change.key, c.change.before,
+                         c.change.after, c.step);
   return out;
 }
 
@@ -92,7 +84,7 @@ RunRecord load_run(const fs::path& path, const LoadOptions& o) {
       }
     } catch (const std::exception&) {
     }
-    r.mixed_parameters = changes_during_production(reader.reader().parameter_history(), series, path);
+    r.mixed_parameters = changes_during_production(reader.reader().parameter_history(), series);
     if (o.correlate && reader.frames() >= 3) {
       AutocorrOptions ao = o.autocorr;
       const AutocorrResult c = autocorrelate_run(path, ao);

@@ -87,6 +87,7 @@ std::vector<std::string> write_plots(const std::vector<RunRecord>& runs, const f
   Series frictionless{"frictionless runs", {}}, sliding{"sliding runs", {}}, rolling{"rolling runs", {}},
       boundary{"I_c (D_slid = D_coll)", {}}, all_ratio{"runs", {}};
 
+  const auto err = [](double e) { return std::isfinite(e) ? e : 0.0; };  // (an error bar of 0 where unknown)
   for (const auto& g : groups) {
     const std::string title = mu_p_title(g.front().summary.mu_p);
     std::vector<CorrelationCurve> curves;
@@ -102,8 +103,7 @@ std::vector<std::string> write_plots(const std::vector<RunRecord>& runs, const f
         curves.push_back(*r.correlation);
         with_curve.push_back(&r);
       }
-      // Each point with its standard error (block averages; eps_v: the fit's), 0 where unknown.
-      const auto err = [](double e) { return std::isfinite(e) ? e : 0.0; };
+      // Each point with its standard error (block averages; eps_v: the fit's).
       sl.rows.push_back({i, r.summary.lever, err(r.error("lever"))});
       if (std::isfinite(r.eps_v())) se.rows.push_back({i, r.eps_v(), err(r.eps_v_error())});
       if (r.summary.sliding_fraction > 0)
@@ -134,7 +134,7 @@ std::vector<std::string> write_plots(const std::vector<RunRecord>& runs, const f
     }
     if (g.front().summary.mu_p > 0)
       for (const BoundaryPoint& b : phase_boundary(g))
-        if (b.found) boundary.rows.push_back({b.mu_p, b.i_c, std::isfinite(b.i_c_error) ? b.i_c_error : 0.0});
+        if (b.found) boundary.rows.push_back({b.mu_p, b.i_c, err(b.i_c_error)});
   }
   ct.why_empty = "no run has a correlation curve: a CSV summary carries none";
   col.why_empty = "no collapse fit succeeded, or no curves";

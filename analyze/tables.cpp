@@ -133,12 +133,17 @@ std::vector<PaperTable2Row> read_paper_table2(const fs::path& file) {
   return out;
 }
 
-std::string format_with_error(double value, double error, bool tex) {
-  if (!std::isfinite(value)) return "—";
-  if (!std::isfinite(error) || error <= 0) return fmt::format("{:.3g}", value);
+std::pair<std::string, std::string> value_and_error(double value, double error) {
+  if (!std::isfinite(value)) return {"—", ""};
+  if (!std::isfinite(error) || error <= 0) return {fmt::format("{:.3g}", value), ""};
   const int decimals = std::max(0, 1 - static_cast<int>(std::floor(std::log10(error))));
-  return tex ? fmt::format("${:.{}f} \\pm {:.{}f}$", value, decimals, error, decimals)
-             : fmt::format("{:.{}f} ± {:.{}f}", value, decimals, error, decimals);
+  return {fmt::format("{:.{}f}", value, decimals), fmt::format("{:.{}f}", error, decimals)};
+}
+
+std::string format_with_error(double value, double error, bool tex) {
+  const auto [v, e] = value_and_error(value, error);
+  if (e.empty()) return v;
+  return tex ? fmt::format("${} \\pm {}$", v, e) : fmt::format("{} ± {}", v, e);
 }
 
 std::string render_table1(const std::vector<RunRecord>& runs, const TableOptions& o) {

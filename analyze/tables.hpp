@@ -4,6 +4,7 @@
 // cells with its standard error and the number of runs behind it. Markdown, CSV or LaTeX.
 #include <filesystem>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "decorrelation_fit.hpp"
@@ -29,6 +30,8 @@ std::vector<PaperTable2Row> read_paper_table2(const std::filesystem::path& file)
 
 // "0.48 ± 0.03" with the error to two significant digits (tex: "$0.48 \pm 0.03$").
 std::string format_with_error(double value, double error, bool tex = false);
+// Its two numbers, for columns: {"0.48", "0.03"}; {"0.48", ""} without an error.
+std::pair<std::string, std::string> value_and_error(double value, double error);
 
 struct TableOptions {
   std::string format = "md";  // md, csv, tex

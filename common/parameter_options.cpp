@@ -144,11 +144,38 @@ Parameters parameters_from(const po::variables_map& vm) {
   return p;
 }
 
-std::string without_ini_comment(const std::string& line) {
-  for (std::size_t k = 0; k < line.size(); ++k)
-    if ((line[k] == '#' || line[k] == ';') && (k == 0 || line[k - 1] == ' ' || line[k - 1] == '\t'))
-      return line.substr(0, k);
-  return line;
+namespace {
+std::string trimmed(const std::string& s) {
+  const auto first = s.find_first_not_of(" \t\r");
+  if (first == std::string::npos) return "";
+  return s.substr(first, s.find_last_not_of(" \t\r") - first + 1);
+}
+}  // namespace
+
+std::vector<std::string> ini_lines(const std::string& text) {
+  std::vector<std::string> out;
+  std::istringstream in(text.rfind("\xEF\xBB\xBF", 0) == 0 ? text.substr(3) : text);  // (a UTF-8 byte-order mark)
+  for (std::string line; std::getline(in, line);) {
+    for (std::size_t k = 0; k < line.size(); ++k)
+      if ((line[k] == '#' || line[k] == ';') && (k == 0 || line[k - 1] == ' ' || line[k - 1] == '\t')) {
+        line.resize(k);
+        break;
+      }
+    out.push_back(trimmed(line));
+  }
+  return out;
+}
+
+std::optional<std::string> ini_section(const std::string& line, const std::string& at) {
+  if (line.empty() || line.front() != '[') return std::nullopt;
+  if (line.back() != ']') throw InputError(fmt::format("{}: malformed section header '{}' (no closing ']')", at, line));
+  return trimmed(line.substr(1, line.size() - 2));
+}
+
+std::optional<std::pair<std::string, std::string>> ini_key_value(const std::string& line) {
+  const auto eq = line.find('=');
+  if (eq == std::string::npos) return std::nullopt;
+  return std::make_pair(trimmed(line.substr(0, eq)), trimmed(line.substr(eq + 1)));
 }
 
 void parse_config_file(const std::filesystem::path& file, const po::options_description& desc, po::variables_map& vm) {
@@ -157,43 +184,30 @@ void parse_config_file(const std::filesystem::path& file, const po::options_desc
   std::error_code ec;
   if (!in || std::filesystem::is_directory(file, ec))
     throw InputError(fmt::format("cannot read config file '{}'", file.string()));
-  // Boost's parser knows '#' comments only, and reads a section's keys as "section.key": the
-  // comments go first, and the [run] header with them, line for line.
-  std::string text, raw;
-  std::map<std::string, int> key_lines;  // (a key given twice is named with both lines)
-  int n = 0;
-  while (std::getline(in, raw)) {
-    ++n;
-    if (n == 1 && raw.rfind("\xEF\xBB\xBF", 0) == 0) raw.erase(0, 3);  // a UTF-8 byte-order mark
-    std::string line = without_ini_comment(raw);
-    const auto first = line.find_first_not_of(" \t\r");
-    if (const auto eq = line.find('='); first != std::string::npos && line[first] != '[' && eq != std::string::npos) {
-      std::string key = line.substr(first, eq - first);
-      key.erase(key.find_last_not_of(" \t") + 1);
-      if (const auto [at, fresh] = key_lines.emplace(key, n); !fresh)
-        throw InputError(fmt::format("config file '{}', line {}: {} is given again (first on line {})", file.string(), n,
-                                     key, at->second));
-    }
-    if (first != std::string::npos && line[first] == '[') {
-      const auto last = line.find_last_not_of(" \t\r");
-      const std::string header = line.substr(first, last - first + 1);
-      // (the campaign reader's way: blanks inside the brackets do not count)
-      const auto name_first = header.find_first_not_of(" \t", 1), name_last = header.find_last_not_of(" \t]");
-      const bool run_section = header.back() == ']' && name_first != std::string::npos && name_last != std::string::npos &&
-                               name_last >= name_first && header.substr(name_first, name_last - name_first + 1) == "run";
-      if (header.back() != ']')
-        throw InputError(fmt::format("config file '{}', line {}: malformed section header '{}' (no closing ']')",
-                                     file.string(), n, header));
-      if (!run_section)
-        throw InputError(fmt::format("config file '{}', line {}: section {} is not part of a run config (its keys "
-                                     "stand before any section or under [run]; [campaign] and [grid] belong in a "
-                                     "campaign file, for sim campaign)",
-                                     file.string(), n, header));
-      line.clear();
-    }
-    text += line + '\n';
-  }
+  std::stringstream raw;
+  raw << in.rdbuf();
   if (in.bad()) throw InputError(fmt::format("cannot read config file '{}'", file.string()));
+  // Boost's parser knows '#' comments only, and reads a section's keys as "section.key": it gets
+  // the lines without comments, and without the [run] header, line for line.
+  const std::vector<std::string> lines = ini_lines(raw.str());
+  std::string text;
+  std::map<std::string, std::size_t> key_lines;  // (a key given twice is named with both lines)
+  for (std::size_t k = 0; k < lines.size(); ++k) {
+    const std::string at = fmt::format("config file '{}', line {}", file.string(), k + 1);
+    if (const auto section = ini_section(lines[k], at)) {
+      if (*section != "run")
+        throw InputError(fmt::format("{}: section [{}] is not part of a run config (its keys stand before any section "
+                                     "or under [run]; [campaign] and [grid] belong in a campaign file, for sim "
+                                     "campaign)",
+                                     at, *section));
+      text += '\n';
+      continue;
+    }
+    if (const auto kv = ini_key_value(lines[k]))
+      if (const auto [first, fresh] = key_lines.emplace(kv->first, k + 1); !fresh)
+        throw InputError(fmt::format("{}: {} is given again (first on line {})", at, kv->first, first->second));
+    text += lines[k] + '\n';
+  }
   try {
     std::istringstream stripped(text);
     const po::parsed_options parsed = po::parse_config_file(stripped, desc, /*allow_unregistered=*/false);

@@ -3,7 +3,9 @@
 // The option names are those of DESIGN.md §9, and run.ini uses the same keys.
 #include <boost/program_options.hpp>
 #include <filesystem>
+#include <optional>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "parameters.hpp"
@@ -17,13 +19,20 @@ boost::program_options::options_description parameter_options();
 // Throws InputError naming the offending option.
 Parameters parameters_from(const boost::program_options::variables_map& vm);
 
-// `line` without its comment: from a '#' or ';' that starts the line or follows a blank. The
-// same rule for run configs and campaign files, so that a [run] section can move between them.
-std::string without_ini_comment(const std::string& line);
+// INI text as run configs and campaign files both read it, so that a [run] section can move
+// between them. ini_lines: its lines, the first without a UTF-8 byte-order mark, each without its
+// comment (from a '#' or ';' that starts the line or follows a blank) and its surrounding blanks;
+// line n of the file is element n - 1.
+std::vector<std::string> ini_lines(const std::string& text);
+// The name a line of ini_lines opens a section with, trimmed ("[ run ]": "run"); nullopt for a line
+// that opens none. InputError "`at`: malformed section header ..." for a '[' without its ']'.
+std::optional<std::string> ini_section(const std::string& line, const std::string& at);
+// The key and value of a "key = value" line of ini_lines, each trimmed; nullopt without '='.
+std::optional<std::pair<std::string, std::string>> ini_key_value(const std::string& line);
 
 // Parses a config file into `vm` (values already present, e.g. from the command line, win).
-// Comments as without_ini_comment; keys may stand under a [run] section header (as in a campaign
-// file) or before any. Throws InputError for an unreadable file, another section, an unknown key
+// Read as ini_lines; keys may stand under a [run] section header (as in a campaign file) or
+// before any. Throws InputError for an unreadable file, another section, an unknown key
 // or a malformed value, naming the file.
 void parse_config_file(const std::filesystem::path& file, const boost::program_options::options_description& desc,
                        boost::program_options::variables_map& vm);

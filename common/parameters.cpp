@@ -2,6 +2,8 @@
 
 #include <fmt/format.h>
 
+#include <nlohmann/json.hpp>
+
 #include <algorithm>
 #include <charconv>
 #include <cmath>
@@ -179,6 +181,28 @@ std::vector<ParameterChange> parameter_changes(const std::string& before_ini, co
   for (const auto& [key, value] : before)
     if (value_in(after, key) == "(none)") changes.push_back({key, value, "(none)"});
   return changes;
+}
+
+std::string with_recorded_changes(const std::string& history, const std::vector<ParameterChange>& changes,
+                                  std::int64_t step, const std::string& stage) {
+  if (changes.empty()) return history;
+  nlohmann::json h = history.empty() ? nlohmann::json::array() : nlohmann::json::parse(history);
+  for (const ParameterChange& c : changes)
+    h.push_back({{"step", step}, {"stage", stage}, {"key", c.key}, {"before", c.before}, {"after", c.after}});
+  return h.dump();
+}
+
+std::vector<RecordedChange> recorded_changes(const std::string& history) {
+  std::vector<RecordedChange> out;
+  if (history.empty()) return out;
+  try {
+    for (const auto& c : nlohmann::json::parse(history))
+      out.push_back({c.at("step").get<std::int64_t>(), c.at("stage").get<std::string>(),
+                     {c.at("key").get<std::string>(), c.at("before").get<std::string>(), c.at("after").get<std::string>()}});
+  } catch (const nlohmann::json::exception& e) {
+    throw InputError(fmt::format("malformed parameter history ({})", e.what()));
+  }
+  return out;
 }
 
 std::string parameter_hash(const Parameters& p) {

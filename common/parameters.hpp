@@ -76,6 +76,21 @@ struct ParameterChange {
 // from one side reads as "(none)".
 std::vector<ParameterChange> parameter_changes(const std::string& before_ini, const std::string& after_ini);
 
+// A parameter history: the changes `sim resume --allow-parameter-change` accepted, each with the
+// step and stage of the checkpoint it was made at, as the text of a JSON array of {"step",
+// "stage", "key", "before", "after"}, oldest first; empty for none. The checkpoint and
+// trajectory.h5 keep it; sim status and analyze read it.
+struct RecordedChange {
+  std::int64_t step = 0;
+  std::string stage;
+  ParameterChange change;
+};
+// `history` with `changes` appended, made at `step` in `stage`.
+std::string with_recorded_changes(const std::string& history, const std::vector<ParameterChange>& changes,
+                                  std::int64_t step, const std::string& stage);
+// Its changes; InputError for a text that is not such a history.
+std::vector<RecordedChange> recorded_changes(const std::string& history);
+
 // Shortest decimal text that reads back to exactly the same double.
 std::string exact_decimal(double x);
 

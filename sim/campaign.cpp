@@ -153,30 +153,26 @@ Sections read_sections(const fs::path& file, std::string& text) {
   std::stringstream ss;
   ss << in.rdbuf();
   text = ss.str();
-  if (text.rfind("\xEF\xBB\xBF", 0) == 0) text.erase(0, 3);  // a UTF-8 byte-order mark
   Sections s;
   std::map<std::string, Entry>* current = nullptr;
   std::string section;
-  std::istringstream lines(text);
-  std::string raw;
-  int n = 0;
-  while (std::getline(lines, raw)) {
-    ++n;
-    const std::string line = trim(without_ini_comment(raw));
+  const std::vector<std::string> lines = ini_lines(text);
+  for (std::size_t k = 0; k < lines.size(); ++k) {
+    const std::string& line = lines[k];
+    const int n = static_cast<int>(k) + 1;
     if (line.empty()) continue;
     const std::string at = fmt::format("campaign file '{}', line {}", file.string(), n);
-    if (line.front() == '[') {
-      if (line.back() != ']') throw InputError(fmt::format("{}: malformed section header '{}'", at, line));
-      section = trim(line.substr(1, line.size() - 2));
+    if (const auto name = ini_section(line, at)) {
+      section = *name;
       if (section == "campaign") current = &s.campaign;
       else if (section == "grid") current = &s.grid;
       else if (section == "run") current = &s.run;
       else throw InputError(fmt::format("{}: unknown section [{}] (known: [campaign], [grid], [run])", at, section));
       continue;
     }
-    const auto eq = line.find('=');
-    if (eq == std::string::npos) throw InputError(fmt::format("{}: expected 'key = value', got '{}'", at, line));
-    const std::string key = trim(line.substr(0, eq)), value = trim(line.substr(eq + 1));
+    const auto kv = ini_key_value(line);
+    if (!kv) throw InputError(fmt::format("{}: expected 'key = value', got '{}'", at, line));
+    const auto& [key, value] = *kv;
     if (!current) throw InputError(fmt::format("{}: key '{}' comes before any section ([campaign], [grid] or [run])", at, key));
     if (key.empty()) throw InputError(fmt::format("{}: a key is missing before '='", at));
     if (value.empty()) throw InputError(fmt::format("{}: key '{}' has no value", at, key));

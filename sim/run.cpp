@@ -394,14 +394,6 @@ bool followed_on_resume(const std::string& key) {
   return std::find(kFollowedOnResume.begin(), kFollowedOnResume.end(), key) != kFollowedOnResume.end();
 }
 
-// Checkpoint::parameter_history with `changes` appended, made at the protocol's current step.
-std::string with_changes(const std::string& history, const std::vector<ParameterChange>& changes, const Protocol& at) {
-  if (changes.empty()) return history;
-  nlohmann::json h = history.empty() ? nlohmann::json::array() : nlohmann::json::parse(history);
-  for (const ParameterChange& c : changes)
-    h.push_back({{"step", at.step}, {"stage", stage_name(at.stage)}, {"key", c.key}, {"before", c.before}, {"after", c.after}});
-  return h.dump();
-}
 }  // namespace
 
 int execute_resume(const fs::path& dir, const ResumeOptions& o) {
@@ -495,8 +487,9 @@ int execute_resume(const fs::path& dir, const ResumeOptions& o) {
   if (o.threads > 0) p.threads = o.threads;
   if (p.threads > 0) ask_for_threads(p.threads);
   RunStore store(dir, p, loaded.checkpoint.store, loaded.checkpoint.state.protocol.step);
-  store.set_parameter_history(
-      with_changes(loaded.checkpoint.parameter_history, accepted, loaded.checkpoint.state.protocol));
+  store.set_parameter_history(with_recorded_changes(loaded.checkpoint.parameter_history, accepted,
+                                                    loaded.checkpoint.state.protocol.step,
+                                                    stage_name(loaded.checkpoint.state.protocol.stage)));
   store.verify_sealed();
   const RunLock lock(dir);
 
