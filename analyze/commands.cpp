@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <filesystem>
 #include <sstream>
 
 #include "error.hpp"
@@ -11,6 +12,8 @@
 #include "tables.hpp"
 
 namespace granflow::analyze {
+
+namespace fs = std::filesystem;
 
 namespace {
 
@@ -47,14 +50,18 @@ std::string aligned_columns(const std::vector<std::vector<std::string>>& rows, c
 }
 
 // A record has no curve when it comes from a CSV summary row, from a JSON one written with
-// --no-correlation, or from a run with fewer than 3 frames; the record cannot tell which.
+// --no-correlation, or from a run with fewer than 3 frames.
 const CorrelationCurve& curve_to_fit(const RunRecord& r) {
-  if (!r.correlation)
-    throw InputError(fmt::format("'{}': no correlation curve to fit. A CSV summary carries none, a JSON summary "
-                                 "only when written without --no-correlation, and a run needs 3 velocity frames "
-                                 "or more: give the run directories, or a JSON summary",
-                                 r.source));
-  return *r.correlation;
+  if (r.correlation) return *r.correlation;
+  if (r.summary_file.empty())
+    throw InputError(fmt::format("'{}': no correlation curve to fit: the run has fewer than 3 velocity frames", r.source));
+  throw InputError(fmt::format(
+      "'{}' (its row of '{}'): no correlation curve to fit: {}; give the run directories, or a JSON summary written "
+      "without --no-correlation",
+      r.summary_file, r.source,
+      fs::path(r.summary_file).extension() == ".csv"
+          ? "a CSV summary carries none"
+          : "the summary was written with --no-correlation, or the run has fewer than 3 velocity frames"));
 }
 
 nlohmann::json fit_json(const DecorrelationFit& f) {
@@ -173,15 +180,15 @@ std::string render_fits(const std::vector<RunRecord>& runs, const FitOptions& fo
         continue;
       }
       o << fmt::format("collapse mu_p = {} ({} runs): ", group.front().summary.mu_p, group.size());
-      if (!f.ok) {
+      if (!f.ok)
         o << "FIT FAILED: " << f.status << '\n';
-      } else {
+      else
         o << fmt::format("eta = {}  nu = {}  chi2/dof = {}\n", format_with_error(f.eta.value, f.eta.error),
                          fo.nu_free ? format_with_error(f.nu.value, f.nu.error) : g(f.nu.value), g(f.chi2_dof, 3));
-        for (std::size_t c = 0; c < group.size(); ++c)
-          o << fmt::format("  {}  I = {}: eps_v = {}\n", group[c].source, g(group[c].summary.inertial_number),
-                           format_with_error(f.eps_v[c].value, f.eps_v[c].error));
-      }
+      // Each run with its index, which the fit's status and warnings use (eps_v[k]).
+      for (std::size_t c = 0; c < group.size(); ++c)
+        o << fmt::format("  [{}] {}  I = {}{}\n", c, group[c].source, g(group[c].summary.inertial_number),
+                         f.ok ? ": eps_v = " + format_with_error(f.eps_v[c].value, f.eps_v[c].error) : "");
       for (const auto& w : f.warnings) o << "  warning: " << w << '\n';
     }
   }

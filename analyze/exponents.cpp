@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <tuple>
 
 #include "least_squares.hpp"
 
@@ -127,9 +128,11 @@ std::vector<std::vector<RunRecord>> group_by_mu_p(const std::vector<RunRecord>& 
       groups.emplace_back();
     groups.back().push_back(r);
   }
+  // (runs at the same I, e.g. of other seeds, by their source: a group does not depend on the
+  // order of the inputs)
   for (auto& g : groups)
     std::stable_sort(g.begin(), g.end(), [](const RunRecord& a, const RunRecord& b) {
-      return a.summary.inertial_number < b.summary.inertial_number;
+      return std::tie(a.summary.inertial_number, a.source) < std::tie(b.summary.inertial_number, b.source);
     });
   return groups;
 }

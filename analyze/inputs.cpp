@@ -237,6 +237,7 @@ std::vector<RunRecord> load_inputs(const std::vector<std::string>& inputs, const
       for (RunRecord& r : load_summary_file(p)) {
         // A summary row with a correlation curve but no fit is fitted with the current options.
         if (r.correlation && !r.fit) r.fit = fit_decorrelation(*r.correlation, o.fit);
+        r.summary_file = in;
         origins.push_back(fmt::format("'{}' (a row of '{}')", r.source, in));
         out.push_back(std::move(r));
       }

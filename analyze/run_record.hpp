@@ -26,6 +26,7 @@ struct Estimate {
 
 struct RunRecord {
   std::string source;                      // the run directory or summary file it came from
+  std::string summary_file;                // the summary file given as input it is a row of; empty for a run read itself
   Summary summary;
   std::map<std::string, Estimate> estimates;  // by field name
   double stationarity_score = std::nan("");   // the largest |drift| over estimated_fields()

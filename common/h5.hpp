@@ -77,6 +77,7 @@ void hard_link(const File& f, const std::string& target, const std::string& link
 void set_attribute(const File& f, const std::string& object, const std::string& name, const std::string& value);
 void set_attribute(const File& f, const std::string& object, const std::string& name, double value);
 void set_attribute(const File& f, const std::string& object, const std::string& name, std::int64_t value);
+void set_attribute(const File& f, const std::string& object, const std::string& name, std::uint64_t value);
 void set_attribute(const File& f, const std::string& object, const std::string& name,
                    const std::vector<std::string>& values);
 void set_attribute(const File& f, const std::string& object, const std::string& name, const std::vector<int>& values);

@@ -178,6 +178,13 @@ std::optional<std::pair<std::string, std::string>> ini_key_value(const std::stri
   return std::make_pair(trimmed(line.substr(0, eq)), trimmed(line.substr(eq + 1)));
 }
 
+std::vector<std::pair<std::string, std::string>> ini_entries(const std::string& text) {
+  std::vector<std::pair<std::string, std::string>> out;
+  for (const std::string& line : ini_lines(text))
+    if (const auto kv = ini_key_value(line); kv && line.front() != '[') out.push_back(*kv);
+  return out;
+}
+
 void parse_config_file(const std::filesystem::path& file, const po::options_description& desc, po::variables_map& vm) {
   std::ifstream in(file);
   // A directory opens as an ifstream but reads as nothing: it must not pass for an empty config.

@@ -29,6 +29,8 @@ std::vector<std::string> ini_lines(const std::string& text);
 std::optional<std::string> ini_section(const std::string& line, const std::string& at);
 // The key and value of a "key = value" line of ini_lines, each trimmed; nullopt without '='.
 std::optional<std::pair<std::string, std::string>> ini_key_value(const std::string& line);
+// The key = value entries of an INI text read as ini_lines, in order (sections are not told apart).
+std::vector<std::pair<std::string, std::string>> ini_entries(const std::string& text);
 
 // Parses a config file into `vm` (values already present, e.g. from the command line, win).
 // Read as ini_lines; keys may stand under a [run] section header (as in a campaign file) or

@@ -11,6 +11,7 @@
 #include <sstream>
 
 #include "error.hpp"
+#include "parameter_options.hpp"
 
 namespace granflow {
 
@@ -158,18 +159,7 @@ std::string to_ini(const Parameters& p) {
 }
 
 std::vector<ParameterChange> parameter_changes(const std::string& before_ini, const std::string& after_ini) {
-  // "key = value" lines; comments and anything else are not parameters.
-  const auto entries = [](const std::string& ini) {
-    std::vector<std::pair<std::string, std::string>> out;
-    std::istringstream in(ini);
-    for (std::string line; std::getline(in, line);) {
-      const auto eq = line.find(" = ");
-      if (line.empty() || line[0] == '#' || eq == std::string::npos) continue;
-      out.emplace_back(line.substr(0, eq), line.substr(eq + 3));
-    }
-    return out;
-  };
-  const auto before = entries(before_ini), after = entries(after_ini);
+  const auto before = ini_entries(before_ini), after = ini_entries(after_ini);
   const auto value_in = [](const auto& list, const std::string& key) -> std::string {
     for (const auto& [k, v] : list)
       if (k == key) return v;

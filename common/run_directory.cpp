@@ -7,6 +7,7 @@
 #include <cerrno>
 #include <cstring>
 #include <fstream>
+#include <sstream>
 
 #include "error.hpp"
 #include "parameter_options.hpp"
@@ -63,6 +64,13 @@ void write_durably(const fs::path& file, const std::function<void(const fs::path
     throw IoError(fmt::format("cannot rename '{}' to '{}'", tmp.string(), file.string()));
   }
   fsync_path(file.parent_path());
+}
+
+bool holds(const fs::path& file, const std::string& content) {
+  std::ifstream in(file, std::ios::binary);
+  std::stringstream text;
+  text << in.rdbuf();
+  return in && text.str() == content;
 }
 
 void write_atomically(const fs::path& file, const std::string& content) {

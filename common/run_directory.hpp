@@ -26,6 +26,8 @@ void check_usable_for_new_run(const std::filesystem::path& dir);
 void write_durably(const std::filesystem::path& file, const std::function<void(const std::filesystem::path& tmp)>& write);
 // write_durably for a text.
 void write_atomically(const std::filesystem::path& file, const std::string& content);
+// Whether `file` exists and holds exactly `content` (a rewrite would change nothing).
+bool holds(const std::filesystem::path& file, const std::string& content);
 // fsync of a file or a directory.
 void fsync_path(const std::filesystem::path& p);
 // Writes all n bytes at offset `at` of the open file fd (retrying after a signal or a short

@@ -7,6 +7,7 @@
 
 #include <algorithm>
 #include <cerrno>
+#include <charconv>
 #include <cmath>
 #include <cstring>
 #include <limits>
@@ -15,6 +16,7 @@
 
 #include "error.hpp"
 #include "openmp_team.hpp"
+#include "parameter_options.hpp"
 #include "run_directory.hpp"
 #include "serial_worker.hpp"
 #include "uncached_writes.hpp"
@@ -651,6 +653,26 @@ void SegmentWriter::seal() {
   m.sealed = true;
 }
 
+namespace {
+// One run.ini entry under /parameters: an integer key as an integer, a number as a float64, and
+// anything else ("auto") as text.
+void set_parameter_attribute(const h5::File& f, const std::string& key, const std::string& value) {
+  const auto parses = [&](auto& x) {
+    const auto r = std::from_chars(value.data(), value.data() + value.size(), x);
+    return !value.empty() && r.ec == std::errc() && r.ptr == value.data() + value.size();
+  };
+  const bool integer_key = std::ranges::find(kIntegerKeys, key, [](const char* k) { return std::string_view(k); }) !=
+                           std::end(kIntegerKeys);
+  std::int64_t i = 0;
+  std::uint64_t u = 0;  // a seed beyond int64's range
+  double x = 0;
+  if (integer_key && parses(i)) return h5::set_attribute(f, "/parameters", key, i);
+  if (integer_key && parses(u)) return h5::set_attribute(f, "/parameters", key, u);
+  if (!integer_key && parses(x)) return h5::set_attribute(f, "/parameters", key, x);
+  h5::set_attribute(f, "/parameters", key, value);
+}
+}  // namespace
+
 // ---------------------------------------------------------------------------------------------
 void write_trajectory_index(const fs::path& run_dir, const TrajectoryHeader& header,
                             const std::vector<SegmentExtent>& sealed) {
@@ -664,21 +686,12 @@ void write_trajectory_index(const fs::path& run_dir, const TrajectoryHeader& hea
     h5::create_group(f, "/h5md/creator");
     h5::set_attribute(f, "/h5md/creator", "name", std::string("granflow"));
     h5::set_attribute(f, "/h5md/creator", "version", header.creator_version);
-    // Parameters: every run.ini entry as an attribute, the text itself and its hash.
+    // Parameters: the text of run.ini and its hash, and each of its entries as an attribute of the
+    // value's type (an integer, a real number, or the text "auto"), as h5py users read them.
     h5::create_group(f, "/parameters");
     h5::set_attribute(f, "/parameters", "run.ini", header.run_ini);
     h5::set_attribute(f, "/parameters", "hash", header.parameter_hash);
-    std::istringstream in(header.run_ini);
-    for (std::string line; std::getline(in, line);) {
-      const auto eq = line.find('=');
-      if (line.empty() || line[0] == '#' || eq == std::string::npos) continue;
-      auto trim = [](std::string s) {
-        s.erase(0, s.find_first_not_of(" \t"));
-        s.erase(s.find_last_not_of(" \t\r") + 1);
-        return s;
-      };
-      h5::set_attribute(f, "/parameters", trim(line.substr(0, eq)), trim(line.substr(eq + 1)));
-    }
+    for (const auto& [key, value] : ini_entries(header.run_ini)) set_parameter_attribute(f, key, value);
     h5::write_scalar(f, "/parameters/time_step", header.time_step);
     // Static per-grain data, stored once; boxes.
     const std::int64_t n = header.schema.grains;

@@ -117,15 +117,30 @@ class Progress {
   Stage last_stage_ = Stage::kGas;
 };
 
+// The newest checkpoint of the run, as status.json names it (step < 0: none yet).
+struct LastCheckpoint {
+  std::chrono::system_clock::time_point when{};
+  std::int64_t step = -1;
+  std::string why;  // "start", "interval", "stage end", "signal", "end"
+};
+
 nlohmann::json status_json(const Simulation& sim, const RunStore& store, double steps_per_second,
-                           const std::string& last_checkpoint) {
+                           const LastCheckpoint& last) {
   const auto& pr = sim.state().protocol;
   nlohmann::json j;
   j["stage"] = stage_name(pr.stage);
   j["step"] = pr.step;
   j["strain"] = sim.strain();
   j["finished"] = sim.finished();
-  j["last_checkpoint"] = last_checkpoint.empty() ? nlohmann::json(nullptr) : nlohmann::json(last_checkpoint);
+  // As text to read, and as its step, UTC time and reason for scripts.
+  const bool any = last.step >= 0;
+  j["last_checkpoint"] = any ? nlohmann::json(fmt::format("{} (step {}, {})", time_text(last.when), last.step, last.why))
+                             : nlohmann::json(nullptr);
+  j["last_checkpoint_step"] = any ? nlohmann::json(last.step) : nlohmann::json(nullptr);
+  j["last_checkpoint_utc"] =
+      any ? nlohmann::json(fmt::format("{:%Y-%m-%dT%H:%M:%SZ}", fmt::gmtime(std::chrono::system_clock::to_time_t(last.when))))
+          : nlohmann::json(nullptr);
+  j["last_checkpoint_reason"] = any ? nlohmann::json(last.why) : nlohmann::json(nullptr);
   j["steps_per_second"] = steps_per_second;
   const double eta = eta_seconds(sim, steps_per_second);
   j["eta_seconds"] = std::isfinite(eta) ? nlohmann::json(eta) : nlohmann::json(nullptr);
@@ -149,7 +164,8 @@ nlohmann::json status_json(const Simulation& sim, const RunStore& store, double 
                             e.what(), dir.string(), where, dir.string()));
 }
 
-int drive_unguarded(Simulation& sim, RunStore& store, const fs::path& dir, const Parameters& p, RunLog& log);
+int drive_unguarded(Simulation& sim, RunStore& store, const fs::path& dir, const Parameters& p, RunLog& log,
+                    const LastCheckpoint& loaded);
 
 // A finished run's last lines in run.log: its energy totals and its summary. A resume that finds
 // the run finished writes them again (a kill after the last checkpoint may have left them out).
@@ -162,9 +178,11 @@ void log_totals(RunLog& log, const Simulation& sim, const Summary& summary) {
 }
 
 // Runs `sim` to the end or to a signal, with checkpoints; returns the exit status.
-int drive(Simulation& sim, RunStore& store, const fs::path& dir, const Parameters& p, RunLog& log) {
+// `loaded`: the checkpoint the run goes on from.
+int drive(Simulation& sim, RunStore& store, const fs::path& dir, const Parameters& p, RunLog& log,
+          const LastCheckpoint& loaded) {
   try {
-    return drive_unguarded(sim, store, dir, p, log);
+    return drive_unguarded(sim, store, dir, p, log, loaded);
   } catch (const IoError& e) {
     fail_write(e, dir, log, store.checkpoint_step());
   } catch (const InstabilityError& e) {
@@ -178,7 +196,8 @@ int drive(Simulation& sim, RunStore& store, const fs::path& dir, const Parameter
   }
 }
 
-int drive_unguarded(Simulation& sim, RunStore& store, const fs::path& dir, const Parameters& p, RunLog& log) {
+int drive_unguarded(Simulation& sim, RunStore& store, const fs::path& dir, const Parameters& p, RunLog& log,
+                    const LastCheckpoint& loaded) {
   sim.on_frame = [&](const SimState& s) { store.frame(s); };
   sim.on_sample = [&](const ObservableSeries& series) { store.sample(sim.state(), series); };
   bool stage_ended = false;
@@ -206,10 +225,10 @@ int drive_unguarded(Simulation& sim, RunStore& store, const fs::path& dir, const
   const auto checkpoint_every = std::chrono::duration<double>(p.checkpoint_every_minutes * 60.0);
   std::int64_t steps_done = 0;
   double steps_per_second = 0;
-  std::string last_checkpoint;
+  LastCheckpoint last_checkpoint = loaded;
   auto checkpoint = [&](const char* why) {
     store.checkpoint(sim.state());
-    last_checkpoint = fmt::format("{} (step {}, {})", now_text(), sim.state().protocol.step, why);
+    last_checkpoint = {std::chrono::system_clock::now(), sim.state().protocol.step, why};
     log.line("checkpoint at step {} ({}): {} frames, {} samples sealed", sim.state().protocol.step, why,
              store.sealed_frames(), store.sealed_samples());
     if (const std::string path = store.take_write_path_note(); !path.empty())
@@ -349,14 +368,14 @@ int start_fresh(const Parameters& p, const fs::path& out) {
   log.line("prepared: N = {} bulk grains, 2 x {} wall grains, Lx = {:.6g}, gas Ly = {:.6g}, seed {}", st.bulk_count,
            st.wall_count, st.lx, st.ly(), p.seed);
   RunStore store(out, p, StoreCounters{}, -1);
+  const LastCheckpoint first{std::chrono::system_clock::now(), 0, "start"};
   try {
     store.checkpoint(sim.state());  // a run is resumable from its first step
-    run_dir::write_atomically(out / run_dir::kStatus,
-                              status_json(sim, store, 0, fmt::format("{} (step 0, start)", now_text())).dump(2) + "\n");
+    run_dir::write_atomically(out / run_dir::kStatus, status_json(sim, store, 0, first).dump(2) + "\n");
   } catch (const IoError& e) {
     fail_write(e, out, log, store.checkpoint_step());
   }
-  return drive(sim, store, out, p, log);
+  return drive(sim, store, out, p, log, first);
 }
 
 }  // namespace
@@ -495,6 +514,10 @@ int execute_resume(const fs::path& dir, const ResumeOptions& o) {
 
   RunLog log(dir / run_dir::kLog);
   const std::string checkpoint_file = loaded.file.string();
+  const LastCheckpoint from{std::chrono::time_point_cast<std::chrono::system_clock::duration>(
+                                std::chrono::file_clock::to_sys(fs::last_write_time(loaded.file))),
+                            loaded.checkpoint.state.protocol.step,
+                            loaded.checkpoint.state.protocol.stage == Stage::kFinished ? "end" : "before this resume"};
   Simulation sim(p, std::move(loaded.checkpoint.state));
   sim.set_production_strain(p.production_strain);
   // (the stage it goes on in: an extended finished run's is production)
@@ -517,7 +540,9 @@ int execute_resume(const fs::path& dir, const ResumeOptions& o) {
              p, dir, log, "sim resume");
   }
   try {
-    run_dir::write_atomically(dir / run_dir::kParameters, to_ini(p));
+    // (Only where it changes: a resume that changes nothing, of a finished run, leaves the run as it was.)
+    if (!run_dir::holds(dir / run_dir::kParameters, to_ini(p)))
+      run_dir::write_atomically(dir / run_dir::kParameters, to_ini(p));
     for (const auto& name : store.discard_unsealed()) log.line("discarded unsealed segment {}", name);
     // A finished run's trajectory.h5 is left as its run wrote it (its creator is the code that
     // computed it) if it maps every sealed segment. A kill between the last checkpoint and the
@@ -546,12 +571,19 @@ int execute_resume(const fs::path& dir, const ResumeOptions& o) {
     std::cerr << fmt::format("sim resume: '{}' is already finished (pass a larger --production-strain to extend it)\n",
                              dir.string());
     // A kill after the run's last checkpoint and before its status.json left that file saying
-    // unfinished: it is written again from the checkpoint.
+    // unfinished (or missing): it is written again from the checkpoint. A status.json that says
+    // finished at this step is left as it is.
+    const bool status_current = [&] {
+      try {
+        const nlohmann::json j = run_dir::read_status(dir);
+        return j.value("finished", false) && j.value("step", std::int64_t{-1}) == sim.state().protocol.step;
+      } catch (const std::exception&) {
+        return false;
+      }
+    }();
     try {
-      const auto written = std::chrono::time_point_cast<std::chrono::system_clock::duration>(
-          std::chrono::file_clock::to_sys(fs::last_write_time(loaded.file)));
-      const std::string last = fmt::format("{} (step {}, end)", time_text(written), sim.state().protocol.step);
-      run_dir::write_atomically(dir / run_dir::kStatus, status_json(sim, store, 0, last).dump(2) + "\n");
+      if (!status_current)
+        run_dir::write_atomically(dir / run_dir::kStatus, status_json(sim, store, 0, from).dump(2) + "\n");
     } catch (const IoError& e) {
       fail_write(e, dir, log, store.checkpoint_step());
     }
@@ -562,7 +594,7 @@ int execute_resume(const fs::path& dir, const ResumeOptions& o) {
     std::cout << to_json(summary).dump(2) << "\n";
     return kExitOk;
   }
-  return drive(sim, store, dir, p, log);
+  return drive(sim, store, dir, p, log, from);
 }
 
 namespace {

@@ -1,6 +1,7 @@
 // The `analyze` program: every subcommand on bad input (missing, empty, non-HDF5, truncated,
 // wrong layout) exits 2 naming the file and leaves no output; end to end on a synthetic archive,
 // tables rebuilt from a summary file equal those from the runs.
+#include <fmt/format.h>
 #include <gtest/gtest.h>
 #include <unistd.h>
 
@@ -199,7 +200,11 @@ TEST_F(AnalyzeCli, EndToEndOnSyntheticArchives) {
   // ... and `fit` on it says why there is nothing to fit, not that the runs had no frames.
   r = run("fit " + (dir_ / "s.csv").string());
   EXPECT_EQ(r.status, 2);
-  EXPECT_NE(r.err.find("A CSV summary carries none"), std::string::npos) << r.err;
+  // It names the file given, and the row's run.
+  EXPECT_NE(r.err.find(fmt::format("'{}' (its row of '{}'): no correlation curve to fit: a CSV summary carries none",
+                                   (dir_ / "s.csv").string(), runs[0])),
+            std::string::npos)
+      << r.err;
   // ... and `plot` from it says which pictures it cannot draw, and why.
   r = run("plot " + (dir_ / "s.csv").string() + " --out " + (dir_ / "csv-plots").string());
   EXPECT_EQ(r.status, 0) << r.err;
@@ -216,6 +221,24 @@ TEST_F(AnalyzeCli, EndToEndOnSyntheticArchives) {
   }
   r = run("fit " + all + " --collapse");
   EXPECT_EQ(r.status, 0) << r.err;
+  // Each run of a collapse is listed with the index its warnings use (eps_v[k]), in the order of
+  // I, and of the source at the same I (say, two seeds): the same whatever the order of the inputs.
+  EXPECT_NE(r.out.find("  [0] " + runs[0] + "  I = "), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("  [2] " + runs[2] + "  I = "), std::string::npos) << r.out;
+  {
+    auto rows = nlohmann::json::parse(slurp(dir_ / "s.json"));
+    ASSERT_EQ(rows.size(), 3u);
+    rows[1]["inertial_number"] = rows[0]["inertial_number"];  // as another seed of the same point
+    rows[1]["seed"] = 99;
+    { std::ofstream(dir_ / "tied.json") << rows.dump(); }
+    std::reverse(rows.begin(), rows.end());
+    { std::ofstream(dir_ / "tied-reversed.json") << rows.dump(); }
+    const Result tied = run("fit " + (dir_ / "tied.json").string() + " --collapse");
+    const Result reversed = run("fit " + (dir_ / "tied-reversed.json").string() + " --collapse");
+    EXPECT_EQ(tied.status, 0) << tied.err;
+    EXPECT_NE(tied.out.find("[1] " + runs[1]), std::string::npos) << tied.out;
+    EXPECT_EQ(tied.out, reversed.out);
+  }
   r = run("autocorr " + runs[0] + " --out " + (dir_ / "c.csv").string());
   ASSERT_EQ(r.status, 0) << r.err;
   EXPECT_NE(slurp(dir_ / "c.csv").find("eps,C,C_tilde,origins"), std::string::npos);

@@ -404,7 +404,9 @@ json summary_of(const fs::path& run, const fs::path& cwd, const fs::path& captur
   const Result r = run_sim({"status", run.string(), "--json"}, cwd, capture);
   EXPECT_EQ(r.status, 0) << r.err;
   json j = json::parse(r.out);
-  for (const char* volatile_key : {"steps_per_second", "eta_seconds", "updated", "pid", "last_checkpoint"}) j.erase(volatile_key);
+  for (const char* volatile_key :
+       {"steps_per_second", "eta_seconds", "updated", "pid", "last_checkpoint", "last_checkpoint_utc"})
+    j.erase(volatile_key);
   return j;
 }
 

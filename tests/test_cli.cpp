@@ -428,6 +428,16 @@ TEST_F(CliResumeTest, ARunSaysItsCostFirstAndItsProgressEndsAtTheEnd) {
   EXPECT_NE(log.find("] estimated: "), std::string::npos) << log;
   const std::string last = err.substr(err.rfind('\n', err.size() - 2) + 1);
   EXPECT_EQ(last.rfind("finished    100.0%", 0), 0u) << err;
+  // status.json names its last checkpoint as text and, for scripts, as its step, UTC time and reason.
+  const auto status = nlohmann::json::parse(slurp(run() / "status.json"));
+  EXPECT_EQ(status.at("last_checkpoint_step"), status.at("step")) << status;
+  EXPECT_EQ(status.at("last_checkpoint_reason"), "end") << status;
+  const std::string utc = status.at("last_checkpoint_utc");
+  EXPECT_EQ(utc.size(), std::string("2026-12-18T03:24:35Z").size()) << utc;
+  EXPECT_EQ(utc.substr(10, 1) + utc.substr(19), "TZ") << utc;
+  EXPECT_NE(status.at("last_checkpoint").get<std::string>().find(fmt::format("(step {}, end)", status.at("step").get<long>())),
+            std::string::npos)
+      << status;
 }
 
 TEST_F(CliResumeTest, NotARunIsRejected) {
@@ -643,6 +653,18 @@ TEST_F(CliResumeTest, FinishedRunIsReportedAndExtended) {
   // Its archive is left as the run wrote it: /h5md/creator names the code that computed it.
   EXPECT_TRUE(fs::last_write_time(run() / "trajectory.h5") == index_time)
       << "a resume of a finished run rewrote trajectory.h5";
+  {  // Again, now with status.json current, and naming the production it has: nothing is rewritten.
+    const auto old_time = fs::file_time_type::clock::now() - std::chrono::hours(24);
+    const std::string ini = slurp(run() / "run.ini"), status_text = slurp(status);
+    for (const fs::path& file : {run() / "run.ini", status}) fs::last_write_time(file, old_time);
+    r = run_sim({"resume", run().string(), "--production-strain", "0.01"}, work(), capture());
+    EXPECT_EQ(r.status, 0) << r.err;
+    EXPECT_NE(r.err.find("already finished"), std::string::npos) << r.err;
+    for (const fs::path& file : {run() / "run.ini", status})
+      EXPECT_TRUE(fs::last_write_time(file) == old_time) << "a resume that changed nothing rewrote " << file;
+    EXPECT_EQ(slurp(run() / "run.ini"), ini);
+    EXPECT_EQ(slurp(status), status_text);
+  }
   // A shorter production would leave run.ini naming less than was done: refused, changing nothing.
   expect_rejected({"resume", run().string(), "--production-strain", "0.005"}, {"steps of production", "not cut below what is done"});
   {  // the same from run.ini (production-strain is not in the hash: no flag would be asked for)

@@ -94,7 +94,7 @@ void write_and_check(const fs::path& dir, const Store& s) {
   }
   if (s.after_sealing) s.after_sealing();
   TrajectoryHeader h;
-  h.run_ini = "grains = 300\n";
+  h.run_ini = "# a comment\ngrains = 300\nmu-p = 0.25\npre-strain = auto\nseed = 18446744073709551615\n";
   h.parameter_hash = "0";
   h.creator_version = "test";
   h.lx = 10, h.ly_compacted = 10, h.time_step = 0.5;
@@ -110,6 +110,20 @@ void write_and_check(const fs::path& dir, const Store& s) {
   ASSERT_EQ(reader.frames(), frames);
   for (std::int64_t t = 0; t < frames; ++t) ASSERT_EQ(reader.frame_steps()[static_cast<std::size_t>(t)], 7 * t);
   const h5::File f = h5::File::open_read(dir / kTrajectoryFile);
+  // Each run.ini entry under /parameters as its value's type.
+  const auto attribute_type = [&](const char* name) {
+    const hid_t a = H5Aopen_by_name(f.id(), "/parameters", name, H5P_DEFAULT, H5P_DEFAULT);
+    EXPECT_GE(a, 0) << name;
+    const hid_t t = H5Aget_type(a);
+    const std::pair<H5T_class_t, H5T_sign_t> type{H5Tget_class(t), H5Tget_sign(t)};
+    H5Tclose(t), H5Aclose(a);
+    return type;
+  };
+  EXPECT_EQ(attribute_type("grains"), std::make_pair(H5T_INTEGER, H5T_SGN_2));
+  EXPECT_EQ(attribute_type("seed"), std::make_pair(H5T_INTEGER, H5T_SGN_NONE));
+  EXPECT_EQ(attribute_type("mu-p").first, H5T_FLOAT);
+  EXPECT_EQ(attribute_type("pre-strain").first, H5T_STRING);
+  EXPECT_EQ(attribute_type("hash").first, H5T_STRING);
   const auto whole = [&](const std::string& path, hsize_t rows, hsize_t components) {
     return h5::read_block(f, path, {0, 0, 0}, {static_cast<hsize_t>(frames), rows, components});
   };

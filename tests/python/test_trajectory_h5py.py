@@ -62,8 +62,13 @@ def read_and_check(run_dir):
         diameter = f["/particles/bulk/diameter"][:]
         assert diameter.shape == (grains,), (diameter.shape, grains)
         assert np.all(np.isfinite(diameter)) and np.all(diameter > 0), "bad diameters"
-        if "grains" in f["/parameters"].attrs:
-            assert int(float(text(f["/parameters"].attrs["grains"]))) == grains
+        # Each run.ini entry is an attribute of its value's type, as a user would read it.
+        params = f["/parameters"].attrs
+        assert isinstance(params["grains"], np.integer), repr(params["grains"])
+        assert int(params["grains"]) == grains, (params["grains"], grains)
+        assert isinstance(params["mu-p"], np.floating) and 0 <= params["mu-p"] < 10, repr(params["mu-p"])
+        assert isinstance(params["inertial-number"], np.floating), repr(params["inertial-number"])
+        assert text(params["pre-strain"]) == "auto" or isinstance(params["pre-strain"], np.floating)
         out["diameter"] = diameter
 
         g = grains // 2
