@@ -38,19 +38,26 @@ Cost estimate_cost(const Parameters& p) {
   c.frames = shear.production_steps / shear.frame_interval;
   c.trajectory_bytes = trajectory_bytes(p.grains, c.frames, shear.production_steps / shear.sample_interval);
   // Compaction (an estimate): the walls close from the gas (area fraction 0.5) to about 0.82 at
-  // their terminal speed P L_x / eta (eta raised as in Simulation::enter), then settle for a few
-  // windows of 2 D / sqrt(P/rho). kClosing is fitted to measured runs (see campaign tests).
-  constexpr double kClosing = 1.35, kSettleWindows = 5;
+  // their terminal speed P L_x / eta (eta raised as in Simulation::enter), then the packing settles
+  // until L_y holds still, in the protocol's windows. The settling takes
+  // more windows the taller and softer the packing is (L_y sqrt(Delta)). The three constants are
+  // fitted to the mean window counts over mu_p = 0, 0.3 and 1 of 11 runs (N = 200, 1000 and 3700;
+  // Delta = 1e-2 to 1e-5), which they give to 0.88-1.11; single runs scatter some 25 % about those
+  // means (docs/PHYSICS.md, "Compaction"; CampaignCost tests).
+  constexpr double kSettleWindows = 9.13, kClosing = 1.023, kCreep = 8.05;
   const double rho = mass_density(), P = p.pressure(), lx = nw;  // mean diameter 1
   double mean_area = 0;
   for (double d : kDiameters) mean_area += std::numbers::pi * d * d / 16.0;
   const double area = p.grains * mean_area;
-  const double distance = area / (kGasPackingFraction * lx) - area / (0.82 * lx);
+  const double ly = area / (0.82 * lx);
+  const double distance = area / (kGasPackingFraction * lx) - ly;
   const double eta = std::max(p.wall_damping, std::sqrt(P * rho) * lx);
   const double speed = P * lx / eta;
-  const double window_time = std::max(200.0 * p.time_step(), 2.0 / std::sqrt(P / rho));
-  const double windows = std::min(400.0, std::ceil(kClosing * distance / (2 * speed) / window_time + kSettleWindows));
-  c.compaction_steps = static_cast<std::int64_t>(windows * std::round(window_time / p.time_step()));
+  const double window_time = p.compaction_window_steps() * p.time_step();
+  const double windows = std::min(
+      static_cast<double>(kCompactionMaxWindows),
+      std::ceil(kSettleWindows + kClosing * distance / (2 * speed) / window_time + kCreep * ly * std::sqrt(p.delta)));
+  c.compaction_steps = static_cast<std::int64_t>(windows) * std::llround(p.compaction_window_steps());
   return c;
 }
 

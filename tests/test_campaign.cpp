@@ -191,20 +191,39 @@ TEST_F(CampaignFiles, ThePresetsExpand) {
 // ---------------------------------------------------------------------------------------------
 // Cost
 
-TEST(CampaignCost, ShearStepsFollowTheProtocolAndCompactionIsRoughlyRight) {
-  // The README's run: mu_p = 0.3, I = 1e-2, Delta = 10^-3.8, N = 1000: compaction took 56 259 steps,
-  // pre-strain 117 606 and production 44 400.
+TEST(CampaignCost, ShearStepsFollowTheProtocol) {
+  // The README's run: mu_p = 0.3, I = 1e-2, Delta = 10^-3.8, N = 1000: pre-strain 117 606 steps and
+  // production 44 400.
   Parameters p;
   p.grains = 1000;
   const Cost c = estimate_cost(p);
   EXPECT_EQ(c.shear_steps, 117606 + 44400);
-  EXPECT_NEAR(static_cast<double>(c.compaction_steps), 56259.0, 0.25 * 56259.0);
   EXPECT_EQ(c.particles, 1000 + 2 * 32);
   EXPECT_DOUBLE_EQ(c.particle_steps(), static_cast<double>(c.particles) * static_cast<double>(c.steps()));
   // About 1481/I steps per unit strain at dt = 0.06 and the paper's Delta.
   p.inertial_number = 1e-3;
   const double strain = std::max(0.2, 1e-3 / std::sqrt(p.delta)) + 0.3;
   EXPECT_NEAR(static_cast<double>(estimate_cost(p).shear_steps), strain * 1481 / 1e-3, 1e-3 * strain * 1481 / 1e-3);
+}
+
+TEST(CampaignCost, CompactionIsRoughlyRightFromDelta1e2To1e5) {
+  // Compaction steps of runs at mu_p = 0.3, seed 3 (session 21; docs/PHYSICS.md, "Protocol"): within
+  // a third of the estimate, which is fitted to their means over mu_p = 0, 0.3 and 1.
+  struct Measured {
+    int grains;
+    double delta;
+    double steps;
+  };
+  for (const Measured m : {Measured{1000, 1.5848931924611134e-4, 56259}, Measured{1000, 1e-2, 14174},
+                           Measured{200, 1e-5, 530505}, Measured{200, 1e-3, 15327}, Measured{3700, 1e-2, 25364},
+                           Measured{3700, 1e-3, 44802}, Measured{3700, 1.5848931924611134e-4, 76986}}) {
+    Parameters p;
+    p.grains = m.grains;
+    p.delta = m.delta;
+    const double ratio = static_cast<double>(estimate_cost(p).compaction_steps) / m.steps;
+    EXPECT_GT(ratio, 0.75) << m.grains << " grains, Delta " << m.delta;
+    EXPECT_LT(ratio, 1.0 / 0.75) << m.grains << " grains, Delta " << m.delta;
+  }
 }
 
 TEST(CampaignCost, FramesAndTheirBytes) {
