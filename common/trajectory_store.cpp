@@ -6,6 +6,7 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <bit>
 #include <cerrno>
 #include <charconv>
 #include <cmath>
@@ -240,6 +241,30 @@ StagingMemory::StagingMemory(const StoreSchema& schema) : schema_(schema), buffe
 StagingMemory::~StagingMemory() { delete buffers_; }
 
 // ---------------------------------------------------------------------------------------------
+namespace {
+// The store's checksum of a dataset (attribute kChecksumAttribute of each segment dataset): the
+// sum mod 2^64 of its elements' bit patterns, each read as an unsigned integer of its size (8 or
+// 4 bytes). Any one flipped bit changes it, and it does not depend on the order in which the
+// engine's threads add their parts.
+std::uint64_t bits_sum(const unsigned char* data, std::size_t elements, std::size_t element_bytes) {
+  std::uint64_t sum = 0;
+  if (element_bytes == 8) {
+    for (std::size_t i = 0; i < elements; ++i) {
+      std::uint64_t w;
+      std::memcpy(&w, data + 8 * i, 8);
+      sum += w;
+    }
+  } else {
+    for (std::size_t i = 0; i < elements; ++i) {
+      std::uint32_t w;
+      std::memcpy(&w, data + 4 * i, 4);
+      sum += w;
+    }
+  }
+  return sum;
+}
+}  // namespace
+
 struct SegmentWriter::Impl {
   std::string path;
   h5::File file;
@@ -270,6 +295,7 @@ struct SegmentWriter::Impl {
   // row (or 1024 samples) at a time.
   std::vector<StagingBuffer> pending, in_flight;
   std::vector<std::int64_t> written;  // rows already handed to the file, per dataset
+  std::vector<std::uint64_t> checksum;  // per dataset, of every row staged (bits_sum)
   std::int64_t pending_frames = 0, pending_samples = 0, frame_chunk = 1;
   // The per-grain datasets of an uncompressed segment ("direct") are staged in chunk order (chunk
   // after chunk of a row, each frames x its block of grains x components, as the file stores
@@ -330,9 +356,12 @@ struct SegmentWriter::Impl {
     pending[k].resize(at + static_cast<std::size_t>(rows) * row_bytes(k));
     return pending[k].data() + at;
   }
+  // (Only datasets of 8-byte elements are staged whole.)
   void stage(std::size_t k, std::int64_t rows, const void* data) {
     const auto* p = static_cast<const unsigned char*>(data);
-    std::copy(p, p + static_cast<std::size_t>(rows) * row_bytes(k), room(k, rows));
+    const std::size_t bytes = static_cast<std::size_t>(rows) * row_bytes(k);
+    std::copy(p, p + bytes, room(k, rows));
+    checksum[k] += bits_sum(p, bytes / 8, 8);
   }
   // One dataset's part of a hand-off to the worker: rows [from, to) of the chunk row that starts
   // at row `at` (direct datasets), or rows `at` to `at + to` (the others, from = 0), from `data`.
@@ -507,6 +536,7 @@ SegmentWriter::SegmentWriter(const fs::path& file, const StoreSchema& schema, St
     impl_->chunk_address.resize(impl_->specs.size());
     impl_->address_row.assign(impl_->specs.size(), -1);
     impl_->written.assign(impl_->specs.size(), 0);
+    impl_->checksum.assign(impl_->specs.size(), 0);
     impl_->frame_chunk = std::max<std::int64_t>(1, schema.frame_chunk);
     for (std::size_t k = 0; k < impl_->specs.size(); ++k) {
       const Spec& s = impl_->specs[k];
@@ -575,19 +605,36 @@ void SegmentWriter::append_frame(const Frame& f) {
   m.stage(m.find("/particles/bulk/position/strain"), 1, &f.strain);
   const std::size_t position = m.find("/particles/bulk/position/value"), velocity = m.find("/particles/bulk/velocity/value"),
                     omega = m.find("/particles/bulk/angular_velocity/value"), image = m.find("/particles/bulk/image/value");
+  // Each dataset's part of the frame is added to its checksum once per thread.
+  const auto add_to_checksum = [&](std::size_t k, std::uint64_t sum) {
+#pragma omp atomic
+    m.checksum[k] += sum;
+  };
   // (x, y) pairs interleaved straight into the staging buffers.
   auto interleave = [&](std::size_t k, const auto* a, const auto* b, std::size_t lo, std::size_t hi) {
     using T = std::remove_cv_t<std::remove_pointer_t<decltype(a)>>;
+    std::uint64_t sum = 0;
+    using Bits = std::conditional_t<sizeof(T) == 8, std::uint64_t, std::uint32_t>;
     m.stage_grains(k, lo, hi, [&](unsigned char* to, std::size_t first, std::size_t last) {
       T* out = reinterpret_cast<T*>(to);
-      for (std::size_t q = first; q < last; ++q, out += 2) out[0] = a[q], out[1] = b ? b[q] : T{};
+      std::uint64_t s = 0;  // (summed as the pairs are written: no second pass)
+      for (std::size_t q = first; q < last; ++q, out += 2) {
+        out[0] = a[q], out[1] = b ? b[q] : T{};
+        s += std::bit_cast<Bits>(out[0]);
+        s += std::bit_cast<Bits>(out[1]);
+      }
+      sum += s;
     });
+    add_to_checksum(k, sum);
   };
   auto copy = [&](std::size_t k, const void* from, std::size_t lo, std::size_t hi) {
     const std::size_t bytes = m.grain_bytes(k);
+    std::uint64_t sum = 0;
     m.stage_grains(k, lo, hi, [&](unsigned char* to, std::size_t first, std::size_t last) {
       std::memcpy(to, static_cast<const unsigned char*>(from) + first * bytes, (last - first) * bytes);
+      sum += bits_sum(to, (last - first) * bytes / 8, 8);  // (doubles)
     });
+    add_to_checksum(k, sum);
   };
   auto bulk = [&](std::size_t lo, std::size_t hi) {
     interleave(position, f.x, f.y, lo, hi);
@@ -642,6 +689,8 @@ void SegmentWriter::seal() {
     m.hand_frames(true);
     m.hand_samples();
     m.worker.wait();  // every row is in the file (rethrows a failed write)
+    for (std::size_t k = 0; k < m.specs.size(); ++k)
+      h5::set_attribute(m.file, m.specs[k].path, kChecksumAttribute, m.checksum[k]);
     // Flush (checked) while the datasets are open: closing a dataset writes its cached chunks
     // without reporting a failure, so nothing may be left for the closes to write.
     m.file.flush();
@@ -651,6 +700,54 @@ void SegmentWriter::seal() {
     run_dir::fsync_path(fs::path(m.path).parent_path());  // the segment's name, too, before a checkpoint counts it
   });
   m.sealed = true;
+}
+
+SegmentCheck check_segment_data(const fs::path& segment) {
+  const h5::File f = h5::File::open_read(segment);
+  SegmentCheck check;
+  for (const Spec& spec : store_specs(StoreSchema{})) {
+    h5::Handle ds(h5::check(H5Dopen2(f.id(), spec.path.c_str(), H5P_DEFAULT), "open " + spec.path, f.path()));
+    const htri_t has = H5Aexists(ds.id(), kChecksumAttribute);
+    h5::check_status(has < 0 ? -1 : 0, "look for the checksum of " + spec.path, f.path());
+    if (has == 0) {
+      check.checksummed = false;
+      continue;
+    }
+    std::uint64_t expected = 0;
+    {
+      h5::Handle a(h5::check(H5Aopen(ds.id(), kChecksumAttribute, H5P_DEFAULT), "open the checksum of " + spec.path,
+                             f.path()));
+      h5::check_status(H5Aread(a.id(), H5T_NATIVE_UINT64, &expected), "read the checksum of " + spec.path, f.path());
+    }
+    // Row blocks of at most ~8 MiB.
+    h5::Handle space(h5::check(H5Dget_space(ds.id()), "get space of " + spec.path, f.path()));
+    const int rank = H5Sget_simple_extent_ndims(space.id());
+    h5::check_status(rank < 1 ? -1 : 0, "read the shape of " + spec.path, f.path());
+    std::vector<hsize_t> dims(static_cast<std::size_t>(rank));
+    H5Sget_simple_extent_dims(space.id(), dims.data(), nullptr);
+    const std::size_t element_bytes = H5Tget_size(spec.type);
+    std::size_t row_elements = 1;
+    for (std::size_t d = 1; d < dims.size(); ++d) row_elements *= static_cast<std::size_t>(dims[d]);
+    const hsize_t block = std::max<hsize_t>(1, (8u << 20) / std::max<std::size_t>(1, row_elements * element_bytes));
+    std::vector<unsigned char> buffer;
+    std::uint64_t sum = 0;
+    for (hsize_t at = 0; at < dims[0]; at += block) {
+      std::vector<hsize_t> start(dims.size(), 0), count = dims;
+      start[0] = at;
+      count[0] = std::min(block, dims[0] - at);
+      h5::check_status(
+          H5Sselect_hyperslab(space.id(), H5S_SELECT_SET, start.data(), nullptr, count.data(), nullptr),
+          "select in " + spec.path, f.path());
+      h5::Handle mem(h5::check(H5Screate_simple(rank, count.data(), nullptr), "memory space", f.path()));
+      const std::size_t elements = static_cast<std::size_t>(count[0]) * row_elements;
+      buffer.resize(elements * element_bytes);
+      h5::check_status(H5Dread(ds.id(), spec.type, mem.id(), space.id(), H5P_DEFAULT, buffer.data()),
+                       "read " + spec.path, f.path());
+      sum += bits_sum(buffer.data(), elements, element_bytes);
+    }
+    if (sum != expected) check.mismatched.push_back(spec.path);
+  }
+  return check;
 }
 
 namespace {

@@ -20,6 +20,18 @@ inline constexpr std::int64_t kStepFill = -1;  // what a missing segment's steps
 // Segment file name relative to the run directory, e.g. "segments/segment-000003.h5".
 std::string segment_name(std::int64_t index);
 
+// Each dataset of a sealed segment carries this uint64 attribute: the sum mod 2^64 of its
+// elements' bit patterns (each element read as an unsigned integer of its size), so that data
+// changed after the seal (a flipped bit on the disk, a partial copy) can be found.
+inline constexpr const char* kChecksumAttribute = "granflow_checksum";
+struct SegmentCheck {
+  bool checksummed = true;              // false: written before checksums (nothing to compare)
+  std::vector<std::string> mismatched;  // the datasets whose data no longer matches its checksum
+};
+// Reads every dataset of a sealed segment and compares it with its checksum. IoError for a file
+// that does not open or read as a segment.
+SegmentCheck check_segment_data(const std::filesystem::path& segment);
+
 struct StoreSchema {
   std::int64_t grains = 0;        // bulk grains per frame
   int profile_bins = 0;           // velocity profile bins per sample

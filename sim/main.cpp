@@ -30,7 +30,7 @@ const char* kUsage = R"(usage: sim <command> [options]
 commands:
   run     --out DIR [--config FILE.ini] [parameters]   run the paper's protocol into DIR
   resume  DIR [--production-strain X]                  continue from the newest valid checkpoint
-  status  DIR [--json]                                 stage, strain, progress and averages of a run
+  status  DIR [--json] [--verify]                      stage, strain, progress and averages of a run
   bench   [--grains N] [--steps S] [--threads T]       time the steady-shear benchmark case
   campaign FILE.ini [--jobs K] [--dry-run] [--status] [--slurm]   a grid of runs, locally or on SLURM
 
@@ -119,7 +119,8 @@ int cmd_resume(const std::vector<std::string>& args) {
 int cmd_status(const std::vector<std::string>& args) {
   po::options_description desc("sim status DIR");
   desc.add_options()("help,h", "show this help")("json", "print one JSON object")(
-      "dir", po::value<std::string>()->value_name("DIR"), "run directory");
+      "verify", "also read every sealed segment and compare its data with the checksums written when it was sealed "
+                "(exit 2 if any differ)")("dir", po::value<std::string>()->value_name("DIR"), "run directory");
   po::positional_options_description pos;
   pos.add("dir", 1);
   po::variables_map vm = parse(args, desc, &pos);
@@ -128,7 +129,7 @@ int cmd_status(const std::vector<std::string>& args) {
     return kExitOk;
   }
   if (!vm.count("dir")) throw InputError("a run directory is required: sim status DIR");
-  return print_status(vm["dir"].as<std::string>(), vm.count("json") > 0);
+  return print_status(vm["dir"].as<std::string>(), vm.count("json") > 0, vm.count("verify") > 0);
 }
 
 // "1,2,4": the values of a list option (--alternate-threads, --alternate-tiles), each in

@@ -621,8 +621,41 @@ nlohmann::json run_in_progress(const fs::path& dir) {
 }
 }  // namespace
 
-int print_status(const fs::path& dir, bool json) {
-  if (campaign::is_campaign_dir(dir)) return campaign::print_campaign_status(dir, json);
+namespace {
+// `sim status --verify`: every sealed segment's data against its checksums (check_segment_data),
+// into `j`; the mismatches, or the segments that cannot be read, named.
+std::vector<std::string> verify_segments(const fs::path& dir, nlohmann::json& j) {
+  std::int64_t segments = 0;
+  if (any_checkpoint(dir / "checkpoints")) {
+    try {
+      segments = static_cast<std::int64_t>(load_checkpoint(dir / "checkpoints").checkpoint.store.segment_frames.size());
+    } catch (const CheckpointError& e) {
+      throw InputError(e.what());
+    }
+  }
+  std::vector<std::string> mismatches, unchecked;
+  for (std::int64_t k = 0; k < segments; ++k) {
+    const std::string name = segment_name(k);
+    try {
+      const SegmentCheck check = check_segment_data(dir / name);
+      if (!check.checksummed) unchecked.push_back(name);
+      for (const std::string& dataset : check.mismatched) mismatches.push_back(name + " " + dataset);
+    } catch (const std::exception& e) {
+      mismatches.push_back(fmt::format("{} (cannot be read: {})", name, e.what()));
+    }
+  }
+  j["verified_segments"] = segments - static_cast<std::int64_t>(unchecked.size());
+  j["segments_without_checksums"] = unchecked;  // (sealed by a granflow before checksums)
+  j["checksum_mismatches"] = mismatches;
+  return mismatches;
+}
+}  // namespace
+
+int print_status(const fs::path& dir, bool json, bool verify) {
+  if (campaign::is_campaign_dir(dir)) {
+    if (verify) throw InputError(fmt::format("'{}' is a campaign: --verify takes a run directory", dir.string()));
+    return campaign::print_campaign_status(dir, json);
+  }
   const Parameters p = run_dir::read_parameters(dir);
   const nlohmann::json running = run_in_progress(dir);
   nlohmann::json j;
@@ -673,6 +706,13 @@ int print_status(const fs::path& dir, bool json) {
       }
     }
   }
+  // (Damaged data is bad input: said on stderr, with nothing on stdout.)
+  if (const auto mismatches = verify ? verify_segments(dir, j) : std::vector<std::string>{}; !mismatches.empty())
+    throw InputError(fmt::format(
+        "'{}': sealed data that no longer match the checksums written at their seal, or cannot be read: {}. It "
+        "changed since (a disk fault, an incomplete copy): restore those segment files from a copy (sim resume cannot "
+        "write a sealed segment again)",
+        dir.string(), fmt::join(mismatches, "; ")));
   if (json) {
     std::cout << j.dump(2) << "\n";
   } else {

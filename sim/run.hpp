@@ -20,7 +20,7 @@ struct ResumeOptions {
 int execute_resume(const std::filesystem::path& dir, const ResumeOptions& o);
 
 // Prints `sim status` for a run directory: as JSON, or as readable lines.
-int print_status(const std::filesystem::path& dir, bool json);
+int print_status(const std::filesystem::path& dir, bool json, bool verify = false);
 
 // Installs the handlers for SIGTERM, SIGINT, SIGUSR1 and SIGHUP: they only set a flag, which
 // the run loop reads between steps.

@@ -1,15 +1,45 @@
 #pragma once
-// File-level helpers of the storage tests: a small file-size limit, and which pages of a file are
-// in the page cache.
+// File-level helpers of the storage tests: a small file-size limit, which pages of a file are in
+// the page cache, a flipped bit, and where a chunk of an HDF5 dataset lies.
 #include <gtest/gtest.h>
+#include <hdf5.h>
 #include <sys/mman.h>
 #include <sys/resource.h>
 
 #include <csignal>
 #include <cstddef>
+#include <cstdint>
+#include <filesystem>
+#include <fstream>
+#include <string>
 #include <vector>
 
 namespace granflow::testing {
+
+// Flips bit 4 of the byte at offset `at` of `file`.
+inline void corrupt_byte(const std::filesystem::path& file, std::uintmax_t at) {
+  std::fstream f(file, std::ios::in | std::ios::out | std::ios::binary);
+  f.seekg(static_cast<std::streamoff>(at));
+  char c = 0;
+  f.read(&c, 1);
+  c = static_cast<char>(c ^ 0x10);
+  f.seekp(static_cast<std::streamoff>(at));
+  f.write(&c, 1);
+  EXPECT_TRUE(f.good()) << file;
+}
+
+// The file offset of the first chunk of a chunked dataset (HADDR_UNDEF when it has none).
+inline haddr_t first_chunk_address(const std::filesystem::path& file, const std::string& dataset) {
+  haddr_t address = HADDR_UNDEF;
+  const hid_t f = H5Fopen(file.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT);
+  const hid_t ds = H5Dopen2(f, dataset.c_str(), H5P_DEFAULT);
+  hsize_t offset[3] = {0, 0, 0}, size = 0;
+  unsigned filters = 0;
+  EXPECT_GE(H5Dget_chunk_info_by_coord(ds, offset, &filters, &address, &size), 0) << file << " " << dataset;
+  H5Dclose(ds);
+  H5Fclose(f);
+  return address;
+}
 
 // Writes past `bytes` fail (EFBIG) in this process while it lives; SIGXFSZ is ignored meanwhile.
 class SmallFileLimit {

@@ -10,6 +10,7 @@
 #include <fstream>
 
 #include "checkpoint.hpp"
+#include "file_support.hpp"
 #include "protocol.hpp"
 #include "test_support.hpp"
 
@@ -17,6 +18,7 @@ namespace fs = std::filesystem;
 
 namespace granflow {
 namespace {
+using testing::corrupt_byte;
 using testing::same_bits;
 
 Parameters tiny() {
@@ -149,16 +151,6 @@ TEST_F(CheckpointTest, ExtendingProductionEqualsTheLongerRun) {
   EXPECT_EQ(extended.state().protocol.step, reference.state().protocol.step);
   EXPECT_TRUE(same_bits(extended.state().grains.vx, reference.state().grains.vx));
   EXPECT_EQ(shorter.observables().samples() + extended.observables().samples(), reference.observables().samples());
-}
-
-void corrupt_byte(const fs::path& file, std::uintmax_t at) {
-  std::fstream f(file, std::ios::in | std::ios::out | std::ios::binary);
-  f.seekg(static_cast<std::streamoff>(at));
-  char c = 0;
-  f.read(&c, 1);
-  c = static_cast<char>(c ^ 0x10);
-  f.seekp(static_cast<std::streamoff>(at));
-  f.write(&c, 1);
 }
 
 TEST_F(CheckpointTest, BitFlipsAnywhereAreDetected) {

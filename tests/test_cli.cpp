@@ -34,6 +34,7 @@
 #include "parameter_options.hpp"
 #include "parameters.hpp"
 #include "cli_parameters.hpp"
+#include "file_support.hpp"
 #include "sim_process.hpp"
 
 #ifndef GRANFLOW_SIM_BINARY
@@ -524,6 +525,31 @@ TEST_F(CliResumeTest, StatusOfADamagedArchiveExits2NamingTheFile) {
   const fs::path index = run() / "trajectory.h5";
   fs::resize_file(index, 2000);
   expect_rejected({"status", run().string()}, {"trajectory.h5"});
+}
+
+// sim status --verify reads every sealed segment against the checksums written at its seal: a bit
+// flipped in the raw data (which HDF5 and the plain status do not see) is named, exit status 2,
+// and nothing is written.
+TEST_F(CliResumeTest, StatusVerifyNamesAFlippedBitInASealedSegment) {
+  make_run();
+  Result r = run_sim({"status", run().string(), "--json", "--verify"}, work(), capture());
+  ASSERT_EQ(r.status, 0) << r.err;
+  const auto clean = nlohmann::json::parse(r.out);
+  const auto segments = std::distance(fs::directory_iterator(run() / "segments"), fs::directory_iterator());
+  EXPECT_EQ(clean.at("verified_segments"), segments) << r.out;
+  EXPECT_TRUE(clean.at("checksum_mismatches").empty()) << r.out;
+  EXPECT_TRUE(clean.at("segments_without_checksums").empty()) << r.out;
+  const fs::path segment = run() / "segments" / "segment-000000.h5";
+  const haddr_t chunk = testing::first_chunk_address(segment, "/particles/bulk/position/value");
+  ASSERT_NE(chunk, HADDR_UNDEF);
+  testing::corrupt_byte(segment, chunk + 8);
+  const std::string flipped = slurp(segment);
+  r = run_sim({"status", run().string()}, work(), capture());
+  EXPECT_EQ(r.status, 0) << "the plain status reads no raw data: " << r.err;
+  expect_rejected({"status", run().string(), "--verify"},
+                  {"segments/segment-000000.h5 /particles/bulk/position/value", "restore those segment files"});
+  EXPECT_EQ(slurp(segment), flipped);
+  expect_rejected({"status", (work() / "no-such-run").string(), "--verify"}, {"no-such-run"});
 }
 
 // sim status says whether a process runs the run now (it holds DIR/.lock), and for an unfinished

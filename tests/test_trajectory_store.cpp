@@ -104,6 +104,12 @@ void write_and_check(const fs::path& dir, const Store& s) {
   h.wall_offsets.assign(8, 0.0);
   h.schema = schema;
   write_trajectory_index(dir, h, extents);
+  // Every dataset of every sealed segment sums to its checksum (staged by one or more threads).
+  for (std::size_t seg = 0; seg < s.segment_frames.size(); ++seg) {
+    const SegmentCheck check = check_segment_data(dir / segment_name(static_cast<std::int64_t>(seg)));
+    EXPECT_TRUE(check.checksummed) << seg;
+    EXPECT_TRUE(check.mismatched.empty()) << seg << ": " << (check.mismatched.empty() ? "" : check.mismatched[0]);
+  }
 
   const std::int64_t frames = frame;
   const TrajectoryReader reader(dir);
@@ -411,6 +417,32 @@ TEST_F(TrajectoryStore, CompressedWritesReadBackExactly) {
   s.compress = true;
   s.shared_memory = true;
   write_and_check(dir_, s);
+}
+
+// A bit flipped in a sealed segment's raw data (which HDF5 does not check) is found by the
+// checksum of the dataset it belongs to, and only there.
+TEST_F(TrajectoryStore, AFlippedBitIsFoundByItsDatasetsChecksum) {
+  Store s;
+  s.segment_frames = {300, 20};
+  write_and_check(dir_, s);
+  const fs::path seg = dir_ / segment_name(0);
+  const haddr_t chunk = testing::first_chunk_address(seg, "/particles/bulk/velocity/value");
+  ASSERT_NE(chunk, HADDR_UNDEF);
+  testing::corrupt_byte(seg, chunk + 100);
+  const SegmentCheck check = check_segment_data(seg);
+  EXPECT_TRUE(check.checksummed);
+  EXPECT_EQ(check.mismatched, std::vector<std::string>{"/particles/bulk/velocity/value"});
+  EXPECT_TRUE(check_segment_data(dir_ / segment_name(1)).mismatched.empty());
+  // A segment sealed before checksums (none written) says so, and is not a mismatch.
+  {
+    const hid_t f = H5Fopen(seg.c_str(), H5F_ACC_RDWR, H5P_DEFAULT);
+    for (const char* path : {"/particles/bulk/position/step", "/particles/bulk/velocity/value"})
+      EXPECT_GE(H5Adelete_by_name(f, path, kChecksumAttribute, H5P_DEFAULT), 0);
+    H5Fclose(f);
+  }
+  const SegmentCheck old = check_segment_data(seg);
+  EXPECT_FALSE(old.checksummed);
+  EXPECT_TRUE(old.mismatched.empty());
 }
 
 TEST_F(TrajectoryStore, FewGrainsAndOneFrameSegments) {

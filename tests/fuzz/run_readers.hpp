@@ -44,6 +44,11 @@ inline void read_run_like_analyze(const char* target, const std::filesystem::pat
     const QuietStdStreams quiet;
     (void)print_status(dir, true);
   });
+  // `sim status DIR --verify`: every sealed segment's data against its checksums.
+  expect_clean_rejection(target, [&] {
+    const QuietStdStreams quiet;
+    (void)print_status(dir, true, true);
+  });
 }
 
 }  // namespace granflow::fuzz

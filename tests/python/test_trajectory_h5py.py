@@ -105,6 +105,26 @@ def read_and_check(run_dir):
     return out
 
 
+def check_segment_checksums(run_dir):
+    """Each segment dataset's granflow_checksum attribute is the sum mod 2^64 of its elements' bit
+    patterns (docs/STORAGE.md), computed here independently of granflow's reader."""
+    checked = 0
+    seg_dir = os.path.join(run_dir, "segments")
+    for name in sorted(os.listdir(seg_dir)):
+        with h5py.File(os.path.join(seg_dir, name), "r") as f:
+            datasets = []
+            f.visititems(lambda path, obj: datasets.append(obj) if isinstance(obj, h5py.Dataset) else None)
+            for ds in datasets:
+                assert "granflow_checksum" in ds.attrs, f"{name} {ds.name}: no checksum"
+                a = ds[()]
+                bits = a.view(np.uint64 if a.dtype.itemsize == 8 else np.uint32).astype(np.uint64)
+                total = int(bits.sum(dtype=np.uint64)) if bits.size else 0
+                assert total == int(ds.attrs["granflow_checksum"]), f"{name} {ds.name}: checksum differs"
+                checked += 1
+    assert checked > 0, "no segment datasets"
+    return checked
+
+
 def same(a, b):
     assert a.keys() == b.keys()
     for k in a:
@@ -138,6 +158,7 @@ def main(argv):
 
         first = read_and_check(run_dir)
         print(f"read {run_dir}: {first['frames']} frames, {first['mu'].size} samples")
+        print(f"checksums of {check_segment_checksums(run_dir)} segment datasets match")
 
         moved = os.path.join(tmp, "moved", "run")
         os.makedirs(os.path.dirname(moved))
