@@ -56,9 +56,9 @@ const CorrelationCurve& curve_to_fit(const RunRecord& r) {
   if (r.summary_file.empty())
     throw InputError(fmt::format("'{}': no correlation curve to fit: the run has fewer than 3 velocity frames", r.source));
   throw InputError(fmt::format(
-      "'{}' (its row of '{}'): no correlation curve to fit: {}; give the run directories, or a JSON summary written "
+      "'{}' (a row of '{}'): no correlation curve to fit: {}; give the run directories, or a JSON summary written "
       "without --no-correlation",
-      r.summary_file, r.source,
+      r.source, r.summary_file,
       fs::path(r.summary_file).extension() == ".csv"
           ? "a CSV summary carries none"
           : "the summary was written with --no-correlation, or the run has fewer than 3 velocity frames"));

@@ -59,7 +59,8 @@ std::string valid_range(const std::string& option);
 // The resolved parameters as an INI file re-readable as --config (keys are the option names).
 // `threads` is left out: it does not change results.
 std::string to_ini(const Parameters& p);
-// The to_ini keys whose values are integers; the others are real numbers, or "auto" where unset.
+// The to_ini keys whose values are integers (the seed unsigned); the others are real numbers, or
+// "auto" where unset (trajectory.h5 types its /parameters attributes by them).
 inline constexpr const char* kIntegerKeys[] = {"grains", "seed", "compress-trajectory"};
 
 // A hash of the parameters that decide the physics (all of to_ini but kKeysOutsideTheHash), as 16

@@ -6,7 +6,7 @@
 #include <unistd.h>
 
 #include <algorithm>
-#include <bit>
+#include <array>
 #include <cerrno>
 #include <charconv>
 #include <cmath>
@@ -242,24 +242,24 @@ StagingMemory::~StagingMemory() { delete buffers_; }
 
 // ---------------------------------------------------------------------------------------------
 namespace {
-// The store's checksum of a dataset (attribute kChecksumAttribute of each segment dataset): the
-// sum mod 2^64 of its elements' bit patterns, each read as an unsigned integer of its size (8 or
-// 4 bytes). Any one flipped bit changes it, and it does not depend on the order in which the
-// engine's threads add their parts.
-std::uint64_t bits_sum(const unsigned char* data, std::size_t elements, std::size_t element_bytes) {
-  std::uint64_t sum = 0;
-  if (element_bytes == 8) {
-    for (std::size_t i = 0; i < elements; ++i) {
-      std::uint64_t w;
-      std::memcpy(&w, data + 8 * i, 8);
-      sum += w;
-    }
-  } else {
-    for (std::size_t i = 0; i < elements; ++i) {
+// The store's checksum of a dataset (kChecksumAttribute): the sum mod 2^64 of (2 i + 1) b_i over
+// its elements, b_i the bit pattern of element i (in row-major order from the segment's first
+// row) read as an unsigned integer of its size (8 or 4 bytes). Any one flipped bit changes it
+// (the weight is odd), so does data in the wrong place (a chunk written at another's address),
+// and the threads' parts add up in any order. Elements [first, first + elements) of a dataset:
+std::uint64_t checksum_part(const unsigned char* data, std::size_t elements, std::size_t element_bytes,
+                            std::uint64_t first) {
+  std::uint64_t sum = 0, weight = 2 * first + 1;
+  for (std::size_t e = 0; e < elements; ++e, weight += 2) {
+    std::uint64_t b = 0;
+    if (element_bytes == 8) {
+      std::memcpy(&b, data + 8 * e, 8);
+    } else {
       std::uint32_t w;
-      std::memcpy(&w, data + 4 * i, 4);
-      sum += w;
+      std::memcpy(&w, data + 4 * e, 4);
+      b = w;
     }
+    sum += weight * b;
   }
   return sum;
 }
@@ -295,7 +295,8 @@ struct SegmentWriter::Impl {
   // row (or 1024 samples) at a time.
   std::vector<StagingBuffer> pending, in_flight;
   std::vector<std::int64_t> written;  // rows already handed to the file, per dataset
-  std::vector<std::uint64_t> checksum;  // per dataset, of every row staged (bits_sum)
+  std::vector<std::uint64_t> checksum;  // per dataset, of every row staged (checksum_part)
+  std::vector<std::int64_t> staged;     // rows staged, per dataset (frames: SegmentWriter::frames_)
   std::int64_t pending_frames = 0, pending_samples = 0, frame_chunk = 1;
   // The per-grain datasets of an uncompressed segment ("direct") are staged in chunk order (chunk
   // after chunk of a row, each frames x its block of grains x components, as the file stores
@@ -359,9 +360,10 @@ struct SegmentWriter::Impl {
   // (Only datasets of 8-byte elements are staged whole.)
   void stage(std::size_t k, std::int64_t rows, const void* data) {
     const auto* p = static_cast<const unsigned char*>(data);
-    const std::size_t bytes = static_cast<std::size_t>(rows) * row_bytes(k);
+    const std::size_t bytes = static_cast<std::size_t>(rows) * row_bytes(k), row_elements = row_bytes(k) / 8;
     std::copy(p, p + bytes, room(k, rows));
-    checksum[k] += bits_sum(p, bytes / 8, 8);
+    checksum[k] += checksum_part(p, bytes / 8, 8, static_cast<std::uint64_t>(staged[k]) * row_elements);
+    staged[k] += rows;
   }
   // One dataset's part of a hand-off to the worker: rows [from, to) of the chunk row that starts
   // at row `at` (direct datasets), or rows `at` to `at + to` (the others, from = 0), from `data`.
@@ -537,6 +539,7 @@ SegmentWriter::SegmentWriter(const fs::path& file, const StoreSchema& schema, St
     impl_->address_row.assign(impl_->specs.size(), -1);
     impl_->written.assign(impl_->specs.size(), 0);
     impl_->checksum.assign(impl_->specs.size(), 0);
+    impl_->staged.assign(impl_->specs.size(), 0);
     impl_->frame_chunk = std::max<std::int64_t>(1, schema.frame_chunk);
     for (std::size_t k = 0; k < impl_->specs.size(); ++k) {
       const Spec& s = impl_->specs[k];
@@ -605,25 +608,27 @@ void SegmentWriter::append_frame(const Frame& f) {
   m.stage(m.find("/particles/bulk/position/strain"), 1, &f.strain);
   const std::size_t position = m.find("/particles/bulk/position/value"), velocity = m.find("/particles/bulk/velocity/value"),
                     omega = m.find("/particles/bulk/angular_velocity/value"), image = m.find("/particles/bulk/image/value");
-  // Each dataset's part of the frame is added to its checksum once per thread.
+  // Each dataset's part of the frame is added to its checksum once per thread; `per_grain`
+  // elements a grain, from element (frame * grains + first grain) * per_grain of the dataset.
+  const auto frame = static_cast<std::uint64_t>(frames_);
   const auto add_to_checksum = [&](std::size_t k, std::uint64_t sum) {
 #pragma omp atomic
     m.checksum[k] += sum;
+  };
+  const auto part = [&](std::size_t k, const unsigned char* staged, std::size_t first, std::size_t last,
+                        std::size_t element_bytes) {
+    const std::size_t per_grain = m.grain_bytes(k) / element_bytes;
+    const auto grains = static_cast<std::uint64_t>(m.specs[k].inner[0]);
+    return checksum_part(staged, (last - first) * per_grain, element_bytes, (frame * grains + first) * per_grain);
   };
   // (x, y) pairs interleaved straight into the staging buffers.
   auto interleave = [&](std::size_t k, const auto* a, const auto* b, std::size_t lo, std::size_t hi) {
     using T = std::remove_cv_t<std::remove_pointer_t<decltype(a)>>;
     std::uint64_t sum = 0;
-    using Bits = std::conditional_t<sizeof(T) == 8, std::uint64_t, std::uint32_t>;
     m.stage_grains(k, lo, hi, [&](unsigned char* to, std::size_t first, std::size_t last) {
       T* out = reinterpret_cast<T*>(to);
-      std::uint64_t s = 0;  // (summed as the pairs are written: no second pass)
-      for (std::size_t q = first; q < last; ++q, out += 2) {
-        out[0] = a[q], out[1] = b ? b[q] : T{};
-        s += std::bit_cast<Bits>(out[0]);
-        s += std::bit_cast<Bits>(out[1]);
-      }
-      sum += s;
+      for (std::size_t q = first; q < last; ++q, out += 2) out[0] = a[q], out[1] = b ? b[q] : T{};
+      sum += part(k, to, first, last, sizeof(T));
     });
     add_to_checksum(k, sum);
   };
@@ -632,7 +637,7 @@ void SegmentWriter::append_frame(const Frame& f) {
     std::uint64_t sum = 0;
     m.stage_grains(k, lo, hi, [&](unsigned char* to, std::size_t first, std::size_t last) {
       std::memcpy(to, static_cast<const unsigned char*>(from) + first * bytes, (last - first) * bytes);
-      sum += bits_sum(to, (last - first) * bytes / 8, 8);  // (doubles)
+      sum += part(k, to, first, last, 8);  // (doubles)
     });
     add_to_checksum(k, sum);
   };
@@ -689,6 +694,7 @@ void SegmentWriter::seal() {
     m.hand_frames(true);
     m.hand_samples();
     m.worker.wait();  // every row is in the file (rethrows a failed write)
+    h5::set_attribute(m.file, "/", kChecksumKindAttribute, std::string(kChecksumKind));
     for (std::size_t k = 0; k < m.specs.size(); ++k)
       h5::set_attribute(m.file, m.specs[k].path, kChecksumAttribute, m.checksum[k]);
     // Flush (checked) while the datasets are open: closing a dataset writes its cached chunks
@@ -705,54 +711,86 @@ void SegmentWriter::seal() {
 SegmentCheck check_segment_data(const fs::path& segment) {
   const h5::File f = h5::File::open_read(segment);
   SegmentCheck check;
+  const htri_t has_kind = H5Aexists(f.id(), kChecksumKindAttribute);
+  h5::check_status(has_kind < 0 ? -1 : 0, "look for the checksums' kind", f.path());
+  if (has_kind == 0 || h5::read_string_attribute(f, "/", kChecksumKindAttribute) != kChecksumKind) {
+    check.checksummed = false;  // (none, or of another kind: nothing to compare)
+    return check;
+  }
   for (const Spec& spec : store_specs(StoreSchema{})) {
-    h5::Handle ds(h5::check(H5Dopen2(f.id(), spec.path.c_str(), H5P_DEFAULT), "open " + spec.path, f.path()));
-    const htri_t has = H5Aexists(ds.id(), kChecksumAttribute);
-    h5::check_status(has < 0 ? -1 : 0, "look for the checksum of " + spec.path, f.path());
-    if (has == 0) {
+    if (H5Lexists(f.id(), spec.path.c_str(), H5P_DEFAULT) <= 0) {  // (a store of another kind)
       check.checksummed = false;
       continue;
     }
-    std::uint64_t expected = 0;
-    {
-      h5::Handle a(h5::check(H5Aopen(ds.id(), kChecksumAttribute, H5P_DEFAULT), "open the checksum of " + spec.path,
-                             f.path()));
-      h5::check_status(H5Aread(a.id(), H5T_NATIVE_UINT64, &expected), "read the checksum of " + spec.path, f.path());
+    try {
+      h5::Handle ds(h5::check(H5Dopen2(f.id(), spec.path.c_str(), H5P_DEFAULT), "open " + spec.path, f.path()));
+      const htri_t has = H5Aexists(ds.id(), kChecksumAttribute);
+      h5::check_status(has < 0 ? -1 : 0, "look for the checksum of " + spec.path, f.path());
+      if (has == 0) {
+        check.checksummed = false;
+        continue;
+      }
+      std::uint64_t expected = 0;
+      {
+        h5::Handle a(h5::check(H5Aopen(ds.id(), kChecksumAttribute, H5P_DEFAULT),
+                               "open the checksum of " + spec.path, f.path()));
+        h5::check_status(H5Aread(a.id(), H5T_NATIVE_UINT64, &expected), "read the checksum of " + spec.path,
+                         f.path());
+      }
+      h5::Handle space(h5::check(H5Dget_space(ds.id()), "get space of " + spec.path, f.path()));
+      // (rank 1 to 3: a series, and its rows of grains and components)
+      const int rank = static_cast<int>(spec.inner.size()) + 1;
+      if (H5Sget_simple_extent_ndims(space.id()) != rank)
+        throw IoError(fmt::format("'{}': {} does not have rank {}", f.path(), spec.path, rank));
+      std::array<hsize_t, 3> dims{}, chunk{1, 1, 1};
+      H5Sget_simple_extent_dims(space.id(), dims.data(), nullptr);
+      {
+        h5::Handle dcpl(h5::check(H5Dget_create_plist(ds.id()), "read the layout of " + spec.path, f.path()));
+        if (H5Pget_layout(dcpl.id()) == H5D_CHUNKED) H5Pget_chunk(dcpl.id(), rank, chunk.data());
+      }
+      const std::size_t element_bytes = H5Tget_size(spec.type);
+      std::size_t row_elements = 1;
+      for (int d = 1; d < rank; ++d) row_elements *= static_cast<std::size_t>(dims[static_cast<std::size_t>(d)]);
+      // Whole chunk rows, about 8 MiB at a time: each chunk is read (and inflated) once.
+      const hsize_t chunk_rows = std::max<hsize_t>(1, chunk[0]);
+      const hsize_t rows_for_8mib = (8u << 20) / std::max<std::size_t>(1, row_elements * element_bytes);
+      const hsize_t block = std::max<hsize_t>(1, rows_for_8mib / chunk_rows) * chunk_rows;
+      std::vector<unsigned char> buffer;
+      std::uint64_t sum = 0;
+      for (hsize_t at = 0; at < dims[0]; at += block) {
+        std::array<hsize_t, 3> start{}, count = dims;
+        start[0] = at;
+        count[0] = std::min(block, dims[0] - at);
+        h5::check_status(
+            H5Sselect_hyperslab(space.id(), H5S_SELECT_SET, start.data(), nullptr, count.data(), nullptr),
+            "select in " + spec.path, f.path());
+        h5::Handle mem(h5::check(H5Screate_simple(rank, count.data(), nullptr), "memory space", f.path()));
+        const std::size_t elements = static_cast<std::size_t>(count[0]) * row_elements;
+        buffer.resize(elements * element_bytes);
+        h5::check_status(H5Dread(ds.id(), spec.type, mem.id(), space.id(), H5P_DEFAULT, buffer.data()),
+                         "read " + spec.path, f.path());
+        sum += checksum_part(buffer.data(), elements, element_bytes, static_cast<std::uint64_t>(at) * row_elements);
+      }
+      if (sum != expected) check.mismatched.push_back(spec.path);
+    } catch (const IoError& e) {  // (e.g. a flipped bit in a compressed chunk, which does not inflate)
+      check.unreadable.push_back(fmt::format("{} ({})", spec.path, e.what()));
     }
-    // Row blocks of at most ~8 MiB.
-    h5::Handle space(h5::check(H5Dget_space(ds.id()), "get space of " + spec.path, f.path()));
-    const int rank = H5Sget_simple_extent_ndims(space.id());
-    h5::check_status(rank < 1 ? -1 : 0, "read the shape of " + spec.path, f.path());
-    std::vector<hsize_t> dims(static_cast<std::size_t>(rank));
-    H5Sget_simple_extent_dims(space.id(), dims.data(), nullptr);
-    const std::size_t element_bytes = H5Tget_size(spec.type);
-    std::size_t row_elements = 1;
-    for (std::size_t d = 1; d < dims.size(); ++d) row_elements *= static_cast<std::size_t>(dims[d]);
-    const hsize_t block = std::max<hsize_t>(1, (8u << 20) / std::max<std::size_t>(1, row_elements * element_bytes));
-    std::vector<unsigned char> buffer;
-    std::uint64_t sum = 0;
-    for (hsize_t at = 0; at < dims[0]; at += block) {
-      std::vector<hsize_t> start(dims.size(), 0), count = dims;
-      start[0] = at;
-      count[0] = std::min(block, dims[0] - at);
-      h5::check_status(
-          H5Sselect_hyperslab(space.id(), H5S_SELECT_SET, start.data(), nullptr, count.data(), nullptr),
-          "select in " + spec.path, f.path());
-      h5::Handle mem(h5::check(H5Screate_simple(rank, count.data(), nullptr), "memory space", f.path()));
-      const std::size_t elements = static_cast<std::size_t>(count[0]) * row_elements;
-      buffer.resize(elements * element_bytes);
-      h5::check_status(H5Dread(ds.id(), spec.type, mem.id(), space.id(), H5P_DEFAULT, buffer.data()),
-                       "read " + spec.path, f.path());
-      sum += bits_sum(buffer.data(), elements, element_bytes);
-    }
-    if (sum != expected) check.mismatched.push_back(spec.path);
   }
   return check;
 }
 
+void check_segment_extent(const fs::path& segment, std::int64_t frames, std::int64_t samples) {
+  const h5::File f = h5::File::open_read(segment);
+  const auto held_frames = static_cast<std::int64_t>(h5::read_int64s(f, "/particles/bulk/position/step").size());
+  const auto held_samples = static_cast<std::int64_t>(h5::read_int64s(f, "/observables/strain/step").size());
+  if (held_frames != frames || held_samples != samples)
+    throw IoError(fmt::format("holds {} frames and {} samples, the checkpoint counts {} and {}", held_frames,
+                              held_samples, frames, samples));
+}
+
 namespace {
-// One run.ini entry under /parameters: an integer key as an integer, a number as a float64, and
-// anything else ("auto") as text.
+// One run.ini entry under /parameters: the seed as a uint64, another integer key as an int64, a
+// number as a float64, and anything else ("auto") as text.
 void set_parameter_attribute(const h5::File& f, const std::string& key, const std::string& value) {
   const auto parses = [&](auto& x) {
     const auto r = std::from_chars(value.data(), value.data() + value.size(), x);
@@ -761,10 +799,10 @@ void set_parameter_attribute(const h5::File& f, const std::string& key, const st
   const bool integer_key = std::ranges::find(kIntegerKeys, key, [](const char* k) { return std::string_view(k); }) !=
                            std::end(kIntegerKeys);
   std::int64_t i = 0;
-  std::uint64_t u = 0;  // a seed beyond int64's range
+  std::uint64_t u = 0;
   double x = 0;
+  if (key == "seed" && parses(u)) return h5::set_attribute(f, "/parameters", key, u);  // (Parameters::seed's type)
   if (integer_key && parses(i)) return h5::set_attribute(f, "/parameters", key, i);
-  if (integer_key && parses(u)) return h5::set_attribute(f, "/parameters", key, u);
   if (!integer_key && parses(x)) return h5::set_attribute(f, "/parameters", key, x);
   h5::set_attribute(f, "/parameters", key, value);
 }

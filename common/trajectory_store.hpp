@@ -20,17 +20,25 @@ inline constexpr std::int64_t kStepFill = -1;  // what a missing segment's steps
 // Segment file name relative to the run directory, e.g. "segments/segment-000003.h5".
 std::string segment_name(std::int64_t index);
 
-// Each dataset of a sealed segment carries this uint64 attribute: the sum mod 2^64 of its
-// elements' bit patterns (each element read as an unsigned integer of its size), so that data
-// changed after the seal (a flipped bit on the disk, a partial copy) can be found.
+// Each dataset of a sealed segment carries this uint64 attribute, so that data changed after the
+// seal (a flipped bit on the disk, a damaged copy) can be found: the sum mod 2^64 of (2 i + 1) b_i
+// over its elements i = 0, 1, ... in row-major order, b_i the element's bit pattern read as an
+// unsigned integer of its size (docs/STORAGE.md).
 inline constexpr const char* kChecksumAttribute = "granflow_checksum";
+// ... and the segment's root this one, naming that kind of checksum (another kind is not compared).
+inline constexpr const char* kChecksumKindAttribute = "granflow_checksum_kind";
+inline constexpr const char* kChecksumKind = "weighted bit sum 1";
 struct SegmentCheck {
-  bool checksummed = true;              // false: written before checksums (nothing to compare)
+  bool checksummed = true;              // false: some dataset has no checksum (sealed before them)
   std::vector<std::string> mismatched;  // the datasets whose data no longer matches its checksum
+  std::vector<std::string> unreadable;  // the datasets that cannot be read, each with the reason
 };
 // Reads every dataset of a sealed segment and compares it with its checksum. IoError for a file
-// that does not open or read as a segment.
+// that does not open as HDF5.
 SegmentCheck check_segment_data(const std::filesystem::path& segment);
+// Checks that a sealed segment holds the frames and samples a checkpoint counts: IoError saying
+// what it holds otherwise, or why it cannot be read.
+void check_segment_extent(const std::filesystem::path& segment, std::int64_t frames, std::int64_t samples);
 
 struct StoreSchema {
   std::int64_t grains = 0;        // bulk grains per frame

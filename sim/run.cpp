@@ -121,7 +121,9 @@ class Progress {
 struct LastCheckpoint {
   std::chrono::system_clock::time_point when{};
   std::int64_t step = -1;
-  std::string why;  // "start", "interval", "stage end", "signal", "end"
+  // "start", "interval", "stage end", "signal", "end", "changed parameters"; or, for the one a
+  // resume goes on from, "before this resume" (its time: the file's)
+  std::string why;
 };
 
 nlohmann::json status_json(const Simulation& sim, const RunStore& store, double steps_per_second,
@@ -514,7 +516,7 @@ int execute_resume(const fs::path& dir, const ResumeOptions& o) {
 
   RunLog log(dir / run_dir::kLog);
   const std::string checkpoint_file = loaded.file.string();
-  const LastCheckpoint from{std::chrono::time_point_cast<std::chrono::system_clock::duration>(
+  LastCheckpoint from{std::chrono::time_point_cast<std::chrono::system_clock::duration>(
                                 std::chrono::file_clock::to_sys(fs::last_write_time(loaded.file))),
                             loaded.checkpoint.state.protocol.step,
                             loaded.checkpoint.state.protocol.stage == Stage::kFinished ? "end" : "before this resume"};
@@ -540,7 +542,7 @@ int execute_resume(const fs::path& dir, const ResumeOptions& o) {
              p, dir, log, "sim resume");
   }
   try {
-    // (Only where it changes: a resume that changes nothing, of a finished run, leaves the run as it was.)
+    // (Only where it changes: a resume of a finished run that changes nothing leaves run.ini as it was.)
     if (!run_dir::holds(dir / run_dir::kParameters, to_ini(p)))
       run_dir::write_atomically(dir / run_dir::kParameters, to_ini(p));
     for (const auto& name : store.discard_unsealed()) log.line("discarded unsealed segment {}", name);
@@ -562,6 +564,7 @@ int execute_resume(const fs::path& dir, const ResumeOptions& o) {
     // and a plain `sim resume` (a SLURM requeue's) would refuse to go on.
     if (parameters_changed) {
       store.checkpoint(sim.state());
+      from = {std::chrono::system_clock::now(), sim.state().protocol.step, "changed parameters"};
       log.line("checkpoint at step {} with the changed parameters", sim.state().protocol.step);
     }
   } catch (const IoError& e) {
@@ -622,32 +625,51 @@ nlohmann::json run_in_progress(const fs::path& dir) {
 }  // namespace
 
 namespace {
-// `sim status --verify`: every sealed segment's data against its checksums (check_segment_data),
-// into `j`; the mismatches, or the segments that cannot be read, named.
-std::vector<std::string> verify_segments(const fs::path& dir, nlohmann::json& j) {
-  std::int64_t segments = 0;
+// `sim status --verify`: every sealed segment the checkpoint counts, its frames and samples and
+// its data against its checksums (check_segment_data), into `j`; an InputError naming each one
+// that differs or cannot be read.
+void verify_segments(const fs::path& dir, nlohmann::json& j) {
+  StoreCounters counters;
   if (any_checkpoint(dir / "checkpoints")) {
     try {
-      segments = static_cast<std::int64_t>(load_checkpoint(dir / "checkpoints").checkpoint.store.segment_frames.size());
+      counters = load_checkpoint(dir / "checkpoints").checkpoint.store;
     } catch (const CheckpointError& e) {
       throw InputError(e.what());
     }
   }
-  std::vector<std::string> mismatches, unchecked;
+  const auto segments = static_cast<std::int64_t>(counters.segment_frames.size());
+  std::vector<std::string> mismatched, unreadable, unchecked;
+  const bool tty = ::isatty(STDERR_FILENO) != 0;  // (a large archive takes a while to read)
   for (std::int64_t k = 0; k < segments; ++k) {
     const std::string name = segment_name(k);
+    if (tty) std::cerr << fmt::format("\rsim status: verifying segment {} of {}", k + 1, segments) << std::flush;
     try {
+      const auto at = static_cast<std::size_t>(k);
+      check_segment_extent(dir / name, counters.segment_frames[at], counters.segment_samples[at]);
       const SegmentCheck check = check_segment_data(dir / name);
       if (!check.checksummed) unchecked.push_back(name);
-      for (const std::string& dataset : check.mismatched) mismatches.push_back(name + " " + dataset);
+      for (const std::string& dataset : check.mismatched) mismatched.push_back(name + " " + dataset);
+      for (const std::string& dataset : check.unreadable) unreadable.push_back(name + " " + dataset);
     } catch (const std::exception& e) {
-      mismatches.push_back(fmt::format("{} (cannot be read: {})", name, e.what()));
+      unreadable.push_back(fmt::format("{} ({})", name, e.what()));
     }
   }
+  if (tty && segments > 0) std::cerr << "\r\033[K" << std::flush;
   j["verified_segments"] = segments - static_cast<std::int64_t>(unchecked.size());
   j["segments_without_checksums"] = unchecked;  // (sealed by a granflow before checksums)
-  j["checksum_mismatches"] = mismatches;
-  return mismatches;
+  if (mismatched.empty() && unreadable.empty()) return;
+  // (Damaged data is bad input: said on stderr, with nothing on stdout.)
+  std::string what;
+  if (!mismatched.empty())
+    what += fmt::format("data that no longer match the checksums written when they were sealed: {}. It changed since "
+                        "(a disk fault, a damaged copy): restore those segment files from a copy (sim resume cannot "
+                        "write a sealed segment again)",
+                        fmt::join(mismatched, "; "));
+  if (!unreadable.empty())
+    what += fmt::format("{}sealed data that cannot be read as the checkpoint counts it: {} (a missing, unreadable or "
+                        "damaged file: restore it from a copy)",
+                        what.empty() ? "" : ". And ", fmt::join(unreadable, "; "));
+  throw InputError(fmt::format("'{}': {}", dir.string(), what));
 }
 }  // namespace
 
@@ -706,13 +728,7 @@ int print_status(const fs::path& dir, bool json, bool verify) {
       }
     }
   }
-  // (Damaged data is bad input: said on stderr, with nothing on stdout.)
-  if (const auto mismatches = verify ? verify_segments(dir, j) : std::vector<std::string>{}; !mismatches.empty())
-    throw InputError(fmt::format(
-        "'{}': sealed data that no longer match the checksums written at their seal, or cannot be read: {}. It "
-        "changed since (a disk fault, an incomplete copy): restore those segment files from a copy (sim resume cannot "
-        "write a sealed segment again)",
-        dir.string(), fmt::join(mismatches, "; ")));
+  if (verify) verify_segments(dir, j);
   if (json) {
     std::cout << j.dump(2) << "\n";
   } else {

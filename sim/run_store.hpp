@@ -126,13 +126,7 @@ class RunStore {
     for (std::size_t k = 0; k < counters_.segment_frames.size(); ++k) {
       const std::filesystem::path file = dir_ / segment_name(static_cast<std::int64_t>(k));
       try {
-        const h5::File f = h5::File::open_read(file);
-        const auto frames = h5::read_int64s(f, "/particles/bulk/position/step").size();
-        const auto samples = h5::read_int64s(f, "/observables/strain/step").size();
-        if (static_cast<std::int64_t>(frames) != counters_.segment_frames[k] ||
-            static_cast<std::int64_t>(samples) != counters_.segment_samples[k])
-          throw IoError(fmt::format("holds {} frames and {} samples, the checkpoint counts {} and {}", frames, samples,
-                                    counters_.segment_frames[k], counters_.segment_samples[k]));
+        check_segment_extent(file, counters_.segment_frames[k], counters_.segment_samples[k]);
       } catch (const std::exception& e) {
         throw InputError(fmt::format("sealed segment '{}' is missing or damaged ({}): the run cannot be continued "
                                      "without it (nothing was changed)",

@@ -201,8 +201,8 @@ TEST_F(AnalyzeCli, EndToEndOnSyntheticArchives) {
   r = run("fit " + (dir_ / "s.csv").string());
   EXPECT_EQ(r.status, 2);
   // It names the file given, and the row's run.
-  EXPECT_NE(r.err.find(fmt::format("'{}' (its row of '{}'): no correlation curve to fit: a CSV summary carries none",
-                                   (dir_ / "s.csv").string(), runs[0])),
+  EXPECT_NE(r.err.find(fmt::format("'{}' (a row of '{}'): no correlation curve to fit: a CSV summary carries none",
+                                   runs[0], (dir_ / "s.csv").string())),
             std::string::npos)
       << r.err;
   // ... and `plot` from it says which pictures it cannot draw, and why.

@@ -537,7 +537,6 @@ TEST_F(CliResumeTest, StatusVerifyNamesAFlippedBitInASealedSegment) {
   const auto clean = nlohmann::json::parse(r.out);
   const auto segments = std::distance(fs::directory_iterator(run() / "segments"), fs::directory_iterator());
   EXPECT_EQ(clean.at("verified_segments"), segments) << r.out;
-  EXPECT_TRUE(clean.at("checksum_mismatches").empty()) << r.out;
   EXPECT_TRUE(clean.at("segments_without_checksums").empty()) << r.out;
   const fs::path segment = run() / "segments" / "segment-000000.h5";
   const haddr_t chunk = testing::first_chunk_address(segment, "/particles/bulk/position/value");
@@ -547,9 +546,23 @@ TEST_F(CliResumeTest, StatusVerifyNamesAFlippedBitInASealedSegment) {
   r = run_sim({"status", run().string()}, work(), capture());
   EXPECT_EQ(r.status, 0) << "the plain status reads no raw data: " << r.err;
   expect_rejected({"status", run().string(), "--verify"},
-                  {"segments/segment-000000.h5 /particles/bulk/position/value", "restore those segment files"});
+                  {"no longer match the checksums", "segments/segment-000000.h5 /particles/bulk/position/value",
+                   "restore those segment files"});
   EXPECT_EQ(slurp(segment), flipped);
   expect_rejected({"status", (work() / "no-such-run").string(), "--verify"}, {"no-such-run"});
+  // In a compressed segment the same flip leaves a chunk that does not inflate (here; or inflates to
+  // other data, with another zlib): named either way.
+  const fs::path compressed = work() / "compressed";
+  r = run_sim({"run", "--out", compressed.string(), "--grains", "60", "--delta", "1e-2", "--inertial-number", "0.05",
+               "--pre-strain", "0.01", "--production-strain", "0.01", "--compress-trajectory", "1"},
+              work(), capture(), 600);
+  ASSERT_EQ(r.status, 0) << r.err;
+  r = run_sim({"status", compressed.string(), "--verify"}, work(), capture());
+  EXPECT_EQ(r.status, 0) << r.err;
+  const fs::path deflated = compressed / "segments" / "segment-000000.h5";
+  testing::corrupt_byte(deflated, testing::first_chunk_address(deflated, "/particles/bulk/position/value") + 8);
+  expect_rejected({"status", compressed.string(), "--verify"},
+                  {"segments/segment-000000.h5 /particles/bulk/position/value"});
 }
 
 // sim status says whether a process runs the run now (it holds DIR/.lock), and for an unfinished

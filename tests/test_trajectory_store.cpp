@@ -8,6 +8,7 @@
 #include <fcntl.h>
 #include <unistd.h>
 
+#include <fstream>
 #include <functional>
 #include <string>
 
@@ -15,6 +16,7 @@
 #include <omp.h>
 #endif
 
+#include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <filesystem>
@@ -23,6 +25,8 @@
 #include "error.hpp"
 #include "h5.hpp"
 #include "file_support.hpp"
+#include "parameter_options.hpp"
+#include "parameters.hpp"
 #include "trajectory_store.hpp"
 #include "uncached_writes.hpp"
 
@@ -94,7 +98,9 @@ void write_and_check(const fs::path& dir, const Store& s) {
   }
   if (s.after_sealing) s.after_sealing();
   TrajectoryHeader h;
-  h.run_ini = "# a comment\ngrains = 300\nmu-p = 0.25\npre-strain = auto\nseed = 18446744073709551615\n";
+  Parameters run;  // (every key of a run.ini, with a seed past int64)
+  run.seed = 18446744073709551615u;
+  h.run_ini = to_ini(run);
   h.parameter_hash = "0";
   h.creator_version = "test";
   h.lx = 10, h.ly_compacted = 10, h.time_step = 0.5;
@@ -125,8 +131,16 @@ void write_and_check(const fs::path& dir, const Store& s) {
     H5Tclose(t), H5Aclose(a);
     return type;
   };
+  for (const auto& [key, value] : ini_entries(h.run_ini)) {
+    const bool integer = std::ranges::find(kIntegerKeys, key, [](const char* k) { return std::string(k); }) !=
+                         std::end(kIntegerKeys);
+    const auto type = attribute_type(key.c_str());
+    if (key == "seed") EXPECT_EQ(type, std::make_pair(H5T_INTEGER, H5T_SGN_NONE));
+    else if (integer) EXPECT_EQ(type, std::make_pair(H5T_INTEGER, H5T_SGN_2)) << key;
+    else if (value == "auto") EXPECT_EQ(type.first, H5T_STRING) << key;
+    else EXPECT_EQ(type.first, H5T_FLOAT) << key << " = " << value;
+  }
   EXPECT_EQ(attribute_type("grains"), std::make_pair(H5T_INTEGER, H5T_SGN_2));
-  EXPECT_EQ(attribute_type("seed"), std::make_pair(H5T_INTEGER, H5T_SGN_NONE));
   EXPECT_EQ(attribute_type("mu-p").first, H5T_FLOAT);
   EXPECT_EQ(attribute_type("pre-strain").first, H5T_STRING);
   EXPECT_EQ(attribute_type("hash").first, H5T_STRING);
@@ -443,6 +457,37 @@ TEST_F(TrajectoryStore, AFlippedBitIsFoundByItsDatasetsChecksum) {
   const SegmentCheck old = check_segment_data(seg);
   EXPECT_FALSE(old.checksummed);
   EXPECT_TRUE(old.mismatched.empty());
+  // ... and one whose checksums are of no known kind is not compared.
+  const fs::path other = dir_ / segment_name(1);
+  {
+    const hid_t f = H5Fopen(other.c_str(), H5F_ACC_RDWR, H5P_DEFAULT);
+    EXPECT_GE(H5Adelete(f, kChecksumKindAttribute), 0);
+    H5Fclose(f);
+  }
+  EXPECT_FALSE(check_segment_data(other).checksummed);
+}
+
+// Data in the wrong place (two grains' velocities swapped, as a chunk written at another's
+// address would leave them) changes the checksum too: it weighs each element by its place.
+TEST_F(TrajectoryStore, SwappedDataIsFoundByItsDatasetsChecksum) {
+  Store s;
+  s.segment_frames = {40};
+  write_and_check(dir_, s);
+  const fs::path seg = dir_ / segment_name(0);
+  const haddr_t chunk = testing::first_chunk_address(seg, "/particles/bulk/velocity/value");
+  ASSERT_NE(chunk, HADDR_UNDEF);
+  {
+    std::fstream io(seg, std::ios::in | std::ios::out | std::ios::binary);
+    char a[16], b[16];
+    io.seekg(static_cast<std::streamoff>(chunk));
+    io.read(a, 16);
+    io.read(b, 16);
+    ASSERT_NE(std::string(a, 16), std::string(b, 16));
+    io.seekp(static_cast<std::streamoff>(chunk));
+    io.write(b, 16);
+    io.write(a, 16);
+  }
+  EXPECT_EQ(check_segment_data(seg).mismatched, std::vector<std::string>{"/particles/bulk/velocity/value"});
 }
 
 TEST_F(TrajectoryStore, FewGrainsAndOneFrameSegments) {

@@ -105,9 +105,17 @@ def read_and_check(run_dir):
     return out
 
 
+def checksum(a):
+    """docs/STORAGE.md: the sum mod 2^64 of (2 i + 1) b_i over the elements in row-major order, b_i
+    an element's bit pattern as an unsigned integer of its size."""
+    b = a.view(np.uint64 if a.dtype.itemsize == 8 else np.uint32).astype(np.uint64).ravel()
+    w = np.uint64(2) * np.arange(b.size, dtype=np.uint64) + np.uint64(1)
+    return int((w * b).sum(dtype=np.uint64)) if b.size else 0
+
+
 def check_segment_checksums(run_dir):
-    """Each segment dataset's granflow_checksum attribute is the sum mod 2^64 of its elements' bit
-    patterns (docs/STORAGE.md), computed here independently of granflow's reader."""
+    """Each segment dataset's granflow_checksum attribute, computed here independently of
+    granflow's reader."""
     checked = 0
     seg_dir = os.path.join(run_dir, "segments")
     for name in sorted(os.listdir(seg_dir)):
@@ -116,10 +124,7 @@ def check_segment_checksums(run_dir):
             f.visititems(lambda path, obj: datasets.append(obj) if isinstance(obj, h5py.Dataset) else None)
             for ds in datasets:
                 assert "granflow_checksum" in ds.attrs, f"{name} {ds.name}: no checksum"
-                a = ds[()]
-                bits = a.view(np.uint64 if a.dtype.itemsize == 8 else np.uint32).astype(np.uint64)
-                total = int(bits.sum(dtype=np.uint64)) if bits.size else 0
-                assert total == int(ds.attrs["granflow_checksum"]), f"{name} {ds.name}: checksum differs"
+                assert checksum(ds[()]) == int(ds.attrs["granflow_checksum"]), f"{name} {ds.name}: checksum differs"
                 checked += 1
     assert checked > 0, "no segment datasets"
     return checked
