@@ -64,6 +64,17 @@ const CorrelationCurve& curve_to_fit(const RunRecord& r) {
           : "the summary was written with --no-correlation, or the run has fewer than 3 velocity frames"));
 }
 
+// A summary row's stored curve ends where its summary's --max-strain did: a fit asked to reach
+// further covers less than it says. Empty when the curve reaches `o.max_strain` (or is a run's).
+std::string short_curve_warning(const RunRecord& r, const FitOptions& o) {
+  if (r.summary_file.empty() || !r.correlation || r.correlation->eps.size() < 2) return {};
+  const std::vector<double>& eps = r.correlation->eps;
+  if (eps.back() + 1.5 * (eps[1] - eps[0]) >= o.max_strain) return {};
+  return fmt::format("the curve stored in '{}' reaches eps = {}, short of --max-strain {}: the fit covers that "
+                     "range only (give the run directory to fit further)",
+                     r.summary_file, g(eps.back()), o.max_strain);
+}
+
 nlohmann::json fit_json(const DecorrelationFit& f) {
   nlohmann::json j = {{"ok", f.ok}, {"status", f.status}, {"eta", num(f.eta.value)}, {"eta_error", num(f.eta.error)},
                       {"nu", num(f.nu.value)}, {"nu_error", num(f.nu.error)}, {"chi2_dof", num(f.chi2_dof)},
@@ -147,7 +158,8 @@ std::string render_fits(const std::vector<RunRecord>& runs, const FitOptions& fo
   if (!json) header();
   if (!collapse) {
     for (const RunRecord& r : runs) {
-      const DecorrelationFit f = fit_decorrelation(curve_to_fit(r), fo);
+      DecorrelationFit f = fit_decorrelation(curve_to_fit(r), fo);
+      if (const std::string w = short_curve_warning(r, fo); !w.empty()) f.warnings.push_back(w);
       if (json) {
         nlohmann::json j = fit_json(f);
         j["source"] = r.source;
@@ -169,7 +181,10 @@ std::string render_fits(const std::vector<RunRecord>& runs, const FitOptions& fo
     for (const auto& group : group_by_mu_p(runs)) {
       std::vector<CorrelationCurve> curves;
       for (const RunRecord& r : group) curves.push_back(curve_to_fit(r));
-      const DecorrelationFit f = fit_collapse(curves, fo);
+      DecorrelationFit f = fit_collapse(curves, fo);
+      for (std::size_t c = 0; c < group.size(); ++c)
+        if (const std::string w = short_curve_warning(group[c], fo); !w.empty())
+          f.warnings.push_back(fmt::format("[{}]: {}", c, w));
       if (json) {
         nlohmann::json j = fit_json(f);
         j["mu_p"] = group.front().summary.mu_p;

@@ -6,6 +6,7 @@
 #include <cmath>
 #include <fstream>
 #include <sstream>
+#include <tuple>
 
 #include "block_average.hpp"
 #include "error.hpp"
@@ -191,9 +192,11 @@ std::vector<std::string> drop_repeated_runs(std::vector<RunRecord>& runs, const 
     const fs::path canonical = fs::canonical(fs::is_directory(p, ec) ? p : p.parent_path(), ec);
     return ec || !fs::exists(canonical / run_dir::kParameters, ec) ? std::string() : canonical.string();
   };
-  // The longest series, then what a table can use.
+  // The longest series, then what a table can use, then the curve that reaches furthest (a
+  // summary's ends at its --max-strain; a run's is computed to the one asked now).
   const auto rank = [](const RunRecord& r) {
-    return std::make_pair(r.summary.samples, r.correlation ? 2 : r.fit ? 1 : 0);
+    const double reach = r.correlation && !r.correlation->eps.empty() ? r.correlation->eps.back() : 0.0;
+    return std::make_tuple(r.summary.samples, r.correlation ? 2 : r.fit ? 1 : 0, reach);
   };
   struct Kept {
     RunRecord record;

@@ -307,6 +307,10 @@ void set_attribute(const File& f, const std::string& object, const std::string& 
 void set_attribute(const File& f, const std::string& object, const std::string& name, std::uint64_t value) {
   numeric_attribute(f, object, name, H5T_NATIVE_UINT64, &value, 1, true);
 }
+void set_attribute(const File& f, const std::string& object, const std::string& name,
+                   const std::vector<std::uint64_t>& values) {
+  numeric_attribute(f, object, name, H5T_NATIVE_UINT64, values.data(), values.size(), false);
+}
 void set_attribute(const File& f, const std::string& object, const std::string& name, const std::vector<int>& values) {
   numeric_attribute(f, object, name, H5T_NATIVE_INT, values.data(), values.size(), false);
 }

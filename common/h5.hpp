@@ -79,6 +79,8 @@ void set_attribute(const File& f, const std::string& object, const std::string& 
 void set_attribute(const File& f, const std::string& object, const std::string& name, std::int64_t value);
 void set_attribute(const File& f, const std::string& object, const std::string& name, std::uint64_t value);
 void set_attribute(const File& f, const std::string& object, const std::string& name,
+                   const std::vector<std::uint64_t>& values);
+void set_attribute(const File& f, const std::string& object, const std::string& name,
                    const std::vector<std::string>& values);
 void set_attribute(const File& f, const std::string& object, const std::string& name, const std::vector<int>& values);
 

@@ -7,6 +7,7 @@
 
 #include <algorithm>
 #include <array>
+#include <bit>
 #include <cerrno>
 #include <charconv>
 #include <cmath>
@@ -242,26 +243,41 @@ StagingMemory::~StagingMemory() { delete buffers_; }
 
 // ---------------------------------------------------------------------------------------------
 namespace {
-// The store's checksum of a dataset (kChecksumAttribute): the sum mod 2^64 of (2 i + 1) b_i over
-// its elements, b_i the bit pattern of element i (in row-major order from the segment's first
-// row) read as an unsigned integer of its size (8 or 4 bytes). Any one flipped bit changes it
-// (the weight is odd), so does data in the wrong place (a chunk written at another's address),
-// and the threads' parts add up in any order. Elements [first, first + elements) of a dataset:
-std::uint64_t checksum_part(const unsigned char* data, std::size_t elements, std::size_t element_bytes,
-                            std::uint64_t first) {
-  std::uint64_t sum = 0, weight = 2 * first + 1;
+// The store's checksum of a dataset (kChecksumAttribute): two sums mod 2^64 over its elements i
+// (in row-major order from the segment's first row), of (2 i + 1) b_i and of (2 i + 1) r_i, b_i
+// the bit pattern of element i read as an unsigned integer of its size (8 or 4 bytes, widened to
+// 64 bits) and r_i that turned by 32 bits. Any one or two flipped bits change them (the weights
+// are odd, and below 2^32 in datasets of under 2^31 elements a segment: a change of bit k of b_i,
+// k >= 32, is one of bit k - 32 of r_i, so (w_i +- w_j) 2^(k mod 32) cannot vanish), so does
+// data in the wrong place (a chunk written at another's address), and the threads' parts add up
+// in any order. Elements [first, first + elements) of a dataset:
+struct Checksum {
+  std::uint64_t plain = 0, turned = 0;
+  std::vector<std::uint64_t> values() const { return {plain, turned}; }
+};
+template <class Bits>
+Checksum checksum_of(const unsigned char* data, std::size_t elements, std::uint64_t first) {
+  Checksum sum;
+  std::uint64_t weight = 2 * first + 1;
   for (std::size_t e = 0; e < elements; ++e, weight += 2) {
-    std::uint64_t b = 0;
-    if (element_bytes == 8) {
-      std::memcpy(&b, data + 8 * e, 8);
-    } else {
-      std::uint32_t w;
-      std::memcpy(&w, data + 4 * e, 4);
-      b = w;
-    }
-    sum += weight * b;
+    Bits w;
+    std::memcpy(&w, data + sizeof(Bits) * e, sizeof(Bits));
+    const std::uint64_t b = w;
+    sum.plain += weight * b;
+    sum.turned += weight * std::rotl(b, 32);
   }
   return sum;
+}
+Checksum checksum_part(const unsigned char* data, std::size_t elements, std::size_t element_bytes,
+                       std::uint64_t first) {
+  return element_bytes == 8 ? checksum_of<std::uint64_t>(data, elements, first)
+                            : checksum_of<std::uint32_t>(data, elements, first);
+}
+void add(Checksum& to, const Checksum& part) {
+#pragma omp atomic
+  to.plain += part.plain;
+#pragma omp atomic
+  to.turned += part.turned;
 }
 }  // namespace
 
@@ -295,7 +311,7 @@ struct SegmentWriter::Impl {
   // row (or 1024 samples) at a time.
   std::vector<StagingBuffer> pending, in_flight;
   std::vector<std::int64_t> written;  // rows already handed to the file, per dataset
-  std::vector<std::uint64_t> checksum;  // per dataset, of every row staged (checksum_part)
+  std::vector<Checksum> checksum;       // per dataset, of every row staged (checksum_part)
   std::vector<std::int64_t> staged;     // rows staged, per dataset (frames: SegmentWriter::frames_)
   std::int64_t pending_frames = 0, pending_samples = 0, frame_chunk = 1;
   // The per-grain datasets of an uncompressed segment ("direct") are staged in chunk order (chunk
@@ -362,7 +378,7 @@ struct SegmentWriter::Impl {
     const auto* p = static_cast<const unsigned char*>(data);
     const std::size_t bytes = static_cast<std::size_t>(rows) * row_bytes(k), row_elements = row_bytes(k) / 8;
     std::copy(p, p + bytes, room(k, rows));
-    checksum[k] += checksum_part(p, bytes / 8, 8, static_cast<std::uint64_t>(staged[k]) * row_elements);
+    add(checksum[k], checksum_part(p, bytes / 8, 8, static_cast<std::uint64_t>(staged[k]) * row_elements));
     staged[k] += rows;
   }
   // One dataset's part of a hand-off to the worker: rows [from, to) of the chunk row that starts
@@ -538,7 +554,7 @@ SegmentWriter::SegmentWriter(const fs::path& file, const StoreSchema& schema, St
     impl_->chunk_address.resize(impl_->specs.size());
     impl_->address_row.assign(impl_->specs.size(), -1);
     impl_->written.assign(impl_->specs.size(), 0);
-    impl_->checksum.assign(impl_->specs.size(), 0);
+    impl_->checksum.assign(impl_->specs.size(), Checksum{});
     impl_->staged.assign(impl_->specs.size(), 0);
     impl_->frame_chunk = std::max<std::int64_t>(1, schema.frame_chunk);
     for (std::size_t k = 0; k < impl_->specs.size(); ++k) {
@@ -611,10 +627,6 @@ void SegmentWriter::append_frame(const Frame& f) {
   // Each dataset's part of the frame is added to its checksum once per thread; `per_grain`
   // elements a grain, from element (frame * grains + first grain) * per_grain of the dataset.
   const auto frame = static_cast<std::uint64_t>(frames_);
-  const auto add_to_checksum = [&](std::size_t k, std::uint64_t sum) {
-#pragma omp atomic
-    m.checksum[k] += sum;
-  };
   const auto part = [&](std::size_t k, const unsigned char* staged, std::size_t first, std::size_t last,
                         std::size_t element_bytes) {
     const std::size_t per_grain = m.grain_bytes(k) / element_bytes;
@@ -624,22 +636,24 @@ void SegmentWriter::append_frame(const Frame& f) {
   // (x, y) pairs interleaved straight into the staging buffers.
   auto interleave = [&](std::size_t k, const auto* a, const auto* b, std::size_t lo, std::size_t hi) {
     using T = std::remove_cv_t<std::remove_pointer_t<decltype(a)>>;
-    std::uint64_t sum = 0;
+    Checksum sum;
     m.stage_grains(k, lo, hi, [&](unsigned char* to, std::size_t first, std::size_t last) {
       T* out = reinterpret_cast<T*>(to);
       for (std::size_t q = first; q < last; ++q, out += 2) out[0] = a[q], out[1] = b ? b[q] : T{};
-      sum += part(k, to, first, last, sizeof(T));
+      const Checksum p = part(k, to, first, last, sizeof(T));
+      sum.plain += p.plain, sum.turned += p.turned;
     });
-    add_to_checksum(k, sum);
+    add(m.checksum[k], sum);
   };
   auto copy = [&](std::size_t k, const void* from, std::size_t lo, std::size_t hi) {
     const std::size_t bytes = m.grain_bytes(k);
-    std::uint64_t sum = 0;
+    Checksum sum;
     m.stage_grains(k, lo, hi, [&](unsigned char* to, std::size_t first, std::size_t last) {
       std::memcpy(to, static_cast<const unsigned char*>(from) + first * bytes, (last - first) * bytes);
-      sum += part(k, to, first, last, 8);  // (doubles)
+      const Checksum p = part(k, to, first, last, 8);  // (doubles)
+      sum.plain += p.plain, sum.turned += p.turned;
     });
-    add_to_checksum(k, sum);
+    add(m.checksum[k], sum);
   };
   auto bulk = [&](std::size_t lo, std::size_t hi) {
     interleave(position, f.x, f.y, lo, hi);
@@ -696,7 +710,7 @@ void SegmentWriter::seal() {
     m.worker.wait();  // every row is in the file (rethrows a failed write)
     h5::set_attribute(m.file, "/", kChecksumKindAttribute, std::string(kChecksumKind));
     for (std::size_t k = 0; k < m.specs.size(); ++k)
-      h5::set_attribute(m.file, m.specs[k].path, kChecksumAttribute, m.checksum[k]);
+      h5::set_attribute(m.file, m.specs[k].path, kChecksumAttribute, m.checksum[k].values());
     // Flush (checked) while the datasets are open: closing a dataset writes its cached chunks
     // without reporting a failure, so nothing may be left for the closes to write.
     m.file.flush();
@@ -730,11 +744,14 @@ SegmentCheck check_segment_data(const fs::path& segment) {
         check.checksummed = false;
         continue;
       }
-      std::uint64_t expected = 0;
+      std::array<std::uint64_t, 2> expected{};
       {
         h5::Handle a(h5::check(H5Aopen(ds.id(), kChecksumAttribute, H5P_DEFAULT),
                                "open the checksum of " + spec.path, f.path()));
-        h5::check_status(H5Aread(a.id(), H5T_NATIVE_UINT64, &expected), "read the checksum of " + spec.path,
+        h5::Handle a_space(h5::check(H5Aget_space(a.id()), "read the checksum's shape of " + spec.path, f.path()));
+        if (H5Sget_simple_extent_npoints(a_space.id()) != 2)
+          throw IoError(fmt::format("'{}': the checksum of {} is not two numbers", f.path(), spec.path));
+        h5::check_status(H5Aread(a.id(), H5T_NATIVE_UINT64, expected.data()), "read the checksum of " + spec.path,
                          f.path());
       }
       h5::Handle space(h5::check(H5Dget_space(ds.id()), "get space of " + spec.path, f.path()));
@@ -756,7 +773,7 @@ SegmentCheck check_segment_data(const fs::path& segment) {
       const hsize_t rows_for_8mib = (8u << 20) / std::max<std::size_t>(1, row_elements * element_bytes);
       const hsize_t block = std::max<hsize_t>(1, rows_for_8mib / chunk_rows) * chunk_rows;
       std::vector<unsigned char> buffer;
-      std::uint64_t sum = 0;
+      Checksum sum;
       for (hsize_t at = 0; at < dims[0]; at += block) {
         std::array<hsize_t, 3> start{}, count = dims;
         start[0] = at;
@@ -769,9 +786,9 @@ SegmentCheck check_segment_data(const fs::path& segment) {
         buffer.resize(elements * element_bytes);
         h5::check_status(H5Dread(ds.id(), spec.type, mem.id(), space.id(), H5P_DEFAULT, buffer.data()),
                          "read " + spec.path, f.path());
-        sum += checksum_part(buffer.data(), elements, element_bytes, static_cast<std::uint64_t>(at) * row_elements);
+        add(sum, checksum_part(buffer.data(), elements, element_bytes, static_cast<std::uint64_t>(at) * row_elements));
       }
-      if (sum != expected) check.mismatched.push_back(spec.path);
+      if (sum.plain != expected[0] || sum.turned != expected[1]) check.mismatched.push_back(spec.path);
     } catch (const IoError& e) {  // (e.g. a flipped bit in a compressed chunk, which does not inflate)
       check.unreadable.push_back(fmt::format("{} ({})", spec.path, e.what()));
     }

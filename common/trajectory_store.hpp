@@ -20,14 +20,15 @@ inline constexpr std::int64_t kStepFill = -1;  // what a missing segment's steps
 // Segment file name relative to the run directory, e.g. "segments/segment-000003.h5".
 std::string segment_name(std::int64_t index);
 
-// Each dataset of a sealed segment carries this uint64 attribute, so that data changed after the
-// seal (a flipped bit on the disk, a damaged copy) can be found: the sum mod 2^64 of (2 i + 1) b_i
-// over its elements i = 0, 1, ... in row-major order, b_i the element's bit pattern read as an
-// unsigned integer of its size (docs/STORAGE.md).
+// Each dataset of a sealed segment carries this attribute of two uint64, so that data changed
+// after the seal (a flipped bit on the disk, a damaged copy) can be found: the sums mod 2^64 of
+// (2 i + 1) b_i and of (2 i + 1) rotl(b_i, 32) over its elements i = 0, 1, ... in row-major order,
+// b_i the element's bit pattern as an unsigned integer of its size, widened to 64 bits
+// (docs/STORAGE.md).
 inline constexpr const char* kChecksumAttribute = "granflow_checksum";
 // ... and the segment's root this one, naming that kind of checksum (another kind is not compared).
 inline constexpr const char* kChecksumKindAttribute = "granflow_checksum_kind";
-inline constexpr const char* kChecksumKind = "weighted bit sum 1";
+inline constexpr const char* kChecksumKind = "weighted bit sums 2";
 struct SegmentCheck {
   bool checksummed = true;              // false: some dataset has no checksum (sealed before them)
   std::vector<std::string> mismatched;  // the datasets whose data no longer matches its checksum

@@ -469,27 +469,35 @@ int execute_resume(const fs::path& dir, const ResumeOptions& o) {
         "--allow-parameter-change (only {} can change); restore run.ini, or start a new run",
         (dir / run_dir::kParameters).string(), fmt::join(refused, ", "), refused.size() == 1 ? "it" : "them",
         fmt::join(kFollowedOnResume, " and ")));
+  const double ini_production_strain = p.production_strain;
   if (o.production_strain) {
     p.production_strain = *o.production_strain;
     validate(p);
   }
+  const Protocol saved = loaded.checkpoint.state.protocol;  // (a copy: the state moves into the Simulation)
+  const std::int64_t done = saved.step - saved.production_start_step;  // production steps
+  const bool started = saved.production_start_step >= 0;
+  const auto steps_for = [&](double strain) {
+    return started ? Simulation::production_steps_for(saved, strain, p.time_step()) : 0;
+  };
+  // The least production strain that gives `steps` steps or more (whole sampling intervals, as
+  // production_steps_for rounds), to six digits where they read back to enough, else every digit.
+  const auto least_strain_for = [&](std::int64_t steps) {
+    const std::int64_t intervals = (steps + saved.sample_interval - 1) / saved.sample_interval;
+    const double least = static_cast<double>(intervals * saved.sample_interval) * saved.shear_rate * p.time_step();
+    const std::string six = fmt::format("{:.6g}", least);
+    return steps_for(std::stod(six)) >= steps ? six : exact_decimal(least);
+  };
+  // run.ini names less production than is done (where code before 109df0c cut a run short by
+  // clamping): a resume that goes on as it is writes it again.
+  const bool ini_names_less = started && steps_for(ini_production_strain) < done;
   {
     // Never below what is done (from --production-strain or run.ini): run.ini would then name less
     // production than the run has.
-    const Protocol& saved = loaded.checkpoint.state.protocol;
-    const std::int64_t done = saved.step - saved.production_start_step;
-    const bool started = saved.production_start_step >= 0;
-    const std::int64_t asked = started ? Simulation::production_steps_for(saved, p.production_strain, p.time_step()) : 0;
+    const std::int64_t asked = steps_for(p.production_strain);
     if (started && asked < done) {
       const double strain_per_step = saved.shear_rate * p.time_step();
-      // The least strain that is not less: what is done, up to whole sampling intervals (as
-      // production_steps_for rounds). (run.ini names less than is done where code before
-      // 109df0c cut a run short by clamping.)
-      const std::int64_t intervals = (done + saved.sample_interval - 1) / saved.sample_interval;
-      const double least = static_cast<double>(intervals * saved.sample_interval) * strain_per_step;
-      // Six digits where they read back to enough steps, else every digit.
-      std::string enough = fmt::format("{:.6g}", least);
-      if (Simulation::production_steps_for(saved, std::stod(enough), p.time_step()) < done) enough = exact_decimal(least);
+      const std::string enough = least_strain_for(done);
       throw InputError(fmt::format(
           "'{}' has done {} steps of production (strain {:.6g}); a production strain of {} ({}) is less: a run's "
           "production can be extended, not cut below what is done. To resume it as it is, pass "
@@ -542,8 +550,9 @@ int execute_resume(const fs::path& dir, const ResumeOptions& o) {
              p, dir, log, "sim resume");
   }
   try {
-    // (Only where it changes: a resume of a finished run that changes nothing leaves run.ini as it was.)
-    if (!run_dir::holds(dir / run_dir::kParameters, to_ini(p)))
+    // (Only where it changes. A finished run that this resume does not extend keeps its run.ini,
+    // unless that names less production than is done: it simulates nothing.)
+    if ((!sim.finished() || ini_names_less) && !run_dir::holds(dir / run_dir::kParameters, to_ini(p)))
       run_dir::write_atomically(dir / run_dir::kParameters, to_ini(p));
     for (const auto& name : store.discard_unsealed()) log.line("discarded unsealed segment {}", name);
     // A finished run's trajectory.h5 is left as its run wrote it (its creator is the code that
@@ -571,8 +580,15 @@ int execute_resume(const fs::path& dir, const ResumeOptions& o) {
     fail_write(e, dir, log, store.checkpoint_step());
   }
   if (sim.finished()) {
-    std::cerr << fmt::format("sim resume: '{}' is already finished (pass a larger --production-strain to extend it)\n",
-                             dir.string());
+    // (A larger strain that rounds to the same sampling intervals extends nothing either.)
+    std::cerr << fmt::format(
+        "sim resume: '{}' is already finished, after {} steps of production{}; pass --production-strain {} or more "
+        "to extend it (by a sampling interval or more)\n",
+        dir.string(), done,
+        o.production_strain && *o.production_strain > ini_production_strain
+            ? fmt::format(" (a production strain of {} ends at that step too)", exact_decimal(*o.production_strain))
+            : "",
+        least_strain_for(done + 1));
     // A kill after the run's last checkpoint and before its status.json left that file saying
     // unfinished (or missing): it is written again from the checkpoint. A status.json that says
     // finished at this step is left as it is.
@@ -639,6 +655,7 @@ void verify_segments(const fs::path& dir, nlohmann::json& j) {
   }
   const auto segments = static_cast<std::int64_t>(counters.segment_frames.size());
   std::vector<std::string> mismatched, unreadable, unchecked;
+  std::int64_t last_step = -1;  // of the frames before this segment
   const bool tty = ::isatty(STDERR_FILENO) != 0;  // (a large archive takes a while to read)
   for (std::int64_t k = 0; k < segments; ++k) {
     const std::string name = segment_name(k);
@@ -646,6 +663,13 @@ void verify_segments(const fs::path& dir, nlohmann::json& j) {
     try {
       const auto at = static_cast<std::size_t>(k);
       check_segment_extent(dir / name, counters.segment_frames[at], counters.segment_samples[at]);
+      // (a segment's checksums are of its own data: the steps tell segments swapped within a run)
+      const auto steps = h5::read_int64s(h5::File::open_read(dir / name), "/particles/bulk/position/step");
+      if (!steps.empty() && steps.front() <= last_step)
+        mismatched.push_back(fmt::format("{} (out of order: its first frame is at step {}, the segment before ends "
+                                         "at step {})",
+                                         name, steps.front(), last_step));
+      if (!steps.empty()) last_step = steps.back();
       const SegmentCheck check = check_segment_data(dir / name);
       if (!check.checksummed) unchecked.push_back(name);
       for (const std::string& dataset : check.mismatched) mismatched.push_back(name + " " + dataset);
@@ -685,7 +709,8 @@ int print_status(const fs::path& dir, bool json, bool verify) {
   if (!fs::exists(dir / run_dir::kStatus) && fs::is_directory(dir / "checkpoints")) {
     // A run in its preparation (or stopped there): status.json comes after the first checkpoint.
     j = {{"stage", "preparation"}, {"finished", false}, {"running", running},         {"strain", 0.0},
-         {"step", 0},              {"last_checkpoint", nullptr}, {"steps_per_second", nullptr}};
+         {"step", 0},              {"last_checkpoint", nullptr}, {"steps_per_second", nullptr},
+         {"last_checkpoint_step", nullptr}, {"last_checkpoint_utc", nullptr}, {"last_checkpoint_reason", nullptr}};
     const bool checkpointed = any_checkpoint(dir / "checkpoints");
     if (running == false)
       hint = fmt::format("not running, stopped {} its first checkpoint: sim resume {} {} it",

@@ -16,13 +16,13 @@
 
 namespace granflow::testing {
 
-// Flips bit 4 of the byte at offset `at` of `file`.
-inline void corrupt_byte(const std::filesystem::path& file, std::uintmax_t at) {
+// Flips the bits of `mask` (bit 4 unless told) in the byte at offset `at` of `file`.
+inline void corrupt_byte(const std::filesystem::path& file, std::uintmax_t at, unsigned char mask = 0x10) {
   std::fstream f(file, std::ios::in | std::ios::out | std::ios::binary);
   f.seekg(static_cast<std::streamoff>(at));
   char c = 0;
   f.read(&c, 1);
-  c = static_cast<char>(c ^ 0x10);
+  c = static_cast<char>(c ^ mask);
   f.seekp(static_cast<std::streamoff>(at));
   f.write(&c, 1);
   EXPECT_TRUE(f.good()) << file;

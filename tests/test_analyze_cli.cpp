@@ -205,6 +205,16 @@ TEST_F(AnalyzeCli, EndToEndOnSyntheticArchives) {
                                    runs[0], (dir_ / "s.csv").string())),
             std::string::npos)
       << r.err;
+  // A JSON summary's curves end at its --max-strain (0.01): a fit asked to reach further says so,
+  // and the runs themselves, given beside it in either order, are the ones fitted.
+  r = run("fit " + (dir_ / "s.json").string() + " --max-strain 0.05");
+  EXPECT_EQ(r.status, 0) << r.err;
+  EXPECT_NE(r.out.find("short of --max-strain 0.05"), std::string::npos) << r.out;
+  const Result runs_first = run("fit " + all + " " + (dir_ / "s.json").string() + " --collapse --max-strain 0.05");
+  const Result summary_first = run("fit " + (dir_ / "s.json").string() + " " + all + " --collapse --max-strain 0.05");
+  EXPECT_EQ(runs_first.status, 0) << runs_first.err;
+  EXPECT_EQ(runs_first.out, summary_first.out);
+  EXPECT_EQ(runs_first.out.find("short of"), std::string::npos) << runs_first.out;
   // ... and `plot` from it says which pictures it cannot draw, and why.
   r = run("plot " + (dir_ / "s.csv").string() + " --out " + (dir_ / "csv-plots").string());
   EXPECT_EQ(r.status, 0) << r.err;

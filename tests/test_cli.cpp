@@ -35,7 +35,9 @@
 #include "parameters.hpp"
 #include "cli_parameters.hpp"
 #include "file_support.hpp"
+#include "h5.hpp"
 #include "sim_process.hpp"
+#include "trajectory_store.hpp"
 
 #ifndef GRANFLOW_SIM_BINARY
 #error "GRANFLOW_SIM_BINARY (the path of the sim executable) must be defined by the build"
@@ -550,6 +552,31 @@ TEST_F(CliResumeTest, StatusVerifyNamesAFlippedBitInASealedSegment) {
                    "restore those segment files"});
   EXPECT_EQ(slurp(segment), flipped);
   expect_rejected({"status", (work() / "no-such-run").string(), "--verify"}, {"no-such-run"});
+  // Two sealed segments swapped (each sums to its own checksums): named by their frame steps. (A
+  // checkpoint at every check of the clock, each 256 steps: many segments.)
+  const fs::path many = work() / "many";
+  r = run_sim({"run", "--out", many.string(), "--grains", "60", "--delta", "1e-2", "--inertial-number", "0.05",
+               "--pre-strain", "0.01", "--production-strain", "0.3", "--checkpoint-every-minutes", "1e-6"},
+              work(), capture(), 600);
+  ASSERT_EQ(r.status, 0) << r.err;
+  ASSERT_GE(std::distance(fs::directory_iterator(many / "segments"), fs::directory_iterator()), 3);
+  // (two neighbours of the same shape: the plain status's reader would refuse another shape)
+  const auto shape = [&](std::int64_t k) {
+    const h5::File f = h5::File::open_read(many / segment_name(k));
+    return std::make_pair(h5::read_int64s(f, "/particles/bulk/position/step").size(),
+                          h5::read_int64s(f, "/observables/strain/step").size());
+  };
+  const auto count = std::distance(fs::directory_iterator(many / "segments"), fs::directory_iterator());
+  std::int64_t first = 1;
+  while (first + 1 < count && !(shape(first) == shape(first + 1) && shape(first).first > 0)) ++first;
+  ASSERT_LT(first + 1, count) << "no two neighbouring segments of the same shape";
+  r = run_sim({"status", many.string(), "--verify"}, work(), capture());
+  ASSERT_EQ(r.status, 0) << r.err;
+  const fs::path a = many / segment_name(first), b = many / segment_name(first + 1);
+  fs::rename(a, work() / "a.h5");
+  fs::rename(b, a);
+  fs::rename(work() / "a.h5", b);
+  expect_rejected({"status", many.string(), "--verify"}, {fmt::format("{} (out of order", b.filename().string())});
   // In a compressed segment the same flip leaves a chunk that does not inflate (here; or inflates to
   // other data, with another zlib): named either way.
   const fs::path compressed = work() / "compressed";
@@ -692,6 +719,7 @@ TEST_F(CliResumeTest, FinishedRunIsReportedAndExtended) {
   // Its archive is left as the run wrote it: /h5md/creator names the code that computed it.
   EXPECT_TRUE(fs::last_write_time(run() / "trajectory.h5") == index_time)
       << "a resume of a finished run rewrote trajectory.h5";
+  std::string ext_hint;  // (checked below, where extending the run is)
   {  // Again, now with status.json current, and naming the production it has: nothing is rewritten.
     const auto old_time = fs::file_time_type::clock::now() - std::chrono::hours(24);
     const std::string ini = slurp(run() / "run.ini"), status_text = slurp(status);
@@ -703,6 +731,29 @@ TEST_F(CliResumeTest, FinishedRunIsReportedAndExtended) {
       EXPECT_TRUE(fs::last_write_time(file) == old_time) << "a resume that changed nothing rewrote " << file;
     EXPECT_EQ(slurp(run() / "run.ini"), ini);
     EXPECT_EQ(slurp(status), status_text);
+    // A larger strain that ends at the same step extends nothing either: said, and run.ini kept.
+    r = run_sim({"resume", run().string(), "--production-strain", "0.0100001"}, work(), capture());
+    EXPECT_EQ(r.status, 0) << r.err;
+    EXPECT_NE(r.err.find("(a production strain of 0.0100001 ends at that step too)"), std::string::npos) << r.err;
+    EXPECT_EQ(slurp(run() / "run.ini"), ini);
+    EXPECT_TRUE(fs::last_write_time(run() / "run.ini") == old_time);
+    // ... and the strain it names as enough to extend the run does.
+    const std::string hint = "pass --production-strain ";
+    const auto at = r.err.find(hint);
+    ASSERT_NE(at, std::string::npos) << r.err;
+    const std::string next = r.err.substr(at + hint.size(), r.err.find(' ', at + hint.size()) - at - hint.size());
+    EXPECT_GT(std::stod(next), 0.01) << r.err;
+    ext_hint = next;
+  }
+  {  // (on a copy: the test goes on with the run as it is)
+    const fs::path copy = work() / "extended-by-the-hint";
+    fs::copy(run(), copy, fs::copy_options::recursive);
+    fs::remove(copy / ".lock");
+    const Result extended = run_sim({"resume", copy.string(), "--production-strain", ext_hint}, work(), capture());
+    EXPECT_EQ(extended.status, 0) << extended.err;
+    EXPECT_EQ(extended.err.find("already finished"), std::string::npos) << ext_hint << ": " << extended.err;
+    EXPECT_GT(nlohmann::json::parse(slurp(copy / "status.json")).at("step").get<long>(),
+              nlohmann::json::parse(slurp(status)).at("step").get<long>());
   }
   // A shorter production would leave run.ini naming less than was done: refused, changing nothing.
   expect_rejected({"resume", run().string(), "--production-strain", "0.005"}, {"steps of production", "not cut below what is done"});

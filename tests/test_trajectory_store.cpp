@@ -192,6 +192,13 @@ class TrajectoryStore : public ::testing::Test {
     fs::remove_all(dir_);
   }
   void TearDown() override { fs::remove_all(dir_); }
+  // Writes, checks and seals one segment of 40 frames; the file offset of its first velocity chunk.
+  haddr_t one_sealed_segment_and_its_first_velocity_chunk() {
+    Store s;
+    s.segment_frames = {40};
+    write_and_check(dir_, s);
+    return testing::first_chunk_address(dir_ / segment_name(0), "/particles/bulk/velocity/value");
+  }
   fs::path dir_;
 };
 
@@ -467,14 +474,22 @@ TEST_F(TrajectoryStore, AFlippedBitIsFoundByItsDatasetsChecksum) {
   EXPECT_FALSE(check_segment_data(other).checksummed);
 }
 
+// Two sign bits flipped in two elements (each flip adds 2^63 to a plain weighted sum: together
+// nothing) change the checksum too.
+TEST_F(TrajectoryStore, TwoFlippedSignBitsAreFound) {
+  const fs::path seg = dir_ / segment_name(0);
+  const haddr_t chunk = one_sealed_segment_and_its_first_velocity_chunk();
+  ASSERT_NE(chunk, HADDR_UNDEF);
+  for (const haddr_t element : {haddr_t{3}, haddr_t{57}})  // byte 7 of a little-endian double: its sign bit
+    testing::corrupt_byte(seg, chunk + 8 * element + 7, 0x80);
+  EXPECT_EQ(check_segment_data(seg).mismatched, std::vector<std::string>{"/particles/bulk/velocity/value"});
+}
+
 // Data in the wrong place (two grains' velocities swapped, as a chunk written at another's
 // address would leave them) changes the checksum too: it weighs each element by its place.
 TEST_F(TrajectoryStore, SwappedDataIsFoundByItsDatasetsChecksum) {
-  Store s;
-  s.segment_frames = {40};
-  write_and_check(dir_, s);
   const fs::path seg = dir_ / segment_name(0);
-  const haddr_t chunk = testing::first_chunk_address(seg, "/particles/bulk/velocity/value");
+  const haddr_t chunk = one_sealed_segment_and_its_first_velocity_chunk();
   ASSERT_NE(chunk, HADDR_UNDEF);
   {
     std::fstream io(seg, std::ios::in | std::ios::out | std::ios::binary);

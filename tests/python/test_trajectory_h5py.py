@@ -106,11 +106,12 @@ def read_and_check(run_dir):
 
 
 def checksum(a):
-    """docs/STORAGE.md: the sum mod 2^64 of (2 i + 1) b_i over the elements in row-major order, b_i
-    an element's bit pattern as an unsigned integer of its size."""
+    """docs/STORAGE.md: the sums mod 2^64 of (2 i + 1) b_i and (2 i + 1) rotl(b_i, 32) over the
+    elements in row-major order, b_i an element's bit pattern as an unsigned integer of its size."""
     b = a.view(np.uint64 if a.dtype.itemsize == 8 else np.uint32).astype(np.uint64).ravel()
     w = np.uint64(2) * np.arange(b.size, dtype=np.uint64) + np.uint64(1)
-    return int((w * b).sum(dtype=np.uint64)) if b.size else 0
+    r = (b << np.uint64(32)) | (b >> np.uint64(32))
+    return [int((w * b).sum(dtype=np.uint64)), int((w * r).sum(dtype=np.uint64))]
 
 
 def check_segment_checksums(run_dir):
@@ -124,7 +125,8 @@ def check_segment_checksums(run_dir):
             f.visititems(lambda path, obj: datasets.append(obj) if isinstance(obj, h5py.Dataset) else None)
             for ds in datasets:
                 assert "granflow_checksum" in ds.attrs, f"{name} {ds.name}: no checksum"
-                assert checksum(ds[()]) == int(ds.attrs["granflow_checksum"]), f"{name} {ds.name}: checksum differs"
+                stored = [int(x) for x in ds.attrs["granflow_checksum"]]
+                assert checksum(ds[()]) == stored, f"{name} {ds.name}: checksum differs"
                 checked += 1
     assert checked > 0, "no segment datasets"
     return checked
