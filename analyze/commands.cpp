@@ -185,6 +185,8 @@ std::string render_fits(const std::vector<RunRecord>& runs, const FitOptions& fo
       for (std::size_t c = 0; c < group.size(); ++c)
         if (const std::string w = short_curve_warning(group[c], fo); !w.empty())
           f.warnings.push_back(fmt::format("[{}]: {}", c, w));
+      if (group.size() == 1)
+        f.warnings.push_back("one run at this mu_p: its collapse is the run's own fit, with nothing to collapse onto");
       if (json) {
         nlohmann::json j = fit_json(f);
         j["mu_p"] = group.front().summary.mu_p;

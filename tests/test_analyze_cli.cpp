@@ -231,6 +231,10 @@ TEST_F(AnalyzeCli, EndToEndOnSyntheticArchives) {
   }
   r = run("fit " + all + " --collapse");
   EXPECT_EQ(r.status, 0) << r.err;
+  EXPECT_EQ(r.out.find("one run at this mu_p"), std::string::npos) << r.out;
+  r = run("fit " + runs[0] + " --collapse");
+  EXPECT_NE(r.out.find("warning: one run at this mu_p"), std::string::npos) << r.out;
+  r = run("fit " + all + " --collapse");
   // Each run of a collapse is listed with the index its warnings use (eps_v[k]), in the order of
   // I, and of the source at the same I (say, two seeds): the same whatever the order of the inputs.
   EXPECT_NE(r.out.find("  [0] " + runs[0] + "  I = "), std::string::npos) << r.out;
