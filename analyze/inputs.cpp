@@ -55,8 +55,9 @@ void add_estimates(RunRecord& r, const ObservableSeries& series) {
 // the pre-strain's end is already in production, before any sample.)
 std::string changes_during_production(const std::string& history, const ObservableSeries& series) {
   std::string out;
+  if (series.samples() == 0) return out;
   for (const RecordedChange& c : recorded_changes(history))
-    if (series.samples() > 0 && series.step.front() <= c.step)
+    if (series.step.front() <= c.step)
       out += fmt::format("{}{} {} -> {} at step {}", out.empty() ? "" : ", ", c.change.key, c.change.before,
                          c.change.after, c.step);
   return out;

@@ -253,6 +253,10 @@ namespace {
 // in any order. Elements [first, first + elements) of a dataset:
 struct Checksum {
   std::uint64_t plain = 0, turned = 0;
+  Checksum& operator+=(const Checksum& part) {
+    plain += part.plain, turned += part.turned;
+    return *this;
+  }
   std::vector<std::uint64_t> values() const { return {plain, turned}; }
 };
 template <class Bits>
@@ -273,7 +277,8 @@ Checksum checksum_part(const unsigned char* data, std::size_t elements, std::siz
   return element_bytes == 8 ? checksum_of<std::uint64_t>(data, elements, first)
                             : checksum_of<std::uint32_t>(data, elements, first);
 }
-void add(Checksum& to, const Checksum& part) {
+// `to += part` where the engine's threads share `to`.
+void add_shared(Checksum& to, const Checksum& part) {
 #pragma omp atomic
   to.plain += part.plain;
 #pragma omp atomic
@@ -378,7 +383,7 @@ struct SegmentWriter::Impl {
     const auto* p = static_cast<const unsigned char*>(data);
     const std::size_t bytes = static_cast<std::size_t>(rows) * row_bytes(k), row_elements = row_bytes(k) / 8;
     std::copy(p, p + bytes, room(k, rows));
-    add(checksum[k], checksum_part(p, bytes / 8, 8, static_cast<std::uint64_t>(staged[k]) * row_elements));
+    checksum[k] += checksum_part(p, bytes / 8, 8, static_cast<std::uint64_t>(staged[k]) * row_elements);
     staged[k] += rows;
   }
   // One dataset's part of a hand-off to the worker: rows [from, to) of the chunk row that starts
@@ -640,20 +645,18 @@ void SegmentWriter::append_frame(const Frame& f) {
     m.stage_grains(k, lo, hi, [&](unsigned char* to, std::size_t first, std::size_t last) {
       T* out = reinterpret_cast<T*>(to);
       for (std::size_t q = first; q < last; ++q, out += 2) out[0] = a[q], out[1] = b ? b[q] : T{};
-      const Checksum p = part(k, to, first, last, sizeof(T));
-      sum.plain += p.plain, sum.turned += p.turned;
+      sum += part(k, to, first, last, sizeof(T));
     });
-    add(m.checksum[k], sum);
+    add_shared(m.checksum[k], sum);
   };
   auto copy = [&](std::size_t k, const void* from, std::size_t lo, std::size_t hi) {
     const std::size_t bytes = m.grain_bytes(k);
     Checksum sum;
     m.stage_grains(k, lo, hi, [&](unsigned char* to, std::size_t first, std::size_t last) {
       std::memcpy(to, static_cast<const unsigned char*>(from) + first * bytes, (last - first) * bytes);
-      const Checksum p = part(k, to, first, last, 8);  // (doubles)
-      sum.plain += p.plain, sum.turned += p.turned;
+      sum += part(k, to, first, last, 8);  // (doubles)
     });
-    add(m.checksum[k], sum);
+    add_shared(m.checksum[k], sum);
   };
   auto bulk = [&](std::size_t lo, std::size_t hi) {
     interleave(position, f.x, f.y, lo, hi);
@@ -786,7 +789,7 @@ SegmentCheck check_segment_data(const fs::path& segment) {
         buffer.resize(elements * element_bytes);
         h5::check_status(H5Dread(ds.id(), spec.type, mem.id(), space.id(), H5P_DEFAULT, buffer.data()),
                          "read " + spec.path, f.path());
-        add(sum, checksum_part(buffer.data(), elements, element_bytes, static_cast<std::uint64_t>(at) * row_elements));
+        sum += checksum_part(buffer.data(), elements, element_bytes, static_cast<std::uint64_t>(at) * row_elements);
       }
       if (sum.plain != expected[0] || sum.turned != expected[1]) check.mismatched.push_back(spec.path);
     } catch (const IoError& e) {  // (e.g. a flipped bit in a compressed chunk, which does not inflate)
@@ -796,13 +799,15 @@ SegmentCheck check_segment_data(const fs::path& segment) {
   return check;
 }
 
-void check_segment_extent(const fs::path& segment, std::int64_t frames, std::int64_t samples) {
+std::vector<std::int64_t> check_segment_extent(const fs::path& segment, std::int64_t frames, std::int64_t samples) {
   const h5::File f = h5::File::open_read(segment);
-  const auto held_frames = static_cast<std::int64_t>(h5::read_int64s(f, "/particles/bulk/position/step").size());
+  std::vector<std::int64_t> frame_steps = h5::read_int64s(f, "/particles/bulk/position/step");
+  const auto held_frames = static_cast<std::int64_t>(frame_steps.size());
   const auto held_samples = static_cast<std::int64_t>(h5::read_int64s(f, "/observables/strain/step").size());
   if (held_frames != frames || held_samples != samples)
     throw IoError(fmt::format("holds {} frames and {} samples, the checkpoint counts {} and {}", held_frames,
                               held_samples, frames, samples));
+  return frame_steps;
 }
 
 namespace {

@@ -37,9 +37,10 @@ struct SegmentCheck {
 // Reads every dataset of a sealed segment and compares it with its checksum. IoError for a file
 // that does not open as HDF5.
 SegmentCheck check_segment_data(const std::filesystem::path& segment);
-// Checks that a sealed segment holds the frames and samples a checkpoint counts: IoError saying
-// what it holds otherwise, or why it cannot be read.
-void check_segment_extent(const std::filesystem::path& segment, std::int64_t frames, std::int64_t samples);
+// Checks that a sealed segment holds the frames and samples a checkpoint counts, and returns its
+// frame steps: IoError saying what it holds otherwise, or why it cannot be read.
+std::vector<std::int64_t> check_segment_extent(const std::filesystem::path& segment, std::int64_t frames,
+                                               std::int64_t samples);
 
 struct StoreSchema {
   std::int64_t grains = 0;        // bulk grains per frame

@@ -39,11 +39,11 @@ Cost estimate_cost(const Parameters& p) {
   c.trajectory_bytes = trajectory_bytes(p.grains, c.frames, shear.production_steps / shear.sample_interval);
   // Compaction (an estimate): the walls close from the gas (area fraction 0.5) to about 0.82 at
   // their terminal speed P L_x / eta (eta raised as in Simulation::enter), then the packing settles
-  // until L_y holds still, in the protocol's windows. The settling takes
-  // more windows the taller and softer the packing is (L_y sqrt(Delta)). The three constants are
-  // fitted to the mean window counts over mu_p = 0, 0.3 and 1 of 11 runs (N = 200, 1000 and 3700;
-  // Delta = 1e-2 to 1e-5), which they give to 0.88-1.11; single runs scatter some 25 % about those
-  // means (docs/PHYSICS.md, "Compaction"; CampaignCost tests).
+  // until L_y holds still, in the protocol's windows: the more of them the taller and softer it is
+  // (L_y sqrt(Delta)). The three constants are fitted to the mean window counts over mu_p = 0, 0.3
+  // and 1 of 11 runs (N = 200, 1000 and 3700; Delta = 1e-2 to 1e-5), which they give to 0.88-1.11;
+  // single runs, with their mu_p and seed, are within a factor 1.6 (docs/PHYSICS.md, "Protocol";
+  // CampaignCost tests).
   constexpr double kSettleWindows = 9.13, kClosing = 1.023, kCreep = 8.05;
   const double rho = mass_density(), P = p.pressure(), lx = nw;  // mean diameter 1
   double mean_area = 0;

@@ -515,19 +515,17 @@ int execute_resume(const fs::path& dir, const ResumeOptions& o) {
   }
   if (o.threads > 0) p.threads = o.threads;
   if (p.threads > 0) ask_for_threads(p.threads);
-  RunStore store(dir, p, loaded.checkpoint.store, loaded.checkpoint.state.protocol.step);
-  store.set_parameter_history(with_recorded_changes(loaded.checkpoint.parameter_history, accepted,
-                                                    loaded.checkpoint.state.protocol.step,
-                                                    stage_name(loaded.checkpoint.state.protocol.stage)));
+  RunStore store(dir, p, loaded.checkpoint.store, saved.step);
+  store.set_parameter_history(
+      with_recorded_changes(loaded.checkpoint.parameter_history, accepted, saved.step, stage_name(saved.stage)));
   store.verify_sealed();
   const RunLock lock(dir);
 
   RunLog log(dir / run_dir::kLog);
   const std::string checkpoint_file = loaded.file.string();
   LastCheckpoint from{std::chrono::time_point_cast<std::chrono::system_clock::duration>(
-                                std::chrono::file_clock::to_sys(fs::last_write_time(loaded.file))),
-                            loaded.checkpoint.state.protocol.step,
-                            loaded.checkpoint.state.protocol.stage == Stage::kFinished ? "end" : "before this resume"};
+                          std::chrono::file_clock::to_sys(fs::last_write_time(loaded.file))),
+                      saved.step, saved.stage == Stage::kFinished ? "end" : "before this resume"};
   Simulation sim(p, std::move(loaded.checkpoint.state));
   sim.set_production_strain(p.production_strain);
   // (the stage it goes on in: an extended finished run's is production)
@@ -662,9 +660,8 @@ void verify_segments(const fs::path& dir, nlohmann::json& j) {
     if (tty) std::cerr << fmt::format("\rsim status: verifying segment {} of {}", k + 1, segments) << std::flush;
     try {
       const auto at = static_cast<std::size_t>(k);
-      check_segment_extent(dir / name, counters.segment_frames[at], counters.segment_samples[at]);
       // (a segment's checksums are of its own data: the steps tell segments swapped within a run)
-      const auto steps = h5::read_int64s(h5::File::open_read(dir / name), "/particles/bulk/position/step");
+      const auto steps = check_segment_extent(dir / name, counters.segment_frames[at], counters.segment_samples[at]);
       if (!steps.empty() && steps.front() <= last_step)
         mismatched.push_back(fmt::format("{} (out of order: its first frame is at step {}, the segment before ends "
                                          "at step {})",

@@ -85,6 +85,18 @@ Result run_sim(const std::vector<std::string>& args, const fs::path& cwd, const 
   return r;
 }
 
+// The word that follows `prefix` in `text` (up to the next blank); empty, with a failure, if
+// `prefix` is not there.
+std::string word_after(const std::string& text, const std::string& prefix) {
+  const auto at = text.find(prefix);
+  if (at == std::string::npos) {
+    ADD_FAILURE() << "no '" << prefix << "' in:\n" << text;
+    return "";
+  }
+  const auto from = at + prefix.size();
+  return text.substr(from, text.find(' ', from) - from);
+}
+
 std::string joined(const std::vector<std::string>& args) {
   std::string s = "sim";
   for (const auto& a : args) s += " '" + a + "'";
@@ -738,12 +750,9 @@ TEST_F(CliResumeTest, FinishedRunIsReportedAndExtended) {
     EXPECT_EQ(slurp(run() / "run.ini"), ini);
     EXPECT_TRUE(fs::last_write_time(run() / "run.ini") == old_time);
     // ... and the strain it names as enough to extend the run does.
-    const std::string hint = "pass --production-strain ";
-    const auto at = r.err.find(hint);
-    ASSERT_NE(at, std::string::npos) << r.err;
-    const std::string next = r.err.substr(at + hint.size(), r.err.find(' ', at + hint.size()) - at - hint.size());
-    EXPECT_GT(std::stod(next), 0.01) << r.err;
-    ext_hint = next;
+    ext_hint = word_after(r.err, "pass --production-strain ");
+    ASSERT_FALSE(ext_hint.empty());
+    EXPECT_GT(std::stod(ext_hint), 0.01) << r.err;
   }
   {  // (on a copy: the test goes on with the run as it is)
     const fs::path copy = work() / "extended-by-the-hint";
@@ -763,10 +772,8 @@ TEST_F(CliResumeTest, FinishedRunIsReportedAndExtended) {
     const Result refused = expect_rejected({"resume", run().string()},
                                            {"a production strain of 0.005 (run.ini) is less", "run.ini to that"});
     // ... and says what to pass to go on, which works.
-    const std::string hint = "To resume it as it is, pass --production-strain ";
-    const auto at = refused.err.find(hint);
-    ASSERT_NE(at, std::string::npos) << refused.err;
-    const std::string enough = refused.err.substr(at + hint.size(), refused.err.find(' ', at + hint.size()) - at - hint.size());
+    const std::string enough = word_after(refused.err, "To resume it as it is, pass --production-strain ");
+    ASSERT_FALSE(enough.empty());
     const Result went_on = run_sim({"resume", run().string(), "--production-strain", enough}, work(), capture());
     EXPECT_EQ(went_on.status, 0) << enough << ": " << went_on.err;
     write_text(run() / "run.ini", ini);
