@@ -1,6 +1,6 @@
 add_library(granflow_sim
   state.cpp contact_law.cpp neighbor_list.cpp pair_kernel.cpp thread_balance.cpp forces.cpp integrator.cpp preparation.cpp sampling.cpp
-  protocol.cpp checkpoint.cpp run.cpp bench.cpp thread_round_trip.cpp cost.cpp campaign.cpp)
+  protocol.cpp checkpoint.cpp run.cpp verify.cpp bench.cpp thread_round_trip.cpp cost.cpp campaign.cpp)
 # The pair kernel's lane builds (sim/pair_kernel.hpp), on x86-64: each file for its instruction
 # set (without FMA contraction, as everything: top-level CMakeLists.txt), so that every lane rounds as the
 # scalar law does. The program picks one at run time from the CPU.

@@ -30,6 +30,7 @@
 #include "parameter_options.hpp"
 #include "preparation.hpp"
 #include "run_directory.hpp"
+#include "verify.hpp"
 #include "granflow/version.hpp"
 
 namespace fs = std::filesystem;
@@ -509,8 +510,41 @@ Overview overview(const fs::path& dir, const std::vector<Point>& points, const j
   return ov;
 }
 
-int show_status(const fs::path& dir, const std::vector<Point>& points, const json& marker, bool as_json) {
+// Each run's sealed data against its checksums (`sim status CAMPAIGN --verify`): none for a run
+// with no checkpoint yet (nothing sealed).
+std::vector<std::optional<SealedDataVerdict>> verify_runs(const fs::path& dir, const std::vector<RunView>& runs) {
+  std::vector<std::optional<SealedDataVerdict>> verdicts;
+  for (const auto& v : runs) {
+    const fs::path run = dir / "runs" / v.name;
+    std::error_code ec;
+    if (!fs::is_directory(run / "checkpoints", ec) || !any_checkpoint(run / "checkpoints")) {
+      verdicts.emplace_back();
+      continue;
+    }
+    try {
+      verdicts.emplace_back(verify_sealed_data(run, fmt::format("sim status: {}: verifying", v.name)));
+    } catch (const InputError& e) {  // (no checkpoint that verifies: what it counts cannot be known)
+      SealedDataVerdict damaged;
+      damaged.unreadable.push_back(e.what());
+      verdicts.emplace_back(damaged);
+    }
+  }
+  return verdicts;
+}
+
+int show_status(const fs::path& dir, const std::vector<Point>& points, const json& marker, bool as_json,
+                bool verify) {
   const Overview ov = overview(dir, points, marker);
+  const auto verdicts = verify ? verify_runs(dir, ov.runs) : std::vector<std::optional<SealedDataVerdict>>{};
+  // (Damaged data: the status with the verdicts, for scripts, and exit 2 with what is wrong.)
+  std::vector<std::string> damaged;
+  for (std::size_t k = 0; k < verdicts.size(); ++k)
+    if (verdicts[k] && !verdicts[k]->ok()) damaged.push_back(fmt::format("{}: {}", ov.runs[k].name, verdicts[k]->problem()));
+  const auto verified = [&] {
+    if (damaged.empty()) return kExitOk;
+    throw InputError(fmt::format("'{}': the sealed data of {} of its runs are damaged. {}", dir.string(),
+                                 damaged.size(), fmt::join(damaged, ". ")));
+  };
   const int n = static_cast<int>(points.size());
   const int done = ov.counts[0], running = ov.counts[1], failed = ov.counts[2], pending = ov.counts[3];
   if (as_json) {
@@ -533,11 +567,19 @@ int show_status(const fs::path& dir, const std::vector<Point>& points, const jso
           if (v.status->contains(k)) r[k] = (*v.status)[k];
       }
       if (!v.failure.empty()) r["failure"] = v.failure;
+      if (verify) {
+        const auto& verdict = verdicts[list.size()];
+        if (verdict)
+          verdict->add_to(r);
+        else
+          r["verified"] = nullptr;  // (nothing sealed yet)
+      }
       list.push_back(r);
     }
     j["list"] = list;
+    if (verify) j["verified"] = damaged.empty();
     std::cout << j.dump(2) << "\n";
-    return kExitOk;
+    return verified();
   }
   std::cout << fmt::format("campaign {} ({}): {} runs: {} done, {} running, {} failed, {} pending\n",
                            marker.value("name", ""), dir.string(), n, done, running, failed, pending);
@@ -550,15 +592,26 @@ int show_status(const fs::path& dir, const std::vector<Point>& points, const jso
   for (const auto& v : ov.runs) width = std::max(width, v.name.size());
   std::cout << fmt::format("{:<{}}  {:<8} {:<11} {:>9} {:>6}  {}\n", "name", width, "state", "stage", "strain", "done",
                            "steps/s");
-  for (const auto& v : ov.runs) {
+  for (std::size_t k = 0; k < ov.runs.size(); ++k) {
+    const RunView& v = ov.runs[k];
     const std::string stage = v.status ? v.status->value("stage", "-") : "-";
     const std::string strain = v.status ? fmt::format("{:.4f}", v.status->value("strain", 0.0)) : "-";
     const std::string sps =
         v.state == State::kRunning && v.status ? fmt::format("{:.0f}", v.status->value("steps_per_second", 0.0)) : "";
-    std::cout << fmt::format("{:<{}}  {:<8} {:<11} {:>9} {:>5.1f}%  {}{}\n", v.name, width, state_name(v.state), stage,
-                             strain, 100 * v.progress, sps, v.failure.empty() ? "" : "  " + v.failure);
+    std::string checked;
+    if (verify) {
+      const auto& verdict = verdicts[k];
+      checked = !verdict         ? "  verify: nothing sealed yet"
+                : verdict->ok() ? fmt::format("  verified {} segments{}", verdict->segments - verdict->unchecked.size(),
+                                              verdict->unchecked.empty()
+                                                  ? ""
+                                                  : fmt::format(" ({} without checksums)", verdict->unchecked.size()))
+                                : "  DAMAGED sealed data (named on stderr)";
+    }
+    std::cout << fmt::format("{:<{}}  {:<8} {:<11} {:>9} {:>5.1f}%  {}{}{}\n", v.name, width, state_name(v.state), stage,
+                             strain, 100 * v.progress, sps, v.failure.empty() ? "" : "  " + v.failure, checked);
   }
-  return kExitOk;
+  return verified();
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -1091,10 +1144,10 @@ bool is_campaign_dir(const fs::path& dir) {
   return fs::is_regular_file(dir / kMarker, ec);
 }
 
-int print_campaign_status(const fs::path& dir, bool as_json) {
+int print_campaign_status(const fs::path& dir, bool as_json, bool verify) {
   json marker;
   const std::vector<Point> points = folder_points(dir, marker);
-  return show_status(dir, points, marker, as_json);
+  return show_status(dir, points, marker, as_json, verify);
 }
 
 int execute_campaign(const Options& given) {
@@ -1119,7 +1172,7 @@ int execute_campaign(const Options& given) {
     check_existing(c);
     json marker;
     const std::vector<Point> points = folder_points(c.out, marker);
-    return show_status(c.out, points, marker, o.json);
+    return show_status(c.out, points, marker, o.json, false);
   }
   if (o.slurm) return write_slurm(c, o);
   return run_local(c, o);

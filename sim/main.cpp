@@ -29,7 +29,7 @@ const char* kUsage = R"(usage: sim <command> [options]
 
 commands:
   run     --out DIR [--config FILE.ini] [parameters]   run the paper's protocol into DIR
-  resume  DIR [--production-strain X]                  continue from the newest valid checkpoint
+  resume  DIR [--production-strain X] [--verify]       continue from the newest valid checkpoint
   status  DIR [--json] [--verify]                      stage, strain, progress and averages of a run
   bench   [--grains N] [--steps S] [--threads T]       time the steady-shear benchmark case
   campaign FILE.ini [--jobs K] [--dry-run] [--status] [--slurm]   a grid of runs, locally or on SLURM
@@ -96,7 +96,9 @@ int cmd_resume(const std::vector<std::string>& args) {
       "set the production strain (a larger value extends a finished run)")(
       "allow-parameter-change",
       "continue although run.ini changes mu-p or restitution since the checkpoint (any other change is refused)")(
-      "threads", po::value<std::string>()->value_name("N"), "OpenMP threads (results do not depend on it)");
+      "threads", po::value<std::string>()->value_name("N"), "OpenMP threads (results do not depend on it)")(
+      "verify", "first read every sealed segment back against its checksums, and refuse to go on if any differ "
+                "(as sim status --verify)");
   po::positional_options_description pos;
   pos.add("dir", 1);
   po::variables_map vm = parse(args, desc, &pos);
@@ -105,6 +107,7 @@ int cmd_resume(const std::vector<std::string>& args) {
     return kExitOk;
   }
   if (!vm.count("dir")) throw InputError("a run directory is required: sim resume DIR");
+  o.verify = vm.count("verify") > 0;
   // Reuse the parameter parser for the two numeric options, for the same messages.
   po::variables_map numbers;
   if (vm.count("production-strain")) numbers.emplace("production-strain", vm["production-strain"]);

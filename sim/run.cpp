@@ -30,6 +30,7 @@
 #include "run_directory.hpp"
 #include "summary.hpp"
 #include "trajectory_store.hpp"
+#include "verify.hpp"
 #include "granflow/version.hpp"
 
 namespace fs = std::filesystem;
@@ -520,6 +521,19 @@ int execute_resume(const fs::path& dir, const ResumeOptions& o) {
       with_recorded_changes(loaded.checkpoint.parameter_history, accepted, saved.step, stage_name(saved.stage)));
   store.verify_sealed();
   const RunLock lock(dir);
+  std::string verified;  // (said, and logged once the log is open)
+  if (o.verify) {
+    const SealedDataVerdict verdict = verify_sealed_data(dir, loaded.checkpoint.store, "sim resume: verifying");
+    if (!verdict.ok())
+      throw InputError(fmt::format("'{}': {}. The run was not continued (nothing was changed)", dir.string(),
+                                   verdict.problem()));
+    verified = fmt::format("verified {} sealed segments against their checksums{}",
+                           verdict.segments - static_cast<std::int64_t>(verdict.unchecked.size()),
+                           verdict.unchecked.empty()
+                               ? ""
+                               : fmt::format(" ({} sealed before checksums: not checked)", verdict.unchecked.size()));
+    std::cerr << "sim resume: " << verified << "\n";
+  }
 
   RunLog log(dir / run_dir::kLog);
   const std::string checkpoint_file = loaded.file.string();
@@ -531,6 +545,7 @@ int execute_resume(const fs::path& dir, const ResumeOptions& o) {
   // (the stage it goes on in: an extended finished run's is production)
   log.line("granflow {} sim resume from {} at step {} ({}), {} threads", creator_version(), checkpoint_file,
            sim.state().protocol.step, stage_name(sim.state().protocol.stage), team_size());
+  if (!verified.empty()) log.line("{}", verified);
   for (const auto& w : loaded.warnings) {
     std::cerr << "sim resume: warning: " << w << "\n";
     log.line("WARNING: {}", w);
@@ -638,66 +653,9 @@ nlohmann::json run_in_progress(const fs::path& dir) {
 }
 }  // namespace
 
-namespace {
-// `sim status --verify`: every sealed segment the checkpoint counts, its frames and samples and
-// its data against its checksums (check_segment_data), into `j`; an InputError naming each one
-// that differs or cannot be read.
-void verify_segments(const fs::path& dir, nlohmann::json& j) {
-  StoreCounters counters;
-  if (any_checkpoint(dir / "checkpoints")) {
-    try {
-      counters = load_checkpoint(dir / "checkpoints").checkpoint.store;
-    } catch (const CheckpointError& e) {
-      throw InputError(e.what());
-    }
-  }
-  const auto segments = static_cast<std::int64_t>(counters.segment_frames.size());
-  std::vector<std::string> mismatched, unreadable, unchecked;
-  std::int64_t last_step = -1;  // of the frames before this segment
-  const bool tty = ::isatty(STDERR_FILENO) != 0;  // (a large archive takes a while to read)
-  for (std::int64_t k = 0; k < segments; ++k) {
-    const std::string name = segment_name(k);
-    if (tty) std::cerr << fmt::format("\rsim status: verifying segment {} of {}", k + 1, segments) << std::flush;
-    try {
-      const auto at = static_cast<std::size_t>(k);
-      // (a segment's checksums are of its own data: the steps tell segments swapped within a run)
-      const auto steps = check_segment_extent(dir / name, counters.segment_frames[at], counters.segment_samples[at]);
-      if (!steps.empty() && steps.front() <= last_step)
-        mismatched.push_back(fmt::format("{} (out of order: its first frame is at step {}, the segment before ends "
-                                         "at step {})",
-                                         name, steps.front(), last_step));
-      if (!steps.empty()) last_step = steps.back();
-      const SegmentCheck check = check_segment_data(dir / name);
-      if (!check.checksummed) unchecked.push_back(name);
-      for (const std::string& dataset : check.mismatched) mismatched.push_back(name + " " + dataset);
-      for (const std::string& dataset : check.unreadable) unreadable.push_back(name + " " + dataset);
-    } catch (const std::exception& e) {
-      unreadable.push_back(fmt::format("{} ({})", name, e.what()));
-    }
-  }
-  if (tty && segments > 0) std::cerr << "\r\033[K" << std::flush;
-  j["verified_segments"] = segments - static_cast<std::int64_t>(unchecked.size());
-  j["segments_without_checksums"] = unchecked;  // (sealed by a granflow before checksums)
-  if (mismatched.empty() && unreadable.empty()) return;
-  // (Damaged data is bad input: said on stderr, with nothing on stdout.)
-  std::string what;
-  if (!mismatched.empty())
-    what += fmt::format("data that no longer match the checksums written when they were sealed: {}. It changed since "
-                        "(a disk fault, a damaged copy): restore those segment files from a copy (sim resume cannot "
-                        "write a sealed segment again)",
-                        fmt::join(mismatched, "; "));
-  if (!unreadable.empty())
-    what += fmt::format("{}sealed data that cannot be read as the checkpoint counts it: {} (a missing, unreadable or "
-                        "damaged file: restore it from a copy)",
-                        what.empty() ? "" : ". And ", fmt::join(unreadable, "; "));
-  throw InputError(fmt::format("'{}': {}", dir.string(), what));
-}
-}  // namespace
-
 int print_status(const fs::path& dir, bool json, bool verify) {
   if (campaign::is_campaign_dir(dir)) {
-    if (verify) throw InputError(fmt::format("'{}' is a campaign: --verify takes a run directory", dir.string()));
-    return campaign::print_campaign_status(dir, json);
+    return campaign::print_campaign_status(dir, json, verify);
   }
   const Parameters p = run_dir::read_parameters(dir);
   const nlohmann::json running = run_in_progress(dir);
@@ -750,13 +708,19 @@ int print_status(const fs::path& dir, bool json, bool verify) {
       }
     }
   }
-  if (verify) verify_segments(dir, j);
+  SealedDataVerdict verdict;
+  if (verify) {
+    verdict = verify_sealed_data(dir, "sim status: verifying");
+    verdict.add_to(j);
+  }
   if (json) {
     std::cout << j.dump(2) << "\n";
   } else {
     for (auto it = j.begin(); it != j.end(); ++it) std::cout << fmt::format("{:<26} {}\n", it.key(), it.value().dump());
     if (!hint.empty()) std::cout << hint << "\n";
   }
+  // (Damaged data: the status with the list above, for scripts, and exit 2 with the message.)
+  if (!verdict.ok()) throw InputError(fmt::format("'{}': {}", dir.string(), verdict.problem()));
   return kExitOk;
 }
 

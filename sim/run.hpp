@@ -16,6 +16,7 @@ struct ResumeOptions {
   std::optional<double> production_strain;  // extend (or set) the production strain
   bool allow_parameter_change = false;      // continue although run.ini no longer matches the checkpoint
   int threads = 0;
+  bool verify = false;                      // first read the sealed data back against its checksums
 };
 int execute_resume(const std::filesystem::path& dir, const ResumeOptions& o);
 

@@ -20,6 +20,7 @@
 
 #include "campaign.hpp"
 #include "error.hpp"
+#include "file_support.hpp"
 #include "parameter_options.hpp"
 #include "parameters.hpp"
 #include "sim_process.hpp"
@@ -517,6 +518,31 @@ TEST_F(CampaignFiles, LocalCampaignSurvivesKillsAndSkipsFinishedRuns) {
     ASSERT_EQ(rr.status, 0) << rr.err;
     EXPECT_EQ(summary_of(dir / "runs" / run, work(), capture()), summary_of(ref, work(), capture())) << run;
   }
+
+  // 7. sim status CAMPAIGN_DIR --verify: every run's sealed data against its checksums; a flipped
+  //    bit in one run is named with it, after the status, with exit 2.
+  Result v = run_sim({"status", dir.string(), "--json", "--verify"}, work(), capture());
+  ASSERT_EQ(v.status, 0) << v.err;
+  json verified = json::parse(v.out);
+  EXPECT_EQ(verified["verified"], true) << v.out;
+  for (const auto& run : verified["list"]) {
+    EXPECT_EQ(run["verified"], true) << run;
+    EXPECT_GT(run["verified_segments"].get<int>(), 0) << run;
+  }
+  const fs::path segment = dir / "runs" / "mu0.3" / "segments" / "segment-000000.h5";
+  granflow::testing::corrupt_byte(
+      segment, granflow::testing::first_chunk_address(segment, "/particles/bulk/velocity/value") + 16);
+  v = run_sim({"status", dir.string(), "--json", "--verify"}, work(), capture());
+  EXPECT_EQ(v.status, 2) << v.err;
+  EXPECT_NE(v.err.find("mu0.3: data that no longer match"), std::string::npos) << v.err;
+  EXPECT_NE(v.err.find("segment-000000.h5 /particles/bulk/velocity/value"), std::string::npos) << v.err;
+  verified = json::parse(v.out);
+  EXPECT_EQ(verified["verified"], false) << v.out;
+  for (const auto& run : verified["list"]) EXPECT_EQ(run["verified"], run["name"] != "mu0.3") << run;
+  v = run_sim({"status", dir.string(), "--verify"}, work(), capture());
+  EXPECT_EQ(v.status, 2) << v.err;
+  EXPECT_NE(v.out.find("DAMAGED"), std::string::npos) << v.out;
+  EXPECT_NE(v.out.find("verified "), std::string::npos) << v.out;
 }
 
 TEST_F(CampaignFiles, AFailedRunIsReportedAndRetried) {

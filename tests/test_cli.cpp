@@ -116,10 +116,11 @@ class CliTest : public ::testing::Test {
   fs::path capture() const { return root_.path() / "capture"; }
   std::string out_dir() const { return (work() / "out").string(); }
 
-  // Runs sim with `args` and expects bad-input handling: exit status 2, nothing on stdout, a
-  // message on stderr containing each of `needles` (with the command's prefix once only), and
-  // the working directory exactly as it was.
-  Result expect_rejected(const std::vector<std::string>& args, const std::vector<std::string>& needles) {
+  // Runs sim with `args` and expects bad-input handling: exit status 2, nothing on stdout (unless
+  // it prints a `report`, as --verify does of damaged data), a message on stderr containing each
+  // of `needles` (with the command's prefix once only), and the working directory exactly as it was.
+  Result expect_rejected(const std::vector<std::string>& args, const std::vector<std::string>& needles,
+                         bool report = false) {
     SCOPED_TRACE(joined(args));
     const Snapshot before = snapshot(work());
     const Result r = run_sim(args, work(), capture());
@@ -128,7 +129,9 @@ class CliTest : public ::testing::Test {
     if (r.exited) {
       EXPECT_EQ(r.status, kExitBadInput) << "stderr:\n" << r.err.substr(0, 4000);
     }
-    EXPECT_EQ(r.out, "") << "bad input must print nothing on stdout";
+    if (!report) {
+      EXPECT_EQ(r.out, "") << "bad input must print nothing on stdout";
+    }
     EXPECT_FALSE(r.err.empty()) << "bad input must be explained on stderr";
     for (const auto& needle : needles)
       EXPECT_NE(r.err.find(needle), std::string::npos) << "stderr does not mention '" << needle << "':\n" << r.err;
@@ -559,9 +562,21 @@ TEST_F(CliResumeTest, StatusVerifyNamesAFlippedBitInASealedSegment) {
   const std::string flipped = slurp(segment);
   r = run_sim({"status", run().string()}, work(), capture());
   EXPECT_EQ(r.status, 0) << "the plain status reads no raw data: " << r.err;
-  expect_rejected({"status", run().string(), "--verify"},
-                  {"no longer match the checksums", "segments/segment-000000.h5 /particles/bulk/position/value",
-                   "restore those segment files"});
+  const std::string named = "segments/segment-000000.h5 /particles/bulk/position/value";
+  r = expect_rejected({"status", run().string(), "--verify"},
+                      {"no longer match the checksums", named, "restore those segment files"}, true);
+  EXPECT_NE(r.out.find("verified                   false"), std::string::npos) << r.out;
+  // For scripts: the status with what is damaged, and exit 2.
+  r = expect_rejected({"status", run().string(), "--verify", "--json"}, {named}, true);
+  const auto damaged = nlohmann::json::parse(r.out);
+  EXPECT_EQ(damaged.at("verified"), false);
+  ASSERT_EQ(damaged.at("damaged_data").size(), 1u) << r.out;
+  EXPECT_NE(damaged["damaged_data"][0].get<std::string>().find(named), std::string::npos) << r.out;
+  EXPECT_TRUE(damaged.at("unreadable_data").empty()) << r.out;
+  EXPECT_EQ(damaged.at("stage"), clean.at("stage"));
+  // A resume told to verify goes no further, changing nothing (a plain one reads no raw data).
+  expect_rejected({"resume", run().string(), "--verify", "--production-strain", "1"},
+                  {named, "not continued (nothing was changed)"});
   EXPECT_EQ(slurp(segment), flipped);
   expect_rejected({"status", (work() / "no-such-run").string(), "--verify"}, {"no-such-run"});
   // Two sealed segments swapped (each sums to its own checksums): named by their frame steps. (A
@@ -584,11 +599,16 @@ TEST_F(CliResumeTest, StatusVerifyNamesAFlippedBitInASealedSegment) {
   ASSERT_LT(first + 1, count) << "no two neighbouring segments of the same shape";
   r = run_sim({"status", many.string(), "--verify"}, work(), capture());
   ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_NE(r.out.find("verified                   true"), std::string::npos) << r.out;
+  r = run_sim({"resume", many.string(), "--verify", "--production-strain", "0.31"}, work(), capture(), 600);
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_NE(r.err.find(fmt::format("verified {} sealed segments", count)), std::string::npos) << r.err;
   const fs::path a = many / segment_name(first), b = many / segment_name(first + 1);
   fs::rename(a, work() / "a.h5");
   fs::rename(b, a);
   fs::rename(work() / "a.h5", b);
-  expect_rejected({"status", many.string(), "--verify"}, {fmt::format("{} (out of order", b.filename().string())});
+  expect_rejected({"status", many.string(), "--verify"}, {fmt::format("{} (out of order", b.filename().string())},
+                  true);
   // In a compressed segment the same flip leaves a chunk that does not inflate (here; or inflates to
   // other data, with another zlib): named either way.
   const fs::path compressed = work() / "compressed";
@@ -601,7 +621,7 @@ TEST_F(CliResumeTest, StatusVerifyNamesAFlippedBitInASealedSegment) {
   const fs::path deflated = compressed / "segments" / "segment-000000.h5";
   testing::corrupt_byte(deflated, testing::first_chunk_address(deflated, "/particles/bulk/position/value") + 8);
   expect_rejected({"status", compressed.string(), "--verify"},
-                  {"segments/segment-000000.h5 /particles/bulk/position/value"});
+                  {"segments/segment-000000.h5 /particles/bulk/position/value"}, true);
 }
 
 // sim status says whether a process runs the run now (it holds DIR/.lock), and for an unfinished

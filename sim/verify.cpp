@@ -1,0 +1,79 @@
+#include "verify.hpp"
+
+#include <fmt/format.h>
+#include <fmt/ranges.h>
+#include <unistd.h>
+
+#include <iostream>
+
+#include "error.hpp"
+#include "trajectory_store.hpp"
+
+namespace granflow {
+namespace fs = std::filesystem;
+
+std::string SealedDataVerdict::problem() const {
+  std::string what;
+  if (!mismatched.empty())
+    what += fmt::format("data that no longer match the checksums written when they were sealed: {}. It changed since "
+                        "(a disk fault, a damaged copy): restore those segment files from a copy (sim resume cannot "
+                        "write a sealed segment again)",
+                        fmt::join(mismatched, "; "));
+  if (!unreadable.empty())
+    what += fmt::format("{}sealed data that cannot be read as the checkpoint counts it: {} (a missing, unreadable or "
+                        "damaged file: restore it from a copy)",
+                        what.empty() ? "" : ". And ", fmt::join(unreadable, "; "));
+  return what;
+}
+
+void SealedDataVerdict::add_to(nlohmann::json& j) const {
+  j["verified"] = ok();
+  j["verified_segments"] = segments - static_cast<std::int64_t>(unchecked.size());
+  j["segments_without_checksums"] = unchecked;
+  j["damaged_data"] = mismatched;
+  j["unreadable_data"] = unreadable;
+}
+
+SealedDataVerdict verify_sealed_data(const fs::path& run, const StoreCounters& counters,
+                                     const std::string& progress_label) {
+  SealedDataVerdict v;
+  v.segments = static_cast<std::int64_t>(counters.segment_frames.size());
+  std::int64_t last_step = -1;  // of the frames before this segment
+  const bool tty = ::isatty(STDERR_FILENO) != 0;  // (a large archive takes a while to read)
+  for (std::int64_t k = 0; k < v.segments; ++k) {
+    const std::string name = segment_name(k);
+    if (tty) std::cerr << fmt::format("\r{} segment {} of {}", progress_label, k + 1, v.segments) << std::flush;
+    try {
+      const auto at = static_cast<std::size_t>(k);
+      // (a segment's checksums are of its own data: the steps tell segments swapped within a run)
+      const auto steps = check_segment_extent(run / name, counters.segment_frames[at], counters.segment_samples[at]);
+      if (!steps.empty() && steps.front() <= last_step)
+        v.mismatched.push_back(fmt::format("{} (out of order: its first frame is at step {}, the segment before ends "
+                                           "at step {})",
+                                           name, steps.front(), last_step));
+      if (!steps.empty()) last_step = steps.back();
+      const SegmentCheck check = check_segment_data(run / name);
+      if (!check.checksummed) v.unchecked.push_back(name);
+      for (const std::string& dataset : check.mismatched) v.mismatched.push_back(name + " " + dataset);
+      for (const std::string& dataset : check.unreadable) v.unreadable.push_back(name + " " + dataset);
+    } catch (const std::exception& e) {
+      v.unreadable.push_back(fmt::format("{} ({})", name, e.what()));
+    }
+  }
+  if (tty && v.segments > 0) std::cerr << "\r\033[K" << std::flush;
+  return v;
+}
+
+SealedDataVerdict verify_sealed_data(const fs::path& run, const std::string& progress_label) {
+  StoreCounters counters;
+  if (any_checkpoint(run / "checkpoints")) {
+    try {
+      counters = load_checkpoint(run / "checkpoints").checkpoint.store;
+    } catch (const CheckpointError& e) {
+      throw InputError(e.what());
+    }
+  }
+  return verify_sealed_data(run, counters, progress_label);
+}
+
+}  // namespace granflow
