@@ -551,6 +551,7 @@ int show_status(const fs::path& dir, const std::vector<Point>& points, const jso
     json j;
     j["campaign"] = marker.value("name", "");
     j["directory"] = dir.string();
+    j["started"] = true;
     j["runs"] = n;
     j["done"] = done;
     j["running"] = running;
@@ -1160,19 +1161,29 @@ int execute_campaign(const Options& given) {
     throw InputError(fmt::format("--ns-per-particle-step = {} must be > 0", *o.ns_per_particle_step));
   if (int(o.dry_run) + int(o.status) + int(o.slurm) > 1)
     throw InputError("--dry-run, --status and --slurm exclude each other");
+  if ((o.json || o.verify) && !o.status)
+    throw InputError(fmt::format("{} goes with --status (sim campaign FILE --status {})", o.json ? "--json" : "--verify",
+                                 o.json ? "--json" : "--verify"));
   if (o.sim_binary.empty()) o.sim_binary = self_binary();
   const Campaign c = load_campaign(o.file, o.out);
   if (o.dry_run) return dry_run(c, o);
   if (o.status) {
     if (!is_campaign_dir(c.out)) {
       check_existing(c);
-      std::cout << fmt::format("campaign {} ({}): not started: {} runs pending\n", c.name, c.out.string(), c.points.size());
+      const auto n = static_cast<int>(c.points.size());
+      if (o.json)
+        std::cout << json{{"campaign", c.name}, {"directory", c.out.string()}, {"started", false}, {"runs", n},
+                          {"done", 0}, {"running", 0}, {"failed", 0}, {"pending", n}, {"finished", false}}
+                         .dump(2)
+                  << "\n";
+      else
+        std::cout << fmt::format("campaign {} ({}): not started: {} runs pending\n", c.name, c.out.string(), n);
       return kExitOk;
     }
     check_existing(c);
     json marker;
     const std::vector<Point> points = folder_points(c.out, marker);
-    return show_status(c.out, points, marker, o.json, false);
+    return show_status(c.out, points, marker, o.json, o.verify);
   }
   if (o.slurm) return write_slurm(c, o);
   return run_local(c, o);

@@ -70,7 +70,8 @@ struct Options {
   std::optional<double> ns_per_particle_step;  // skip the bench and use this speed
   bool dry_run = false;
   bool status = false;
-  bool json = false;
+  bool json = false;    // with status
+  bool verify = false;  // with status
   bool slurm = false;
   SlurmOptions slurm_options;
   std::filesystem::path sim_binary;            // default /proc/self/exe, resolved

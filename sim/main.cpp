@@ -260,6 +260,8 @@ int cmd_campaign(const std::vector<std::string>& args) {
       "dry-run", "print the runs and their estimated cost; write nothing")(
       "ns-per-particle-step", po::value<double>()->value_name("X"), "speed for the estimates (default: a short sim bench)")(
       "status", "done/running/failed/pending and an ETA")("json", "with --status: one JSON object")(
+      "verify", "with --status: also read each run's sealed segments back against their checksums (as sim status "
+                "--verify)")(
       "slurm", "write CAMPAIGN/slurm.sh, a job array with one task per run")(
       "partition", po::value<std::string>(&o.slurm_options.partition), "--slurm: partition")(
       "time", po::value<std::string>(&o.slurm_options.time)->default_value(o.slurm_options.time),
@@ -282,6 +284,7 @@ int cmd_campaign(const std::vector<std::string>& args) {
   o.dry_run = vm.count("dry-run") > 0;
   o.status = vm.count("status") > 0;
   o.json = vm.count("json") > 0;
+  o.verify = vm.count("verify") > 0;
   o.slurm = vm.count("slurm") > 0;
   return campaign::execute_campaign(o);
 }

@@ -356,7 +356,7 @@ int start_fresh(const Parameters& p, const fs::path& out) {
   if (p.threads > 0) ask_for_threads(p.threads);
   run_dir::write_atomically(out / run_dir::kParameters, to_ini(p));
   RunLog log(out / run_dir::kLog);
-  log.line("granflow {} sim run, {} threads, parameter hash {}", creator_version(), team_size(),
+  log.line("granflow {} sim run, {} thread{}, parameter hash {}", creator_version(), team_size(), team_size() == 1 ? "" : "s",
            parameter_hash(p));
   const Cost cost = estimate_cost(p);
   const ShearSchedule shear = shear_schedule(p);
@@ -543,8 +543,8 @@ int execute_resume(const fs::path& dir, const ResumeOptions& o) {
   Simulation sim(p, std::move(loaded.checkpoint.state));
   sim.set_production_strain(p.production_strain);
   // (the stage it goes on in: an extended finished run's is production)
-  log.line("granflow {} sim resume from {} at step {} ({}), {} threads", creator_version(), checkpoint_file,
-           sim.state().protocol.step, stage_name(sim.state().protocol.stage), team_size());
+  log.line("granflow {} sim resume from {} at step {} ({}), {} thread{}", creator_version(), checkpoint_file,
+           sim.state().protocol.step, stage_name(sim.state().protocol.stage), team_size(), team_size() == 1 ? "" : "s");
   if (!verified.empty()) log.line("{}", verified);
   for (const auto& w : loaded.warnings) {
     std::cerr << "sim resume: warning: " << w << "\n";

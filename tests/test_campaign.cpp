@@ -16,6 +16,7 @@
 #include <thread>
 #include <vector>
 
+#include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
 #include "campaign.hpp"
@@ -294,6 +295,15 @@ TEST_F(CampaignFiles, DryRunPrintsTheCostAndWritesNothing) {
   std::snprintf(hours, sizeof hours, "about %.3g h", c.particle_steps() * 100e-9 / 3600);
   EXPECT_NE(r.out.find(hours), std::string::npos) << r.out;
   EXPECT_NE(r.out.find("nothing written"), std::string::npos);
+  // The status of a campaign not started yet, also as JSON for scripts; nothing written either.
+  const Result st = run_sim({"campaign", f.string(), "--status", "--json"}, work(), capture());
+  ASSERT_EQ(st.status, 0) << st.err;
+  const json j = json::parse(st.out);
+  EXPECT_EQ(j["started"], false);
+  EXPECT_EQ(j["runs"], 2);
+  EXPECT_EQ(j["pending"], 2);
+  EXPECT_EQ(j["finished"], false);
+  EXPECT_EQ(listing(work()), before);
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -503,6 +513,7 @@ TEST_F(CampaignFiles, LocalCampaignSurvivesKillsAndSkipsFinishedRuns) {
   const Result st = run_sim({"status", dir.string(), "--json"}, work(), capture());
   ASSERT_EQ(st.status, 0) << st.err;
   const json j = json::parse(st.out);
+  EXPECT_EQ(j["started"], true);
   EXPECT_EQ(j["done"], 3);
   EXPECT_EQ(j["finished"], true);
   EXPECT_EQ(j["eta_seconds"], 0.0);
@@ -543,6 +554,15 @@ TEST_F(CampaignFiles, LocalCampaignSurvivesKillsAndSkipsFinishedRuns) {
   EXPECT_EQ(v.status, 2) << v.err;
   EXPECT_NE(v.out.find("DAMAGED"), std::string::npos) << v.out;
   EXPECT_NE(v.out.find("verified "), std::string::npos) << v.out;
+  v = run_sim({"campaign", f.string(), "--out", "camp", "--status", "--verify"}, work(), capture());
+  EXPECT_EQ(v.status, 2) << v.err;
+  EXPECT_NE(v.err.find("mu0.3: data that no longer match"), std::string::npos) << v.err;
+  for (const char* alone : {"--verify", "--json"}) {
+    v = run_sim({"campaign", f.string(), "--out", "camp", alone}, work(), capture());
+    EXPECT_EQ(v.status, 2) << alone;
+    EXPECT_NE(v.err.find(fmt::format("{} goes with --status", alone)), std::string::npos) << v.err;
+    EXPECT_EQ(v.out, "") << alone;
+  }
 }
 
 TEST_F(CampaignFiles, AFailedRunIsReportedAndRetried) {
