@@ -101,6 +101,18 @@ nlohmann::json read_status(const fs::path& dir) {
   // Readers look fields up by name: anything but an object is as malformed as broken JSON.
   if (!j.is_object())
     throw InputError(fmt::format("'{}' is malformed: it holds a JSON {}, not an object", file.string(), j.type_name()));
+  // The fields every status.json has (DESIGN.md §9), each of its type: a file that is valid JSON
+  // can still be damaged, and would be passed on as the run's state.
+  const auto check = [&](const char* key, bool (nlohmann::json::*is)() const noexcept, const char* type) {
+    if (!j.contains(key) || !(j[key].*is)())
+      throw InputError(fmt::format("'{}' is malformed: its \"{}\" is {}, not {} (the run's next checkpoint, or sim "
+                                   "resume, writes it again)",
+                                   file.string(), key, j.contains(key) ? j[key].dump() : "missing", type));
+  };
+  check("stage", &nlohmann::json::is_string, "a string");
+  check("finished", &nlohmann::json::is_boolean, "true or false");
+  check("step", &nlohmann::json::is_number_integer, "an integer");
+  check("strain", &nlohmann::json::is_number, "a number");
   return j;
 }
 

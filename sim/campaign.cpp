@@ -16,6 +16,7 @@
 #include <cstring>
 #include <fstream>
 #include <iostream>
+#include <iterator>
 #include <limits>
 #include <map>
 #include <numbers>
@@ -393,6 +394,31 @@ json expansion_json(const Campaign& c) {
   return runs;
 }
 
+// The folder's campaign.json, checked for everything its readers take from it (a file that is
+// valid JSON can still be damaged): InputError naming the file and what is wrong.
+json read_marker(const fs::path& dir) {
+  const fs::path file = dir / kMarker;
+  const std::optional<json> m = read_json(file);
+  if (!m || !m->is_object() || !m->contains("format") || (*m)["format"] != kFormat)
+    throw InputError(fmt::format("'{}' is not a granflow campaign folder ({} is missing or damaged{})", dir.string(),
+                                 kMarker, m ? fmt::format(": no \"format\": \"{}\"", kFormat) : ""));
+  const auto damaged = [&](const std::string& why) {
+    return InputError(fmt::format("'{}' is damaged: {} (restore it from a copy; nothing was changed)", file.string(), why));
+  };
+  if (!m->contains("runs") || !(*m)["runs"].is_array()) throw damaged("\"runs\" is not a list");
+  for (const json& r : (*m)["runs"]) {
+    if (!r.is_object() || !r.contains("name") || !r["name"].is_string()) throw damaged("a run of \"runs\" has no name");
+    const auto name = r["name"].get<std::string>();
+    if (name.empty() || name.find('/') != std::string::npos || name == "." || name == "..")
+      throw damaged(fmt::format("a run is named '{}', which is not a directory name", name));
+  }
+  if (m->contains("name") && !(*m)["name"].is_string()) throw damaged("\"name\" is not a string");
+  if (m->contains("jobs") && !(*m)["jobs"].is_number_integer()) throw damaged("\"jobs\" is not an integer");
+  if (m->contains("ns_per_particle_step") && !(*m)["ns_per_particle_step"].is_number())
+    throw damaged("\"ns_per_particle_step\" is not a number");
+  return *m;
+}
+
 // Checks that an existing folder is this campaign's (same runs, same parameters). Reads only.
 void check_existing(const Campaign& c) {
   std::error_code ec;
@@ -405,11 +431,9 @@ void check_existing(const Campaign& c) {
                                    c.out.string(), kMarker));
     return;
   }
-  const auto marker = read_json(c.out / kMarker);
-  if (!marker || marker->value("format", "") != kFormat)
-    throw InputError(fmt::format("'{}' is damaged or not a granflow campaign", (c.out / kMarker).string()));
+  const json marker = read_marker(c.out);
   std::set<std::string> stored, wanted;
-  for (const auto& r : marker->at("runs")) stored.insert(r.at("name").get<std::string>());
+  for (const auto& r : marker["runs"]) stored.insert(r["name"].get<std::string>());
   for (const auto& p : c.points) {
     wanted.insert(p.name);
     const fs::path cfg = c.out / "configs" / config_name(p);
@@ -419,11 +443,22 @@ void check_existing(const Campaign& c) {
           "restore the file or choose another out (existing runs are never overwritten)",
           c.out.string(), p.name, cfg.string()));
   }
-  if (stored != wanted)
+  if (stored != wanted) {
+    // (Name a few of the runs in which they differ: the counts alone may be equal.)
+    const auto some = [](const std::set<std::string>& a, const std::set<std::string>& b) {
+      std::vector<std::string> only;
+      std::set_difference(a.begin(), a.end(), b.begin(), b.end(), std::back_inserter(only));
+      const std::size_t n = only.size();
+      if (n > 4) only.resize(4);
+      return fmt::format("{}{}", fmt::join(only, ", "), n > 4 ? fmt::format(" and {} more", n - 4) : "");
+    };
+    const std::string there = some(stored, wanted), here = some(wanted, stored);
     throw InputError(fmt::format(
-        "campaign folder '{}' was made from a different grid ({} runs there, {} in the file); restore the file or "
-        "choose another out (existing runs are never overwritten)",
-        c.out.string(), stored.size(), wanted.size()));
+        "campaign folder '{}' was made from a different grid ({} runs there, {} in the file; {}{}{}); restore the "
+        "file or choose another out (existing runs are never overwritten)",
+        c.out.string(), stored.size(), wanted.size(), there.empty() ? "" : "only there: " + there,
+        !there.empty() && !here.empty() ? "; " : "", here.empty() ? "" : "only in the file: " + here));
+  }
 }
 
 // Creates (or completes) the folder: configs, the copy of the campaign file, then the marker.
@@ -448,14 +483,11 @@ void create_folder(const Campaign& c, const json& extra) {
 
 // Reads the points of an existing campaign folder back from its configs.
 std::vector<Point> folder_points(const fs::path& dir, json& marker) {
-  const auto m = read_json(dir / kMarker);
-  if (!m || m->value("format", "") != kFormat)
-    throw InputError(fmt::format("'{}' is not a granflow campaign folder ({} is missing or damaged)", dir.string(), kMarker));
-  marker = *m;
+  marker = read_marker(dir);
   std::vector<Point> points;
-  for (const auto& r : marker.at("runs")) {
+  for (const auto& r : marker["runs"]) {
     Point p;
-    p.name = r.at("name").get<std::string>();
+    p.name = r["name"].get<std::string>();
     p.params = read_parameter_file(dir / "configs" / (p.name + ".ini"));
     points.push_back(std::move(p));
   }
@@ -1099,15 +1131,19 @@ Campaign load_campaign(const fs::path& file, const std::optional<fs::path>& out)
   std::set<std::string> names;
   for (std::size_t k = 0; k < count; ++k) {
     po::variables_map vm = shared;
-    std::vector<std::string> parts;
+    std::vector<std::string> parts, grid_values;  // (the values, for messages about the point)
     for (std::size_t a = 0; a < values.size(); ++a) {
       if (values[a].empty()) continue;
       const double x = values[a][index[a]];
-      vm.emplace(axes[a]->key, po::variable_value(boost::any(point_value_text(x, axes[a]->integer)), false));
+      const std::string text = point_value_text(x, axes[a]->integer);
+      vm.emplace(axes[a]->key, po::variable_value(boost::any(text), false));
+      grid_values.push_back(fmt::format("{} = {}", axes[a]->key, text));
       if (values[a].size() > 1) parts.push_back(name_part(*axes[a], x));
     }
     Point p;
     p.name = parts.empty() ? "run" : fmt::format("{}", fmt::join(parts, "_"));
+    const std::string point =
+        grid_values.empty() ? "its one run" : fmt::format("grid point {} ({})", p.name, fmt::join(grid_values, ", "));
     try {
       p.params = parameters_from(vm);
     } catch (const InputError& e) {
@@ -1115,8 +1151,8 @@ Campaign load_campaign(const fs::path& file, const std::optional<fs::path>& out)
       const std::string what = e.what();
       for (const auto& [key, entry] : s.run)
         if (what.find("--" + key + ":") != std::string::npos || what.find("parameter " + key + " ") != std::string::npos)
-          throw InputError(fmt::format("{} (grid point {}): {}", where("run", key, entry.line), p.name, what));
-      throw InputError(fmt::format("campaign file '{}', grid point {}: {}", file.string(), p.name, what));
+          throw InputError(fmt::format("{} ({}): {}", where("run", key, entry.line), point, what));
+      throw InputError(fmt::format("campaign file '{}', {}: {}", file.string(), point, what));
     }
     if (!names.insert(p.name).second)
       throw InputError(fmt::format("campaign file '{}': two grid points would share the name {} (values that differ only "

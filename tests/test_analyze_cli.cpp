@@ -361,7 +361,7 @@ TEST_F(AnalyzeCli, AnUnfinishedRunIsNamedAndRejected) {
   Result r = run("filter " + all);
   ASSERT_EQ(r.status, 0) << r.err;
   EXPECT_EQ(r.out.find("unfinished"), std::string::npos) << r.out;
-  { std::ofstream(fs::path(runs[1]) / "status.json") << R"({"finished": false, "stage": "production"})"; }
+  { std::ofstream(fs::path(runs[1]) / "status.json") << R"({"finished": false, "stage": "production", "step": 12000, "strain": 0.21})"; }
   r = run("filter " + all);
   ASSERT_EQ(r.status, 0) << r.err;
   EXPECT_NE(r.out.find("reject  " + runs[1]), std::string::npos) << r.out;

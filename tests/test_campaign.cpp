@@ -364,7 +364,30 @@ TEST_F(CampaignFiles, AFolderThatIsNotThisCampaignsIsRefusedUntouched) {
   r = run_sim({"campaign", g.string(), "--out", "camp2", "--ns-per-particle-step", "50"}, work(), capture());
   EXPECT_EQ(r.status, 2);
   EXPECT_NE(r.err.find("different"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("only there: mu0.5; only in the file: mu0.6"), std::string::npos) << r.err;
   EXPECT_EQ(listing(work()), made);
+  // A campaign.json that is valid JSON and still damaged: exit 2 naming it and what is wrong.
+  const std::string marker = slurp(work() / "camp2" / "campaign.json");
+  for (const auto& [text, why] : std::vector<std::pair<std::string, std::string>>{
+           {R"({"format": "granflow-campaign", "runs": 5})", "\"runs\" is not a list"},
+           {R"({"format": "granflow-campaign", "runs": [{"name": 3}]})", "has no name"},
+           {R"({"format": "granflow-campaign", "runs": [{"name": "../x"}]})", "'../x', which is not a directory name"},
+           {R"({"format": "granflow-campaign", "runs": [], "name": 1})", "\"name\" is not a string"},
+           {R"({"format": "granflow-campaign", "runs": [], "jobs": "2"})", "\"jobs\" is not an integer"},
+           {R"({"format": 7, "runs": []})", "not a granflow campaign folder"}}) {
+    write(work() / "camp2" / "campaign.json", text);
+    const auto damaged = listing(work());
+    for (const std::vector<std::string>& args :
+         {std::vector<std::string>{"status", "camp2", "--json"},
+          std::vector<std::string>{"campaign", f.string(), "--out", "camp2", "--status"}}) {
+      r = run_sim(args, work(), capture());
+      EXPECT_EQ(r.status, 2) << text << r.err;
+      EXPECT_NE(r.err.find(why), std::string::npos) << text << r.err;
+      EXPECT_EQ(r.out, "") << text;
+    }
+    EXPECT_EQ(listing(work()), damaged);
+  }
+  write(work() / "camp2" / "campaign.json", marker);
 }
 
 // ---------------------------------------------------------------------------------------------

@@ -382,6 +382,11 @@ TEST_F(CliTest, StatusWithMalformedFilesIsRejected) {
   write_text(work() / "run" / "run.ini", to_ini(Parameters{}));
   write_text(work() / "run" / "status.json", "{ not json\n");
   expect_rejected({"status", "run"}, {"status.json", "malformed"});
+  // Valid JSON, and still damaged: the fields every status.json has, of their types.
+  write_text(work() / "run" / "status.json", R"({"stage": 5, "step": "x", "finished": false, "strain": 0})");
+  expect_rejected({"status", "run", "--json"}, {"status.json", "malformed: its \"stage\" is 5, not a string"});
+  write_text(work() / "run" / "status.json", R"({"stage": "production", "step": 10, "strain": 0.1})");
+  expect_rejected({"status", "run"}, {"status.json", "\"finished\" is missing, not true or false"});
 }
 
 TEST_F(CliTest, StatusUsageErrorsAreRejected) {
