@@ -31,8 +31,9 @@ po::options_description parameter_options() {
   opt("seed", std::to_string(d.seed), "random seed of the preparation");
   opt("pre-strain", "auto = max(0.2, Delta^-1/2 I)", "shear strain before production, or auto");
   opt("production-strain", exact_decimal(d.production_strain), "strain of the production stage");
-  opt("sample-strain", exact_decimal(d.sample_strain), "strain between observable samples d_eps");
-  opt("frame-strain", "auto = min(5e-4, I/10)", "strain between velocity frames, or auto");
+  opt("sample-strain", exact_decimal(d.sample_strain),
+      "strain between observable samples d_eps (the default: one time step where that is more)");
+  opt("frame-strain", "auto = min(5e-4, I/10)", "strain between velocity frames, or auto (at least one time step)");
   opt("checkpoint-every-minutes", exact_decimal(d.checkpoint_every_minutes), "wall-clock minutes between checkpoints");
   opt("dt-factor", exact_decimal(d.dt_factor), "time step in units of sqrt(m/k_n), in (0, 0.2]");
   opt("wall-mass-ratio", exact_decimal(d.wall_mass_ratio), "wall mass M/m, in [1, 10000]");
@@ -140,6 +141,11 @@ Parameters parameters_from(const po::variables_map& vm) {
   get("skin", p.skin);
   get("threads", p.threads);
   get("compress-trajectory", p.compress_trajectory);
+  // At large I and Delta one time step is more strain than the default sampling interval (5.4e-4
+  // against 5e-4 at I = 0.1, Delta = 1e-2): unless it was given, the interval is then one step,
+  // as run.ini records. (A value given shorter than a step is refused by validate, saying so.)
+  const double strain_per_step = p.shear_rate() * p.time_step();
+  if (!vm.count("sample-strain") && p.sample_strain < strain_per_step) p.sample_strain = strain_per_step;
   validate(p);
   return p;
 }

@@ -28,7 +28,8 @@ double Parameters::resolved_pre_strain() const {
 }
 
 double Parameters::resolved_frame_strain() const {
-  return frame_strain ? *frame_strain : std::min(5e-4, inertial_number / 10.0);
+  // (auto: at least one time step, as at large I and Delta, where min(5e-4, I/10) is less)
+  return frame_strain ? *frame_strain : std::max(std::min(5e-4, inertial_number / 10.0), shear_rate() * time_step());
 }
 
 double Parameters::compaction_window_steps() const {
@@ -104,7 +105,7 @@ void validate(const Parameters& p) {
   require(p.compress_trajectory == 0 || p.compress_trajectory == 1, "compress-trajectory", p.compress_trajectory);
   // The sampling intervals must each span at least one time step.
   const double strain_per_step = p.shear_rate() * p.time_step();
-  // (The defaults fall below it at large I and Delta: the message says what to set.)
+  // (Given values only: the defaults are at least one step, parameters_from and resolved_frame_strain.)
   require(p.sample_strain >= strain_per_step, "sample-strain", p.sample_strain,
           fmt::format("[{0}, production-strain] (at least one time step; at this inertial-number and delta, "
                       "set --sample-strain {0} or more)",

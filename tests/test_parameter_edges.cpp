@@ -12,6 +12,7 @@
 #include <cmath>
 #include <cstdint>
 #include <filesystem>
+#include <fstream>
 #include <limits>
 #include <map>
 #include <string>
@@ -242,6 +243,31 @@ std::string edge_name(const ::testing::TestParamInfo<Edge>& info) {
 }
 
 INSTANTIATE_TEST_SUITE_P(Parameters, ParameterEdge, ::testing::ValuesIn(edges()), edge_name);
+
+// Where one time step is more strain than the default intervals (I = 0.1, Delta = 1e-2: 5.4e-4
+// against 5e-4), the defaults become one step; given values shorter than a step are refused.
+TEST(SamplingIntervals, DefaultsAreAtLeastOneStep) {
+  const Parameters p = testing::parameters_like_cmd_run({"--inertial-number", "0.1", "--delta", "1e-2"});
+  const double step = p.shear_rate() * p.time_step();
+  ASSERT_GT(step, 5e-4);
+  EXPECT_EQ(p.sample_strain, step);
+  EXPECT_EQ(p.resolved_frame_strain(), step);
+  EXPECT_FALSE(p.frame_strain.has_value()) << "auto stays auto in run.ini";
+  // run.ini records the interval so chosen, and reads back to it (a resume's hash agrees).
+  TempDir dir("granflow-intervals");
+  { std::ofstream(dir.path() / "run.ini") << to_ini(p); }
+  const Parameters again = read_parameter_file(dir.path() / "run.ini");
+  EXPECT_EQ(again.sample_strain, step);
+  EXPECT_EQ(parameter_hash(again), parameter_hash(p));
+  for (const char* key : {"--sample-strain", "--frame-strain"})
+    EXPECT_THROW(testing::parameters_like_cmd_run({"--inertial-number", "0.1", "--delta", "1e-2", key, "5e-4"}),
+                 InputError)
+        << key;
+  // Where a step is less, the defaults are DESIGN.md's.
+  const Parameters paper = testing::parameters_like_cmd_run({});
+  EXPECT_EQ(paper.sample_strain, 5e-4);
+  EXPECT_EQ(paper.resolved_frame_strain(), std::min(5e-4, paper.inertial_number / 10));
+}
 
 }  // namespace
 }  // namespace granflow
