@@ -20,6 +20,7 @@
 #include <limits>
 #include <map>
 #include <numbers>
+#include <regex>
 #include <set>
 #include <sstream>
 #include <thread>
@@ -464,7 +465,12 @@ void check_existing(const Campaign& c) {
 // Creates (or completes) the folder: configs, the copy of the campaign file, then the marker.
 void create_folder(const Campaign& c, const json& extra) {
   check_existing(c);
-  for (const char* sub : {"configs", "runs", "logs", "state"}) fs::create_directories(c.out / sub);
+  for (const char* sub : {"configs", "runs", "logs", "state"}) {
+    std::error_code ec;
+    fs::create_directories(c.out / sub, ec);  // (a path where no folder can be made is bad input)
+    if (ec)
+      throw InputError(fmt::format("campaign folder '{}': cannot create {} ({})", c.out.string(), sub, ec.message()));
+  }
   for (const auto& p : c.points) {
     const fs::path cfg = c.out / "configs" / config_name(p);
     if (!fs::exists(cfg)) run_dir::write_atomically(cfg, to_ini(p.params));
@@ -651,6 +657,7 @@ int show_status(const fs::path& dir, const std::vector<Point>& points, const jso
 // Dry run
 
 int dry_run(const Campaign& c, const Options& o) {
+  check_existing(c);  // (the folder the real run would refuse, refused here too)
   const int threads = resolve_threads(o);
   Speed speed;
   if (o.ns_per_particle_step) {
@@ -702,6 +709,13 @@ int dry_run(const Campaign& c, const Options& o) {
     std::cout << "WARNING: the trajectories will not fit: runs stop when the disk is full (a larger frame-strain in "
                  "[run] writes fewer frames)\n";
   std::cout << "(compaction steps are an estimate; shear steps and frames follow from I, Delta, dt and the strains)\n";
+  if (is_campaign_dir(c.out)) {
+    json marker;
+    const Overview ov = overview(c.out, folder_points(c.out, marker), marker);
+    std::cout << fmt::format("the folder exists: {} runs done, {} running, {} failed, {} pending (a run goes on "
+                             "with these; the costs above are of whole runs)\n",
+                             ov.counts[0], ov.counts[1], ov.counts[2], ov.counts[3]);
+  }
   std::cout << "dry run: nothing written\n";
   return kExitOk;
 }
@@ -719,6 +733,16 @@ void check_slurm_word(const std::string& what, const std::string& v) {
   for (char ch : v)
     if (!(std::isalnum(static_cast<unsigned char>(ch)) || std::strchr("_.,:-=+/@%", ch)))
       throw InputError(fmt::format("--{} '{}' holds a character SLURM does not accept here ('{}')", what, v, ch));
+}
+
+// sbatch's --time formats: minutes, minutes:seconds, hours:minutes:seconds, days-hours,
+// days-hours:minutes, days-hours:minutes:seconds, or unlimited/infinite.
+void check_slurm_time(const std::string& v) {
+  static const std::regex format(R"(\d+(:\d+){0,2}|\d+-\d+(:\d+){0,2}|unlimited|infinite)", std::regex::icase);
+  if (!v.empty() && !std::regex_match(v, format))
+    throw InputError(fmt::format("--time '{}' is not a SLURM time limit (minutes, MM:SS, HH:MM:SS, D-HH, D-HH:MM or "
+                                 "D-HH:MM:SS, e.g. 24:00:00 or 2-00:00:00)",
+                                 v));
 }
 
 std::string slurm_script(const Campaign& c, const SlurmOptions& s, const fs::path& sim) {
@@ -771,9 +795,21 @@ if [ -f "$DIR/checkpoints/checkpoint.h5" ] || [ -f "$DIR/checkpoints/checkpoint.
    [ -f "$DIR/checkpoints/checkpoint.new.h5" ]; then
   echo "granflow: sim resume $DIR"
   "$SIM" resume "$DIR" --threads "$THREADS" &
+elif [ -f "$DIR/run.ini" ]; then
+  # Stopped before its first checkpoint: sim resume starts it again, under the run's lock (so a
+  # second copy of this task, after a double submission, is refused and touches nothing).
+  echo "granflow: sim resume $DIR (no checkpoint yet: it starts again)"
+  "$SIM" resume "$DIR" --threads "$THREADS" &
 else
-  # A run directory without any checkpoint stopped before its first one: it holds nothing to keep.
-  if [ -e "$DIR" ]; then echo "granflow: $DIR has no checkpoint: starting it again"; rm -rf "$DIR"; fi
+  # No run.ini: stopped before it wrote its parameters, so nothing was computed; cleared, unless
+  # a process holds the run's lock (a second copy of this task, just starting it).
+  if [ -e "$DIR" ]; then
+    if [ -e "$DIR/.lock" ] && command -v flock >/dev/null && ! flock -n "$DIR/.lock" true; then
+      echo "granflow: another process holds $DIR/.lock (a second copy of this task?): leaving $DIR to it"
+      exit 1
+    fi
+    echo "granflow: $DIR has no run.ini: starting it again"; rm -rf "$DIR"
+  fi
   echo "granflow: sim run --out $DIR"
   "$SIM" run --config "$CAMPAIGN/configs/$NAME.ini" --out "$DIR" --threads "$THREADS" &
 fi
@@ -788,7 +824,9 @@ case "$rc" in
   0) rm -f "$CAMPAIGN/state/$NAME.failed"; echo "granflow: $NAME finished" ;;
   3) echo "granflow: $NAME interrupted after a checkpoint"
      if [ "$requeue_self" = 1 ] && [ -n "${SLURM_JOB_ID:-}" ]; then
-       echo "granflow: requeueing job $SLURM_JOB_ID"; scontrol requeue "$SLURM_JOB_ID"
+       echo "granflow: requeueing job $SLURM_JOB_ID"
+       scontrol requeue "$SLURM_JOB_ID" ||
+         echo "granflow: scontrol requeue failed: submit the task again (sbatch --array=$SLURM_ARRAY_TASK_ID $CAMPAIGN/slurm.sh) or run sim campaign again; it resumes from the checkpoint"
      fi ;;
   *) echo "exit status $rc (SLURM job ${SLURM_JOB_ID:-?}, see logs/slurm-*_$SLURM_ARRAY_TASK_ID.out)" > "$CAMPAIGN/state/$NAME.failed"
      echo "granflow: $NAME failed with exit status $rc" ;;
@@ -801,7 +839,7 @@ exit "$rc"
 int write_slurm(const Campaign& c, const Options& o) {
   const SlurmOptions& s = o.slurm_options;
   check_slurm_word("partition", s.partition);
-  check_slurm_word("time", s.time);
+  check_slurm_time(s.time);
   check_slurm_word("account", s.account);
   if (s.cpus_per_task < 1 || s.cpus_per_task > 1024)
     throw InputError(fmt::format("--cpus-per-task = {} is outside its valid range [1, 1024]", s.cpus_per_task));

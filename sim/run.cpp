@@ -399,7 +399,10 @@ int execute_run(const Parameters& p, const fs::path& out) {
     throw InputError(fmt::format("--out '{}' already holds a run; to continue an unfinished one: sim resume {}",
                                  out.string(), out.string()));
   run_dir::check_usable_for_new_run(out);
-  fs::create_directories(out);
+  std::error_code ec;
+  fs::create_directories(out, ec);  // (a path where no directory can be made is bad input)
+  if (ec)
+    throw InputError(fmt::format("--out '{}': cannot create the run directory ({})", out.string(), ec.message()));
   const RunLock lock(out);
   return start_fresh(p, out);
 }

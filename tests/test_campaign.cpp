@@ -3,6 +3,7 @@
 #include <fcntl.h>
 #include <gtest/gtest.h>
 #include <signal.h>
+#include <sys/file.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -356,6 +357,12 @@ TEST_F(CampaignFiles, AFolderThatIsNotThisCampaignsIsRefusedUntouched) {
   EXPECT_EQ(r.status, 2);
   EXPECT_NE(r.err.find("not a campaign folder"), std::string::npos) << r.err;
   EXPECT_EQ(listing(work()), before);
+  // The dry run refuses it as the run would.
+  r = run_sim({"campaign", f.string(), "--out", "camp", "--dry-run", "--ns-per-particle-step", "50"}, work(), capture());
+  EXPECT_EQ(r.status, 2);
+  EXPECT_NE(r.err.find("not a campaign folder"), std::string::npos) << r.err;
+  EXPECT_EQ(r.out, "");
+  EXPECT_EQ(listing(work()), before);
   // A campaign folder made from another grid.
   r = run_sim({"campaign", f.string(), "--out", "camp2", "--slurm"}, work(), capture());
   ASSERT_EQ(r.status, 0) << r.err;
@@ -419,12 +426,65 @@ TEST_F(CampaignFiles, SlurmWritesAJobArrayScript) {
   EXPECT_EQ(j["runs"], 3);
   EXPECT_EQ(j["pending"], 3);
   EXPECT_EQ(j["finished"], false);
-  // A partition SLURM would not take is bad input, and changes nothing.
+  // A partition or a time limit SLURM would not take is bad input, and changes nothing.
   const auto before = listing(work());
   const Result bad = run_sim({"campaign", f.string(), "--slurm", "--partition", "a b"}, work(), capture());
   EXPECT_EQ(bad.status, 2);
   EXPECT_NE(bad.err.find("--partition"), std::string::npos) << bad.err;
+  for (const char* time : {"garbage", "1:2:3:4", "2-", "-5", "12h"}) {
+    const Result t = run_sim({"campaign", f.string(), "--slurm", "--time", time}, work(), capture());
+    EXPECT_EQ(t.status, 2) << time;
+    EXPECT_NE(t.err.find("is not a SLURM time limit"), std::string::npos) << t.err;
+  }
   EXPECT_EQ(listing(work()), before);
+}
+
+// The batch script's start of a run that never reached its first checkpoint, driven by hand
+// (scripts/test-slurm drives it under a real SLURM): a directory without run.ini is cleared and
+// started again, unless a process holds the run's lock; one with run.ini is started again by
+// sim resume, under that lock.
+TEST_F(CampaignFiles, SlurmTaskStartsARunThatStoppedBeforeItsFirstCheckpoint) {
+  const fs::path f = file("[campaign]\nname = one\n[grid]\ngrains = 60\ndelta = 1e-2\ninertial-number = 0.05\n"
+                          "[run]\npre-strain = 0.01\nproduction-strain = 0.01\n");
+  Result r = run_sim({"campaign", f.string(), "--slurm", "--out", "camp"}, work(), capture());
+  ASSERT_EQ(r.status, 0) << r.err;
+  const fs::path run = work() / "camp" / "runs" / "run";
+  const auto task = [&] {
+    const std::string log = (work() / "task.log").string();
+    const int w = std::system(fmt::format("cd '{}' && SLURM_ARRAY_TASK_ID=0 SLURM_CPUS_PER_TASK=1 bash camp/slurm.sh "
+                                          "> '{}' 2>&1",
+                                          work().string(), log)
+                                  .c_str());
+    return std::make_pair(WIFEXITED(w) ? WEXITSTATUS(w) : -1, slurp(log));
+  };
+  // 1. No run.ini, and its lock held (another copy of the task, starting it): left alone.
+  fs::create_directories(run);
+  write(run / "note", "another task's");
+  const int fd = ::open((run / ".lock").c_str(), O_RDWR | O_CREAT, 0644);
+  ASSERT_GE(fd, 0);
+  ASSERT_EQ(::flock(fd, LOCK_EX | LOCK_NB), 0);
+  auto [rc, log] = task();
+  EXPECT_EQ(rc, 1) << log;
+  EXPECT_NE(log.find("another process holds"), std::string::npos) << log;
+  EXPECT_TRUE(fs::exists(run / "note")) << log;
+  ::close(fd);
+  // 2. The lock free: cleared and run.
+  std::tie(rc, log) = task();
+  EXPECT_EQ(rc, 0) << log;
+  EXPECT_NE(log.find("has no run.ini: starting it again"), std::string::npos) << log;
+  EXPECT_FALSE(fs::exists(run / "note"));
+  EXPECT_EQ(json::parse(slurp(run / "status.json"))["finished"], true) << log;
+  // 3. As a kill during the preparation leaves it: run.ini, no checkpoint. sim resume starts it.
+  fs::remove_all(run);
+  fs::create_directories(run / "checkpoints");
+  fs::create_directories(run / "segments");
+  fs::copy_file(work() / "camp" / "configs" / "run.ini", run / "run.ini");
+  std::tie(rc, log) = task();
+  EXPECT_EQ(rc, 0) << log;
+  EXPECT_NE(log.find("sim resume " + (work() / "camp" / "runs" / "run").string() + " (no checkpoint yet"),
+            std::string::npos)
+      << log;
+  EXPECT_EQ(json::parse(slurp(run / "status.json"))["finished"], true) << log;
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -531,6 +591,11 @@ TEST_F(CampaignFiles, LocalCampaignSurvivesKillsAndSkipsFinishedRuns) {
   r = run_sim(cmd, work(), capture());
   ASSERT_EQ(r.status, 0) << r.err;
   EXPECT_NE(r.err.find("3 done, 0 to run"), std::string::npos) << r.err;
+
+  // The dry run of a campaign whose folder exists says how far it is.
+  r = run_sim({"campaign", f.string(), "--out", "camp", "--dry-run", "--ns-per-particle-step", "70"}, work(), capture());
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_NE(r.out.find("the folder exists: 3 runs done, 0 running, 0 failed, 0 pending"), std::string::npos) << r.out;
 
   // 5. sim status CAMPAIGN_DIR.
   const Result st = run_sim({"status", dir.string(), "--json"}, work(), capture());

@@ -305,6 +305,14 @@ TEST_F(CliTest, EmptyOutIsRejected) {
   expect_rejected(args, {"--out"});
 }
 
+TEST_F(CliTest, OutWhereNoDirectoryCanBeMadeIsRejected) {
+  // (A file where a parent directory would be: no user, root included, can make the directory.)
+  write_text(work() / "afile", "x");
+  std::vector<std::string> args = {"run", "--out", (work() / "afile" / "run").string()};
+  args.insert(args.end(), kSmallRun.begin(), kSmallRun.end());
+  expect_rejected(args, {"--out", "afile/run", "cannot create the run directory"});
+}
+
 TEST_F(CliTest, NonEmptyOutIsNotModified) {
   fs::create_directories(work() / "out" / "sub");
   write_text(work() / "out" / "observables.h5", std::string("precious run data\0\x01\x02", 20));
