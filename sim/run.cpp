@@ -4,6 +4,7 @@
 #include <fmt/format.h>
 #include <fmt/ranges.h>
 #include <fcntl.h>
+#include <sched.h>
 #include <sys/file.h>
 #include <unistd.h>
 
@@ -49,6 +50,14 @@ void ask_for_threads(int threads) {
   if (!set_team_size(threads))
     std::cerr << fmt::format("sim: WARNING: --threads {} asked, {} thread(s) used (a build without OpenMP runs on one)\n",
                              threads, team_size());
+  // (The threads meet at every step: where they share cores, each step waits for a descheduled one.)
+  cpu_set_t cpus;
+  CPU_ZERO(&cpus);
+  if (::sched_getaffinity(0, sizeof cpus, &cpus) == 0 && team_size() > CPU_COUNT(&cpus))
+    std::cerr << fmt::format("sim: WARNING: {} threads on the {} core(s) this process may run on: they will share cores, "
+                             "and every step waits for the slowest; --threads {} or fewer is faster (results do not "
+                             "depend on it)\n",
+                             team_size(), CPU_COUNT(&cpus), CPU_COUNT(&cpus));
 }
 
 std::string time_text(std::chrono::system_clock::time_point when) {

@@ -4,6 +4,7 @@
 // file. Plus the library side of the same contract: validation bounds, the command line winning
 // over a config file, and run.ini round trips. No test here runs a simulation.
 #include <fcntl.h>
+#include <sched.h>
 #include <fmt/format.h>
 #include <gtest/gtest.h>
 #include <stdlib.h>
@@ -303,6 +304,28 @@ TEST_F(CliTest, EmptyOutIsRejected) {
   std::vector<std::string> args = {"run", "--out", ""};
   args.insert(args.end(), kSmallRun.begin(), kSmallRun.end());
   expect_rejected(args, {"--out"});
+}
+
+// More threads than cores runs (results do not depend on it), with a warning: each step waits for
+// a thread that shares a core.
+TEST_F(CliTest, MoreThreadsThanCoresAreWarnedOf) {
+  cpu_set_t cpus;
+  CPU_ZERO(&cpus);
+  ASSERT_EQ(::sched_getaffinity(0, sizeof cpus, &cpus), 0);
+  const int cores = CPU_COUNT(&cpus);
+  std::vector<std::string> args = run_args(kSmallRun);
+  args.insert(args.end(), {"--threads", std::to_string(cores + 1)});
+  Result r = run_sim(args, work(), capture());
+  ASSERT_EQ(r.status, 0) << r.err;
+#ifdef _OPENMP
+  EXPECT_NE(r.err.find(fmt::format("WARNING: {} threads on the {} core(s)", cores + 1, cores)), std::string::npos) << r.err;
+#endif
+  fs::remove_all(work() / "out");
+  args = run_args(kSmallRun);
+  args.insert(args.end(), {"--threads", std::to_string(cores)});
+  r = run_sim(args, work(), capture());
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_EQ(r.err.find("core(s) this process may run on"), std::string::npos) << r.err;
 }
 
 TEST_F(CliTest, OutWhereNoDirectoryCanBeMadeIsRejected) {
