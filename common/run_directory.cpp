@@ -2,6 +2,7 @@
 
 #include <fcntl.h>
 #include <fmt/format.h>
+#include <sys/file.h>
 #include <unistd.h>
 
 #include <cerrno>
@@ -86,6 +87,23 @@ Parameters read_parameters(const fs::path& dir) {
   const fs::path file = dir / kParameters;
   if (!fs::exists(file)) throw InputError(fmt::format("'{}' is not a run directory: {} is missing", dir.string(), kParameters));
   return read_parameter_file(file);
+}
+
+std::optional<bool> lock_held(const fs::path& dir) {
+  const int fd = ::open((dir / ".lock").c_str(), O_RDONLY);
+  if (fd < 0) return false;  // (no lock file: none taken here)
+  const int locked = ::flock(fd, LOCK_SH | LOCK_NB);
+  const int error = errno;
+  ::close(fd);  // (releases the shared lock, if taken)
+  if (locked == 0) return false;
+  if (error == EWOULDBLOCK) return true;
+  return std::nullopt;
+}
+
+std::string host_name() {
+  char name[256] = {};
+  if (::gethostname(name, sizeof name - 1) != 0) return "";
+  return name;
 }
 
 nlohmann::json read_status(const fs::path& dir) {

@@ -4,6 +4,7 @@
 #include <cstdint>
 #include <filesystem>
 #include <functional>
+#include <optional>
 #include <string>
 
 #include <nlohmann/json.hpp>
@@ -39,5 +40,14 @@ Parameters read_parameters(const std::filesystem::path& dir);
 
 // Reads status.json (InputError when absent, malformed or not a JSON object).
 nlohmann::json read_status(const std::filesystem::path& dir);
+
+// Whether a process holds the run's lock (DIR/.lock, flock) as this process sees it: true if one
+// does, false if none does (or there is no lock file), unknown where the file system refuses
+// locks. Opens nothing for writing and creates no file.
+std::optional<bool> lock_held(const std::filesystem::path& dir);
+
+// This machine's name (status.json's `host`: a process whose pid is not alive on its own host is
+// known not to run, without waiting for its status.json to age).
+std::string host_name();
 
 }  // namespace granflow::run_dir

@@ -232,7 +232,7 @@ std::optional<json> read_status_fields(const fs::path& file) {
   json out = json::object();
   auto well_typed = [](const std::string& k, const json& v) {
     if (k == "finished") return v.is_boolean();
-    if (k == "stage") return v.is_string();
+    if (k == "stage" || k == "host") return v.is_string();
     if (k == "pid")
       return v.is_number_integer() && v.get<std::int64_t>() > 0 && v.get<std::int64_t>() <= std::numeric_limits<pid_t>::max();
     if (k == "step" || k == "strain" || k == "steps_per_second" || k == "eta_seconds") return v.is_number();
@@ -309,8 +309,15 @@ RunView inspect(const fs::path& dir, const Point& point) {
     v.state = State::kDone;
   } else if (v.status && process_runs(v.status->value("pid", 0L), "runs/" + point.name)) {
     v.state = State::kRunning;
-  } else if (fs::exists(run, ec) && !stopped_cleanly(run / run_dir::kLog) &&
-             std::min(seconds_since_modified(run / run_dir::kStatus), seconds_since_modified(run / run_dir::kLog)) < 60) {
+  } else if (run_dir::lock_held(run) == true) {
+    v.state = State::kRunning;  // (a process of this machine, just started or resumed)
+  } else if (const double since = std::min(seconds_since_modified(run / run_dir::kStatus),
+                                           seconds_since_modified(run / run_dir::kLog));
+             fs::exists(run, ec) && !stopped_cleanly(run / run_dir::kLog) && since < 60 &&
+             // (not when its status.json says this machine, whose processes and locks are seen,
+             // nor when its failure was recorded after its last write)
+             !(v.status && v.status->value("host", "") == run_dir::host_name()) &&
+             !(fs::exists(failed, ec) && seconds_since_modified(failed) <= since)) {
     v.state = State::kRunning;  // elsewhere (another node of a cluster), or just started
   } else if (fs::exists(failed, ec)) {
     v.state = State::kFailed;

@@ -159,6 +159,7 @@ nlohmann::json status_json(const Simulation& sim, const RunStore& store, double 
   j["frames"] = store.sealed_frames();
   j["sealed_samples"] = store.sealed_samples();
   j["pid"] = static_cast<long>(::getpid());
+  j["host"] = run_dir::host_name();
   j["updated"] = now_text();
   return j;
 }
@@ -643,20 +644,18 @@ int execute_resume(const fs::path& dir, const ResumeOptions& o) {
 
 namespace {
 // Whether a sim process runs the run now: true if one holds its lock (RunLock; a shared lock is
-// refused while it does), false if none does and status.json, which a running process rewrites
-// every 10 s, is older than a minute. Otherwise unknown (null): on a file system where locks are
+// refused while it does), false if none does and status.json was written on this machine (its
+// `host`) or, which a running process rewrites every 10 s, is older than a minute. Otherwise
+// unknown (null): on a file system where locks are
 // local to a node (Lustre's localflock, some GPFS set-ups) or refused, a process on another node
 // holds none that this one sees, and only the file's age tells (as sim campaign judges it). Opens
 // nothing for writing, and creates no file (no lock file: no process ever ran it here).
-nlohmann::json run_in_progress(const fs::path& dir) {
-  bool lock_free = true;  // (no lock file: none taken here)
-  if (const int fd = ::open((dir / ".lock").c_str(), O_RDONLY); fd >= 0) {
-    const int locked = ::flock(fd, LOCK_SH | LOCK_NB);
-    const int error = errno;
-    ::close(fd);  // (releases the shared lock, if taken)
-    if (locked != 0 && error == EWOULDBLOCK) return true;
-    lock_free = locked == 0;
-  }
+nlohmann::json run_in_progress(const fs::path& dir, const std::string& status_host) {
+  const std::optional<bool> held = run_dir::lock_held(dir);
+  if (held == true) return true;
+  const bool lock_free = held == false;
+  // (Written on this machine, whose locks this process sees: none held, none runs it.)
+  if (lock_free && !status_host.empty() && status_host == run_dir::host_name()) return false;
   std::error_code ec;
   const auto written = fs::last_write_time(dir / run_dir::kStatus, ec);
   const bool stale = ec || fs::file_time_type::clock::now() - written > std::chrono::seconds(60);
@@ -670,10 +669,11 @@ int print_status(const fs::path& dir, bool json, bool verify) {
     return campaign::print_campaign_status(dir, json, verify);
   }
   const Parameters p = run_dir::read_parameters(dir);
-  const nlohmann::json running = run_in_progress(dir);
+  nlohmann::json running;
   nlohmann::json j;
   std::string hint;  // (a line after the fields of the text output)
   if (!fs::exists(dir / run_dir::kStatus) && fs::is_directory(dir / "checkpoints")) {
+    running = run_in_progress(dir, "");
     // A run in its preparation (or stopped there): status.json comes after the first checkpoint.
     j = {{"stage", "preparation"}, {"finished", false}, {"running", running},         {"strain", 0.0},
          {"step", 0},              {"last_checkpoint", nullptr}, {"steps_per_second", nullptr},
@@ -685,6 +685,7 @@ int print_status(const fs::path& dir, bool json, bool verify) {
   } else {
     j = run_dir::read_status(dir);
     // status.json is the last a process wrote: whether that process still runs, the lock says.
+    running = run_in_progress(dir, j.contains("host") && j["host"].is_string() ? j["host"].get<std::string>() : "");
     j["running"] = running;
     const bool finished = j.contains("finished") && j["finished"] == true;
     if (running == false && !finished) {

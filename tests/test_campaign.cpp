@@ -651,6 +651,29 @@ TEST_F(CampaignFiles, LocalCampaignSurvivesKillsAndSkipsFinishedRuns) {
     EXPECT_NE(v.err.find(fmt::format("{} goes with --status", alone)), std::string::npos) << v.err;
     EXPECT_EQ(v.out, "") << alone;
   }
+
+  // 8. A run killed outright (SIGKILL: status.json says unfinished, just now) whose failure was
+  //    recorded: failed at once, on this machine; on another node, running until its files age
+  //    or a failure is recorded after them.
+  const fs::path killed = dir / "runs" / "mu1" / "status.json";
+  json s = json::parse(slurp(killed));
+  s["finished"] = false;
+  write(killed, s.dump(2));
+  write(dir / "state" / "mu1.failed", "exit status 137");
+  const auto state_of_mu1 = [&] {
+    const Result st = run_sim({"status", dir.string(), "--json"}, work(), capture());
+    EXPECT_EQ(st.status, 0) << st.err;
+    const json j = json::parse(st.out);
+    for (const auto& run : j["list"])
+      if (run["name"] == "mu1") return run["state"].get<std::string>();
+    return std::string("absent");
+  };
+  EXPECT_EQ(state_of_mu1(), "failed");
+  s["host"] = "another-node";
+  write(killed, s.dump(2));  // (after the failure: the run wrote again, on another node)
+  EXPECT_EQ(state_of_mu1(), "running");
+  write(dir / "state" / "mu1.failed", "exit status 137");  // (recorded after its last write)
+  EXPECT_EQ(state_of_mu1(), "failed");
 }
 
 TEST_F(CampaignFiles, AFailedRunIsReportedAndRetried) {

@@ -34,6 +34,7 @@
 #include "error.hpp"
 #include "parameter_options.hpp"
 #include "parameters.hpp"
+#include "run_directory.hpp"
 #include "cli_parameters.hpp"
 #include "file_support.hpp"
 #include "h5.hpp"
@@ -664,9 +665,23 @@ TEST_F(CliResumeTest, StatusVerifyNamesAFlippedBitInASealedSegment) {
 // run that none runs (killed, preempted), how to go on, with no stale ETA.
 TEST_F(CliResumeTest, StatusSaysWhetherAProcessRunsIt) {
   make_run();
-  // Just written, with no lock held here: a process on another node (whose locks this node may not
-  // see) could be writing it, so "running" is unknown.
+  // Written on this machine, whose locks this process sees, with none held: not running, however
+  // fresh the file (a SIGKILL, a copy of the directory).
   Result r = run_sim({"status", run().string(), "--json"}, work(), capture());
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_NE(r.out.find("\"running\": false"), std::string::npos) << r.out;
+  EXPECT_EQ(nlohmann::json::parse(r.out).at("host"), run_dir::host_name());
+  // Written on another node (whose locks this one may not see), just now: a process there could
+  // be writing it, so "running" is unknown.
+  const std::string here = fmt::format("\"host\": \"{}\"", run_dir::host_name());
+  const auto elsewhere = [&] {
+    std::string status = slurp(run() / "status.json");
+    const auto at = status.find(here);
+    ASSERT_NE(at, std::string::npos) << status;
+    write_text(run() / "status.json", status.replace(at, here.size(), "\"host\": \"another-node\""));
+  };
+  elsewhere();
+  r = run_sim({"status", run().string(), "--json"}, work(), capture());
   ASSERT_EQ(r.status, 0) << r.err;
   EXPECT_NE(r.out.find("\"running\": null"), std::string::npos) << r.out;
   const auto age = [&] {  // (older than the minute in which a running process rewrites it)
