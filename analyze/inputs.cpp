@@ -8,6 +8,8 @@
 #include <sstream>
 #include <tuple>
 
+#include <nlohmann/json.hpp>
+
 #include "block_average.hpp"
 #include "error.hpp"
 #include "parameter_options.hpp"
@@ -18,6 +20,10 @@
 namespace granflow::analyze {
 
 namespace fs = std::filesystem;
+
+namespace {
+constexpr const char* kNoSamplesYet = "no production samples yet";
+}  // namespace
 
 fs::path run_directory_of(const fs::path& path) {
   std::error_code ec;
@@ -71,7 +77,7 @@ RunRecord load_run(const fs::path& path, const LoadOptions& o) {
     const TrajectoryBlocks reader(path);  // first: a bad trajectory is named before run.ini
     const Parameters p = run_dir::read_parameters(dir);
     const ObservableSeries series = reader.reader().observables();
-    if (series.samples() == 0) throw InputError("no production samples yet");
+    if (series.samples() == 0) throw InputError(kNoSamplesYet);
     r.summary = summarize(p, series);
     add_estimates(r, series);
     r.seed = p.seed;
@@ -227,11 +233,38 @@ std::vector<std::string> drop_repeated_runs(std::vector<RunRecord>& runs, const 
   return notes;
 }
 
+namespace {
+// The names of a campaign folder's runs, from its marker (the runs under runs/NAME).
+std::vector<std::string> campaign_run_names(const fs::path& dir) {
+  const fs::path file = dir / run_dir::kCampaignMarker;
+  std::ifstream in(file);
+  nlohmann::json m;
+  try {
+    m = nlohmann::json::parse(in);
+  } catch (const nlohmann::json::exception& e) {
+    throw InputError(fmt::format("'{}' is damaged: {}", file.string(), e.what()));
+  }
+  if (!m.is_object() || !m.contains("runs") || !m["runs"].is_array())
+    throw InputError(fmt::format("'{}' is damaged: it lists no runs", file.string()));
+  std::vector<std::string> names;
+  for (const auto& r : m["runs"]) {
+    if (!r.is_object() || !r.contains("name") || !r["name"].is_string())
+      throw InputError(fmt::format("'{}' is damaged: a run without a name", file.string()));
+    const std::string name = r["name"].get<std::string>();
+    if (name.empty() || name.find('/') != std::string::npos || name == "." || name == "..")
+      throw InputError(fmt::format("'{}' is damaged: a run named '{}'", file.string(), name));
+    names.push_back(name);
+  }
+  return names;
+}
+}  // namespace
+
 std::vector<RunRecord> load_inputs(const std::vector<std::string>& inputs, const LoadOptions& o,
                                    std::vector<std::string>* notes) {
   if (inputs.empty()) throw InputError("no runs given");
   std::vector<RunRecord> out;
   std::vector<std::string> origins;  // each record's input, for the notes on repeats
+  int campaigns = 0;
   for (const std::string& in : inputs) {
     const fs::path p(in);
     std::error_code ec;
@@ -245,11 +278,31 @@ std::vector<RunRecord> load_inputs(const std::vector<std::string>& inputs, const
         origins.push_back(fmt::format("'{}' (a row of '{}')", r.source, in));
         out.push_back(std::move(r));
       }
+    } else if (fs::is_directory(p, ec) && fs::is_regular_file(p / run_dir::kCampaignMarker, ec)) {
+      ++campaigns;
+      // A campaign folder: its runs, in the campaign's order; those without production samples yet
+      // are skipped, each with a note.
+      for (const std::string& name : campaign_run_names(p)) {
+        const fs::path run = p / "runs" / name;
+        const std::string origin = fmt::format("'{}' (run {} of campaign '{}')", run.string(), name, in);
+        try {
+          if (!fs::exists(run / kTrajectoryFile, ec)) throw InputError("not started, or before its first checkpoint");
+          out.push_back(load_run(run, o));
+          origins.push_back(origin);
+        } catch (const InputError& e) {
+          if (!fs::exists(run / kTrajectoryFile, ec) || std::string(e.what()).find(kNoSamplesYet) != std::string::npos) {
+            if (notes) notes->push_back(fmt::format("{} is skipped: {}", origin, e.what()));
+            continue;
+          }
+          throw;
+        }
+      }
     } else {
       out.push_back(load_run(p, o));
       origins.push_back(fmt::format("'{}'", in));
     }
   }
+  if (out.empty() && campaigns > 0) throw InputError("none of the runs given has production samples yet");
   std::vector<std::string> repeated = drop_repeated_runs(out, origins);
   if (notes) {
     notes->insert(notes->end(), repeated.begin(), repeated.end());

@@ -14,6 +14,9 @@
 
 namespace granflow::run_dir {
 
+// The marker file of a campaign folder (sim/campaign.hpp), which analyze takes as all its runs.
+inline constexpr const char* kCampaignMarker = "campaign.json";
+
 inline constexpr const char* kParameters = "run.ini";
 inline constexpr const char* kLog = "run.log";
 inline constexpr const char* kStatus = "status.json";

@@ -24,10 +24,11 @@
 
 #include "cost.hpp"
 #include "parameters.hpp"
+#include "run_directory.hpp"
 
 namespace granflow::campaign {
 
-inline constexpr const char* kMarker = "campaign.json";
+inline constexpr const char* kMarker = run_dir::kCampaignMarker;
 inline constexpr const char* kFormat = "granflow-campaign";
 
 // One grid point: its directory name (from the values of the axes that vary) and parameters.

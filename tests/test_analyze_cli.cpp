@@ -353,6 +353,34 @@ TEST_F(AnalyzeCli, ARunGivenAgainIsCountedOnce) {
   EXPECT_EQ(r.err, "");
 }
 
+// A campaign folder stands for its runs, in the campaign's order; a run without production
+// samples yet is skipped with a note. The same table as from the runs named one by one.
+TEST_F(AnalyzeCli, ACampaignFolderIsItsRuns) {
+  const fs::path camp = dir_ / "camp";
+  fs::create_directories(camp / "runs");
+  const std::vector<std::string> runs = three_synthetic_runs(camp / "runs");
+  { std::ofstream(camp / "campaign.json") << R"({"format": "granflow-campaign", "runs": [{"name": "run2"},
+      {"name": "run0"}, {"name": "later"}, {"name": "run1"}]})"; }
+  Result r = run("table " + camp.string() + " --format csv");
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_NE(r.err.find(fmt::format("'{}' (run later of campaign '{}') is skipped: not started",
+                                   (camp / "runs" / "later").string(), camp.string())),
+            std::string::npos)
+      << r.err;
+  const Result one_by_one = run("table " + runs[2] + " " + runs[0] + " " + runs[1] + " --format csv");
+  ASSERT_EQ(one_by_one.status, 0) << one_by_one.err;
+  EXPECT_EQ(r.out, one_by_one.out);
+  // A damaged marker is named; a campaign with nothing to analyse yet says so.
+  { std::ofstream(camp / "campaign.json") << R"({"format": "granflow-campaign", "runs": 3})"; }
+  r = run("summary " + camp.string());
+  EXPECT_EQ(r.status, 2);
+  EXPECT_NE(r.err.find("campaign.json' is damaged: it lists no runs"), std::string::npos) << r.err;
+  { std::ofstream(camp / "campaign.json") << R"({"format": "granflow-campaign", "runs": [{"name": "later"}]})"; }
+  r = run("summary " + camp.string());
+  EXPECT_EQ(r.status, 2);
+  EXPECT_NE(r.err.find("none of the runs given has production samples yet"), std::string::npos) << r.err;
+}
+
 // A run that is not finished (its status.json says so) is named on stderr and rejected by the
 // filter, from its directory and from a summary file written from it; a finished one is kept.
 TEST_F(AnalyzeCli, AnUnfinishedRunIsNamedAndRejected) {
