@@ -86,6 +86,7 @@ const char* unit_of(const std::string& path) {
   if (path.find("/position/value") != std::string::npos) return "D";
   if (path.find("/velocity/value") != std::string::npos) return "D sqrt(k_n/m)";
   if (path.find("angular_velocity/value") != std::string::npos) return "sqrt(k_n/m)";
+  if (path.ends_with("/velocity_profile/value")) return "D sqrt(k_n/m)";
   return nullptr;
 }
 
@@ -850,6 +851,7 @@ void write_trajectory_index(const fs::path& run_dir, const TrajectoryHeader& hea
     h5::set_attribute(f, "/parameters", "hash", header.parameter_hash);
     for (const auto& [key, value] : ini_entries(header.run_ini)) set_parameter_attribute(f, key, value);
     h5::write_scalar(f, "/parameters/time_step", header.time_step);
+    h5::set_attribute(f, "/parameters/time_step", "unit", std::string("sqrt(m/k_n)"));
     // Static per-grain data, stored once; boxes.
     const std::int64_t n = header.schema.grains;
     std::vector<std::int32_t> ids(static_cast<std::size_t>(n));
@@ -863,6 +865,8 @@ void write_trajectory_index(const fs::path& run_dir, const TrajectoryHeader& hea
     h5::write_matrix(f, "/particles/walls/grain_offset", header.wall_offsets, header.wall_offsets.size() / 2, 2);
     h5::set_attribute(f, "/particles/walls/grain_offset", "description",
                       std::string("(dx, dy) of each wall grain from its wall's (x shift, y); bottom wall first"));
+    for (const char* d : {"/particles/walls/diameter", "/particles/walls/grain_offset"})
+      h5::set_attribute(f, d, "unit", std::string("D"));
     for (const char* group : {"/particles/bulk/box", "/particles/walls/box"}) {
       h5::create_group(f, group);
       h5::set_attribute(f, group, "dimension", std::vector<int>{2});
@@ -870,6 +874,7 @@ void write_trajectory_index(const fs::path& run_dir, const TrajectoryHeader& hea
       h5::write(f, std::string(group) + "/edges", std::vector<double>{header.lx, header.ly_compacted});
       h5::set_attribute(f, std::string(group) + "/edges", "description",
                         std::string("L_x (period) and the compacted L_y between the wall lines"));
+      h5::set_attribute(f, std::string(group) + "/edges", "unit", std::string("D"));
     }
     // Segment bookkeeping, for readers to name a missing segment.
     std::vector<std::int64_t> frames, samples;

@@ -45,6 +45,19 @@ def read_and_check(run_dir):
         out["hash"] = text(f["/parameters"].attrs["hash"])
         assert out["hash"], "empty parameter hash"
 
+        # The units docs/STORAGE.md lists, each as the dataset's `unit` attribute.
+        units = {"/parameters/time_step": "sqrt(m/k_n)", "/particles/bulk/diameter": "D",
+                 "/particles/bulk/mass": "m", "/particles/bulk/box/edges": "D",
+                 "/particles/bulk/position/time": "sqrt(m/k_n)", "/particles/bulk/position/value": "D",
+                 "/particles/bulk/velocity/value": "D sqrt(k_n/m)",
+                 "/particles/bulk/angular_velocity/value": "sqrt(k_n/m)",
+                 "/particles/walls/position/value": "D", "/particles/walls/velocity/value": "D sqrt(k_n/m)",
+                 "/particles/walls/diameter": "D", "/particles/walls/grain_offset": "D",
+                 "/observables/velocity_profile/value": "D sqrt(k_n/m)"}
+        for name, unit in units.items():
+            assert "unit" in f[name].attrs, f"{name} has no unit attribute"
+            assert text(f[name].attrs["unit"]) == unit, (name, f[name].attrs["unit"])
+
         box = f["/particles/bulk/box"]
         assert int(np.ravel(box.attrs["dimension"])[0]) == 2, box.attrs["dimension"]
         boundary = [text(b).rstrip("\0") for b in np.ravel(box.attrs["boundary"])]
