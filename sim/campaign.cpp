@@ -1258,7 +1258,9 @@ int execute_campaign(const Options& given) {
                          .dump(2)
                   << "\n";
       else
-        std::cout << fmt::format("campaign {} ({}): not started: {} runs pending\n", c.name, c.out.string(), n);
+        std::cout << fmt::format("campaign {} ({}): not started: {} runs pending{}\n", c.name,
+                                 fs::absolute(c.out).lexically_normal().string(), n,
+                                 c.out.is_relative() ? " (out is relative to the current directory)" : "");
       return kExitOk;
     }
     check_existing(c);

@@ -721,9 +721,22 @@ int print_status(const fs::path& dir, bool json, bool verify) {
       }
     }
   }
+  // The checkpoint a resume would go on from, read whole against its checksum: a run none of whose
+  // checkpoints verify cannot be continued, whatever its status.json says.
+  std::optional<LoadedCheckpoint> loaded;
+  std::string checkpoint_error;
+  if (std::error_code ec; fs::is_directory(dir / "checkpoints", ec) && any_checkpoint(dir / "checkpoints")) {
+    try {
+      loaded = load_checkpoint(dir / "checkpoints");
+      j["checkpoint_warnings"] = loaded->warnings;
+    } catch (const CheckpointError& e) {
+      checkpoint_error = e.what();
+      j["checkpoint_error"] = checkpoint_error;
+    }
+  }
   SealedDataVerdict verdict;
-  if (verify) {
-    verdict = verify_sealed_data(dir, "sim status: verifying");
+  if (verify && checkpoint_error.empty()) {
+    verdict = verify_sealed_data(dir, loaded ? loaded->checkpoint.store : StoreCounters{}, "sim status: verifying");
     verdict.add_to(j);
   }
   if (json) {
@@ -732,7 +745,11 @@ int print_status(const fs::path& dir, bool json, bool verify) {
     for (auto it = j.begin(); it != j.end(); ++it) std::cout << fmt::format("{:<26} {}\n", it.key(), it.value().dump());
     if (!hint.empty()) std::cout << hint << "\n";
   }
-  // (Damaged data: the status with the list above, for scripts, and exit 2 with the message.)
+  if (loaded)
+    for (const std::string& w : loaded->warnings) std::cerr << "sim status: warning: " << w << "\n";
+  // (Damage: the status with what is wrong, for scripts, and exit 2 with the message.)
+  if (!checkpoint_error.empty())
+    throw InputError(fmt::format("'{}': {}; sim resume cannot continue the run", dir.string(), checkpoint_error));
   if (!verdict.ok()) throw InputError(fmt::format("'{}': {}", dir.string(), verdict.problem()));
   return kExitOk;
 }

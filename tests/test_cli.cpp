@@ -503,12 +503,26 @@ TEST_F(CliResumeTest, NotARunIsRejected) {
 
 TEST_F(CliResumeTest, BothCheckpointsCorruptIsRejectedNamingBothAndDeletingNothing) {
   make_run();
-  for (const char* name : {"checkpoint.h5", "checkpoint.prev.h5"}) {
-    const fs::path f = run() / "checkpoints" / name;
-    ASSERT_TRUE(fs::exists(f));
-    fs::resize_file(f, fs::file_size(f) / 3);
-  }
+  Result r = run_sim({"status", run().string(), "--json"}, work(), capture());
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_TRUE(nlohmann::json::parse(r.out).at("checkpoint_warnings").empty()) << r.out;
+  // sim status reads the checkpoints too: the newest truncated, it warns (a resume falls back).
+  const fs::path newest = run() / "checkpoints" / "checkpoint.h5";
+  fs::resize_file(newest, fs::file_size(newest) / 3);
+  r = run_sim({"status", run().string(), "--json"}, work(), capture());
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_EQ(nlohmann::json::parse(r.out).at("checkpoint_warnings").size(), 1u) << r.out;
+  EXPECT_NE(r.err.find("sim status: warning: "), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("checkpoint.prev.h5"), std::string::npos) << r.err;
+  const fs::path previous = run() / "checkpoints" / "checkpoint.prev.h5";
+  ASSERT_TRUE(fs::exists(previous));
+  fs::resize_file(previous, fs::file_size(previous) / 3);
   expect_rejected({"resume", run().string()}, {"no valid checkpoint", "checkpoint.h5", "checkpoint.prev.h5"});
+  // ... and with both, it says the run cannot be continued, however finished status.json says it is.
+  r = expect_rejected({"status", run().string(), "--json"}, {"no valid checkpoint", "sim resume cannot continue"}, true);
+  const auto damaged = nlohmann::json::parse(r.out);
+  EXPECT_EQ(damaged.at("finished"), true);
+  EXPECT_NE(damaged.at("checkpoint_error").get<std::string>().find("checkpoint.prev.h5"), std::string::npos) << r.out;
 }
 
 TEST_F(CliResumeTest, ChangedParametersAreRefusedUnlessAllowed) {
