@@ -83,14 +83,15 @@ RunRecord load_run(const fs::path& path, const LoadOptions& o) {
     r.seed = p.seed;
     r.parameter_hash = parameter_hash(p);
     r.code_version = reader.creator_version();
-    try {  // (a status.json that cannot be read leaves it unknown: the archive is what is analysed)
-      if (fs::exists(dir / run_dir::kStatus)) {
+    if (fs::exists(dir / run_dir::kStatus)) {
+      try {
         const nlohmann::json status = run_dir::read_status(dir);
-        if (status.contains("finished") && status["finished"] == false)
+        if (status["finished"] == false)
           r.unfinished = fmt::format("stage {}, {} samples so far; still running, or stopped: sim resume {} continues it",
-                                     status.value("stage", std::string("unknown")), series.samples(), dir.string());
+                                     status["stage"].get<std::string>(), series.samples(), dir.string());
+      } catch (const InputError& e) {  // (then whether it finished is unknown: not taken as finished)
+        r.unfinished = fmt::format("its status.json cannot be read, so it is taken as unfinished: {}", e.what());
       }
-    } catch (const std::exception&) {
     }
     r.mixed_parameters = changes_during_production(reader.reader().parameter_history(), series);
     if (o.correlate && reader.frames() >= 3) {
@@ -234,27 +235,11 @@ std::vector<std::string> drop_repeated_runs(std::vector<RunRecord>& runs, const 
 }
 
 namespace {
-// The names of a campaign folder's runs, from its marker (the runs under runs/NAME).
+// The names of a campaign folder's runs (the runs under runs/NAME), from its checked marker.
 std::vector<std::string> campaign_run_names(const fs::path& dir) {
-  const fs::path file = dir / run_dir::kCampaignMarker;
-  std::ifstream in(file);
-  nlohmann::json m;
-  try {
-    m = nlohmann::json::parse(in);
-  } catch (const nlohmann::json::exception& e) {
-    throw InputError(fmt::format("'{}' is damaged: {}", file.string(), e.what()));
-  }
-  if (!m.is_object() || !m.contains("runs") || !m["runs"].is_array())
-    throw InputError(fmt::format("'{}' is damaged: it lists no runs", file.string()));
+  const nlohmann::json marker = run_dir::read_campaign_marker(dir);
   std::vector<std::string> names;
-  for (const auto& r : m["runs"]) {
-    if (!r.is_object() || !r.contains("name") || !r["name"].is_string())
-      throw InputError(fmt::format("'{}' is damaged: a run without a name", file.string()));
-    const std::string name = r["name"].get<std::string>();
-    if (name.empty() || name.find('/') != std::string::npos || name == "." || name == "..")
-      throw InputError(fmt::format("'{}' is damaged: a run named '{}'", file.string(), name));
-    names.push_back(name);
-  }
+  for (const auto& r : marker["runs"]) names.push_back(r["name"].get<std::string>());
   return names;
 }
 }  // namespace

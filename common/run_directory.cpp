@@ -89,9 +89,41 @@ Parameters read_parameters(const fs::path& dir) {
   return read_parameter_file(file);
 }
 
+nlohmann::json read_campaign_marker(const fs::path& dir) {
+  const fs::path file = dir / kCampaignMarker;
+  std::optional<nlohmann::json> m;
+  if (std::ifstream in(file); in) {
+    try {
+      m = nlohmann::json::parse(in);
+    } catch (const nlohmann::json::exception&) {
+    }
+  }
+  if (!m || !m->is_object() || !m->contains("format") || (*m)["format"] != kCampaignFormat)
+    throw InputError(fmt::format("'{}' is not a granflow campaign folder ({} is missing or damaged{})", dir.string(),
+                                 kCampaignMarker, m ? fmt::format(": no \"format\": \"{}\"", kCampaignFormat) : ""));
+  const auto damaged = [&](const std::string& why) {
+    return InputError(fmt::format("'{}' is damaged: {} (restore it from a copy; nothing was changed)", file.string(), why));
+  };
+  if (!m->contains("runs") || !(*m)["runs"].is_array()) throw damaged("\"runs\" is not a list");
+  for (const nlohmann::json& r : (*m)["runs"]) {
+    if (!r.is_object() || !r.contains("name") || !r["name"].is_string()) throw damaged("a run of \"runs\" has no name");
+    const auto name = r["name"].get<std::string>();
+    if (name.empty() || name.find('/') != std::string::npos || name == "." || name == "..")
+      throw damaged(fmt::format("a run is named '{}', which is not a directory name", name));
+  }
+  if (m->contains("name") && !(*m)["name"].is_string()) throw damaged("\"name\" is not a string");
+  if (m->contains("jobs") && !(*m)["jobs"].is_number_integer()) throw damaged("\"jobs\" is not an integer");
+  if (m->contains("ns_per_particle_step") && !(*m)["ns_per_particle_step"].is_number())
+    throw damaged("\"ns_per_particle_step\" is not a number");
+  return *m;
+}
+
 std::optional<bool> lock_held(const fs::path& dir) {
   const int fd = ::open((dir / ".lock").c_str(), O_RDONLY);
-  if (fd < 0) return false;  // (no lock file: none taken here)
+  if (fd < 0) {
+    if (errno == ENOENT) return false;  // (no lock file: none taken here)
+    return std::nullopt;                // (another user's 0600 lock, an I/O error: unknown)
+  }
   const int locked = ::flock(fd, LOCK_SH | LOCK_NB);
   const int error = errno;
   ::close(fd);  // (releases the shared lock, if taken)
@@ -104,6 +136,12 @@ std::string host_name() {
   char name[256] = {};
   if (::gethostname(name, sizeof name - 1) != 0) return "";
   return name;
+}
+
+bool written_here(const nlohmann::json& status) {
+  if (!status.is_object() || !status.contains("host") || !status["host"].is_string()) return false;
+  const std::string host = status["host"].get<std::string>();
+  return !host.empty() && host == host_name();
 }
 
 nlohmann::json read_status(const fs::path& dir) {

@@ -16,6 +16,11 @@ namespace granflow::run_dir {
 
 // The marker file of a campaign folder (sim/campaign.hpp), which analyze takes as all its runs.
 inline constexpr const char* kCampaignMarker = "campaign.json";
+inline constexpr const char* kCampaignFormat = "granflow-campaign";
+// A campaign folder's marker, checked for everything its readers take from it (a file that is
+// valid JSON can still be damaged): its runs' names (each a directory name under runs/), and
+// name, jobs and ns_per_particle_step where present. InputError naming the file and what is wrong.
+nlohmann::json read_campaign_marker(const std::filesystem::path& dir);
 
 inline constexpr const char* kParameters = "run.ini";
 inline constexpr const char* kLog = "run.log";
@@ -52,5 +57,7 @@ std::optional<bool> lock_held(const std::filesystem::path& dir);
 // This machine's name (status.json's `host`: a process whose pid is not alive on its own host is
 // known not to run, without waiting for its status.json to age).
 std::string host_name();
+// Whether a status.json (its fields) was written on this machine: its `host` is this one's.
+bool written_here(const nlohmann::json& status);
 
 }  // namespace granflow::run_dir

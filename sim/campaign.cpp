@@ -316,7 +316,7 @@ RunView inspect(const fs::path& dir, const Point& point) {
              fs::exists(run, ec) && !stopped_cleanly(run / run_dir::kLog) && since < 60 &&
              // (not when its status.json says this machine, whose processes and locks are seen,
              // nor when its failure was recorded after its last write)
-             !(v.status && v.status->value("host", "") == run_dir::host_name()) &&
+             !(v.status && run_dir::written_here(*v.status) && run_dir::lock_held(run) == false) &&
              !(fs::exists(failed, ec) && seconds_since_modified(failed) <= since)) {
     v.state = State::kRunning;  // elsewhere (another node of a cluster), or just started
   } else if (fs::exists(failed, ec)) {
@@ -402,29 +402,15 @@ json expansion_json(const Campaign& c) {
   return runs;
 }
 
-// The folder's campaign.json, checked for everything its readers take from it (a file that is
-// valid JSON can still be damaged): InputError naming the file and what is wrong.
-json read_marker(const fs::path& dir) {
-  const fs::path file = dir / kMarker;
-  const std::optional<json> m = read_json(file);
-  if (!m || !m->is_object() || !m->contains("format") || (*m)["format"] != kFormat)
-    throw InputError(fmt::format("'{}' is not a granflow campaign folder ({} is missing or damaged{})", dir.string(),
-                                 kMarker, m ? fmt::format(": no \"format\": \"{}\"", kFormat) : ""));
-  const auto damaged = [&](const std::string& why) {
-    return InputError(fmt::format("'{}' is damaged: {} (restore it from a copy; nothing was changed)", file.string(), why));
-  };
-  if (!m->contains("runs") || !(*m)["runs"].is_array()) throw damaged("\"runs\" is not a list");
-  for (const json& r : (*m)["runs"]) {
-    if (!r.is_object() || !r.contains("name") || !r["name"].is_string()) throw damaged("a run of \"runs\" has no name");
-    const auto name = r["name"].get<std::string>();
-    if (name.empty() || name.find('/') != std::string::npos || name == "." || name == "..")
-      throw damaged(fmt::format("a run is named '{}', which is not a directory name", name));
+// The folder's campaign.json, checked (run_dir::read_campaign_marker).
+json read_marker(const fs::path& dir) { return run_dir::read_campaign_marker(dir); }
+
+// A campaign folder this user can write in (bad input otherwise: nothing is written).
+void check_writable(const fs::path& dir) {
+  if (::access(dir.c_str(), W_OK) != 0) {
+    const int error = errno;
+    throw InputError(fmt::format("campaign folder '{}' cannot be written ({})", dir.string(), std::strerror(error)));
   }
-  if (m->contains("name") && !(*m)["name"].is_string()) throw damaged("\"name\" is not a string");
-  if (m->contains("jobs") && !(*m)["jobs"].is_number_integer()) throw damaged("\"jobs\" is not an integer");
-  if (m->contains("ns_per_particle_step") && !(*m)["ns_per_particle_step"].is_number())
-    throw damaged("\"ns_per_particle_step\" is not a number");
-  return *m;
 }
 
 // Checks that an existing folder is this campaign's (same runs, same parameters). Reads only.
@@ -478,6 +464,7 @@ void create_folder(const Campaign& c, const json& extra) {
     if (ec)
       throw InputError(fmt::format("campaign folder '{}': cannot create {} ({})", c.out.string(), sub, ec.message()));
   }
+  check_writable(c.out);
   for (const auto& p : c.points) {
     const fs::path cfg = c.out / "configs" / config_name(p);
     if (!fs::exists(cfg)) run_dir::write_atomically(cfg, to_ini(p.params));
@@ -647,11 +634,8 @@ int show_status(const fs::path& dir, const std::vector<Point>& points, const jso
     std::string checked;
     if (verify) {
       const auto& verdict = verdicts[k];
-      checked = !verdict         ? "  verify: nothing sealed yet"
-                : verdict->ok() ? fmt::format("  verified {} segments{}", verdict->segments - verdict->unchecked.size(),
-                                              verdict->unchecked.empty()
-                                                  ? ""
-                                                  : fmt::format(" ({} without checksums)", verdict->unchecked.size()))
+      checked = !verdict        ? "  verify: nothing sealed yet"
+                : verdict->ok() ? "  " + verdict->summary()
                                 : "  DAMAGED sealed data (named on stderr)";
     }
     std::cout << fmt::format("{:<{}}  {:<8} {:<11} {:>9} {:>5.1f}%  {}{}{}\n", v.name, width, state_name(v.state), stage,
@@ -665,6 +649,7 @@ int show_status(const fs::path& dir, const std::vector<Point>& points, const jso
 
 int dry_run(const Campaign& c, const Options& o) {
   check_existing(c);  // (the folder the real run would refuse, refused here too)
+  if (std::error_code ec; fs::exists(c.out, ec)) check_writable(c.out);
   const int threads = resolve_threads(o);
   Speed speed;
   if (o.ns_per_particle_step) {
@@ -798,6 +783,14 @@ on_term() { [ -n "$child" ] && kill -TERM "$child" 2>/dev/null; }
 trap on_usr1 USR1
 trap on_term TERM INT HUP
 
+# Whether another process holds the run's lock (a second copy of this task, after a double
+# submission): that copy is left to go on, and this one touches nothing.
+locked_by_another() { [ -e "$DIR/.lock" ] && command -v flock >/dev/null && ! flock -n "$DIR/.lock" true; }
+if locked_by_another; then
+  echo "granflow: another process holds $DIR/.lock (a second copy of this task?): leaving $DIR to it"
+  exit 1
+fi
+
 if [ -f "$DIR/checkpoints/checkpoint.h5" ] || [ -f "$DIR/checkpoints/checkpoint.prev.h5" ] ||
    [ -f "$DIR/checkpoints/checkpoint.new.h5" ]; then
   echo "granflow: sim resume $DIR"
@@ -810,13 +803,7 @@ elif [ -f "$DIR/run.ini" ]; then
 else
   # No run.ini: stopped before it wrote its parameters, so nothing was computed; cleared, unless
   # a process holds the run's lock (a second copy of this task, just starting it).
-  if [ -e "$DIR" ]; then
-    if [ -e "$DIR/.lock" ] && command -v flock >/dev/null && ! flock -n "$DIR/.lock" true; then
-      echo "granflow: another process holds $DIR/.lock (a second copy of this task?): leaving $DIR to it"
-      exit 1
-    fi
-    echo "granflow: $DIR has no run.ini: starting it again"; rm -rf "$DIR"
-  fi
+  if [ -e "$DIR" ]; then echo "granflow: $DIR has no run.ini: starting it again"; rm -rf "$DIR"; fi
   echo "granflow: sim run --out $DIR"
   "$SIM" run --config "$CAMPAIGN/configs/$NAME.ini" --out "$DIR" --threads "$THREADS" &
 fi
@@ -829,14 +816,19 @@ done
 if [ "$rc" -gt 128 ]; then wait "$child" 2>/dev/null; rc=$?; fi
 case "$rc" in
   0) rm -f "$CAMPAIGN/state/$NAME.failed"; echo "granflow: $NAME finished" ;;
-  3) echo "granflow: $NAME interrupted after a checkpoint"
+  3) rm -f "$CAMPAIGN/state/$NAME.failed"  # (stopped cleanly: it goes on from its checkpoint)
+     echo "granflow: $NAME interrupted after a checkpoint"
      if [ "$requeue_self" = 1 ] && [ -n "${SLURM_JOB_ID:-}" ]; then
        echo "granflow: requeueing job $SLURM_JOB_ID"
        scontrol requeue "$SLURM_JOB_ID" ||
          echo "granflow: scontrol requeue failed: submit the task again (sbatch --array=$SLURM_ARRAY_TASK_ID $CAMPAIGN/slurm.sh) or run sim campaign again; it resumes from the checkpoint"
      fi ;;
-  *) echo "exit status $rc (SLURM job ${SLURM_JOB_ID:-?}, see logs/slurm-*_$SLURM_ARRAY_TASK_ID.out)" > "$CAMPAIGN/state/$NAME.failed"
-     echo "granflow: $NAME failed with exit status $rc" ;;
+  *) if [ "$rc" = 2 ] && locked_by_another; then  # (refused by the lock that another copy took meanwhile)
+       echo "granflow: another process holds $DIR/.lock: leaving $DIR to it"
+     else
+       echo "exit status $rc (SLURM job ${SLURM_JOB_ID:-?}, see logs/slurm-*_$SLURM_ARRAY_TASK_ID.out)" > "$CAMPAIGN/state/$NAME.failed"
+       echo "granflow: $NAME failed with exit status $rc"
+     fi ;;
 esac
 exit "$rc"
 )SH";
@@ -1253,7 +1245,8 @@ int execute_campaign(const Options& given) {
       check_existing(c);
       const auto n = static_cast<int>(c.points.size());
       if (o.json)
-        std::cout << json{{"campaign", c.name}, {"directory", c.out.string()}, {"started", false}, {"runs", n},
+        std::cout << json{{"campaign", c.name}, {"directory", fs::absolute(c.out).lexically_normal().string()},
+                          {"started", false}, {"runs", n},
                           {"done", 0}, {"running", 0}, {"failed", 0}, {"pending", n}, {"finished", false}}
                          .dump(2)
                   << "\n";

@@ -29,7 +29,7 @@
 namespace granflow::campaign {
 
 inline constexpr const char* kMarker = run_dir::kCampaignMarker;
-inline constexpr const char* kFormat = "granflow-campaign";
+inline constexpr const char* kFormat = run_dir::kCampaignFormat;
 
 // One grid point: its directory name (from the values of the axes that vary) and parameters.
 struct Point {

@@ -419,24 +419,36 @@ void save_checkpoint(const fs::path& dir, const Checkpoint& c) {
 LoadedCheckpoint load_checkpoint(const fs::path& dir) {
   // A kill between the two renames of save_checkpoint leaves a complete checkpoint.new.h5 (it is
   // renamed into place only once synced) beside the previous generation.
-  std::vector<fs::path> candidates;
-  for (const fs::path& p : {incoming_checkpoint_path(dir), newest_checkpoint_path(dir), previous_checkpoint_path(dir)})
-    if (fs::exists(p)) candidates.push_back(p);
-  if (candidates.empty()) throw CheckpointError(fmt::format("no checkpoint in '{}'", dir.string()));
   std::vector<std::string> problems;
   bool found = false;
   LoadedCheckpoint out;
-  for (const fs::path& p : candidates) {
-    try {
-      Checkpoint c = read_checkpoint(p);
-      if (!found || c.state.protocol.step > out.checkpoint.state.protocol.step) {
-        out.checkpoint = std::move(c);
-        out.file = p;
-        found = true;
+  // (A reader beside a running process, as sim status is, can find a file renamed away between
+  // the listing and the read: gone, it is no damage, and the files are listed again.)
+  for (int listing = 0; listing < 3; ++listing) {
+    std::vector<fs::path> candidates;
+    for (const fs::path& p : {incoming_checkpoint_path(dir), newest_checkpoint_path(dir), previous_checkpoint_path(dir)})
+      if (fs::exists(p)) candidates.push_back(p);
+    if (candidates.empty()) throw CheckpointError(fmt::format("no checkpoint in '{}'", dir.string()));
+    problems.clear();
+    found = false;
+    bool moved = false;
+    for (const fs::path& p : candidates) {
+      try {
+        Checkpoint c = read_checkpoint(p);
+        if (!found || c.state.protocol.step > out.checkpoint.state.protocol.step) {
+          out.checkpoint = std::move(c);
+          out.file = p;
+          found = true;
+        }
+      } catch (const CheckpointError& e) {
+        if (std::error_code ec; !fs::exists(p, ec)) {
+          moved = true;
+          continue;
+        }
+        problems.push_back(e.what());
       }
-    } catch (const CheckpointError& e) {
-      problems.push_back(e.what());
     }
+    if (!moved) break;
   }
   if (!found) {
     std::string all;

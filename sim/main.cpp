@@ -32,7 +32,7 @@ commands:
   resume  DIR [--production-strain X] [--verify]       continue from the newest valid checkpoint
   status  DIR [--json] [--verify]                      stage, strain, progress and averages of a run
   bench   [--grains N] [--steps S] [--threads T]       time the steady-shear benchmark case
-  campaign FILE.ini [--jobs K] [--dry-run] [--status] [--slurm]   a grid of runs, locally or on SLURM
+  campaign FILE.ini [--jobs K] [--dry-run] [--status [--json] [--verify]] [--slurm]   a grid of runs, locally or on SLURM
 
 `sim <command> --help` lists a command's options.
 )";

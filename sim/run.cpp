@@ -308,7 +308,14 @@ class RunLock {
   explicit RunLock(const fs::path& dir) {
     const fs::path file = dir / ".lock";
     fd_ = ::open(file.c_str(), O_RDWR | O_CREAT, 0644);
-    if (fd_ < 0) throw IoError(fmt::format("cannot open '{}': {}", file.string(), std::strerror(errno)));
+    if (fd_ < 0) {
+      const int error = errno;
+      // (A directory this user cannot write, or a read-only file system: bad input, exit 2.)
+      if (error == EACCES || error == EPERM || error == EROFS)
+        throw InputError(fmt::format("cannot write in '{}' ({}): a run needs a directory it can write",
+                                     dir.string(), std::strerror(error)));
+      throw IoError(fmt::format("cannot open '{}': {}", file.string(), std::strerror(error)));
+    }
     // A second or so of tries: `sim status` takes the lock shared for a moment to see whether a
     // process holds it, and must not make a resume that starts then fail.
     bool locked = false;
@@ -540,11 +547,7 @@ int execute_resume(const fs::path& dir, const ResumeOptions& o) {
     if (!verdict.ok())
       throw InputError(fmt::format("'{}': {}. The run was not continued (nothing was changed)", dir.string(),
                                    verdict.problem()));
-    verified = fmt::format("verified {} sealed segments against their checksums{}",
-                           verdict.segments - static_cast<std::int64_t>(verdict.unchecked.size()),
-                           verdict.unchecked.empty()
-                               ? ""
-                               : fmt::format(" ({} sealed before checksums: not checked)", verdict.unchecked.size()));
+    verified = verdict.summary();
     std::cerr << "sim resume: " << verified << "\n";
   }
 
@@ -650,12 +653,12 @@ namespace {
 // local to a node (Lustre's localflock, some GPFS set-ups) or refused, a process on another node
 // holds none that this one sees, and only the file's age tells (as sim campaign judges it). Opens
 // nothing for writing, and creates no file (no lock file: no process ever ran it here).
-nlohmann::json run_in_progress(const fs::path& dir, const std::string& status_host) {
+nlohmann::json run_in_progress(const fs::path& dir, const nlohmann::json& status) {
   const std::optional<bool> held = run_dir::lock_held(dir);
   if (held == true) return true;
   const bool lock_free = held == false;
   // (Written on this machine, whose locks this process sees: none held, none runs it.)
-  if (lock_free && !status_host.empty() && status_host == run_dir::host_name()) return false;
+  if (lock_free && run_dir::written_here(status)) return false;
   std::error_code ec;
   const auto written = fs::last_write_time(dir / run_dir::kStatus, ec);
   const bool stale = ec || fs::file_time_type::clock::now() - written > std::chrono::seconds(60);
@@ -673,7 +676,7 @@ int print_status(const fs::path& dir, bool json, bool verify) {
   nlohmann::json j;
   std::string hint;  // (a line after the fields of the text output)
   if (!fs::exists(dir / run_dir::kStatus) && fs::is_directory(dir / "checkpoints")) {
-    running = run_in_progress(dir, "");
+    running = run_in_progress(dir, nullptr);
     // A run in its preparation (or stopped there): status.json comes after the first checkpoint.
     j = {{"stage", "preparation"}, {"finished", false}, {"running", running},         {"strain", 0.0},
          {"step", 0},              {"last_checkpoint", nullptr}, {"steps_per_second", nullptr},
@@ -685,7 +688,7 @@ int print_status(const fs::path& dir, bool json, bool verify) {
   } else {
     j = run_dir::read_status(dir);
     // status.json is the last a process wrote: whether that process still runs, the lock says.
-    running = run_in_progress(dir, j.contains("host") && j["host"].is_string() ? j["host"].get<std::string>() : "");
+    running = run_in_progress(dir, j);
     j["running"] = running;
     const bool finished = j.contains("finished") && j["finished"] == true;
     if (running == false && !finished) {
@@ -738,6 +741,8 @@ int print_status(const fs::path& dir, bool json, bool verify) {
   if (verify && checkpoint_error.empty()) {
     verdict = verify_sealed_data(dir, loaded ? loaded->checkpoint.store : StoreCounters{}, "sim status: verifying");
     verdict.add_to(j);
+  } else if (verify) {
+    j["verified"] = false;  // (what the checkpoints count cannot be known: checkpoint_error says why)
   }
   if (json) {
     std::cout << j.dump(2) << "\n";

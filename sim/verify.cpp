@@ -26,6 +26,12 @@ std::string SealedDataVerdict::problem() const {
   return what;
 }
 
+std::string SealedDataVerdict::summary() const {
+  return fmt::format("verified {} sealed segments against their checksums{}",
+                     segments - static_cast<std::int64_t>(unchecked.size()),
+                     unchecked.empty() ? "" : fmt::format(" ({} sealed before checksums: not checked)", unchecked.size()));
+}
+
 void SealedDataVerdict::add_to(nlohmann::json& j) const {
   j["verified"] = ok();
   j["verified_segments"] = segments - static_cast<std::int64_t>(unchecked.size());

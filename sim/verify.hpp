@@ -21,6 +21,8 @@ struct SealedDataVerdict {
   bool ok() const { return mismatched.empty() && unreadable.empty(); }
   // What is wrong and what to do about it, for an error message (empty if ok()).
   std::string problem() const;
+  // "verified N sealed segments against their checksums (M sealed before checksums: not checked)".
+  std::string summary() const;
   // `verified`, `verified_segments`, `segments_without_checksums`, `damaged_data` and
   // `unreadable_data`, into a status object.
   void add_to(nlohmann::json& j) const;

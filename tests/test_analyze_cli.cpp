@@ -370,11 +370,19 @@ TEST_F(AnalyzeCli, ACampaignFolderIsItsRuns) {
   const Result one_by_one = run("table " + runs[2] + " " + runs[0] + " " + runs[1] + " --format csv");
   ASSERT_EQ(one_by_one.status, 0) << one_by_one.err;
   EXPECT_EQ(r.out, one_by_one.out);
+  // A run whose archive is damaged stops the analysis (it is not skipped as one not yet started).
+  fs::create_directories(camp / "runs" / "later");
+  { std::ofstream(camp / "runs" / "later" / "trajectory.h5") << "not HDF5"; }
+  fs::copy_file(fs::path(runs[0]) / "run.ini", camp / "runs" / "later" / "run.ini");
+  r = run("table " + camp.string() + " --format csv");
+  EXPECT_EQ(r.status, 2) << r.err;
+  EXPECT_NE(r.err.find((camp / "runs" / "later" / "trajectory.h5").string()), std::string::npos) << r.err;
+  fs::remove_all(camp / "runs" / "later");
   // A damaged marker is named; a campaign with nothing to analyse yet says so.
   { std::ofstream(camp / "campaign.json") << R"({"format": "granflow-campaign", "runs": 3})"; }
   r = run("summary " + camp.string());
   EXPECT_EQ(r.status, 2);
-  EXPECT_NE(r.err.find("campaign.json' is damaged: it lists no runs"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("campaign.json' is damaged: \"runs\" is not a list"), std::string::npos) << r.err;
   { std::ofstream(camp / "campaign.json") << R"({"format": "granflow-campaign", "runs": [{"name": "later"}]})"; }
   r = run("summary " + camp.string());
   EXPECT_EQ(r.status, 2);

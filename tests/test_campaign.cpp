@@ -449,6 +449,11 @@ TEST_F(CampaignFiles, SlurmTaskStartsARunThatStoppedBeforeItsFirstCheckpoint) {
   Result r = run_sim({"campaign", f.string(), "--slurm", "--out", "camp"}, work(), capture());
   ASSERT_EQ(r.status, 0) << r.err;
   const fs::path run = work() / "camp" / "runs" / "run";
+  // Verified before it started: nothing sealed yet, so null, and not a failure.
+  r = run_sim({"status", (work() / "camp").string(), "--json", "--verify"}, work(), capture());
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_TRUE(json::parse(r.out)["list"][0]["verified"].is_null()) << r.out;
+  EXPECT_EQ(json::parse(r.out)["verified"], true) << r.out;
   const auto task = [&] {
     const std::string log = (work() / "task.log").string();
     const int w = std::system(fmt::format("cd '{}' && SLURM_ARRAY_TASK_ID=0 SLURM_CPUS_PER_TASK=1 bash camp/slurm.sh "
@@ -474,6 +479,17 @@ TEST_F(CampaignFiles, SlurmTaskStartsARunThatStoppedBeforeItsFirstCheckpoint) {
   EXPECT_NE(log.find("has no run.ini: starting it again"), std::string::npos) << log;
   EXPECT_FALSE(fs::exists(run / "note"));
   EXPECT_EQ(json::parse(slurp(run / "status.json"))["finished"], true) << log;
+  // A second copy while a process holds the lock of a run with checkpoints: no failure recorded.
+  {
+    const int held = ::open((run / ".lock").c_str(), O_RDWR);
+    ASSERT_GE(held, 0);
+    ASSERT_EQ(::flock(held, LOCK_EX | LOCK_NB), 0);
+    std::tie(rc, log) = task();
+    EXPECT_EQ(rc, 1) << log;
+    EXPECT_NE(log.find("another process holds"), std::string::npos) << log;
+    EXPECT_FALSE(fs::exists(work() / "camp" / "state" / "run.failed")) << log;
+    ::close(held);
+  }
   // 3. As a kill during the preparation leaves it: run.ini, no checkpoint. sim resume starts it.
   fs::remove_all(run);
   fs::create_directories(run / "checkpoints");

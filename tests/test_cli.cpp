@@ -337,6 +337,16 @@ TEST_F(CliTest, OutWhereNoDirectoryCanBeMadeIsRejected) {
   expect_rejected(args, {"--out", "afile/run", "cannot create the run directory"});
 }
 
+TEST_F(CliTest, OutThatCannotBeWrittenIsRejected) {
+  if (::geteuid() == 0) GTEST_SKIP() << "root writes in any directory";
+  fs::create_directory(work() / "readonly");
+  fs::permissions(work() / "readonly", fs::perms::owner_read | fs::perms::owner_exec);
+  std::vector<std::string> args = {"run", "--out", (work() / "readonly").string()};
+  args.insert(args.end(), kSmallRun.begin(), kSmallRun.end());
+  expect_rejected(args, {"cannot write in", "readonly"});
+  fs::permissions(work() / "readonly", fs::perms::owner_all);
+}
+
 TEST_F(CliTest, NonEmptyOutIsNotModified) {
   fs::create_directories(work() / "out" / "sub");
   write_text(work() / "out" / "observables.h5", std::string("precious run data\0\x01\x02", 20));
