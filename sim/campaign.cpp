@@ -801,8 +801,8 @@ elif [ -f "$DIR/run.ini" ]; then
   echo "granflow: sim resume $DIR (no checkpoint yet: it starts again)"
   "$SIM" resume "$DIR" --threads "$THREADS" &
 else
-  # No run.ini: stopped before it wrote its parameters, so nothing was computed; cleared, unless
-  # a process holds the run's lock (a second copy of this task, just starting it).
+  # No run.ini: stopped before it wrote its parameters, so nothing was computed; cleared (no
+  # process held its lock above).
   if [ -e "$DIR" ]; then echo "granflow: $DIR has no run.ini: starting it again"; rm -rf "$DIR"; fi
   echo "granflow: sim run --out $DIR"
   "$SIM" run --config "$CAMPAIGN/configs/$NAME.ini" --out "$DIR" --threads "$THREADS" &

@@ -649,10 +649,10 @@ namespace {
 // Whether a sim process runs the run now: true if one holds its lock (RunLock; a shared lock is
 // refused while it does), false if none does and status.json was written on this machine (its
 // `host`) or, which a running process rewrites every 10 s, is older than a minute. Otherwise
-// unknown (null): on a file system where locks are
-// local to a node (Lustre's localflock, some GPFS set-ups) or refused, a process on another node
-// holds none that this one sees, and only the file's age tells (as sim campaign judges it). Opens
-// nothing for writing, and creates no file (no lock file: no process ever ran it here).
+// unknown (null): on a file system where locks are local to a node (Lustre's localflock, some
+// GPFS set-ups) or refused, a process on another node holds none that this one sees, and only
+// the file's age tells (as sim campaign judges it). Opens nothing for writing, and creates no
+// file (no lock file: no process ever ran it here).
 nlohmann::json run_in_progress(const fs::path& dir, const nlohmann::json& status) {
   const std::optional<bool> held = run_dir::lock_held(dir);
   if (held == true) return true;
