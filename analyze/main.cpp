@@ -146,8 +146,8 @@ std::vector<RunRecord> load_runs(const std::string& command, const std::vector<s
 }
 
 // Prints `text`, or writes it atomically to --out FILE.
-void emit(const po::variables_map& vm, const std::string& text) {
-  if (vm.count("out")) write_output_file(vm["out"].as<std::string>(), text);
+void emit(const po::variables_map& vm, const std::vector<std::string>& inputs, const std::string& text) {
+  if (vm.count("out")) write_output_file(vm["out"].as<std::string>(), text, inputs);
   else std::cout << text << std::flush;
 }
 
@@ -190,7 +190,7 @@ int run(const std::string& command, const std::vector<std::string>& args) {
     return kExitOk;
   }
   if (p.inputs.empty()) throw InputError("no RUN given");
-  if (!out_dir && vm.count("out")) check_output_file(vm["out"].as<std::string>());  // (before the work)
+  if (!out_dir && vm.count("out")) check_output_file(vm["out"].as<std::string>(), p.inputs);  // (before the work)
 
   if (command == "autocorr") {
     if (p.inputs.size() != 1) throw InputError("autocorr takes exactly one RUN");
@@ -206,19 +206,19 @@ int run(const std::string& command, const std::vector<std::string>& args) {
     } catch (const std::exception& e) {
       throw InputError(fmt::format("'{}': {}", p.inputs[0], e.what()));
     }
-    emit(vm, render_autocorr(r, p.inputs[0]));
+    emit(vm, p.inputs, render_autocorr(r, p.inputs[0]));
     return kExitOk;
   }
   if (command == "summary") {
     if (vm.count("json") && vm.count("csv")) throw InputError("--json and --csv exclude each other");
     const auto runs = load_runs(command, p.inputs, load_options(vm, !vm.count("no-correlation")));
-    emit(vm, render_summary(runs, vm.count("json") ? "json" : vm.count("csv") ? "csv" : "table"));
+    emit(vm, p.inputs, render_summary(runs, vm.count("json") ? "json" : vm.count("csv") ? "csv" : "table"));
     return kExitOk;
   }
   if (command == "filter") {
     const FilterOptions fo = filter_options(vm);  // (checked before the work)
     const auto runs = load_runs(command, p.inputs, load_options(vm, false));
-    emit(vm, render_filter(runs, fo, vm.count("json") > 0));
+    emit(vm, p.inputs, render_filter(runs, fo, vm.count("json") > 0));
     return kExitOk;
   }
 
@@ -230,16 +230,16 @@ int run(const std::string& command, const std::vector<std::string>& args) {
   const auto all = load_runs(command, p.inputs, load_options(vm, true));
   const auto runs = kept_runs(all, fo, include_rejected);
   if (command == "fit") {
-    emit(vm, render_fits(runs, fit_options(vm), vm.count("collapse") > 0, vm.count("json") > 0));
+    emit(vm, p.inputs, render_fits(runs, fit_options(vm), vm.count("collapse") > 0, vm.count("json") > 0));
     return kExitOk;
   }
   ExponentOptions eo = exponent_options(vm);
   if (command == "exponents") {
-    emit(vm, render_exponents(runs, eo, vm.count("json") > 0));
+    emit(vm, p.inputs, render_exponents(runs, eo, vm.count("json") > 0));
     return kExitOk;
   }
   if (command == "phase") {
-    emit(vm, render_phase(runs, vm.count("json") > 0));
+    emit(vm, p.inputs, render_phase(runs, vm.count("json") > 0));
     return kExitOk;
   }
   TableOptions to;
@@ -256,7 +256,7 @@ int run(const std::string& command, const std::vector<std::string>& args) {
     if (which != "2") text += render_table1(runs, to);
     if (which == "both") text += to.format == "csv" ? "\n" : "\n";
     if (which != "1") text += render_table2(runs, to);
-    emit(vm, text);
+    emit(vm, p.inputs, text);
     return kExitOk;
   }
   PlotOptions po_;

@@ -4,14 +4,17 @@
 // behind on failure.
 #include <filesystem>
 #include <string>
+#include <vector>
 
 namespace granflow::analyze {
 
-// InputError unless `file` can be written: its folder exists, and it is not a folder itself.
-void check_output_file(const std::filesystem::path& file);
+// InputError unless `file` can be written: its folder exists, it is not a folder itself, not one
+// of `inputs`, and not inside a run directory or among a campaign folder's own files.
+void check_output_file(const std::filesystem::path& file, const std::vector<std::string>& inputs);
 
 // Atomic replace of `file` by `content` (common/run_directory's write_atomically), checked first.
-void write_output_file(const std::filesystem::path& file, const std::string& content);
+void write_output_file(const std::filesystem::path& file, const std::string& content,
+                       const std::vector<std::string>& inputs);
 
 // A folder under construction: files go into path(); commit() renames it to the target, which
 // must not exist or be an empty folder (InputError otherwise, raised by the constructor).

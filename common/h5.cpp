@@ -196,6 +196,8 @@ File File::open_read(const std::filesystem::path& path) {
   File f;
   f.path_ = path.string();
   if (!std::filesystem::exists(path)) throw IoError(fmt::format("'{}' does not exist", f.path_));
+  // (Opening a FIFO or a device would wait on it forever.)
+  if (!std::filesystem::is_regular_file(path)) throw IoError(fmt::format("'{}' is not a regular file", f.path_));
   if (H5Fis_hdf5(f.path_.c_str()) <= 0) throw IoError(fmt::format("'{}' is not an HDF5 file", f.path_));
   f.h_ = Handle(check(H5Fopen(f.path_.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), "open file", f.path_));
   return f;

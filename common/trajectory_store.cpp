@@ -1014,6 +1014,10 @@ void TrajectoryReader::check_virtual_sources() const {
     if (name != "." && fs::path(name).is_relative()) candidates.emplace_back(name);
     for (const fs::path& candidate : candidates) {
       std::error_code ec;
+      // (HDF5 would open a FIFO or a device where a segment should be, and wait on it forever.)
+      if (fs::exists(candidate, ec) && !fs::is_regular_file(candidate, ec) && !fs::is_directory(candidate, ec))
+        throw IoError(fmt::format("'{}' is not a regular file (a FIFO or a device where a segment should be)",
+                                  candidate.string()));
       if (!fs::is_regular_file(candidate, ec) || H5Fis_hdf5(candidate.c_str()) <= 0) continue;
       h5::Handle f(H5Fopen(candidate.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT));
       if (f.id() < 0) continue;  // unopenable: read back as fill values

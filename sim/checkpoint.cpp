@@ -74,7 +74,10 @@ std::uint64_t hash_prefix(int fd, std::uint64_t length, const fs::path& file) {
 
 // Verifies the trailer before anything else reads the file; throws CheckpointError naming the problem.
 void verify_file_checksum(const fs::path& file) {
-  const Fd in{::open(file.c_str(), O_RDONLY | O_CLOEXEC)};
+  // (Opened without waiting: a FIFO in a checkpoint's place would block a plain open forever.)
+  if (std::error_code ec; fs::exists(file, ec) && !fs::is_regular_file(file, ec))
+    throw CheckpointError(fmt::format("'{}' is not a regular file", file.string()));
+  const Fd in{::open(file.c_str(), O_RDONLY | O_CLOEXEC | O_NONBLOCK)};
   if (in.fd < 0) throw CheckpointError(fmt::format("'{}' cannot be opened: {}", file.string(), std::strerror(errno)));
   const off_t end = ::lseek(in.fd, 0, SEEK_END);
   if (end < 0) throw CheckpointError(fmt::format("'{}' cannot be read: {}", file.string(), std::strerror(errno)));

@@ -674,7 +674,8 @@ int print_status(const fs::path& dir, bool json, bool verify) {
   const Parameters p = run_dir::read_parameters(dir);
   nlohmann::json running;
   nlohmann::json j;
-  std::string hint;  // (a line after the fields of the text output)
+  std::string hint;              // (a line after the fields of the text output)
+  std::string trajectory_error;  // (trajectory.h5 or a segment it maps cannot be read)
   if (!fs::exists(dir / run_dir::kStatus) && fs::is_directory(dir / "checkpoints")) {
     running = run_in_progress(dir, nullptr);
     // A run in its preparation (or stopped there): status.json comes after the first checkpoint.
@@ -708,13 +709,15 @@ int print_status(const fs::path& dir, bool json, bool verify) {
         const std::string history = reader.parameter_history();
         // The changes a resume accepted: where they fall in production, its averages mix them.
         j["parameter_changes"] = history.empty() ? nlohmann::json::array() : nlohmann::json::parse(history);
-      } catch (const InputError&) {
-        throw;
+      } catch (const InputError& e) {
+        trajectory_error = e.what();
       } catch (const IoError& e) {  // a damaged or missing file is bad input (exit 2), as for analyze
-        throw InputError(e.what());
+        trajectory_error = e.what();
       } catch (const std::exception& e) {  // (its messages name the file; these may not)
-        throw InputError(fmt::format("'{}': {}", (dir / kTrajectoryFile).string(), e.what()));
+        trajectory_error = fmt::format("'{}': {}", (dir / kTrajectoryFile).string(), e.what());
       }
+      // (The status all the same, with what cannot be read, then exit 2: a missing segment, say.)
+      if (!trajectory_error.empty()) j["trajectory_error"] = trajectory_error;
       if (series.samples() > 0) {
         // The summary's `strain` is the production strain; status keeps the total shear strain.
         nlohmann::json summary = to_json(summarize(p, series));
@@ -755,6 +758,7 @@ int print_status(const fs::path& dir, bool json, bool verify) {
   // (Damage: the status with what is wrong, for scripts, and exit 2 with the message.)
   if (!checkpoint_error.empty())
     throw InputError(fmt::format("'{}': {}; sim resume cannot continue the run", dir.string(), checkpoint_error));
+  if (!trajectory_error.empty() && verdict.ok()) throw InputError(trajectory_error);
   if (!verdict.ok()) throw InputError(fmt::format("'{}': {}", dir.string(), verdict.problem()));
   return kExitOk;
 }

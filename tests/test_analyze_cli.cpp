@@ -353,6 +353,42 @@ TEST_F(AnalyzeCli, ARunGivenAgainIsCountedOnce) {
   EXPECT_EQ(r.err, "");
 }
 
+// --out never replaces run data or an input: a run's files, its segments, a campaign's marker.
+TEST_F(AnalyzeCli, OutIsNeverRunDataOrAnInput) {
+  const std::vector<std::string> runs = three_synthetic_runs(dir_);
+  const fs::path run0 = runs[0];
+  { std::ofstream(dir_ / "campaign.json") << R"({"format": "granflow-campaign", "runs": []})"; }
+  ASSERT_TRUE(fs::exists(run0 / "segments" / "segment-000000.h5"));
+  const auto before = [&](const fs::path& f) { return slurp(f); };
+  const std::vector<std::pair<std::string, fs::path>> cases = {
+      {"summary " + runs[0] + " --json --out ", run0 / "trajectory.h5"},
+      {"summary " + runs[0] + " --json --out ", run0 / "notes.json"},
+      {"autocorr " + runs[0] + " --out ", run0 / "segments" / "segment-000000.h5"},
+      {"summary " + runs[0] + " --json --out ", dir_ / "campaign.json"}};
+  for (const auto& [command, out] : cases) {
+    const bool existed = fs::exists(out);
+    const std::string was = existed ? before(out) : "";
+    const Result r = run(command + out.string());
+    EXPECT_EQ(r.status, 2) << command << out << r.err;
+    EXPECT_NE(r.err.find("write it elsewhere"), std::string::npos) << r.err;
+    EXPECT_EQ(fs::exists(out), existed) << out;
+    if (existed) {
+      EXPECT_EQ(before(out), was) << out;
+    }
+  }
+  // A summary file given as input is not overwritten by its own table either.
+  Result r = run("summary " + runs[0] + " " + runs[1] + " --json --out " + (dir_ / "s.json").string());
+  ASSERT_EQ(r.status, 0) << r.err;
+  const std::string summary = slurp(dir_ / "s.json");
+  r = run("summary " + (dir_ / "s.json").string() + " --json --out " + (dir_ / "s.json").string());
+  EXPECT_EQ(r.status, 2) << r.err;
+  EXPECT_NE(r.err.find("is an input"), std::string::npos) << r.err;
+  EXPECT_EQ(slurp(dir_ / "s.json"), summary);
+  // Beside the runs (not inside one) is fine.
+  r = run("summary " + runs[0] + " --json --out " + (dir_ / "beside.json").string());
+  EXPECT_EQ(r.status, 0) << r.err;
+}
+
 // A campaign folder stands for its runs, in the campaign's order; a run without production
 // samples yet is skipped with a note. The same table as from the runs named one by one.
 TEST_F(AnalyzeCli, ACampaignFolderIsItsRuns) {

@@ -5,6 +5,7 @@
 // over a config file, and run.ini round trips. No test here runs a simulation.
 #include <fcntl.h>
 #include <sched.h>
+#include <sys/stat.h>
 #include <fmt/format.h>
 #include <gtest/gtest.h>
 #include <stdlib.h>
@@ -598,11 +599,15 @@ TEST_F(CliResumeTest, StatusOfADamagedArchiveExits2NamingTheFile) {
   const fs::path segment = run() / "segments" / "segment-000000.h5";
   const fs::path kept = work() / "segment.kept";
   fs::rename(segment, kept);
-  expect_rejected({"status", run().string(), "--json"}, {"segment-000000.h5", "missing or unreadable"});
+  // (The status all the same, for scripts, with what cannot be read.)
+  Result r = expect_rejected({"status", run().string(), "--json"}, {"segment-000000.h5", "missing or unreadable"}, true);
+  EXPECT_EQ(nlohmann::json::parse(r.out).at("finished"), true) << r.out;
+  EXPECT_NE(r.out.find("\"trajectory_error\""), std::string::npos) << r.out;
   fs::rename(kept, segment);
   const fs::path index = run() / "trajectory.h5";
   fs::resize_file(index, 2000);
-  expect_rejected({"status", run().string()}, {"trajectory.h5"});
+  r = expect_rejected({"status", run().string()}, {"trajectory.h5"}, true);
+  EXPECT_NE(r.out.find("trajectory_error"), std::string::npos) << r.out;
 }
 
 // sim status --verify reads every sealed segment against the checksums written at its seal: a bit
@@ -670,6 +675,25 @@ TEST_F(CliResumeTest, StatusVerifyNamesAFlippedBitInASealedSegment) {
   fs::rename(work() / "a.h5", b);
   expect_rejected({"status", many.string(), "--verify"}, {fmt::format("{} (out of order", b.filename().string())},
                   true);
+  fs::rename(a, work() / "a.h5");  // (back in their places)
+  fs::rename(b, a);
+  fs::rename(work() / "a.h5", b);
+  // A missing segment: the status all the same, naming it, and exit 2 (plain and verified).
+  fs::rename(b, work() / "b.h5");
+  r = expect_rejected({"status", many.string(), "--json"}, {b.filename().string(), "missing or unreadable"}, true);
+  EXPECT_NE(nlohmann::json::parse(r.out).at("trajectory_error").get<std::string>().find(b.filename().string()),
+            std::string::npos)
+      << r.out;
+  r = expect_rejected({"status", many.string(), "--json", "--verify"}, {b.filename().string()}, true);
+  const auto missing = nlohmann::json::parse(r.out);
+  EXPECT_EQ(missing.at("verified"), false);
+  ASSERT_EQ(missing.at("unreadable_data").size(), 1u) << r.out;
+  // A FIFO in its place: named, not waited on forever (HDF5 would open it and block).
+  ASSERT_EQ(::mkfifo(b.c_str(), 0644), 0);
+  r = expect_rejected({"status", many.string(), "--json"}, {b.filename().string(), "not a regular file"}, true);
+  expect_rejected({"resume", many.string(), "--verify"}, {b.filename().string()});
+  fs::remove(b);
+  fs::rename(work() / "b.h5", b);
   // In a compressed segment the same flip leaves a chunk that does not inflate (here; or inflates to
   // other data, with another zlib): named either way.
   const fs::path compressed = work() / "compressed";
