@@ -736,8 +736,9 @@ SegmentCheck check_segment_data(const fs::path& segment) {
     return check;
   }
   for (const Spec& spec : store_specs(StoreSchema{})) {
-    if (H5Lexists(f.id(), spec.path.c_str(), H5P_DEFAULT) <= 0) {  // (a store of another kind)
-      check.checksummed = false;
+    // (A segment with the kind has every dataset, each with its checksum: one without is damage.)
+    if (H5Lexists(f.id(), spec.path.c_str(), H5P_DEFAULT) <= 0) {
+      check.unreadable.push_back(spec.path + " (missing)");
       continue;
     }
     try {
@@ -745,7 +746,7 @@ SegmentCheck check_segment_data(const fs::path& segment) {
       const htri_t has = H5Aexists(ds.id(), kChecksumAttribute);
       h5::check_status(has < 0 ? -1 : 0, "look for the checksum of " + spec.path, f.path());
       if (has == 0) {
-        check.checksummed = false;
+        check.mismatched.push_back(spec.path + " (its checksum is missing: removed since the seal)");
         continue;
       }
       std::array<std::uint64_t, 2> expected{};

@@ -770,7 +770,11 @@ std::string slurm_script(const Campaign& c, const SlurmOptions& s, const fs::pat
   h += fmt::format("SIM={}\n", shell_quote(sim.string()));
   h += fmt::format("CAMPAIGN={}\n", shell_quote(dir.string()));
   h += fmt::format("RUNS=({})\n", runs.substr(1));
-  h += R"SH(NAME=${RUNS[$SLURM_ARRAY_TASK_ID]}
+  h += R"SH(if ! [[ "${SLURM_ARRAY_TASK_ID:-}" =~ ^[0-9]+$ ]] || [ "$SLURM_ARRAY_TASK_ID" -ge "${#RUNS[@]}" ]; then
+  echo "granflow: SLURM_ARRAY_TASK_ID='${SLURM_ARRAY_TASK_ID:-}' is not a task of this array (0 to $((${#RUNS[@]} - 1))): submit it with sbatch $CAMPAIGN/slurm.sh" >&2
+  exit 2
+fi
+NAME=${RUNS[$SLURM_ARRAY_TASK_ID]}
 DIR="$CAMPAIGN/runs/$NAME"
 THREADS=${SLURM_CPUS_PER_TASK:-1}
 mkdir -p "$CAMPAIGN/state"

@@ -737,8 +737,17 @@ int print_status(const fs::path& dir, bool json, bool verify) {
       j["checkpoint_warnings"] = loaded->warnings;
     } catch (const CheckpointError& e) {
       checkpoint_error = e.what();
-      j["checkpoint_error"] = checkpoint_error;
     }
+  } else if (fs::exists(dir / run_dir::kStatus, ec)) {  // (status.json comes after the first checkpoint)
+    const std::string none = fmt::format("no checkpoint in '{}'", (dir / "checkpoints").string());
+    if (j.value("finished", false))
+      j["checkpoint_warnings"] = {none + ": the run cannot be extended"};
+    else
+      checkpoint_error = none;
+  }
+  if (!checkpoint_error.empty()) {
+    j["checkpoint_error"] = checkpoint_error;
+    hint.clear();  // (no "continue with sim resume": it cannot)
   }
   SealedDataVerdict verdict;
   if (verify && checkpoint_error.empty()) {

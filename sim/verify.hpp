@@ -16,9 +16,10 @@ namespace granflow {
 struct SealedDataVerdict {
   std::int64_t segments = 0;            // the sealed segments the checkpoint counts
   std::vector<std::string> unchecked;   // those sealed by a granflow before checksums
-  std::vector<std::string> mismatched;  // "SEGMENT DATASET" whose data differ, or a segment out of step order
-  std::vector<std::string> unreadable;  // "SEGMENT DATASET (why)" or "SEGMENT (why)"
-  bool ok() const { return mismatched.empty() && unreadable.empty(); }
+  std::vector<std::string> mismatched;    // "SEGMENT DATASET" whose data differ (or whose checksums are gone)
+  std::vector<std::string> out_of_order;  // "SEGMENT and SEGMENT (steps)": neighbours whose frame steps do not follow
+  std::vector<std::string> unreadable;    // "SEGMENT DATASET (why)" or "SEGMENT (why)"
+  bool ok() const { return mismatched.empty() && out_of_order.empty() && unreadable.empty(); }
   // What is wrong and what to do about it, for an error message (empty if ok()).
   std::string problem() const;
   // "verified N sealed segments against their checksums (M sealed before checksums: not checked)".

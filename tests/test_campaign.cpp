@@ -462,6 +462,16 @@ TEST_F(CampaignFiles, SlurmTaskStartsARunThatStoppedBeforeItsFirstCheckpoint) {
                                   .c_str());
     return std::make_pair(WIFEXITED(w) ? WEXITSTATUS(w) : -1, slurp(log));
   };
+  // 0. Not a task of this array: said, exit 2, nothing touched.
+  for (const char* id : {"1", "-1", "x"}) {
+    const int w = std::system(fmt::format("cd '{}' && SLURM_ARRAY_TASK_ID={} bash camp/slurm.sh > '{}' 2>&1", work().string(),
+                                          id, (work() / "bad.log").string())
+                                  .c_str());
+    EXPECT_EQ(WIFEXITED(w) ? WEXITSTATUS(w) : -1, 2) << id;
+    EXPECT_NE(slurp(work() / "bad.log").find("is not a task of this array (0 to 0)"), std::string::npos)
+        << slurp(work() / "bad.log");
+  }
+  EXPECT_FALSE(fs::exists(run));
   // 1. No run.ini, and its lock held (another copy of the task, starting it): left alone.
   fs::create_directories(run);
   write(run / "note", "another task's");

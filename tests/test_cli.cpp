@@ -534,6 +534,19 @@ TEST_F(CliResumeTest, BothCheckpointsCorruptIsRejectedNamingBothAndDeletingNothi
   const auto damaged = nlohmann::json::parse(r.out);
   EXPECT_EQ(damaged.at("finished"), true);
   EXPECT_NE(damaged.at("checkpoint_error").get<std::string>().find("checkpoint.prev.h5"), std::string::npos) << r.out;
+  // With none at all: a finished run is still an archive (it cannot be extended); an unfinished
+  // one cannot be continued, and status does not say to continue it.
+  fs::remove(newest);
+  fs::remove(previous);
+  r = run_sim({"status", run().string(), "--json"}, work(), capture());
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_NE(r.out.find("the run cannot be extended"), std::string::npos) << r.out;
+  std::string status = slurp(run() / "status.json");
+  const auto at = status.find("\"finished\": true");
+  ASSERT_NE(at, std::string::npos) << status;
+  write_text(run() / "status.json", status.replace(at, 16, "\"finished\": false"));
+  r = expect_rejected({"status", run().string()}, {"no checkpoint in", "sim resume cannot continue"}, true);
+  EXPECT_EQ(r.out.find("continue with"), std::string::npos) << r.out;
 }
 
 TEST_F(CliResumeTest, ChangedParametersAreRefusedUnlessAllowed) {
@@ -673,7 +686,10 @@ TEST_F(CliResumeTest, StatusVerifyNamesAFlippedBitInASealedSegment) {
   fs::rename(a, work() / "a.h5");
   fs::rename(b, a);
   fs::rename(work() / "a.h5", b);
-  expect_rejected({"status", many.string(), "--verify"}, {fmt::format("{} (out of order", b.filename().string())},
+  // (Both are named: either may be in the other's place.)
+  expect_rejected({"status", many.string(), "--verify"},
+                  {"segments out of step order", fmt::format("{} and {}", segment_name(first), segment_name(first + 1)),
+                   "restore the segment files"},
                   true);
   fs::rename(a, work() / "a.h5");  // (back in their places)
   fs::rename(b, a);
@@ -694,6 +710,26 @@ TEST_F(CliResumeTest, StatusVerifyNamesAFlippedBitInASealedSegment) {
   expect_rejected({"resume", many.string(), "--verify"}, {b.filename().string()});
   fs::remove(b);
   fs::rename(work() / "b.h5", b);
+  // Checksums removed since the seal: a dataset's, or a whole segment's after one that has them.
+  {
+    const hid_t file = H5Fopen(b.c_str(), H5F_ACC_RDWR, H5P_DEFAULT);
+    ASSERT_GE(file, 0);
+    const hid_t ds = H5Dopen2(file, "/particles/bulk/velocity/value", H5P_DEFAULT);
+    ASSERT_GE(H5Adelete(ds, kChecksumAttribute), 0);
+    H5Dclose(ds);
+    H5Fclose(file);
+  }
+  r = expect_rejected({"status", many.string(), "--verify", "--json"},
+                      {b.filename().string(), "/particles/bulk/velocity/value (its checksum is missing"}, true);
+  {
+    const hid_t file = H5Fopen(b.c_str(), H5F_ACC_RDWR, H5P_DEFAULT);
+    ASSERT_GE(file, 0);
+    ASSERT_GE(H5Adelete(file, kChecksumKindAttribute), 0);
+    H5Fclose(file);
+  }
+  r = expect_rejected({"status", many.string(), "--verify", "--json"},
+                      {fmt::format("{} (no checksums, though {}", segment_name(first + 1), segment_name(first))}, true);
+  EXPECT_TRUE(nlohmann::json::parse(r.out).at("segments_without_checksums").empty()) << r.out;
   // In a compressed segment the same flip leaves a chunk that does not inflate (here; or inflates to
   // other data, with another zlib): named either way.
   const fs::path compressed = work() / "compressed";

@@ -454,17 +454,18 @@ TEST_F(TrajectoryStore, AFlippedBitIsFoundByItsDatasetsChecksum) {
   EXPECT_TRUE(check.checksummed);
   EXPECT_EQ(check.mismatched, std::vector<std::string>{"/particles/bulk/velocity/value"});
   EXPECT_TRUE(check_segment_data(dir_ / segment_name(1)).mismatched.empty());
-  // A segment sealed before checksums (none written) says so, and is not a mismatch.
+  // A dataset's checksum removed from a segment that has the checksums' kind: damage, named.
   {
     const hid_t f = H5Fopen(seg.c_str(), H5F_ACC_RDWR, H5P_DEFAULT);
     for (const char* path : {"/particles/bulk/position/step", "/particles/bulk/velocity/value"})
       EXPECT_GE(H5Adelete_by_name(f, path, kChecksumAttribute, H5P_DEFAULT), 0);
     H5Fclose(f);
   }
-  const SegmentCheck old = check_segment_data(seg);
-  EXPECT_FALSE(old.checksummed);
-  EXPECT_TRUE(old.mismatched.empty());
-  // ... and one whose checksums are of no known kind is not compared.
+  const SegmentCheck removed = check_segment_data(seg);
+  EXPECT_TRUE(removed.checksummed);
+  ASSERT_EQ(removed.mismatched.size(), 2u);
+  EXPECT_NE(removed.mismatched[0].find("(its checksum is missing"), std::string::npos) << removed.mismatched[0];
+  // A segment without the kind (sealed before checksums, or of no known kind) is not compared.
   const fs::path other = dir_ / segment_name(1);
   {
     const hid_t f = H5Fopen(other.c_str(), H5F_ACC_RDWR, H5P_DEFAULT);
