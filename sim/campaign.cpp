@@ -8,6 +8,7 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <cctype>
 #include <cerrno>
 #include <charconv>
 #include <chrono>
@@ -321,7 +322,8 @@ RunView inspect(const fs::path& dir, const Point& point) {
     v.state = State::kRunning;  // elsewhere (another node of a cluster), or just started
   } else if (fs::exists(failed, ec)) {
     v.state = State::kFailed;
-    v.failure = trim(read_text(failed));
+    v.failure = read_text(failed);
+    while (!v.failure.empty() && std::isspace(static_cast<unsigned char>(v.failure.back()))) v.failure.pop_back();
   }
   // Remaining work: exact once shear has started (strain is known), estimated before.
   const double total = v.cost.particle_steps();
@@ -530,7 +532,8 @@ Overview overview(const fs::path& dir, const std::vector<Point>& points, const j
     ov.eta_basis = fmt::format("speed of the {} running runs", rate_count);
   } else if (marker.contains("ns_per_particle_step") && marker["ns_per_particle_step"].get<double>() > 0) {
     rate = 1e9 / marker["ns_per_particle_step"].get<double>();
-    ov.eta_basis = fmt::format("bench speed recorded at launch, {} jobs", marker.value("jobs", 1));
+    const int jobs = marker.value("jobs", 1);
+    ov.eta_basis = fmt::format("bench speed recorded at launch, {} job{}", jobs, jobs == 1 ? "" : "s");
   }
   if (ov.counts[static_cast<int>(State::kRunning)] == 0) slots = std::max(1, marker.value("jobs", 1));
   if (rate > 0) {

@@ -720,6 +720,7 @@ TEST_F(CampaignFiles, AFailedRunIsReportedAndRetried) {
   json j = json::parse(r.out);
   EXPECT_EQ(j["failed"], 1);
   EXPECT_NE(j["list"][0]["failure"].get<std::string>().find("exit status 2"), std::string::npos);
+  EXPECT_EQ(j["list"][0]["failure"].get<std::string>().find('\n'), std::string::npos) << j["list"][0]["failure"];
   // Repaired (the broken directory moved away), the same command runs it and clears the mark.
   fs::rename(dir / "runs" / "run", work() / "broken");
   r = run_sim(cmd, work(), capture());
