@@ -137,11 +137,13 @@ ExponentOptions exponent_options(const po::variables_map& vm) {
 }
 
 // The command's runs, each counted once: a run given again is named on stderr (drop_repeated_runs).
+// `notes`, if given, gets them too (the report keeps them in its index).
 std::vector<RunRecord> load_runs(const std::string& command, const std::vector<std::string>& inputs,
-                                 const LoadOptions& o) {
-  std::vector<std::string> notes;
-  std::vector<RunRecord> runs = load_inputs(inputs, o, &notes);
-  for (const std::string& note : notes) std::cerr << fmt::format("analyze {}: warning: {}\n", command, note);
+                                 const LoadOptions& o, std::vector<std::string>* notes = nullptr) {
+  std::vector<std::string> said;
+  std::vector<RunRecord> runs = load_inputs(inputs, o, &said);
+  for (const std::string& note : said) std::cerr << fmt::format("analyze {}: warning: {}\n", command, note);
+  if (notes) *notes = said;
   return runs;
 }
 
@@ -227,7 +229,8 @@ int run(const std::string& command, const std::vector<std::string>& args) {
   if (out_dir && !vm.count("out")) throw InputError("--out DIR is required");
   std::unique_ptr<StagingDir> staging;
   if (out_dir) staging = std::make_unique<StagingDir>(vm["out"].as<std::string>());  // checks DIR first
-  const auto all = load_runs(command, p.inputs, load_options(vm, true));
+  std::vector<std::string> notes;
+  const auto all = load_runs(command, p.inputs, load_options(vm, true), &notes);
   const auto runs = kept_runs(all, fo, include_rejected);
   if (command == "fit") {
     emit(vm, p.inputs, render_fits(runs, fit_options(vm), vm.count("collapse") > 0, vm.count("json") > 0));
@@ -272,6 +275,7 @@ int run(const std::string& command, const std::vector<std::string>& args) {
     ro.include_rejected = include_rejected;
     ro.tables = to;
     ro.plots = po_;
+    ro.notes = notes;
     write_report(all, staging->path(), ro);
   }
   staging->commit();

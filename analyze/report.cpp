@@ -62,6 +62,11 @@ void write_report(const std::vector<RunRecord>& all, const fs::path& dir, const 
   idx << "# granflow analysis report\n\n";
   idx << fmt::format("{} runs read, {} enter the tables ({}).\n\n", all.size(), kept.size(),
                      o.include_rejected ? "rejected runs included on request" : "runs that pass the homogeneity filter");
+  if (!o.notes.empty()) {  // (what analyze said on stderr about the inputs, kept with the report)
+    idx << "Notes on the inputs:\n\n";
+    for (const std::string& note : o.notes) idx << "- " << note << "\n";
+    idx << "\n";
+  }
   TableOptions md = o.tables;
   md.format = "md";
   idx << "## Table I\n\n" << render_table1(kept, md) << "\n[md](table1.md) · [csv](table1.csv) · [tex](table1.tex)\n\n";

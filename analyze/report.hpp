@@ -17,6 +17,7 @@ struct ReportOptions {
   bool include_rejected = false;
   TableOptions tables;
   PlotOptions plots;
+  std::vector<std::string> notes;  // on the inputs (repeats, skipped and unfinished runs), for the index
 };
 
 // `all` are every loaded run (the filter decides which enter the tables). Writes into `dir`,

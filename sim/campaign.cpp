@@ -21,7 +21,6 @@
 #include <limits>
 #include <map>
 #include <numbers>
-#include <regex>
 #include <set>
 #include <sstream>
 #include <thread>
@@ -732,12 +731,46 @@ void check_slurm_word(const std::string& what, const std::string& v) {
 
 // sbatch's --time formats: minutes, minutes:seconds, hours:minutes:seconds, days-hours,
 // days-hours:minutes, days-hours:minutes:seconds, or unlimited/infinite.
-void check_slurm_time(const std::string& v) {
-  static const std::regex format(R"(\d+(:\d+){0,2}|\d+-\d+(:\d+){0,2}|unlimited|infinite)", std::regex::icase);
-  if (!v.empty() && !std::regex_match(v, format))
-    throw InputError(fmt::format("--time '{}' is not a SLURM time limit (minutes, MM:SS, HH:MM:SS, D-HH, D-HH:MM or "
-                                 "D-HH:MM:SS, e.g. 24:00:00 or 2-00:00:00)",
-                                 v));
+// Returns the limit in seconds (infinite for none). (No std::regex: GCC 12 warns inside it under
+// the sanitizers' flags, and -Werror makes that an error.)
+double check_slurm_time(const std::string& v) {
+  if (v.empty()) return INFINITY;
+  std::string lower;
+  for (char ch : v) lower += static_cast<char>(std::tolower(static_cast<unsigned char>(ch)));
+  if (lower == "unlimited" || lower == "infinite") return INFINITY;
+  const auto bad = [&] {
+    return InputError(fmt::format("--time '{}' is not a SLURM time limit (minutes, MM:SS, HH:MM:SS, D-HH, D-HH:MM or "
+                                  "D-HH:MM:SS, e.g. 24:00:00 or 2-00:00:00)",
+                                  v));
+  };
+  // Numbers separated by ':' (at most three), after an optional "D-".
+  const auto fields = [&](const std::string& text) {
+    std::vector<double> out;
+    std::size_t from = 0;
+    while (true) {
+      const std::size_t to = std::min(text.find(':', from), text.size());
+      const std::string digits = text.substr(from, to - from);
+      if (digits.empty() || digits.size() > 9 ||
+          !std::all_of(digits.begin(), digits.end(), [](char ch) { return ch >= '0' && ch <= '9'; }))
+        throw bad();
+      out.push_back(std::stod(digits));
+      if (to == text.size()) break;
+      from = to + 1;
+    }
+    if (out.size() > 3) throw bad();
+    return out;
+  };
+  if (const auto dash = v.find('-'); dash != std::string::npos) {
+    const std::vector<double> days = fields(v.substr(0, dash)), rest = fields(v.substr(dash + 1));
+    if (days.size() != 1) throw bad();
+    double seconds = days[0] * 86400;
+    const double unit[] = {3600, 60, 1};  // hours[:minutes[:seconds]]
+    for (std::size_t k = 0; k < rest.size(); ++k) seconds += rest[k] * unit[k];
+    return seconds;
+  }
+  const std::vector<double> f = fields(v);
+  if (f.size() == 3) return f[0] * 3600 + f[1] * 60 + f[2];  // hours:minutes:seconds
+  return f[0] * 60 + (f.size() == 2 ? f[1] : 0);             // minutes[:seconds]
 }
 
 std::string slurm_script(const Campaign& c, const SlurmOptions& s, const fs::path& sim) {
@@ -845,7 +878,11 @@ exit "$rc"
 int write_slurm(const Campaign& c, const Options& o) {
   const SlurmOptions& s = o.slurm_options;
   check_slurm_word("partition", s.partition);
-  check_slurm_time(s.time);
+  // (The batch script asks for USR1 120 s before the limit, and then checkpoints and requeues.)
+  if (const double limit = check_slurm_time(s.time); limit < 600)
+    std::cerr << fmt::format("sim campaign: warning: --time {} is under 10 minutes: the time-limit warning comes 120 s "
+                             "before the end, so each task would run {} before it checkpoints and requeues itself\n",
+                             s.time, limit <= 120 ? "not at all" : fmt::format("{:.0f} s", limit - 120));
   check_slurm_word("account", s.account);
   if (s.cpus_per_task < 1 || s.cpus_per_task > 1024)
     throw InputError(fmt::format("--cpus-per-task = {} is outside its valid range [1, 1024]", s.cpus_per_task));

@@ -45,11 +45,12 @@ std::int64_t Simulation::production_steps_for(const Protocol& pr, double strain,
   return std::max<std::int64_t>(1, std::llround(strain / (pr.sample_interval * strain_per_step))) * pr.sample_interval;
 }
 
-double Simulation::strain() const {
-  const Protocol& pr = state_.protocol;
+double strain_at(const Protocol& pr, double dt) {
   if (pr.shear_start_step < 0) return 0.0;
-  return pr.shear_rate * params_.time_step() * static_cast<double>(pr.step - pr.shear_start_step);
+  return pr.shear_rate * dt * static_cast<double>(pr.step - pr.shear_start_step);
 }
+
+double Simulation::strain() const { return strain_at(state_.protocol, params_.time_step()); }
 
 void Simulation::enter(Stage next) {
   Protocol& pr = state_.protocol;

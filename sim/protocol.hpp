@@ -103,4 +103,8 @@ class Simulation {
   ObservableSeries series_;
 };
 
+// Shear strain since shear began (0 before) at the protocol's step, with time step `dt`: what
+// Simulation::strain gives, for a checkpoint's protocol read without a Simulation.
+double strain_at(const Protocol& pr, double dt);
+
 }  // namespace granflow

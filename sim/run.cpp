@@ -749,6 +749,16 @@ int print_status(const fs::path& dir, bool json, bool verify) {
     j["checkpoint_error"] = checkpoint_error;
     hint.clear();  // (no "continue with sim resume": it cannot)
   }
+  // Without status.json (lost, or before the first one), the checkpoint says where the run is.
+  if (loaded && !fs::exists(dir / run_dir::kStatus)) {
+    const Protocol& at = loaded->checkpoint.state.protocol;
+    j["stage"] = stage_name(at.stage);
+    j["step"] = at.step;
+    j["strain"] = strain_at(at, p.time_step());
+    j["finished"] = at.stage == Stage::kFinished;
+    if (at.stage == Stage::kFinished)
+      hint = fmt::format("status.json is missing: sim resume {} writes it again", dir.string());
+  }
   SealedDataVerdict verdict;
   if (verify && checkpoint_error.empty()) {
     verdict = verify_sealed_data(dir, loaded ? loaded->checkpoint.store : StoreCounters{}, "sim status: verifying");

@@ -406,6 +406,12 @@ TEST_F(AnalyzeCli, ACampaignFolderIsItsRuns) {
   const Result one_by_one = run("table " + runs[2] + " " + runs[0] + " " + runs[1] + " --format csv");
   ASSERT_EQ(one_by_one.status, 0) << one_by_one.err;
   EXPECT_EQ(r.out, one_by_one.out);
+  // The report keeps the notes with it: its index names the run it skipped.
+  r = run("report " + camp.string() + " --out " + (dir_ / "report").string());
+  ASSERT_EQ(r.status, 0) << r.err;
+  const std::string index = slurp(dir_ / "report" / "index.md");
+  EXPECT_NE(index.find("Notes on the inputs"), std::string::npos) << index;
+  EXPECT_NE(index.find("(run later of campaign"), std::string::npos) << index;
   // A run whose archive is damaged stops the analysis (it is not skipped as one not yet started).
   fs::create_directories(camp / "runs" / "later");
   { std::ofstream(camp / "runs" / "later" / "trajectory.h5") << "not HDF5"; }

@@ -431,6 +431,13 @@ TEST_F(CampaignFiles, SlurmWritesAJobArrayScript) {
   const Result bad = run_sim({"campaign", f.string(), "--slurm", "--partition", "a b"}, work(), capture());
   EXPECT_EQ(bad.status, 2);
   EXPECT_NE(bad.err.find("--partition"), std::string::npos) << bad.err;
+  // A limit the requeue cannot use (USR1 comes 120 s before it): written, with a warning.
+  const Result short_limit = run_sim({"campaign", f.string(), "--slurm", "--time", "1", "--out", "short"}, work(), capture());
+  EXPECT_EQ(short_limit.status, 0) << short_limit.err;
+  EXPECT_NE(short_limit.err.find("--time 1 is under 10 minutes"), std::string::npos) << short_limit.err;
+  EXPECT_NE(slurp(work() / "short" / "slurm.sh").find("#SBATCH --time=1\n"), std::string::npos);
+  EXPECT_EQ(r.err.find("under 10 minutes"), std::string::npos) << r.err;
+  fs::remove_all(work() / "short");
   for (const char* time : {"garbage", "1:2:3:4", "2-", "-5", "12h"}) {
     const Result t = run_sim({"campaign", f.string(), "--slurm", "--time", time}, work(), capture());
     EXPECT_EQ(t.status, 2) << time;

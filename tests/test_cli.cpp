@@ -607,6 +607,25 @@ TEST_F(CliResumeTest, ChangedParametersAreRefusedUnlessAllowed) {
 
 // sim status on a run whose archive is damaged or incomplete: bad input (exit 2, the file named),
 // as analyze has it, not an internal error (exit 1).
+// A finished run whose status.json is lost: the checkpoint says where it is (not "preparation").
+TEST_F(CliResumeTest, StatusWithoutStatusJsonReadsTheCheckpoint) {
+  make_run();
+  Result r = run_sim({"status", run().string(), "--json"}, work(), capture());
+  ASSERT_EQ(r.status, 0) << r.err;
+  const auto with = nlohmann::json::parse(r.out);
+  fs::remove(run() / "status.json");
+  r = run_sim({"status", run().string(), "--json"}, work(), capture());
+  ASSERT_EQ(r.status, 0) << r.err;
+  const auto without = nlohmann::json::parse(r.out);
+  EXPECT_EQ(without.at("stage"), "finished") << r.out;
+  EXPECT_EQ(without.at("finished"), true) << r.out;
+  EXPECT_EQ(without.at("step"), with.at("step")) << r.out;
+  EXPECT_EQ(without.at("strain"), with.at("strain")) << r.out;
+  r = run_sim({"status", run().string()}, work(), capture());
+  EXPECT_NE(r.out.find("status.json is missing: sim resume " + run().string() + " writes it again"), std::string::npos)
+      << r.out;
+}
+
 TEST_F(CliResumeTest, StatusOfADamagedArchiveExits2NamingTheFile) {
   make_run();
   const fs::path segment = run() / "segments" / "segment-000000.h5";
