@@ -270,16 +270,19 @@ std::vector<RunRecord> load_inputs(const std::vector<std::string>& inputs, const
       for (const std::string& name : campaign_run_names(p)) {
         const fs::path run = p / "runs" / name;
         const std::string origin = fmt::format("'{}' (run {} of campaign '{}')", run.string(), name, in);
+        const auto skip = [&](const std::string& why) {
+          if (notes) notes->push_back(fmt::format("{} is skipped: {}", origin, why));
+        };
+        if (!fs::exists(run / kTrajectoryFile, ec)) {
+          skip("not started, or before its first checkpoint");
+          continue;
+        }
         try {
-          if (!fs::exists(run / kTrajectoryFile, ec)) throw InputError("not started, or before its first checkpoint");
           out.push_back(load_run(run, o));
           origins.push_back(origin);
-        } catch (const InputError& e) {
-          if (!fs::exists(run / kTrajectoryFile, ec) || std::string(e.what()).find(kNoSamplesYet) != std::string::npos) {
-            if (notes) notes->push_back(fmt::format("{} is skipped: {}", origin, e.what()));
-            continue;
-          }
-          throw;
+        } catch (const InputError& e) {  // (a damaged run stops the analysis; one without samples is skipped)
+          if (std::string(e.what()).find(kNoSamplesYet) == std::string::npos) throw;
+          skip(e.what());
         }
       }
     } else {

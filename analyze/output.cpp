@@ -39,9 +39,10 @@ void check_output_file(const fs::path& file, const std::vector<std::string>& inp
   if (const std::string data = run_data_at(ec ? parent : where, file.filename()); !data.empty())
     throw InputError(fmt::format("--out '{}' is inside {}: write it elsewhere (run data is never overwritten)",
                                  file.string(), data));
-  for (const std::string& in : inputs)
-    if (fs::exists(file, ec) && fs::equivalent(file, in, ec))
-      throw InputError(fmt::format("--out '{}' is an input: write it elsewhere", file.string()));
+  if (fs::exists(file, ec))
+    for (const std::string& in : inputs)
+      if (fs::equivalent(file, in, ec))
+        throw InputError(fmt::format("--out '{}' is an input: write it elsewhere", file.string()));
 }
 
 void write_output_file(const fs::path& file, const std::string& content, const std::vector<std::string>& inputs) {

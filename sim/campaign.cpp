@@ -305,18 +305,19 @@ RunView inspect(const fs::path& dir, const Point& point) {
   const fs::path failed = dir / "state" / (point.name + ".failed");
   std::error_code ec;
   const bool finished = v.status && v.status->value("finished", false);
+  const std::optional<bool> held = run_dir::lock_held(run);  // (whether a process of this machine holds it)
   if (finished) {
     v.state = State::kDone;
   } else if (v.status && process_runs(v.status->value("pid", 0L), "runs/" + point.name)) {
     v.state = State::kRunning;
-  } else if (run_dir::lock_held(run) == true) {
-    v.state = State::kRunning;  // (a process of this machine, just started or resumed)
+  } else if (held == true) {
+    v.state = State::kRunning;  // (just started or resumed)
   } else if (const double since = std::min(seconds_since_modified(run / run_dir::kStatus),
                                            seconds_since_modified(run / run_dir::kLog));
              fs::exists(run, ec) && !stopped_cleanly(run / run_dir::kLog) && since < 60 &&
              // (not when its status.json says this machine, whose processes and locks are seen,
              // nor when its failure was recorded after its last write)
-             !(v.status && run_dir::written_here(*v.status) && run_dir::lock_held(run) == false) &&
+             !(v.status && run_dir::written_here(*v.status) && held == false) &&
              !(fs::exists(failed, ec) && seconds_since_modified(failed) <= since)) {
     v.state = State::kRunning;  // elsewhere (another node of a cluster), or just started
   } else if (fs::exists(failed, ec)) {
