@@ -393,6 +393,8 @@ std::string read_string_attribute(const File& f, const std::string& object, cons
   return read_string_from(f, a.id(), true, object + "@" + name);
 }
 
+std::vector<hsize_t> extent(const File& f, const std::string& path) { return dims_of(f, open_dataset(f, path), path); }
+
 std::vector<double> read_block(const File& f, const std::string& path, const std::vector<hsize_t>& start,
                                const std::vector<hsize_t>& count, hid_t access) {
   Handle ds(check(H5Dopen2(f.id(), path.c_str(), access), "open dataset " + path, f.path()));

@@ -84,6 +84,8 @@ void set_attribute(const File& f, const std::string& object, const std::string& 
                    const std::vector<std::string>& values);
 void set_attribute(const File& f, const std::string& object, const std::string& name, const std::vector<int>& values);
 
+// The shape of a dataset (its extent in each dimension).
+std::vector<hsize_t> extent(const File& f, const std::string& path);
 // Readers check the stored type class and rank and name the file and path on any mismatch.
 std::vector<double> read_doubles(const File& f, const std::string& path);
 std::vector<std::int64_t> read_int64s(const File& f, const std::string& path);

@@ -2,6 +2,7 @@
 
 #include <fmt/format.h>
 
+#include <algorithm>
 #include <stdexcept>
 
 #include "error.hpp"
@@ -57,6 +58,23 @@ void ObservableSeries::append(std::int64_t s, double t, double eps, const std::v
   strain.push_back(eps);
   for (std::size_t k = 0; k < values.size(); ++k) values[k].push_back(scalars[k]);
   velocity_profile.insert(velocity_profile.end(), profile.begin(), profile.end());
+}
+
+void ObservableSeries::reserve(std::size_t samples) {
+  step.reserve(samples);
+  time.reserve(samples);
+  strain.reserve(samples);
+  for (auto& v : values) v.reserve(samples);
+  velocity_profile.reserve(samples * static_cast<std::size_t>(std::max(0, profile_bins)));
+}
+
+void ObservableSeries::append(const ObservableSeries& more) {
+  if (more.profile_bins != profile_bins) throw std::invalid_argument("series with different profile bins");
+  step.insert(step.end(), more.step.begin(), more.step.end());
+  time.insert(time.end(), more.time.begin(), more.time.end());
+  strain.insert(strain.end(), more.strain.begin(), more.strain.end());
+  for (std::size_t k = 0; k < values.size(); ++k) values[k].insert(values[k].end(), more.values[k].begin(), more.values[k].end());
+  velocity_profile.insert(velocity_profile.end(), more.velocity_profile.begin(), more.velocity_profile.end());
 }
 
 ObservableSeries read_observables(const h5::File& f) {

@@ -35,6 +35,9 @@ struct ObservableSeries {
   // Appends one sample: scalars in catalogue order, and the profile (profile_bins values).
   void append(std::int64_t s, double t, double eps, const std::vector<double>& scalars,
               const std::vector<double>& profile);
+  void reserve(std::size_t samples);
+  // Appends every sample of `more`, which has the same profile bins.
+  void append(const ObservableSeries& more);
 };
 
 namespace h5 { class File; }

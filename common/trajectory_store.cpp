@@ -13,6 +13,7 @@
 #include <cmath>
 #include <cstring>
 #include <limits>
+#include <numeric>
 #include <sstream>
 #include <type_traits>
 
@@ -939,6 +940,15 @@ void write_trajectory_index(const fs::path& run_dir, const TrajectoryHeader& hea
 }
 
 // ---------------------------------------------------------------------------------------------
+namespace {
+// A sealed segment holds the rows that trajectory.h5's segment table counts for it.
+void check_rows(const h5::File& segment, std::size_t rows, std::int64_t counted, const char* what) {
+  if (rows != static_cast<std::size_t>(counted))
+    throw IoError(fmt::format("'{}' holds {} {}, but the segment table counts {} (replaced or damaged)", segment.path(),
+                              rows, what, counted));
+}
+}  // namespace
+
 TrajectoryReader::TrajectoryReader(const fs::path& path)
     : file_(h5::File::open_read(fs::is_directory(path) ? path / kTrajectoryFile : path)) {
   if (!h5::exists(file_, "/granflow/segments/frames") || !h5::exists(file_, "/particles/bulk/position/value"))
@@ -950,9 +960,36 @@ TrajectoryReader::TrajectoryReader(const fs::path& path)
     throw IoError(fmt::format("'{}': malformed segment table", file_.path()));
   grains_ = static_cast<std::int64_t>(h5::read_int32s(file_, "/particles/bulk/id").size());
   check_virtual_sources();
-  frame_steps_ = h5::read_int64s(file_, "/particles/bulk/position/step");
-  check_segment_table(segment_frames_, frame_steps_.size(), "frames", "/particles/bulk/position/step");
+  // The one-dimensional series come from the segments themselves, each opened once: through the
+  // virtual datasets HDF5 opens every segment again for each dataset (sim status of a run of 331
+  // segments took 3.2 s). The same values: each virtual dataset maps its segments whole, in order.
+  for_each_segment(false, [&](const h5::File& segment, std::size_t k) {
+    const std::vector<std::int64_t> steps = h5::read_int64s(segment, "/particles/bulk/position/step");
+    check_rows(segment, steps.size(), segment_frames_[k], "frames");
+    frame_steps_.insert(frame_steps_.end(), steps.begin(), steps.end());
+  });
+  // (trajectory.h5's own step dataset, as other readers see it, has the rows the table counts.)
+  check_segment_table(segment_frames_, h5::extent(file_, "/particles/bulk/position/step").at(0), "frames",
+                      "/particles/bulk/position/step");
   check_steps(frame_steps_, "frames", false);
+}
+
+template <class Read>
+void TrajectoryReader::for_each_segment(bool samples, Read read) const {
+  const auto& extents = samples ? segment_samples_ : segment_frames_;
+  const fs::path dir = fs::path(file_.path()).parent_path();
+  std::int64_t begin = 0;
+  for (std::size_t k = 0; k < extents.size(); ++k) {
+    if (extents[k] == 0) continue;  // (nothing of it is mapped)
+    const fs::path path = dir / segment_name(static_cast<std::int64_t>(k));
+    try {
+      read(h5::File::open_read(path), k);
+    } catch (const IoError& e) {
+      throw IoError(fmt::format("'{}': segment {} is missing or unreadable ({} {} to {}): {}", file_.path(),
+                                path.string(), samples ? "samples" : "frames", begin, begin + extents[k] - 1, e.what()));
+    }
+    begin += extents[k];
+  }
 }
 
 void TrajectoryReader::check_virtual_sources() const {
@@ -1080,8 +1117,24 @@ std::vector<double> TrajectoryReader::frame_strains() const {
 }
 
 ObservableSeries TrajectoryReader::observables() const {
-  ObservableSeries s = read_observables(file_);
-  check_segment_table(segment_samples_, s.samples(), "samples", "/observables/strain/step");
+  ObservableSeries s;
+  s.profile_bins = -1;
+  for_each_segment(true, [&](const h5::File& segment, std::size_t k) {
+    const ObservableSeries part = read_observables(segment);
+    check_rows(segment, part.samples(), segment_samples_[k], "samples");
+    if (s.profile_bins < 0) {
+      s = part;
+      s.reserve(static_cast<std::size_t>(std::accumulate(segment_samples_.begin(), segment_samples_.end(), std::int64_t{0})));
+      return;
+    }
+    if (part.profile_bins != s.profile_bins)
+      throw IoError(fmt::format("'{}': {} velocity profile bins where the segments before have {}", segment.path(),
+                                part.profile_bins, s.profile_bins));
+    s.append(part);
+  });
+  if (s.profile_bins < 0) s = read_observables(file_);  // (no sample yet: the empty series, as the file names it)
+  check_segment_table(segment_samples_, h5::extent(file_, "/observables/strain/step").at(0), "samples",
+                      "/observables/strain/step");
   check_steps(s.step, "samples", true);
   return s;
 }

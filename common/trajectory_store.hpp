@@ -163,10 +163,13 @@ class TrajectoryReader {
   void check_virtual_sources() const;
   void check_segment_table(const std::vector<std::int64_t>& extents, std::size_t rows, const char* what,
                            const char* dataset) const;
+  // Calls read(segment file, k) for each sealed segment k that holds any of `what` (frames or
+  // samples), in order; a segment that cannot be read is named, with the rows it holds.
+  template <class Read>
+  void for_each_segment(bool samples, Read read) const;
   h5::File file_;
   std::int64_t grains_ = 0;
   std::vector<std::int64_t> frame_steps_;
-  std::vector<std::string> segment_files_;
   std::vector<std::int64_t> segment_frames_, segment_samples_;
 };
 

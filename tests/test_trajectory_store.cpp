@@ -44,6 +44,7 @@ struct Store {
   std::int64_t grains = 300;  // 256 + 44: two chunk columns at 256 frames per chunk
   std::int64_t frame_chunk = 256;
   std::vector<std::int64_t> segment_frames{600, 10};  // 2 rows + 88 frames; then 10 frames
+  std::vector<std::int64_t> segment_samples{5, 2};   // observable samples per segment
   bool compress = false;
   bool shared_memory = false;  // one StagingMemory for all segments, as RunStore does
   std::function<void()> after_sealing;  // once every segment is sealed, before anything is read
@@ -68,7 +69,7 @@ void write_and_check(const fs::path& dir, const Store& s) {
   std::vector<double> x(n), y(n), vx(n), vy(n), w(n);
   std::vector<std::int32_t> image(n);
   std::vector<SegmentExtent> extents;
-  std::int64_t frame = 0;
+  std::int64_t frame = 0, sample = 0;
   StagingMemory memory(schema);
   for (std::size_t seg = 0; seg < s.segment_frames.size(); ++seg) {
     SegmentWriter writer(dir / segment_name(static_cast<std::int64_t>(seg)), schema,
@@ -92,6 +93,17 @@ void write_and_check(const fs::path& dir, const Store& s) {
           f.wall_velocity[wall][c] = value(4, frame, wall, c);
         }
       writer.append_frame(f);
+    }
+    if (seg < s.segment_samples.size()) {
+      ObservableSeries samples;
+      samples.profile_bins = schema.profile_bins;
+      for (std::int64_t k = 0; k < s.segment_samples[seg]; ++k, ++sample) {
+        std::vector<double> scalars(samples.values.size()), profile(4);
+        for (std::size_t o = 0; o < scalars.size(); ++o) scalars[o] = value(5, sample, static_cast<std::int64_t>(o), 0);
+        for (std::size_t b = 0; b < profile.size(); ++b) profile[b] = value(6, sample, static_cast<std::int64_t>(b), 0);
+        samples.append(11 * sample, 0.25 * static_cast<double>(sample), 2e-3 * static_cast<double>(sample), scalars, profile);
+      }
+      writer.append_samples(samples, 0);
     }
     writer.seal();
     extents.push_back({writer.frames(), writer.samples()});
@@ -122,6 +134,23 @@ void write_and_check(const fs::path& dir, const Store& s) {
   ASSERT_EQ(reader.frames(), frames);
   for (std::int64_t t = 0; t < frames; ++t) ASSERT_EQ(reader.frame_steps()[static_cast<std::size_t>(t)], 7 * t);
   const h5::File f = h5::File::open_read(dir / kTrajectoryFile);
+  // The reader takes the frames' steps and the observables from the segments themselves: the
+  // same as the virtual datasets give (other readers, h5py), value for value.
+  EXPECT_EQ(reader.frame_steps(), h5::read_int64s(f, "/particles/bulk/position/step"));
+  const ObservableSeries observed = reader.observables(), mapped = read_observables(f);
+  ASSERT_EQ(observed.samples(), static_cast<std::size_t>(sample));
+  EXPECT_EQ(observed.step, mapped.step);
+  EXPECT_EQ(observed.time, mapped.time);
+  EXPECT_EQ(observed.strain, mapped.strain);
+  EXPECT_EQ(observed.values, mapped.values);
+  EXPECT_EQ(observed.profile_bins, mapped.profile_bins);
+  EXPECT_EQ(observed.velocity_profile, mapped.velocity_profile);
+  for (std::int64_t k = 0; k < sample; ++k) {
+    EXPECT_EQ(observed.step[static_cast<std::size_t>(k)], 11 * k);
+    EXPECT_EQ(observed.values.back()[static_cast<std::size_t>(k)],
+              value(5, k, static_cast<std::int64_t>(observed.values.size() - 1), 0));
+    EXPECT_EQ(observed.velocity_profile[static_cast<std::size_t>(4 * k + 3)], value(6, k, 3, 0));
+  }
   // Each run.ini entry under /parameters as its value's type.
   const auto attribute_type = [&](const char* name) {
     const hid_t a = H5Aopen_by_name(f.id(), "/parameters", name, H5P_DEFAULT, H5P_DEFAULT);
@@ -511,6 +540,7 @@ TEST_F(TrajectoryStore, FewGrainsAndOneFrameSegments) {
   s.grains = 3;
   s.frame_chunk = 4;
   s.segment_frames = {1, 4, 9, 1};
+  s.segment_samples = {3, 0, 2, 1};  // (a segment without samples between two with them)
   write_and_check(dir_, s);
 }
 
