@@ -44,9 +44,11 @@ void add_estimates(RunRecord& r, const ObservableSeries& series) {
         ratio.push_back(series["dissipation_sliding"][k] / series["dissipation_collisional"][k]);
       e.drift = stationarity_score(ratio);
     } else {
-      // Every other estimated field is the mean of the observable of the same name.
+      // Every other estimated field is the mean of the observable of the same name (the levers
+      // taken to the measured shear rate, as summarize does).
       x = series[f];
       e.error = block_standard_error(x);
+      if (f == "lever" || f == "lever_sliding") e.error *= to_measured_shear_rate(r.summary);
       e.drift = stationarity_score(x);
     }
     if (std::isfinite(e.drift) && !(std::abs(e.drift) <= worst)) worst = std::abs(e.drift);

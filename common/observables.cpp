@@ -17,11 +17,15 @@ const std::vector<ObservableInfo>& observable_catalogue() {
       {"phi", "1", "bulk area fraction (bulk: farther than 3 D from either wall line)"},
       {"ly", "D", "distance between the wall lines L_y"},
       {"inertial_number", "1", "instantaneous I = (2 V_w / L_y) D sqrt(rho / P)"},
-      {"lever", "1", "L = dV / (gdot D), dV the RMS velocity fluctuation about the binned mean profile"},
+      {"lever", "1",
+       "dV / (gdot D), dV the RMS velocity fluctuation about the binned mean profile, gdot the imposed 2 V_w / L_y0 "
+       "(the summary's L divides by the measured 2 V_w / <L_y>)"},
       {"velocity_fluctuation", "D sqrt(k_n/m)", "dV over bulk grains"},
       {"sliding_fraction", "1", "chi: fraction of bulk contacts that slide"},
       {"zeta", "1", "<f_N>_S / (P D) over sliding bulk contacts (NaN without sliding contacts)"},
-      {"lever_sliding", "1", "L_T = <|U_T|>_S / (D gdot) over sliding bulk contacts (NaN without)"},
+      {"lever_sliding", "1",
+       "<|U_T|>_S / (D gdot) over sliding bulk contacts (NaN without), gdot as for lever (the summary's L_T: the "
+       "measured rate)"},
       {"dissipation_collisional", "1", "D_coll / (Omega P gdot), averaged over the sampling interval"},
       {"dissipation_sliding", "1", "D_slid / (Omega P gdot), averaged over the sampling interval"},
       {"dissipation_wall", "1", "wall damping eta v_y^2 / (Omega P gdot), averaged over the sampling interval"},

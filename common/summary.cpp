@@ -46,6 +46,8 @@ double wall_resonance_score(const std::vector<double>& wall_vy, double d_eps, do
   return std::sqrt(sum2 / static_cast<double>(wall_vy.size() - 1)) * inertial_number;
 }
 
+double to_measured_shear_rate(const Summary& s) { return s.inertial_number_target / s.inertial_number; }
+
 Summary summarize(const Parameters& p, const ObservableSeries& series) {
   Summary s;
   s.mu_p = p.mu_p;
@@ -73,10 +75,10 @@ Summary summarize(const Parameters& p, const ObservableSeries& series) {
   s.mu = finite_mean(series["mu"]);
   s.mu_stress = finite_mean(series["mu_stress"]);
   s.phi = finite_mean(series["phi"]);
-  s.lever = finite_mean(series["lever"]);
+  s.lever = finite_mean(series["lever"]) * to_measured_shear_rate(s);
   s.sliding_fraction = finite_mean(series["sliding_fraction"]);
   s.zeta = finite_mean(series["zeta"]);
-  s.lever_sliding = finite_mean(series["lever_sliding"]);
+  s.lever_sliding = finite_mean(series["lever_sliding"]) * to_measured_shear_rate(s);
   s.dissipation_collisional = finite_mean(series["dissipation_collisional"]);
   s.dissipation_sliding = finite_mean(series["dissipation_sliding"]);
   s.dissipation_ratio = s.dissipation_sliding / s.dissipation_collisional;
