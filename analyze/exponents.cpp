@@ -34,9 +34,9 @@ PowerLawFit fit_power_law(const std::vector<double>& x, const std::vector<double
   gsl_fit_wlinear(lx.data(), 1, w.data(), 1, ly.data(), 1, lx.size(), &c0, &c1, &c00, &c01, &c11, &chi2);
   const double dof = static_cast<double>(f.points - 2);
   f.chi2_dof = chi2 / dof;
-  // gsl_fit_wlinear's covariance assumes the weights are exact; scale it by chi^2/dof.
+  // gsl_fit_wlinear's covariance takes the weights as exact: scaled as covariance_scale says.
   f.exponent = c1;
-  f.error = std::sqrt(c11 * f.chi2_dof);
+  f.error = std::sqrt(c11 * covariance_scale(f.chi2_dof, weighted));
   f.prefactor = std::exp(c0);
   f.ok = std::isfinite(f.exponent) && std::isfinite(f.error);
   f.status = f.ok ? (weighted ? "weighted" : "unweighted (some points without standard errors)") : "singular";
@@ -65,6 +65,7 @@ OffsetPowerLawFit fit_offset_power_law(const std::vector<double>& x, const std::
   LeastSquaresProblem prob;
   prob.points = xs.size();
   prob.parameters = 3;  // mu_c, log A, alpha
+  prob.sigmas_are_errors = weighted;
   prob.residuals = [&](const std::vector<double>& p, std::vector<double>& r) {
     for (std::size_t i = 0; i < xs.size(); ++i) r[i] = (p[0] + std::exp(p[1]) * std::pow(xs[i], p[2]) - ys[i]) / sig[i];
   };
@@ -94,7 +95,7 @@ OffsetPowerLawFit fit_offset_power_law(const std::vector<double>& x, const std::
     f.status = fmt::format("no convergence from {} starting points (last: {})", tried, f.status);
     return f;
   }
-  // With weights, chi^2/dof scales the covariance (as in the unweighted case it sets it).
+  // (The covariance is scaled as covariance_scale says: by max(1, chi^2/dof) with weights.)
   f.offset = best.p[0];
   f.offset_error = standard_error(best, 0);
   f.prefactor = std::exp(best.p[1]);

@@ -4,6 +4,7 @@
 #include <gsl/gsl_errno.h>
 #include <gsl/gsl_multifit_nlinear.h>
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 
@@ -88,11 +89,16 @@ LeastSquaresResult least_squares(const LeastSquaresProblem& problem, const std::
   r.covariance.assign(m * m, std::numeric_limits<double>::quiet_NaN());
   if (gsl_multifit_nlinear_covar(J, 0.0, cov) == GSL_SUCCESS)
     for (std::size_t k = 0; k < m; ++k)
-      for (std::size_t l = 0; l < m; ++l) r.covariance[k * m + l] = gsl_matrix_get(cov, k, l) * r.chi2_dof;
+      for (std::size_t l = 0; l < m; ++l)
+        r.covariance[k * m + l] = gsl_matrix_get(cov, k, l) * covariance_scale(r.chi2_dof, problem.sigmas_are_errors);
   gsl_matrix_free(cov);
   gsl_vector_free(x0);
   gsl_multifit_nlinear_free(w);
   return r;
+}
+
+double covariance_scale(double chi2_dof, bool sigmas_are_errors) {
+  return sigmas_are_errors ? std::max(1.0, chi2_dof) : chi2_dof;
 }
 
 double standard_error(const LeastSquaresResult& r, std::size_t k) {

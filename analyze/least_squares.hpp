@@ -12,13 +12,22 @@ struct LeastSquaresProblem {
   // residuals[i] = (model_i(p) - y_i) / sigma_i; jacobian row-major [point][parameter].
   std::function<void(const std::vector<double>& p, std::vector<double>& residuals)> residuals;
   std::function<void(const std::vector<double>& p, std::vector<double>& jacobian)> jacobian;
+  // The sigma_i are standard errors of the data: the covariance is then scaled by chi^2/dof only
+  // where that is above 1 (kErrorScale). Otherwise (sigma_i = 1) chi^2/dof sets it.
+  bool sigmas_are_errors = false;
 };
+
+// The factor a fit's covariance is scaled by: chi^2/dof, or for weights that are standard errors
+// max(1, chi^2/dof) (as the Particle Data Group's scale factor): chi^2/dof above 1 says the
+// errors are too small (block-averaged errors are lower bounds), but below 1, common by chance
+// with 1-3 degrees of freedom, it would shrink errors below what the data's own give.
+double covariance_scale(double chi2_dof, bool sigmas_are_errors);
 
 struct LeastSquaresResult {
   bool converged = false;         // GSL reported success within the iteration limit
   std::string status;             // GSL's status text
   std::vector<double> p;          // parameters at the end
-  std::vector<double> covariance; // (J^T J)^-1 scaled by chi^2/dof, row-major
+  std::vector<double> covariance; // (J^T J)^-1 times covariance_scale, row-major
   double chi2 = 0, chi2_dof = 0;
   int dof = 0, iterations = 0;
 };

@@ -48,6 +48,36 @@ TEST(AnalyzeExponents, ExactPowerLaw) {
   EXPECT_NEAR(f.prefactor, 2.0, 1e-12);
 }
 
+// With standard errors as weights, the slope's error is the one the errors give, sqrt(1 / sum w
+// (ln x - mean)^2), when the points scatter less than their errors say (chi^2/dof < 1), and that
+// times sqrt(chi^2/dof) when they scatter more: max(1, chi^2/dof), not chi^2/dof (an acceptance
+// test found b's error halved by a chi^2/dof of 0.21).
+TEST(AnalyzeExponents, WeightedErrorsAreNeverShrunkByASmallChiSquare) {
+  std::vector<double> x, y, se;
+  double mean = 0, sxx = 0;
+  for (int k = 1; k <= 5; ++k) mean += std::log(k) / 5;
+  for (int k = 1; k <= 5; ++k) {
+    x.push_back(k);
+    y.push_back(2.0 * std::pow(k, -0.5) * (1 + 1e-4 * ((k % 2) ? 1 : -1)));  // scatter 1e-4, errors 1e-2
+    se.push_back(1e-2 * y.back());
+    sxx += (std::log(k) - mean) * (std::log(k) - mean);
+  }
+  const double from_errors = std::sqrt(1e-4 / sxx);  // w = 1 / (se / y)^2 = 1e4
+  const PowerLawFit small = fit_power_law(x, y, se);
+  ASSERT_TRUE(small.ok);
+  EXPECT_LT(small.chi2_dof, 1e-3);
+  EXPECT_NEAR(small.error, from_errors, 1e-9 * from_errors);
+  // Errors ten times smaller than the scatter: chi^2/dof > 1 inflates the error by its root.
+  for (double& e : se) e *= 1e-3;
+  const PowerLawFit large = fit_power_law(x, y, se);
+  ASSERT_TRUE(large.ok);
+  EXPECT_GT(large.chi2_dof, 1.0);
+  EXPECT_NEAR(large.error, from_errors * 1e-3 * std::sqrt(large.chi2_dof), 1e-6 * large.error);
+  // Unweighted, chi^2/dof sets the error whatever its size.
+  const PowerLawFit plain = fit_power_law(x, y, {});
+  EXPECT_NEAR(plain.error, std::sqrt(plain.chi2_dof / sxx), 1e-9 * plain.error);
+}
+
 // Over many noise realisations the pulls (estimate - truth) / standard error must behave like
 // standard errors should: RMS near 1 and few beyond 3 (a single realisation misses 3 standard
 // errors about 1% of the time with 22 degrees of freedom, so one seed alone proves little).

@@ -6,7 +6,7 @@
 Part 1 reads only the committed summary.json (and `analyze fit --collapse --json` on it).
 Part 2 reads the run directories (RUNS_DIR/*/trajectory.h5, 5.9 GB, not committed); skipped when
 RUNS_DIR is absent. Fits here are the same weighted log-log fit as analyze's exponents:
-weights 1/(se/y)^2, slope error from the covariance times chi2/dof.
+weights 1/(se/y)^2, slope error from the covariance times max(1, chi2/dof) (chi2/dof unweighted).
 """
 import glob, json, math, os, subprocess, sys
 import numpy as np
@@ -27,7 +27,8 @@ def loglog(x, y, se=None):
     p = cov @ (A.T @ (w * y))
     dof = len(x) - 2
     chi2 = float(np.sum(w * (y - A @ p) ** 2)) / dof if dof > 0 else float("nan")
-    return p[1], math.sqrt(cov[1, 1] * chi2) if dof > 0 else float("nan"), chi2
+    scale = chi2 if se is None else max(1.0, chi2)  # (as analyze: max(1, chi2/dof) for weighted fits)
+    return p[1], math.sqrt(cov[1, 1] * scale) if dof > 0 else float("nan"), chi2
 
 
 def runs_of(mu_p):
