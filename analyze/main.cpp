@@ -2,6 +2,8 @@
 // read and checked before anything is written, so a bad input leaves no partial output.
 #include <fmt/format.h>
 
+#include <cmath>
+
 #include <boost/program_options.hpp>
 #include <iostream>
 #include <string>
@@ -84,11 +86,19 @@ void add_exponent_options(po::options_description& d) {
       "runs with D_slid < D_coll at mu_p >= this are 'rolling', below it 'frictionless'");
 }
 
+// --max-lag: -1 (half the series) or a lag >= 0 in frames; -5 is a typing error, not -1.
+long checked_max_lag(const po::variables_map& vm) {
+  const long lag = vm["max-lag"].as<long>();
+  if (lag < -1) throw InputError(fmt::format("--max-lag {}: give a lag >= 0 in frames, or -1 for half the series", lag));
+  return lag;
+}
+
 FitOptions fit_options(const po::variables_map& vm) {
   FitOptions f;
   if (vm.count("max-strain")) {
     f.max_strain = vm["max-strain"].as<double>();
-    if (!(f.max_strain > 0)) throw InputError("--max-strain must be positive");
+    if (!(f.max_strain > 0) || !std::isfinite(f.max_strain))
+      throw InputError(fmt::format("--max-strain {}: it must be a positive (finite) strain", f.max_strain));
   }
   if (vm.count("nu")) {
     const std::string nu = vm["nu"].as<std::string>();
@@ -111,7 +121,7 @@ LoadOptions load_options(const po::variables_map& vm, bool correlate) {
   LoadOptions l;
   l.correlate = correlate;
   l.fit = fit_options(vm);
-  if (vm.count("max-lag")) l.autocorr.max_lag = vm["max-lag"].as<long>();
+  if (vm.count("max-lag")) l.autocorr.max_lag = checked_max_lag(vm);
   return l;
 }
 
@@ -133,6 +143,12 @@ ExponentOptions exponent_options(const po::variables_map& vm) {
   e.i_max = vm["i-max"].as<double>();
   e.alpha_i_min = vm["alpha-i-min"].as<double>();
   e.regimes.rolling_mu_p = vm["rolling-mu-p"].as<double>();
+  // (A range that holds no I, or a negative bound, fits nothing: say so instead of "0 points".)
+  for (const auto& [name, value] : {std::pair<const char*, double>{"i-min", e.i_min}, {"i-max", e.i_max},
+                                    {"alpha-i-min", e.alpha_i_min}, {"rolling-mu-p", e.regimes.rolling_mu_p}})
+    if (!(value >= 0)) throw InputError(fmt::format("--{} {}: it must be a number >= 0", name, value));
+  if (!(e.i_min < e.i_max))
+    throw InputError(fmt::format("--i-min {} is not below --i-max {}: no I lies between them", e.i_min, e.i_max));
   return e;
 }
 
@@ -198,7 +214,7 @@ int run(const std::string& command, const std::vector<std::string>& args) {
     if (p.inputs.size() != 1) throw InputError("autocorr takes exactly one RUN");
     AutocorrOptions ao;
     ao.direct = vm.count("direct") > 0;
-    ao.max_lag = vm["max-lag"].as<long>();
+    ao.max_lag = checked_max_lag(vm);
     AutocorrResult r;
     try {
       run_directory_of(p.inputs[0]);
@@ -225,6 +241,8 @@ int run(const std::string& command, const std::vector<std::string>& args) {
   }
 
   const FilterOptions fo = filter_options(vm);
+  // (Checked before the work, as the filter's: the commands that fit exponents have --i-min.)
+  const ExponentOptions eo = vm.count("i-min") ? exponent_options(vm) : ExponentOptions{};
   const bool include_rejected = vm.count("include-rejected") > 0;
   if (out_dir && !vm.count("out")) throw InputError("--out DIR is required");
   std::unique_ptr<StagingDir> staging;
@@ -232,11 +250,14 @@ int run(const std::string& command, const std::vector<std::string>& args) {
   std::vector<std::string> notes;
   const auto all = load_runs(command, p.inputs, load_options(vm, true), &notes);
   const auto runs = kept_runs(all, fo, include_rejected);
+  if (runs.size() < all.size() && command != "report")  // (the report's filter.txt and index say it)
+    std::cerr << fmt::format("analyze {}: note: {} of {} runs failed the filter and are left out{} (analyze filter "
+                             "says why; --include-rejected lets them in)\n",
+                             command, all.size() - runs.size(), all.size(), runs.empty() ? ": none is left" : "");
   if (command == "fit") {
     emit(vm, p.inputs, render_fits(runs, fit_options(vm), vm.count("collapse") > 0, vm.count("json") > 0));
     return kExitOk;
   }
-  ExponentOptions eo = exponent_options(vm);
   if (command == "exponents") {
     emit(vm, p.inputs, render_exponents(runs, eo, vm.count("json") > 0));
     return kExitOk;

@@ -127,8 +127,18 @@ RunRecord record_from_json(const nlohmann::json& j, const std::string& source) {
   if (!j.contains("homogeneous") || !j["homogeneous"].is_boolean())
     throw InputError(fmt::format("'{}': summary field 'homogeneous' is missing or not true/false", source));
   r.summary.homogeneous = j["homogeneous"].get<bool>();
-  for (const std::string& f : estimated_fields())
+  // Values no run can have (a hand-edited file): refused by name, not fitted or dropped quietly.
+  const auto refuse = [&](const std::string& field, double value, const char* must) {
+    throw InputError(fmt::format("'{}': summary field '{}' is {}: it must be {}", source, field, value, must));
+  };
+  if (!(r.summary.mu_p >= 0)) refuse("mu_p", r.summary.mu_p, ">= 0");
+  if (!(r.summary.inertial_number_target > 0)) refuse("inertial_number_target", r.summary.inertial_number_target, "> 0");
+  if (std::isfinite(r.summary.inertial_number) && !(r.summary.inertial_number > 0))
+    refuse("inertial_number", r.summary.inertial_number, "> 0 (or null)");
+  for (const std::string& f : estimated_fields()) {
     r.estimates[f] = {get_double(j, f + "_error", source, false), get_double(j, f + "_drift", source, false)};
+    if (r.estimates[f].error < 0) refuse(f + "_error", r.estimates[f].error, ">= 0 (a standard error), or null");
+  }
   r.stationarity_score = get_double(j, "stationarity_score", source, false);
   if (j.contains("seed") && j["seed"].is_number_unsigned()) r.seed = j["seed"].get<std::uint64_t>();
   if (j.contains("parameter_hash") && j["parameter_hash"].is_string()) r.parameter_hash = j["parameter_hash"];
@@ -143,6 +153,9 @@ RunRecord record_from_json(const nlohmann::json& j, const std::string& source) {
     f.eta = {get_double(j, "eta", source, false), get_double(j, "eta_error", source, false)};
     f.nu = {get_double(j, "nu", source, false), get_double(j, "nu_error", source, false)};
     f.chi2_dof = get_double(j, "fit_chi2_dof", source, false);
+    for (const auto& [field, value] : {std::pair<const char*, double>{"eps_v_error", f.eps_v[0].error},
+                                       {"eta_error", f.eta.error}, {"nu_error", f.nu.error}})
+      if (value < 0) refuse(field, value, ">= 0 (a standard error), or null");
     if (j.contains("fit_warnings") && j["fit_warnings"].is_array())
       for (const auto& w : j["fit_warnings"])
         if (w.is_string()) f.warnings.push_back(w);

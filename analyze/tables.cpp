@@ -191,10 +191,11 @@ std::string render_table2(const std::vector<RunRecord>& runs, const TableOptions
                  : std::vector<std::string>{"mu_p", "paper eta", "our eta (collapse)", "runs"};
   for (const PaperTable2Row& p : read_paper_table2(o.paper_dir / "table2.csv")) {
     std::vector<CorrelationCurve> curves;
-    for (const RunRecord& r : runs_at(runs, p.mu_p))
+    const auto at = runs_at(runs, p.mu_p);
+    for (const RunRecord& r : at)
       if (r.correlation) curves.push_back(*r.correlation);
     DecorrelationFit f;
-    if (curves.empty()) f.status = "no runs with a correlation curve";
+    if (curves.empty()) f.status = at.empty() ? "no runs at this mu_p" : "no runs with a correlation curve";
     else f = fit_collapse(curves, o.fit);
     const int n = static_cast<int>(curves.size());
     if (csv) {

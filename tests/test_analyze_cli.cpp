@@ -139,6 +139,20 @@ TEST_F(AnalyzeCli, UsageErrorsExit2) {
     EXPECT_EQ(r.status, 2) << bad;
     EXPECT_NE(r.err.find("a threshold must be a number >= 0"), std::string::npos) << bad << ": " << r.err;
   }
+  // Option values no fit can use, named before any input is read (an acceptance test found them
+  // accepted with exit 0: "0 points", or a run moved to another regime).
+  for (const auto& [bad, says] : std::vector<std::pair<std::string, std::string>>{
+           {"exponents x --i-min 0.1 --i-max 0.01", "is not below --i-max"},
+           {"exponents x --rolling-mu-p -1", "--rolling-mu-p -1: it must be a number >= 0"},
+           {"table x --alpha-i-min -3", "--alpha-i-min -3: it must be a number >= 0"},
+           {"autocorr x --max-lag -5", "--max-lag -5: give a lag >= 0"},
+           {"summary x --max-lag -2", "--max-lag -2"},
+           {"fit x --max-strain inf", "--max-strain inf: it must be a positive (finite) strain"}}) {
+    const Result r = run(bad);
+    EXPECT_EQ(r.status, 2) << bad;
+    EXPECT_NE(r.err.find(says), std::string::npos) << bad << ": " << r.err;
+    EXPECT_EQ(r.out, "") << bad;
+  }
   EXPECT_EQ(run("nonsense x").status, 2);
   EXPECT_EQ(run("summary").status, 2);
   EXPECT_EQ(run("fit x --nu banana").status, 2);
@@ -513,4 +527,34 @@ TEST_F(AnalyzeCli, AnOutFileThatIsAFolderIsRefused) {
     EXPECT_NE(r.err.find("is a folder: --out names the file to write"), std::string::npos) << c << ": " << r.err;
     EXPECT_TRUE(fs::is_empty(dir_ / "folder")) << c;
   }
+}
+
+// A summary file edited by hand into values no run can have is refused by name (it was taken:
+// a negative error made the whole b fit unweighted, I <= 0 dropped the row quietly).
+TEST_F(AnalyzeCli, ImpossibleSummaryValuesAreRefused) {
+  const std::string committed = std::string(GRANFLOW_SOURCE_DIR) + "/data/results/quick/summary.json";
+  const nlohmann::json rows = nlohmann::json::parse(slurp(committed));
+  ASSERT_TRUE(rows.is_array() && !rows.empty());
+  for (const auto& [field, value] : std::vector<std::pair<std::string, double>>{
+           {"lever_error", -0.1}, {"inertial_number", 0.0}, {"inertial_number", -0.1}, {"mu_p", -0.3},
+           {"inertial_number_target", 0.0}, {"eps_v_error", -1.0}}) {
+    nlohmann::json edited = rows;
+    edited[0][field] = value;
+    const fs::path file = dir_ / "edited.json";
+    std::ofstream(file) << edited.dump();
+    const Result r = run("exponents " + file.string());
+    EXPECT_EQ(r.status, 2) << field << " = " << value;
+    EXPECT_NE(r.err.find("summary field '" + field + "'"), std::string::npos) << field << ": " << r.err;
+    EXPECT_EQ(r.out, "") << field;
+  }
+  // The committed file itself is taken; runs the filter rejects are counted on stderr.
+  const Result ok = run("exponents " + committed);
+  EXPECT_EQ(ok.status, 0) << ok.err;
+  EXPECT_EQ(ok.err, "");
+  const Result strict = run("exponents " + committed + " --shear-band-threshold 0");
+  EXPECT_EQ(strict.status, 0) << strict.err;
+  EXPECT_NE(strict.err.find(fmt::format("{} of {} runs failed the filter and are left out: none is left", rows.size(),
+                                        rows.size())),
+            std::string::npos)
+      << strict.err;
 }
