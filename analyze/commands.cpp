@@ -8,6 +8,7 @@
 #include <sstream>
 
 #include "error.hpp"
+#include "inputs.hpp"
 #include "phase_boundary.hpp"
 #include "tables.hpp"
 
@@ -66,15 +67,6 @@ const CorrelationCurve& curve_to_fit(const RunRecord& r) {
 
 // A summary row's stored curve ends where its summary's --max-strain did: a fit asked to reach
 // further covers less than it says. Empty when the curve reaches `o.max_strain` (or is a run's).
-std::string short_curve_warning(const RunRecord& r, const FitOptions& o) {
-  if (r.summary_file.empty() || !r.correlation || r.correlation->eps.size() < 2) return {};
-  const std::vector<double>& eps = r.correlation->eps;
-  if (eps.back() + 1.5 * (eps[1] - eps[0]) >= o.max_strain) return {};
-  return fmt::format("the curve stored in '{}' reaches eps = {}, short of --max-strain {}: the fit covers that "
-                     "range only (give the run directory to fit further)",
-                     r.summary_file, g(eps.back()), o.max_strain);
-}
-
 nlohmann::json fit_json(const DecorrelationFit& f) {
   nlohmann::json j = {{"ok", f.ok}, {"status", f.status}, {"eta", num(f.eta.value)}, {"eta_error", num(f.eta.error)},
                       {"nu", num(f.nu.value)}, {"nu_error", num(f.nu.error)}, {"chi2_dof", num(f.chi2_dof)},

@@ -71,6 +71,15 @@ std::string changes_during_production(const std::string& history, const Observab
   return out;
 }
 
+std::string short_curve_warning(const RunRecord& r, const FitOptions& o) {
+  if (r.summary_file.empty() || !r.correlation || r.correlation->eps.size() < 2) return {};
+  const std::vector<double>& eps = r.correlation->eps;
+  if (eps.back() + 1.5 * (eps[1] - eps[0]) >= o.max_strain) return {};
+  return fmt::format("the curve stored in '{}' reaches eps = {:.4g}, short of --max-strain {}: the fit covers that "
+                     "range only (give the run directory to fit further)",
+                     r.summary_file, eps.back(), o.max_strain);
+}
+
 RunRecord load_run(const fs::path& path, const LoadOptions& o) {
   const fs::path dir = run_directory_of(path);
   RunRecord r;
@@ -258,10 +267,16 @@ std::vector<RunRecord> load_inputs(const std::vector<std::string>& inputs, const
     if (!fs::exists(p, ec)) throw InputError(fmt::format("'{}' does not exist", in));
     const std::string ext = p.extension().string();
     if (!fs::is_directory(p, ec) && (ext == ".json" || ext == ".csv")) {
+      bool short_noted = false;
       for (RunRecord& r : load_summary_file(p)) {
-        // A summary row with a correlation curve but no fit is fitted with the current options.
-        if (r.correlation && !r.fit) r.fit = fit_decorrelation(*r.correlation, o.fit);
+        // A row's C~ curve is fitted again with the current options (--nu, --max-strain), as a
+        // run directory would be: the fit stored beside it was made with the summary's own.
+        if (r.correlation) r.fit = fit_decorrelation(*r.correlation, o.fit);
         r.summary_file = in;
+        if (const std::string w = short_curve_warning(r, o.fit); !w.empty() && notes && !short_noted && o.correlate) {
+          notes->push_back(fmt::format("'{}' (and maybe more rows of it): {}", r.source, w));
+          short_noted = true;
+        }
         origins.push_back(fmt::format("'{}' (a row of '{}')", r.source, in));
         out.push_back(std::move(r));
       }

@@ -19,6 +19,10 @@ struct LoadOptions {
   FitOptions fit;
 };
 
+// For a row of a summary file whose stored C~ curve ends short of o.max_strain, a warning that
+// says so (fits from it cover the curve only); empty otherwise.
+std::string short_curve_warning(const RunRecord& r, const FitOptions& o);
+
 // The run directory of `path` (a directory or its trajectory.h5); InputError when neither.
 std::filesystem::path run_directory_of(const std::filesystem::path& path);
 

@@ -2,8 +2,10 @@
 
 #include <fmt/format.h>
 
+#include <algorithm>
 #include <charconv>
 #include <cmath>
+#include <cstring>
 #include <sstream>
 
 #include "error.hpp"
@@ -99,12 +101,15 @@ nlohmann::json to_json(const RunRecord& r) {
     const DecorrelationFit& f = *r.fit;
     j["fit_ok"] = f.ok;
     j["fit_status"] = f.status;
-    j["eps_v"] = num(f.eps_v.empty() ? kNan : f.eps_v[0].value);
-    j["eps_v_error"] = num(f.eps_v.empty() ? kNan : f.eps_v[0].error);
-    j["eta"] = num(f.eta.value);
-    j["eta_error"] = num(f.eta.error);
-    j["nu"] = num(f.nu.value);
-    j["nu_error"] = num(f.nu.error);
+    // A failed fit's parameters are where the search stopped, not estimates (eps_v of 10^5 and
+    // more): null, so that a plot of the file cannot take them for data. fit_status says why.
+    const auto estimate = [&](double x) { return f.ok ? num(x) : nlohmann::json(nullptr); };
+    j["eps_v"] = estimate(f.eps_v.empty() ? kNan : f.eps_v[0].value);
+    j["eps_v_error"] = estimate(f.eps_v.empty() ? kNan : f.eps_v[0].error);
+    j["eta"] = estimate(f.eta.value);
+    j["eta_error"] = estimate(f.eta.error);
+    j["nu"] = estimate(f.nu.value);
+    j["nu_error"] = estimate(f.nu.error);
     j["fit_chi2_dof"] = num(f.chi2_dof);
     j["fit_warnings"] = f.warnings;
   }
@@ -176,13 +181,17 @@ RunRecord record_from_json(const nlohmann::json& j, const std::string& source) {
   return r;
 }
 
+namespace {
+constexpr const char* kWarningSeparator = "; ";  // between the fit warnings of a CSV cell
+}  // namespace
+
 std::vector<std::string> csv_columns() {
   std::vector<std::string> c;
   for (const auto& [name, member] : double_fields()) c.push_back(name);
   c.insert(c.end(), {"grains", "samples", "homogeneous"});
   for (const std::string& f : estimated_fields()) c.push_back(f + "_error"), c.push_back(f + "_drift");
-  c.insert(c.end(), {"stationarity_score", "fit_ok", "eps_v", "eps_v_error", "eta", "eta_error", "nu", "nu_error",
-                     "fit_chi2_dof", "seed", "parameter_hash", "code_version", "source",
+  c.insert(c.end(), {"stationarity_score", "fit_ok", "fit_status", "eps_v", "eps_v_error", "eta", "eta_error", "nu",
+                     "nu_error", "fit_chi2_dof", "fit_warnings", "seed", "parameter_hash", "code_version", "source",
                      // (empty but for a run the filter rejects for them; a CSV without them reads as empty)
                      "unfinished", "mixed_parameters"});
   return c;
@@ -201,7 +210,13 @@ std::string to_csv_row(const RunRecord& r) {
     else if (v.is_number_float()) out << fmt_double(v.get<double>());
     else if (v.is_number()) out << v.dump();
     else {
-      std::string s = v.get<std::string>();
+      std::string s;
+      if (v.is_array()) {  // (fit_warnings: one cell, "; " between them)
+        for (const auto& w : v)
+          if (w.is_string()) s += (s.empty() ? "" : kWarningSeparator) + w.get<std::string>();
+      } else {
+        s = v.get<std::string>();
+      }
       if (s.find_first_of(",\"\n") != std::string::npos) {
         std::string q = "\"";
         for (char ch : s) q += ch == '"' ? std::string("\"\"") : std::string(1, ch);
@@ -229,6 +244,13 @@ RunRecord record_from_csv(const std::vector<std::string>& header, const std::vec
     } else if (h == "source" || h == "parameter_hash" || h == "code_version" || h == "fit_status" ||
                h == "unfinished" || h == "mixed_parameters") {
       j[h] = v;
+    } else if (h == "fit_warnings") {
+      j[h] = nlohmann::json::array();
+      for (std::size_t at = 0; at <= v.size();) {
+        const std::size_t end = std::min(v.find(kWarningSeparator, at), v.size());
+        j[h].push_back(v.substr(at, end - at));
+        at = end + std::strlen(kWarningSeparator);
+      }
     } else if (h == "seed") {
       std::uint64_t seed = 0;
       const auto [end, ec] = std::from_chars(v.data(), v.data() + v.size(), seed);

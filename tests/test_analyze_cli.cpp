@@ -207,6 +207,21 @@ TEST_F(AnalyzeCli, EndToEndOnSyntheticArchives) {
   const Result from_json = run("table " + (dir_ / "s.json").string() + " --format csv");
   ASSERT_EQ(from_json.status, 0) << from_json.err;
   EXPECT_EQ(from_runs.out, from_json.out);
+  // Fit options apply to a summary's curves as to the runs' (an acceptance test found exponents
+  // from a JSON summary keeping its stored nu = 1.1 fits under --nu free).
+  for (const std::string options : {"--nu free", "--nu 0.9", "--max-strain 0.005"}) {
+    const Result e_runs = run("exponents " + all + " " + options), e_json = run("exponents " + (dir_ / "s.json").string() + " " + options);
+    ASSERT_EQ(e_runs.status, 0) << e_runs.err;
+    EXPECT_EQ(e_runs.out, e_json.out) << options;
+    const Result t_runs = run("table " + all + " --format csv " + options),
+                 t_json = run("table " + (dir_ / "s.json").string() + " --format csv " + options);
+    EXPECT_EQ(t_runs.out, t_json.out) << options;
+  }
+  EXPECT_NE(run("exponents " + all + " --nu free").out, run("exponents " + all).out);  // (the options matter here)
+  // A summary's curves end at its --max-strain (0.01): asked for more, the fits say they cannot.
+  const Result further = run("exponents " + (dir_ / "s.json").string() + " --max-strain 0.05");
+  EXPECT_EQ(further.status, 0) << further.err;
+  EXPECT_NE(further.err.find("short of --max-strain 0.05"), std::string::npos) << further.err;
   // The CSV summary has no curves: Table I is the same, Table II cannot be made from it.
   const Result t1_csv = run("table " + (dir_ / "s.csv").string() + " --format csv --which 1");
   const Result t1_runs = run("table " + all + " --format csv --which 1");
