@@ -140,7 +140,7 @@ if not os.path.isdir(runs_dir):
 import h5py
 
 print(f"\n# Part 2: from the run directories under {runs_dir}")
-print("\n## first vs second half of production (unweighted means of the sampled series)")
+print("\n## first vs second half of production (unweighted means of the sampled series; lever at the measured shear rate)")
 half = {}
 for m in MU_P:
     for r in runs_of(m):
@@ -152,6 +152,10 @@ for m in MU_P:
                                                "sliding_spring_storage", "dissipation_wall")}
         h = len(v["phi"]) // 2
         half[name] = {k: (np.nanmean(a[:h]), np.nanmean(a[h:]), np.nanmean(a)) for k, a in v.items()}
+        # The sampled lever divides by the imposed shear rate; the summary's (and so this file's)
+        # by the measured one, as I: times I_target / I over the same samples (docs/PHYSICS.md).
+        half[name]["lever"] = tuple(l * r["inertial_number_target"] / i
+                                    for l, i in zip(half[name]["lever"], half[name]["inertial_number"]))
         p = half[name]["phi"]
         print(f"{name:18} phi {p[0]:.5f} -> {p[1]:.5f} ({p[1] - p[0]:+.5f})  lever {half[name]['lever'][0]:.3f} -> {half[name]['lever'][1]:.3f}")
 
