@@ -71,6 +71,23 @@ std::string changes_during_production(const std::string& history, const Observab
   return out;
 }
 
+void verify_run_data(const fs::path& dir, const TrajectoryReader& reader) {
+  std::vector<std::string> damaged;
+  for (std::size_t k = 0; k < reader.segments(); ++k) {
+    const fs::path segment = dir / segment_name(static_cast<std::int64_t>(k));
+    const SegmentCheck c = check_segment_data(segment);
+    for (const std::string& d : c.mismatched) damaged.push_back(fmt::format("{} {}", segment.string(), d));
+    for (const std::string& d : c.unreadable) damaged.push_back(fmt::format("{} {}", segment.string(), d));
+  }
+  if (damaged.empty()) return;
+  std::string list;
+  for (const std::string& d : damaged) list += (list.empty() ? "" : "; ") + d;
+  throw InputError(fmt::format("'{}': sealed trajectory data no longer match the checksums written when they were "
+                               "sealed (damaged on the disk or in a copy): {}; restore the run from a copy, or give "
+                               "--no-verify to analyse it as it is (sim status {} --verify lists the same)",
+                               dir.string(), list, dir.string()));
+}
+
 std::string short_curve_warning(const RunRecord& r, const FitOptions& o) {
   if (r.summary_file.empty() || !r.correlation || r.correlation->eps.size() < 2) return {};
   const std::vector<double>& eps = r.correlation->eps;
@@ -86,6 +103,7 @@ RunRecord load_run(const fs::path& path, const LoadOptions& o) {
   r.source = path.string();
   try {
     const TrajectoryBlocks reader(path);  // first: a bad trajectory is named before run.ini
+    if (o.verify) verify_run_data(dir, reader.reader());
     const Parameters p = run_dir::read_parameters(dir);
     const ObservableSeries series = reader.reader().observables();
     if (series.samples() == 0) throw InputError(kNoSamplesYet);

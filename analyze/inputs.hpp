@@ -10,11 +10,13 @@
 #include "autocorrelation.hpp"
 #include "decorrelation_fit.hpp"
 #include "run_record.hpp"
+#include "trajectory_store.hpp"
 
 namespace granflow::analyze {
 
 struct LoadOptions {
   bool correlate = true;  // compute C(eps) and the per-run fit (needs the velocity frames)
+  bool verify = true;     // check each run's sealed segments against their checksums first
   AutocorrOptions autocorr;
   FitOptions fit;
 };
@@ -22,6 +24,12 @@ struct LoadOptions {
 // For a row of a summary file whose stored C~ curve ends short of o.max_strain, a warning that
 // says so (fits from it cover the curve only); empty otherwise.
 std::string short_curve_warning(const RunRecord& r, const FitOptions& o);
+
+// Reads every sealed segment of the run in `dir` back whole and compares it with the checksums
+// written when it was sealed (docs/STORAGE.md): damage (a flipped bit on the disk, a bad copy)
+// is an InputError naming each segment and dataset, before it can enter C(eps) or an average.
+// Segments sealed before checksums pass unchecked.
+void verify_run_data(const std::filesystem::path& dir, const TrajectoryReader& reader);
 
 // The run directory of `path` (a directory or its trajectory.h5); InputError when neither.
 std::filesystem::path run_directory_of(const std::filesystem::path& path);

@@ -120,6 +120,7 @@ FitOptions fit_options(const po::variables_map& vm) {
 LoadOptions load_options(const po::variables_map& vm, bool correlate) {
   LoadOptions l;
   l.correlate = correlate;
+  l.verify = !vm.count("no-verify");
   l.fit = fit_options(vm);
   if (vm.count("max-lag")) l.autocorr.max_lag = checked_max_lag(vm);
   return l;
@@ -173,7 +174,9 @@ int run(const std::string& command, const std::vector<std::string>& args) {
   po::options_description desc("analyze " + command);
   const bool out_dir = command == "plot" || command == "report";
   desc.add_options()("out", po::value<std::string>()->value_name(out_dir ? "DIR" : "FILE"),
-                     out_dir ? "folder to create (new or empty)" : "write to FILE instead of standard output");
+                     out_dir ? "folder to create (new or empty)" : "write to FILE instead of standard output")(
+      "no-verify", "do not check the runs' sealed segments against their checksums first (faster; damage then "
+                   "enters the results)");
   if (command == "summary") {
     desc.add_options()("json", "JSON output")("csv", "CSV output")(
         "no-correlation", "skip the autocorrelation and fit (no eps_v; faster)");
@@ -217,7 +220,8 @@ int run(const std::string& command, const std::vector<std::string>& args) {
     ao.max_lag = checked_max_lag(vm);
     AutocorrResult r;
     try {
-      run_directory_of(p.inputs[0]);
+      const std::filesystem::path dir = run_directory_of(p.inputs[0]);
+      if (!vm.count("no-verify")) verify_run_data(dir, TrajectoryReader(p.inputs[0]));
       r = autocorrelate_run(p.inputs[0], ao);
     } catch (const InputError&) {
       throw;

@@ -145,6 +145,8 @@ class TrajectoryReader {
   explicit TrajectoryReader(const std::filesystem::path& path);
   std::int64_t frames() const { return static_cast<std::int64_t>(frame_steps_.size()); }
   std::int64_t grains() const { return grains_; }
+  // The sealed segments that trajectory.h5 maps (segment_name(0) ... segment_name(segments() - 1)).
+  std::size_t segments() const { return segment_frames_.size(); }
   const std::vector<std::int64_t>& frame_steps() const { return frame_steps_; }
   std::vector<double> frame_strains() const;
   // The observables of all sealed samples.

@@ -13,6 +13,7 @@
 #include <nlohmann/json.hpp>
 
 #include "analyze_fixtures.hpp"
+#include "file_support.hpp"
 #include "h5.hpp"
 
 namespace fs = std::filesystem;
@@ -572,4 +573,29 @@ TEST_F(AnalyzeCli, ImpossibleSummaryValuesAreRefused) {
                                         rows.size())),
             std::string::npos)
       << strict.err;
+}
+
+// A bit flipped in a sealed segment (the disk, a bad copy) stops analyze, naming the segment and
+// the dataset, before it enters C(eps) or an average (an acceptance test: one velocity set to
+// 1e3 gave C(0) = 8.44 with exit 0); --no-verify reads the data as they are.
+TEST_F(AnalyzeCli, DamagedSealedDataAreRefusedUnlessNotVerified) {
+  const std::vector<std::string> runs = three_synthetic_runs(dir_);
+  const Result before = run("summary " + runs[0] + " --json");
+  ASSERT_EQ(before.status, 0) << before.err;
+  const fs::path seg = fs::path(runs[0]) / granflow::segment_name(0);
+  const haddr_t chunk = granflow::testing::first_chunk_address(seg, "/particles/bulk/velocity/value");
+  ASSERT_NE(chunk, HADDR_UNDEF);
+  granflow::testing::corrupt_byte(seg, chunk + 100);
+  for (const std::string command : {"summary", "autocorr", "fit", "exponents", "table"}) {
+    const Result r = run(command + " " + runs[0]);
+    EXPECT_EQ(r.status, 2) << command << ": " << r.err;
+    EXPECT_NE(r.err.find(seg.string() + " /particles/bulk/velocity/value"), std::string::npos) << command << ": " << r.err;
+    EXPECT_NE(r.err.find("--no-verify"), std::string::npos) << r.err;
+    EXPECT_EQ(r.out, "") << command;
+  }
+  const Result as_is = run("summary " + runs[0] + " --json --no-verify");
+  EXPECT_EQ(as_is.status, 0) << as_is.err;
+  EXPECT_EQ(run("autocorr " + runs[0] + " --no-verify").status, 0);
+  // The other runs are untouched and pass.
+  EXPECT_EQ(run("summary " + runs[1] + " " + runs[2]).status, 0);
 }
