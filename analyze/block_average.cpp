@@ -1,7 +1,9 @@
 #include "block_average.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
+#include <utility>
 
 namespace granflow::analyze {
 
@@ -34,18 +36,27 @@ std::vector<double> halve(const std::vector<double>& v) {
 
 }  // namespace
 
-double block_standard_error(const std::vector<double>& x) {
+double block_standard_error(const std::vector<double>& x, bool* plateau) {
   std::vector<double> v = finite(x);
+  if (plateau) *plateau = false;
   if (v.size() < 2) return kNan;
-  double best = naive_error(v);
+  std::vector<std::pair<double, double>> levels = {{static_cast<double>(v.size()), naive_error(v)}};  // (blocks, error)
   while (v.size() / 2 >= kMinBlocks) {
     v = halve(v);
-    best = std::max(best, naive_error(v));
+    levels.emplace_back(static_cast<double>(v.size()), naive_error(v));
+  }
+  double best = 0;
+  for (const auto& level : levels) best = std::max(best, level.second);
+  if (plateau && levels.size() >= 3) {
+    // The last level against the one two below it: each error is uncertain by 1/sqrt(2 (n - 1)).
+    const auto [n0, e0] = levels[levels.size() - 3];
+    const auto [n1, e1] = levels.back();
+    *plateau = e1 <= e0 * (1.0 + 2.0 * std::sqrt(1.0 / (2.0 * (n0 - 1.0)) + 1.0 / (2.0 * (n1 - 1.0))));
   }
   return best;
 }
 
-double block_standard_error_ratio(const std::vector<double>& num, const std::vector<double>& den) {
+double block_standard_error_ratio(const std::vector<double>& num, const std::vector<double>& den, bool* plateau) {
   std::vector<double> a, b;
   for (std::size_t k = 0; k < num.size() && k < den.size(); ++k)
     if (std::isfinite(num[k]) && std::isfinite(den[k])) a.push_back(num[k]), b.push_back(den[k]);
@@ -56,7 +67,7 @@ double block_standard_error_ratio(const std::vector<double>& num, const std::vec
   // Linearised ratio r_k = (a_k - ratio b_k) / mean(b): its block error is the ratio's.
   std::vector<double> lin(a.size());
   for (std::size_t k = 0; k < a.size(); ++k) lin[k] = (a[k] - ratio * b[k]) / (mb / static_cast<double>(a.size()));
-  return block_standard_error(lin);
+  return block_standard_error(lin, plateau);
 }
 
 double stationarity_score(const std::vector<double>& x) {

@@ -112,7 +112,9 @@ std::string render_summary(const std::vector<RunRecord>& runs, const std::string
       std::vector<std::string> row = {src, g(r.summary.mu_p, 3), g(r.summary.inertial_number, 4)};
       for (const auto& [label, field] : estimated) {
         const auto [value, error] = value_and_error(r.value(field), r.error(field));
-        row.insert(row.end(), {value, error.empty() ? "" : "± " + error});
+        const auto it = r.estimates.find(field);
+        const bool lower_bound = it != r.estimates.end() && !it->second.plateau;
+        row.insert(row.end(), {value, error.empty() ? "" : "± " + error + (lower_bound ? "*" : "")});
       }
       row.insert(row.end(), {g(r.summary.dissipation_ratio, 3), g(r.summary.shear_band_score, 2),
                              g(r.stationarity_score, 2), r.summary.homogeneous ? "yes" : "no",
@@ -123,7 +125,8 @@ std::string render_summary(const std::vector<RunRecord>& runs, const std::string
       rows.push_back(row);
     }
     o << aligned_columns(rows, align);
-    o << "(errors: block-averaged standard errors; drift: largest |second half - first half| / its standard error)\n";
+    o << "(errors: block-averaged standard errors, * where the blocking curve does not level off, a lower bound; "
+         "drift: largest |second half - first half| / its standard error)\n";
   }
   return o.str();
 }

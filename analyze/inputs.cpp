@@ -38,7 +38,7 @@ void add_estimates(RunRecord& r, const ObservableSeries& series) {
     Estimate e;
     std::vector<double> x;
     if (f == "dissipation_ratio") {
-      e.error = block_standard_error_ratio(series["dissipation_sliding"], series["dissipation_collisional"]);
+      e.error = block_standard_error_ratio(series["dissipation_sliding"], series["dissipation_collisional"], &e.plateau);
       std::vector<double> ratio;
       for (std::size_t k = 0; k < series.samples(); ++k)
         ratio.push_back(series["dissipation_sliding"][k] / series["dissipation_collisional"][k]);
@@ -47,7 +47,7 @@ void add_estimates(RunRecord& r, const ObservableSeries& series) {
       // Every other estimated field is the mean of the observable of the same name (the levers
       // taken to the measured shear rate, as summarize does).
       x = series[f];
-      e.error = block_standard_error(x);
+      e.error = block_standard_error(x, &e.plateau);
       if (f == "lever" || f == "lever_sliding") e.error *= to_measured_shear_rate(r.summary);
       e.drift = stationarity_score(x);
     }

@@ -91,6 +91,12 @@ nlohmann::json to_json(const RunRecord& r) {
     j[f + "_error"] = num(it == r.estimates.end() ? kNan : it->second.error);
     j[f + "_drift"] = num(it == r.estimates.end() ? kNan : it->second.drift);
   }
+  // (The fields whose blocking curves did not level off: their errors are lower bounds.)
+  nlohmann::json no_plateau = nlohmann::json::array();
+  for (const std::string& f : estimated_fields())
+    if (const auto it = r.estimates.find(f); it != r.estimates.end() && !it->second.plateau && std::isfinite(it->second.error))
+      no_plateau.push_back(f);
+  j["errors_without_plateau"] = no_plateau;
   j["stationarity_score"] = num(r.stationarity_score);
   j["seed"] = r.seed;
   j["parameter_hash"] = r.parameter_hash;
@@ -144,6 +150,10 @@ RunRecord record_from_json(const nlohmann::json& j, const std::string& source) {
     r.estimates[f] = {get_double(j, f + "_error", source, false), get_double(j, f + "_drift", source, false)};
     if (r.estimates[f].error < 0) refuse(f + "_error", r.estimates[f].error, ">= 0 (a standard error), or null");
   }
+  if (j.contains("errors_without_plateau") && j["errors_without_plateau"].is_array())
+    for (const auto& f : j["errors_without_plateau"])
+      if (f.is_string())
+        if (const auto it = r.estimates.find(f.get<std::string>()); it != r.estimates.end()) it->second.plateau = false;
   r.stationarity_score = get_double(j, "stationarity_score", source, false);
   if (j.contains("seed") && j["seed"].is_number_unsigned()) r.seed = j["seed"].get<std::uint64_t>();
   if (j.contains("parameter_hash") && j["parameter_hash"].is_string()) r.parameter_hash = j["parameter_hash"];
@@ -182,7 +192,7 @@ RunRecord record_from_json(const nlohmann::json& j, const std::string& source) {
 }
 
 namespace {
-constexpr const char* kWarningSeparator = "; ";  // between the fit warnings of a CSV cell
+constexpr const char* kWarningSeparator = "; ";  // between the entries of a list in a CSV cell
 }  // namespace
 
 std::vector<std::string> csv_columns() {
@@ -190,7 +200,7 @@ std::vector<std::string> csv_columns() {
   for (const auto& [name, member] : double_fields()) c.push_back(name);
   c.insert(c.end(), {"grains", "samples", "homogeneous"});
   for (const std::string& f : estimated_fields()) c.push_back(f + "_error"), c.push_back(f + "_drift");
-  c.insert(c.end(), {"stationarity_score", "fit_ok", "fit_status", "eps_v", "eps_v_error", "eta", "eta_error", "nu",
+  c.insert(c.end(), {"errors_without_plateau", "stationarity_score", "fit_ok", "fit_status", "eps_v", "eps_v_error", "eta", "eta_error", "nu",
                      "nu_error", "fit_chi2_dof", "fit_warnings", "seed", "parameter_hash", "code_version", "source",
                      // (empty but for a run the filter rejects for them; a CSV without them reads as empty)
                      "unfinished", "mixed_parameters"});
@@ -211,7 +221,7 @@ std::string to_csv_row(const RunRecord& r) {
     else if (v.is_number()) out << v.dump();
     else {
       std::string s;
-      if (v.is_array()) {  // (fit_warnings: one cell, "; " between them)
+      if (v.is_array()) {  // (fit_warnings, errors_without_plateau: one cell, "; " between them)
         for (const auto& w : v)
           if (w.is_string()) s += (s.empty() ? "" : kWarningSeparator) + w.get<std::string>();
       } else {
@@ -244,7 +254,7 @@ RunRecord record_from_csv(const std::vector<std::string>& header, const std::vec
     } else if (h == "source" || h == "parameter_hash" || h == "code_version" || h == "fit_status" ||
                h == "unfinished" || h == "mixed_parameters") {
       j[h] = v;
-    } else if (h == "fit_warnings") {
+    } else if (h == "fit_warnings" || h == "errors_without_plateau") {
       j[h] = nlohmann::json::array();
       for (std::size_t at = 0; at <= v.size();) {
         const std::size_t end = std::min(v.find(kWarningSeparator, at), v.size());

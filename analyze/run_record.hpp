@@ -22,6 +22,7 @@ const std::vector<std::string>& estimated_fields();
 struct Estimate {
   double error = std::nan("");  // standard error from block averaging
   double drift = std::nan("");  // stationarity score: (second half - first half) / its standard error
+  bool plateau = true;          // the blocking curve levelled off (false: the error is a lower bound)
 };
 
 struct RunRecord {

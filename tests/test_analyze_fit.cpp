@@ -111,6 +111,34 @@ TEST(AnalyzeBlockAverage, CorrelatedSamples) {
   EXPECT_GT(se, 2.5 * std::sqrt(1.0 / (1 << 15)));
 }
 
+// The plateau flag: independent samples, and AR(1) samples correlated over far fewer samples than
+// the run holds, level off (nearly always: the test allows the 2-sigma rule's false alarms); a
+// correlation time of a fifth of the run does not.
+TEST(AnalyzeBlockAverage, APlateauIsFoundOnlyWhereTheCurveLevelsOff) {
+  int white = 0, short_memory = 0, long_memory = 0;
+  const int seeds = 40;
+  for (int seed = 1; seed <= seeds; ++seed) {
+    bool plateau = false;
+    std::mt19937_64 rng(static_cast<std::uint64_t>(seed));
+    std::normal_distribution<double> g(0.0, 1.0);
+    std::vector<double> x(600);
+    for (double& v : x) v = g(rng);
+    block_standard_error(x, &plateau);
+    white += plateau;
+    block_standard_error(granflow::testing::ar1(1, 600, 0.5, static_cast<std::uint64_t>(seed))[0], &plateau);
+    short_memory += plateau;
+    block_standard_error(granflow::testing::ar1(1, 600, std::exp(-1.0 / 120.0), static_cast<std::uint64_t>(seed))[0],
+                         &plateau);
+    long_memory += plateau;
+  }
+  EXPECT_GE(white, seeds * 90 / 100);
+  EXPECT_GE(short_memory, seeds * 90 / 100);
+  EXPECT_LE(long_memory, seeds * 15 / 100);
+  bool plateau = true;
+  EXPECT_TRUE(std::isnan(block_standard_error({1.0}, &plateau)));
+  EXPECT_FALSE(plateau);  // (too few samples to tell)
+}
+
 TEST(AnalyzeBlockAverage, DriftIsFlagged) {
   std::mt19937_64 rng(3);
   std::normal_distribution<double> g(0.0, 1.0);
