@@ -41,7 +41,9 @@ DecorrelationFit fit(const std::vector<CorrelationCurve>& curves, const FitOptio
   out.eps_v.assign(curves.size(), {std::nan(""), std::nan("")});
   for (std::size_t c = 0; c < curves.size(); ++c)
     if (hi[c] == 0) {
-      out.status = fmt::format("curve {} has no points with 0 < eps <= {}", c, o.max_strain);
+      // (One curve: the run's own; in a collapse, its place among the runs of the mu_p, from 0.)
+      out.status = curves.size() == 1 ? fmt::format("the curve has no points with 0 < eps <= {}", o.max_strain)
+                                      : fmt::format("curve {} has no points with 0 < eps <= {}", c, o.max_strain);
       return out;
     }
   if (out.dof < 1) {

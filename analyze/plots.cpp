@@ -27,6 +27,7 @@ struct Plot {
   std::string style = "linespoints";
   std::vector<Series> series;
   std::string why_empty = "no run has the values";  // (said when it has nothing to draw)
+  std::string left_out = "";  // the runs a log axis cannot show, said in the picture's title
 };
 
 std::string quote(const std::string& s) {
@@ -55,6 +56,7 @@ bool emit(const Plot& p, const fs::path& dir, std::ostringstream& script) {
   script << "set output " << quote(p.name + ".png") << "\nunset logscale\n";
   if (p.logx) script << "set logscale x\n";
   if (p.logy) script << "set logscale y\n";
+  script << "set title " << quote(p.left_out) << "\n";
   script << "set xlabel " << quote(p.xlabel) << "\nset ylabel " << quote(p.ylabel) << "\nplot ";
   for (std::size_t k = 0; k < nonempty.size(); ++k) {
     const bool err = nonempty[k]->rows.front().size() >= 3;
@@ -141,6 +143,15 @@ std::vector<std::string> write_plots(const std::vector<RunRecord>& runs, const f
   epsv.why_empty = "no run has a good decorrelation fit";
   chi.why_empty = "no run has sliding contacts";
   ratio.why_empty = phase.why_empty = "no frictional run (mu_p > 0)";
+  // (Log axes cannot show mu_p = 0 or chi = 0: the pictures say which runs they leave out.)
+  std::size_t frictionless_runs = 0, without_sliding = 0;
+  for (const RunRecord& r : runs) frictionless_runs += r.summary.mu_p == 0, without_sliding += !(r.summary.sliding_fraction > 0);
+  if (frictionless_runs > 0)
+    ratio.left_out = phase.left_out = fmt::format("not shown: the {} run{} at mu_p = 0 (log axis)", frictionless_runs,
+                                                  frictionless_runs == 1 ? "" : "s");
+  if (without_sliding > 0)
+    chi.left_out = fmt::format("not shown: {} run{} without sliding contacts, chi = 0 (log axis)", without_sliding,
+                               without_sliding == 1 ? "" : "s");
   ratio.series.push_back(all_ratio);
   phase.series = {frictionless, sliding, rolling, boundary};
 

@@ -23,11 +23,15 @@ void write(const fs::path& file, const std::string& text) {
 std::string provenance(const std::vector<RunRecord>& runs) {
   std::ostringstream o;
   o << fmt::format("Made by granflow analyze {} ({}).\n\n", kVersion, kGitCommit);
-  o << "| run | mu_p | I target | Delta | e | N | seed | parameter hash | code that ran it |\n|---|---|---|---|---|---|---|---|---|\n";
+  // (The rest of a run's parameters, the strains and the time step, are in its run.ini, which
+  // the parameter hash identifies.)
+  o << "| run | mu_p | I target | Delta | e | N | seed | production strain (samples) | parameter hash | code that ran it "
+       "|\n|---|---|---|---|---|---|---|---|---|---|\n";
   for (const RunRecord& r : runs)
-    o << fmt::format("| {} | {} | {:.4g} | {:.4g} | {} | {} | {} | {} | {} |\n", r.source, r.summary.mu_p,
+    o << fmt::format("| {} | {} | {:.4g} | {:.4g} | {} | {} | {} | {:.4g} ({}) | {} | {} |\n", r.source, r.summary.mu_p,
                      r.summary.inertial_number_target, r.summary.delta, r.summary.restitution, r.summary.grains, r.seed,
-                     r.parameter_hash.empty() ? "—" : r.parameter_hash, r.code_version.empty() ? "—" : r.code_version);
+                     r.summary.strain, r.summary.samples, r.parameter_hash.empty() ? "—" : r.parameter_hash,
+                     r.code_version.empty() ? "—" : r.code_version);
   return o.str();
 }
 
