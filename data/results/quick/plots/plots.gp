@@ -5,6 +5,7 @@ set grid
 set output "c_tilde.png"
 unset logscale
 set logscale x
+set title ""
 set xlabel "strain eps"
 set ylabel "C~(eps)"
 plot "c_tilde.dat" index 0 using 1:2 with lines title "mu_p = 0, I = 0.000998", \
@@ -36,6 +37,7 @@ plot "c_tilde.dat" index 0 using 1:2 with lines title "mu_p = 0, I = 0.000998", 
 set output "collapse.png"
 unset logscale
 set logscale x
+set title ""
 set xlabel "eps / eps_v"
 set ylabel "C~(eps)"
 plot "collapse.dat" index 0 using 1:2 with lines title "mu_p = 0, I = 0.000998", \
@@ -68,6 +70,7 @@ set output "lever.png"
 unset logscale
 set logscale x
 set logscale y
+set title ""
 set xlabel "I"
 set ylabel "L"
 plot "lever.dat" index 0 using 1:2:3 with yerrorlines title "mu_p = 0", \
@@ -80,6 +83,7 @@ set output "eps_v.png"
 unset logscale
 set logscale x
 set logscale y
+set title ""
 set xlabel "I"
 set ylabel "eps_v"
 plot "eps_v.dat" index 0 using 1:2:3 with yerrorlines title "mu_p = 0", \
@@ -92,6 +96,7 @@ set output "chi.png"
 unset logscale
 set logscale x
 set logscale y
+set title "not shown: 5 runs without sliding contacts, chi = 0 (log axis)"
 set xlabel "I"
 set ylabel "chi (sliding fraction)"
 plot "chi.dat" index 0 using 1:2:3 with yerrorlines title "mu_p = 0.02", \
@@ -103,6 +108,7 @@ set output "dissipation_ratio.png"
 unset logscale
 set logscale x
 set logscale y
+set title "not shown: the 5 runs at mu_p = 0 (log axis)"
 set xlabel "mu_p"
 set ylabel "D_slid / D_coll"
 plot "dissipation_ratio.dat" index 0 using 1:2:3 with yerrorbars title "runs"
@@ -110,6 +116,7 @@ plot "dissipation_ratio.dat" index 0 using 1:2:3 with yerrorbars title "runs"
 set output "mu.png"
 unset logscale
 set logscale x
+set title ""
 set xlabel "I"
 set ylabel "mu"
 plot "mu.dat" index 0 using 1:2:3 with yerrorlines title "mu_p = 0", \
@@ -121,6 +128,7 @@ plot "mu.dat" index 0 using 1:2:3 with yerrorlines title "mu_p = 0", \
 set output "phi.png"
 unset logscale
 set logscale x
+set title ""
 set xlabel "I"
 set ylabel "phi"
 plot "phi.dat" index 0 using 1:2:3 with yerrorlines title "mu_p = 0", \
@@ -133,6 +141,7 @@ set output "phase_diagram.png"
 unset logscale
 set logscale x
 set logscale y
+set title "not shown: the 5 runs at mu_p = 0 (log axis)"
 set xlabel "mu_p"
 set ylabel "I"
 plot "phase_diagram.dat" index 0 using 1:2 with points title "frictionless runs", \
