@@ -65,14 +65,22 @@ const CorrelationCurve& curve_to_fit(const RunRecord& r) {
           : "the summary was written with --no-correlation, or the run has fewer than 3 velocity frames"));
 }
 
-// A summary row's stored curve ends where its summary's --max-strain did: a fit asked to reach
-// further covers less than it says. Empty when the curve reaches `o.max_strain` (or is a run's).
 nlohmann::json fit_json(const DecorrelationFit& f) {
-  nlohmann::json j = {{"ok", f.ok}, {"status", f.status}, {"eta", num(f.eta.value)}, {"eta_error", num(f.eta.error)},
-                      {"nu", num(f.nu.value)}, {"nu_error", num(f.nu.error)}, {"chi2_dof", num(f.chi2_dof)},
-                      {"points", f.points}, {"dof", f.dof}, {"starts_tried", f.starts_tried}, {"warnings", f.warnings}};
+  // (A failed fit's parameters are where the search stopped: null, as in the summary.)
+  const auto estimate = [&](double x) { return f.ok ? num(x) : nlohmann::json(nullptr); };
+  nlohmann::json j = {{"ok", f.ok},
+                      {"status", f.status},
+                      {"eta", estimate(f.eta.value)},
+                      {"eta_error", estimate(f.eta.error)},
+                      {"nu", estimate(f.nu.value)},
+                      {"nu_error", estimate(f.nu.error)},
+                      {"chi2_dof", num(f.chi2_dof)},
+                      {"points", f.points},
+                      {"dof", f.dof},
+                      {"starts_tried", f.starts_tried},
+                      {"warnings", f.warnings}};
   nlohmann::json ev = nlohmann::json::array();
-  for (const auto& e : f.eps_v) ev.push_back({{"value", num(e.value)}, {"error", num(e.error)}});
+  for (const auto& e : f.eps_v) ev.push_back({{"value", estimate(e.value)}, {"error", estimate(e.error)}});
   j["eps_v"] = ev;
   return j;
 }

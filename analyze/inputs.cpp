@@ -14,6 +14,7 @@
 #include "error.hpp"
 #include "parameter_options.hpp"
 #include "run_directory.hpp"
+#include "sealed_data.hpp"
 #include "text.hpp"
 #include "trajectory_blocks.hpp"
 
@@ -72,20 +73,10 @@ std::string changes_during_production(const std::string& history, const Observab
 }
 
 void verify_run_data(const fs::path& dir, const TrajectoryReader& reader) {
-  std::vector<std::string> damaged;
-  for (std::size_t k = 0; k < reader.segments(); ++k) {
-    const fs::path segment = dir / segment_name(static_cast<std::int64_t>(k));
-    const SegmentCheck c = check_segment_data(segment);
-    for (const std::string& d : c.mismatched) damaged.push_back(fmt::format("{} {}", segment.string(), d));
-    for (const std::string& d : c.unreadable) damaged.push_back(fmt::format("{} {}", segment.string(), d));
-  }
-  if (damaged.empty()) return;
-  std::string list;
-  for (const std::string& d : damaged) list += (list.empty() ? "" : "; ") + d;
-  throw InputError(fmt::format("'{}': sealed trajectory data no longer match the checksums written when they were "
-                               "sealed (damaged on the disk or in a copy): {}; restore the run from a copy, or give "
-                               "--no-verify to analyse it as it is (sim status {} --verify lists the same)",
-                               dir.string(), list, dir.string()));
+  const SealedDataVerdict v =
+      verify_sealed_segments(dir, reader.segment_frames(), reader.segment_samples(), "analyze: verifying");
+  if (!v.ok())
+    throw InputError(fmt::format("'{}': {}; or give --no-verify to analyse the run as it is", dir.string(), v.problem()));
 }
 
 std::string short_curve_warning(const RunRecord& r, const FitOptions& o) {
@@ -286,10 +277,22 @@ std::vector<RunRecord> load_inputs(const std::vector<std::string>& inputs, const
     const std::string ext = p.extension().string();
     if (!fs::is_directory(p, ec) && (ext == ".json" || ext == ".csv")) {
       bool short_noted = false;
+      if (o.max_lag_given && o.correlate && notes)
+        notes->push_back(fmt::format("'{}' is a summary: its C~ curves were computed when it was written, and "
+                                     "--max-lag does not apply to them (give the run directories for that)",
+                                     in));
+      bool converted_noted = false;
       for (RunRecord& r : load_summary_file(p)) {
+        if (r.levers_converted && notes && !converted_noted) {
+          notes->push_back(fmt::format("'{}' was written before the levers were at the measured shear rate (no "
+                                       "lever_shear_rate field): its L and L_T are taken there, times I_target/I "
+                                       "(docs/PHYSICS.md, Summary)",
+                                       in));
+          converted_noted = true;
+        }
         // A row's C~ curve is fitted again with the current options (--nu, --max-strain), as a
         // run directory would be: the fit stored beside it was made with the summary's own.
-        if (r.correlation) r.fit = fit_decorrelation(*r.correlation, o.fit);
+        if (r.correlation && o.correlate) r.fit = fit_decorrelation(*r.correlation, o.fit);
         r.summary_file = in;
         if (const std::string w = short_curve_warning(r, o.fit); !w.empty() && notes && !short_noted && o.correlate) {
           notes->push_back(fmt::format("'{}' (and maybe more rows of it): {}", r.source, w));

@@ -17,6 +17,7 @@ namespace granflow::analyze {
 struct LoadOptions {
   bool correlate = true;  // compute C(eps) and the per-run fit (needs the velocity frames)
   bool verify = true;     // check each run's sealed segments against their checksums first
+  bool max_lag_given = false;  // --max-lag was given (a summary file's curves cannot follow it)
   AutocorrOptions autocorr;
   FitOptions fit;
 };
@@ -25,9 +26,9 @@ struct LoadOptions {
 // says so (fits from it cover the curve only); empty otherwise.
 std::string short_curve_warning(const RunRecord& r, const FitOptions& o);
 
-// Reads every sealed segment of the run in `dir` back whole and compares it with the checksums
-// written when it was sealed (docs/STORAGE.md): damage (a flipped bit on the disk, a bad copy)
-// is an InputError naming each segment and dataset, before it can enter C(eps) or an average.
+// The check of `sim status --verify` (common/sealed_data.hpp) on the segments trajectory.h5
+// maps: damage (a flipped bit on the disk, a bad copy, checksums removed, segments swapped) is an
+// InputError naming each segment and dataset, before it can enter C(eps) or an average.
 // Segments sealed before checksums pass unchecked.
 void verify_run_data(const std::filesystem::path& dir, const TrajectoryReader& reader);
 

@@ -13,7 +13,7 @@ struct LeastSquaresProblem {
   std::function<void(const std::vector<double>& p, std::vector<double>& residuals)> residuals;
   std::function<void(const std::vector<double>& p, std::vector<double>& jacobian)> jacobian;
   // The sigma_i are standard errors of the data: the covariance is then scaled by chi^2/dof only
-  // where that is above 1 (kErrorScale). Otherwise (sigma_i = 1) chi^2/dof sets it.
+  // where that is above 1 (covariance_scale). Otherwise (sigma_i = 1) chi^2/dof sets it.
   bool sigmas_are_errors = false;
 };
 

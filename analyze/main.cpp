@@ -89,7 +89,8 @@ void add_exponent_options(po::options_description& d) {
 // --max-lag: -1 (half the series) or a lag >= 0 in frames; -5 is a typing error, not -1.
 long checked_max_lag(const po::variables_map& vm) {
   const long lag = vm["max-lag"].as<long>();
-  if (lag < -1) throw InputError(fmt::format("--max-lag {}: give a lag >= 0 in frames, or -1 for half the series", lag));
+  if (lag < -1 || lag == 0)
+    throw InputError(fmt::format("--max-lag {}: give a lag >= 1 in frames, or -1 for half the series", lag));
   return lag;
 }
 
@@ -108,7 +109,7 @@ FitOptions fit_options(const po::variables_map& vm) {
       try {
         std::size_t used = 0;
         f.nu = std::stod(nu, &used);
-        if (used != nu.size() || !(f.nu > 0)) throw std::invalid_argument(nu);
+        if (used != nu.size() || !(f.nu > 0) || !std::isfinite(f.nu)) throw std::invalid_argument(nu);
       } catch (const std::exception&) {
         throw InputError(fmt::format("--nu '{}' is neither a positive number nor 'free'", nu));
       }
@@ -122,7 +123,7 @@ LoadOptions load_options(const po::variables_map& vm, bool correlate) {
   l.correlate = correlate;
   l.verify = !vm.count("no-verify");
   l.fit = fit_options(vm);
-  if (vm.count("max-lag")) l.autocorr.max_lag = checked_max_lag(vm);
+  if (vm.count("max-lag")) l.autocorr.max_lag = checked_max_lag(vm), l.max_lag_given = !vm["max-lag"].defaulted();
   return l;
 }
 

@@ -150,8 +150,10 @@ std::vector<std::string> write_plots(const std::vector<RunRecord>& runs, const f
     ratio.left_out = phase.left_out = fmt::format("not shown: the {} run{} at mu_p = 0 (log axis)", frictionless_runs,
                                                   frictionless_runs == 1 ? "" : "s");
   if (without_sliding > 0)
-    chi.left_out = fmt::format("not shown: {} run{} without sliding contacts, chi = 0 (log axis)", without_sliding,
-                               without_sliding == 1 ? "" : "s");
+    chi.left_out = fmt::format("not shown: {} run{} without sliding contacts, chi = 0 or undefined (log axis)",
+                               without_sliding, without_sliding == 1 ? "" : "s");
+  if (runs.empty())  // (the reasons above are of runs that lack something; here there are none)
+    for (Plot* p : {&ct, &col, &lever, &epsv, &chi, &ratio, &mu, &phi, &phase}) p->why_empty = "no runs (none passed the filter)";
   ratio.series.push_back(all_ratio);
   phase.series = {frictionless, sliding, rolling, boundary};
 

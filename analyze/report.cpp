@@ -25,7 +25,7 @@ std::string provenance(const std::vector<RunRecord>& runs) {
   o << fmt::format("Made by granflow analyze {} ({}).\n\n", kVersion, kGitCommit);
   // (The rest of a run's parameters, the strains and the time step, are in its run.ini, which
   // the parameter hash identifies.)
-  o << "| run | mu_p | I target | Delta | e | N | seed | production strain (samples) | parameter hash | code that ran it "
+  o << "| run | mu_p | I target | Delta | e | N | seed | strain the samples cover (samples) | parameter hash | code that ran it "
        "|\n|---|---|---|---|---|---|---|---|---|---|\n";
   for (const RunRecord& r : runs)
     o << fmt::format("| {} | {} | {:.4g} | {:.4g} | {} | {} | {} | {:.4g} ({}) | {} | {} |\n", r.source, r.summary.mu_p,

@@ -91,6 +91,7 @@ nlohmann::json to_json(const RunRecord& r) {
     j[f + "_error"] = num(it == r.estimates.end() ? kNan : it->second.error);
     j[f + "_drift"] = num(it == r.estimates.end() ? kNan : it->second.drift);
   }
+  j["lever_shear_rate"] = "measured";  // (rows without it are older: their levers at the imposed rate)
   // (The fields whose blocking curves did not level off: their errors are lower bounds.)
   nlohmann::json no_plateau = nlohmann::json::array();
   for (const std::string& f : estimated_fields())
@@ -146,9 +147,25 @@ RunRecord record_from_json(const nlohmann::json& j, const std::string& source) {
   if (!(r.summary.inertial_number_target > 0)) refuse("inertial_number_target", r.summary.inertial_number_target, "> 0");
   if (std::isfinite(r.summary.inertial_number) && !(r.summary.inertial_number > 0))
     refuse("inertial_number", r.summary.inertial_number, "> 0 (or null)");
+  for (const auto& [field, value] : {std::pair<const char*, double>{"lever", r.summary.lever},
+                                     {"lever_sliding", r.summary.lever_sliding}})
+    if (std::isfinite(value) && !(value > 0)) refuse(field, value, "> 0 (or null)");
+  for (const auto& [field, value] : {std::pair<const char*, double>{"phi", r.summary.phi},
+                                     {"sliding_fraction", r.summary.sliding_fraction}})
+    if (std::isfinite(value) && !(value >= 0 && value <= 1)) refuse(field, value, "a fraction in [0, 1] (or null)");
   for (const std::string& f : estimated_fields()) {
     r.estimates[f] = {get_double(j, f + "_error", source, false), get_double(j, f + "_drift", source, false)};
     if (r.estimates[f].error < 0) refuse(f + "_error", r.estimates[f].error, ">= 0 (a standard error), or null");
+  }
+  // A row written before 2026-12-18 has its levers at the imposed shear rate: taken to the
+  // measured one, as summarize now computes them from the same samples (to_measured_shear_rate).
+  if (!j.contains("lever_shear_rate") || j["lever_shear_rate"] != "measured") {
+    const double factor = to_measured_shear_rate(r.summary);
+    if (std::isfinite(factor)) {
+      r.summary.lever *= factor, r.summary.lever_sliding *= factor;
+      r.estimates["lever"].error *= factor, r.estimates["lever_sliding"].error *= factor;
+      r.levers_converted = true;
+    }
   }
   if (j.contains("errors_without_plateau") && j["errors_without_plateau"].is_array())
     for (const auto& f : j["errors_without_plateau"])
@@ -201,7 +218,8 @@ std::vector<std::string> csv_columns() {
   c.insert(c.end(), {"grains", "samples", "homogeneous"});
   for (const std::string& f : estimated_fields()) c.push_back(f + "_error"), c.push_back(f + "_drift");
   c.insert(c.end(), {"errors_without_plateau", "stationarity_score", "fit_ok", "fit_status", "eps_v", "eps_v_error", "eta", "eta_error", "nu",
-                     "nu_error", "fit_chi2_dof", "fit_warnings", "seed", "parameter_hash", "code_version", "source",
+                     "nu_error", "fit_chi2_dof", "fit_warnings", "lever_shear_rate", "seed", "parameter_hash",
+                     "code_version", "source",
                      // (empty but for a run the filter rejects for them; a CSV without them reads as empty)
                      "unfinished", "mixed_parameters"});
   return c;
@@ -252,6 +270,7 @@ RunRecord record_from_csv(const std::vector<std::string>& header, const std::vec
       if (v != "true" && v != "false") throw InputError(fmt::format("'{}': column {} is '{}', not true/false", source, h, v));
       j[h] = v == "true";
     } else if (h == "source" || h == "parameter_hash" || h == "code_version" || h == "fit_status" ||
+               h == "lever_shear_rate" ||
                h == "unfinished" || h == "mixed_parameters") {
       j[h] = v;
     } else if (h == "fit_warnings" || h == "errors_without_plateau") {

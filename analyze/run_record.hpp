@@ -42,6 +42,9 @@ struct RunRecord {
   // trajectory.h5), as text: its averages mix two parameter sets, so the filter rejects it. Empty
   // when there were none, or when that is not known (a summary row without it).
   std::string mixed_parameters;
+  // A summary row written before the levers were at the measured shear rate (no
+  // `lever_shear_rate`): its L and L_T, and their errors, were taken there when read.
+  bool levers_converted = false;
 
   double value(const std::string& field) const;  // a summary field by name (NaN when unknown)
   double error(const std::string& field) const;  // its standard error (NaN when unknown)

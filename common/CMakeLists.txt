@@ -1,5 +1,5 @@
 add_library(granflow_common
-  parameters.cpp parameter_options.cpp h5.cpp observables.cpp summary.cpp run_directory.cpp serial_worker.cpp trajectory_store.cpp uncached_writes.cpp)
+  parameters.cpp parameter_options.cpp h5.cpp observables.cpp summary.cpp run_directory.cpp sealed_data.cpp serial_worker.cpp trajectory_store.cpp uncached_writes.cpp)
 target_include_directories(granflow_common PUBLIC ${CMAKE_CURRENT_SOURCE_DIR} ${CMAKE_BINARY_DIR}/generated)
 target_include_directories(granflow_common SYSTEM PUBLIC ${HDF5_INCLUDE_DIRS})
 target_link_libraries(granflow_common PUBLIC ${HDF5_C_LIBRARIES} Threads::Threads Boost::program_options fmt::fmt nlohmann_json::nlohmann_json)

@@ -38,7 +38,7 @@ double finite_mean(const std::vector<double>& v);
 
 // The factor that takes the sampled levers L and L_T, which divide by the imposed shear rate
 // 2 V_w / L_y0 (L_y0 the compacted height), to the measured one 2 V_w / <L_y> that I uses:
-// I_target / I. The bed dilates under shear (L_y by 0.05-3 % over I = 10^-3 ... 10^-1.4 in the
+// I_target / I. The bed dilates under shear (L_y by up to 3 % over I = 10^-3 ... 10^-1.4 in the
 // quick campaign, 5 % at I = 0.1), so without it L would be low by as much at large I.
 double to_measured_shear_rate(const Summary& s);
 

@@ -14,6 +14,7 @@
 #include <cstring>
 #include <limits>
 #include <numeric>
+#include <optional>
 #include <sstream>
 #include <type_traits>
 
@@ -732,8 +733,21 @@ SegmentCheck check_segment_data(const fs::path& segment) {
   SegmentCheck check;
   const htri_t has_kind = H5Aexists(f.id(), kChecksumKindAttribute);
   h5::check_status(has_kind < 0 ? -1 : 0, "look for the checksums' kind", f.path());
-  if (has_kind == 0 || h5::read_string_attribute(f, "/", kChecksumKindAttribute) != kChecksumKind) {
-    check.checksummed = false;  // (none, or of another kind: nothing to compare)
+  if (has_kind == 0) {
+    // Sealed before checksums, unless its datasets carry them: then the kind was removed since.
+    for (const Spec& spec : store_specs(StoreSchema{}))
+      if (H5Lexists(f.id(), spec.path.c_str(), H5P_DEFAULT) > 0 &&
+          H5Aexists_by_name(f.id(), spec.path.c_str(), kChecksumAttribute, H5P_DEFAULT) > 0) {
+        check.mismatched.push_back(fmt::format("/ ({} is missing, though its datasets carry checksums: removed since "
+                                               "the seal)",
+                                               kChecksumKindAttribute));
+        return check;
+      }
+    check.checksummed = false;
+    return check;
+  }
+  if (h5::read_string_attribute(f, "/", kChecksumKindAttribute) != kChecksumKind) {
+    check.checksummed = false;  // (of another kind, a later granflow's: nothing this one can compare)
     return check;
   }
   for (const Spec& spec : store_specs(StoreSchema{})) {
@@ -960,18 +974,26 @@ TrajectoryReader::TrajectoryReader(const fs::path& path)
     throw IoError(fmt::format("'{}': malformed segment table", file_.path()));
   grains_ = static_cast<std::int64_t>(h5::read_int32s(file_, "/particles/bulk/id").size());
   check_virtual_sources();
+  // (trajectory.h5's own step dataset, as other readers see it, has the rows the table counts.)
+  check_segment_table(segment_frames_, series_rows("/particles/bulk/position/step"), "frames",
+                      "/particles/bulk/position/step");
   // The one-dimensional series come from the segments themselves, each opened once: through the
-  // virtual datasets HDF5 opens every segment again for each dataset (sim status of a run of 331
-  // segments took 3.2 s). The same values: each virtual dataset maps its segments whole, in order.
+  // virtual datasets HDF5 opens every segment again for each dataset (sim status of a run of 109
+  // segments took 1.0 s, 0.4 s so). The same values: each virtual dataset maps its segments whole,
+  // in order.
+  frame_steps_.reserve(series_rows("/particles/bulk/position/step"));
   for_each_segment(false, [&](const h5::File& segment, std::size_t k) {
     const std::vector<std::int64_t> steps = h5::read_int64s(segment, "/particles/bulk/position/step");
     check_rows(segment, steps.size(), segment_frames_[k], "frames");
     frame_steps_.insert(frame_steps_.end(), steps.begin(), steps.end());
   });
-  // (trajectory.h5's own step dataset, as other readers see it, has the rows the table counts.)
-  check_segment_table(segment_frames_, h5::extent(file_, "/particles/bulk/position/step").at(0), "frames",
-                      "/particles/bulk/position/step");
   check_steps(frame_steps_, "frames", false);
+}
+
+std::size_t TrajectoryReader::series_rows(const char* dataset) const {
+  const std::vector<hsize_t> shape = h5::extent(file_, dataset);
+  if (shape.size() != 1) throw IoError(fmt::format("'{}': {} is not one-dimensional", file_.path(), dataset));
+  return static_cast<std::size_t>(shape[0]);
 }
 
 template <class Read>
@@ -982,12 +1004,14 @@ void TrajectoryReader::for_each_segment(bool samples, Read read) const {
   for (std::size_t k = 0; k < extents.size(); ++k) {
     if (extents[k] == 0) continue;  // (nothing of it is mapped)
     const fs::path path = dir / segment_name(static_cast<std::int64_t>(k));
+    std::optional<h5::File> segment;
     try {
-      read(h5::File::open_read(path), k);
+      segment.emplace(h5::File::open_read(path));
     } catch (const IoError& e) {
       throw IoError(fmt::format("'{}': segment {} is missing or unreadable ({} {} to {}): {}", file_.path(),
                                 path.string(), samples ? "samples" : "frames", begin, begin + extents[k] - 1, e.what()));
     }
+    read(*segment, k);  // (its errors name the segment and what does not match)
     begin += extents[k];
   }
 }
@@ -1117,6 +1141,8 @@ std::vector<double> TrajectoryReader::frame_strains() const {
 }
 
 ObservableSeries TrajectoryReader::observables() const {
+  const std::size_t rows = series_rows("/observables/strain/step");
+  check_segment_table(segment_samples_, rows, "samples", "/observables/strain/step");  // (counts >= 0 that add up)
   ObservableSeries s;
   s.profile_bins = -1;
   for_each_segment(true, [&](const h5::File& segment, std::size_t k) {
@@ -1124,7 +1150,7 @@ ObservableSeries TrajectoryReader::observables() const {
     check_rows(segment, part.samples(), segment_samples_[k], "samples");
     if (s.profile_bins < 0) {
       s = part;
-      s.reserve(static_cast<std::size_t>(std::accumulate(segment_samples_.begin(), segment_samples_.end(), std::int64_t{0})));
+      s.reserve(rows);
       return;
     }
     if (part.profile_bins != s.profile_bins)
@@ -1133,8 +1159,6 @@ ObservableSeries TrajectoryReader::observables() const {
     s.append(part);
   });
   if (s.profile_bins < 0) s = read_observables(file_);  // (no sample yet: the empty series, as the file names it)
-  check_segment_table(segment_samples_, h5::extent(file_, "/observables/strain/step").at(0), "samples",
-                      "/observables/strain/step");
   check_steps(s.step, "samples", true);
   return s;
 }

@@ -145,8 +145,10 @@ class TrajectoryReader {
   explicit TrajectoryReader(const std::filesystem::path& path);
   std::int64_t frames() const { return static_cast<std::int64_t>(frame_steps_.size()); }
   std::int64_t grains() const { return grains_; }
-  // The sealed segments that trajectory.h5 maps (segment_name(0) ... segment_name(segments() - 1)).
-  std::size_t segments() const { return segment_frames_.size(); }
+  // The frames and samples of each sealed segment that trajectory.h5 maps, in order (segment k is
+  // segment_name(k)).
+  const std::vector<std::int64_t>& segment_frames() const { return segment_frames_; }
+  const std::vector<std::int64_t>& segment_samples() const { return segment_samples_; }
   const std::vector<std::int64_t>& frame_steps() const { return frame_steps_; }
   std::vector<double> frame_strains() const;
   // The observables of all sealed samples.
@@ -169,6 +171,8 @@ class TrajectoryReader {
   // samples), in order; a segment that cannot be read is named, with the rows it holds.
   template <class Read>
   void for_each_segment(bool samples, Read read) const;
+  // The rows of a one-dimensional dataset of trajectory.h5 (IoError for another shape).
+  std::size_t series_rows(const char* dataset) const;
   h5::File file_;
   std::int64_t grains_ = 0;
   std::vector<std::int64_t> frame_steps_;

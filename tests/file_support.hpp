@@ -41,6 +41,23 @@ inline haddr_t first_chunk_address(const std::filesystem::path& file, const std:
   return address;
 }
 
+// Makes `segment` look as one sealed before checksums: the root's checksum kind and every
+// dataset's checksum removed (removing the kind alone is damage, since the datasets keep theirs).
+inline void strip_checksums(const std::filesystem::path& segment) {
+  const hid_t f = H5Fopen(segment.c_str(), H5F_ACC_RDWR, H5P_DEFAULT);
+  ASSERT_GE(f, 0) << segment;
+  const auto strip = [](hid_t obj, const char* name, const H5O_info_t* info, void*) -> herr_t {
+    if (info->type == H5O_TYPE_DATASET && H5Aexists_by_name(obj, name, "granflow_checksum", H5P_DEFAULT) > 0)
+      H5Adelete_by_name(obj, name, "granflow_checksum", H5P_DEFAULT);
+    return 0;
+  };
+  EXPECT_GE(H5Ovisit2(f, H5_INDEX_NAME, H5_ITER_NATIVE, strip, nullptr, H5O_INFO_BASIC), 0);
+  if (H5Aexists(f, "granflow_checksum_kind") > 0) {
+    EXPECT_GE(H5Adelete(f, "granflow_checksum_kind"), 0);
+  }
+  H5Fclose(f);
+}
+
 // Writes past `bytes` fail (EFBIG) in this process while it lives; SIGXFSZ is ignored meanwhile.
 class SmallFileLimit {
  public:

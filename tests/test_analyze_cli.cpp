@@ -146,9 +146,11 @@ TEST_F(AnalyzeCli, UsageErrorsExit2) {
            {"exponents x --i-min 0.1 --i-max 0.01", "is not below --i-max"},
            {"exponents x --rolling-mu-p -1", "--rolling-mu-p -1: it must be a number >= 0"},
            {"table x --alpha-i-min -3", "--alpha-i-min -3: it must be a number >= 0"},
-           {"autocorr x --max-lag -5", "--max-lag -5: give a lag >= 0"},
+           {"autocorr x --max-lag -5", "--max-lag -5: give a lag >= 1"},
            {"summary x --max-lag -2", "--max-lag -2"},
-           {"fit x --max-strain inf", "--max-strain inf: it must be a positive (finite) strain"}}) {
+           {"fit x --max-strain inf", "--max-strain inf: it must be a positive (finite) strain"},
+           {"fit x --nu inf", "--nu 'inf' is neither a positive number nor 'free'"},
+           {"summary x --max-lag 0", "--max-lag 0: give a lag >= 1"}}) {
     const Result r = run(bad);
     EXPECT_EQ(r.status, 2) << bad;
     EXPECT_NE(r.err.find(says), std::string::npos) << bad << ": " << r.err;
@@ -223,6 +225,35 @@ TEST_F(AnalyzeCli, EndToEndOnSyntheticArchives) {
   const Result further = run("exponents " + (dir_ / "s.json").string() + " --max-strain 0.05");
   EXPECT_EQ(further.status, 0) << further.err;
   EXPECT_NE(further.err.find("short of --max-strain 0.05"), std::string::npos) << further.err;
+  // The CSV carries the fit's status and warnings and the fields without a plateau, and gives
+  // them back as the JSON has them (lists with commas and several entries included).
+  const nlohmann::json json_rows = nlohmann::json::parse(slurp(dir_ / "s.json"));
+  nlohmann::json listed = json_rows;
+  listed[0]["fit_warnings"] = {"eta and eps_v strongly correlated (r = 0.990), say", "a second"};
+  listed[0]["errors_without_plateau"] = {"mu", "phi"};  // (in the order of the fields)
+  std::ofstream(dir_ / "listed.json") << listed.dump();
+  ASSERT_EQ(run("summary " + (dir_ / "listed.json").string() + " --no-correlation --csv --out " +
+                (dir_ / "listed.csv").string()).status, 0);
+  const std::string header = slurp(dir_ / "listed.csv").substr(0, slurp(dir_ / "listed.csv").find('\n'));
+  for (const char* column : {"fit_status", "fit_warnings", "errors_without_plateau", "lever_shear_rate"})
+    EXPECT_NE(header.find(column), std::string::npos) << column;
+  const Result from_csv = run("summary " + (dir_ / "listed.csv").string() + " --no-correlation --json");
+  ASSERT_EQ(from_csv.status, 0) << from_csv.err;
+  const nlohmann::json csv_rows = nlohmann::json::parse(from_csv.out);
+  ASSERT_EQ(csv_rows.size(), json_rows.size());
+  for (std::size_t k = 0; k < json_rows.size(); ++k)
+    for (const char* field : {"fit_ok", "fit_status", "fit_warnings", "errors_without_plateau", "eps_v", "lever"})
+      EXPECT_EQ(csv_rows[k][field], listed[k][field]) << field << " of row " << k;
+  // A row written before the levers were at the measured shear rate is converted when read.
+  nlohmann::json older = json_rows;
+  older[0].erase("lever_shear_rate");
+  std::ofstream(dir_ / "older.json") << older.dump();
+  const Result converted = run("summary " + (dir_ / "older.json").string() + " --json");
+  ASSERT_EQ(converted.status, 0) << converted.err;
+  EXPECT_NE(converted.err.find("before the levers were at the measured shear rate"), std::string::npos) << converted.err;
+  const double factor = json_rows[0]["inertial_number_target"].get<double>() / json_rows[0]["inertial_number"].get<double>();
+  EXPECT_DOUBLE_EQ(nlohmann::json::parse(converted.out)[0]["lever"].get<double>(), json_rows[0]["lever"].get<double>() * factor);
+  EXPECT_EQ(nlohmann::json::parse(converted.out)[1]["lever"], json_rows[1]["lever"]);
   // The CSV summary has no curves: Table I is the same, Table II cannot be made from it.
   const Result t1_csv = run("table " + (dir_ / "s.csv").string() + " --format csv --which 1");
   const Result t1_runs = run("table " + all + " --format csv --which 1");
@@ -553,7 +584,8 @@ TEST_F(AnalyzeCli, ImpossibleSummaryValuesAreRefused) {
   ASSERT_TRUE(rows.is_array() && !rows.empty());
   for (const auto& [field, value] : std::vector<std::pair<std::string, double>>{
            {"lever_error", -0.1}, {"inertial_number", 0.0}, {"inertial_number", -0.1}, {"mu_p", -0.3},
-           {"inertial_number_target", 0.0}, {"eps_v_error", -1.0}}) {
+           {"inertial_number_target", 0.0}, {"eps_v_error", -1.0}, {"lever", -2.0}, {"phi", 1.7},
+           {"sliding_fraction", 1.5}, {"lever_sliding", 0.0}}) {
     nlohmann::json edited = rows;
     edited[0][field] = value;
     const fs::path file = dir_ / "edited.json";
@@ -589,7 +621,9 @@ TEST_F(AnalyzeCli, DamagedSealedDataAreRefusedUnlessNotVerified) {
   for (const std::string command : {"summary", "autocorr", "fit", "exponents", "table"}) {
     const Result r = run(command + " " + runs[0]);
     EXPECT_EQ(r.status, 2) << command << ": " << r.err;
-    EXPECT_NE(r.err.find(seg.string() + " /particles/bulk/velocity/value"), std::string::npos) << command << ": " << r.err;
+    EXPECT_NE(r.err.find(granflow::segment_name(0) + " /particles/bulk/velocity/value"), std::string::npos)
+        << command << ": " << r.err;
+    EXPECT_NE(r.err.find(runs[0]), std::string::npos) << r.err;
     EXPECT_NE(r.err.find("--no-verify"), std::string::npos) << r.err;
     EXPECT_EQ(r.out, "") << command;
   }
@@ -598,4 +632,31 @@ TEST_F(AnalyzeCli, DamagedSealedDataAreRefusedUnlessNotVerified) {
   EXPECT_EQ(run("autocorr " + runs[0] + " --no-verify").status, 0);
   // The other runs are untouched and pass.
   EXPECT_EQ(run("summary " + runs[1] + " " + runs[2]).status, 0);
+  // As sim status --verify: the checksums' kind removed from a segment whose datasets carry them
+  // is damage, not a segment sealed before checksums (a second acceptance test turned the check
+  // off so).
+  {
+    const hid_t f = H5Fopen(seg.c_str(), H5F_ACC_RDWR, H5P_DEFAULT);
+    ASSERT_GE(f, 0);
+    EXPECT_GE(H5Adelete(f, "granflow_checksum_kind"), 0);
+    H5Fclose(f);
+  }
+  const Result no_kind = run("summary " + runs[0]);
+  EXPECT_EQ(no_kind.status, 2) << no_kind.err;
+  EXPECT_NE(no_kind.err.find("granflow_checksum_kind is missing"), std::string::npos) << no_kind.err;
+  // Two segments swapped: each matches its own checksums, but their frame steps do not follow.
+  granflow::testing::SyntheticRun multi;
+  multi.p.grains = 60;
+  multi.frames = 400;
+  multi.frame_strain = 2e-4;
+  multi.segment_frames = 100;
+  const fs::path m = dir_ / "multi";
+  granflow::testing::write_synthetic_run(m, multi);
+  ASSERT_EQ(run("summary " + m.string() + " --no-correlation").status, 0);
+  fs::rename(m / granflow::segment_name(1), m / "swap.h5");
+  fs::rename(m / granflow::segment_name(2), m / granflow::segment_name(1));
+  fs::rename(m / "swap.h5", m / granflow::segment_name(2));
+  const Result swapped = run("summary " + m.string() + " --no-correlation");
+  EXPECT_EQ(swapped.status, 2) << swapped.err;
+  EXPECT_NE(swapped.err.find("out of step order"), std::string::npos) << swapped.err;
 }

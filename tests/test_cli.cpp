@@ -746,6 +746,12 @@ TEST_F(CliResumeTest, StatusVerifyNamesAFlippedBitInASealedSegment) {
     ASSERT_GE(H5Adelete(file, kChecksumKindAttribute), 0);
     H5Fclose(file);
   }
+  // The kind removed while the other datasets keep their checksums: named as such (it passed as
+  // a segment sealed before checksums, a second acceptance test found).
+  r = expect_rejected({"status", many.string(), "--verify", "--json"},
+                      {fmt::format("{} / ({} is missing", segment_name(first + 1), kChecksumKindAttribute)}, true);
+  // Every checksum removed: a segment without them sealed after one with them.
+  granflow::testing::strip_checksums(b);
   r = expect_rejected({"status", many.string(), "--verify", "--json"},
                       {fmt::format("{} (no checksums, though {}", segment_name(first + 1), segment_name(first))}, true);
   EXPECT_TRUE(nlohmann::json::parse(r.out).at("segments_without_checksums").empty()) << r.out;

@@ -494,13 +494,19 @@ TEST_F(TrajectoryStore, AFlippedBitIsFoundByItsDatasetsChecksum) {
   EXPECT_TRUE(removed.checksummed);
   ASSERT_EQ(removed.mismatched.size(), 2u);
   EXPECT_NE(removed.mismatched[0].find("(its checksum is missing"), std::string::npos) << removed.mismatched[0];
-  // A segment without the kind (sealed before checksums, or of no known kind) is not compared.
+  // The kind removed from a segment whose datasets carry checksums: damage, named.
   const fs::path other = dir_ / segment_name(1);
   {
     const hid_t f = H5Fopen(other.c_str(), H5F_ACC_RDWR, H5P_DEFAULT);
     EXPECT_GE(H5Adelete(f, kChecksumKindAttribute), 0);
     H5Fclose(f);
   }
+  const SegmentCheck no_kind = check_segment_data(other);
+  EXPECT_TRUE(no_kind.checksummed);
+  ASSERT_EQ(no_kind.mismatched.size(), 1u);
+  EXPECT_NE(no_kind.mismatched[0].find("granflow_checksum_kind is missing"), std::string::npos) << no_kind.mismatched[0];
+  // A segment without any (sealed before checksums) is not compared.
+  testing::strip_checksums(other);
   EXPECT_FALSE(check_segment_data(other).checksummed);
 }
 
@@ -541,6 +547,15 @@ TEST_F(TrajectoryStore, FewGrainsAndOneFrameSegments) {
   s.frame_chunk = 4;
   s.segment_frames = {1, 4, 9, 1};
   s.segment_samples = {3, 0, 2, 1};  // (a segment without samples between two with them)
+  write_and_check(dir_, s);
+}
+
+TEST_F(TrajectoryStore, SegmentsWithSamplesButNoFramesAndTheReverse) {
+  Store s;
+  s.grains = 3;
+  s.frame_chunk = 4;
+  s.segment_frames = {4, 0, 3, 2};
+  s.segment_samples = {0, 2, 1, 0};  // (the first without samples; one with samples and no frames)
   write_and_check(dir_, s);
 }
 
