@@ -96,7 +96,7 @@ set output "chi.png"
 unset logscale
 set logscale x
 set logscale y
-set title "not shown: 5 runs without sliding contacts, chi = 0 (log axis)"
+set title "not shown: 5 runs without sliding contacts, chi = 0 or undefined (log axis)"
 set xlabel "I"
 set ylabel "chi (sliding fraction)"
 plot "chi.dat" index 0 using 1:2:3 with yerrorlines title "mu_p = 0.02", \
