@@ -49,7 +49,7 @@ void add_estimates(RunRecord& r, const ObservableSeries& series) {
       // taken to the measured shear rate, as summarize does).
       x = series[f];
       e.error = block_standard_error(x, &e.plateau);
-      if (f == "lever" || f == "lever_sliding") e.error *= to_measured_shear_rate(r.summary);
+      if (divides_by_shear_rate(f)) e.error *= to_measured_shear_rate(r.summary);
       e.drift = stationarity_score(x);
     }
     if (std::isfinite(e.drift) && !(std::abs(e.drift) <= worst)) worst = std::abs(e.drift);

@@ -162,8 +162,8 @@ RunRecord record_from_json(const nlohmann::json& j, const std::string& source) {
   if (!j.contains("lever_shear_rate") || j["lever_shear_rate"] != "measured") {
     const double factor = to_measured_shear_rate(r.summary);
     if (std::isfinite(factor)) {
-      r.summary.lever *= factor, r.summary.lever_sliding *= factor;
-      r.estimates["lever"].error *= factor, r.estimates["lever_sliding"].error *= factor;
+      for (const auto& [name, member] : double_fields())
+        if (divides_by_shear_rate(name)) r.summary.*member *= factor, r.estimates[name].error *= factor;
       r.levers_converted = true;
     }
   }

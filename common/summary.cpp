@@ -48,6 +48,8 @@ double wall_resonance_score(const std::vector<double>& wall_vy, double d_eps, do
 
 double to_measured_shear_rate(const Summary& s) { return s.inertial_number_target / s.inertial_number; }
 
+bool divides_by_shear_rate(const std::string& field) { return field == "lever" || field == "lever_sliding"; }
+
 Summary summarize(const Parameters& p, const ObservableSeries& series) {
   Summary s;
   s.mu_p = p.mu_p;

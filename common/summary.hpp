@@ -2,6 +2,7 @@
 // Production averages of a run and the homogeneity scores of DESIGN.md §5, computed from the
 // sampled observables alone (so that sim and analyze give the same numbers).
 #include <nlohmann/json.hpp>
+#include <string>
 #include <vector>
 
 #include "observables.hpp"
@@ -41,6 +42,9 @@ double finite_mean(const std::vector<double>& v);
 // I_target / I. The bed dilates under shear (L_y by up to 3 % over I = 10^-3 ... 10^-1.4 in the
 // quick campaign, 5 % at I = 0.1), so without it L would be low by as much at large I.
 double to_measured_shear_rate(const Summary& s);
+// Whether a summary field (or the sampled observable of its name) is one of those levers, which
+// to_measured_shear_rate applies to: "lever" and "lever_sliding".
+bool divides_by_shear_rate(const std::string& field);
 
 Summary summarize(const Parameters& p, const ObservableSeries& series);
 nlohmann::json to_json(const Summary& s);

@@ -13,7 +13,6 @@
 #include <cmath>
 #include <cstring>
 #include <limits>
-#include <numeric>
 #include <optional>
 #include <sstream>
 #include <type_traits>
@@ -975,13 +974,13 @@ TrajectoryReader::TrajectoryReader(const fs::path& path)
   grains_ = static_cast<std::int64_t>(h5::read_int32s(file_, "/particles/bulk/id").size());
   check_virtual_sources();
   // (trajectory.h5's own step dataset, as other readers see it, has the rows the table counts.)
-  check_segment_table(segment_frames_, series_rows("/particles/bulk/position/step"), "frames",
-                      "/particles/bulk/position/step");
+  const std::size_t frame_rows = series_rows("/particles/bulk/position/step");
+  check_segment_table(segment_frames_, frame_rows, "frames", "/particles/bulk/position/step");
   // The one-dimensional series come from the segments themselves, each opened once: through the
   // virtual datasets HDF5 opens every segment again for each dataset (sim status of a run of 109
   // segments took 1.0 s, 0.4 s so). The same values: each virtual dataset maps its segments whole,
   // in order.
-  frame_steps_.reserve(series_rows("/particles/bulk/position/step"));
+  frame_steps_.reserve(frame_rows);
   for_each_segment(false, [&](const h5::File& segment, std::size_t k) {
     const std::vector<std::int64_t> steps = h5::read_int64s(segment, "/particles/bulk/position/step");
     check_rows(segment, steps.size(), segment_frames_[k], "frames");

@@ -56,9 +56,9 @@ constexpr Axis kAxes[] = {{"mu-p", "mu", false},      {"inertial-number", "I", f
                           {"delta", "D", false},      {"restitution", "e", false},     {"seed", "s", true}};
 
 std::string trim(std::string s) {
-  const auto first = s.find_first_not_of(" \t\r");
+  const auto first = s.find_first_not_of(" \t\r\n");
   if (first == std::string::npos) return "";
-  const auto last = s.find_last_not_of(" \t\r");
+  const auto last = s.find_last_not_of(" \t\r\n");
   return s.substr(first, last - first + 1);
 }
 
@@ -322,8 +322,7 @@ RunView inspect(const fs::path& dir, const Point& point) {
     v.state = State::kRunning;  // elsewhere (another node of a cluster), or just started
   } else if (fs::exists(failed, ec)) {
     v.state = State::kFailed;
-    v.failure = read_text(failed);
-    while (!v.failure.empty() && std::isspace(static_cast<unsigned char>(v.failure.back()))) v.failure.pop_back();
+    v.failure = trim(read_text(failed));  // (without the file's trailing newline)
   }
   // Remaining work: exact once shear has started (strain is known), estimated before.
   const double total = v.cost.particle_steps();
@@ -404,9 +403,6 @@ json expansion_json(const Campaign& c) {
   return runs;
 }
 
-// The folder's campaign.json, checked (run_dir::read_campaign_marker).
-json read_marker(const fs::path& dir) { return run_dir::read_campaign_marker(dir); }
-
 // A campaign folder this user can write in (bad input otherwise: nothing is written).
 void check_writable(const fs::path& dir) {
   if (::access(dir.c_str(), W_OK) != 0) {
@@ -427,7 +423,7 @@ void check_existing(const Campaign& c) {
                                    c.out.string(), kMarker));
     return;
   }
-  const json marker = read_marker(c.out);
+  const json marker = run_dir::read_campaign_marker(c.out);
   std::set<std::string> stored, wanted;
   for (const auto& r : marker["runs"]) stored.insert(r["name"].get<std::string>());
   for (const auto& p : c.points) {
@@ -485,7 +481,7 @@ void create_folder(const Campaign& c, const json& extra) {
 
 // Reads the points of an existing campaign folder back from its configs.
 std::vector<Point> folder_points(const fs::path& dir, json& marker) {
-  marker = read_marker(dir);
+  marker = run_dir::read_campaign_marker(dir);
   std::vector<Point> points;
   for (const auto& r : marker["runs"]) {
     Point p;
