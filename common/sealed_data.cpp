@@ -49,7 +49,8 @@ void SealedDataVerdict::add_to(nlohmann::json& j) const {
 
 SealedDataVerdict verify_sealed_segments(const fs::path& run, const std::vector<std::int64_t>& segment_frames,
                                          const std::vector<std::int64_t>& segment_samples,
-                                         const std::string& progress_label) {
+                                         const std::string& progress_label,
+                                         const std::function<bool()>& stop) {
   SealedDataVerdict v;
   v.segments = static_cast<std::int64_t>(std::min(segment_frames.size(), segment_samples.size()));
   std::int64_t last_step = -1;   // of the frames before this segment
@@ -57,6 +58,11 @@ SealedDataVerdict verify_sealed_segments(const fs::path& run, const std::vector<
   std::string checksummed_before;  // the last segment with checksums so far
   const bool tty = ::isatty(STDERR_FILENO) != 0;  // (a large archive takes a while to read)
   for (std::int64_t k = 0; k < v.segments; ++k) {
+    if (stop && stop()) {
+      v.interrupted = true;
+      v.segments = k;
+      break;
+    }
     const std::string name = segment_name(k);
     if (tty) std::cerr << fmt::format("\r{} segment {} of {}", progress_label, k + 1, v.segments) << std::flush;
     try {

@@ -6,6 +6,7 @@
 // Reads only.
 #include <cstdint>
 #include <filesystem>
+#include <functional>
 #include <string>
 #include <vector>
 
@@ -19,6 +20,7 @@ struct SealedDataVerdict {
   std::vector<std::string> mismatched;    // "SEGMENT DATASET" whose data differ (or whose checksums are gone)
   std::vector<std::string> out_of_order;  // "SEGMENT and SEGMENT (steps)": neighbours whose frame steps do not follow
   std::vector<std::string> unreadable;    // "SEGMENT DATASET (why)" or "SEGMENT (why)"
+  bool interrupted = false;  // `stop` said so before every segment was checked (`segments` were)
   bool ok() const { return mismatched.empty() && out_of_order.empty() && unreadable.empty(); }
   // What is wrong and what to do about it, for an error message (empty if ok()).
   std::string problem() const;
@@ -31,9 +33,12 @@ struct SealedDataVerdict {
 
 // Checks the sealed segments 0 ... n-1 of `run`, n = segment_frames.size(), segment k holding
 // segment_frames[k] frames and segment_samples[k] samples. Shows progress on stderr, after
-// `progress_label`, when stderr is a terminal.
+// `progress_label`, when stderr is a terminal. `stop`, if given, is asked before each segment: when
+// it says true the check ends there, `interrupted` (a signal to a resume need not wait for the
+// reading of a whole archive).
 SealedDataVerdict verify_sealed_segments(const std::filesystem::path& run, const std::vector<std::int64_t>& segment_frames,
                                          const std::vector<std::int64_t>& segment_samples,
-                                         const std::string& progress_label);
+                                         const std::string& progress_label,
+                                         const std::function<bool()>& stop = {});
 
 }  // namespace granflow

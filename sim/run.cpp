@@ -405,7 +405,15 @@ void install_signal_handlers() {
   sa.sa_handler = on_signal;
   sa.sa_flags = SA_RESTART;  // a write interrupted by the signal goes on; the flag is read after the step
   sigemptyset(&sa.sa_mask);
-  for (int sig : {SIGTERM, SIGINT, SIGUSR1, SIGHUP}) sigaction(sig, &sa, nullptr);
+  sigset_t ours;
+  sigemptyset(&ours);
+  for (int sig : {SIGTERM, SIGINT, SIGUSR1, SIGHUP}) {
+    sigaction(sig, &sa, nullptr);
+    sigaddset(&ours, sig);
+  }
+  // A launcher may start us with these blocked (the mask survives exec): they would never reach
+  // the handler, and a preemption's SIGTERM would end in SIGKILL. One already pending arrives now.
+  sigprocmask(SIG_UNBLOCK, &ours, nullptr);
 }
 
 int pending_signal() { return g_signal; }
@@ -542,13 +550,29 @@ int execute_resume(const fs::path& dir, const ResumeOptions& o) {
   store.verify_sealed();
   const RunLock lock(dir);
   std::string verified;  // (said, and logged once the log is open)
+  std::string checked_until;  // where a signal stopped the check
   if (o.verify) {
-    const SealedDataVerdict verdict = verify_sealed_data(dir, loaded.checkpoint.store, "sim resume: verifying");
+    const SealedDataVerdict verdict =
+        verify_sealed_data(dir, loaded.checkpoint.store, "sim resume: verifying", [] { return g_signal != 0; });
     if (!verdict.ok())
       throw InputError(fmt::format("'{}': {}. The run was not continued (nothing was changed)", dir.string(),
                                    verdict.problem()));
-    verified = verdict.summary();
-    std::cerr << "sim resume: " << verified << "\n";
+    if (verdict.interrupted) {
+      checked_until = fmt::format(", its sealed data checked up to segment {} of {}", verdict.segments,
+                                  loaded.checkpoint.store.segment_frames.size());
+    } else {
+      verified = verdict.summary();
+      std::cerr << "sim resume: " << verified << "\n";
+    }
+  }
+  // A signal during the checks (a --verify of a large archive takes a while) ends the resume before
+  // it changes anything: nothing was computed, so there is nothing to checkpoint.
+  if (g_signal) {
+    std::cerr << fmt::format(
+        "sim resume: stopped by signal {} before the run was continued{} (nothing was changed); to go on: "
+        "sim resume {}\n",
+        static_cast<int>(g_signal), checked_until, dir.string());
+    return kExitInterrupted;
   }
 
   RunLog log(dir / run_dir::kLog);

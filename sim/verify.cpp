@@ -6,8 +6,8 @@ namespace granflow {
 namespace fs = std::filesystem;
 
 SealedDataVerdict verify_sealed_data(const fs::path& run, const StoreCounters& counters,
-                                     const std::string& progress_label) {
-  return verify_sealed_segments(run, counters.segment_frames, counters.segment_samples, progress_label);
+                                     const std::string& progress_label, const std::function<bool()>& stop) {
+  return verify_sealed_segments(run, counters.segment_frames, counters.segment_samples, progress_label, stop);
 }
 
 SealedDataVerdict verify_sealed_data(const fs::path& run, const std::string& progress_label) {

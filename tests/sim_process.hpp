@@ -1,9 +1,12 @@
 #pragma once
 // Runs the `sim` executable from a test: its own process, working directory `cwd`, stdin from
 // /dev/null, stdout and stderr into files of `capture` (outside `cwd`), killed by SIGALRM after
-// `alarm_seconds` should it hang or simulate for too long. Plus what such tests share: temporary
+// `alarm_seconds` should it hang or simulate for too long; `pending_signal`, if not 0, is raised
+// with the signal blocked before the exec, so that it is pending when sim starts (as one sent at
+// its first instruction). Plus what such tests share: temporary
 // directories, file contents, and snapshots of a directory tree for "nothing changed" checks.
 #include <fcntl.h>
+#include <signal.h>
 #include <stdlib.h>
 #include <sys/types.h>
 #include <sys/wait.h>
@@ -25,7 +28,7 @@
 namespace granflow::testing {
 
 inline pid_t spawn_sim(const std::vector<std::string>& args, const std::filesystem::path& cwd,
-                       const std::filesystem::path& capture, unsigned alarm_seconds) {
+                       const std::filesystem::path& capture, unsigned alarm_seconds, int pending_signal = 0) {
   const std::string binary = GRANFLOW_SIM_BINARY;
   const std::string out_file = (capture / "stdout").string(), err_file = (capture / "stderr").string();
   const std::string dir = cwd.string();
@@ -43,6 +46,12 @@ inline pid_t spawn_sim(const std::vector<std::string>& args, const std::filesyst
     if (in < 0 || out < 0 || err < 0 || ::dup2(in, 0) < 0 || ::dup2(out, 1) < 0 || ::dup2(err, 2) < 0) ::_exit(126);
     if (::chdir(dir.c_str()) != 0) ::_exit(126);
     ::alarm(alarm_seconds);  // survives exec
+    if (pending_signal != 0) {  // (the mask and the pending signal survive exec too)
+      sigset_t set;
+      sigemptyset(&set);
+      sigaddset(&set, pending_signal);
+      if (::sigprocmask(SIG_BLOCK, &set, nullptr) != 0 || ::raise(pending_signal) != 0) ::_exit(126);
+    }
     ::execv(binary.c_str(), argv.data());
     ::_exit(127);
   }

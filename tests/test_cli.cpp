@@ -77,8 +77,8 @@ struct Result {
 // Runs the sim executable with `args` in the working directory `cwd`, stdin from /dev/null,
 // stdout and stderr captured into files in `capture` (which must lie outside `cwd`).
 Result run_sim(const std::vector<std::string>& args, const fs::path& cwd, const fs::path& capture,
-               unsigned timeout_seconds = kChildTimeoutSeconds) {
-  const pid_t pid = granflow::testing::spawn_sim(args, cwd, capture, timeout_seconds);
+               unsigned timeout_seconds = kChildTimeoutSeconds, int pending_signal = 0) {
+  const pid_t pid = granflow::testing::spawn_sim(args, cwd, capture, timeout_seconds, pending_signal);
   const int wstatus = granflow::testing::wait_status(pid);
   Result r;
   r.exited = WIFEXITED(wstatus);
@@ -768,6 +768,33 @@ TEST_F(CliResumeTest, StatusVerifyNamesAFlippedBitInASealedSegment) {
   testing::corrupt_byte(deflated, testing::first_chunk_address(deflated, "/particles/bulk/position/value") + 8);
   expect_rejected({"status", compressed.string(), "--verify"},
                   {"segments/segment-000000.h5 /particles/bulk/position/value"}, true);
+}
+
+// A signal that reaches `sim resume` before the run goes on (SLURM preempting a job whose resume is
+// still reading its archive with --verify) ends it with exit status 3 and nothing changed: nothing
+// was computed, so there is nothing to checkpoint. The signal is pending at sim's start, raised
+// while blocked (a launcher may start a program with signals blocked: sim unblocks its own). A
+// later resume goes on as if none had come.
+TEST_F(CliResumeTest, ASignalBeforeTheRunGoesOnChangesNothing) {
+  make_run();
+  const Snapshot before = snapshot(work());
+  for (const bool verify : {true, false}) {
+    std::vector<std::string> args = {"resume", run().string(), "--production-strain", "0.02"};
+    if (verify) args.emplace_back("--verify");
+    const Result r = run_sim(args, work(), capture(), kChildTimeoutSeconds, SIGTERM);
+    ASSERT_TRUE(r.exited) << "killed by signal " << r.status << " (a blocked SIGTERM must reach the handler)";
+    EXPECT_EQ(r.status, 3) << r.err;
+    EXPECT_NE(r.err.find("stopped by signal 15 before the run was continued"), std::string::npos) << r.err;
+    EXPECT_NE(r.err.find("nothing was changed"), std::string::npos) << r.err;
+    EXPECT_EQ(r.err.find("checked up to segment 0 of ") != std::string::npos, verify) << r.err;
+    EXPECT_EQ(snapshot(work()), before) << (verify ? "with" : "without") << " --verify";
+  }
+  const Result r = run_sim({"resume", run().string(), "--production-strain", "0.02", "--verify"}, work(), capture());
+  ASSERT_EQ(r.status, 0) << r.err;
+  const Result status = run_sim({"status", run().string(), "--json"}, work(), capture());
+  ASSERT_EQ(status.status, 0) << status.err;
+  EXPECT_EQ(nlohmann::json::parse(status.out).at("finished"), true) << status.out;
+  EXPECT_NEAR(nlohmann::json::parse(status.out).at("production_strain").get<double>(), 0.02, 1e-3) << status.out;
 }
 
 // sim status says whether a process runs the run now (it holds DIR/.lock), and for an unfinished
