@@ -1,5 +1,7 @@
 #include "block_average.hpp"
 
+#include "autocorrelation.hpp"
+
 #include <algorithm>
 #include <cmath>
 #include <limits>
@@ -34,11 +36,9 @@ std::vector<double> halve(const std::vector<double>& v) {
   return h;
 }
 
-}  // namespace
-
-double block_standard_error(const std::vector<double>& x, bool* plateau) {
-  std::vector<double> v = finite(x);
-  if (plateau) *plateau = false;
+// The blocking levels' largest error, and whether the curve levels off; v holds finite samples.
+double blocking(std::vector<double> v, bool* levels_off) {
+  *levels_off = false;
   if (v.size() < 2) return kNan;
   std::vector<std::pair<double, double>> levels = {{static_cast<double>(v.size()), naive_error(v)}};  // (blocks, error)
   while (v.size() / 2 >= kMinBlocks) {
@@ -47,27 +47,62 @@ double block_standard_error(const std::vector<double>& x, bool* plateau) {
   }
   double best = 0;
   for (const auto& level : levels) best = std::max(best, level.second);
-  if (plateau && levels.size() >= 3) {
+  if (levels.size() >= 3) {
     // The last level against the one two below it: each error is uncertain by 1/sqrt(2 (n - 1)).
     const auto [n0, e0] = levels[levels.size() - 3];
     const auto [n1, e1] = levels.back();
-    *plateau = e1 <= e0 * (1.0 + 2.0 * std::sqrt(1.0 / (2.0 * (n0 - 1.0)) + 1.0 / (2.0 * (n1 - 1.0))));
+    *levels_off = e1 <= e0 * (1.0 + 2.0 * std::sqrt(1.0 / (2.0 * (n0 - 1.0)) + 1.0 / (2.0 * (n1 - 1.0))));
   }
   return best;
 }
 
-double block_standard_error_ratio(const std::vector<double>& num, const std::vector<double>& den, bool* plateau) {
+BlockError with_correlation_time(const std::vector<double>& v) {
+  BlockError b;
+  b.samples = v.size();
+  b.error = blocking(v, &b.levels_off);
+  b.correlation_time = integrated_correlation_time(v);
+  return b;
+}
+
+}  // namespace
+
+double integrated_correlation_time(const std::vector<double>& x) {
+  std::vector<double> v = finite(x);
+  if (v.size() < 2) return kNan;
+  double mean = 0;
+  for (double a : v) mean += a;
+  mean /= static_cast<double>(v.size());
+  for (double& a : v) a -= mean;
+  std::vector<double> r(v.size(), 0.0);  // raw lag sums, k = 0 .. n - 1
+  FftAutocorrelator(v.size(), v.size() - 1).accumulate(v.data(), 1, r.data());
+  if (!(r[0] > 0)) return kNan;
+  double tau = 1.0;
+  for (std::size_t m = 1; m < r.size(); ++m) {
+    tau += 2.0 * r[m] / r[0];
+    if (static_cast<double>(m) >= kSokalWindow * tau) break;
+  }
+  return tau;
+}
+
+BlockError block_error(const std::vector<double>& x) { return with_correlation_time(finite(x)); }
+
+double block_standard_error(const std::vector<double>& x) {
+  bool levels_off = false;
+  return blocking(finite(x), &levels_off);
+}
+
+BlockError block_error_ratio(const std::vector<double>& num, const std::vector<double>& den) {
   std::vector<double> a, b;
   for (std::size_t k = 0; k < num.size() && k < den.size(); ++k)
     if (std::isfinite(num[k]) && std::isfinite(den[k])) a.push_back(num[k]), b.push_back(den[k]);
-  if (a.size() < 2) return kNan;
+  if (a.size() < 2) return BlockError{};
   double ma = 0, mb = 0;
   for (std::size_t k = 0; k < a.size(); ++k) ma += a[k], mb += b[k];
   const double ratio = ma / mb;
   // Linearised ratio r_k = (a_k - ratio b_k) / mean(b): its block error is the ratio's.
   std::vector<double> lin(a.size());
   for (std::size_t k = 0; k < a.size(); ++k) lin[k] = (a[k] - ratio * b[k]) / (mb / static_cast<double>(a.size()));
-  return block_standard_error(lin, plateau);
+  return with_correlation_time(finite(lin));
 }
 
 double stationarity_score(const std::vector<double>& x) {

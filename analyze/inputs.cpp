@@ -38,8 +38,9 @@ void add_estimates(RunRecord& r, const ObservableSeries& series) {
   for (const std::string& f : estimated_fields()) {
     Estimate e;
     std::vector<double> x;
+    BlockError b;
     if (f == "dissipation_ratio") {
-      e.error = block_standard_error_ratio(series["dissipation_sliding"], series["dissipation_collisional"], &e.plateau);
+      b = block_error_ratio(series["dissipation_sliding"], series["dissipation_collisional"]);
       std::vector<double> ratio;
       for (std::size_t k = 0; k < series.samples(); ++k)
         ratio.push_back(series["dissipation_sliding"][k] / series["dissipation_collisional"][k]);
@@ -48,10 +49,13 @@ void add_estimates(RunRecord& r, const ObservableSeries& series) {
       // Every other estimated field is the mean of the observable of the same name (the levers
       // taken to the measured shear rate, as summarize does).
       x = series[f];
-      e.error = block_standard_error(x, &e.plateau);
-      if (divides_by_shear_rate(f)) e.error *= to_measured_shear_rate(r.summary);
+      b = block_error(x);
+      if (divides_by_shear_rate(f)) b.error *= to_measured_shear_rate(r.summary);
       e.drift = stationarity_score(x);
     }
+    e.error = b.error;
+    e.plateau = b.plateau();
+    e.correlation_time = b.correlation_time;
     if (std::isfinite(e.drift) && !(std::abs(e.drift) <= worst)) worst = std::abs(e.drift);
     r.estimates[f] = e;
   }

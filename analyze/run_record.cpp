@@ -90,9 +90,10 @@ nlohmann::json to_json(const RunRecord& r) {
     const auto it = r.estimates.find(f);
     j[f + "_error"] = num(it == r.estimates.end() ? kNan : it->second.error);
     j[f + "_drift"] = num(it == r.estimates.end() ? kNan : it->second.drift);
+    j[f + "_correlation_time"] = num(it == r.estimates.end() ? kNan : it->second.correlation_time);
   }
   j["lever_shear_rate"] = "measured";  // (rows without it are older: their levers at the imposed rate)
-  // (The fields whose blocking curves did not level off: their errors are lower bounds.)
+  // (The fields without a plateau: their errors are lower bounds.)
   nlohmann::json no_plateau = nlohmann::json::array();
   for (const std::string& f : estimated_fields())
     if (const auto it = r.estimates.find(f); it != r.estimates.end() && !it->second.plateau && std::isfinite(it->second.error))
@@ -154,7 +155,8 @@ RunRecord record_from_json(const nlohmann::json& j, const std::string& source) {
                                      {"sliding_fraction", r.summary.sliding_fraction}})
     if (std::isfinite(value) && !(value >= 0 && value <= 1)) refuse(field, value, "a fraction in [0, 1] (or null)");
   for (const std::string& f : estimated_fields()) {
-    r.estimates[f] = {get_double(j, f + "_error", source, false), get_double(j, f + "_drift", source, false)};
+    r.estimates[f] = {get_double(j, f + "_error", source, false), get_double(j, f + "_drift", source, false), true,
+                      get_double(j, f + "_correlation_time", source, false)};
     if (r.estimates[f].error < 0) refuse(f + "_error", r.estimates[f].error, ">= 0 (a standard error), or null");
   }
   // A row written before 2026-12-18 has its levers at the imposed shear rate: taken to the
@@ -216,7 +218,8 @@ std::vector<std::string> csv_columns() {
   std::vector<std::string> c;
   for (const auto& [name, member] : double_fields()) c.push_back(name);
   c.insert(c.end(), {"grains", "samples", "homogeneous"});
-  for (const std::string& f : estimated_fields()) c.push_back(f + "_error"), c.push_back(f + "_drift");
+  for (const std::string& f : estimated_fields())
+    c.push_back(f + "_error"), c.push_back(f + "_drift"), c.push_back(f + "_correlation_time");
   c.insert(c.end(), {"errors_without_plateau", "stationarity_score", "fit_ok", "fit_status", "eps_v", "eps_v_error", "eta", "eta_error", "nu",
                      "nu_error", "fit_chi2_dof", "fit_warnings", "lever_shear_rate", "seed", "parameter_hash",
                      "code_version", "source",

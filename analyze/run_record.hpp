@@ -22,7 +22,10 @@ const std::vector<std::string>& estimated_fields();
 struct Estimate {
   double error = std::nan("");  // standard error from block averaging
   double drift = std::nan("");  // stationarity score: (second half - first half) / its standard error
-  bool plateau = true;          // the blocking curve levelled off (false: the error is a lower bound)
+  // A plateau was established (BlockError::plateau: the blocking curve levels off and the run is
+  // long against correlation_time); false: the error is a lower bound.
+  bool plateau = true;
+  double correlation_time = std::nan("");  // integrated autocorrelation time, in samples (Sokal's window)
 };
 
 struct RunRecord {

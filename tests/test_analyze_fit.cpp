@@ -113,30 +113,67 @@ TEST(AnalyzeBlockAverage, CorrelatedSamples) {
 
 // The plateau flag: independent samples, and AR(1) samples correlated over far fewer samples than
 // the run holds, level off (nearly always: the test allows the 2-sigma rule's false alarms); a
-// correlation time of a fifth of the run does not.
+// correlation time of a fifth of the run does not, by the blocking curve alone in most series and
+// with the correlation-time test in every one. A series of 600 samples with tau = 19 (a = 0.9) is
+// shorter than 50 tau, but its curve levels off in most series: the correlation time, estimated
+// low on so few samples, flags ~60 % of them (a numpy simulation of the two rules, 200 series:
+// 62 %, the curve alone 11 %).
 TEST(AnalyzeBlockAverage, APlateauIsFoundOnlyWhereTheCurveLevelsOff) {
-  int white = 0, short_memory = 0, long_memory = 0;
+  int white = 0, short_memory = 0, long_memory_curve = 0, long_memory = 0, short_run_curve = 0, short_run = 0;
   const int seeds = 40;
   for (int seed = 1; seed <= seeds; ++seed) {
-    bool plateau = false;
     std::mt19937_64 rng(static_cast<std::uint64_t>(seed));
     std::normal_distribution<double> g(0.0, 1.0);
     std::vector<double> x(600);
     for (double& v : x) v = g(rng);
-    block_standard_error(x, &plateau);
-    white += plateau;
-    block_standard_error(granflow::testing::ar1(1, 600, 0.5, static_cast<std::uint64_t>(seed))[0], &plateau);
-    short_memory += plateau;
-    block_standard_error(granflow::testing::ar1(1, 600, std::exp(-1.0 / 120.0), static_cast<std::uint64_t>(seed))[0],
-                         &plateau);
-    long_memory += plateau;
+    white += block_error(x).plateau();
+    short_memory += block_error(granflow::testing::ar1(1, 600, 0.5, static_cast<std::uint64_t>(seed))[0]).plateau();
+    const BlockError slow = block_error(granflow::testing::ar1(1, 600, std::exp(-1.0 / 120.0), static_cast<std::uint64_t>(seed))[0]);
+    long_memory_curve += slow.levels_off;
+    long_memory += slow.plateau();
+    const BlockError short_run_error = block_error(granflow::testing::ar1(1, 600, 0.9, static_cast<std::uint64_t>(seed))[0]);
+    short_run_curve += short_run_error.levels_off;
+    short_run += short_run_error.plateau();
   }
   EXPECT_GE(white, seeds * 90 / 100);
   EXPECT_GE(short_memory, seeds * 90 / 100);
-  EXPECT_LE(long_memory, seeds * 15 / 100);
-  bool plateau = true;
-  EXPECT_TRUE(std::isnan(block_standard_error({1.0}, &plateau)));
-  EXPECT_FALSE(plateau);  // (too few samples to tell)
+  EXPECT_LE(long_memory_curve, seeds * 15 / 100);
+  EXPECT_EQ(long_memory, 0);
+  EXPECT_GE(short_run_curve, seeds * 75 / 100);
+  EXPECT_LE(short_run, seeds * 70 / 100);
+  const BlockError one = block_error({1.0});
+  EXPECT_TRUE(std::isnan(one.error));
+  EXPECT_FALSE(one.plateau());  // (too few samples to tell)
+  const BlockError constant = block_error(std::vector<double>(64, 2.5));
+  EXPECT_EQ(constant.error, 0.0);
+  EXPECT_TRUE(std::isnan(constant.correlation_time));
+  EXPECT_TRUE(constant.plateau());  // (nothing fluctuates: the error 0 is exact)
+}
+
+// The integrated autocorrelation time against AR(1)'s exact tau = (1 + a) / (1 - a): 1 for
+// independent samples, 3 for a = 0.5, 19 for a = 0.9. Sokal's window M >= 5 tau leaves out
+// 2 a^(M+1) / (1 - a), 1e-3 of tau at most here; the estimate's statistical error is
+// sqrt(2 (2M + 1) / n) relative, 1.9 % at n = 2^20 and a = 0.9 (M = 95): the tolerance is 4 of
+// those. The error of the mean it gives, sqrt(tau var / n), agrees with the blocking's.
+TEST(AnalyzeBlockAverage, IntegratedCorrelationTimeOfAr1) {
+  const std::size_t n = 1 << 20;
+  for (const double a : {0.0, 0.5, 0.9}) {
+    const auto v = granflow::testing::ar1(1, static_cast<int>(n), a, 7)[0];
+    const double exact = (1 + a) / (1 - a);
+    const double tau = integrated_correlation_time(v);
+    EXPECT_NEAR(tau, exact, 0.08 * exact) << "a = " << a;
+    const BlockError b = block_error(v);
+    EXPECT_EQ(b.correlation_time, tau);
+    EXPECT_EQ(b.samples, n);
+    EXPECT_TRUE(b.plateau()) << "a = " << a;
+    EXPECT_NEAR(b.error, std::sqrt(tau / static_cast<double>(n)), 0.15 * b.error) << "a = " << a;
+  }
+  EXPECT_TRUE(std::isnan(integrated_correlation_time({1.0})));
+  // Non-finite samples are dropped, as by the error.
+  std::vector<double> with_nan = granflow::testing::ar1(1, 4096, 0.5, 3)[0];
+  const double clean = integrated_correlation_time(with_nan);
+  with_nan.insert(with_nan.begin() + 100, std::nan(""));
+  EXPECT_EQ(integrated_correlation_time(with_nan), clean);
 }
 
 TEST(AnalyzeBlockAverage, DriftIsFlagged) {
@@ -154,5 +191,5 @@ TEST(AnalyzeBlockAverage, RatioError) {
   for (std::size_t k = 0; k < a.size(); ++k) a[k] = 2.0 + g(rng), b[k] = 1.0 + g(rng);
   // Delta method: se(A/B)^2 = (var a + 4 var b) / n with A/B = 2.
   const double expected = std::sqrt((0.01 + 4 * 0.01) / 4096);
-  EXPECT_NEAR(block_standard_error_ratio(a, b), expected, 0.3 * expected);
+  EXPECT_NEAR(block_error_ratio(a, b).error, expected, 0.3 * expected);
 }
