@@ -142,10 +142,12 @@ DecorrelationFit fit(const std::vector<CorrelationCurve>& curves, const FitOptio
       if (std::abs(r) > o.correlation_warning)
         out.warnings.push_back(fmt::format("{} and {} strongly correlated (r = {:.3f})", name(k), name(l), r));
     }
+  // (A failed fit's values are where the search stopped, not estimates: said so.)
   for (std::size_t c = 0; c < curves.size(); ++c)
     if (out.eps_v[c].value < lo[c] || out.eps_v[c].value > hi[c])
-      out.warnings.push_back(fmt::format("{} = {:.3g} outside the sampled strains [{:.3g}, {:.3g}]", name(shared + c),
-                                         out.eps_v[c].value, lo[c], hi[c]));
+      out.warnings.push_back(fmt::format("{}{} = {:.3g} outside the sampled strains [{:.3g}, {:.3g}]",
+                                         out.ok ? "" : "the search stopped at ", name(shared + c), out.eps_v[c].value,
+                                         lo[c], hi[c]));
   return out;
 }
 

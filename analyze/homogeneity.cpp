@@ -32,4 +32,11 @@ std::vector<RunRecord> kept_runs(const std::vector<RunRecord>& runs, const Filte
   return out;
 }
 
+std::vector<double> left_out_mu_p(const std::vector<RunRecord>& runs, const FilterOptions& o, bool include_rejected) {
+  std::vector<double> out;
+  for (const RunRecord& r : runs)
+    if (!include_rejected && !decide(r, o).keep) out.push_back(r.summary.mu_p);
+  return out;
+}
+
 }  // namespace granflow::analyze

@@ -274,6 +274,7 @@ int run(const std::string& command, const std::vector<std::string>& args) {
   TableOptions to;
   to.exponents = eo;
   to.fit = fit_options(vm);
+  to.left_out_mu_p = left_out_mu_p(all, fo, include_rejected);
   if (command == "table") {
     to.format = vm["format"].as<std::string>();
     if (to.format != "md" && to.format != "csv" && to.format != "tex")

@@ -39,6 +39,8 @@ std::string provenance(const std::vector<RunRecord>& runs) {
 
 void write_report(const std::vector<RunRecord>& all, const fs::path& dir, const ReportOptions& o) {
   const std::vector<RunRecord> kept = kept_runs(all, o.filter, o.include_rejected);
+  TableOptions tables = o.tables;
+  tables.left_out_mu_p = left_out_mu_p(all, o.filter, o.include_rejected);
   write(dir / "summary.json", render_summary(all, "json"));
   write(dir / "summary.csv", render_summary(all, "csv"));
   write(dir / "summary.txt", render_summary(all, "table"));
@@ -53,7 +55,7 @@ void write_report(const std::vector<RunRecord>& all, const fs::path& dir, const 
   write(dir / "exponents.json", render_exponents(kept, o.tables.exponents, true));
   write(dir / "phase.txt", render_phase(kept, false));
   for (const char* format : {"md", "csv", "tex"}) {
-    TableOptions t = o.tables;
+    TableOptions t = tables;
     t.format = format;
     write(dir / fmt::format("table1.{}", format), render_table1(kept, t));
     write(dir / fmt::format("table2.{}", format), render_table2(kept, t));
@@ -71,7 +73,7 @@ void write_report(const std::vector<RunRecord>& all, const fs::path& dir, const 
     for (const std::string& note : o.notes) idx << "- " << note << "\n";
     idx << "\n";
   }
-  TableOptions md = o.tables;
+  TableOptions md = tables;
   md.format = "md";
   idx << "## Table I\n\n" << render_table1(kept, md) << "\n[md](table1.md) · [csv](table1.csv) · [tex](table1.tex)\n\n";
   idx << "## Table II\n\n" << render_table2(kept, md) << "\n[md](table2.md) · [csv](table2.csv) · [tex](table2.tex)\n\n";

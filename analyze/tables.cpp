@@ -1,5 +1,7 @@
 #include "tables.hpp"
 
+#include <algorithm>
+
 #include <fmt/format.h>
 
 #include <cmath>
@@ -46,6 +48,15 @@ std::vector<RunRecord> runs_at(const std::vector<RunRecord>& runs, double mu_p) 
   for (const RunRecord& r : runs)
     if (same_mu_p(r.summary.mu_p, mu_p)) out.push_back(r);
   return out;
+}
+
+// Why a row of a table has no runs: none at its mu_p, or the filter left out all of them.
+std::string no_runs(const TableOptions& o, double mu_p) {
+  const auto left_out = std::count_if(o.left_out_mu_p.begin(), o.left_out_mu_p.end(),
+                                      [&](double m) { return same_mu_p(m, mu_p); });
+  if (left_out == 0) return "no runs at this mu_p";
+  return fmt::format("the filter left out {} run{} at this mu_p: analyze filter says why", left_out,
+                     left_out == 1 ? "" : "s");
 }
 
 struct Cell {
@@ -155,7 +166,8 @@ std::string render_table1(const std::vector<RunRecord>& runs, const TableOptions
   for (const PaperTable1Row& p : read_paper_table1(o.paper_dir / "table1.csv")) {
     ExponentOptions eo = o.exponents;
     eo.regime = p.regime;
-    const ExponentSet e = exponents_for(runs_at(runs, p.mu_p), eo);
+    const std::vector<RunRecord> at = runs_at(runs, p.mu_p);
+    const ExponentSet e = exponents_for(at, eo);
     double v = std::nan(""), err = std::nan("");
     int n = 0;
     bool ok = false;
@@ -167,6 +179,7 @@ std::string render_table1(const std::vector<RunRecord>& runs, const TableOptions
       v = f.exponent, err = f.error, n = f.points, ok = f.ok, status = f.status;
     }
     if (!ok) v = err = std::nan("");
+    if (at.empty()) status = no_runs(o, p.mu_p);
     std::vector<std::string> row = {p.regime, fmt::format("{}", p.mu_p), p.relation, p.prediction,
                                     fmt::format("{} = {}", p.exponent, p.measured)};
     if (csv) {
@@ -195,7 +208,7 @@ std::string render_table2(const std::vector<RunRecord>& runs, const TableOptions
     for (const RunRecord& r : at)
       if (r.correlation) curves.push_back(*r.correlation);
     DecorrelationFit f;
-    if (curves.empty()) f.status = at.empty() ? "no runs at this mu_p" : "no runs with a correlation curve";
+    if (curves.empty()) f.status = at.empty() ? no_runs(o, p.mu_p) : "no runs with a correlation curve";
     else f = fit_collapse(curves, o.fit);
     const int n = static_cast<int>(curves.size());
     if (csv) {

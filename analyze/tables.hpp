@@ -38,6 +38,7 @@ struct TableOptions {
   std::filesystem::path paper_dir = default_paper_dir();
   ExponentOptions exponents;
   FitOptions fit;
+  std::vector<double> left_out_mu_p;  // of the runs the filter left out: a row without runs counts them
 };
 
 std::string render_table1(const std::vector<RunRecord>& runs, const TableOptions& o);

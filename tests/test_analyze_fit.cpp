@@ -73,6 +73,12 @@ TEST(AnalyzeFit, PureNoiseFailsCleanly) {
     const DecorrelationFit f = fit_decorrelation(c, {});
     EXPECT_FALSE(f.ok) << "seed " << seed << ": eps_v = " << f.eps_v[0].value << " eta = " << f.eta.value;
     EXPECT_FALSE(f.status.empty());
+    // Its values are where the search stopped, and a warning that quotes one says so.
+    for (const auto& w : f.warnings) {
+      if (w.find("outside the sampled strains") != std::string::npos) {
+        EXPECT_EQ(w.rfind("the search stopped at eps_v = ", 0), 0u) << w;
+      }
+    }
   }
 }
 

@@ -37,6 +37,40 @@ TEST(AnalyzeTables, RegeneratedFromCommittedSummaries) {
   }
 }
 
+// A row whose runs the filter left out says so (and how many), not that there are none: here
+// every run fails a shear-band threshold below any score.
+TEST(AnalyzeTables, ARowWhoseRunsTheFilterLeftOutSaysSo) {
+  const auto all = load_inputs({kDir + "summaries.json"}, {});
+  FilterOptions strict;
+  strict.shear_band_threshold = -1;
+  ASSERT_TRUE(kept_runs(all, strict, false).empty());
+  TableOptions o;
+  o.paper_dir = std::string(GRANFLOW_SOURCE_DIR) + "/data/paper";
+  o.left_out_mu_p = left_out_mu_p(all, strict, false);
+  EXPECT_EQ(o.left_out_mu_p.size(), all.size());
+  EXPECT_TRUE(left_out_mu_p(all, strict, true).empty());  // (--include-rejected: none left out)
+  const std::string left_out = "the filter left out 9 runs at this mu_p: analyze filter says why";
+  // (the mu_p cell of a markdown row: the first in Table II, the second in Table I)
+  const auto cell = [](const std::string& line, int k) {
+    std::size_t at = 0;
+    for (int n = 0; n <= k; ++n) at = line.find('|', at) + 1;
+    return line.substr(at + 1, line.find('|', at) - at - 2);
+  };
+  for (int which : {1, 2}) {
+    const std::string table = which == 1 ? render_table1({}, o) : render_table2({}, o);
+    std::istringstream in(table);
+    int rows = 0;
+    for (std::string line; std::getline(in, line);) {
+      if (line.rfind("| ", 0) != 0 || line.find("— (") == std::string::npos) continue;  // (a row of a failed value)
+      const std::string mu_p = cell(line, which == 1 ? 1 : 0);
+      const bool ran = mu_p == "0" || mu_p == "0.3" || mu_p == "10";
+      EXPECT_NE(line.find(ran ? left_out : "no runs at this mu_p"), std::string::npos) << line;
+      ++rows;
+    }
+    EXPECT_GE(rows, 3) << table;
+  }
+}
+
 TEST(AnalyzeTables, PaperValuesAreTranscribed) {
   const auto t1 = read_paper_table1(default_paper_dir() / "table1.csv");
   ASSERT_EQ(t1.size(), 9u);
