@@ -884,7 +884,7 @@ void write_trajectory_index(const fs::path& run_dir, const TrajectoryHeader& hea
       h5::set_attribute(f, d, "unit", std::string("D"));
     for (const char* group : {"/particles/bulk/box", "/particles/walls/box"}) {
       h5::create_group(f, group);
-      h5::set_attribute(f, group, "dimension", std::vector<int>{2});
+      h5::set_attribute(f, group, "dimension", std::int64_t{2});  // (H5MD: Integer[], a scalar)
       h5::set_attribute(f, group, "boundary", std::vector<std::string>{"periodic", "none"});
       h5::write(f, std::string(group) + "/edges", std::vector<double>{header.lx, header.ly_compacted});
       h5::set_attribute(f, std::string(group) + "/edges", "description",

@@ -59,7 +59,8 @@ def read_and_check(run_dir):
             assert text(f[name].attrs["unit"]) == unit, (name, f[name].attrs["unit"])
 
         box = f["/particles/bulk/box"]
-        assert int(np.ravel(box.attrs["dimension"])[0]) == 2, box.attrs["dimension"]
+        # (H5MD 1.1: dimension is Integer[], a scalar: h5py gives a number, not an array)
+        assert np.shape(box.attrs["dimension"]) == () and int(box.attrs["dimension"]) == 2, box.attrs["dimension"]
         boundary = [text(b).rstrip("\0") for b in np.ravel(box.attrs["boundary"])]
         assert boundary == ["periodic", "none"], boundary
 
