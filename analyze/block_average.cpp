@@ -36,10 +36,18 @@ std::vector<double> halve(const std::vector<double>& v) {
   return h;
 }
 
+bool constant(const std::vector<double>& v) {
+  return std::all_of(v.begin(), v.end(), [&](double a) { return a == v.front(); });
+}
+
 // The blocking levels' largest error, and whether the curve levels off; v holds finite samples.
 double blocking(std::vector<double> v, bool* levels_off) {
   *levels_off = false;
   if (v.size() < 2) return kNan;
+  if (constant(v)) {  // (exactly: the computed mean's rounding would give errors of 1e-18 or so)
+    *levels_off = true;
+    return 0.0;
+  }
   std::vector<std::pair<double, double>> levels = {{static_cast<double>(v.size()), naive_error(v)}};  // (blocks, error)
   while (v.size() / 2 >= kMinBlocks) {
     v = halve(v);
@@ -69,6 +77,9 @@ BlockError with_correlation_time(const std::vector<double>& v) {
 double integrated_correlation_time(const std::vector<double>& x) {
   std::vector<double> v = finite(x);
   if (v.size() < 2) return kNan;
+  // (A constant series has no correlation time; its computed mean may differ from the samples by
+  // a rounding, which would leave a residue correlated at every lag: tau = n.)
+  if (constant(v)) return kNan;
   double mean = 0;
   for (double a : v) mean += a;
   mean /= static_cast<double>(v.size());

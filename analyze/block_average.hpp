@@ -16,8 +16,8 @@ inline constexpr std::size_t kMinBlocks = 8;
 // Sokal's window: the autocorrelation is summed up to the first lag M >= kSokalWindow tau(M).
 inline constexpr double kSokalWindow = 5.0;
 // The run must be this many integrated autocorrelation times long for its error to count as
-// having a plateau (emcee's `tol`): at 50 tau the last blocking level with kMinBlocks blocks
-// or more has blocks of 3 tau or longer; shorter blocks still underestimate the error.
+// having a plateau (emcee's `tol`): from 50 tau on, the last blocking level with kMinBlocks
+// blocks or more has blocks of 3 tau or longer; shorter blocks still underestimate the error.
 inline constexpr double kCorrelationTimesForAPlateau = 50.0;
 
 struct BlockError {
@@ -34,7 +34,8 @@ struct BlockError {
   // samples, tau = 1 and 3 never flagged, tau = 19 flagged in 62 % of the series (the curve alone
   // in 11 %), tau = 60 in 98 % (64 %); on 2048 samples tau = 60 in 52 % (3 %), tau = 240 in 98 %
   // (56 %). tau estimated on a short series is low (a median of 42 for 240 on 600 samples), so
-  // the flag can still miss.
+  // the flag can still miss; and noisy, so it also flags some series just longer than 50 tau
+  // (tau = 9 on 600 samples in 18 %, the curve alone 2 %; tau = 39 on 2048 in 28 %, 2 %).
   bool plateau() const {
     return levels_off &&
            (!std::isfinite(correlation_time) || samples >= kCorrelationTimesForAPlateau * correlation_time);

@@ -25,17 +25,14 @@ FilterDecision decide(const RunRecord& r, const FilterOptions& o) {
   return d;
 }
 
-std::vector<RunRecord> kept_runs(const std::vector<RunRecord>& runs, const FilterOptions& o, bool include_rejected) {
+std::vector<RunRecord> kept_runs(const std::vector<RunRecord>& runs, const FilterOptions& o, bool include_rejected,
+                                 std::vector<double>* left_out_mu_p) {
   std::vector<RunRecord> out;
-  for (const RunRecord& r : runs)
+  if (left_out_mu_p) left_out_mu_p->clear();
+  for (const RunRecord& r : runs) {
     if (include_rejected || decide(r, o).keep) out.push_back(r);
-  return out;
-}
-
-std::vector<double> left_out_mu_p(const std::vector<RunRecord>& runs, const FilterOptions& o, bool include_rejected) {
-  std::vector<double> out;
-  for (const RunRecord& r : runs)
-    if (!include_rejected && !decide(r, o).keep) out.push_back(r.summary.mu_p);
+    else if (left_out_mu_p) left_out_mu_p->push_back(r.summary.mu_p);
+  }
   return out;
 }
 

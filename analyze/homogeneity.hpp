@@ -26,9 +26,9 @@ struct FilterDecision {
 
 FilterDecision decide(const RunRecord& r, const FilterOptions& o);
 
-// The records that pass (all of them with include_rejected).
-std::vector<RunRecord> kept_runs(const std::vector<RunRecord>& runs, const FilterOptions& o, bool include_rejected);
-// The mu_p of those that do not (none with include_rejected), for the tables' rows without runs.
-std::vector<double> left_out_mu_p(const std::vector<RunRecord>& runs, const FilterOptions& o, bool include_rejected);
+// The records that pass (all of them with include_rejected); with `left_out_mu_p`, also the mu_p
+// of those that do not, for the tables' rows without runs.
+std::vector<RunRecord> kept_runs(const std::vector<RunRecord>& runs, const FilterOptions& o, bool include_rejected,
+                                 std::vector<double>* left_out_mu_p = nullptr);
 
 }  // namespace granflow::analyze

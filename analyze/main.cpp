@@ -254,7 +254,8 @@ int run(const std::string& command, const std::vector<std::string>& args) {
   if (out_dir) staging = std::make_unique<StagingDir>(vm["out"].as<std::string>());  // checks DIR first
   std::vector<std::string> notes;
   const auto all = load_runs(command, p.inputs, load_options(vm, true), &notes);
-  const auto runs = kept_runs(all, fo, include_rejected);
+  std::vector<double> left_out_mu_p;  // (for the tables' rows without runs)
+  const auto runs = kept_runs(all, fo, include_rejected, &left_out_mu_p);
   if (runs.size() < all.size() && command != "report")  // (the report's filter.txt and index say it)
     std::cerr << fmt::format("analyze {}: note: {} of {} runs failed the filter and are left out{} (analyze filter "
                              "says why; --include-rejected lets them in)\n",
@@ -274,7 +275,7 @@ int run(const std::string& command, const std::vector<std::string>& args) {
   TableOptions to;
   to.exponents = eo;
   to.fit = fit_options(vm);
-  to.left_out_mu_p = left_out_mu_p(all, fo, include_rejected);
+  to.left_out_mu_p = left_out_mu_p;
   if (command == "table") {
     to.format = vm["format"].as<std::string>();
     if (to.format != "md" && to.format != "csv" && to.format != "tex")

@@ -38,9 +38,8 @@ std::string provenance(const std::vector<RunRecord>& runs) {
 }  // namespace
 
 void write_report(const std::vector<RunRecord>& all, const fs::path& dir, const ReportOptions& o) {
-  const std::vector<RunRecord> kept = kept_runs(all, o.filter, o.include_rejected);
   TableOptions tables = o.tables;
-  tables.left_out_mu_p = left_out_mu_p(all, o.filter, o.include_rejected);
+  const std::vector<RunRecord> kept = kept_runs(all, o.filter, o.include_rejected, &tables.left_out_mu_p);
   write(dir / "summary.json", render_summary(all, "json"));
   write(dir / "summary.csv", render_summary(all, "csv"));
   write(dir / "summary.txt", render_summary(all, "table"));

@@ -1,7 +1,7 @@
 #pragma once
 // Typed errors. Library code throws; each program's main() maps them to the exit statuses of
-// DESIGN.md §9: 0 success, 2 bad usage or bad input, 3 interrupted after a clean checkpoint,
-// 1 anything else.
+// DESIGN.md §9: 0 success, 2 bad usage or bad input, 3 interrupted after a clean checkpoint (or,
+// `sim resume`, before the run went on: nothing changed), 1 anything else.
 #include <stdexcept>
 #include <string>
 

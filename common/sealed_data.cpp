@@ -38,7 +38,7 @@ std::string SealedDataVerdict::summary() const {
 }
 
 void SealedDataVerdict::add_to(nlohmann::json& j) const {
-  j["verified"] = ok();
+  j["verified"] = ok() && !interrupted;
   j["verified_segments"] = segments - static_cast<std::int64_t>(unchecked.size());
   j["segments_without_checksums"] = unchecked;
   std::vector<std::string> damaged = mismatched;

@@ -21,13 +21,14 @@ struct SealedDataVerdict {
   std::vector<std::string> out_of_order;  // "SEGMENT and SEGMENT (steps)": neighbours whose frame steps do not follow
   std::vector<std::string> unreadable;    // "SEGMENT DATASET (why)" or "SEGMENT (why)"
   bool interrupted = false;  // `stop` said so before every segment was checked (`segments` were)
+  // Nothing wrong in what was checked (all of it unless `interrupted`).
   bool ok() const { return mismatched.empty() && out_of_order.empty() && unreadable.empty(); }
   // What is wrong and what to do about it, for an error message (empty if ok()).
   std::string problem() const;
   // "verified N sealed segments against their checksums (M sealed before checksums: not checked)".
   std::string summary() const;
-  // `verified`, `verified_segments`, `segments_without_checksums`, `damaged_data` and
-  // `unreadable_data`, into a status object.
+  // `verified` (ok and not interrupted), `verified_segments`, `segments_without_checksums`,
+  // `damaged_data` and `unreadable_data`, into a status object.
   void add_to(nlohmann::json& j) const;
 };
 

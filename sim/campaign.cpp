@@ -32,6 +32,7 @@
 #include "parameter_options.hpp"
 #include "preparation.hpp"
 #include "run_directory.hpp"
+#include "stop_signals.hpp"
 #include "verify.hpp"
 #include "granflow/version.hpp"
 
@@ -854,7 +855,7 @@ if [ "$rc" -gt 128 ]; then wait "$child" 2>/dev/null; rc=$?; fi
 case "$rc" in
   0) rm -f "$CAMPAIGN/state/$NAME.failed"; echo "granflow: $NAME finished" ;;
   3) rm -f "$CAMPAIGN/state/$NAME.failed"  # (stopped cleanly: it goes on from its checkpoint)
-     echo "granflow: $NAME interrupted after a checkpoint"
+     echo "granflow: $NAME interrupted (after a checkpoint, or before its resume went on)"
      if [ "$requeue_self" = 1 ] && [ -n "${SLURM_JOB_ID:-}" ]; then
        echo "granflow: requeueing job $SLURM_JOB_ID"
        scontrol requeue "$SLURM_JOB_ID" ||
@@ -973,7 +974,7 @@ pid_t start_child(const fs::path& dir, const Point& p, const fs::path& sim, int 
     if (in >= 0) ::dup2(in, STDIN_FILENO);
     struct sigaction sa {};
     sa.sa_handler = SIG_DFL;
-    for (int sig : {SIGTERM, SIGINT, SIGUSR1, SIGHUP}) ::sigaction(sig, &sa, nullptr);
+    for (int sig : kStopSignals) ::sigaction(sig, &sa, nullptr);
     std::vector<char*> argv;
     for (auto& a : args) argv.push_back(a.data());
     argv.push_back(nullptr);
@@ -987,10 +988,7 @@ int run_local(const Campaign& c, const Options& o) {
   const int threads = resolve_threads(o);
   check_existing(c);  // before anything is written (and before the bench)
   // Signals: stop starting runs, forward to the running ones, wait for their checkpoints.
-  struct sigaction sa {};
-  sa.sa_handler = on_stop;
-  sigemptyset(&sa.sa_mask);
-  for (int sig : {SIGTERM, SIGINT, SIGUSR1, SIGHUP}) ::sigaction(sig, &sa, nullptr);
+  handle_stop_signals(on_stop);
 
   json extra{{"jobs", o.jobs}, {"threads_per_run", threads}, {"launcher", "local"}};
   if (o.ns_per_particle_step) extra["ns_per_particle_step"] = *o.ns_per_particle_step;
@@ -1052,7 +1050,8 @@ int run_local(const Campaign& c, const Options& o) {
         std::cerr << fmt::format("sim campaign: {} finished ({}/{} done)\n", name, done, n);
       } else if (rc == kExitInterrupted) {
         ++interrupted;
-        std::cerr << fmt::format("sim campaign: {} interrupted after a checkpoint\n", name);
+        std::cerr << fmt::format("sim campaign: {} interrupted (after a checkpoint, or before its resume went on)\n",
+                                 name);
       } else {
         ++failed;
         run_dir::write_atomically(marker, fmt::format("exit status {} (see logs/{}.log)\n", rc, name));

@@ -31,6 +31,7 @@
 #include "run_directory.hpp"
 #include "summary.hpp"
 #include "trajectory_store.hpp"
+#include "stop_signals.hpp"
 #include "verify.hpp"
 #include "granflow/version.hpp"
 
@@ -400,21 +401,7 @@ int start_fresh(const Parameters& p, const fs::path& out) {
 
 }  // namespace
 
-void install_signal_handlers() {
-  struct sigaction sa {};
-  sa.sa_handler = on_signal;
-  sa.sa_flags = SA_RESTART;  // a write interrupted by the signal goes on; the flag is read after the step
-  sigemptyset(&sa.sa_mask);
-  sigset_t ours;
-  sigemptyset(&ours);
-  for (int sig : {SIGTERM, SIGINT, SIGUSR1, SIGHUP}) {
-    sigaction(sig, &sa, nullptr);
-    sigaddset(&ours, sig);
-  }
-  // A launcher may start us with these blocked (the mask survives exec): they would never reach
-  // the handler, and a preemption's SIGTERM would end in SIGKILL. One already pending arrives now.
-  sigprocmask(SIG_UNBLOCK, &ours, nullptr);
-}
+void install_signal_handlers() { handle_stop_signals(on_signal); }
 
 int pending_signal() { return g_signal; }
 
@@ -558,7 +545,7 @@ int execute_resume(const fs::path& dir, const ResumeOptions& o) {
       throw InputError(fmt::format("'{}': {}. The run was not continued (nothing was changed)", dir.string(),
                                    verdict.problem()));
     if (verdict.interrupted) {
-      checked_until = fmt::format(", its sealed data checked up to segment {} of {}", verdict.segments,
+      checked_until = fmt::format(" ({} of its {} sealed segments checked)", verdict.segments,
                                   loaded.checkpoint.store.segment_frames.size());
     } else {
       verified = verdict.summary();

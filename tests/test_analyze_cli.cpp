@@ -15,6 +15,7 @@
 #include "analyze_fixtures.hpp"
 #include "file_support.hpp"
 #include "h5.hpp"
+#include "sealed_data.hpp"
 
 namespace fs = std::filesystem;
 
@@ -231,18 +232,20 @@ TEST_F(AnalyzeCli, EndToEndOnSyntheticArchives) {
   nlohmann::json listed = json_rows;
   listed[0]["fit_warnings"] = {"eta and eps_v strongly correlated (r = 0.990), say", "a second"};
   listed[0]["errors_without_plateau"] = {"mu", "phi"};  // (in the order of the fields)
+  ASSERT_TRUE(listed[0]["mu_correlation_time"].is_number()) << listed[0].dump();
   std::ofstream(dir_ / "listed.json") << listed.dump();
   ASSERT_EQ(run("summary " + (dir_ / "listed.json").string() + " --no-correlation --csv --out " +
                 (dir_ / "listed.csv").string()).status, 0);
   const std::string header = slurp(dir_ / "listed.csv").substr(0, slurp(dir_ / "listed.csv").find('\n'));
-  for (const char* column : {"fit_status", "fit_warnings", "errors_without_plateau", "lever_shear_rate"})
+  for (const char* column : {"fit_status", "fit_warnings", "errors_without_plateau", "lever_shear_rate", "mu_correlation_time"})
     EXPECT_NE(header.find(column), std::string::npos) << column;
   const Result from_csv = run("summary " + (dir_ / "listed.csv").string() + " --no-correlation --json");
   ASSERT_EQ(from_csv.status, 0) << from_csv.err;
   const nlohmann::json csv_rows = nlohmann::json::parse(from_csv.out);
   ASSERT_EQ(csv_rows.size(), json_rows.size());
   for (std::size_t k = 0; k < json_rows.size(); ++k)
-    for (const char* field : {"fit_ok", "fit_status", "fit_warnings", "errors_without_plateau", "eps_v", "lever"})
+    for (const char* field : {"fit_ok", "fit_status", "fit_warnings", "errors_without_plateau", "eps_v", "lever",
+                              "mu_correlation_time", "phi_correlation_time"})
       EXPECT_EQ(csv_rows[k][field], listed[k][field]) << field << " of row " << k;
   // A row written before the levers were at the measured shear rate is converted when read.
   nlohmann::json older = json_rows;
@@ -659,4 +662,43 @@ TEST_F(AnalyzeCli, DamagedSealedDataAreRefusedUnlessNotVerified) {
   const Result swapped = run("summary " + m.string() + " --no-correlation");
   EXPECT_EQ(swapped.status, 2) << swapped.err;
   EXPECT_NE(swapped.err.find("out of step order"), std::string::npos) << swapped.err;
+}
+
+// The check of sealed data stops where its `stop` says, before the next segment (sim resume
+// --verify on a signal): the segments checked so far are counted, damage in one of them is still
+// found, and a segment it did not reach is not read.
+TEST_F(AnalyzeCli, TheSealedDataCheckStopsBeforeTheNextSegmentWhenAsked) {
+  granflow::testing::SyntheticRun s;
+  s.p.grains = 30;
+  s.frames = 64;
+  s.segment_frames = 16;  // four segments
+  const fs::path run_dir = dir_ / "segmented";
+  granflow::testing::write_synthetic_run(run_dir, s);
+  const granflow::TrajectoryReader reader(run_dir);
+  const auto frames = reader.segment_frames(), samples = reader.segment_samples();
+  ASSERT_EQ(frames.size(), 4u);
+  const auto stop_at_call = [](int n) {
+    return [n, calls = 0]() mutable { return ++calls >= n; };
+  };
+  granflow::SealedDataVerdict v = granflow::verify_sealed_segments(run_dir, frames, samples, "", stop_at_call(3));
+  EXPECT_TRUE(v.interrupted);
+  EXPECT_EQ(v.segments, 2);  // (asked before segments 0, 1 and 2: stopped before 2)
+  EXPECT_TRUE(v.ok());
+  nlohmann::json j;
+  v.add_to(j);
+  EXPECT_EQ(j.at("verified"), false) << "an interrupted check has not verified the run";
+  v = granflow::verify_sealed_segments(run_dir, frames, samples, "", stop_at_call(100));
+  EXPECT_FALSE(v.interrupted);
+  EXPECT_EQ(v.segments, 4);
+  // Damage in segment 3, which a check stopped before it does not reach; then in segment 0.
+  for (const std::int64_t damaged : {3, 0}) {
+    const fs::path seg = run_dir / granflow::segment_name(damaged);
+    const haddr_t chunk = granflow::testing::first_chunk_address(seg, "/particles/bulk/velocity/value");
+    ASSERT_NE(chunk, HADDR_UNDEF);
+    granflow::testing::corrupt_byte(seg, chunk + 8);
+    v = granflow::verify_sealed_segments(run_dir, frames, samples, "", stop_at_call(3));
+    EXPECT_EQ(v.ok(), damaged == 3) << "segment " << damaged;
+    EXPECT_TRUE(v.interrupted);
+    EXPECT_FALSE(granflow::verify_sealed_segments(run_dir, frames, samples, "").ok());
+  }
 }

@@ -74,11 +74,14 @@ TEST(AnalyzeFit, PureNoiseFailsCleanly) {
     EXPECT_FALSE(f.ok) << "seed " << seed << ": eps_v = " << f.eps_v[0].value << " eta = " << f.eta.value;
     EXPECT_FALSE(f.status.empty());
     // Its values are where the search stopped, and a warning that quotes one says so.
+    bool quoted = false;
     for (const auto& w : f.warnings) {
       if (w.find("outside the sampled strains") != std::string::npos) {
         EXPECT_EQ(w.rfind("the search stopped at eps_v = ", 0), 0u) << w;
+        quoted = true;
       }
     }
+    EXPECT_TRUE(quoted) << "seed " << seed << ": no warning quotes eps_v (the check above saw nothing)";
   }
 }
 
@@ -150,10 +153,14 @@ TEST(AnalyzeBlockAverage, APlateauIsFoundOnlyWhereTheCurveLevelsOff) {
   const BlockError one = block_error({1.0});
   EXPECT_TRUE(std::isnan(one.error));
   EXPECT_FALSE(one.plateau());  // (too few samples to tell)
-  const BlockError constant = block_error(std::vector<double>(64, 2.5));
-  EXPECT_EQ(constant.error, 0.0);
-  EXPECT_TRUE(std::isnan(constant.correlation_time));
-  EXPECT_TRUE(constant.plateau());  // (nothing fluctuates: the error 0 is exact)
+  // Nothing fluctuates: the error is 0, with its plateau, and there is no correlation time (0.1 x
+  // 600: a computed mean that is not exactly 0.1 would leave a residue correlated at every lag).
+  for (const auto& [value, n] : {std::pair{2.5, 64}, std::pair{0.1, 600}, std::pair{1e-3, 587}}) {
+    const BlockError constant = block_error(std::vector<double>(static_cast<std::size_t>(n), value));
+    EXPECT_EQ(constant.error, 0.0) << value;
+    EXPECT_TRUE(std::isnan(constant.correlation_time)) << value << " x " << n;
+    EXPECT_TRUE(constant.plateau()) << value << " x " << n;
+  }
 }
 
 // The integrated autocorrelation time against AR(1)'s exact tau = (1 + a) / (1 - a): 1 for

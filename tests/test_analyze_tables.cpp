@@ -43,12 +43,13 @@ TEST(AnalyzeTables, ARowWhoseRunsTheFilterLeftOutSaysSo) {
   const auto all = load_inputs({kDir + "summaries.json"}, {});
   FilterOptions strict;
   strict.shear_band_threshold = -1;
-  ASSERT_TRUE(kept_runs(all, strict, false).empty());
   TableOptions o;
   o.paper_dir = std::string(GRANFLOW_SOURCE_DIR) + "/data/paper";
-  o.left_out_mu_p = left_out_mu_p(all, strict, false);
+  ASSERT_TRUE(kept_runs(all, strict, false, &o.left_out_mu_p).empty());
   EXPECT_EQ(o.left_out_mu_p.size(), all.size());
-  EXPECT_TRUE(left_out_mu_p(all, strict, true).empty());  // (--include-rejected: none left out)
+  std::vector<double> none;
+  EXPECT_EQ(kept_runs(all, strict, true, &none).size(), all.size());
+  EXPECT_TRUE(none.empty());  // (--include-rejected: none left out)
   const std::string left_out = "the filter left out 9 runs at this mu_p: analyze filter says why";
   // (the mu_p cell of a markdown row: the first in Table II, the second in Table I)
   const auto cell = [](const std::string& line, int k) {

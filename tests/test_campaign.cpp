@@ -709,6 +709,19 @@ TEST_F(CampaignFiles, LocalCampaignSurvivesKillsAndSkipsFinishedRuns) {
   EXPECT_EQ(state_of_mu1(), "failed");
 }
 
+// A local campaign started with SIGTERM blocked and pending (a launcher's mask survives exec)
+// receives it: it starts no run and exits 3, where it ran every run with the signal never seen.
+TEST_F(CampaignFiles, ALocalCampaignStartedWithASignalPendingStartsNoRun) {
+  const fs::path f = file(kTinyCampaign);
+  const pid_t pid = granflow::testing::spawn_sim({"campaign", f.string(), "--out", "camp", "--ns-per-particle-step", "70"},
+                                                 work(), capture(), 300, SIGTERM);
+  const Result r = wait_sim(pid, capture());
+  EXPECT_EQ(r.status, 3) << r.err;
+  EXPECT_NE(r.err.find("interrupted; run the same command again to continue"), std::string::npos) << r.err;
+  const fs::path runs = work() / "camp" / "runs";
+  EXPECT_TRUE(!fs::exists(runs) || fs::is_empty(runs)) << "a run was started";
+}
+
 TEST_F(CampaignFiles, AFailedRunIsReportedAndRetried) {
   const fs::path f = file(std::string(kTinyCampaign).replace(std::string(kTinyCampaign).find("mu-p = 0, 0.3, 1"), 16, "mu-p = 0.3"));
   const fs::path dir = work() / "camp";

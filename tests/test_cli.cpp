@@ -786,7 +786,9 @@ TEST_F(CliResumeTest, ASignalBeforeTheRunGoesOnChangesNothing) {
     EXPECT_EQ(r.status, 3) << r.err;
     EXPECT_NE(r.err.find("stopped by signal 15 before the run was continued"), std::string::npos) << r.err;
     EXPECT_NE(r.err.find("nothing was changed"), std::string::npos) << r.err;
-    EXPECT_EQ(r.err.find("checked up to segment 0 of ") != std::string::npos, verify) << r.err;
+    EXPECT_EQ(r.err.find("(0 of its ") != std::string::npos && r.err.find(" sealed segments checked)") != std::string::npos,
+              verify)
+        << r.err;
     EXPECT_EQ(snapshot(work()), before) << (verify ? "with" : "without") << " --verify";
   }
   const Result r = run_sim({"resume", run().string(), "--production-strain", "0.02", "--verify"}, work(), capture());
