@@ -52,7 +52,9 @@ double block_standard_error(const std::vector<double>& x);
 // The integrated autocorrelation time tau = 1 + 2 sum_{t=1}^{M} rho(t) of x's finite samples, in
 // samples, rho from the FFT of the mean-subtracted series (the 1/n estimate), M by Sokal's window
 // (the largest lag, n - 1, if no M satisfies it). NaN for fewer than 2 samples or no variance.
-// tau = 1 for independent samples; the error of the mean is sqrt(tau var / n).
+// tau = 1 for independent samples; for an autocorrelation that decays without oscillating the
+// error of the mean is sqrt(tau var / n). One that oscillates (a resonance) makes the window stop
+// in its first dip, tau below its sum to infinity, even below 1.
 double integrated_correlation_time(const std::vector<double>& x);
 
 // (mean of the second half - mean of the first half) / sqrt(se_1^2 + se_2^2): about N(0, 1) in

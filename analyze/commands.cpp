@@ -133,8 +133,8 @@ std::string render_summary(const std::vector<RunRecord>& runs, const std::string
       rows.push_back(row);
     }
     o << aligned_columns(rows, align);
-    o << "(errors: block-averaged standard errors, * where the blocking curve does not level off, a lower bound; "
-         "drift: largest |second half - first half| / its standard error)\n";
+    o << "(errors: block-averaged standard errors, * a lower bound: the blocking curve does not level off, or the run is "
+         "shorter than 50 correlation times; drift: largest |second half - first half| / its standard error)\n";
   }
   return o.str();
 }

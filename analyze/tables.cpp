@@ -179,7 +179,8 @@ std::string render_table1(const std::vector<RunRecord>& runs, const TableOptions
       v = f.exponent, err = f.error, n = f.points, ok = f.ok, status = f.status;
     }
     if (!ok) v = err = std::nan("");
-    if (at.empty()) status = no_runs(o, p.mu_p);
+    const bool no_runs_here = at.empty();
+    if (no_runs_here) status = no_runs(o, p.mu_p);
     std::vector<std::string> row = {p.regime, fmt::format("{}", p.mu_p), p.relation, p.prediction,
                                     fmt::format("{} = {}", p.exponent, p.measured)};
     if (csv) {
@@ -187,7 +188,7 @@ std::string render_table1(const std::vector<RunRecord>& runs, const TableOptions
       row.push_back(std::isfinite(v) ? fmt::format("{:.6g}", v) : "");
       row.push_back(std::isfinite(err) ? fmt::format("{:.3g}", err) : "");
       row.push_back(std::to_string(n));
-      row.push_back(ok ? "ok" : "failed: " + status);
+      row.push_back(ok ? "ok" : no_runs_here ? status : "failed: " + status);  // (no fit was tried without runs)
     } else {
       row.push_back(ok ? format_with_error(v, err, tex) : (tex ? "--" : "— (" + status + ")"));
       row.push_back(std::to_string(n));
@@ -214,7 +215,7 @@ std::string render_table2(const std::vector<RunRecord>& runs, const TableOptions
     if (csv) {
       t.rows.push_back({fmt::format("{}", p.mu_p), p.eta, f.ok ? fmt::format("{:.6g}", f.eta.value) : "",
                         f.ok ? fmt::format("{:.3g}", f.eta.error) : "", std::to_string(n),
-                        f.ok ? "ok" : "failed: " + f.status});
+                        f.ok ? "ok" : at.empty() ? f.status : "failed: " + f.status});
     } else {
       t.rows.push_back({fmt::format("{}", p.mu_p), p.eta,
                         f.ok ? format_with_error(f.eta.value, f.eta.error, tex) : (tex ? "--" : "— (" + f.status + ")"),

@@ -876,11 +876,13 @@ void write_trajectory_index(const fs::path& run_dir, const TrajectoryHeader& hea
     h5::write(f, "/particles/bulk/mass", header.masses);
     h5::set_attribute(f, "/particles/bulk/diameter", "unit", std::string("D"));
     h5::set_attribute(f, "/particles/bulk/mass", "unit", std::string("m"));
-    h5::write(f, "/particles/walls/diameter", header.wall_diameters);
-    h5::write_matrix(f, "/particles/walls/grain_offset", header.wall_offsets, header.wall_offsets.size() / 2, 2);
-    h5::set_attribute(f, "/particles/walls/grain_offset", "description",
+    // The wall grains outside /particles: there each group's elements are of its particles, the
+    // two walls for /particles/walls, and an H5MD reader would take 2 Nw diameters for 2 walls.
+    h5::write(f, "/granflow/wall_grains/diameter", header.wall_diameters);
+    h5::write_matrix(f, "/granflow/wall_grains/offset", header.wall_offsets, header.wall_offsets.size() / 2, 2);
+    h5::set_attribute(f, "/granflow/wall_grains/offset", "description",
                       std::string("(dx, dy) of each wall grain from its wall's (x shift, y); bottom wall first"));
-    for (const char* d : {"/particles/walls/diameter", "/particles/walls/grain_offset"})
+    for (const char* d : {"/granflow/wall_grains/diameter", "/granflow/wall_grains/offset"})
       h5::set_attribute(f, d, "unit", std::string("D"));
     for (const char* group : {"/particles/bulk/box", "/particles/walls/box"}) {
       h5::create_group(f, group);

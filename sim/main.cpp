@@ -317,6 +317,8 @@ int main(int argc, char** argv) {
   }
   const std::string command = args[0];
   args.erase(args.begin());
+  // (As early as can be: a stop signal before the handler ends the process by its default action.)
+  if (command == "run" || command == "resume") install_signal_handlers();
   try {
     if (command == "run") return cmd_run(args);
     if (command == "resume") return cmd_resume(args);

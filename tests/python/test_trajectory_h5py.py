@@ -52,11 +52,17 @@ def read_and_check(run_dir):
                  "/particles/bulk/velocity/value": "D sqrt(k_n/m)",
                  "/particles/bulk/angular_velocity/value": "sqrt(k_n/m)",
                  "/particles/walls/position/value": "D", "/particles/walls/velocity/value": "D sqrt(k_n/m)",
-                 "/particles/walls/diameter": "D", "/particles/walls/grain_offset": "D",
+                 "/granflow/wall_grains/diameter": "D", "/granflow/wall_grains/offset": "D",
                  "/observables/velocity_profile/value": "D sqrt(k_n/m)"}
         for name, unit in units.items():
             assert "unit" in f[name].attrs, f"{name} has no unit attribute"
             assert text(f[name].attrs["unit"]) == unit, (name, f[name].attrs["unit"])
+
+        # Each particles group's elements are of its own particles: the walls' group holds the two
+        # walls, the wall grains lie outside /particles.
+        assert f["/particles/walls/position/value"].shape[1:] == (2, 2), f["/particles/walls/position/value"].shape
+        assert "diameter" not in f["/particles/walls"] and "grain_offset" not in f["/particles/walls"]
+        assert f["/granflow/wall_grains/offset"].shape == (f["/granflow/wall_grains/diameter"].shape[0], 2)
 
         box = f["/particles/bulk/box"]
         # (H5MD 1.1: dimension is Integer[], a scalar: h5py gives a number, not an array)
