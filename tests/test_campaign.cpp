@@ -26,6 +26,7 @@
 #include "parameter_options.hpp"
 #include "parameters.hpp"
 #include "sim_process.hpp"
+#include "trajectory_store.hpp"
 
 namespace fs = std::filesystem;
 using nlohmann::json;
@@ -661,13 +662,21 @@ TEST_F(CampaignFiles, LocalCampaignSurvivesKillsAndSkipsFinishedRuns) {
     EXPECT_EQ(run["verified"], true) << run;
     EXPECT_GT(run["verified_segments"].get<int>(), 0) << run;
   }
-  const fs::path segment = dir / "runs" / "mu0.3" / "segments" / "segment-000000.h5";
-  granflow::testing::corrupt_byte(
-      segment, granflow::testing::first_chunk_address(segment, "/particles/bulk/velocity/value") + 16);
+  // (The first segment that holds frames: where the kills fell, the first may hold none, and a
+  // byte "16 past" no chunk is in the superblock.)
+  std::int64_t k = 0;
+  haddr_t chunk = HADDR_UNDEF;
+  for (; fs::exists(dir / "runs" / "mu0.3" / granflow::segment_name(k)); ++k)
+    if ((chunk = granflow::testing::first_chunk_address(dir / "runs" / "mu0.3" / granflow::segment_name(k),
+                                                        "/particles/bulk/velocity/value")) != HADDR_UNDEF)
+      break;
+  ASSERT_NE(chunk, HADDR_UNDEF) << "no segment of mu0.3 holds frames";
+  const fs::path segment = dir / "runs" / "mu0.3" / granflow::segment_name(k);
+  granflow::testing::corrupt_byte(segment, chunk + 16);
   v = run_sim({"status", dir.string(), "--json", "--verify"}, work(), capture());
   EXPECT_EQ(v.status, 2) << v.err;
   EXPECT_NE(v.err.find("mu0.3: data that no longer match"), std::string::npos) << v.err;
-  EXPECT_NE(v.err.find("segment-000000.h5 /particles/bulk/velocity/value"), std::string::npos) << v.err;
+  EXPECT_NE(v.err.find(segment.filename().string() + " /particles/bulk/velocity/value"), std::string::npos) << v.err;
   verified = json::parse(v.out);
   EXPECT_EQ(verified["verified"], false) << v.out;
   for (const auto& run : verified["list"]) EXPECT_EQ(run["verified"], run["name"] != "mu0.3") << run;
