@@ -799,6 +799,24 @@ TEST_F(CliResumeTest, ASignalBeforeTheRunGoesOnChangesNothing) {
   EXPECT_NEAR(nlohmann::json::parse(status.out).at("production_strain").get<double>(), 0.02, 1e-3) << status.out;
 }
 
+// `sim run` started with SIGTERM pending (blocked by its launcher) stops at its first step with a
+// checkpoint and exit 3, and a resume finishes it: where the blocked signal never arrived and the
+// run went on to its end.
+TEST_F(CliResumeTest, ARunStartedWithASignalPendingStopsAtItsFirstStep) {
+  const Result r = run_sim({"run", "--out", run().string(), "--grains", "60", "--delta", "1e-2", "--inertial-number",
+                            "0.05", "--pre-strain", "0.01", "--production-strain", "0.01"},
+                           work(), capture(), 600, SIGTERM);
+  ASSERT_TRUE(r.exited) << "killed by signal " << r.status;
+  EXPECT_EQ(r.status, 3) << r.err;
+  Result status = run_sim({"status", run().string(), "--json"}, work(), capture());
+  ASSERT_EQ(status.status, 0) << status.err;
+  EXPECT_EQ(nlohmann::json::parse(status.out).at("finished"), false) << status.out;
+  const Result resumed = run_sim({"resume", run().string()}, work(), capture(), 600);
+  ASSERT_EQ(resumed.status, 0) << resumed.err;
+  status = run_sim({"status", run().string(), "--json"}, work(), capture());
+  EXPECT_EQ(nlohmann::json::parse(status.out).at("finished"), true) << status.out;
+}
+
 // sim status says whether a process runs the run now (it holds DIR/.lock), and for an unfinished
 // run that none runs (killed, preempted), how to go on, with no stale ETA.
 TEST_F(CliResumeTest, StatusSaysWhetherAProcessRunsIt) {
