@@ -64,18 +64,8 @@ double blocking(std::vector<double> v, bool* levels_off) {
   return best;
 }
 
-BlockError with_correlation_time(const std::vector<double>& v) {
-  BlockError b;
-  b.samples = v.size();
-  b.error = blocking(v, &b.levels_off);
-  b.correlation_time = integrated_correlation_time(v);
-  return b;
-}
-
-}  // namespace
-
-double integrated_correlation_time(const std::vector<double>& x) {
-  std::vector<double> v = finite(x);
+// integrated_correlation_time of finite samples.
+double correlation_time(std::vector<double> v) {
   if (v.size() < 2) return kNan;
   // (A constant series has no correlation time; its computed mean may differ from the samples by
   // a rounding, which would leave a residue correlated at every lag: tau = n.)
@@ -94,6 +84,18 @@ double integrated_correlation_time(const std::vector<double>& x) {
   }
   return tau;
 }
+
+BlockError with_correlation_time(const std::vector<double>& v) {
+  BlockError b;
+  b.samples = v.size();
+  b.error = blocking(v, &b.levels_off);
+  b.correlation_time = correlation_time(v);
+  return b;
+}
+
+}  // namespace
+
+double integrated_correlation_time(const std::vector<double>& x) { return correlation_time(finite(x)); }
 
 BlockError block_error(const std::vector<double>& x) { return with_correlation_time(finite(x)); }
 

@@ -18,8 +18,6 @@ namespace fs = std::filesystem;
 
 namespace {
 
-nlohmann::json num(double x) { return std::isfinite(x) ? nlohmann::json(x) : nlohmann::json(nullptr); }
-
 std::string g(double x, int digits = 4) { return std::isfinite(x) ? fmt::format("{:.{}g}", x, digits) : "nan"; }
 
 // Characters, not bytes: "±" and "…" are two and three bytes of UTF-8 but one column each.
@@ -66,28 +64,26 @@ const CorrelationCurve& curve_to_fit(const RunRecord& r) {
 }
 
 nlohmann::json fit_json(const DecorrelationFit& f) {
-  // (A failed fit's parameters are where the search stopped: null, as in the summary.)
-  const auto estimate = [&](double x) { return f.ok ? num(x) : nlohmann::json(nullptr); };
   nlohmann::json j = {{"ok", f.ok},
                       {"status", f.status},
-                      {"eta", estimate(f.eta.value)},
-                      {"eta_error", estimate(f.eta.error)},
-                      {"nu", estimate(f.nu.value)},
-                      {"nu_error", estimate(f.nu.error)},
-                      {"chi2_dof", num(f.chi2_dof)},
+                      {"eta", fit_estimate(f, f.eta.value)},
+                      {"eta_error", fit_estimate(f, f.eta.error)},
+                      {"nu", fit_estimate(f, f.nu.value)},
+                      {"nu_error", fit_estimate(f, f.nu.error)},
+                      {"chi2_dof", json_number(f.chi2_dof)},
                       {"points", f.points},
                       {"dof", f.dof},
                       {"starts_tried", f.starts_tried},
                       {"warnings", f.warnings}};
   nlohmann::json ev = nlohmann::json::array();
-  for (const auto& e : f.eps_v) ev.push_back({{"value", estimate(e.value)}, {"error", estimate(e.error)}});
+  for (const auto& e : f.eps_v) ev.push_back({{"value", fit_estimate(f, e.value)}, {"error", fit_estimate(f, e.error)}});
   j["eps_v"] = ev;
   return j;
 }
 
 nlohmann::json power_json(const PowerLawFit& f) {
-  return {{"ok", f.ok}, {"status", f.status}, {"value", num(f.exponent)}, {"error", num(f.error)},
-          {"prefactor", num(f.prefactor)}, {"chi2_dof", num(f.chi2_dof)}, {"points", f.points}};
+  return {{"ok", f.ok}, {"status", f.status}, {"value", json_number(f.exponent)}, {"error", json_number(f.error)},
+          {"prefactor", json_number(f.prefactor)}, {"chi2_dof", json_number(f.chi2_dof)}, {"points", f.points}};
 }
 
 }  // namespace
@@ -167,7 +163,7 @@ std::string render_fits(const std::vector<RunRecord>& runs, const FitOptions& fo
         nlohmann::json j = fit_json(f);
         j["source"] = r.source;
         j["mu_p"] = r.summary.mu_p;
-        j["inertial_number"] = num(r.summary.inertial_number);
+        j["inertial_number"] = json_number(r.summary.inertial_number);
         all.push_back(j);
         continue;
       }
@@ -226,9 +222,9 @@ std::string render_filter(const std::vector<RunRecord>& runs, const FilterOption
     const FilterDecision d = decide(r, fo);
     if (json) {
       all.push_back({{"source", r.source}, {"keep", d.keep}, {"reason", d.reason},
-                     {"shear_band_score", num(r.summary.shear_band_score)},
-                     {"wall_resonance_score", num(r.summary.wall_resonance_score)},
-                     {"stationarity_score", num(r.stationarity_score)}});
+                     {"shear_band_score", json_number(r.summary.shear_band_score)},
+                     {"wall_resonance_score", json_number(r.summary.wall_resonance_score)},
+                     {"stationarity_score", json_number(r.stationarity_score)}});
     } else {
       o << fmt::format("{}  {}  s = {}  RMS(O) I = {}  ({})\n", d.keep ? "keep  " : "reject", r.source,
                        g(r.summary.shear_band_score, 3), g(r.summary.wall_resonance_score, 4), d.reason);
@@ -249,9 +245,9 @@ std::string render_exponents(const std::vector<RunRecord>& runs, const ExponentO
       all.push_back({{"mu_p", e.mu_p}, {"runs", e.runs}, {"regimes", regimes}, {"b", power_json(e.b)},
                      {"c", power_json(e.c)}, {"d", power_json(e.d)},
                      {"alpha_mu",
-                      {{"ok", e.alpha_mu.ok}, {"status", e.alpha_mu.status}, {"value", num(e.alpha_mu.exponent)},
-                       {"error", num(e.alpha_mu.error)}, {"mu_c", num(e.alpha_mu.offset)},
-                       {"mu_c_error", num(e.alpha_mu.offset_error)}, {"chi2_dof", num(e.alpha_mu.chi2_dof)},
+                      {{"ok", e.alpha_mu.ok}, {"status", e.alpha_mu.status}, {"value", json_number(e.alpha_mu.exponent)},
+                       {"error", json_number(e.alpha_mu.error)}, {"mu_c", json_number(e.alpha_mu.offset)},
+                       {"mu_c_error", json_number(e.alpha_mu.offset_error)}, {"chi2_dof", json_number(e.alpha_mu.chi2_dof)},
                        {"points", e.alpha_mu.points}}}});
       continue;
     }
@@ -282,8 +278,8 @@ std::string render_phase(const std::vector<RunRecord>& runs, bool json) {
   for (const auto& group : group_by_mu_p(runs))
     for (const BoundaryPoint& b : phase_boundary(group)) {
       if (json) {
-        all.push_back({{"mu_p", b.mu_p}, {"found", b.found}, {"i_c", num(b.i_c)}, {"i_c_error", num(b.i_c_error)},
-                       {"i_low", num(b.i_low)}, {"i_high", num(b.i_high)}, {"note", b.note}});
+        all.push_back({{"mu_p", b.mu_p}, {"found", b.found}, {"i_c", json_number(b.i_c)}, {"i_c_error", json_number(b.i_c_error)},
+                       {"i_low", json_number(b.i_low)}, {"i_high", json_number(b.i_high)}, {"note", b.note}});
         continue;
       }
       if (b.found)

@@ -42,8 +42,6 @@ const std::vector<std::pair<const char*, double Summary::*>>& double_fields() {
   return f;
 }
 
-nlohmann::json num(double x) { return std::isfinite(x) ? nlohmann::json(x) : nlohmann::json(nullptr); }
-
 double get_double(const nlohmann::json& j, const std::string& key, const std::string& source, bool required) {
   if (!j.contains(key)) {
     if (required) throw InputError(fmt::format("'{}': summary field '{}' is missing", source, key));
@@ -58,6 +56,10 @@ double get_double(const nlohmann::json& j, const std::string& key, const std::st
 std::string fmt_double(double x) { return std::isfinite(x) ? fmt::format("{:.17g}", x) : std::string(""); }
 
 }  // namespace
+
+nlohmann::json json_number(double x) { return std::isfinite(x) ? nlohmann::json(x) : nlohmann::json(nullptr); }
+
+nlohmann::json fit_estimate(const DecorrelationFit& f, double x) { return f.ok ? json_number(x) : nlohmann::json(nullptr); }
 
 const std::vector<std::string>& estimated_fields() {
   static const std::vector<std::string> f = {"inertial_number", "mu", "mu_stress", "phi", "lever",
@@ -88,9 +90,9 @@ nlohmann::json to_json(const RunRecord& r) {
   j["source"] = r.source;
   for (const std::string& f : estimated_fields()) {
     const auto it = r.estimates.find(f);
-    j[f + "_error"] = num(it == r.estimates.end() ? kNan : it->second.error);
-    j[f + "_drift"] = num(it == r.estimates.end() ? kNan : it->second.drift);
-    j[f + "_correlation_time"] = num(it == r.estimates.end() ? kNan : it->second.correlation_time);
+    j[f + "_error"] = json_number(it == r.estimates.end() ? kNan : it->second.error);
+    j[f + "_drift"] = json_number(it == r.estimates.end() ? kNan : it->second.drift);
+    j[f + "_correlation_time"] = json_number(it == r.estimates.end() ? kNan : it->second.correlation_time);
   }
   j["lever_shear_rate"] = "measured";  // (rows without it are older: their levers at the imposed rate)
   // (The fields without a plateau: their errors are lower bounds.)
@@ -99,7 +101,7 @@ nlohmann::json to_json(const RunRecord& r) {
     if (const auto it = r.estimates.find(f); it != r.estimates.end() && !it->second.plateau && std::isfinite(it->second.error))
       no_plateau.push_back(f);
   j["errors_without_plateau"] = no_plateau;
-  j["stationarity_score"] = num(r.stationarity_score);
+  j["stationarity_score"] = json_number(r.stationarity_score);
   j["seed"] = r.seed;
   j["parameter_hash"] = r.parameter_hash;
   j["code_version"] = r.code_version;
@@ -109,16 +111,13 @@ nlohmann::json to_json(const RunRecord& r) {
     const DecorrelationFit& f = *r.fit;
     j["fit_ok"] = f.ok;
     j["fit_status"] = f.status;
-    // A failed fit's parameters are where the search stopped, not estimates (eps_v of 10^5 and
-    // more): null, so that a plot of the file cannot take them for data. fit_status says why.
-    const auto estimate = [&](double x) { return f.ok ? num(x) : nlohmann::json(nullptr); };
-    j["eps_v"] = estimate(f.eps_v.empty() ? kNan : f.eps_v[0].value);
-    j["eps_v_error"] = estimate(f.eps_v.empty() ? kNan : f.eps_v[0].error);
-    j["eta"] = estimate(f.eta.value);
-    j["eta_error"] = estimate(f.eta.error);
-    j["nu"] = estimate(f.nu.value);
-    j["nu_error"] = estimate(f.nu.error);
-    j["fit_chi2_dof"] = num(f.chi2_dof);
+    j["eps_v"] = fit_estimate(f, f.eps_v.empty() ? kNan : f.eps_v[0].value);
+    j["eps_v_error"] = fit_estimate(f, f.eps_v.empty() ? kNan : f.eps_v[0].error);
+    j["eta"] = fit_estimate(f, f.eta.value);
+    j["eta_error"] = fit_estimate(f, f.eta.error);
+    j["nu"] = fit_estimate(f, f.nu.value);
+    j["nu_error"] = fit_estimate(f, f.nu.error);
+    j["fit_chi2_dof"] = json_number(f.chi2_dof);
     j["fit_warnings"] = f.warnings;
   }
   if (r.correlation) j["correlation"] = {{"eps", r.correlation->eps}, {"c_tilde", r.correlation->c_tilde}};

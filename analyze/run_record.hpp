@@ -55,6 +55,13 @@ struct RunRecord {
   double eps_v_error() const;
 };
 
+// A number for JSON output: null where it is not finite.
+nlohmann::json json_number(double x);
+// A fit's parameter for JSON output: null for a failed fit, whose values are where the search
+// stopped, not estimates (eps_v of 10^5 and more), so that a plot of the file cannot take them
+// for data; its status says why.
+nlohmann::json fit_estimate(const DecorrelationFit& f, double x);
+
 nlohmann::json to_json(const RunRecord& r);
 // Throws InputError naming `source` on a missing or malformed field.
 RunRecord record_from_json(const nlohmann::json& j, const std::string& source);

@@ -59,6 +59,11 @@ std::string no_runs(const TableOptions& o, double mu_p) {
                      left_out == 1 ? "" : "s");
 }
 
+// A CSV row's status: "ok", why there are no runs (no fit was tried), or why the fit failed.
+std::string csv_status(bool ok, bool no_runs_here, const std::string& status) {
+  return ok ? "ok" : no_runs_here ? status : "failed: " + status;
+}
+
 struct Cell {
   std::string text, value, error, status;
   int runs = 0;
@@ -188,7 +193,7 @@ std::string render_table1(const std::vector<RunRecord>& runs, const TableOptions
       row.push_back(std::isfinite(v) ? fmt::format("{:.6g}", v) : "");
       row.push_back(std::isfinite(err) ? fmt::format("{:.3g}", err) : "");
       row.push_back(std::to_string(n));
-      row.push_back(ok ? "ok" : no_runs_here ? status : "failed: " + status);  // (no fit was tried without runs)
+      row.push_back(csv_status(ok, no_runs_here, status));
     } else {
       row.push_back(ok ? format_with_error(v, err, tex) : (tex ? "--" : "— (" + status + ")"));
       row.push_back(std::to_string(n));
@@ -215,7 +220,7 @@ std::string render_table2(const std::vector<RunRecord>& runs, const TableOptions
     if (csv) {
       t.rows.push_back({fmt::format("{}", p.mu_p), p.eta, f.ok ? fmt::format("{:.6g}", f.eta.value) : "",
                         f.ok ? fmt::format("{:.3g}", f.eta.error) : "", std::to_string(n),
-                        f.ok ? "ok" : at.empty() ? f.status : "failed: " + f.status});
+                        csv_status(f.ok, at.empty(), f.status)});
     } else {
       t.rows.push_back({fmt::format("{}", p.mu_p), p.eta,
                         f.ok ? format_with_error(f.eta.value, f.eta.error, tex) : (tex ? "--" : "— (" + f.status + ")"),

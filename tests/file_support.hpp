@@ -41,6 +41,15 @@ inline haddr_t first_chunk_address(const std::filesystem::path& file, const std:
   return address;
 }
 
+// Removes the root's checksum kind attribute from `segment` (damage, while its datasets keep
+// their checksums).
+inline void remove_checksum_kind(const std::filesystem::path& segment) {
+  const hid_t f = H5Fopen(segment.c_str(), H5F_ACC_RDWR, H5P_DEFAULT);
+  ASSERT_GE(f, 0) << segment;
+  EXPECT_GE(H5Adelete(f, "granflow_checksum_kind"), 0) << segment;
+  H5Fclose(f);
+}
+
 // Makes `segment` look as one sealed before checksums: the root's checksum kind and every
 // dataset's checksum removed (removing the kind alone is damage, since the datasets keep theirs).
 inline void strip_checksums(const std::filesystem::path& segment) {

@@ -638,12 +638,7 @@ TEST_F(AnalyzeCli, DamagedSealedDataAreRefusedUnlessNotVerified) {
   // As sim status --verify: the checksums' kind removed from a segment whose datasets carry them
   // is damage, not a segment sealed before checksums (a second acceptance test turned the check
   // off so).
-  {
-    const hid_t f = H5Fopen(seg.c_str(), H5F_ACC_RDWR, H5P_DEFAULT);
-    ASSERT_GE(f, 0);
-    EXPECT_GE(H5Adelete(f, "granflow_checksum_kind"), 0);
-    H5Fclose(f);
-  }
+  granflow::testing::remove_checksum_kind(seg);
   const Result no_kind = run("summary " + runs[0]);
   EXPECT_EQ(no_kind.status, 2) << no_kind.err;
   EXPECT_NE(no_kind.err.find("granflow_checksum_kind is missing"), std::string::npos) << no_kind.err;

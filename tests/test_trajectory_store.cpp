@@ -496,11 +496,7 @@ TEST_F(TrajectoryStore, AFlippedBitIsFoundByItsDatasetsChecksum) {
   EXPECT_NE(removed.mismatched[0].find("(its checksum is missing"), std::string::npos) << removed.mismatched[0];
   // The kind removed from a segment whose datasets carry checksums: damage, named.
   const fs::path other = dir_ / segment_name(1);
-  {
-    const hid_t f = H5Fopen(other.c_str(), H5F_ACC_RDWR, H5P_DEFAULT);
-    EXPECT_GE(H5Adelete(f, kChecksumKindAttribute), 0);
-    H5Fclose(f);
-  }
+  testing::remove_checksum_kind(other);
   const SegmentCheck no_kind = check_segment_data(other);
   EXPECT_TRUE(no_kind.checksummed);
   ASSERT_EQ(no_kind.mismatched.size(), 1u);
