@@ -276,7 +276,10 @@ void for_each_bulk_series(const TrajectoryBlocks& reader, const std::vector<int>
 }  // namespace
 
 AutocorrResult autocorrelate_run(const fs::path& run, const AutocorrOptions& o) {
-  const TrajectoryBlocks reader(run);
+  return autocorrelate_run(TrajectoryBlocks(run), o);
+}
+
+AutocorrResult autocorrelate_run(const TrajectoryBlocks& reader, const AutocorrOptions& o) {
   const std::string& file = reader.path();
   const long frames = static_cast<long>(reader.frames());
   if (frames < 1) throw InputError(fmt::format("'{}': no frames to correlate", file));

@@ -9,6 +9,8 @@
 #include <memory>
 #include <vector>
 
+#include "trajectory_blocks.hpp"
+
 namespace granflow::analyze {
 
 // Smallest n >= m of the form 2^a 3^b 5^c 7^d (FFTW's fast lengths).
@@ -75,5 +77,7 @@ struct AutocorrResult {
 // are read in blocks (AutocorrOptions::block_bytes), so memory stays bounded for any N. Uneven frame
 // spacing is an InputError.
 AutocorrResult autocorrelate_run(const std::filesystem::path& run, const AutocorrOptions& o);
+// The same from a run already open (analyze autocorr checks the sealed data through it first).
+AutocorrResult autocorrelate_run(const TrajectoryBlocks& reader, const AutocorrOptions& o);
 
 }  // namespace granflow::analyze

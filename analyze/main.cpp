@@ -222,8 +222,9 @@ int run(const std::string& command, const std::vector<std::string>& args) {
     AutocorrResult r;
     try {
       const std::filesystem::path dir = run_directory_of(p.inputs[0]);
-      if (!vm.count("no-verify")) verify_run_data(dir, TrajectoryReader(p.inputs[0]));
-      r = autocorrelate_run(p.inputs[0], ao);
+      const TrajectoryBlocks reader(p.inputs[0]);
+      if (!vm.count("no-verify")) verify_run_data(dir, reader.reader());
+      r = autocorrelate_run(reader, ao);
     } catch (const InputError&) {
       throw;
     } catch (const std::exception& e) {
