@@ -1072,8 +1072,11 @@ void TrajectoryReader::check_virtual_sources() const {
     const std::string& name = sources[begin].first;
     std::size_t end = begin;
     while (end < sources.size() && sources[end].first == name) ++end;
-    // Where HDF5 may find it: beside trajectory.h5 (and, for a relative name, the working directory).
-    std::vector<fs::path> candidates{name == "." ? fs::path(file_.path()) : dir / name};
+    // Where HDF5 finds it: beside trajectory.h5, and only where it opens nothing there, a relative
+    // name from the working directory (HDF5 1.10's H5F_prefix_open_file, after the prefixes of
+    // HDF5_VDS_PREFIX and the access list, which granflow does not set).
+    const fs::path beside = name == "." ? fs::path(file_.path()) : dir / name;
+    std::vector<fs::path> candidates{beside};
     if (name != "." && fs::path(name).is_relative()) candidates.emplace_back(name);
     for (const fs::path& candidate : candidates) {
       std::error_code ec;
@@ -1084,6 +1087,11 @@ void TrajectoryReader::check_virtual_sources() const {
       if (!fs::is_regular_file(candidate, ec) || H5Fis_hdf5(candidate.c_str()) <= 0) continue;
       h5::Handle f(H5Fopen(candidate.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT));
       if (f.id() < 0) continue;  // unopenable: read back as fill values
+      if (candidate != beside)  // (the segment beside trajectory.h5 is missing or unopenable)
+        throw IoError(fmt::format("'{}': segment {} is missing or unreadable, and HDF5 would read {} in the working "
+                                  "directory {} in its place, another run's data: run from another directory to see "
+                                  "which frames are missing",
+                                  file_.path(), beside.string(), name, fs::current_path(ec).string()));
       for (std::size_t k = begin; k < end; ++k) {
         const Source& src = sources[k].second;
         if (H5Lexists(f.id(), src.dataset.c_str(), H5P_DEFAULT) <= 0) continue;
@@ -1102,6 +1110,7 @@ void TrajectoryReader::check_virtual_sources() const {
                                     "(replaced or damaged)",
                                     file_.path(), candidate.string(), src.dataset, src.mapped_by));
       }
+      break;  // (HDF5 reads this one)
     }
     begin = end;
   }

@@ -33,6 +33,7 @@
 #include <nlohmann/json.hpp>
 
 #include "error.hpp"
+#include "h5.hpp"
 #include "parameter_options.hpp"
 #include "parameters.hpp"
 #include "run_directory.hpp"
@@ -900,6 +901,43 @@ TEST_F(CliResumeTest, BadProductionStrainIsRejected) {
   make_run();
   expect_rejected({"resume", run().string(), "--production-strain", "-1"}, {"production-strain", "(0, inf)"});
   expect_rejected({"resume", run().string(), "--production-strain", "x"}, {"production-strain"});
+}
+
+// A run read from inside another run's directory: sim reads the segments beside trajectory.h5, as
+// HDF5 does, and a segment of the working directory's own (here another shape) is neither blamed
+// nor read. Where a segment is missing beside trajectory.h5, the working directory's, which HDF5
+// would read in its place, is refused, named (before, the first case gave "replaced or damaged",
+// exit 2, and a resume from there ran to its end and then exited 1).
+TEST_F(CliResumeTest, ARunReadFromAnotherRunsDirectoryUsesItsOwnSegments) {
+  make_run();
+  const fs::path other = work() / "other";
+  fs::create_directories(other / "segments");
+  {
+    const h5::File f = h5::File::create(other / "segments" / "segment-000000.h5");
+    h5::create_group(f, "/observables");
+    h5::create_group(f, "/observables/coordination");
+    h5::write(f, "/observables/coordination/value", std::vector<double>{1.0});
+  }
+  const std::string target = "../run";
+  for (const std::vector<std::string>& args :
+       {std::vector<std::string>{"status", target, "--json"}, {"status", target, "--verify"},
+        {"resume", target, "--production-strain", "0.02"}}) {
+    SCOPED_TRACE(joined(args));
+    const Result r = run_sim(args, other, capture(), 600);
+    ASSERT_TRUE(r.exited);
+    EXPECT_EQ(r.status, 0) << r.err;
+  }
+  const Result status = run_sim({"status", run().string(), "--json"}, work(), capture());
+  ASSERT_EQ(status.status, 0) << status.err;
+  EXPECT_EQ(nlohmann::json::parse(status.out).at("finished"), true) << status.out;
+  fs::remove(run() / "segments" / "segment-000000.h5");
+  const Result missing = run_sim({"status", target}, other, capture());
+  ASSERT_TRUE(missing.exited);
+  EXPECT_EQ(missing.status, kExitBadInput) << missing.err;
+  EXPECT_NE(missing.err.find("segment ../run/segments/segment-000000.h5 is missing or unreadable, and HDF5 would read "
+                             "segments/segment-000000.h5 in the working directory"),
+            std::string::npos)
+      << missing.err;
 }
 
 TEST_F(CliResumeTest, MissingSealedSegmentIsRefusedBeforeAnyWrite) {

@@ -11,7 +11,8 @@ RUN_DIR must be a finished run with several segments. The test
      must give the same values;
   3. deletes one segment file of the copy and checks that /particles/bulk/position/step then reads
      the fill value -1 for exactly that segment's frames, without raising, so a reader that checks
-     for fill values detects the gap.
+     for fill values detects the gap, and that the README's check of the segment files beside
+     trajectory.h5 names it, also from a working directory that holds a segment of that name.
 Exit status 0 on success, 1 on a failed check.
 """
 import os
@@ -172,6 +173,14 @@ def segment_frames(run_dir):
     return out
 
 
+def missing_segments(run_dir):
+    """The README's check: the segment files trajectory.h5 maps that are not beside it."""
+    with h5py.File(os.path.join(run_dir, "trajectory.h5"), "r") as f:
+        names = {vs.file_name for path in ("/particles/bulk/velocity/value", "/observables/mu/value")
+                 for vs in f[path].virtual_sources()}
+    return sorted(n for n in names if not os.path.exists(os.path.join(run_dir, n)))
+
+
 def main(argv):
     if len(argv) != 2:
         print(__doc__.strip(), file=sys.stderr)
@@ -199,7 +208,13 @@ def main(argv):
         segments = segment_frames(moved)
         assert len(segments) >= 2, f"need at least two segments with frames, have {segments}"
         name, lo, hi = segments[len(segments) // 2]
+        assert missing_segments(moved) == [], missing_segments(moved)
+        # (kept as another working directory's own segments/, below)
+        standin = os.path.join(tmp, "standin")
+        os.makedirs(os.path.join(standin, os.path.dirname(name)))
+        shutil.copy(os.path.join(moved, name), os.path.join(standin, name))
         os.remove(os.path.join(moved, name))
+        assert missing_segments(moved) == [name], missing_segments(moved)
         with h5py.File(os.path.join(moved, "trajectory.h5"), "r") as f:
             steps = f["/particles/bulk/position/step"][:]
             vel = f["/particles/bulk/velocity/value"][:, 0, :]
@@ -218,6 +233,17 @@ def main(argv):
         else:
             assert np.all(gap == fill_v), "velocity of the missing frames is not the fill value"
         print(f"deleted {name}: frames {lo}..{hi} read as fill values ({int(missing.sum())} frames)")
+
+        # From a working directory that holds a segment of that name (another run's, in practice),
+        # HDF5 reads it in place of the missing one, so the steps' fill values need not show the
+        # gap; the check of the files beside trajectory.h5 still names it.
+        os.chdir(standin)
+        with h5py.File(os.path.join(moved, "trajectory.h5"), "r") as f:
+            substituted = not (f["/particles/bulk/position/step"][:] == FILL_STEP).any()
+        assert missing_segments(moved) == [name], missing_segments(moved)
+        print(f"from a working directory with its own {name}: HDF5 read "
+              f"{'it in its place' if substituted else 'fill values'}; the file check names it")
+        os.chdir(tmp)
 
         if os.path.isfile(COMPARE):
             r = subprocess.run([sys.executable, COMPARE, moved, moved], capture_output=True, text=True)
