@@ -89,7 +89,7 @@ void verify_file_checksum(const fs::path& file) {
     throw CheckpointError(fmt::format(
         "'{}' has no file checksum: it is truncated or damaged, or was written by a granflow older than checkpoint "
         "format version {} (resume it with the granflow that wrote it)",
-        file.string(), kCheckpointFormat));
+        file.string(), kFirstFormatWithTrailer));
   const std::uint64_t length = get_u64(t + 16), stored = get_u64(t + 24);
   if (length != size - kTrailerSize)
     throw CheckpointError(fmt::format("'{}': its file checksum covers {} bytes, but {} precede it: the file is damaged",
@@ -422,7 +422,7 @@ void save_checkpoint(const fs::path& dir, const Checkpoint& c) {
 LoadedCheckpoint load_checkpoint(const fs::path& dir) {
   // A kill between the two renames of save_checkpoint leaves a complete checkpoint.new.h5 (it is
   // renamed into place only once synced) beside the previous generation.
-  std::vector<std::string> problems;
+  std::vector<std::pair<fs::path, std::string>> problems;  // (file, what is wrong with it)
   bool found = false;
   LoadedCheckpoint out;
   // (A reader beside a running process, as sim status is, can find a file renamed away between
@@ -448,17 +448,28 @@ LoadedCheckpoint load_checkpoint(const fs::path& dir) {
           moved = true;
           continue;
         }
-        problems.push_back(e.what());
+        problems.emplace_back(p, e.what());
       }
     }
     if (!moved) break;
   }
   if (!found) {
     std::string all;
-    for (const auto& problem : problems) all += "\n  " + problem;
+    for (const auto& [file, problem] : problems) all += "\n  " + problem;
     throw CheckpointError(fmt::format("no valid checkpoint in '{}' (nothing was deleted):{}", dir.string(), all));
   }
-  for (const auto& problem : problems) out.warnings.push_back(problem + "; resuming from " + out.file.string());
+  // A checkpoint.new.h5 that does not verify is one a kill stopped while it was written (the
+  // others were then still in place): no warning.
+  for (const auto& [file, problem] : problems)
+    if (file != incoming_checkpoint_path(dir)) out.warnings.push_back(problem + "; resuming from " + out.file.string());
+  // Without checkpoint.h5, only a kill between save_checkpoint's two renames leaves the newest
+  // state, in checkpoint.new.h5: anything else (an incomplete copy, a deleted file) goes back to an
+  // older state without a word otherwise.
+  if (std::error_code ec; out.file == previous_checkpoint_path(dir) && !fs::exists(newest_checkpoint_path(dir), ec))
+    out.warnings.push_back(fmt::format("'{}' is missing (deleted, or not copied with the run?); resuming from the older "
+                                       "{} at step {}",
+                                       newest_checkpoint_path(dir).string(), out.file.string(),
+                                       out.checkpoint.state.protocol.step));
   return out;
 }
 

@@ -17,6 +17,7 @@ namespace granflow {
 // 2: the file checksum trailer. Version 1 files (without it) are refused, naming the version.
 // 3: the parameter history. Version 2 files are read with an empty one.
 inline constexpr std::int64_t kCheckpointFormat = 3;
+inline constexpr std::int64_t kFirstFormatWithTrailer = 2;  // (the file checksum trailer)
 inline constexpr std::int64_t kOldestCheckpointFormatRead = 2;
 
 // What the trajectory store has sealed at the time of the checkpoint.

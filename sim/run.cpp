@@ -594,7 +594,7 @@ int execute_resume(const fs::path& dir, const ResumeOptions& o) {
     // unless that names less production than is done: it simulates nothing.)
     if ((!sim.finished() || ini_names_less) && !run_dir::holds(dir / run_dir::kParameters, to_ini(p)))
       run_dir::write_atomically(dir / run_dir::kParameters, to_ini(p));
-    for (const auto& name : store.discard_unsealed()) log.line("discarded unsealed segment {}", name);
+    for (const auto& name : store.discard_unsealed()) log.line("discarded segment {} (written after the checkpoint)", name);
     // A finished run's trajectory.h5 is left as its run wrote it (its creator is the code that
     // computed it) if it maps every sealed segment. A kill between the last checkpoint and the
     // index's replacement leaves the one before, which lacks the last segment: that is rewritten.
@@ -769,6 +769,23 @@ int print_status(const fs::path& dir, bool json, bool verify) {
     j["finished"] = at.stage == Stage::kFinished;
     if (at.stage == Stage::kFinished)
       hint = fmt::format("status.json is missing: sim resume {} writes it again", dir.string());
+  }
+  // Where a resume goes on from (status.json's last_checkpoint is the last one written, which may
+  // since be lost or damaged).
+  j["resume_from"] = loaded ? nlohmann::json(loaded->file.string()) : nlohmann::json(nullptr);
+  j["resume_from_step"] = loaded ? nlohmann::json(loaded->checkpoint.state.protocol.step) : nlohmann::json(nullptr);
+  // A finished checkpoint under a run.ini that asks for more production: an extension (sim resume
+  // --production-strain) stopped before its first checkpoint. A plain sim resume goes on with it.
+  if (loaded && loaded->checkpoint.state.protocol.stage == Stage::kFinished) {
+    const Protocol& at = loaded->checkpoint.state.protocol;
+    const std::int64_t done = at.step - at.production_start_step;
+    if (at.production_start_step >= 0 && Simulation::production_steps_for(at, p.production_strain, p.time_step()) > done) {
+      j["finished"] = false;
+      if (running != true)
+        hint = fmt::format("run.ini asks for a production strain of {}, more than the {} steps of production done "
+                           "(an extension stopped before its first checkpoint?): continue with: sim resume {}",
+                           exact_decimal(p.production_strain), done, dir.string());
+    }
   }
   SealedDataVerdict verdict;
   if (verify && checkpoint_error.empty()) {

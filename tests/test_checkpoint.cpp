@@ -190,7 +190,10 @@ TEST_F(CheckpointTest, FileChecksumIsVerifiedBeforeHdf5ReadsTheFile) {
     const std::string msg = e.what();
     EXPECT_NE(msg.find("old.h5"), std::string::npos) << msg;
     EXPECT_NE(msg.find("no file checksum"), std::string::npos) << msg;
-    EXPECT_NE(msg.find("version " + std::to_string(kCheckpointFormat)), std::string::npos) << msg;
+    // (format 2 brought the file checksum: a file without one is damaged or of format 1)
+    EXPECT_NE(msg.find("older than checkpoint format version " + std::to_string(kFirstFormatWithTrailer)),
+              std::string::npos)
+        << msg;
   }
   // A flip in the HDF5 superblock is refused by the checksum, not reported by HDF5.
   fs::copy_file(dir_ / "c.h5", dir_ / "flip.h5");
@@ -319,7 +322,39 @@ TEST_F(CheckpointTest, KillBetweenRenamesKeepsTheNewCheckpoint) {
   // Simulate a kill after the new generation was written and the newest moved away.
   write_checkpoint(dir_ / "checkpoint.new.h5", checkpoint_of(sim));
   fs::rename(newest_checkpoint_path(dir_), previous_checkpoint_path(dir_));
-  EXPECT_EQ(load_checkpoint(dir_).checkpoint.state.protocol.step, sim.state().protocol.step);
+  const LoadedCheckpoint loaded = load_checkpoint(dir_);
+  EXPECT_EQ(loaded.checkpoint.state.protocol.step, sim.state().protocol.step);
+  EXPECT_TRUE(loaded.warnings.empty()) << loaded.warnings.front();  // (the normal end of such a kill)
+}
+
+// A kill while checkpoint.new.h5 is written leaves it incomplete beside both generations: the
+// newest is used, with no warning. Without checkpoint.h5 (deleted, or not copied) the older
+// generation is used with one, naming the missing file and the step it goes back to.
+TEST_F(CheckpointTest, AMissingNewestIsWarnedOfAndAnIncompleteNewOneIsNot) {
+  Simulation sim(tiny());
+  save_checkpoint(dir_, checkpoint_of(sim));
+  const std::int64_t older = sim.state().protocol.step;
+  for (int k = 0; k < 10; ++k) sim.step();
+  save_checkpoint(dir_, checkpoint_of(sim));
+  write_checkpoint(dir_ / "checkpoint.new.h5", checkpoint_of(sim));
+  fs::resize_file(dir_ / "checkpoint.new.h5", fs::file_size(dir_ / "checkpoint.new.h5") / 2);
+  LoadedCheckpoint loaded = load_checkpoint(dir_);
+  EXPECT_EQ(loaded.file, newest_checkpoint_path(dir_));
+  EXPECT_TRUE(loaded.warnings.empty()) << loaded.warnings.front();
+  fs::remove(dir_ / "checkpoint.new.h5");
+  fs::remove(newest_checkpoint_path(dir_));
+  loaded = load_checkpoint(dir_);
+  EXPECT_EQ(loaded.file, previous_checkpoint_path(dir_));
+  EXPECT_EQ(loaded.checkpoint.state.protocol.step, older);
+  ASSERT_EQ(loaded.warnings.size(), 1u);
+  EXPECT_NE(loaded.warnings[0].find("checkpoint.h5' is missing"), std::string::npos) << loaded.warnings[0];
+  EXPECT_NE(loaded.warnings[0].find("at step " + std::to_string(older)), std::string::npos) << loaded.warnings[0];
+  // A truncated newest is named as such, with the format version that brought the file checksum.
+  save_checkpoint(dir_, checkpoint_of(sim));
+  fs::resize_file(newest_checkpoint_path(dir_), 1000);
+  loaded = load_checkpoint(dir_);
+  ASSERT_EQ(loaded.warnings.size(), 1u);
+  EXPECT_NE(loaded.warnings[0].find("older than checkpoint format version 2"), std::string::npos) << loaded.warnings[0];
 }
 
 }  // namespace

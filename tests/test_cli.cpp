@@ -940,6 +940,41 @@ TEST_F(CliResumeTest, ARunReadFromAnotherRunsDirectoryUsesItsOwnSegments) {
       << missing.err;
 }
 
+// An extension stopped before its first checkpoint leaves run.ini asking for more production than
+// the finished checkpoint holds: sim status says the run is not finished and how to go on (it said
+// finished), and a plain resume extends it. Status names the checkpoint a resume goes on from; a
+// missing newest one is warned of (it was dropped without a word).
+TEST_F(CliResumeTest, AnExtensionStoppedBeforeItsFirstCheckpointIsNotFinished) {
+  make_run();
+  edit_run_ini("production-strain = 0.01\n", "production-strain = 0.02\n");
+  Result r = run_sim({"status", run().string(), "--json"}, work(), capture());
+  ASSERT_EQ(r.status, 0) << r.err;
+  nlohmann::json j = nlohmann::json::parse(r.out);
+  EXPECT_EQ(j.at("finished"), false) << r.out;
+  EXPECT_EQ(j.at("resume_from"), (run() / "checkpoints" / "checkpoint.h5").string()) << r.out;
+  EXPECT_EQ(j.at("resume_from_step"), j.at("step")) << r.out;
+  r = run_sim({"status", run().string()}, work(), capture());
+  EXPECT_NE(r.out.find("run.ini asks for a production strain of 0.02, more than the"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("continue with: sim resume " + run().string()), std::string::npos) << r.out;
+  r = run_sim({"resume", run().string()}, work(), capture(), 600);
+  ASSERT_EQ(r.status, 0) << r.err;
+  r = run_sim({"status", run().string(), "--json"}, work(), capture());
+  ASSERT_EQ(r.status, 0) << r.err;
+  j = nlohmann::json::parse(r.out);
+  EXPECT_EQ(j.at("finished"), true) << r.out;
+  const std::int64_t end = j.at("step").get<std::int64_t>();
+  fs::remove(run() / "checkpoints" / "checkpoint.h5");
+  r = run_sim({"status", run().string(), "--json"}, work(), capture());
+  ASSERT_EQ(r.status, 0) << r.err;
+  j = nlohmann::json::parse(r.out);
+  EXPECT_EQ(j.at("resume_from"), (run() / "checkpoints" / "checkpoint.prev.h5").string()) << r.out;
+  EXPECT_LT(j.at("resume_from_step").get<std::int64_t>(), end) << r.out;
+  ASSERT_EQ(j.at("checkpoint_warnings").size(), 1u) << r.out;
+  EXPECT_NE(j.at("checkpoint_warnings")[0].get<std::string>().find("checkpoint.h5' is missing"), std::string::npos)
+      << r.out;
+  EXPECT_NE(r.err.find("sim status: warning:"), std::string::npos) << r.err;
+}
+
 TEST_F(CliResumeTest, MissingSealedSegmentIsRefusedBeforeAnyWrite) {
   make_run();
   const fs::path segment = run() / "segments" / "segment-000000.h5";

@@ -281,12 +281,12 @@ for key in 'energy since start' 'summary'; do
   fi
 done
 
-discarded=$(grep -c 'discarded unsealed segment' "$INT/run.log" || true)
+discarded=$(grep -c 'written after the checkpoint)' "$INT/run.log" || true)
 if ((discarded == 0)); then
   echo "kill_resume: WARNING: no kill left an unsealed segment to discard (run.log never says" \
-    "'discarded unsealed segment'); the kills missed the production stage"
+    "'discarded segment ... (written after the checkpoint)'); the kills missed the production stage"
 else
-  echo "kill_resume: $discarded unsealed segment(s) discarded over the kills"
+  echo "kill_resume: $discarded segment(s) written after a checkpoint discarded over the kills"
 fi
 
 ref_segments=$(ls "$REF/segments" | wc -l)
