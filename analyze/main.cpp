@@ -53,7 +53,7 @@ Parsed parse(const std::string& command, const std::vector<std::string>& args, p
   po::positional_options_description pos;
   pos.add("inputs", -1);
   Parsed p;
-  po::store(po::command_line_parser(args).options(all).positional(pos).run(), p.vm);
+  po::store(po::command_line_parser(args).options(all).positional(pos).style(kCommandLineStyle).run(), p.vm);
   po::notify(p.vm);
   if (p.vm.count("inputs")) p.inputs = p.vm["inputs"].as<std::vector<std::string>>();
   (void)command;

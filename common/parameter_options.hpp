@@ -12,6 +12,12 @@
 
 namespace granflow {
 
+// The command lines' style: Boost's default without its guessing, which took a unique prefix of an
+// option for the option (--grain 300 ran with grains = 300), as an INI file never does, and which
+// an option added later would turn into an error in a user's scripts.
+inline constexpr int kCommandLineStyle = boost::program_options::command_line_style::default_style &
+                                         ~boost::program_options::command_line_style::allow_guessing;
+
 // Every parameter of DESIGN.md §1 as an option, with its default and unit in the help text.
 boost::program_options::options_description parameter_options();
 

@@ -7,6 +7,7 @@
 #endif
 #include <charconv>
 #include <filesystem>
+#include <csignal>
 #include <iostream>
 #include <set>
 #include <string>
@@ -40,7 +41,7 @@ commands:
 po::variables_map parse(const std::vector<std::string>& args, const po::options_description& desc,
                         const po::positional_options_description* positional = nullptr) {
   po::variables_map vm;
-  auto parser = po::command_line_parser(args).options(desc);
+  auto parser = po::command_line_parser(args).options(desc).style(kCommandLineStyle);
   if (positional) parser.positional(*positional);
   const po::parsed_options parsed = parser.run();
   if (!positional) {
@@ -318,7 +319,12 @@ int main(int argc, char** argv) {
   const std::string command = args[0];
   args.erase(args.begin());
   // (As early as can be: a stop signal before the handler ends the process by its default action.)
-  if (command == "run" || command == "resume") install_signal_handlers();
+  if (command == "run" || command == "resume") {
+    install_signal_handlers();
+    // A run's result is its directory: a closed stdout (sim run ... | head) must not end it by
+    // SIGPIPE (exit 141) when it prints the summary, which run.log also holds.
+    std::signal(SIGPIPE, SIG_IGN);
+  }
   try {
     if (command == "run") return cmd_run(args);
     if (command == "resume") return cmd_resume(args);

@@ -229,6 +229,8 @@ INSTANTIATE_TEST_SUITE_P(
         BadValue{"MuPTwice", {"--mu-p", "0.1", "--mu-p", "0.2"}, {"mu-p", "more than once"}},
         // Unknown options.
         BadValue{"UnknownOption", {"--no-such-option", "1"}, {"--no-such-option"}},
+        // A unique prefix is not the option (Boost's guessing took --grain for --grains), as in an INI file.
+        BadValue{"OptionPrefix", {"--grain", "300"}, {"unrecognised option '--grain'"}},
         BadValue{"StrayArgument",
                  {"--grains", "50", "--pre-strain", "0", "--production-strain", "0.001", "--inertial-number", "0.1",
                   "extra"},
@@ -973,6 +975,19 @@ TEST_F(CliResumeTest, AnExtensionStoppedBeforeItsFirstCheckpointIsNotFinished) {
   EXPECT_NE(j.at("checkpoint_warnings")[0].get<std::string>().find("checkpoint.h5' is missing"), std::string::npos)
       << r.out;
   EXPECT_NE(r.err.find("sim status: warning:"), std::string::npos) << r.err;
+}
+
+// A run whose stdout is a pipe closed before it prints its summary still exits 0 (it exited 141,
+// SIGPIPE), and its summary is in run.log.
+TEST_F(CliResumeTest, ARunIntoAClosedPipeExitsZero) {
+  const std::string command = fmt::format(
+      "cd '{}' && '{}' run --out run --grains 60 --delta 1e-2 --inertial-number 0.05 --pre-strain 0.01 "
+      "--production-strain 0.01 2> '{}' | true; echo ${{PIPESTATUS[0]}} > '{}'",
+      work().string(), GRANFLOW_SIM_BINARY, (capture() / "stderr").string(), (capture() / "status").string());
+  write_text(capture() / "pipe.sh", command + "\n");
+  ASSERT_EQ(std::system(("bash '" + (capture() / "pipe.sh").string() + "'").c_str()), 0);
+  EXPECT_EQ(slurp(capture() / "status"), "0\n") << slurp(capture() / "stderr");
+  EXPECT_NE(slurp(run() / "run.log").find("] summary:"), std::string::npos);
 }
 
 TEST_F(CliResumeTest, MissingSealedSegmentIsRefusedBeforeAnyWrite) {
