@@ -767,8 +767,9 @@ double check_slurm_time(const std::string& v) {
     return seconds;
   }
   const std::vector<double> f = fields(v);
-  if (f.size() == 3) return f[0] * 3600 + f[1] * 60 + f[2];  // hours:minutes:seconds
-  return f[0] * 60 + (f.size() == 2 ? f[1] : 0);             // minutes[:seconds]
+  const double seconds = f.size() == 3 ? f[0] * 3600 + f[1] * 60 + f[2]  // hours:minutes:seconds
+                                       : f[0] * 60 + (f.size() == 2 ? f[1] : 0);  // minutes[:seconds]
+  return seconds == 0 ? INFINITY : seconds;  // ("a time limit of zero requests that no time limit be imposed")
 }
 
 std::string slurm_script(const Campaign& c, const SlurmOptions& s, const fs::path& sim) {
@@ -789,7 +790,8 @@ std::string slurm_script(const Campaign& c, const SlurmOptions& s, const fs::pat
        "# USR1 (120 s before the time limit) and TERM (scontrol requeue, preemption, scancel) are\n"
        "# forwarded to sim, which checkpoints and exits 3; after USR1 the task requeues itself.\n";
   h += fmt::format("#SBATCH --job-name=granflow-{}\n", c.name);
-  h += fmt::format("#SBATCH --array=0-{}\n", c.points.size() - 1);
+  h += fmt::format("#SBATCH --array=0-{}{}\n", c.points.size() - 1,
+                   s.max_running > 0 ? fmt::format("%{}", s.max_running) : "");
   h += "#SBATCH --requeue\n";
   h += "#SBATCH --signal=B:USR1@120\n";
   h += "#SBATCH --open-mode=append\n";
@@ -877,16 +879,35 @@ int write_slurm(const Campaign& c, const Options& o) {
   const SlurmOptions& s = o.slurm_options;
   check_slurm_word("partition", s.partition);
   // (The batch script asks for USR1 120 s before the limit, and then checkpoints and requeues.)
-  if (const double limit = check_slurm_time(s.time); limit < 600)
+  if (const double limit = check_slurm_time(s.time); limit <= 120)
+    throw InputError(fmt::format("--time {} ends a task no later than the time-limit warning, which comes 120 s before "
+                                 "the end: each task would checkpoint and requeue itself before it ran a step, for "
+                                 "ever; give 10 minutes or more (0 for none)",
+                                 s.time));
+  else if (limit < 600)
     std::cerr << fmt::format("sim campaign: warning: --time {} is under 10 minutes: the time-limit warning comes 120 s "
-                             "before the end, so each task would run {} before it checkpoints and requeues itself\n",
-                             s.time, limit <= 120 ? "not at all" : fmt::format("{:.0f} s", limit - 120));
+                             "before the end, so each task would run {:.0f} s before it checkpoints and requeues itself\n",
+                             s.time, limit - 120);
+  if (s.max_running < 0) throw InputError(fmt::format("--max-running = {} is negative (0: no limit)", s.max_running));
   check_slurm_word("account", s.account);
   if (s.cpus_per_task < 1 || s.cpus_per_task > 1024)
     throw InputError(fmt::format("--cpus-per-task = {} is outside its valid range [1, 1024]", s.cpus_per_task));
-  for (const auto& e : s.extra)
+  for (const auto& e : s.extra) {
     if (e.rfind("--", 0) != 0 || e.find('\n') != std::string::npos)
       throw InputError(fmt::format("--sbatch '{}' must be one sbatch option starting with --", e));
+    // The script's own directives: a later #SBATCH line would override one (sbatch takes the last),
+    // and the checkpoint before the time limit and the requeue after it depend on them.
+    const std::string name = e.substr(2, e.find('=') == std::string::npos ? std::string::npos : e.find('=') - 2);
+    static const std::map<std::string, std::string> own = {
+        {"array", "--max-running for its %N"}, {"requeue", ""}, {"no-requeue", ""}, {"signal", ""},
+        {"open-mode", ""}, {"output", ""}, {"ntasks", ""}, {"cpus-per-task", "--cpus-per-task"},
+        {"time", "--time"}, {"partition", "--partition"}, {"account", "--account"}};
+    if (const auto it = own.find(name); it != own.end())
+      throw InputError(fmt::format("--sbatch '{}' would override the script's own --{}{}", e, name,
+                                   it->second.empty() ? ", which its checkpoint before the time limit and its requeue "
+                                                        "depend on"
+                                                      : fmt::format(": give {}", it->second)));
+  }
   const std::string script = slurm_script(c, s, o.sim_binary);
   create_folder(c, json{{"jobs", static_cast<int>(c.points.size())}, {"launcher", "slurm"}});
   const fs::path file = c.out / "slurm.sh";

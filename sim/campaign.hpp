@@ -60,6 +60,7 @@ double schedule_seconds(std::vector<double> seconds, int jobs);
 struct SlurmOptions {
   std::string partition, time = "24:00:00", account;
   int cpus_per_task = 1;
+  int max_running = 0;             // at most this many tasks at once (the array's %N); 0: no limit
   std::vector<std::string> extra;  // more `#SBATCH` lines, e.g. "--qos=normal"
 };
 

@@ -268,6 +268,8 @@ int cmd_campaign(const std::vector<std::string>& args) {
       "time", po::value<std::string>(&o.slurm_options.time)->default_value(o.slurm_options.time),
       "--slurm: time limit of one task")("account", po::value<std::string>(&o.slurm_options.account), "--slurm: account")(
       "cpus-per-task", po::value<int>(&o.slurm_options.cpus_per_task)->default_value(1), "--slurm: threads of each run")(
+      "max-running", po::value<int>(&o.slurm_options.max_running)->default_value(0)->value_name("N"),
+      "--slurm: at most N tasks at once (the array's %N; 0: no limit)")(
       "sbatch", po::value<std::vector<std::string>>(&o.slurm_options.extra)->value_name("OPTION"),
       "--slurm: one more #SBATCH option (repeatable), e.g. --sbatch=--qos=long");
   po::positional_options_description pos;

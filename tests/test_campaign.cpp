@@ -432,13 +432,38 @@ TEST_F(CampaignFiles, SlurmWritesAJobArrayScript) {
   const Result bad = run_sim({"campaign", f.string(), "--slurm", "--partition", "a b"}, work(), capture());
   EXPECT_EQ(bad.status, 2);
   EXPECT_NE(bad.err.find("--partition"), std::string::npos) << bad.err;
-  // A limit the requeue cannot use (USR1 comes 120 s before it): written, with a warning.
-  const Result short_limit = run_sim({"campaign", f.string(), "--slurm", "--time", "1", "--out", "short"}, work(), capture());
+  // A limit that leaves a task a few minutes (USR1 comes 120 s before it): written, with a warning.
+  const Result short_limit = run_sim({"campaign", f.string(), "--slurm", "--time", "5", "--out", "short"}, work(), capture());
   EXPECT_EQ(short_limit.status, 0) << short_limit.err;
-  EXPECT_NE(short_limit.err.find("--time 1 is under 10 minutes"), std::string::npos) << short_limit.err;
-  EXPECT_NE(slurp(work() / "short" / "slurm.sh").find("#SBATCH --time=1\n"), std::string::npos);
+  EXPECT_NE(short_limit.err.find("--time 5 is under 10 minutes: the time-limit warning comes 120 s before the end, so "
+                                 "each task would run 180 s"),
+            std::string::npos)
+      << short_limit.err;
+  EXPECT_NE(slurp(work() / "short" / "slurm.sh").find("#SBATCH --time=5\n"), std::string::npos);
   EXPECT_EQ(r.err.find("under 10 minutes"), std::string::npos) << r.err;
   fs::remove_all(work() / "short");
+  // None (SLURM's 0), and at most two tasks at once: no warning.
+  const Result none = run_sim({"campaign", f.string(), "--slurm", "--time", "0", "--max-running", "2", "--out", "none"},
+                              work(), capture());
+  EXPECT_EQ(none.status, 0) << none.err;
+  EXPECT_EQ(none.err.find("warning"), std::string::npos) << none.err;
+  EXPECT_NE(slurp(work() / "none" / "slurm.sh").find("#SBATCH --array=0-2%2\n"), std::string::npos);
+  fs::remove_all(work() / "none");
+  // A limit that leaves no step before the warning: the tasks would requeue themselves for ever.
+  const Result no_time = run_sim({"campaign", f.string(), "--slurm", "--time", "2", "--out", "short"}, work(), capture());
+  EXPECT_EQ(no_time.status, 2) << no_time.err;
+  EXPECT_NE(no_time.err.find("--time 2 ends a task no later than the time-limit warning"), std::string::npos)
+      << no_time.err;
+  // The script's own directives are not overridden by --sbatch (sbatch takes the last line).
+  for (const auto& [option, needle] : std::vector<std::pair<std::string, std::string>>{
+           {"--sbatch=--signal=USR2@10", "would override the script's own --signal, which its checkpoint"},
+           {"--sbatch=--no-requeue", "would override the script's own --no-requeue"},
+           {"--sbatch=--array=0-2%1", "give --max-running for its %N"},
+           {"--sbatch=--time=1:00:00", "give --time"}}) {
+    const Result o = run_sim({"campaign", f.string(), "--slurm", option, "--out", "over"}, work(), capture());
+    EXPECT_EQ(o.status, 2) << option << "\n" << o.err;
+    EXPECT_NE(o.err.find(needle), std::string::npos) << o.err;
+  }
   for (const char* time : {"garbage", "1:2:3:4", "2-", "-5", "12h"}) {
     const Result t = run_sim({"campaign", f.string(), "--slurm", "--time", time}, work(), capture());
     EXPECT_EQ(t.status, 2) << time;
