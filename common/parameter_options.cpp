@@ -5,6 +5,8 @@
 #include <algorithm>
 #include <charconv>
 #include <map>
+#include <cerrno>
+#include <cstring>
 #include <fstream>
 #include <sstream>
 
@@ -193,10 +195,14 @@ std::vector<std::pair<std::string, std::string>> ini_entries(const std::string& 
 
 void parse_config_file(const std::filesystem::path& file, const po::options_description& desc, po::variables_map& vm) {
   std::ifstream in(file);
+  const int open_errno = errno;
   // A directory opens as an ifstream but reads as nothing: it must not pass for an empty config.
   std::error_code ec;
-  if (!in || std::filesystem::is_directory(file, ec))
-    throw InputError(fmt::format("cannot read config file '{}'", file.string()));
+  if (std::filesystem::is_directory(file, ec))
+    throw InputError(fmt::format("cannot read config file '{}': it is a directory", file.string()));
+  if (!in)
+    throw InputError(fmt::format("cannot read config file '{}': {}", file.string(),
+                                 std::filesystem::exists(file, ec) ? std::strerror(open_errno) : "it does not exist"));
   std::stringstream raw;
   raw << in.rdbuf();
   if (in.bad()) throw InputError(fmt::format("cannot read config file '{}'", file.string()));
@@ -216,9 +222,21 @@ void parse_config_file(const std::filesystem::path& file, const po::options_desc
       text += '\n';
       continue;
     }
-    if (const auto kv = ini_key_value(lines[k]))
+    if (const auto kv = ini_key_value(lines[k])) {
       if (const auto [first, fresh] = key_lines.emplace(kv->first, k + 1); !fresh)
         throw InputError(fmt::format("{}: {} is given again (first on line {})", at, kv->first, first->second));
+      // (Named here, with its line; Boost's parser would name the key only.)
+      if (!desc.find_nothrow(kv->first, false)) {
+        std::string dashed = kv->first;
+        std::replace(dashed.begin(), dashed.end(), '_', '-');
+        throw InputError(fmt::format("{}: unknown key '{}'{}", at, kv->first,
+                                     dashed != kv->first && desc.find_nothrow(dashed, false)
+                                         ? fmt::format(" (did you mean '{}'?)", dashed)
+                                         : std::string(" (sim run --help lists the keys)")));
+      }
+    } else if (!lines[k].empty()) {
+      throw InputError(fmt::format("{}: '{}' is not a 'key = value' line", at, lines[k]));
+    }
     text += lines[k] + '\n';
   }
   try {

@@ -577,7 +577,7 @@ json summary_of(const fs::path& run, const fs::path& cwd, const fs::path& captur
   EXPECT_EQ(r.status, 0) << r.err;
   json j = json::parse(r.out);
   for (const char* volatile_key :
-       {"steps_per_second", "eta_seconds", "updated", "pid", "last_checkpoint", "last_checkpoint_utc"})
+       {"steps_per_second", "eta_seconds", "updated", "pid", "last_checkpoint", "last_checkpoint_utc", "resume_from"})
     j.erase(volatile_key);
   return j;
 }

@@ -279,8 +279,10 @@ std::string config_case_name(const ::testing::TestParamInfo<BadConfig>& info) { 
 INSTANTIATE_TEST_SUITE_P(
     Cli, CliRejectsConfig,
     ::testing::Values(
-        BadConfig{"GarbageLine", "mu-p = 0.3\nthis is not ini\n", {"bad.ini", "invalid line", "this is not ini"}},
-        BadConfig{"UnknownKey", "foo = 1\n", {"bad.ini", "foo"}},
+        BadConfig{"GarbageLine", "mu-p = 0.3\nthis is not ini\n",
+                  {"bad.ini', line 2: 'this is not ini' is not a 'key = value' line"}},
+        BadConfig{"UnknownKey", "foo = 1\n", {"bad.ini', line 1: unknown key 'foo'"}},
+        BadConfig{"UnderscoreKey", "grains = 100\nmu_p = 0.5\n", {"line 2: unknown key 'mu_p' (did you mean 'mu-p'?)"}},
         BadConfig{"MalformedValue", "mu-p = notanumber\n", {"bad.ini", "mu-p", "'notanumber'", "not a valid number"}},
         BadConfig{"ValueOutOfRange", "restitution = 1.5\n", {"bad.ini", "restitution", "(0, 1]"}},
         BadConfig{"CampaignSection", "mu-p = 0.3\n[grid]\nmu-p = 0.3\n", {"bad.ini", "line 2", "[grid]", "campaign file"}},
@@ -393,7 +395,9 @@ TEST_F(CliTest, StatusOfNonRunDirectoryIsRejected) {
 }
 
 TEST_F(CliTest, StatusOfMissingDirectoryIsRejected) {
-  expect_rejected({"status", "does-not-exist"}, {"does-not-exist", "not a run directory"});
+  expect_rejected({"status", "does-not-exist"}, {"'does-not-exist' is not a run directory: it does not exist"});
+  write_text(work() / "afile", "x\n");
+  expect_rejected({"status", "afile"}, {"'afile' is not a run directory: it is not a directory"});
 }
 
 TEST_F(CliTest, StatusOfEmptyDirectoryIsRejected) {
