@@ -21,25 +21,26 @@ po::options_description parameter_options() {
   po::options_description desc("Run parameters (reduced units: D = 1, k_n = 1, m = 1)");
   // Values are read as text and converted by parameters_from, so that a malformed value is
   // reported with its option name and valid range in one consistent message.
+  // Each with its valid range from valid_range(), the table validate()'s messages quote.
   auto opt = [&](const char* name, const std::string& def, const char* help) {
     desc.add_options()(name, po::value<std::string>()->value_name("X"),
-                       fmt::format("{} (default {})", help, def).c_str());
+                       fmt::format("{}; valid {} (default {})", help, valid_range(name), def).c_str());
   };
-  opt("mu-p", exact_decimal(d.mu_p), "interparticle friction coefficient mu_p, >= 0");
-  opt("inertial-number", exact_decimal(d.inertial_number), "target inertial number I = gdot D sqrt(rho/P), in (0, 1)");
-  opt("delta", exact_decimal(d.delta), "Delta = P/k_n, in (0, 0.1]");
-  opt("restitution", exact_decimal(d.restitution), "binary restitution coefficient e, in (0, 1]");
-  opt("grains", std::to_string(d.grains), "number of bulk grains N, >= 50");
+  opt("mu-p", exact_decimal(d.mu_p), "interparticle friction coefficient mu_p");
+  opt("inertial-number", exact_decimal(d.inertial_number), "target inertial number I = gdot D sqrt(rho/P)");
+  opt("delta", exact_decimal(d.delta), "Delta = P/k_n");
+  opt("restitution", exact_decimal(d.restitution), "binary restitution coefficient e");
+  opt("grains", std::to_string(d.grains), "number of bulk grains N");
   opt("seed", std::to_string(d.seed), "random seed of the preparation");
-  opt("pre-strain", "auto = max(0.2, Delta^-1/2 I)", "shear strain before production, or auto");
+  opt("pre-strain", "auto = max(0.2, Delta^-1/2 I)", "shear strain before production");
   opt("production-strain", exact_decimal(d.production_strain), "strain of the production stage");
   opt("sample-strain", exact_decimal(d.sample_strain),
       "strain between observable samples d_eps (the default: one time step where that is more)");
-  opt("frame-strain", "auto = min(5e-4, I/10)", "strain between velocity frames, or auto (at least one time step)");
+  opt("frame-strain", "auto = min(5e-4, I/10)", "strain between velocity frames (at least one time step)");
   opt("checkpoint-every-minutes", exact_decimal(d.checkpoint_every_minutes), "wall-clock minutes between checkpoints");
-  opt("dt-factor", exact_decimal(d.dt_factor), "time step in units of sqrt(m/k_n), in (0, 0.2]");
-  opt("wall-mass-ratio", exact_decimal(d.wall_mass_ratio), "wall mass M/m, in [1, 10000]");
-  opt("wall-damping", exact_decimal(d.wall_damping), "wall damping eta / sqrt(m k_n), in [0, min(10, M/m / dt-factor)]");
+  opt("dt-factor", exact_decimal(d.dt_factor), "time step in units of sqrt(m/k_n)");
+  opt("wall-mass-ratio", exact_decimal(d.wall_mass_ratio), "wall mass M/m");
+  opt("wall-damping", exact_decimal(d.wall_damping), "wall damping eta / sqrt(m k_n)");
   opt("skin", exact_decimal(d.skin), "Verlet skin in D (speed only: results do not depend on it)");
   opt("threads", "0 = all cores", "OpenMP threads (results do not depend on it)");
   opt("compress-trajectory", "0", "1 = deflate the trajectory segments (smaller, slower)");

@@ -83,7 +83,10 @@ void validate(const Parameters& p) {
   if (p.pre_strain) require(finite(*p.pre_strain) && *p.pre_strain >= 0, "pre-strain", *p.pre_strain);
   require(finite(p.production_strain) && p.production_strain > 0, "production-strain", p.production_strain);
   require(finite(p.sample_strain) && p.sample_strain > 0 && p.sample_strain <= p.production_strain, "sample-strain",
-          p.sample_strain);
+          p.sample_strain,
+          fmt::format("(0, production-strain] = (0, {}] (its default is 5e-4: give a --sample-strain within the "
+                      "production, or a longer production)",
+                      exact_decimal(p.production_strain)));
   if (p.frame_strain)
     require(finite(*p.frame_strain) && *p.frame_strain > 0 && *p.frame_strain <= p.production_strain, "frame-strain",
             *p.frame_strain);

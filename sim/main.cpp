@@ -59,7 +59,7 @@ int cmd_run(const std::vector<std::string>& args) {
                                                      "run directory to create (must be new or empty)")(
       "config", po::value<std::string>()->value_name("FILE.ini"),
       "read parameters from an INI file: 'key = value' lines, keys the option names, at the top or under "
-      "[run]; comments after '#' or ' ;'; the command line wins");
+      "[run]; comments from a '#' or ';' at the line's start or after a blank; the command line wins");
   po::options_description params = parameter_options();
   po::options_description all;
   all.add(general).add(params);
