@@ -2,6 +2,7 @@
 // Checks on text read from files, so that a damaged or foreign string is refused where it is
 // read (naming the file), not later by a JSON writer that cannot encode it.
 #include <cstddef>
+#include <string>
 #include <string_view>
 
 namespace granflow {
@@ -34,5 +35,19 @@ inline std::size_t first_invalid_utf8(std::string_view s) {
 }
 
 inline bool is_valid_utf8(std::string_view s) { return first_invalid_utf8(s) == std::string_view::npos; }
+
+// `s` as one word of a POSIX shell command: in single quotes (each ' as '\''), for scripts.
+inline std::string shell_quote(std::string_view s) {
+  std::string q = "'";
+  for (char ch : s) q += ch == '\'' ? std::string("'\\''") : std::string(1, ch);
+  return q + "'";
+}
+
+// The same for a command a user copies from a message: as it is where the shell leaves it so.
+inline std::string shell_word(std::string_view s) {
+  const bool plain = !s.empty() && s.find_first_not_of("ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz"
+                                                       "0123456789_./-+=:,@%") == std::string_view::npos;
+  return plain ? std::string(s) : shell_quote(s);
+}
 
 }  // namespace granflow

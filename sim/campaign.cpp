@@ -32,6 +32,7 @@
 #include "parameter_options.hpp"
 #include "preparation.hpp"
 #include "run_directory.hpp"
+#include "text.hpp"
 #include "stop_signals.hpp"
 #include "verify.hpp"
 #include "granflow/version.hpp"
@@ -714,12 +715,6 @@ int dry_run(const Campaign& c, const Options& o) {
 
 // ---------------------------------------------------------------------------------------------
 // SLURM
-
-std::string shell_quote(const std::string& s) {
-  std::string q = "'";
-  for (char ch : s) q += ch == '\'' ? std::string("'\\''") : std::string(1, ch);
-  return q + "'";
-}
 
 void check_slurm_word(const std::string& what, const std::string& v) {
   for (char ch : v)

@@ -29,6 +29,7 @@
 #include "protocol.hpp"
 #include "run_store.hpp"
 #include "run_directory.hpp"
+#include "text.hpp"
 #include "summary.hpp"
 #include "trajectory_store.hpp"
 #include "stop_signals.hpp"
@@ -44,7 +45,11 @@ namespace {
 using Clock = std::chrono::steady_clock;
 volatile std::sig_atomic_t g_signal = 0;
 
-extern "C" void on_signal(int sig) { g_signal = sig; }
+// The first signal is the one the run reports (a second, as from a launcher that sends TERM then
+// INT, changes nothing: the checkpoint at the next step boundary is the same).
+extern "C" void on_signal(int sig) {
+  if (g_signal == 0) g_signal = sig;
+}
 
 // --threads: said on stderr where the build cannot give them (run.log records the team it got).
 void ask_for_threads(int threads) {
@@ -175,7 +180,7 @@ nlohmann::json status_json(const Simulation& sim, const RunStore& store, double 
   log.line("ERROR: {}; stopped ({})", e.what(), where);
   throw IoError(fmt::format("{}\nsim: the run in '{}' stopped: {}; once the file system has room again, continue "
                             "with: sim resume {}",
-                            e.what(), dir.string(), where, dir.string()));
+                            e.what(), dir.string(), where, shell_word(dir.string())));
 }
 
 int drive_unguarded(Simulation& sim, RunStore& store, const fs::path& dir, const Parameters& p, RunLog& log,
@@ -287,9 +292,9 @@ int drive_unguarded(Simulation& sim, RunStore& store, const fs::path& dir, const
     const int sig = g_signal;
     checkpoint("signal");
     log.line("interrupted by signal {} at step {}; continue with: sim resume {}", sig, sim.state().protocol.step,
-             dir.string());
+             shell_word(dir.string()));
     std::cerr << fmt::format("sim: interrupted by signal {} at step {}; checkpoint written; continue with: sim resume {}\n",
-                             sig, sim.state().protocol.step, dir.string());
+                             sig, sim.state().protocol.step, shell_word(dir.string()));
     return kExitInterrupted;
   }
   checkpoint("end");
@@ -409,7 +414,7 @@ int execute_run(const Parameters& p, const fs::path& out) {
   install_signal_handlers();  // from the start: a signal before the loop is honoured at its first step
   if (fs::exists(out / run_dir::kParameters))
     throw InputError(fmt::format("--out '{}' already holds a run; to continue an unfinished one: sim resume {}",
-                                 out.string(), out.string()));
+                                 out.string(), shell_word(out.string())));
   run_dir::check_usable_for_new_run(out);
   std::error_code ec;
   fs::create_directories(out, ec);  // (a path where no directory can be made is bad input)
@@ -558,7 +563,7 @@ int execute_resume(const fs::path& dir, const ResumeOptions& o) {
     std::cerr << fmt::format(
         "sim resume: stopped by signal {} before the run was continued{} (nothing was changed); to go on: "
         "sim resume {}\n",
-        static_cast<int>(g_signal), checked_until, dir.string());
+        static_cast<int>(g_signal), checked_until, shell_word(dir.string()));
     return kExitInterrupted;
   }
 
@@ -696,7 +701,7 @@ int print_status(const fs::path& dir, bool json, bool verify) {
     const bool checkpointed = any_checkpoint(dir / "checkpoints");
     if (running == false)
       hint = fmt::format("not running, stopped {} its first checkpoint: sim resume {} {} it",
-                         checkpointed ? "after" : "before", dir.string(), checkpointed ? "continues" : "starts");
+                         checkpointed ? "after" : "before", shell_word(dir.string()), checkpointed ? "continues" : "starts");
   } else {
     j = run_dir::read_status(dir);
     // status.json is the last a process wrote: whether that process still runs, the lock says.
@@ -706,7 +711,7 @@ int print_status(const fs::path& dir, bool json, bool verify) {
     if (running == false && !finished) {
       j["eta_seconds"] = nullptr;  // (the ETA of a process that is gone)
       hint = fmt::format("not running (no sim process holds {}): continue with: sim resume {}",
-                         (dir / ".lock").string(), dir.string());
+                         (dir / ".lock").string(), shell_word(dir.string()));
     } else if (running.is_null() && !finished) {
       hint = fmt::format("running unknown: no process here holds {}, but status.json is under a minute old (a "
                          "process on another node, or one just stopped)",
@@ -768,7 +773,7 @@ int print_status(const fs::path& dir, bool json, bool verify) {
     j["strain"] = strain_at(at, p.time_step());
     j["finished"] = at.stage == Stage::kFinished;
     if (at.stage == Stage::kFinished)
-      hint = fmt::format("status.json is missing: sim resume {} writes it again", dir.string());
+      hint = fmt::format("status.json is missing: sim resume {} writes it again", shell_word(dir.string()));
   }
   // Where a resume goes on from (status.json's last_checkpoint is the last one written, which may
   // since be lost or damaged).
@@ -784,7 +789,7 @@ int print_status(const fs::path& dir, bool json, bool verify) {
       if (running != true)
         hint = fmt::format("run.ini asks for a production strain of {}, more than the {} steps of production done "
                            "(an extension stopped before its first checkpoint?): continue with: sim resume {}",
-                           exact_decimal(p.production_strain), done, dir.string());
+                           exact_decimal(p.production_strain), done, shell_word(dir.string()));
     }
   }
   SealedDataVerdict verdict;

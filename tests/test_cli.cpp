@@ -37,6 +37,7 @@
 #include "parameter_options.hpp"
 #include "parameters.hpp"
 #include "run_directory.hpp"
+#include "text.hpp"
 #include "cli_parameters.hpp"
 #include "file_support.hpp"
 #include "h5.hpp"
@@ -992,6 +993,16 @@ TEST_F(CliResumeTest, ARunIntoAClosedPipeExitsZero) {
   ASSERT_EQ(std::system(("bash '" + (capture() / "pipe.sh").string() + "'").c_str()), 0);
   EXPECT_EQ(slurp(capture() / "status"), "0\n") << slurp(capture() / "stderr");
   EXPECT_NE(slurp(run() / "run.log").find("] summary:"), std::string::npos);
+}
+
+// The commands messages give to copy: a path the shell would split or expand comes quoted.
+TEST(ShellWord, QuotesOnlyWhatTheShellWouldChange) {
+  EXPECT_EQ(shell_word("runs/mu0.3_I1e-2"), "runs/mu0.3_I1e-2");
+  EXPECT_EQ(shell_word("/tmp/a b"), "'/tmp/a b'");
+  EXPECT_EQ(shell_word("it's"), "'it'\\''s'");
+  EXPECT_EQ(shell_word("sp ace \u00fc"), "'sp ace \u00fc'");
+  EXPECT_EQ(shell_word("$HOME"), "'$HOME'");
+  EXPECT_EQ(shell_word(""), "''");
 }
 
 TEST_F(CliResumeTest, MissingSealedSegmentIsRefusedBeforeAnyWrite) {
