@@ -33,7 +33,7 @@ const std::vector<ObservableInfo>& observable_catalogue() {
        "rate of history-spring energy stored in sliding steps / (Omega P gdot); counted in "
        "dissipation_sliding by paper Eq. 3, so the true dissipation is their difference"},
       {"coordination", "1", "mean number of contacts of a bulk grain"},
-      {"kinetic_energy", "m D^2 k_n/m", "kinetic energy of all bulk grains (translation + rotation)"},
+      {"kinetic_energy", "k_n D^2", "kinetic energy of all bulk grains (translation + rotation)"},
       {"shear_force", "k_n D", "(F_bot^x - F_top^x)/2, the bulk's drag on the walls, interval average"},
       {"normal_force", "k_n D", "(F_top^y - F_bot^y)/2, the bulk's push on the walls, interval average"},
       {"wall_bottom_y", "D", "bottom wall line position"},
