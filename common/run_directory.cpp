@@ -156,7 +156,8 @@ nlohmann::json read_status(const fs::path& dir) {
   try {
     j = nlohmann::json::parse(in);
   } catch (const nlohmann::json::exception& e) {
-    throw InputError(fmt::format("'{}' is malformed: {}", file.string(), e.what()));
+    throw InputError(fmt::format("'{}' is malformed: {} (the run's next checkpoint, or sim resume, writes it again)",
+                                 file.string(), e.what()));
   }
   // Readers look fields up by name: anything but an object is as malformed as broken JSON.
   if (!j.is_object())
