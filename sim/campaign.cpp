@@ -565,6 +565,30 @@ std::vector<std::optional<SealedDataVerdict>> verify_runs(const fs::path& dir, c
   return verdicts;
 }
 
+// What to do about failed runs: the same command retries them, which cannot help one that failed
+// on its own data (exit status 2: no valid checkpoint, a damaged segment) until that is mended.
+std::string retry_advice(bool bad_input) {
+  return std::string("run the campaign again to retry them") +
+         (bad_input ? "; one that failed with exit status 2 (bad input: its log says what, such as no valid "
+                      "checkpoint) fails again until its run directory is mended or removed"
+                    : "");
+}
+
+// After a campaign's status: exit status 1 if a run has failed (for scripts that poll it), saying so.
+int failed_runs(const Overview& ov, const fs::path& dir) {
+  int failed = 0;
+  bool bad_input = false;
+  for (const RunView& v : ov.runs)
+    if (v.state == State::kFailed) {
+      ++failed;
+      bad_input = bad_input || v.failure.rfind(fmt::format("exit status {} ", kExitBadInput), 0) == 0;
+    }
+  if (failed == 0) return kExitOk;
+  std::cerr << fmt::format("sim status: {} run(s) of '{}' failed (state/NAME.failed and logs/NAME.log say how); {}\n",
+                           failed, dir.string(), retry_advice(bad_input));
+  return kExitFailure;
+}
+
 int show_status(const fs::path& dir, const std::vector<Point>& points, const json& marker, bool as_json,
                 bool verify) {
   const Overview ov = overview(dir, points, marker);
@@ -613,7 +637,8 @@ int show_status(const fs::path& dir, const std::vector<Point>& points, const jso
     j["list"] = list;
     if (verify) j["verified"] = damaged.empty();
     std::cout << j.dump(2) << "\n";
-    return verified();
+    verified();
+    return failed_runs(ov, dir);
   }
   std::cout << fmt::format("campaign {} ({}): {} runs: {} done, {} running, {} failed, {} pending\n",
                            marker.value("name", ""), dir.string(), n, done, running, failed, pending);
@@ -642,7 +667,8 @@ int show_status(const fs::path& dir, const std::vector<Point>& points, const jso
     std::cout << fmt::format("{:<{}}  {:<8} {:<11} {:>9} {:>5.1f}%  {}{}{}\n", v.name, width, state_name(v.state), stage,
                              strain, 100 * v.progress, sps, v.failure.empty() ? "" : "  " + v.failure, checked);
   }
-  return verified();
+  verified();
+  return failed_runs(ov, dir);
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -1045,7 +1071,7 @@ int run_local(const Campaign& c, const Options& o) {
 
   std::map<pid_t, std::string> children;
   std::size_t next = 0;
-  int failed = 0, interrupted = 0;
+  int failed = 0, failed_bad_input = 0, interrupted = 0;
   bool forwarded = false;
   auto last_report = std::chrono::steady_clock::now();
   while (true) {
@@ -1070,6 +1096,7 @@ int run_local(const Campaign& c, const Options& o) {
                                  name);
       } else {
         ++failed;
+        if (rc == kExitBadInput) ++failed_bad_input;
         run_dir::write_atomically(marker, fmt::format("exit status {} (see logs/{}.log)\n", rc, name));
         std::cerr << fmt::format("sim campaign: {} FAILED with exit status {}; see {}\n", name, rc,
                                  (c.out / "logs" / (name + ".log")).string());
@@ -1112,8 +1139,8 @@ int run_local(const Campaign& c, const Options& o) {
     return kExitInterrupted;
   }
   if (failed > 0) {
-    std::cerr << fmt::format("sim campaign: {} run(s) failed (see {}/state); run the command again to retry them\n", failed,
-                             c.out.string());
+    std::cerr << fmt::format("sim campaign: {} run(s) failed (see {}/state); {}\n", failed, c.out.string(),
+                             retry_advice(failed_bad_input > 0));
     return kExitFailure;
   }
   if (interrupted > 0) {

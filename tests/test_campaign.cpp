@@ -729,8 +729,8 @@ TEST_F(CampaignFiles, LocalCampaignSurvivesKillsAndSkipsFinishedRuns) {
   write(dir / "state" / "mu1.failed", "exit status 137");
   const auto state_of_mu1 = [&] {
     const Result st = run_sim({"status", dir.string(), "--json"}, work(), capture());
-    EXPECT_EQ(st.status, 0) << st.err;
     const json j = json::parse(st.out);
+    EXPECT_EQ(st.status, j["failed"] == 0 ? 0 : 1) << st.err;  // (1 with a failed run)
     for (const auto& run : j["list"])
       if (run["name"] == "mu1") return run["state"].get<std::string>();
     return std::string("absent");
@@ -768,9 +768,16 @@ TEST_F(CampaignFiles, AFailedRunIsReportedAndRetried) {
   r = run_sim(cmd, work(), capture());
   EXPECT_EQ(r.status, 1) << r.err;
   EXPECT_NE(r.err.find("run FAILED with exit status 2"), std::string::npos) << r.err;
+  // (A retry cannot mend bad data: the message says so.)
+  EXPECT_NE(r.err.find("fails again until its run directory is mended or removed"), std::string::npos) << r.err;
   EXPECT_TRUE(fs::exists(dir / "state" / "run.failed"));
+  // The campaign's status: printed, then exit status 1, for scripts that poll it.
+  r = run_sim({"status", dir.string()}, work(), capture());
+  EXPECT_EQ(r.status, 1) << r.err;
+  EXPECT_NE(r.out.find("1 failed"), std::string::npos) << r.out;
+  EXPECT_NE(r.err.find("1 run(s) of"), std::string::npos) << r.err;
   r = run_sim({"status", dir.string(), "--json"}, work(), capture());
-  ASSERT_EQ(r.status, 0) << r.err;
+  ASSERT_EQ(r.status, 1) << r.err;
   json j = json::parse(r.out);
   EXPECT_EQ(j["failed"], 1);
   EXPECT_NE(j["list"][0]["failure"].get<std::string>().find("exit status 2"), std::string::npos);
