@@ -112,7 +112,7 @@ RunRecord load_run(const fs::path& path, const LoadOptions& o) {
         const nlohmann::json status = run_dir::read_status(dir);
         if (status["finished"] == false)
           r.unfinished = fmt::format("stage {}, {} samples so far; still running, or stopped: sim resume {} continues it",
-                                     status["stage"].get<std::string>(), series.samples(), dir.string());
+                                     status["stage"].get<std::string>(), series.samples(), shell_word(dir.string()));
       } catch (const InputError& e) {  // (then whether it finished is unknown: not taken as finished)
         r.unfinished = fmt::format("its status.json cannot be read, so it is taken as unfinished: {}", e.what());
       }

@@ -195,6 +195,7 @@ std::vector<std::pair<std::string, std::string>> ini_entries(const std::string& 
 }
 
 void parse_config_file(const std::filesystem::path& file, const po::options_description& desc, po::variables_map& vm) {
+  errno = 0;
   std::ifstream in(file);
   const int open_errno = errno;
   // A directory opens as an ifstream but reads as nothing: it must not pass for an empty config.
@@ -203,7 +204,9 @@ void parse_config_file(const std::filesystem::path& file, const po::options_desc
     throw InputError(fmt::format("cannot read config file '{}': it is a directory", file.string()));
   if (!in)
     throw InputError(fmt::format("cannot read config file '{}': {}", file.string(),
-                                 std::filesystem::exists(file, ec) ? std::strerror(open_errno) : "it does not exist"));
+                                 open_errno == ENOENT ? std::string("it does not exist")
+                                 : open_errno != 0    ? std::string(std::strerror(open_errno))
+                                                      : std::string("it cannot be opened")));
   std::stringstream raw;
   raw << in.rdbuf();
   if (in.bad()) throw InputError(fmt::format("cannot read config file '{}'", file.string()));
@@ -227,6 +230,7 @@ void parse_config_file(const std::filesystem::path& file, const po::options_desc
       if (const auto [first, fresh] = key_lines.emplace(kv->first, k + 1); !fresh)
         throw InputError(fmt::format("{}: {} is given again (first on line {})", at, kv->first, first->second));
       // (Named here, with its line; Boost's parser would name the key only.)
+      if (kv->first.empty()) throw InputError(fmt::format("{}: no key before '='", at));
       if (!desc.find_nothrow(kv->first, false)) {
         std::string dashed = kv->first;
         std::replace(dashed.begin(), dashed.end(), '_', '-');

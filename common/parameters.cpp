@@ -84,9 +84,11 @@ void validate(const Parameters& p) {
   require(finite(p.production_strain) && p.production_strain > 0, "production-strain", p.production_strain);
   require(finite(p.sample_strain) && p.sample_strain > 0 && p.sample_strain <= p.production_strain, "sample-strain",
           p.sample_strain,
-          fmt::format("(0, production-strain] = (0, {}] (its default is 5e-4: give a --sample-strain within the "
-                      "production, or a longer production)",
-                      exact_decimal(p.production_strain)));
+          finite(p.sample_strain) && p.sample_strain > p.production_strain
+              ? fmt::format("(0, production-strain] = (0, {}] (the samples' interval, {} by default, cannot be longer "
+                            "than the production)",
+                            exact_decimal(p.production_strain), exact_decimal(Parameters{}.sample_strain))
+              : std::string());
   if (p.frame_strain)
     require(finite(*p.frame_strain) && *p.frame_strain > 0 && *p.frame_strain <= p.production_strain, "frame-strain",
             *p.frame_strain);

@@ -86,7 +86,8 @@ void write_atomically(const fs::path& file, const std::string& content) {
 Parameters read_parameters(const fs::path& dir) {
   const fs::path file = dir / kParameters;
   if (std::error_code ec; !fs::exists(dir, ec))
-    throw InputError(fmt::format("'{}' is not a run directory: it does not exist", dir.string()));
+    throw InputError(fmt::format("'{}' is not a run directory: {}", dir.string(),
+                                 ec && ec != std::errc::no_such_file_or_directory ? ec.message() : "it does not exist"));
   if (std::error_code ec; !fs::is_directory(dir, ec))
     throw InputError(fmt::format("'{}' is not a run directory: it is not a directory", dir.string()));
   if (!fs::exists(file)) throw InputError(fmt::format("'{}' is not a run directory: {} is missing", dir.string(), kParameters));

@@ -779,18 +779,21 @@ double check_slurm_time(const std::string& v) {
     if (out.size() > 3) throw bad();
     return out;
   };
+  double seconds = 0;
   if (const auto dash = v.find('-'); dash != std::string::npos) {
     const std::vector<double> days = fields(v.substr(0, dash)), rest = fields(v.substr(dash + 1));
     if (days.size() != 1) throw bad();
-    double seconds = days[0] * 86400;
+    seconds = days[0] * 86400;
     const double unit[] = {3600, 60, 1};  // hours[:minutes[:seconds]]
     for (std::size_t k = 0; k < rest.size(); ++k) seconds += rest[k] * unit[k];
-    return seconds;
+  } else {
+    const std::vector<double> f = fields(v);
+    seconds = f.size() == 3 ? f[0] * 3600 + f[1] * 60 + f[2]  // hours:minutes:seconds
+                            : f[0] * 60 + (f.size() == 2 ? f[1] : 0);  // minutes[:seconds]
   }
-  const std::vector<double> f = fields(v);
-  const double seconds = f.size() == 3 ? f[0] * 3600 + f[1] * 60 + f[2]  // hours:minutes:seconds
-                                       : f[0] * 60 + (f.size() == 2 ? f[1] : 0);  // minutes[:seconds]
-  return seconds == 0 ? INFINITY : seconds;  // ("a time limit of zero requests that no time limit be imposed")
+  // ("A time limit of zero requests that no time limit be imposed"; SLURM counts whole minutes,
+  // rounding seconds up.)
+  return seconds == 0 ? INFINITY : std::ceil(seconds / 60) * 60;
 }
 
 std::string slurm_script(const Campaign& c, const SlurmOptions& s, const fs::path& sim) {
@@ -804,8 +807,8 @@ std::string slurm_script(const Campaign& c, const SlurmOptions& s, const fs::pat
   h += "#!/bin/bash\n";
   h += fmt::format("# granflow campaign '{}': {} runs, one SLURM array task each. Written by `sim campaign --slurm`.\n",
                    c.name, c.points.size());
-  h += fmt::format("# Submit: sbatch {}    Progress: {} status {}\n", shell_quote((dir / "slurm.sh").string()), sim.string(),
-                   dir.string());
+  h += fmt::format("# Submit: sbatch {}    Progress: {} status {}\n", shell_word((dir / "slurm.sh").string()),
+                   shell_word(sim.string()), shell_word(dir.string()));
   h += "#\n# The task runs `sim run` the first time and `sim resume` on any restart (requeue, preemption,\n"
        "# node failure): it continues from the newest checkpoint, bitwise as if never stopped.\n"
        "# USR1 (120 s before the time limit) and TERM (scontrol requeue, preemption, scancel) are\n"
@@ -918,16 +921,19 @@ int write_slurm(const Campaign& c, const Options& o) {
       throw InputError(fmt::format("--sbatch '{}' must be one sbatch option starting with --", e));
     // The script's own directives: a later #SBATCH line would override one (sbatch takes the last),
     // and the checkpoint before the time limit and the requeue after it depend on them.
-    const std::string name = e.substr(2, e.find('=') == std::string::npos ? std::string::npos : e.find('=') - 2);
+    // (The name ends at '=' or a blank, as sbatch splits the line; sbatch also takes a unique
+    // prefix of an option's name for it, so a prefix of one of the script's is refused too.)
+    const std::string name = e.substr(2, e.find_first_of("= \t") - 2);
     static const std::map<std::string, std::string> own = {
         {"array", "--max-running for its %N"}, {"requeue", ""}, {"no-requeue", ""}, {"signal", ""},
         {"open-mode", ""}, {"output", ""}, {"ntasks", ""}, {"cpus-per-task", "--cpus-per-task"},
         {"time", "--time"}, {"partition", "--partition"}, {"account", "--account"}};
-    if (const auto it = own.find(name); it != own.end())
-      throw InputError(fmt::format("--sbatch '{}' would override the script's own --{}{}", e, name,
-                                   it->second.empty() ? ", which its checkpoint before the time limit and its requeue "
-                                                        "depend on"
-                                                      : fmt::format(": give {}", it->second)));
+    for (const auto& [directive, instead] : own)
+      if (!name.empty() && directive.rfind(name, 0) == 0)
+        throw InputError(fmt::format("--sbatch '{}' would override the script's own --{}{}", e, directive,
+                                     instead.empty() ? ", which its checkpoint before the time limit and its requeue "
+                                                       "depend on"
+                                                     : fmt::format(": give {}", instead)));
   }
   const std::string script = slurm_script(c, s, o.sim_binary);
   create_folder(c, json{{"jobs", static_cast<int>(c.points.size())}, {"launcher", "slurm"}});
@@ -936,7 +942,7 @@ int write_slurm(const Campaign& c, const Options& o) {
   fs::permissions(file, fs::perms::owner_all | fs::perms::group_read | fs::perms::group_exec | fs::perms::others_read |
                             fs::perms::others_exec);
   std::cout << fmt::format("wrote {} ({} array tasks)\nsubmit with: sbatch {}\nprogress:    sim status {}\n", file.string(),
-                           c.points.size(), file.string(), c.out.string());
+                           c.points.size(), shell_word(file.string()), shell_word(c.out.string()));
   return kExitOk;
 }
 

@@ -400,9 +400,26 @@ fs::path incoming_checkpoint_path(const fs::path& dir) { return dir / "checkpoin
 
 bool any_checkpoint(const fs::path& dir) {
   std::error_code ec;
-  for (const fs::path& p : {newest_checkpoint_path(dir), previous_checkpoint_path(dir), incoming_checkpoint_path(dir)})
+  for (const fs::path& p : {newest_checkpoint_path(dir), previous_checkpoint_path(dir)})
     if (fs::exists(p, ec)) return true;
-  return false;
+  if (!fs::exists(incoming_checkpoint_path(dir), ec)) return false;
+  try {
+    verify_file_checksum(incoming_checkpoint_path(dir));
+    return true;
+  } catch (const CheckpointError&) {
+    return false;
+  }
+}
+
+void complete_interrupted_save(const fs::path& dir, LoadedCheckpoint& loaded) {
+  if (loaded.file != incoming_checkpoint_path(dir)) return;
+  std::error_code ec;
+  fs::rename(loaded.file, newest_checkpoint_path(dir), ec);
+  if (ec)
+    throw IoError(fmt::format("cannot rename '{}' to '{}': {}", loaded.file.string(),
+                              newest_checkpoint_path(dir).string(), ec.message()));
+  run_dir::fsync_path(dir);
+  loaded.file = newest_checkpoint_path(dir);
 }
 
 void save_checkpoint(const fs::path& dir, const Checkpoint& c) {
@@ -458,14 +475,18 @@ LoadedCheckpoint load_checkpoint(const fs::path& dir) {
     for (const auto& [file, problem] : problems) all += "\n  " + problem;
     throw CheckpointError(fmt::format("no valid checkpoint in '{}' (nothing was deleted):{}", dir.string(), all));
   }
-  // A checkpoint.new.h5 that does not verify is one a kill stopped while it was written (the
-  // others were then still in place): no warning.
+  // Beside checkpoint.h5, a checkpoint.new.h5 that does not verify is one a kill stopped while it
+  // was written: no warning. (A resume renames a complete one it goes on from into place first,
+  // complete_interrupted_save, so the next save never writes over the only copy of a state.)
+  std::error_code ec;
+  const bool newest_there = fs::exists(newest_checkpoint_path(dir), ec);
   for (const auto& [file, problem] : problems)
-    if (file != incoming_checkpoint_path(dir)) out.warnings.push_back(problem + "; resuming from " + out.file.string());
+    if (file != incoming_checkpoint_path(dir) || !newest_there)
+      out.warnings.push_back(problem + "; resuming from " + out.file.string());
   // Without checkpoint.h5, only a kill between save_checkpoint's two renames leaves the newest
   // state, in checkpoint.new.h5: anything else (an incomplete copy, a deleted file) goes back to an
   // older state without a word otherwise.
-  if (std::error_code ec; out.file == previous_checkpoint_path(dir) && !fs::exists(newest_checkpoint_path(dir), ec))
+  if (out.file == previous_checkpoint_path(dir) && !newest_there)
     out.warnings.push_back(fmt::format("'{}' is missing (deleted, or not copied with the run?); resuming from the older "
                                        "{} at step {}",
                                        newest_checkpoint_path(dir).string(), out.file.string(),

@@ -58,8 +58,10 @@ Checkpoint read_checkpoint(const std::filesystem::path& file);
 // Two generations in a directory: checkpoint.h5 (newest) and checkpoint.prev.h5.
 std::filesystem::path newest_checkpoint_path(const std::filesystem::path& dir);
 std::filesystem::path previous_checkpoint_path(const std::filesystem::path& dir);
-// Whether `dir` holds any checkpoint file (newest, previous, or one a kill left between the two
-// renames of save_checkpoint, which load_checkpoint also considers), valid or not.
+// Whether `dir` holds any checkpoint file (newest or previous, valid or not), or a
+// checkpoint.new.h5 whose file checksum verifies (one a kill left between the two renames of
+// save_checkpoint, which load_checkpoint also considers). A checkpoint.new.h5 alone that does not
+// verify is a first checkpoint a kill stopped while it was written: no checkpoint yet.
 bool any_checkpoint(const std::filesystem::path& dir);
 // Writes a new generation: the newest becomes the previous one, atomically at each step.
 void save_checkpoint(const std::filesystem::path& dir, const Checkpoint& c);
@@ -72,5 +74,9 @@ struct LoadedCheckpoint {
 // Loads the newest checkpoint that verifies, falling back to the previous generation.
 // Throws CheckpointError naming both files when neither verifies (nothing is deleted).
 LoadedCheckpoint load_checkpoint(const std::filesystem::path& dir);
+// For a run that goes on from `loaded`: a checkpoint.new.h5 it was loaded from (a kill between
+// save_checkpoint's two renames) is renamed into place as checkpoint.h5, as the interrupted save
+// would have, so that the next save does not write over the only copy of that state.
+void complete_interrupted_save(const std::filesystem::path& dir, LoadedCheckpoint& loaded);
 
 }  // namespace granflow

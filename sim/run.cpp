@@ -9,6 +9,7 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <atomic>
 #include <array>
 #include <chrono>
 #include <cmath>
@@ -43,12 +44,16 @@ namespace granflow {
 namespace {
 
 using Clock = std::chrono::steady_clock;
-volatile std::sig_atomic_t g_signal = 0;
+// The first stop signal (0: none). Lock-free, so that handlers may set it: they can run at once on
+// two of the run's threads.
+std::atomic<int> g_signal{0};
+static_assert(std::atomic<int>::is_always_lock_free);
 
 // The first signal is the one the run reports (a second, as from a launcher that sends TERM then
 // INT, changes nothing: the checkpoint at the next step boundary is the same).
 extern "C" void on_signal(int sig) {
-  if (g_signal == 0) g_signal = sig;
+  int none = 0;
+  g_signal.compare_exchange_strong(none, sig);
 }
 
 // --threads: said on stderr where the build cannot give them (run.log records the team it got).
@@ -599,6 +604,7 @@ int execute_resume(const fs::path& dir, const ResumeOptions& o) {
     // unless that names less production than is done: it simulates nothing.)
     if ((!sim.finished() || ini_names_less) && !run_dir::holds(dir / run_dir::kParameters, to_ini(p)))
       run_dir::write_atomically(dir / run_dir::kParameters, to_ini(p));
+    complete_interrupted_save(dir / "checkpoints", loaded);
     for (const auto& name : store.discard_unsealed()) log.line("discarded segment {} (written after the checkpoint)", name);
     // A finished run's trajectory.h5 is left as its run wrote it (its creator is the code that
     // computed it) if it maps every sealed segment. A kill between the last checkpoint and the
@@ -786,7 +792,7 @@ int print_status(const fs::path& dir, bool json, bool verify) {
     const std::int64_t done = at.step - at.production_start_step;
     if (at.production_start_step >= 0 && Simulation::production_steps_for(at, p.production_strain, p.time_step()) > done) {
       j["finished"] = false;
-      if (running != true)
+      if (running == false)  // (unknown: perhaps the extension runs on another node)
         hint = fmt::format("run.ini asks for a production strain of {}, more than the {} steps of production done "
                            "(an extension stopped before its first checkpoint?): continue with: sim resume {}",
                            exact_decimal(p.production_strain), done, shell_word(dir.string()));

@@ -15,16 +15,14 @@ inline constexpr std::array<int, 4> kStopSignals = {SIGTERM, SIGINT, SIGUSR1, SI
 // them blocked (the mask survives exec), and they would then never arrive, a preemption ending
 // in SIGKILL. One already pending arrives now. Call it before any thread is started.
 inline void handle_stop_signals(void (*handler)(int)) {
+  sigset_t ours;
+  sigemptyset(&ours);
+  for (int sig : kStopSignals) sigaddset(&ours, sig);
   struct sigaction sa {};
   sa.sa_handler = handler;
   sa.sa_flags = SA_RESTART;
-  sigemptyset(&sa.sa_mask);
-  sigset_t ours;
-  sigemptyset(&ours);
-  for (int sig : kStopSignals) {
-    sigaction(sig, &sa, nullptr);
-    sigaddset(&ours, sig);
-  }
+  sa.sa_mask = ours;  // (one handler at a time on a thread; other threads may run theirs)
+  for (int sig : kStopSignals) sigaction(sig, &sa, nullptr);
   pthread_sigmask(SIG_UNBLOCK, &ours, nullptr);
 }
 

@@ -449,6 +449,17 @@ TEST_F(CampaignFiles, SlurmWritesAJobArrayScript) {
   EXPECT_EQ(none.err.find("warning"), std::string::npos) << none.err;
   EXPECT_NE(slurp(work() / "none" / "slurm.sh").find("#SBATCH --array=0-2%2\n"), std::string::npos);
   fs::remove_all(work() / "none");
+  for (const char* zero : {"0-0", "00:00", "0-00:00:00"}) {  // (all SLURM's zero)
+    const Result z = run_sim({"campaign", f.string(), "--slurm", "--time", zero, "--out", "none"}, work(), capture());
+    EXPECT_EQ(z.status, 0) << zero << "\n" << z.err;
+    EXPECT_EQ(z.err.find("warning"), std::string::npos) << z.err;
+    fs::remove_all(work() / "none");
+  }
+  // SLURM counts whole minutes: 2:01 is 3 minutes, 60 s before the warning.
+  const Result odd = run_sim({"campaign", f.string(), "--slurm", "--time", "2:01", "--out", "odd"}, work(), capture());
+  EXPECT_EQ(odd.status, 0) << odd.err;
+  EXPECT_NE(odd.err.find("each task would run 60 s"), std::string::npos) << odd.err;
+  fs::remove_all(work() / "odd");
   // A limit that leaves no step before the warning: the tasks would requeue themselves for ever.
   const Result no_time = run_sim({"campaign", f.string(), "--slurm", "--time", "2", "--out", "short"}, work(), capture());
   EXPECT_EQ(no_time.status, 2) << no_time.err;
@@ -459,7 +470,10 @@ TEST_F(CampaignFiles, SlurmWritesAJobArrayScript) {
            {"--sbatch=--signal=USR2@10", "would override the script's own --signal, which its checkpoint"},
            {"--sbatch=--no-requeue", "would override the script's own --no-requeue"},
            {"--sbatch=--array=0-2%1", "give --max-running for its %N"},
-           {"--sbatch=--time=1:00:00", "give --time"}}) {
+           {"--sbatch=--time=1:00:00", "give --time"},
+           {"--sbatch=--signal B:USR1@5", "would override the script's own --signal"},  // (sbatch splits at blanks)
+           {"--sbatch=--sig=USR1@5", "would override the script's own --signal"},       // (and takes prefixes)
+           {"--sbatch=--time 1", "give --time"}}) {
     const Result o = run_sim({"campaign", f.string(), "--slurm", option, "--out", "over"}, work(), capture());
     EXPECT_EQ(o.status, 2) << option << "\n" << o.err;
     EXPECT_NE(o.err.find(needle), std::string::npos) << o.err;

@@ -327,6 +327,47 @@ TEST_F(CheckpointTest, KillBetweenRenamesKeepsTheNewCheckpoint) {
   EXPECT_TRUE(loaded.warnings.empty()) << loaded.warnings.front();  // (the normal end of such a kill)
 }
 
+// Two kills: one between save_checkpoint's renames (checkpoint.prev.h5 and a complete
+// checkpoint.new.h5, no checkpoint.h5), then one while the resumed run writes its next
+// checkpoint. The resume renames checkpoint.new.h5 into place first, so the second kill cannot
+// destroy the only copy of that state: the run goes on from it, with no warning (before, the next
+// save wrote over checkpoint.new.h5 and the load went back to the older generation).
+TEST_F(CheckpointTest, AResumeCompletesAnInterruptedSaveBeforeItsNextOne) {
+  Simulation sim(tiny());
+  save_checkpoint(dir_, checkpoint_of(sim));
+  for (int k = 0; k < 10; ++k) sim.step();
+  const std::int64_t newer = sim.state().protocol.step;
+  write_checkpoint(dir_ / "checkpoint.new.h5", checkpoint_of(sim));
+  fs::rename(newest_checkpoint_path(dir_), previous_checkpoint_path(dir_));
+  LoadedCheckpoint loaded = load_checkpoint(dir_);
+  ASSERT_EQ(loaded.file, dir_ / "checkpoint.new.h5");
+  complete_interrupted_save(dir_, loaded);
+  EXPECT_EQ(loaded.file, newest_checkpoint_path(dir_));
+  EXPECT_FALSE(fs::exists(dir_ / "checkpoint.new.h5"));
+  for (int k = 0; k < 10; ++k) sim.step();
+  write_checkpoint(dir_ / "checkpoint.new.h5", checkpoint_of(sim));  // the next save, killed while it writes
+  fs::resize_file(dir_ / "checkpoint.new.h5", fs::file_size(dir_ / "checkpoint.new.h5") / 3);
+  loaded = load_checkpoint(dir_);
+  EXPECT_EQ(loaded.checkpoint.state.protocol.step, newer);
+  EXPECT_TRUE(loaded.warnings.empty()) << loaded.warnings.front();
+  complete_interrupted_save(dir_, loaded);  // (loaded from checkpoint.h5: nothing to do)
+  EXPECT_EQ(loaded.file, newest_checkpoint_path(dir_));
+}
+
+// A kill while the first checkpoint is written leaves only an incomplete checkpoint.new.h5: no
+// checkpoint yet (a resume starts the run again), where a complete one alone is one.
+TEST_F(CheckpointTest, AnIncompleteFirstCheckpointIsNoCheckpoint) {
+  Simulation sim(tiny());
+  EXPECT_FALSE(any_checkpoint(dir_));
+  write_checkpoint(dir_ / "checkpoint.new.h5", checkpoint_of(sim));
+  EXPECT_TRUE(any_checkpoint(dir_));
+  fs::resize_file(dir_ / "checkpoint.new.h5", fs::file_size(dir_ / "checkpoint.new.h5") / 2);
+  EXPECT_FALSE(any_checkpoint(dir_));
+  save_checkpoint(dir_, checkpoint_of(sim));
+  fs::resize_file(newest_checkpoint_path(dir_), 100);  // (a damaged newest is still one)
+  EXPECT_TRUE(any_checkpoint(dir_));
+}
+
 // A kill while checkpoint.new.h5 is written leaves it incomplete beside both generations: the
 // newest is used, with no warning. Without checkpoint.h5 (deleted, or not copied) the older
 // generation is used with one, naming the missing file and the step it goes back to.

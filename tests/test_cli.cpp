@@ -33,7 +33,6 @@
 #include <nlohmann/json.hpp>
 
 #include "error.hpp"
-#include "h5.hpp"
 #include "parameter_options.hpp"
 #include "parameters.hpp"
 #include "run_directory.hpp"
@@ -243,11 +242,11 @@ INSTANTIATE_TEST_SUITE_P(
 // Config files.
 
 TEST_F(CliTest, UnreadableConfigIsRejected) {
-  expect_rejected(run_args({"--config", "/nonexistent.ini"}), {"cannot read config file", "/nonexistent.ini"});
+  expect_rejected(run_args({"--config", "/nonexistent.ini"}), {"cannot read config file '/nonexistent.ini': it does not exist"});
 }
 
 TEST_F(CliTest, MissingRelativeConfigIsRejected) {
-  expect_rejected(run_args({"--config", "missing.ini"}), {"cannot read config file", "missing.ini"});
+  expect_rejected(run_args({"--config", "missing.ini"}), {"cannot read config file 'missing.ini': it does not exist"});
 }
 
 TEST_F(CliTest, DirectoryAsConfigIsRejected) {
@@ -255,7 +254,7 @@ TEST_F(CliTest, DirectoryAsConfigIsRejected) {
   fs::create_directory(work() / "params.ini");
   std::vector<std::string> args = run_args({"--config", (work() / "params.ini").string()});
   args.insert(args.end(), kSmallRun.begin(), kSmallRun.end());
-  expect_rejected(args, {"cannot read config file", "params.ini"});
+  expect_rejected(args, {"cannot read config file", "params.ini': it is a directory"});
 }
 
 struct BadConfig {
@@ -283,6 +282,7 @@ INSTANTIATE_TEST_SUITE_P(
         BadConfig{"GarbageLine", "mu-p = 0.3\nthis is not ini\n",
                   {"bad.ini', line 2: 'this is not ini' is not a 'key = value' line"}},
         BadConfig{"UnknownKey", "foo = 1\n", {"bad.ini', line 1: unknown key 'foo'"}},
+        BadConfig{"EmptyKey", "= 60\n", {"bad.ini', line 1: no key before '='"}},
         BadConfig{"UnderscoreKey", "grains = 100\nmu_p = 0.5\n", {"line 2: unknown key 'mu_p' (did you mean 'mu-p'?)"}},
         BadConfig{"MalformedValue", "mu-p = notanumber\n", {"bad.ini", "mu-p", "'notanumber'", "not a valid number"}},
         BadConfig{"ValueOutOfRange", "restitution = 1.5\n", {"bad.ini", "restitution", "(0, 1]"}},
@@ -1005,6 +1005,33 @@ TEST(ShellWord, QuotesOnlyWhatTheShellWouldChange) {
   EXPECT_EQ(shell_word(""), "''");
 }
 
+// A kill while the first checkpoint was written (files as it leaves them: run.ini, run.log, an
+// incomplete checkpoint.new.h5 and nothing else): sim status says it stopped before its first
+// checkpoint, and sim resume starts the run again (it refused: "no valid checkpoint", exit 2,
+// and a SLURM task would have failed for good).
+TEST_F(CliResumeTest, AKillDuringTheFirstCheckpointLeavesARunThatStartsAgain) {
+  make_run();
+  const fs::path checkpoints = run() / "checkpoints";
+  fs::copy_file(checkpoints / "checkpoint.h5", work() / "partial.h5");
+  fs::resize_file(work() / "partial.h5", fs::file_size(work() / "partial.h5") / 2);
+  for (const fs::path& gone : {checkpoints, run() / "segments"}) {
+    fs::remove_all(gone);
+    fs::create_directory(gone);
+  }
+  fs::remove(run() / "trajectory.h5");
+  fs::remove(run() / "status.json");
+  fs::rename(work() / "partial.h5", checkpoints / "checkpoint.new.h5");
+  Result r = run_sim({"status", run().string()}, work(), capture());
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_NE(r.out.find("stopped before its first checkpoint"), std::string::npos) << r.out;
+  r = run_sim({"resume", run().string()}, work(), capture(), 600);
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_NE(r.err.find("has no checkpoint yet"), std::string::npos) << r.err;
+  r = run_sim({"status", run().string(), "--json"}, work(), capture());
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_EQ(nlohmann::json::parse(r.out).at("finished"), true) << r.out;
+}
+
 TEST_F(CliResumeTest, MissingSealedSegmentIsRefusedBeforeAnyWrite) {
   make_run();
   const fs::path segment = run() / "segments" / "segment-000000.h5";
@@ -1322,6 +1349,18 @@ TEST_F(CliTest, HelpSucceedsAndTouchesNothing) {
                              "--grains", "--seed", "--pre-strain", "--production-strain", "--sample-strain",
                              "--frame-strain", "--checkpoint-every-minutes", "--threads"})
     EXPECT_NE(r.out.find(option), std::string::npos) << option << " missing from sim run --help";
+  // Every parameter with its valid range, from the table the messages quote (Boost wraps the lines).
+  std::string flat;
+  for (char ch : r.out)
+    if (ch != '\n') flat += ch;
+  std::string unwrapped;
+  for (std::size_t k = 0; k < flat.size(); ++k)
+    if (!(flat[k] == ' ' && k + 1 < flat.size() && flat[k + 1] == ' ')) unwrapped += flat[k];
+  const auto parameters = granflow::parameter_options();
+  for (const auto& option : parameters.options()) {
+    const std::string name = option->long_name();
+    EXPECT_NE(unwrapped.find("valid " + granflow::valid_range(name)), std::string::npos) << name << ":\n" << r.out;
+  }
   EXPECT_EQ(snapshot(work()), before);
 }
 

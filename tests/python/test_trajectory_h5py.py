@@ -241,8 +241,9 @@ def main(argv):
         with h5py.File(os.path.join(moved, "trajectory.h5"), "r") as f:
             substituted = not (f["/particles/bulk/position/step"][:] == FILL_STEP).any()
         assert missing_segments(moved) == [name], missing_segments(moved)
-        print(f"from a working directory with its own {name}: HDF5 read "
-              f"{'it in its place' if substituted else 'fill values'}; the file check names it")
+        # (docs/STORAGE.md and the README say HDF5 does this; if a later HDF5 does not, they must change)
+        assert substituted, "HDF5 no longer reads a working directory's segment in place of a missing one"
+        print(f"from a working directory with its own {name}: HDF5 read it in its place; the file check names it")
         os.chdir(tmp)
 
         if os.path.isfile(COMPARE):
