@@ -17,6 +17,7 @@
 #include "plots.hpp"
 #include "report.hpp"
 #include "tables.hpp"
+#include "trajectory_store.hpp"
 
 namespace po = boost::program_options;
 using namespace granflow;
@@ -320,6 +321,10 @@ int main(int argc, char** argv) {
   }
   const std::string command = argv[1];
   const std::vector<std::string> args(argv + 2, argv + argc);
+  if (const std::string prefix = drop_vds_prefix_variable(); !prefix.empty())
+    std::cerr << fmt::format("analyze: warning: HDF5_VDS_PREFIX={} is ignored: a run's segments are read beside its "
+                             "trajectory.h5\n",
+                             prefix);
   try {
     return run(command, args);
   } catch (const po::error& e) {

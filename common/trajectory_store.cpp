@@ -11,6 +11,7 @@
 #include <cerrno>
 #include <charconv>
 #include <cmath>
+#include <cstdlib>
 #include <cstring>
 #include <limits>
 #include <optional>
@@ -1015,6 +1016,14 @@ void TrajectoryReader::for_each_segment(bool samples, Read read) const {
     read(*segment, k);  // (its errors name the segment and what does not match)
     begin += extents[k];
   }
+}
+
+std::string drop_vds_prefix_variable() {
+  const char* value = std::getenv("HDF5_VDS_PREFIX");
+  if (value == nullptr) return {};
+  std::string was = *value ? value : "(empty)";
+  ::unsetenv("HDF5_VDS_PREFIX");
+  return was;
 }
 
 void TrajectoryReader::check_virtual_sources() const {

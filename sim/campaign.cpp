@@ -906,7 +906,7 @@ int write_slurm(const Campaign& c, const Options& o) {
   if (const double limit = check_slurm_time(s.time); limit <= 120)
     throw InputError(fmt::format("--time {} ends a task no later than the time-limit warning, which comes 120 s before "
                                  "the end: each task would checkpoint and requeue itself before it ran a step, for "
-                                 "ever; give 10 minutes or more (0 for none)",
+                                 "ever; give more than 2 minutes, better 10 or more (0 for none)",
                                  s.time));
   else if (limit < 600)
     std::cerr << fmt::format("sim campaign: warning: --time {} is under 10 minutes: the time-limit warning comes 120 s "
@@ -917,24 +917,37 @@ int write_slurm(const Campaign& c, const Options& o) {
   if (s.cpus_per_task < 1 || s.cpus_per_task > 1024)
     throw InputError(fmt::format("--cpus-per-task = {} is outside its valid range [1, 1024]", s.cpus_per_task));
   for (const auto& e : s.extra) {
-    if (e.rfind("--", 0) != 0 || e.find('\n') != std::string::npos)
-      throw InputError(fmt::format("--sbatch '{}' must be one sbatch option starting with --", e));
+    // (One option: sbatch reads every blank-separated word of an #SBATCH line as one, and two
+    // would slip the second past the check below.)
+    const std::string value = e.substr(std::min(e.size(), e.find_first_of("= \t")));
+    if (e.rfind("--", 0) != 0 || e.find('\n') != std::string::npos || value.find_first_of(" \t") != std::string::npos)
+      throw InputError(fmt::format("--sbatch '{}' must be one sbatch option starting with --, as --name=value without "
+                                   "blanks",
+                                   e));
     // The script's own directives: a later #SBATCH line would override one (sbatch takes the last),
     // and the checkpoint before the time limit and the requeue after it depend on them.
     // (The name ends at '=' or a blank, as sbatch splits the line; sbatch also takes a unique
     // prefix of an option's name for it, so a prefix of one of the script's is refused too.)
-    const std::string name = e.substr(2, e.find_first_of("= \t") - 2);
+    const std::string name = e.substr(2, e.find('=') - 2);
     static const std::map<std::string, std::string> own = {
         {"array", "--max-running for its %N"}, {"requeue", ""}, {"no-requeue", ""}, {"signal", ""},
         {"open-mode", ""}, {"output", ""}, {"ntasks", ""}, {"cpus-per-task", "--cpus-per-task"},
         {"time", "--time"}, {"partition", "--partition"}, {"account", "--account"}};
     for (const auto& [directive, instead] : own)
       if (!name.empty() && directive.rfind(name, 0) == 0)
-        throw InputError(fmt::format("--sbatch '{}' would override the script's own --{}{}", e, directive,
+        throw InputError(fmt::format("--sbatch '{}' would override the script's own --{}{}", e,
+                                     directive == "no-requeue" ? "requeue" : directive,
                                      instead.empty() ? ", which its checkpoint before the time limit and its requeue "
                                                        "depend on"
                                                      : fmt::format(": give {}", instead)));
   }
+  // (The #SBATCH --output line holds the folder's path, and sbatch splits such lines at blanks
+  // and stops at quotes.)
+  if (const std::string folder = fs::absolute(c.out).lexically_normal().string(); shell_word(folder) != folder)
+    throw InputError(fmt::format("the campaign folder '{}' has a blank, a quote or another character that an #SBATCH "
+                                 "line cannot hold: give --out (or [campaign] out) a path of letters, digits and "
+                                 "_./-+=:,@%",
+                                 folder));
   const std::string script = slurm_script(c, s, o.sim_binary);
   create_folder(c, json{{"jobs", static_cast<int>(c.points.size())}, {"launcher", "slurm"}});
   const fs::path file = c.out / "slurm.sh";

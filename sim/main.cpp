@@ -18,6 +18,7 @@
 #include "error.hpp"
 #include "parameter_options.hpp"
 #include "run.hpp"
+#include "trajectory_store.hpp"
 #include "granflow/version.hpp"
 
 namespace po = boost::program_options;
@@ -320,13 +321,15 @@ int main(int argc, char** argv) {
   }
   const std::string command = args[0];
   args.erase(args.begin());
+  if (const std::string prefix = drop_vds_prefix_variable(); !prefix.empty())
+    std::cerr << fmt::format("sim: warning: HDF5_VDS_PREFIX={} is ignored: a run's segments are read beside its "
+                             "trajectory.h5\n",
+                             prefix);
   // (As early as can be: a stop signal before the handler ends the process by its default action.)
-  if (command == "run" || command == "resume") {
-    install_signal_handlers();
-    // A run's result is its directory: a closed stdout (sim run ... | head) must not end it by
-    // SIGPIPE (exit 141) when it prints the summary, which run.log also holds.
-    std::signal(SIGPIPE, SIG_IGN);
-  }
+  if (command == "run" || command == "resume") install_signal_handlers();
+  // A run's result is its directory: a closed stdout or stderr (sim run ... | head) must not end
+  // it, or a campaign between its runs, by SIGPIPE (exit 141); the summary is in run.log too.
+  if (command == "run" || command == "resume" || command == "campaign") std::signal(SIGPIPE, SIG_IGN);
   try {
     if (command == "run") return cmd_run(args);
     if (command == "resume") return cmd_resume(args);

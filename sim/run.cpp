@@ -793,9 +793,10 @@ int print_status(const fs::path& dir, bool json, bool verify) {
     if (at.production_start_step >= 0 && Simulation::production_steps_for(at, p.production_strain, p.time_step()) > done) {
       j["finished"] = false;
       if (running == false)  // (unknown: perhaps the extension runs on another node)
-        hint = fmt::format("run.ini asks for a production strain of {}, more than the {} steps of production done "
-                           "(an extension stopped before its first checkpoint?): continue with: sim resume {}",
-                           exact_decimal(p.production_strain), done, shell_word(dir.string()));
+        hint = fmt::format("run.ini asks for a production strain of {}, more than the {:.6g} done (an extension "
+                           "stopped before its first checkpoint?): continue with: sim resume {}",
+                           exact_decimal(p.production_strain), static_cast<double>(done) * at.shear_rate * p.time_step(),
+                           shell_word(dir.string()));
     }
   }
   SealedDataVerdict verdict;

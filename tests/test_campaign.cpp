@@ -468,13 +468,17 @@ TEST_F(CampaignFiles, SlurmWritesAJobArrayScript) {
   // The script's own directives are not overridden by --sbatch (sbatch takes the last line).
   for (const auto& [option, needle] : std::vector<std::pair<std::string, std::string>>{
            {"--sbatch=--signal=USR2@10", "would override the script's own --signal, which its checkpoint"},
-           {"--sbatch=--no-requeue", "would override the script's own --no-requeue"},
+           {"--sbatch=--no-requeue", "would override the script's own --requeue"},
            {"--sbatch=--array=0-2%1", "give --max-running for its %N"},
            {"--sbatch=--time=1:00:00", "give --time"},
-           {"--sbatch=--signal B:USR1@5", "would override the script's own --signal"},  // (sbatch splits at blanks)
-           {"--sbatch=--sig=USR1@5", "would override the script's own --signal"},       // (and takes prefixes)
-           {"--sbatch=--time 1", "give --time"}}) {
-    const Result o = run_sim({"campaign", f.string(), "--slurm", option, "--out", "over"}, work(), capture());
+           {"--sbatch=--signal B:USR1@5", "as --name=value without blanks"},  // (sbatch splits at blanks)
+           {"--sbatch=--qos=x --signal=USR2@10", "as --name=value without blanks"},
+           {"--sbatch=--sig=USR1@5", "would override the script's own --signal"},  // (and takes prefixes)
+           {"--sbatch=--no-req", "would override the script's own --requeue"},
+           {"--out=sp ace", "has a blank, a quote or another character that an #SBATCH line cannot hold"}}) {
+    std::vector<std::string> args{"campaign", f.string(), "--slurm", option};
+    if (option.rfind("--out=", 0) != 0) args.insert(args.end(), {"--out", "over"});
+    const Result o = run_sim(args, work(), capture());
     EXPECT_EQ(o.status, 2) << option << "\n" << o.err;
     EXPECT_NE(o.err.find(needle), std::string::npos) << o.err;
   }

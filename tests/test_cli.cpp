@@ -937,6 +937,13 @@ TEST_F(CliResumeTest, ARunReadFromAnotherRunsDirectoryUsesItsOwnSegments) {
   const Result status = run_sim({"status", run().string(), "--json"}, work(), capture());
   ASSERT_EQ(status.status, 0) << status.err;
   EXPECT_EQ(nlohmann::json::parse(status.out).at("finished"), true) << status.out;
+  // HDF5 would take every segment from under HDF5_VDS_PREFIX first, the run's own beside it
+  // notwithstanding: sim and analyze unset it, saying so.
+  ASSERT_EQ(::setenv("HDF5_VDS_PREFIX", other.c_str(), 1), 0);
+  const Result prefixed = run_sim({"status", run().string(), "--verify"}, work(), capture());
+  ::unsetenv("HDF5_VDS_PREFIX");
+  EXPECT_EQ(prefixed.status, 0) << prefixed.err;
+  EXPECT_NE(prefixed.err.find("HDF5_VDS_PREFIX=" + other.string() + " is ignored"), std::string::npos) << prefixed.err;
   fs::remove(run() / "segments" / "segment-000000.h5");
   const Result missing = run_sim({"status", target}, other, capture());
   ASSERT_TRUE(missing.exited);
@@ -1003,6 +1010,8 @@ TEST(ShellWord, QuotesOnlyWhatTheShellWouldChange) {
   EXPECT_EQ(shell_word("sp ace \u00fc"), "'sp ace \u00fc'");
   EXPECT_EQ(shell_word("$HOME"), "'$HOME'");
   EXPECT_EQ(shell_word(""), "''");
+  EXPECT_EQ(shell_word("-dash"), "./-dash");  // (not an option)
+  EXPECT_EQ(shell_word("-a b"), "'./-a b'");
 }
 
 // A kill while the first checkpoint was written (files as it leaves them: run.ini, run.log, an
