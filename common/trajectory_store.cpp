@@ -1083,7 +1083,7 @@ void TrajectoryReader::check_virtual_sources() const {
     while (end < sources.size() && sources[end].first == name) ++end;
     // Where HDF5 finds it: beside trajectory.h5, and only where it opens nothing there, a relative
     // name from the working directory (HDF5 1.10's H5F_prefix_open_file, after the prefixes of
-    // HDF5_VDS_PREFIX and the access list, which granflow does not set).
+    // HDF5_VDS_PREFIX, which sim and analyze unset, and of the access list, which they never set).
     const fs::path beside = name == "." ? fs::path(file_.path()) : dir / name;
     std::vector<fs::path> candidates{beside};
     if (name != "." && fs::path(name).is_relative()) candidates.emplace_back(name);
