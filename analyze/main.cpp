@@ -54,7 +54,11 @@ Parsed parse(const std::string& command, const std::vector<std::string>& args, p
   po::positional_options_description pos;
   pos.add("inputs", -1);
   Parsed p;
-  po::store(po::command_line_parser(args).options(all).positional(pos).style(kCommandLineStyle).run(), p.vm);
+  try {
+    po::store(po::command_line_parser(args).options(all).positional(pos).style(kCommandLineStyle).run(), p.vm);
+  } catch (const po::unknown_option& e) {  // (with what it may have meant: prefixes are not taken)
+    throw InputError(option_error_message(e) + did_you_mean(desc, e.get_option_name(), true));
+  }
   po::notify(p.vm);
   if (p.vm.count("inputs")) p.inputs = p.vm["inputs"].as<std::vector<std::string>>();
   (void)command;

@@ -1,8 +1,10 @@
 #include "parameter_options.hpp"
 
 #include <fmt/format.h>
+#include <fmt/ranges.h>
 
 #include <algorithm>
+#include <cctype>
 #include <charconv>
 #include <map>
 #include <cerrno>
@@ -63,6 +65,24 @@ struct OptionErrorParts : po::error_with_option_name {
 };
 
 }  // namespace
+
+std::string did_you_mean(const po::options_description& desc, const std::string& typed, bool with_dashes) {
+  const auto normal = [](std::string t) {
+    t.erase(0, t.find_first_not_of('-'));
+    for (char& ch : t) ch = ch == '_' ? '-' : static_cast<char>(std::tolower(static_cast<unsigned char>(ch)));
+    return t;
+  };
+  const std::string want = normal(typed);
+  std::vector<std::string> begun;
+  for (const auto& option : desc.options()) {
+    const std::string& name = option->long_name();
+    if (name.empty()) continue;
+    if (normal(name) == want) return fmt::format(", did you mean '{}{}'?", with_dashes ? "--" : "", name);
+    if (want.size() >= 2 && name.rfind(want, 0) == 0) begun.push_back((with_dashes ? "--" : "") + name);
+  }
+  if (begun.empty() || begun.size() > 4) return "";
+  return fmt::format(", did you mean '{}'?", fmt::join(begun, "' or '"));
+}
 
 std::string option_error_message(const po::error& e) {
   const auto* named = dynamic_cast<const po::error_with_option_name*>(&e);
@@ -232,12 +252,9 @@ void parse_config_file(const std::filesystem::path& file, const po::options_desc
       // (Named here, with its line; Boost's parser would name the key only.)
       if (kv->first.empty()) throw InputError(fmt::format("{}: no key before '='", at));
       if (!desc.find_nothrow(kv->first, false)) {
-        std::string dashed = kv->first;
-        std::replace(dashed.begin(), dashed.end(), '_', '-');
+        const std::string meant = did_you_mean(desc, kv->first, false);
         throw InputError(fmt::format("{}: unknown key '{}'{}", at, kv->first,
-                                     dashed != kv->first && desc.find_nothrow(dashed, false)
-                                         ? fmt::format(" (did you mean '{}'?)", dashed)
-                                         : std::string(" (sim run --help lists the keys)")));
+                                     meant.empty() ? std::string(" (sim run --help lists the keys)") : meant));
       }
     } else if (!lines[k].empty()) {
       throw InputError(fmt::format("{}: '{}' is not a 'key = value' line", at, lines[k]));

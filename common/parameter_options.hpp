@@ -49,6 +49,11 @@ void parse_config_file(const std::filesystem::path& file, const boost::program_o
 // what() loops forever when an option name or value holds one of its placeholders
 // (`--%canonical_option%`). Use it instead of what() for every po::error.
 std::string option_error_message(const boost::program_options::error& e);
+// The options of `desc` that `typed` (an unknown option or INI key, dashes before it or not) may
+// have meant: the one it names but for case and '_' for '-', else those it begins (the unique
+// prefixes Boost once took). ", did you mean 'grains'?" or "" (with_dashes: "--grains").
+std::string did_you_mean(const boost::program_options::options_description& desc, const std::string& typed,
+                         bool with_dashes);
 
 // Reads and validates a run.ini file.
 Parameters read_parameter_file(const std::filesystem::path& file);

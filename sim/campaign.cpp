@@ -1233,8 +1233,11 @@ Campaign load_campaign(const fs::path& file, const std::optional<fs::path>& out)
     if (key == "threads")
       throw InputError(
           fmt::format("{}: threads are set per campaign (--jobs, --threads-per-run), not per run", where("run", key, e.line)));
-    if (!params.find_nothrow(key, false))
-      throw InputError(fmt::format("{}: unknown parameter (see sim run --help)", where("run", key, e.line)));
+    if (!params.find_nothrow(key, false)) {
+      const std::string meant = did_you_mean(params, key, false);
+      throw InputError(fmt::format("{}: unknown parameter{}", where("run", key, e.line),
+                                   meant.empty() ? std::string(" (see sim run --help)") : meant));
+    }
     shared.emplace(key, po::variable_value(boost::any(e.value), false));
   }
 
@@ -1242,9 +1245,9 @@ Campaign load_campaign(const fs::path& file, const std::optional<fs::path>& out)
   for (const auto& [key, e] : s.grid)
     if (std::none_of(std::begin(kAxes), std::end(kAxes), [&name = key](const Axis& a) { return name == a.key; }))
       throw InputError(fmt::format(
-          "{}: unknown grid key (known: mu-p, inertial-number, grains, delta, restitution, seed; other parameters go in "
-          "[run])",
-          where("grid", key, e.line)));
+          "{}: unknown grid key{} (known: mu-p, inertial-number, grains, delta, restitution, seed; other parameters go "
+          "in [run])",
+          where("grid", key, e.line), did_you_mean(params, key, false)));
   std::vector<std::vector<double>> values;
   std::vector<const Axis*> axes;
   for (const Axis& a : kAxes) {

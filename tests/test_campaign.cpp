@@ -313,7 +313,8 @@ TEST_F(CampaignFiles, DryRunPrintsTheCostAndWritesNothing) {
 
 TEST_F(CampaignFiles, BadFilesAreRejectedNamingTheKeyAndCreateNothing) {
   const std::vector<std::pair<std::string, std::vector<std::string>>> cases = {
-      {"[grid]\nmu_p = 0.3\n", {"line 2", "mu_p", "unknown grid key"}},
+      {"[grid]\nmu_p = 0.3\n", {"line 2", "mu_p", "unknown grid key, did you mean 'mu-p'?"}},
+      {"[run]\nproduction_strain = 1\n", {"line 2", "unknown parameter, did you mean 'production-strain'?"}},
       {"[grid]\ninertial-number = 2\n", {"inertial-number", "valid range"}},
       {"[grid]\ninertial-number = logrange(-3, -1)\n", {"line 2", "inertial-number", "3 numbers"}},
       {"[grid]\nmu-p = 0.1, zero\n", {"line 2", "mu-p", "'zero' is not a number"}},

@@ -230,7 +230,7 @@ INSTANTIATE_TEST_SUITE_P(
         // Unknown options.
         BadValue{"UnknownOption", {"--no-such-option", "1"}, {"--no-such-option"}},
         // A unique prefix is not the option (Boost's guessing took --grain for --grains), as in an INI file.
-        BadValue{"OptionPrefix", {"--grain", "300"}, {"unrecognised option '--grain'"}},
+        BadValue{"OptionPrefix", {"--grain", "300"}, {"unrecognised option '--grain', did you mean '--grains'?"}},
         BadValue{"StrayArgument",
                  {"--grains", "50", "--pre-strain", "0", "--production-strain", "0.001", "--inertial-number", "0.1",
                   "extra"},
@@ -283,7 +283,8 @@ INSTANTIATE_TEST_SUITE_P(
                   {"bad.ini', line 2: 'this is not ini' is not a 'key = value' line"}},
         BadConfig{"UnknownKey", "foo = 1\n", {"bad.ini', line 1: unknown key 'foo'"}},
         BadConfig{"EmptyKey", "= 60\n", {"bad.ini', line 1: no key before '='"}},
-        BadConfig{"UnderscoreKey", "grains = 100\nmu_p = 0.5\n", {"line 2: unknown key 'mu_p' (did you mean 'mu-p'?)"}},
+        BadConfig{"UnderscoreKey", "grains = 100\nmu_p = 0.5\n", {"line 2: unknown key 'mu_p', did you mean 'mu-p'?"}},
+        BadConfig{"CapitalKey", "Grains = 100\n", {"line 1: unknown key 'Grains', did you mean 'grains'?"}},
         BadConfig{"MalformedValue", "mu-p = notanumber\n", {"bad.ini", "mu-p", "'notanumber'", "not a valid number"}},
         BadConfig{"ValueOutOfRange", "restitution = 1.5\n", {"bad.ini", "restitution", "(0, 1]"}},
         BadConfig{"CampaignSection", "mu-p = 0.3\n[grid]\nmu-p = 0.3\n", {"bad.ini", "line 2", "[grid]", "campaign file"}},
