@@ -868,6 +868,15 @@ void write_trajectory_index(const fs::path& run_dir, const TrajectoryHeader& hea
     for (const auto& [key, value] : ini_entries(header.run_ini)) set_parameter_attribute(f, key, value);
     h5::write_scalar(f, "/parameters/time_step", header.time_step);
     h5::set_attribute(f, "/parameters/time_step", "unit", std::string("sqrt(m/k_n)"));
+    for (const auto& [name, value] : {std::pair{"pre_strain", header.pre_strain}, {"sample_strain", header.sample_strain},
+                                      {"frame_strain", header.frame_strain}, {"production_strain", header.production_strain}}) {
+      if (!std::isfinite(value)) continue;
+      const std::string path = std::string("/parameters/") + name;
+      h5::write_scalar(f, path, value);
+      h5::set_attribute(f, path, "unit", std::string("1"));
+      h5::set_attribute(f, path, "description",
+                        std::string("as the protocol shears it: whole time steps of the imposed shear rate"));
+    }
     // Static per-grain data, stored once; boxes.
     const std::int64_t n = header.schema.grains;
     std::vector<std::int32_t> ids(static_cast<std::size_t>(n));

@@ -3,6 +3,7 @@
 // checkpoint interval, each sealed (closed) when the checkpoint is taken; trajectory.h5 maps the
 // sealed segments into whole datasets through HDF5 virtual datasets and is replaced atomically.
 // Layout and units: docs/STORAGE.md.
+#include <cmath>
 #include <cstdint>
 #include <filesystem>
 #include <string>
@@ -122,6 +123,9 @@ struct TrajectoryHeader {
   // The parameter changes a resume accepted (JSON array text, empty: none): /granflow/parameter_history.
   std::string parameter_history;
   double lx = 0, ly_compacted = 0, time_step = 0;
+  // The strains the protocol resolved and rounded to whole steps (run.ini may say "auto"), from the
+  // start of shear on; NaN before it (not written).
+  double pre_strain = NAN, sample_strain = NAN, frame_strain = NAN, production_strain = NAN;
   std::vector<double> diameters;        // bulk grains, by id
   std::vector<double> masses;           // bulk grains, by id
   std::vector<double> wall_diameters;   // bottom wall grains then top

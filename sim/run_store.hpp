@@ -175,6 +175,13 @@ class RunStore {
     h.lx = s.lx;
     h.ly_compacted = s.protocol.ly_compacted;
     h.time_step = params_.time_step();
+    if (const Protocol& pr = s.protocol; pr.shear_start_step >= 0) {
+      const double per_step = pr.shear_rate * h.time_step;
+      h.pre_strain = static_cast<double>(pr.pre_strain_steps) * per_step;
+      h.sample_strain = static_cast<double>(pr.sample_interval) * per_step;
+      h.frame_strain = static_cast<double>(pr.frame_interval) * per_step;
+      h.production_strain = static_cast<double>(pr.production_steps) * per_step;
+    }
     for (std::int32_t k = 0; k < s.bulk_count; ++k) {
       h.diameters.push_back(2 * s.grains.radius[k]);
       h.masses.push_back(s.grains.mass[k]);

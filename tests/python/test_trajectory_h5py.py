@@ -59,6 +59,15 @@ def read_and_check(run_dir):
             assert "unit" in f[name].attrs, f"{name} has no unit attribute"
             assert text(f[name].attrs["unit"]) == unit, (name, f[name].attrs["unit"])
 
+        # The strains the protocol resolved (run.ini may say "auto"): the frames lie frame_strain apart.
+        for name in ("pre_strain", "sample_strain", "frame_strain", "production_strain"):
+            assert f["/parameters/" + name][()] > 0, name
+        frame_strains = f["/particles/bulk/position/strain"][:]
+        if frame_strains.size > 1:
+            spacing = np.diff(frame_strains)
+            assert np.allclose(spacing, f["/parameters/frame_strain"][()], rtol=1e-9, atol=0), (
+                spacing[:3], f["/parameters/frame_strain"][()])
+
         # Each particles group's elements are of its own particles: the walls' group holds the two
         # walls, the wall grains lie outside /particles.
         assert f["/particles/walls/position/value"].shape[1:] == (2, 2), f["/particles/walls/position/value"].shape
