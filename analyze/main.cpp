@@ -325,10 +325,8 @@ int main(int argc, char** argv) {
   }
   const std::string command = argv[1];
   const std::vector<std::string> args(argv + 2, argv + argc);
-  if (const std::string prefix = drop_vds_prefix_variable(); !prefix.empty())
-    std::cerr << fmt::format("analyze: warning: HDF5_VDS_PREFIX={} is ignored: a run's segments are read beside its "
-                             "trajectory.h5\n",
-                             prefix);
+  if (const std::string warning = drop_vds_prefix_variable(); !warning.empty())
+    std::cerr << "analyze: warning: " << warning << "\n";
   try {
     return run(command, args);
   } catch (const po::error& e) {

@@ -43,12 +43,15 @@ inline std::string shell_quote(std::string_view s) {
   return q + "'";
 }
 
+// The characters a shell leaves as they are (and an #SBATCH line carries) without quotes.
+inline constexpr std::string_view kPlainWordCharacters =
+    "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789_./-+=:,@%";
+
 // A path as one word of a command a user copies from a message: as it is where the shell leaves it
 // so, else quoted; one that starts with '-' (which the command would take for an option) as ./-...
 inline std::string shell_word(std::string_view s) {
   if (!s.empty() && s.front() == '-') return shell_word("./" + std::string(s));
-  const bool plain = !s.empty() && s.find_first_not_of("ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz"
-                                                       "0123456789_./-+=:,@%") == std::string_view::npos;
+  const bool plain = !s.empty() && s.find_first_not_of(kPlainWordCharacters) == std::string_view::npos;
   return plain ? std::string(s) : shell_quote(s);
 }
 

@@ -1030,9 +1030,11 @@ void TrajectoryReader::for_each_segment(bool samples, Read read) const {
 std::string drop_vds_prefix_variable() {
   const char* value = std::getenv("HDF5_VDS_PREFIX");
   if (value == nullptr) return {};
-  std::string was = *value ? value : "(empty)";
+  const std::string warning = fmt::format("HDF5_VDS_PREFIX={} is ignored: a run's segments are read beside its "
+                                          "trajectory.h5",
+                                          *value ? value : "(empty)");
   ::unsetenv("HDF5_VDS_PREFIX");
-  return was;
+  return warning;
 }
 
 void TrajectoryReader::check_virtual_sources() const {

@@ -145,8 +145,8 @@ void write_trajectory_index(const std::filesystem::path& run_dir, const Trajecto
 // unreadable segment is named instead of returned as data.
 // HDF5 looks for a virtual dataset's source under the prefix HDF5_VDS_PREFIX names before it looks
 // beside the file, so with it set a run's frames would come from another directory's segments
-// (and analyze mix two runs). sim and analyze unset it first thing; returns the value it had
-// (empty if none), for a warning.
+// (and analyze mix two runs). sim and analyze unset it first thing; returns the warning to give
+// (empty if it was not set).
 std::string drop_vds_prefix_variable();
 
 class TrajectoryReader {

@@ -743,9 +743,8 @@ int dry_run(const Campaign& c, const Options& o) {
 // SLURM
 
 void check_slurm_word(const std::string& what, const std::string& v) {
-  for (char ch : v)
-    if (!(std::isalnum(static_cast<unsigned char>(ch)) || std::strchr("_.,:-=+/@%", ch)))
-      throw InputError(fmt::format("--{} '{}' holds a character SLURM does not accept here ('{}')", what, v, ch));
+  if (const auto at = v.find_first_not_of(kPlainWordCharacters); at != std::string::npos)
+    throw InputError(fmt::format("--{} '{}' holds a character SLURM does not accept here ('{}')", what, v, v[at]));
 }
 
 // sbatch's --time formats: minutes, minutes:seconds, hours:minutes:seconds, days-hours,
@@ -919,15 +918,13 @@ int write_slurm(const Campaign& c, const Options& o) {
   for (const auto& e : s.extra) {
     // (One option: sbatch reads every blank-separated word of an #SBATCH line as one, and two
     // would slip the second past the check below.)
-    const std::string value = e.substr(std::min(e.size(), e.find_first_of("= \t")));
-    if (e.rfind("--", 0) != 0 || e.find('\n') != std::string::npos || value.find_first_of(" \t") != std::string::npos)
+    if (e.rfind("--", 0) != 0 || e.find_first_of(" \t\n") != std::string::npos)
       throw InputError(fmt::format("--sbatch '{}' must be one sbatch option starting with --, as --name=value without "
                                    "blanks",
                                    e));
     // The script's own directives: a later #SBATCH line would override one (sbatch takes the last),
-    // and the checkpoint before the time limit and the requeue after it depend on them.
-    // (The name ends at '=' or a blank, as sbatch splits the line; sbatch also takes a unique
-    // prefix of an option's name for it, so a prefix of one of the script's is refused too.)
+    // and the checkpoint before the time limit and the requeue after it depend on them. (sbatch
+    // also takes a unique prefix of an option's name for it: a prefix of one of them is refused too.)
     const std::string name = e.substr(2, e.find('=') - 2);
     static const std::map<std::string, std::string> own = {
         {"array", "--max-running for its %N"}, {"requeue", ""}, {"no-requeue", ""}, {"signal", ""},
@@ -943,7 +940,8 @@ int write_slurm(const Campaign& c, const Options& o) {
   }
   // (The #SBATCH --output line holds the folder's path, and sbatch splits such lines at blanks
   // and stops at quotes.)
-  if (const std::string folder = fs::absolute(c.out).lexically_normal().string(); shell_word(folder) != folder)
+  if (const std::string folder = fs::absolute(c.out).lexically_normal().string();
+      folder.find_first_not_of(kPlainWordCharacters) != std::string::npos)
     throw InputError(fmt::format("the campaign folder '{}' has a blank, a quote or another character that an #SBATCH "
                                  "line cannot hold: give --out (or [campaign] out) a path of letters, digits and "
                                  "_./-+=:,@%",

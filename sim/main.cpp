@@ -327,10 +327,8 @@ int main(int argc, char** argv) {
   }
   const std::string command = args[0];
   args.erase(args.begin());
-  if (const std::string prefix = drop_vds_prefix_variable(); !prefix.empty())
-    std::cerr << fmt::format("sim: warning: HDF5_VDS_PREFIX={} is ignored: a run's segments are read beside its "
-                             "trajectory.h5\n",
-                             prefix);
+  if (const std::string warning = drop_vds_prefix_variable(); !warning.empty())
+    std::cerr << "sim: warning: " << warning << "\n";
   // (As early as can be: a stop signal before the handler ends the process by its default action.)
   if (command == "run" || command == "resume") install_signal_handlers();
   // A run's result is its directory: a closed stdout or stderr (sim run ... | head) must not end
