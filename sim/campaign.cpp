@@ -251,13 +251,16 @@ std::string format_duration(double s) {
   return fmt::format("{}:{:02}:{:02}", t / 3600, (t / 60) % 60, t % 60);
 }
 
-// A run's state as seen from its files.
-enum class State { kDone, kRunning, kFailed, kPending };
+// A run's state as seen from its files: interrupted = stopped with a checkpoint to go on from
+// (a signal, a preemption, a crash); pending = not started, or stopped before its first checkpoint.
+enum class State { kDone, kRunning, kFailed, kInterrupted, kPending };
+constexpr int kStates = 5;
 const char* state_name(State s) {
   switch (s) {
     case State::kDone: return "done";
     case State::kRunning: return "running";
     case State::kFailed: return "failed";
+    case State::kInterrupted: return "interrupted";
     case State::kPending: return "pending";
   }
   return "?";
@@ -325,6 +328,8 @@ RunView inspect(const fs::path& dir, const Point& point) {
   } else if (fs::exists(failed, ec)) {
     v.state = State::kFailed;
     v.failure = trim(read_text(failed));  // (without the file's trailing newline)
+  } else if (fs::is_directory(run / "checkpoints", ec) && any_checkpoint(run / "checkpoints")) {
+    v.state = State::kInterrupted;
   }
   // Remaining work: exact once shear has started (strain is known), estimated before.
   const double total = v.cost.particle_steps();
@@ -499,10 +504,17 @@ std::vector<Point> folder_points(const fs::path& dir, json& marker) {
 
 struct Overview {
   std::vector<RunView> runs;
-  int counts[4] = {0, 0, 0, 0};
+  int counts[kStates] = {};
   double remaining_particle_steps = 0;
   double eta_seconds = NAN;
   std::string eta_basis;
+  int count(State s) const { return counts[static_cast<int>(s)]; }
+  // "2 done, 1 running, 0 failed, 1 interrupted, 3 pending"
+  std::string counts_text() const {
+    std::vector<std::string> parts;
+    for (int k = 0; k < kStates; ++k) parts.push_back(fmt::format("{} {}", counts[k], state_name(static_cast<State>(k))));
+    return fmt::format("{}", fmt::join(parts, ", "));
+  }
 };
 
 Overview overview(const fs::path& dir, const std::vector<Point>& points, const json& marker) {
@@ -524,7 +536,7 @@ Overview overview(const fs::path& dir, const std::vector<Point>& points, const j
   }
   // Speed of one run: measured by the running runs, else the bench recorded at launch.
   double rate = 0;
-  int slots = std::max(1, ov.counts[static_cast<int>(State::kRunning)]);
+  int slots = std::max(1, ov.count(State::kRunning));
   if (rate_count > 0) {
     rate = running_rate / rate_count;
     ov.eta_basis = fmt::format("speed of the {} running runs", rate_count);
@@ -533,7 +545,7 @@ Overview overview(const fs::path& dir, const std::vector<Point>& points, const j
     const int jobs = marker.value("jobs", 1);
     ov.eta_basis = fmt::format("bench speed recorded at launch, {} job{}", jobs, jobs == 1 ? "" : "s");
   }
-  if (ov.counts[static_cast<int>(State::kRunning)] == 0) slots = std::max(1, marker.value("jobs", 1));
+  if (ov.count(State::kRunning) == 0) slots = std::max(1, marker.value("jobs", 1));
   if (rate > 0) {
     std::vector<double> seconds;
     for (const auto& v : ov.runs)
@@ -603,17 +615,14 @@ int show_status(const fs::path& dir, const std::vector<Point>& points, const jso
                                  damaged.size(), fmt::join(damaged, ". ")));
   };
   const int n = static_cast<int>(points.size());
-  const int done = ov.counts[0], running = ov.counts[1], failed = ov.counts[2], pending = ov.counts[3];
+  const int done = ov.count(State::kDone);
   if (as_json) {
     json j;
     j["campaign"] = marker.value("name", "");
     j["directory"] = dir.string();
     j["started"] = true;
     j["runs"] = n;
-    j["done"] = done;
-    j["running"] = running;
-    j["failed"] = failed;
-    j["pending"] = pending;
+    for (int k = 0; k < kStates; ++k) j[state_name(static_cast<State>(k))] = ov.counts[k];
     j["finished"] = done == n;
     j["remaining_particle_steps"] = ov.remaining_particle_steps;
     j["eta_seconds"] = std::isfinite(ov.eta_seconds) ? json(ov.eta_seconds) : json(nullptr);
@@ -640,8 +649,8 @@ int show_status(const fs::path& dir, const std::vector<Point>& points, const jso
     verified();
     return failed_runs(ov, dir);
   }
-  std::cout << fmt::format("campaign {} ({}): {} runs: {} done, {} running, {} failed, {} pending\n",
-                           marker.value("name", ""), dir.string(), n, done, running, failed, pending);
+  std::cout << fmt::format("campaign {} ({}): {} runs: {}\n", marker.value("name", ""), dir.string(), n,
+                           ov.counts_text());
   if (done == n)
     std::cout << "finished\n";
   else
@@ -649,7 +658,7 @@ int show_status(const fs::path& dir, const std::vector<Point>& points, const jso
                              ov.remaining_particle_steps, ov.eta_basis.empty() ? "no speed known yet" : ov.eta_basis);
   std::size_t width = 4;
   for (const auto& v : ov.runs) width = std::max(width, v.name.size());
-  std::cout << fmt::format("{:<{}}  {:<8} {:<11} {:>9} {:>6}  {}\n", "name", width, "state", "stage", "strain", "done",
+  std::cout << fmt::format("{:<{}}  {:<11} {:<11} {:>9} {:>6}  {}\n", "name", width, "state", "stage", "strain", "done",
                            "steps/s");
   for (std::size_t k = 0; k < ov.runs.size(); ++k) {
     const RunView& v = ov.runs[k];
@@ -664,7 +673,7 @@ int show_status(const fs::path& dir, const std::vector<Point>& points, const jso
                 : verdict->ok() ? "  " + verdict->summary()
                                 : "  DAMAGED sealed data (named on stderr)";
     }
-    std::cout << fmt::format("{:<{}}  {:<8} {:<11} {:>9} {:>5.1f}%  {}{}{}\n", v.name, width, state_name(v.state), stage,
+    std::cout << fmt::format("{:<{}}  {:<11} {:<11} {:>9} {:>5.1f}%  {}{}{}\n", v.name, width, state_name(v.state), stage,
                              strain, 100 * v.progress, sps, v.failure.empty() ? "" : "  " + v.failure, checked);
   }
   verified();
@@ -731,9 +740,9 @@ int dry_run(const Campaign& c, const Options& o) {
   if (is_campaign_dir(c.out)) {
     json marker;
     const Overview ov = overview(c.out, folder_points(c.out, marker), marker);
-    std::cout << fmt::format("the folder exists: {} runs done, {} running, {} failed, {} pending (a run goes on "
-                             "with these; the costs above are of whole runs)\n",
-                             ov.counts[0], ov.counts[1], ov.counts[2], ov.counts[3]);
+    std::cout << fmt::format("the folder exists: its runs {} (a run goes on with these; the costs above are of "
+                             "whole runs)\n",
+                             ov.counts_text());
   }
   std::cout << "dry run: nothing written\n";
   return kExitOk;
@@ -1145,8 +1154,7 @@ int run_local(const Campaign& c, const Options& o) {
     if (now - last_report > std::chrono::minutes(5)) {
       json m = read_json(c.out / kMarker).value_or(json::object());
       const Overview ov = overview(c.out, c.points, m);
-      std::cerr << fmt::format("sim campaign: {} done, {} running, {} failed, {} pending; ETA {}\n", ov.counts[0],
-                               ov.counts[1], ov.counts[2], ov.counts[3], format_duration(ov.eta_seconds));
+      std::cerr << fmt::format("sim campaign: {}; ETA {}\n", ov.counts_text(), format_duration(ov.eta_seconds));
       last_report = now;
     }
     std::this_thread::sleep_for(std::chrono::milliseconds(100));
@@ -1350,7 +1358,7 @@ int execute_campaign(const Options& given) {
       if (o.json)
         std::cout << json{{"campaign", c.name}, {"directory", fs::absolute(c.out).lexically_normal().string()},
                           {"started", false}, {"runs", n},
-                          {"done", 0}, {"running", 0}, {"failed", 0}, {"pending", n}, {"finished", false}}
+                          {"done", 0}, {"running", 0}, {"failed", 0}, {"interrupted", 0}, {"pending", n}, {"finished", false}}
                          .dump(2)
                   << "\n";
       else

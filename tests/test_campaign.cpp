@@ -652,6 +652,27 @@ TEST_F(CampaignFiles, LocalCampaignSurvivesKillsAndSkipsFinishedRuns) {
     EXPECT_EQ(j["running"], 0);
     EXPECT_EQ(j["failed"], 0);
     EXPECT_LT(j["done"].get<int>(), 3);
+    // A run stopped with a checkpoint to go on from is "interrupted" (it was "pending", as if it
+    // had never started): the one resumed and stopped above, at least; one without a run
+    // directory is pending. Each as the run's own status has it.
+    EXPECT_EQ(j["done"].get<int>() + j["interrupted"].get<int>() + j["pending"].get<int>(), 3) << j;
+    EXPECT_GE(j["interrupted"].get<int>(), 1) << j;
+    for (const auto& run : j["list"]) {
+      const fs::path rd = dir / "runs" / run["name"].get<std::string>();
+      if (!fs::exists(rd)) {
+        EXPECT_EQ(run["state"], "pending") << run;
+        continue;
+      }
+      const Result own = run_sim({"status", rd.string(), "--json"}, work(), capture());
+      ASSERT_EQ(own.status, 0) << own.err;
+      const json o = json::parse(own.out);
+      EXPECT_EQ(run["state"], o["finished"] == true ? "done" : !o["resume_from"].is_null() ? "interrupted" : "pending")
+          << run << o;
+    }
+    const Result text = run_sim({"status", dir.string()}, work(), capture());
+    EXPECT_NE(text.out.find(fmt::format("{} interrupted, {} pending", j["interrupted"].get<int>(), j["pending"].get<int>())),
+              std::string::npos)
+        << text.out;
   }
 
   // 3. Re-run to the end.
@@ -673,7 +694,7 @@ TEST_F(CampaignFiles, LocalCampaignSurvivesKillsAndSkipsFinishedRuns) {
   // The dry run of a campaign whose folder exists says how far it is.
   r = run_sim({"campaign", f.string(), "--out", "camp", "--dry-run", "--ns-per-particle-step", "70"}, work(), capture());
   ASSERT_EQ(r.status, 0) << r.err;
-  EXPECT_NE(r.out.find("the folder exists: 3 runs done, 0 running, 0 failed, 0 pending"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("the folder exists: its runs 3 done, 0 running, 0 failed, 0 interrupted, 0 pending"), std::string::npos) << r.out;
 
   // 5. sim status CAMPAIGN_DIR.
   const Result st = run_sim({"status", dir.string(), "--json"}, work(), capture());
@@ -684,7 +705,7 @@ TEST_F(CampaignFiles, LocalCampaignSurvivesKillsAndSkipsFinishedRuns) {
   EXPECT_EQ(j["finished"], true);
   EXPECT_EQ(j["eta_seconds"], 0.0);
   const Result text = run_sim({"status", dir.string()}, work(), capture());
-  EXPECT_NE(text.out.find("3 done, 0 running, 0 failed, 0 pending"), std::string::npos) << text.out;
+  EXPECT_NE(text.out.find("3 done, 0 running, 0 failed, 0 interrupted, 0 pending"), std::string::npos) << text.out;
 
   // 6. Each run equals the same run done without interruption, bit for bit in its averages.
   for (const char* run : {"mu0", "mu0.3", "mu1"}) {
