@@ -214,7 +214,8 @@ std::vector<std::pair<std::string, std::string>> ini_entries(const std::string& 
   return out;
 }
 
-void parse_config_file(const std::filesystem::path& file, const po::options_description& desc, po::variables_map& vm) {
+ConfigLines parse_config_file(const std::filesystem::path& file, const po::options_description& desc,
+                              po::variables_map& vm) {
   errno = 0;
   std::ifstream in(file);
   const int open_errno = errno;
@@ -234,7 +235,7 @@ void parse_config_file(const std::filesystem::path& file, const po::options_desc
   // the lines without comments, and without the [run] header, line for line.
   const std::vector<std::string> lines = ini_lines(raw.str());
   std::string text;
-  std::map<std::string, std::size_t> key_lines;  // (a key given twice is named with both lines)
+  ConfigLines key_lines;  // (a key given twice is named with both lines)
   for (std::size_t k = 0; k < lines.size(); ++k) {
     const std::string at = fmt::format("config file '{}', line {}", file.string(), k + 1);
     if (const auto section = ini_section(lines[k], at)) {
@@ -268,16 +269,26 @@ void parse_config_file(const std::filesystem::path& file, const po::options_desc
   } catch (const po::error& e) {
     throw InputError(fmt::format("config file '{}': {}", file.string(), option_error_message(e)));
   }
+  return key_lines;
+}
+
+std::optional<std::string> config_value_error(const std::string& what, const std::filesystem::path& file,
+                                              const ConfigLines& lines) {
+  // (The two forms parse_number and validate name a key in.)
+  for (const auto& [key, line] : lines)
+    if (what.find("--" + key + ":") != std::string::npos || what.find("parameter " + key + " ") != std::string::npos)
+      return fmt::format("config file '{}', line {}: {}", file.string(), line, what);
+  return std::nullopt;
 }
 
 Parameters read_parameter_file(const std::filesystem::path& file) {
   po::variables_map vm;
-  parse_config_file(file, parameter_options(), vm);
+  const ConfigLines lines = parse_config_file(file, parameter_options(), vm);
   po::notify(vm);
   try {
     return parameters_from(vm);
   } catch (const InputError& e) {
-    throw InputError(fmt::format("{}: {}", file.string(), e.what()));
+    throw InputError(config_value_error(e.what(), file, lines).value_or(fmt::format("{}: {}", file.string(), e.what())));
   }
 }
 

@@ -3,6 +3,7 @@
 // The option names are those of DESIGN.md §9, and run.ini uses the same keys.
 #include <boost/program_options.hpp>
 #include <filesystem>
+#include <map>
 #include <optional>
 #include <string>
 #include <utility>
@@ -42,8 +43,16 @@ std::vector<std::pair<std::string, std::string>> ini_entries(const std::string& 
 // Read as ini_lines; keys may stand under a [run] section header (as in a campaign file) or
 // before any. Throws InputError for an unreadable file, another section, an unknown key
 // or a malformed value, naming the file.
-void parse_config_file(const std::filesystem::path& file, const boost::program_options::options_description& desc,
-                       boost::program_options::variables_map& vm);
+// Returns the line each key stands on.
+using ConfigLines = std::map<std::string, std::size_t>;
+ConfigLines parse_config_file(const std::filesystem::path& file, const boost::program_options::options_description& desc,
+                              boost::program_options::variables_map& vm);
+
+// An error of parameters_from (`what`) about a value that a config file gave, with the file and
+// the value's line: "config file 'F', line 3: option --mu-p: 'abc' is not a valid number ...";
+// nullopt where the message names no key of `lines` (another key's value, or none).
+std::optional<std::string> config_value_error(const std::string& what, const std::filesystem::path& file,
+                                              const ConfigLines& lines);
 
 // The message of a Boost.Program_options error, as its what() gives it, but safe: Boost's own
 // what() loops forever when an option name or value holds one of its placeholders

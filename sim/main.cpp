@@ -78,19 +78,21 @@ int cmd_run(const std::vector<std::string>& args) {
   std::set<std::string> on_command_line;  // (the rest of the values given came from --config)
   for (const auto& [key, value] : vm)
     if (!value.defaulted()) on_command_line.insert(key);
-  if (vm.count("config")) parse_config_file(vm["config"].as<std::string>(), params, vm);
+  ConfigLines from_config;  // (the keys the file gave that the command line did not, with their lines)
+  if (vm.count("config")) {
+    from_config = parse_config_file(vm["config"].as<std::string>(), params, vm);
+    for (const std::string& key : on_command_line) from_config.erase(key);
+  }
   po::notify(vm);
   if (!vm.count("out")) throw InputError("--out DIR is required");
   Parameters p;
   try {
     p = parameters_from(vm);
   } catch (const InputError& e) {
-    // A bad value from the config file: name the file (as for its unknown keys).
-    const std::string what = e.what();
-    for (const auto& [key, value] : vm)
-      if (vm.count("config") && !value.defaulted() && !on_command_line.count(key) &&
-          (what.find("--" + key + ":") != std::string::npos || what.find("parameter " + key + " ") != std::string::npos))
-        throw InputError(fmt::format("config file '{}': {}", vm["config"].as<std::string>(), what));
+    // A bad value from the config file: name the file and the line (as for its unknown keys).
+    if (vm.count("config"))
+      if (auto located = config_value_error(e.what(), vm["config"].as<std::string>(), from_config))
+        throw InputError(*located);
     throw;
   }
   return execute_run(p, vm["out"].as<std::string>());

@@ -285,8 +285,10 @@ INSTANTIATE_TEST_SUITE_P(
         BadConfig{"EmptyKey", "= 60\n", {"bad.ini', line 1: no key before '='"}},
         BadConfig{"UnderscoreKey", "grains = 100\nmu_p = 0.5\n", {"line 2: unknown key 'mu_p', did you mean 'mu-p'?"}},
         BadConfig{"CapitalKey", "Grains = 100\n", {"line 1: unknown key 'Grains', did you mean 'grains'?"}},
-        BadConfig{"MalformedValue", "mu-p = notanumber\n", {"bad.ini", "mu-p", "'notanumber'", "not a valid number"}},
-        BadConfig{"ValueOutOfRange", "restitution = 1.5\n", {"bad.ini", "restitution", "(0, 1]"}},
+        BadConfig{"MalformedValue", "grains = 100\nmu-p = notanumber\n",
+                  {"bad.ini', line 2: option --mu-p: 'notanumber' is not a valid number"}},
+        BadConfig{"ValueOutOfRange", "# e\n\nrestitution = 1.5\n",
+                  {"bad.ini', line 3: parameter restitution = 1.5 is outside its valid range (0, 1]"}},
         BadConfig{"CampaignSection", "mu-p = 0.3\n[grid]\nmu-p = 0.3\n", {"bad.ini", "line 2", "[grid]", "campaign file"}},
         BadConfig{"UnclosedSection", "[run\nmu-p = 0.3\n", {"bad.ini", "line 1", "malformed section header '[run'"}},
         BadConfig{"DuplicateKey", "mu-p = 0.3\n[run]\nmu-p = 0.4\n", {"bad.ini", "line 3: mu-p is given again (first on line 1)"}},
@@ -1508,6 +1510,29 @@ Parameters round_trip(const Parameters& p) {
   const fs::path file = dir.path() / "run.ini";
   write_text(file, to_ini(p));
   return read_parameter_file(file);
+}
+
+// A bad value in a run.ini (as sim resume and the campaign read them) is named with its line; one
+// that no key's value causes alone (a run too long) with the file.
+TEST(CliRunIni, ABadValueIsNamedWithItsLine) {
+  TempDir dir;
+  const fs::path file = dir.path() / "run.ini";
+  write_text(file, "grains = 100\n\n[run]\nmu-p = -1\n");
+  try {
+    read_parameter_file(file);
+    ADD_FAILURE() << "accepted mu-p = -1";
+  } catch (const InputError& e) {
+    EXPECT_EQ(std::string(e.what()), fmt::format("config file '{}', line 4: parameter mu-p = -1 is outside its valid "
+                                                 "range {}",
+                                                 file.string(), valid_range("mu-p")));
+  }
+  write_text(file, "production-strain = 1e300\n");
+  try {
+    read_parameter_file(file);
+    ADD_FAILURE() << "accepted a run of more steps than the limit";
+  } catch (const InputError& e) {
+    EXPECT_EQ(std::string(e.what()).rfind(file.string() + ": the run would take", 0), 0u) << e.what();
+  }
 }
 
 TEST(CliRunIni, RoundTripIsExact) {
