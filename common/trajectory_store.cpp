@@ -2,6 +2,7 @@
 
 #include <fcntl.h>
 #include <fmt/format.h>
+#include <pwd.h>
 #include <sys/stat.h>
 #include <unistd.h>
 
@@ -845,6 +846,15 @@ void set_parameter_attribute(const h5::File& f, const std::string& key, const st
   if (!integer_key && parses(x)) return h5::set_attribute(f, "/parameters", key, x);
   h5::set_attribute(f, "/parameters", key, value);
 }
+
+// H5MD's author: the user who writes the archive, by the full name the account gives (its GECOS
+// field's first part) or else the login name.
+std::string author_name() {
+  const passwd* pw = ::getpwuid(::geteuid());
+  if (!pw) return fmt::format("uid {}", ::geteuid());
+  const std::string gecos = pw->pw_gecos ? std::string(pw->pw_gecos).substr(0, std::string(pw->pw_gecos).find(',')) : "";
+  return !gecos.empty() ? gecos : pw->pw_name ? std::string(pw->pw_name) : fmt::format("uid {}", ::geteuid());
+}
 }  // namespace
 
 // ---------------------------------------------------------------------------------------------
@@ -856,7 +866,7 @@ void write_trajectory_index(const fs::path& run_dir, const TrajectoryHeader& hea
     h5::create_group(f, "/h5md");
     h5::set_attribute(f, "/h5md", "version", std::vector<int>{1, 1});
     h5::create_group(f, "/h5md/author");
-    h5::set_attribute(f, "/h5md/author", "name", std::string("granflow user"));
+    h5::set_attribute(f, "/h5md/author", "name", author_name());
     h5::create_group(f, "/h5md/creator");
     h5::set_attribute(f, "/h5md/creator", "name", std::string("granflow"));
     h5::set_attribute(f, "/h5md/creator", "version", header.creator_version);

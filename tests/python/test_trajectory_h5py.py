@@ -16,6 +16,7 @@ RUN_DIR must be a finished run with several segments. The test
 Exit status 0 on success, 1 on a failed check.
 """
 import os
+import pwd
 import shutil
 import subprocess
 import sys
@@ -42,6 +43,11 @@ def read_and_check(run_dir):
         # H5MD metadata.
         assert "version" in f["/h5md"].attrs, "/h5md has no attribute 'version'"
         assert list(np.ravel(f["/h5md"].attrs["version"])) == [1, 1], f["/h5md"].attrs["version"]
+        # H5MD's required author: the user who wrote it (full name, or else login name).
+        me = pwd.getpwuid(os.geteuid())
+        author = text(f["/h5md/author"].attrs["name"])
+        assert author in (me.pw_gecos.split(",")[0], me.pw_name), (author, me)
+        assert text(f["/h5md/creator"].attrs["name"]) == "granflow", f["/h5md/creator"].attrs["name"]
         assert "hash" in f["/parameters"].attrs, "/parameters has no attribute 'hash'"
         out["hash"] = text(f["/parameters"].attrs["hash"])
         assert out["hash"], "empty parameter hash"
