@@ -29,8 +29,11 @@ constexpr const char* kNoSamplesYet = "no production samples yet";
 fs::path run_directory_of(const fs::path& path) {
   std::error_code ec;
   if (!fs::exists(path, ec)) throw InputError(fmt::format("'{}' does not exist", path.string()));
-  if (fs::is_directory(path, ec)) return path;
-  return path.has_parent_path() ? path.parent_path() : fs::path(".");
+  // (A link to a trajectory.h5, or a directory holding one: the run is the link's target's
+  // directory, where its segments, run.ini and status are.)
+  const fs::path file = trajectory_file(path);
+  if (fs::is_directory(path, ec) && file == path / kTrajectoryFile) return path;
+  return file.has_parent_path() ? file.parent_path() : fs::path(".");
 }
 
 void add_estimates(RunRecord& r, const ObservableSeries& series) {
@@ -216,12 +219,12 @@ std::vector<std::string> drop_repeated_runs(std::vector<RunRecord>& runs, const 
            x.restitution == y.restitution && x.grains == y.grains && x.samples == y.samples && same_bits(x.mu, y.mu);
   };
   // The same run directory too: a summary row written before the run was extended has other
-  // values. (Resolved once per record: a path, its folder if it is a file, canonical; empty if
-  // that holds no run.ini.)
+  // values. (Resolved once per record: run_directory_of, canonical; empty if that holds no run.ini,
+  // as the folder of a summary file.)
   const auto run_dir_of = [](const std::string& source) {
     std::error_code ec;
-    const fs::path p(source);
-    const fs::path canonical = fs::canonical(fs::is_directory(p, ec) ? p : p.parent_path(), ec);
+    if (!fs::exists(source, ec)) return std::string();
+    const fs::path canonical = fs::canonical(run_directory_of(source), ec);
     return ec || !fs::exists(canonical / run_dir::kParameters, ec) ? std::string() : canonical.string();
   };
   // The longest series, then what a table can use, then the curve that reaches furthest (a

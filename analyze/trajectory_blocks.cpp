@@ -11,7 +11,7 @@ namespace granflow::analyze {
 namespace fs = std::filesystem;
 
 TrajectoryBlocks::TrajectoryBlocks(const fs::path& path)
-    : reader_(path), file_(h5::File::open_read(fs::is_directory(path) ? path / kTrajectoryFile : path)) {}
+    : reader_(path), file_(h5::File::open_read(trajectory_file(path))) {}
 
 std::vector<double> TrajectoryBlocks::read(const std::string& dataset, const std::vector<hsize_t>& start,
                                            const std::vector<hsize_t>& count) const {

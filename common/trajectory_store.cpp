@@ -984,8 +984,15 @@ void check_rows(const h5::File& segment, std::size_t rows, std::int64_t counted,
 }
 }  // namespace
 
-TrajectoryReader::TrajectoryReader(const fs::path& path)
-    : file_(h5::File::open_read(fs::is_directory(path) ? path / kTrajectoryFile : path)) {
+fs::path trajectory_file(const fs::path& path) {
+  std::error_code ec;
+  const fs::path file = fs::is_directory(path, ec) ? path / kTrajectoryFile : path;
+  if (!fs::is_symlink(file, ec)) return file;
+  const fs::path target = fs::canonical(file, ec);
+  return ec ? file : target;  // (a dangling link: the open names it)
+}
+
+TrajectoryReader::TrajectoryReader(const fs::path& path) : file_(h5::File::open_read(trajectory_file(path))) {
   if (!h5::exists(file_, "/granflow/segments/frames") || !h5::exists(file_, "/particles/bulk/position/value"))
     throw IoError(fmt::format("'{}' is not a granflow trajectory (missing /granflow/segments or /particles/bulk)",
                               file_.path()));

@@ -149,6 +149,11 @@ void write_trajectory_index(const std::filesystem::path& run_dir, const Trajecto
 // (empty if it was not set).
 std::string drop_vds_prefix_variable();
 
+// The trajectory.h5 that `path` (a run directory or the file) names, with a symbolic link
+// followed: HDF5 looks for the segments beside the name it opens, which for a link to another
+// run's trajectory.h5 is not where they are.
+std::filesystem::path trajectory_file(const std::filesystem::path& path);
+
 class TrajectoryReader {
  public:
   // `path` is a run directory or its trajectory.h5.

@@ -697,3 +697,42 @@ TEST_F(AnalyzeCli, TheSealedDataCheckStopsBeforeTheNextSegmentWhenAsked) {
     EXPECT_FALSE(granflow::verify_sealed_segments(run_dir, frames, samples, "").ok());
   }
 }
+
+// A link to a run's trajectory.h5 (a folder of links to archived runs), given as the file or as
+// the folder holding it, reads the run it points to: its segments are checked where they are
+// (they were looked for beside the link, exit 2), and the values are the run's own.
+TEST_F(AnalyzeCli, ALinkToATrajectoryReadsTheRunItPointsTo) {
+  granflow::testing::SyntheticRun s;
+  s.p.grains = 60;
+  s.frames = 48;
+  s.segment_frames = 16;  // three segments
+  const fs::path run_dir = dir_ / "archive" / "run";
+  granflow::testing::write_synthetic_run(run_dir, s);
+  fs::create_directories(dir_ / "links");
+  fs::create_symlink("../archive/run/trajectory.h5", dir_ / "links" / "trajectory.h5");
+  fs::create_symlink(run_dir / "trajectory.h5", dir_ / "run.h5");
+  const auto values = [&](const fs::path& input) {
+    const Result r = run("summary " + input.string() + " --json");
+    EXPECT_EQ(r.status, 0) << input << ": " << r.err;
+    nlohmann::json j = nlohmann::json::parse(r.out.empty() ? "[{}]" : r.out).at(0);
+    j.erase("run");
+    j.erase("source");
+    return j;
+  };
+  const nlohmann::json own = values(run_dir);
+  ASSERT_TRUE(own.contains("mu")) << own;
+  EXPECT_EQ(values(dir_ / "links"), own);
+  EXPECT_EQ(values(dir_ / "links" / "trajectory.h5"), own);
+  EXPECT_EQ(values(dir_ / "run.h5"), own);
+  const auto curve = [&](const fs::path& input) {
+    const fs::path csv = dir_ / "c.csv";
+    const Result r = run("autocorr " + input.string() + " --out " + csv.string());
+    EXPECT_EQ(r.status, 0) << input << ": " << r.err;
+    std::string text = slurp(csv);
+    const auto at = text.find("# run:");  // (the one line that names the input)
+    if (at != std::string::npos) text.erase(at, text.find('\n', at) - at);
+    return text;
+  };
+  EXPECT_EQ(curve(dir_ / "links"), curve(run_dir));
+  EXPECT_FALSE(curve(run_dir).empty());
+}
