@@ -850,8 +850,9 @@ echo "granflow: task $SLURM_ARRAY_TASK_ID ($NAME) job ${SLURM_JOB_ID:-?} on $(ho
 
 child=""
 requeue_self=0
-on_usr1() { requeue_self=1; [ -n "$child" ] && kill -USR1 "$child" 2>/dev/null; }
-on_term() { [ -n "$child" ] && kill -TERM "$child" 2>/dev/null; }
+forwarded=()  # (the exit statuses of a sim that the forwarded signals end before it can catch them)
+on_usr1() { requeue_self=1; [ -n "$child" ] && kill -USR1 "$child" 2>/dev/null && forwarded+=($((128 + $(kill -l USR1)))); }
+on_term() { [ -n "$child" ] && kill -TERM "$child" 2>/dev/null && forwarded+=($((128 + $(kill -l TERM)))); }
 trap on_usr1 USR1
 trap on_term TERM INT HUP
 
@@ -886,6 +887,14 @@ while :; do
   kill -0 "$child" 2>/dev/null || break
 done
 if [ "$rc" -gt 128 ]; then wait "$child" 2>/dev/null; rc=$?; fi
+for sent in "${forwarded[@]}"; do
+  if [ "$rc" = "$sent" ]; then
+    # Ended by the signal it was sent, in its first milliseconds (before main sets the handlers):
+    # nothing was computed, so nothing is lost; as a stop after a checkpoint.
+    echo "granflow: sim ended by the forwarded signal as it started (exit status $rc): nothing was lost"
+    rc=3
+  fi
+done
 case "$rc" in
   0) rm -f "$CAMPAIGN/state/$NAME.failed"; echo "granflow: $NAME finished" ;;
   3) rm -f "$CAMPAIGN/state/$NAME.failed"  # (stopped cleanly: it goes on from its checkpoint)
@@ -1109,7 +1118,10 @@ int run_local(const Campaign& c, const Options& o) {
       if (it == children.end()) continue;
       const std::string name = it->second;
       children.erase(it);
-      const int rc = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+      // (A run that the SIGTERM forwarded to it ends before it can catch it, in its first
+      // milliseconds, has computed nothing: stopped, as after a checkpoint, not failed.)
+      const bool ended_by_stop = forwarded && WIFSIGNALED(status) && WTERMSIG(status) == SIGTERM;
+      const int rc = ended_by_stop ? kExitInterrupted : WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
       const fs::path marker = c.out / "state" / (name + ".failed");
       if (rc == kExitOk) {
         ++done;

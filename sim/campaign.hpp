@@ -86,7 +86,7 @@ int execute_campaign(const Options& o);
 // Whether `dir` is a campaign folder (holds the marker file).
 bool is_campaign_dir(const std::filesystem::path& dir);
 
-// `sim status CAMPAIGN_DIR [--json] [--verify]`: done/running/failed/pending counts, each run, an
+// `sim status CAMPAIGN_DIR [--json] [--verify]`: done/running/failed/interrupted/pending counts, each run, an
 // ETA; with `verify`, each run's sealed data against its checksums (InputError after the status
 // if any differ).
 int print_campaign_status(const std::filesystem::path& dir, bool json, bool verify = false);

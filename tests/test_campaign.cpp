@@ -565,6 +565,37 @@ TEST_F(CampaignFiles, SlurmTaskStartsARunThatStoppedBeforeItsFirstCheckpoint) {
   EXPECT_EQ(json::parse(slurp(run / "status.json"))["finished"], true) << log;
 }
 
+// A task whose sim the forwarded signal ends before sim can catch it (its first milliseconds,
+// before main sets the handlers; here a stand-in that never catches it) has lost nothing: it is
+// interrupted, as after a checkpoint (exit 3, no failure recorded), not failed with 138 or 143.
+TEST_F(CampaignFiles, SlurmTaskWhoseSimTheForwardedSignalEndsAtOnceIsInterrupted) {
+  const fs::path f = file("[campaign]\nname = one\n[grid]\ngrains = 60\ndelta = 1e-2\ninertial-number = 0.05\n"
+                          "[run]\npre-strain = 0.01\nproduction-strain = 0.01\n");
+  Result r = run_sim({"campaign", f.string(), "--slurm", "--out", "camp"}, work(), capture());
+  ASSERT_EQ(r.status, 0) << r.err;
+  const fs::path fake = work() / "fake-sim";
+  write(fake, "#!/bin/sh\nexec sleep 30\n");
+  fs::permissions(fake, fs::perms::owner_all);
+  std::string script = slurp(work() / "camp" / "slurm.sh");
+  const auto at = script.find("\nSIM=");
+  ASSERT_NE(at, std::string::npos);
+  script.replace(at + 1, script.find('\n', at + 1) - at - 1, "SIM=" + fake.string());
+  write(work() / "camp" / "slurm.sh", script);
+  for (const char* signal : {"USR1", "TERM"}) {
+    SCOPED_TRACE(signal);
+    const fs::path log = work() / (std::string("task-") + signal + ".log");
+    // (The task is signalled once its sim is running: the sleep, a child of the task's bash.)
+    const int w = std::system(fmt::format("cd '{}' && (SLURM_ARRAY_TASK_ID=0 bash camp/slurm.sh > '{}' 2>&1 & task=$!; "
+                                          "for i in $(seq 100); do pgrep -P $task -x sleep >/dev/null && break; "
+                                          "sleep 0.05; done; kill -{} $task; wait $task)",
+                                          work().string(), log.string(), signal)
+                                  .c_str());
+    EXPECT_EQ(WIFEXITED(w) ? WEXITSTATUS(w) : -1, 3) << slurp(log);
+    EXPECT_NE(slurp(log).find("sim ended by the forwarded signal as it started"), std::string::npos) << slurp(log);
+    EXPECT_FALSE(fs::exists(work() / "camp" / "state" / "run.failed")) << slurp(log);
+  }
+}
+
 // ---------------------------------------------------------------------------------------------
 // A local campaign end to end
 
