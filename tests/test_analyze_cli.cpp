@@ -10,7 +10,9 @@
 #include <fstream>
 #include <sstream>
 
+#include <fcntl.h>
 #include <nlohmann/json.hpp>
+#include <sys/stat.h>
 
 #include "analyze_fixtures.hpp"
 #include "file_support.hpp"
@@ -451,6 +453,60 @@ TEST_F(AnalyzeCli, OutIsNeverRunDataOrAnInput) {
   // Beside the runs (not inside one) is fine.
   r = run("summary " + runs[0] + " --json --out " + (dir_ / "beside.json").string());
   EXPECT_EQ(r.status, 0) << r.err;
+  // A folder of plots or a report is held to the same rule as a file: not inside a run directory
+  // (nor its segments), which a new folder was.
+  for (const auto& [command, out] : std::vector<std::pair<std::string, fs::path>>{
+           {"plot", run0 / "plots"}, {"report", run0 / "segments" / "report"}}) {
+    r = run(command + " " + runs[0] + " --out " + out.string());
+    EXPECT_EQ(r.status, 2) << command << " " << out << ": " << r.err;
+    EXPECT_NE(r.err.find("is inside run directory"), std::string::npos) << r.err;
+    EXPECT_FALSE(fs::exists(out));
+  }
+}
+
+// --out names a file to replace whole, but a FIFO or a device (/dev/null) is written to as it is,
+// and a symbolic link's target is replaced, the link kept: each was replaced by a regular file,
+// which as root turned /dev/null into one. '-' is standard output, '' and a file as a folder are
+// refused by what they are.
+TEST_F(AnalyzeCli, OutWritesThroughLinksAndIntoFifos) {
+  const std::vector<std::string> runs = three_synthetic_runs(dir_);
+  const Result plain = run("summary " + runs[0] + " --no-correlation --csv");
+  ASSERT_EQ(plain.status, 0) << plain.err;
+  ASSERT_FALSE(plain.out.empty());
+  const fs::path fifo = dir_ / "fifo";
+  ASSERT_EQ(::mkfifo(fifo.c_str(), 0644), 0);
+  // (Its reading end open first, so that the writer never waits, and reads what fits in the pipe.)
+  const int read_end = ::open(fifo.c_str(), O_RDONLY | O_NONBLOCK);
+  ASSERT_GE(read_end, 0);
+  Result r = run("summary " + runs[0] + " --no-correlation --csv --out " + fifo.string());
+  std::string read_back(1 << 16, '\0');
+  const ssize_t got = ::read(read_end, read_back.data(), read_back.size());
+  ::close(read_end);
+  read_back.resize(got > 0 ? static_cast<std::size_t>(got) : 0);
+  EXPECT_EQ(r.status, 0) << r.err;
+  EXPECT_EQ(read_back, plain.out);
+  EXPECT_TRUE(fs::is_fifo(fifo));
+  std::ofstream(dir_ / "target.csv") << "old\n";
+  fs::create_symlink("target.csv", dir_ / "link.csv");
+  fs::create_symlink("new.csv", dir_ / "dangling.csv");
+  for (const char* link : {"link.csv", "dangling.csv"}) {
+    r = run("summary " + runs[0] + " --no-correlation --csv --out " + (dir_ / link).string());
+    EXPECT_EQ(r.status, 0) << link << ": " << r.err;
+    EXPECT_TRUE(fs::is_symlink(dir_ / link)) << link;
+    EXPECT_EQ(slurp(dir_ / link), plain.out) << link;
+  }
+  EXPECT_EQ(slurp(dir_ / "target.csv"), plain.out);
+  EXPECT_EQ(slurp(dir_ / "new.csv"), plain.out);
+  r = run("summary " + runs[0] + " --no-correlation --csv --out -");
+  EXPECT_EQ(r.status, 0) << r.err;
+  EXPECT_EQ(r.out, plain.out);
+  EXPECT_FALSE(fs::exists(dir_ / "-"));
+  r = run("summary " + runs[0] + " --no-correlation --csv --out ''");
+  EXPECT_EQ(r.status, 2) << r.err;
+  EXPECT_NE(r.err.find("--out '': name a file"), std::string::npos) << r.err;
+  r = run("summary " + runs[0] + " --no-correlation --csv --out " + (dir_ / "target.csv" / "x").string());
+  EXPECT_EQ(r.status, 2) << r.err;
+  EXPECT_NE(r.err.find("target.csv' is not a folder"), std::string::npos) << r.err;
 }
 
 // A campaign folder stands for its runs, in the campaign's order; a run without production
