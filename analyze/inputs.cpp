@@ -319,6 +319,17 @@ std::vector<RunRecord> load_inputs(const std::vector<std::string>& inputs, const
           if (notes) notes->push_back(fmt::format("{} is skipped: {}", origin, why));
         };
         if (!fs::exists(run / kTrajectoryFile, ec)) {
+          // (A run with sealed data or a checkpoint has its trajectory.h5, from its first
+          // checkpoint on: without it, a copy is incomplete, and the run is not skipped quietly.)
+          const auto holds_h5 = [&](const char* sub) {
+            for (const auto& e : fs::directory_iterator(run / sub, ec))
+              if (e.path().extension() == ".h5") return true;
+            return false;
+          };
+          if (holds_h5("segments") || holds_h5("checkpoints"))
+            throw InputError(fmt::format("{}: {} is missing, though the run has checkpoints or sealed segments (an "
+                                         "incomplete copy?): restore it from a copy, or `sim resume {}` writes it again",
+                                         origin, kTrajectoryFile, shell_word(run.string())));
           skip("not started, or before its first checkpoint");
           continue;
         }

@@ -540,6 +540,17 @@ TEST_F(AnalyzeCli, ACampaignFolderIsItsRuns) {
   EXPECT_EQ(r.status, 2) << r.err;
   EXPECT_NE(r.err.find((camp / "runs" / "later" / "trajectory.h5").string()), std::string::npos) << r.err;
   fs::remove_all(camp / "runs" / "later");
+  // A run whose trajectory.h5 is missing, but not its segments (an incomplete copy), stops it too:
+  // it was skipped as not started, a point gone from every table.
+  fs::copy(runs[0], camp / "runs" / "later", fs::copy_options::recursive);
+  fs::remove(camp / "runs" / "later" / "trajectory.h5");
+  r = run("table " + camp.string() + " --format csv");
+  EXPECT_EQ(r.status, 2) << r.err;
+  EXPECT_NE(r.err.find("(run later of campaign '" + camp.string() + "'): trajectory.h5 is missing, though the run has "
+                       "checkpoints or sealed segments"),
+            std::string::npos)
+      << r.err;
+  fs::remove_all(camp / "runs" / "later");
   // A damaged marker is named; a campaign with nothing to analyse yet says so.
   { std::ofstream(camp / "campaign.json") << R"({"format": "granflow-campaign", "runs": 3})"; }
   r = run("summary " + camp.string());
