@@ -110,9 +110,24 @@ std::string render_summary(const std::vector<RunRecord>& runs, const std::string
     header.insert(header.end(), {"Ds/Dc", "s", "drift", "homogeneous", "note"});
     align += ">>><<";
     std::vector<std::vector<std::string>> rows = {header};
+    // Runs are named in full, less the folders that all of them share (said above the table):
+    // names cut to a length made two runs of two seeds' folders look the same.
+    std::vector<std::filesystem::path> common;
+    for (std::size_t k = 0; k < runs.size(); ++k) {
+      const std::filesystem::path folder = std::filesystem::path(runs[k].source).parent_path();
+      std::vector<std::filesystem::path> parts(folder.begin(), folder.end());
+      if (k == 0) common = parts;
+      std::size_t same = 0;
+      while (same < common.size() && same < parts.size() && common[same] == parts[same]) ++same;
+      common.resize(same);
+    }
+    std::filesystem::path shared;
+    for (const auto& part : common) shared /= part;
+    if (runs.size() > 1 && !shared.empty()) o << fmt::format("runs in {}/:\n", shared.string());
     for (const RunRecord& r : runs) {
-      std::string src = r.source;
-      if (src.size() > 28) src = "…" + src.substr(src.size() - 27);
+      const std::string src = runs.size() > 1 && !shared.empty()
+                                  ? std::filesystem::path(r.source).lexically_relative(shared).string()
+                                  : r.source;
       std::vector<std::string> row = {src, g(r.summary.mu_p, 3), g(r.summary.inertial_number, 4)};
       for (const auto& [label, field] : estimated) {
         const auto [value, error] = value_and_error(r.value(field), r.error(field));

@@ -614,14 +614,15 @@ TEST_F(AnalyzeCli, ARunWhoseParametersChangedInProductionIsNamedAndRejected) {
   EXPECT_EQ(r.err.find(clean), std::string::npos) << r.err;
   r = run("summary " + mixed + " " + clean + " --no-correlation");  // (the text table says it too)
   ASSERT_EQ(r.status, 0) << r.err;
-  const auto row_of = [&](const std::string& name) {
-    const auto at = r.out.find(name + " ");
-    return at == std::string::npos ? std::string() : r.out.substr(at, r.out.find('\n', at) - at);
+  const auto row_of = [&](const std::string& name) {  // (named less the folder they share, said above)
+    const auto at = r.out.find("\n" + name + " ");
+    return at == std::string::npos ? std::string() : r.out.substr(at + 1, r.out.find('\n', at + 1) - at - 1);
   };
+  EXPECT_EQ(r.out.rfind("runs in " + dir_.string() + "/:\n", 0), 0u) << r.out;
   const std::string note = "parameters changed in production";
-  EXPECT_EQ(row_of("/mixed").rfind(note), row_of("/mixed").size() - note.size()) << r.out;
-  EXPECT_EQ(row_of("/clean").find(note), std::string::npos) << r.out;
-  EXPECT_FALSE(row_of("/clean").empty()) << r.out;
+  EXPECT_EQ(row_of("mixed").rfind(note), row_of("mixed").size() - note.size()) << r.out;
+  EXPECT_EQ(row_of("clean").find(note), std::string::npos) << r.out;
+  EXPECT_FALSE(row_of("clean").empty()) << r.out;
   for (const char* format : {"json", "csv"}) {  // (a summary keeps it, in either format)
     const std::string file = (dir_ / (std::string("s.") + format)).string();
     r = run("summary " + mixed + " " + clean + " --no-correlation --" + format + " --out " + file);
@@ -802,4 +803,27 @@ TEST_F(AnalyzeCli, ALinkToATrajectoryReadsTheRunItPointsTo) {
   };
   EXPECT_EQ(curve(dir_ / "links"), curve(run_dir));
   EXPECT_FALSE(curve(run_dir).empty());
+}
+
+// The text summary names each run in full but for the folders all share (said above it): names
+// cut to 28 characters made runs of two seeds' folders look the same.
+TEST_F(AnalyzeCli, TheTextSummaryTellsRunsInLongPathsApart) {
+  const std::string deep = "a_folder_with_a_rather_long_name/production_runs";
+  std::vector<std::string> names;
+  for (int seed : {1, 2}) {
+    granflow::testing::SyntheticRun s;
+    s.p.grains = 60;
+    s.p.seed = static_cast<std::uint64_t>(seed);
+    const fs::path run_dir = dir_ / fmt::format("seed{}", seed) / deep / "mu0.3_I0.1";
+    granflow::testing::write_synthetic_run(run_dir, s);
+    names.push_back(run_dir.string());
+  }
+  const Result r = run("summary " + names[0] + " " + names[1] + " --no-correlation");
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_EQ(r.out.rfind("runs in " + dir_.string() + "/:\n", 0), 0u) << r.out;
+  for (int seed : {1, 2})
+    EXPECT_NE(r.out.find(fmt::format("\nseed{}/{}/mu0.3_I0.1 ", seed, deep)), std::string::npos) << r.out;
+  const Result one = run("summary " + names[0] + " --no-correlation");  // (one run: its name as given)
+  ASSERT_EQ(one.status, 0) << one.err;
+  EXPECT_NE(one.out.find("\n" + names[0] + " "), std::string::npos) << one.out;
 }
