@@ -197,12 +197,15 @@ int run(const std::string& command, const std::vector<std::string>& args) {
   } else if (command == "filter") {
     desc.add_options()("json", "JSON output");
     add_filter_options(desc, false);
-  } else if (command == "exponents" || command == "phase" || command == "table" || command == "plot" ||
-             command == "report") {
+  } else if (command == "phase") {
+    // (The crossing of D_slid/D_coll = 1 needs no fit of C~ and no range of I: only the filter.)
+    add_filter_options(desc);
+    desc.add_options()("json", "JSON output");
+  } else if (command == "exponents" || command == "table" || command == "plot" || command == "report") {
     add_fit_options(desc);
     add_filter_options(desc);
     add_exponent_options(desc);
-    if (command == "exponents" || command == "phase") desc.add_options()("json", "JSON output");
+    if (command == "exponents") desc.add_options()("json", "JSON output");
     if (command == "table")
       desc.add_options()("format", po::value<std::string>()->default_value("md"), "md, csv or tex")(
           "which", po::value<std::string>()->default_value("both"), "1, 2 or both")(
@@ -259,7 +262,7 @@ int run(const std::string& command, const std::vector<std::string>& args) {
   std::unique_ptr<StagingDir> staging;
   if (out_dir) staging = std::make_unique<StagingDir>(vm["out"].as<std::string>());  // checks DIR first
   std::vector<std::string> notes;
-  const auto all = load_runs(command, p.inputs, load_options(vm, true), &notes);
+  const auto all = load_runs(command, p.inputs, load_options(vm, command != "phase"), &notes);
   std::vector<double> left_out_mu_p;  // (for the tables' rows without runs)
   const auto runs = kept_runs(all, fo, include_rejected, &left_out_mu_p);
   if (runs.size() < all.size() && command != "report")  // (the report's filter.txt and index say it)

@@ -2,6 +2,7 @@
 
 #include <fmt/format.h>
 
+#include <algorithm>
 #include <cmath>
 
 namespace granflow::analyze {
@@ -48,8 +49,13 @@ std::vector<BoundaryPoint> phase_boundary(const std::vector<RunRecord>& runs) {
     b.runs = static_cast<int>(ok.size());
     bool all_below = true;
     for (const RunRecord* r : ok) all_below = all_below && r->summary.dissipation_ratio < 1;
-    b.note = ok.empty() ? "no run with a dissipation ratio"
-                        : fmt::format("D_slid/D_coll {} 1 at every sampled I", all_below ? "<" : ">");
+    // (Frictionless runs dissipate nothing by sliding: a ratio of 0 at every I is no crossing.)
+    const bool all_zero = std::all_of(runs.begin(), runs.end(), [](const RunRecord& r) {
+      return r.summary.dissipation_ratio == 0;
+    });
+    b.note = !ok.empty() ? fmt::format("D_slid/D_coll {} 1 at every sampled I", all_below ? "<" : ">")
+             : all_zero  ? "D_slid/D_coll = 0 at every sampled I: no sliding dissipation"
+                         : "no run with a dissipation ratio";
     out.push_back(b);
   }
   return out;

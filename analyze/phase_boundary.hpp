@@ -2,6 +2,7 @@
 // The phase boundary of DESIGN.md §6: for each mu_p, the inertial number I_c where
 // D_slid/D_coll = 1, by linear interpolation of log(ratio) against log I between the two runs
 // that bracket 1; its standard error propagates the block-averaged errors of both ratios.
+#include <cmath>
 #include <string>
 #include <vector>
 
@@ -13,7 +14,7 @@ struct BoundaryPoint {
   double mu_p = 0;
   bool found = false;
   double i_c = std::nan(""), i_c_error = std::nan("");  // error of I_c (from that of log I_c)
-  double i_low = 0, i_high = 0;                          // the bracketing runs
+  double i_low = std::nan(""), i_high = std::nan("");    // the bracketing runs (NaN when not found)
   int runs = 0;
   std::string note;  // e.g. "ratio < 1 at every I" when not found
 };

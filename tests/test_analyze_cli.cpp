@@ -153,7 +153,10 @@ TEST_F(AnalyzeCli, UsageErrorsExit2) {
            {"summary x --max-lag -2", "--max-lag -2"},
            {"fit x --max-strain inf", "--max-strain inf: it must be a positive (finite) strain"},
            {"fit x --nu inf", "--nu 'inf' is neither a positive number nor 'free'"},
-           {"summary x --max-lag 0", "--max-lag 0: give a lag >= 1"}}) {
+           {"summary x --max-lag 0", "--max-lag 0: give a lag >= 1"},
+           // (phase takes no fit's or exponents' options: they changed nothing, silently)
+           {"phase x --nu free", "unrecognised option '--nu'"},
+           {"phase x --i-min 0.02", "unrecognised option '--i-min'"}}) {
     const Result r = run(bad);
     EXPECT_EQ(r.status, 2) << bad;
     EXPECT_NE(r.err.find(says), std::string::npos) << bad << ": " << r.err;

@@ -162,4 +162,12 @@ TEST(AnalyzePhase, FindsTheCrossingOfARunSeries) {
   const auto none = phase_boundary(runs);
   ASSERT_EQ(none.size(), 1u);
   EXPECT_FALSE(none[0].found);
+  EXPECT_EQ(none[0].note, "D_slid/D_coll < 1 at every sampled I");
+  EXPECT_TRUE(std::isnan(none[0].i_low) && std::isnan(none[0].i_high));  // (JSON null, not 0)
+  // Frictionless runs (mu_p = 0) dissipate nothing by sliding: said so, not "no run with a ratio".
+  for (auto& r : runs) r.summary.dissipation_ratio = 0;
+  const auto frictionless = phase_boundary(runs);
+  ASSERT_EQ(frictionless.size(), 1u);
+  EXPECT_FALSE(frictionless[0].found);
+  EXPECT_EQ(frictionless[0].note, "D_slid/D_coll = 0 at every sampled I: no sliding dissipation");
 }
