@@ -1,10 +1,12 @@
 #include "exponents.hpp"
 
 #include <fmt/format.h>
+#include <fmt/ranges.h>
 #include <gsl/gsl_fit.h>
 
 #include <algorithm>
 #include <cmath>
+#include <set>
 #include <tuple>
 
 #include "least_squares.hpp"
@@ -136,6 +138,25 @@ std::vector<std::vector<RunRecord>> group_by_mu_p(const std::vector<RunRecord>& 
       return std::tie(a.summary.inertial_number, a.source) < std::tie(b.summary.inertial_number, b.source);
     });
   return groups;
+}
+
+std::vector<std::string> mixed_systems(const std::vector<RunRecord>& runs) {
+  std::vector<std::string> out;
+  for (const auto& group : group_by_mu_p(runs)) {
+    std::vector<std::string> differ;
+    const auto check = [&](const char* name, auto value_of) {
+      std::set<double> values;
+      for (const RunRecord& r : group) values.insert(static_cast<double>(value_of(r.summary)));
+      if (values.size() > 1) differ.push_back(fmt::format("{} ({:g})", name, fmt::join(values, ", ")));
+    };
+    check("grains", [](const Summary& s) { return s.grains; });
+    check("delta", [](const Summary& s) { return s.delta; });
+    check("restitution", [](const Summary& s) { return s.restitution; });
+    if (!differ.empty())
+      out.push_back(fmt::format("the {} runs at mu_p = {:g} differ in {}: their fits and tables mix different systems",
+                                group.size(), group.front().summary.mu_p, fmt::join(differ, " and ")));
+  }
+  return out;
 }
 
 ExponentSet exponents_for(const std::vector<RunRecord>& runs, const ExponentOptions& o) {

@@ -67,6 +67,11 @@ struct ExponentSet {
 // Groups runs by mu_p (relative tolerance 1e-9), in increasing mu_p.
 std::vector<std::vector<RunRecord>> group_by_mu_p(const std::vector<RunRecord>& runs);
 
+// Per mu_p, the parameters besides I in which its runs differ (grains, delta, restitution), as
+// warnings: "the 4 runs at mu_p = 0.3 differ in grains (100, 200): ..."; fits and tables across
+// them mix different systems. Empty if none differ.
+std::vector<std::string> mixed_systems(const std::vector<RunRecord>& runs);
+
 ExponentSet exponents_for(const std::vector<RunRecord>& runs_of_one_mu_p, const ExponentOptions& o);
 
 }  // namespace granflow::analyze

@@ -269,6 +269,10 @@ int run(const std::string& command, const std::vector<std::string>& args) {
     std::cerr << fmt::format("analyze {}: note: {} of {} runs failed the filter and are left out{} (analyze filter "
                              "says why; --include-rejected lets them in)\n",
                              command, all.size() - runs.size(), all.size(), runs.empty() ? ": none is left" : "");
+  for (const std::string& w : command == "fit" && !vm.count("collapse") ? std::vector<std::string>{} : mixed_systems(runs)) {
+    std::cerr << fmt::format("analyze {}: warning: {}\n", command, w);
+    notes.push_back(w);  // (the report's index)
+  }
   if (command == "fit") {
     emit(vm, p.inputs, render_fits(runs, fit_options(vm), vm.count("collapse") > 0, vm.count("json") > 0));
     return kExitOk;

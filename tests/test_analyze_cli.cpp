@@ -830,3 +830,34 @@ TEST_F(AnalyzeCli, TheTextSummaryTellsRunsInLongPathsApart) {
   ASSERT_EQ(one.status, 0) << one.err;
   EXPECT_NE(one.out.find("\n" + names[0] + " "), std::string::npos) << one.out;
 }
+
+// Runs of one mu_p that differ in N, Delta or e are named before their fits mix them (they were
+// fitted together without a word); runs that differ in I and seed only are not.
+TEST_F(AnalyzeCli, RunsOfOneMuPThatAreDifferentSystemsAreNamed) {
+  const std::vector<std::string> runs = three_synthetic_runs(dir_);
+  Result r = run("exponents " + runs[0] + " " + runs[1] + " " + runs[2]);
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_EQ(r.err.find("differ in"), std::string::npos) << r.err;
+  granflow::testing::SyntheticRun s;
+  s.p.grains = 120;
+  s.p.restitution = 0.5;
+  s.p.inertial_number = 8e-3;
+  s.frames = 400;
+  s.frame_strain = 8e-4;
+  s.lever = 0.5;
+  granflow::testing::write_synthetic_run(dir_ / "bigger", s);
+  const std::string all = runs[0] + " " + runs[1] + " " + runs[2] + " " + (dir_ / "bigger").string();
+  for (const std::string command : {"exponents", "table", "phase", "fit --collapse"}) {
+    r = run(command + " " + all);
+    EXPECT_EQ(r.status, 0) << command << ": " << r.err;
+    EXPECT_NE(r.err.find("warning: the 4 runs at mu_p = 0.3 differ in grains (60, 120) and restitution (0.1, 0.5): "
+                         "their fits and tables mix different systems"),
+              std::string::npos)
+        << command << ": " << r.err;
+  }
+  r = run("fit " + all);  // (one fit per run: nothing mixed)
+  EXPECT_EQ(r.err.find("differ in"), std::string::npos) << r.err;
+  r = run("report " + all + " --out " + (dir_ / "report").string());
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_NE(slurp(dir_ / "report" / "index.md").find("differ in grains (60, 120)"), std::string::npos);
+}
