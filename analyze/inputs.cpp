@@ -256,6 +256,18 @@ std::vector<std::string> drop_repeated_runs(std::vector<RunRecord>& runs, const 
                                 better ? same->origin : origin, keeps, r.parameter_hash, keeps));
     if (better) *same = {std::move(r), origin, dir};
   }
+  // Two runs of other parameters or seeds whose samples give bit-identical means hold the same
+  // data (a segment copied from one run into the other): said, both counted.
+  for (std::size_t a = 0; a < kept.size(); ++a)
+    for (std::size_t b = a + 1; b < kept.size(); ++b) {
+      const Summary &x = kept[a].record.summary, &y = kept[b].record.summary;
+      if (x.samples > 1 && x.samples == y.samples && same_bits(x.mu, y.mu) && same_bits(x.phi, y.phi) &&
+          same_bits(x.lever, y.lever) && same_bits(x.sliding_fraction, y.sliding_fraction) &&
+          same_bits(x.dissipation_ratio, y.dissipation_ratio))
+        notes.push_back(fmt::format("{} and {} have bit-identical samples ({} of them) though they are different runs: "
+                                    "one holds the other's data (a segment copied between them?); both are counted",
+                                    kept[a].origin, kept[b].origin, x.samples));
+    }
   runs.clear();
   for (Kept& c : kept) runs.push_back(std::move(c.record));
   return notes;

@@ -56,7 +56,8 @@ std::vector<RunRecord> load_inputs(const std::vector<std::string>& inputs, const
 // has the hash of a fresh run at that mu-p.) Keeps one of each, in the place of the first: the one
 // with the most samples (a row written before the run was extended has fewer), then one with a
 // correlation curve, else a fit, else the first. `origins` (one per record, quoted, or empty:
-// their sources) name them in the notes returned, one for each record dropped.
+// their sources) name them in the notes returned, one for each record dropped, and one for each
+// two different runs kept whose samples give bit-identical means (one holds the other's data).
 std::vector<std::string> drop_repeated_runs(std::vector<RunRecord>& runs, const std::vector<std::string>& origins = {});
 
 // Fills the block-averaged errors, drifts and stationarity score of a record from its series.

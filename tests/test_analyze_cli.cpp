@@ -601,6 +601,7 @@ TEST_F(AnalyzeCli, ARunWhoseParametersChangedInProductionIsNamedAndRejected) {
     s.p.grains = 60;
     s.p.mu_p = 0.5;
     s.p.seed = seed;  // (two runs, not one given twice)
+    s.noise_seed = 10 + seed;
     s.first_sample_step = first_sample_step;
     s.parameter_history = R"([{"after":"0.5","before":"0.3","key":"mu-p","stage":"production","step":1234}])";
     granflow::testing::write_synthetic_run(dir_ / name, s);
@@ -860,4 +861,25 @@ TEST_F(AnalyzeCli, RunsOfOneMuPThatAreDifferentSystemsAreNamed) {
   r = run("report " + all + " --out " + (dir_ / "report").string());
   ASSERT_EQ(r.status, 0) << r.err;
   EXPECT_NE(slurp(dir_ / "report" / "index.md").find("differ in grains (60, 120)"), std::string::npos);
+}
+
+// Two different runs (other seeds) with bit-identical samples hold the same data, as a segment
+// copied from one run into another leaves them (its checksums verify): said, where the two were
+// counted as independent points without a word.
+TEST_F(AnalyzeCli, DifferentRunsWithTheSameSamplesAreNamed) {
+  std::vector<std::string> runs;
+  for (std::uint64_t seed : {1u, 2u, 3u}) {
+    granflow::testing::SyntheticRun s;
+    s.p.grains = 60;
+    s.p.seed = seed;
+    s.noise_seed = seed == 3 ? 99 : 7;  // (runs 1 and 2: the same data)
+    const fs::path d = dir_ / fmt::format("seed{}", seed);
+    granflow::testing::write_synthetic_run(d, s);
+    runs.push_back(d.string());
+  }
+  const Result r = run("summary " + runs[0] + " " + runs[1] + " " + runs[2] + " --no-correlation");
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_NE(r.err.find(fmt::format("'{}' and '{}' have bit-identical samples", runs[0], runs[1])), std::string::npos)
+      << r.err;
+  EXPECT_EQ(r.err.find(runs[2]), std::string::npos) << r.err;
 }
