@@ -110,16 +110,27 @@ RunRecord load_run(const fs::path& path, const LoadOptions& o) {
     r.seed = p.seed;
     r.parameter_hash = parameter_hash(p);
     r.code_version = reader.creator_version();
+    // Whether it finished: its status.json says; without one that can be read (a copy without
+    // it, or damaged), whether its samples cover the production strain run.ini asks for, to
+    // within one and a half sample intervals (they end up to one interval short of it).
+    std::string status_problem;
     if (fs::exists(dir / run_dir::kStatus)) {
       try {
         const nlohmann::json status = run_dir::read_status(dir);
         if (status["finished"] == false)
           r.unfinished = fmt::format("stage {}, {} samples so far; still running, or stopped: sim resume {} continues it",
                                      status["stage"].get<std::string>(), series.samples(), shell_word(dir.string()));
-      } catch (const InputError& e) {  // (then whether it finished is unknown: not taken as finished)
-        r.unfinished = fmt::format("its status.json cannot be read, so it is taken as unfinished: {}", e.what());
+      } catch (const InputError& e) {
+        status_problem = fmt::format("its status.json cannot be read ({})", e.what());
       }
+    } else {
+      status_problem = "it has no status.json";
     }
+    const double covered = r.summary.strain, interval = covered / static_cast<double>(series.samples());
+    if (!status_problem.empty() && !(covered + 1.5 * interval >= p.production_strain))
+      r.unfinished = fmt::format("{}, and its {} samples cover a production strain of {:.4g} of the {} its run.ini asks "
+                                 "for; stopped, or still running: sim resume {} continues it",
+                                 status_problem, series.samples(), covered, p.production_strain, shell_word(dir.string()));
     r.mixed_parameters = changes_during_production(reader.reader().parameter_history(), series);
     if (o.correlate && reader.frames() >= 3) {
       AutocorrOptions ao = o.autocorr;

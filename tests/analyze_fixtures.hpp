@@ -57,6 +57,10 @@ inline void write_synthetic_run(const std::filesystem::path& dir, const Syntheti
     std::ofstream ini(dir / "run.ini");
     ini << to_ini(s.p);
   }
+  {  // (as a finished run's: analyze judges a run without one by its samples' strain)
+    std::ofstream status(dir / "status.json");
+    status << R"({"finished": true, "stage": "finished", "step": 0, "strain": 0})" << "\n";
+  }
   const int n = s.p.grains;
   StoreSchema schema;
   schema.grains = n;

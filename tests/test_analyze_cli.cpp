@@ -589,6 +589,31 @@ TEST_F(AnalyzeCli, AnUnfinishedRunIsNamedAndRejected) {
   ASSERT_EQ(r.status, 0) << r.err;
   r = run("filter " + (dir_ / "s.csv").string());
   EXPECT_NE(r.out.find("unfinished: stage production"), std::string::npos) << r.out;
+  // Without a status.json that can be read (a copy without it, or damaged), a run is judged by
+  // whether its samples cover the production strain its run.ini asks for (a missing one was taken
+  // as finished, a damaged one as unfinished).
+  fs::remove(fs::path(runs[1]) / "status.json");
+  { std::ofstream(fs::path(runs[2]) / "status.json") << "{\"finished\": tr"; }
+  r = run("filter " + all);
+  ASSERT_EQ(r.status, 0) << r.err;
+  for (const auto& [dir, why] : std::vector<std::pair<std::string, std::string>>{
+           {runs[1], "it has no status.json"}, {runs[2], "its status.json cannot be read"}}) {
+    EXPECT_NE(r.out.find("reject  " + dir), std::string::npos) << r.out;
+    EXPECT_NE(r.err.find("'" + dir + "' is not finished (" + why), std::string::npos) << r.err;
+  }
+  EXPECT_NE(r.err.find("and its 64 samples cover a production strain of 0.032 of the 0.3 its run.ini asks for"),
+            std::string::npos)
+      << r.err;
+  granflow::testing::SyntheticRun whole;  // (64 samples 5e-4 apart: all of a production of 0.032)
+  whole.p.grains = 60;
+  whole.p.production_strain = 0.032;
+  const fs::path copied = dir_ / "copied";
+  granflow::testing::write_synthetic_run(copied, whole);
+  fs::remove(copied / "status.json");
+  r = run("filter " + copied.string());
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_NE(r.out.find("keep    " + copied.string()), std::string::npos) << r.out;
+  EXPECT_EQ(r.err.find("not finished"), std::string::npos) << r.err;
 }
 
 // A run resumed with a changed mu-p during its production (its trajectory.h5's parameter history)
