@@ -11,6 +11,7 @@
 
 #include "commands.hpp"
 #include "error.hpp"
+#include "granflow/version.hpp"
 #include "inputs.hpp"
 #include "output.hpp"
 #include "parameter_options.hpp"
@@ -38,8 +39,9 @@ commands:
   plot       RUN... --out DIR                PNG pictures (gnuplot)
   report     RUN... --out DIR                all of the above into one folder
 
-RUN is a run directory, its trajectory.h5, or a summary file (.json or .csv) written by
-`analyze summary`. `analyze <command> --help` lists a command's options.
+RUN is a run directory, its trajectory.h5, a campaign folder (its runs), or a summary file (.json
+or .csv) written by `analyze summary`. `analyze <command> --help` lists a command's options;
+`analyze --version` gives the version.
 )";
 
 struct Parsed {
@@ -331,6 +333,10 @@ int main(int argc, char** argv) {
     return argc < 2 ? kExitBadInput : kExitOk;
   }
   const std::string command = argv[1];
+  if (command == "--version") {
+    std::cout << fmt::format("granflow analyze {} ({})\n", kVersion, kGitCommit);
+    return kExitOk;
+  }
   const std::vector<std::string> args(argv + 2, argv + argc);
   if (const std::string warning = drop_vds_prefix_variable(); !warning.empty())
     std::cerr << "analyze: warning: " << warning << "\n";

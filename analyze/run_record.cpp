@@ -178,7 +178,7 @@ RunRecord record_from_json(const nlohmann::json& j, const std::string& source) {
   if (j.contains("code_version") && j["code_version"].is_string()) r.code_version = j["code_version"];
   if (j.contains("unfinished") && j["unfinished"].is_string()) r.unfinished = j["unfinished"];
   if (j.contains("mixed_parameters") && j["mixed_parameters"].is_string()) r.mixed_parameters = j["mixed_parameters"];
-  if (j.contains("fit_ok")) {
+  if (j.contains("fit_ok") && !j["fit_ok"].is_null()) {  // (an empty CSV cell: no fit was made)
     DecorrelationFit f;
     f.ok = j["fit_ok"].is_boolean() && j["fit_ok"].get<bool>();
     if (j.contains("fit_status") && j["fit_status"].is_string()) f.status = j["fit_status"];
@@ -201,6 +201,13 @@ RunRecord record_from_json(const nlohmann::json& j, const std::string& source) {
     try {
       CorrelationCurve curve{c.at("eps").get<std::vector<double>>(), c.at("c_tilde").get<std::vector<double>>()};
       if (curve.eps.size() != curve.c_tilde.size()) throw InputError("lengths differ");
+      // (A curve edited out of order fits to nonsense: eps_v = 5.7e-283 from one reversed.)
+      for (std::size_t k = 0; k < curve.eps.size(); ++k) {
+        if (!std::isfinite(curve.eps[k]) || !std::isfinite(curve.c_tilde[k]))
+          throw InputError(fmt::format("entry {} is not finite", k));
+        if (k == 0 ? curve.eps[0] < 0 : !(curve.eps[k] > curve.eps[k - 1]))
+          throw InputError(fmt::format("eps is not increasing from 0 at entry {} ({})", k, curve.eps[k]));
+      }
       r.correlation = curve;
     } catch (const std::exception& e) {
       throw InputError(fmt::format("'{}': malformed correlation curve ({})", source, e.what()));
@@ -263,9 +270,11 @@ RunRecord record_from_csv(const std::vector<std::string>& header, const std::vec
   if (row.size() != header.size())
     throw InputError(fmt::format("'{}': a row has {} cells, the header {}", source, row.size(), header.size()));
   nlohmann::json j;
+  static const std::vector<std::string> known = csv_columns();
   for (std::size_t k = 0; k < header.size(); ++k) {
     const std::string& h = header[k];
     const std::string& v = row[k];
+    if (std::find(known.begin(), known.end(), h) == known.end()) continue;  // (a user's own column, as JSON's keys)
     if (v.empty()) {
       j[h] = nullptr;
     } else if (h == "homogeneous" || h == "fit_ok") {

@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
@@ -162,6 +163,9 @@ TEST_F(AnalyzeCli, UsageErrorsExit2) {
     EXPECT_NE(r.err.find(says), std::string::npos) << bad << ": " << r.err;
     EXPECT_EQ(r.out, "") << bad;
   }
+  const Result version = run("--version");
+  EXPECT_EQ(version.status, 0) << version.err;
+  EXPECT_EQ(version.out.rfind("granflow analyze ", 0), 0u) << version.out;
   EXPECT_EQ(run("nonsense x").status, 2);
   EXPECT_EQ(run("summary").status, 2);
   EXPECT_EQ(run("fit x --nu banana").status, 2);
@@ -324,7 +328,16 @@ TEST_F(AnalyzeCli, EndToEndOnSyntheticArchives) {
   }
   r = run("autocorr " + runs[0] + " --out " + (dir_ / "c.csv").string());
   ASSERT_EQ(r.status, 0) << r.err;
-  EXPECT_NE(slurp(dir_ / "c.csv").find("eps,C,C_tilde,origins"), std::string::npos);
+  {  // (six '#' lines, then the header: docs/ANALYSIS.md tells numpy users to skip six)
+    std::istringstream lines(slurp(dir_ / "c.csv"));
+    std::string line;
+    for (int k = 0; k < 6; ++k) {
+      std::getline(lines, line);
+      EXPECT_EQ(line.rfind("# ", 0), 0u) << k << ": " << line;
+    }
+    std::getline(lines, line);
+    EXPECT_EQ(line, "eps,C,C_tilde,origins");
+  }
   r = run("report " + all + " --out " + (dir_ / "report").string());
   ASSERT_EQ(r.status, 0) << r.err;
   EXPECT_TRUE(fs::exists(dir_ / "report" / "index.md"));
@@ -695,6 +708,19 @@ TEST_F(AnalyzeCli, ImpossibleSummaryValuesAreRefused) {
     EXPECT_NE(r.err.find("summary field '" + field + "'"), std::string::npos) << field << ": " << r.err;
     EXPECT_EQ(r.out, "") << field;
   }
+  // A curve out of order is refused, naming the entry (reversed, it fitted to eps_v = 5.7e-283).
+  {
+    nlohmann::json edited = rows;
+    ASSERT_TRUE(edited[0].contains("correlation"));
+    auto& eps = edited[0]["correlation"]["eps"];
+    std::reverse(eps.begin(), eps.end());
+    const fs::path file = dir_ / "reversed.json";
+    std::ofstream(file) << edited.dump();
+    const Result r = run("exponents " + file.string());
+    EXPECT_EQ(r.status, 2) << r.err;
+    EXPECT_NE(r.err.find("malformed correlation curve (eps is not increasing from 0 at entry 1"), std::string::npos)
+        << r.err;
+  }
   // The committed file itself is taken; runs the filter rejects are counted on stderr.
   const Result ok = run("exponents " + committed);
   EXPECT_EQ(ok.status, 0) << ok.err;
@@ -907,4 +933,24 @@ TEST_F(AnalyzeCli, DifferentRunsWithTheSameSamplesAreNamed) {
   EXPECT_NE(r.err.find(fmt::format("'{}' and '{}' have bit-identical samples", runs[0], runs[1])), std::string::npos)
       << r.err;
   EXPECT_EQ(r.err.find(runs[2]), std::string::npos) << r.err;
+}
+
+// A summary CSV with a column of the user's own (before or after ours) reads as without it (it
+// was refused: "column user is 'x', not a number"); one written without correlation reads back
+// as it was written (its empty fit_ok was read as a failed fit).
+TEST_F(AnalyzeCli, ASummaryCsvWithAColumnOfTheUsersOwnReadsBack) {
+  const std::vector<std::string> runs = three_synthetic_runs(dir_);
+  const fs::path csv = dir_ / "s.csv";
+  ASSERT_EQ(run("summary " + runs[0] + " " + runs[1] + " --no-correlation --csv --out " + csv.string()).status, 0);
+  const std::string written = slurp(csv);
+  Result r = run("summary " + csv.string() + " --csv");
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_EQ(r.out, written);
+  std::istringstream lines(written);
+  std::string edited, line;
+  for (int k = 0; std::getline(lines, line); ++k) edited += (k == 0 ? "user," : "x,") + line + (k == 0 ? ",note2" : ",y") + "\n";
+  std::ofstream(dir_ / "edited.csv") << edited;
+  r = run("summary " + (dir_ / "edited.csv").string() + " --csv");
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_EQ(r.out, written);
 }
