@@ -145,9 +145,10 @@ std::vector<std::string> mixed_systems(const std::vector<RunRecord>& runs) {
   for (const auto& group : group_by_mu_p(runs)) {
     std::vector<std::string> differ;
     const auto check = [&](const char* name, auto value_of) {
-      std::set<double> values;
-      for (const RunRecord& r : group) values.insert(static_cast<double>(value_of(r.summary)));
-      if (values.size() > 1) differ.push_back(fmt::format("{} ({:g})", name, fmt::join(values, ", ")));
+      std::set<double> values;  // (a value not known, NaN from a summary file's empty cell, is left out)
+      for (const RunRecord& r : group)
+        if (const double v = static_cast<double>(value_of(r.summary)); std::isfinite(v)) values.insert(v);
+      if (values.size() > 1) differ.push_back(fmt::format("{} ({})", name, fmt::join(values, ", ")));
     };
     check("grains", [](const Summary& s) { return s.grains; });
     check("delta", [](const Summary& s) { return s.delta; });

@@ -111,8 +111,9 @@ RunRecord load_run(const fs::path& path, const LoadOptions& o) {
     r.parameter_hash = parameter_hash(p);
     r.code_version = reader.creator_version();
     // Whether it finished: its status.json says; without one that can be read (a copy without
-    // it, or damaged), whether its samples cover the production strain run.ini asks for, to
-    // within one and a half sample intervals (they end up to one interval short of it).
+    // it, or damaged), whether its samples cover the production strain run.ini asks for: they
+    // lie one interval apart up to its end, so a finished run's end less than one interval short
+    // of it, and one a sample short a whole interval or more.
     std::string status_problem;
     if (fs::exists(dir / run_dir::kStatus)) {
       try {
@@ -127,7 +128,7 @@ RunRecord load_run(const fs::path& path, const LoadOptions& o) {
       status_problem = "it has no status.json";
     }
     const double covered = r.summary.strain, interval = covered / static_cast<double>(series.samples());
-    if (!status_problem.empty() && !(covered + 1.5 * interval >= p.production_strain))
+    if (!status_problem.empty() && !(covered + interval * (1 - 1e-6) >= p.production_strain))
       r.unfinished = fmt::format("{}, and its {} samples cover a production strain of {:.4g} of the {} its run.ini asks "
                                  "for; stopped, or still running: sim resume {} continues it",
                                  status_problem, series.samples(), covered, p.production_strain, shell_word(dir.string()));
@@ -223,11 +224,24 @@ std::vector<RunRecord> load_summary_file(const fs::path& path) {
 
 std::vector<std::string> drop_repeated_runs(std::vector<RunRecord>& runs, const std::vector<std::string>& origins) {
   const auto same_bits = [](double a, double b) { return a == b || (std::isnan(a) && std::isnan(b)); };
-  const auto repeats = [&](const RunRecord& a, const RunRecord& b) {
+  // (The same samples, bit for bit, by the means of a few observables, which are finite.)
+  const auto same_samples = [&](const Summary& x, const Summary& y) {
+    return x.samples > 0 && x.samples == y.samples && std::isfinite(x.mu) && same_bits(x.mu, y.mu) &&
+           same_bits(x.phi, y.phi) && same_bits(x.lever, y.lever) && same_bits(x.sliding_fraction, y.sliding_fraction) &&
+           same_bits(x.dissipation_ratio, y.dissipation_ratio);
+  };
+  const auto same_system = [](const RunRecord& a, const RunRecord& b) {
     const Summary &x = a.summary, &y = b.summary;
-    return !a.parameter_hash.empty() && a.parameter_hash == b.parameter_hash && a.seed == b.seed &&
-           x.mu_p == y.mu_p && x.inertial_number_target == y.inertial_number_target && x.delta == y.delta &&
-           x.restitution == y.restitution && x.grains == y.grains && x.samples == y.samples && same_bits(x.mu, y.mu);
+    return a.seed == b.seed && x.mu_p == y.mu_p && x.inertial_number_target == y.inertial_number_target &&
+           x.delta == y.delta && x.restitution == y.restitution && x.grains == y.grains;
+  };
+  // One run: the same hash and mu; or the same system and samples (two copies of a run written
+  // with other frame strains or checkpoint intervals, which its hash counts).
+  const auto repeats = [&](const RunRecord& a, const RunRecord& b) {
+    if (!same_system(a, b)) return false;
+    const bool same_hash = !a.parameter_hash.empty() && a.parameter_hash == b.parameter_hash;
+    return (same_hash && a.summary.samples == b.summary.samples && same_bits(a.summary.mu, b.summary.mu)) ||
+           same_samples(a.summary, b.summary);
   };
   // The same run directory too: a summary row written before the run was extended has other
   // values. (Resolved once per record: run_directory_of, canonical; empty if that holds no run.ini,
@@ -267,14 +281,12 @@ std::vector<std::string> drop_repeated_runs(std::vector<RunRecord>& runs, const 
                                 better ? same->origin : origin, keeps, r.parameter_hash, keeps));
     if (better) *same = {std::move(r), origin, dir};
   }
-  // Two runs of other parameters or seeds whose samples give bit-identical means hold the same
-  // data (a segment copied from one run into the other): said, both counted.
+  // Two runs of other systems (seed, mu_p, I, Delta, e or N) whose samples give bit-identical
+  // means hold the same data (a segment copied from one run into the other): said, both counted.
   for (std::size_t a = 0; a < kept.size(); ++a)
     for (std::size_t b = a + 1; b < kept.size(); ++b) {
       const Summary &x = kept[a].record.summary, &y = kept[b].record.summary;
-      if (x.samples > 1 && x.samples == y.samples && same_bits(x.mu, y.mu) && same_bits(x.phi, y.phi) &&
-          same_bits(x.lever, y.lever) && same_bits(x.sliding_fraction, y.sliding_fraction) &&
-          same_bits(x.dissipation_ratio, y.dissipation_ratio))
+      if (x.samples > 1 && same_samples(x, y))  // (other systems, or they would be one run)
         notes.push_back(fmt::format("{} and {} have bit-identical samples ({} of them) though they are different runs: "
                                     "one holds the other's data (a segment copied between them?); both are counted",
                                     kept[a].origin, kept[b].origin, x.samples));
@@ -349,7 +361,9 @@ std::vector<RunRecord> load_inputs(const std::vector<std::string>& inputs, const
               if (e.path().extension() == ".h5") return true;
             return false;
           };
-          if (holds_h5("segments") || holds_h5("checkpoints"))
+          // (Its first checkpoint is written before its trajectory.h5: a run at work on it holds
+          // its lock.)
+          if ((holds_h5("segments") || holds_h5("checkpoints")) && run_dir::lock_held(run) != true)
             throw InputError(fmt::format("{}: {} is missing, though the run has checkpoints or sealed segments (an "
                                          "incomplete copy?): restore it from a copy, or `sim resume {}` writes it again",
                                          origin, kTrajectoryFile, shell_word(run.string())));

@@ -50,8 +50,9 @@ std::vector<RunRecord> load_inputs(const std::vector<std::string>& inputs, const
 
 // One run given again: its directory and its trajectory.h5, a copy of it, or a summary file beside
 // its runs. Such records come from one run directory (a summary row names the one it was made
-// from), or have the same parameter hash, seed, mu_p, I target, Delta, e and grains, and the same
-// samples and mu, bit for bit. (Counted twice, a run would be two independent points of a fit and
+// from), or have the same seed, mu_p, I target, Delta, e and grains, and either the same parameter
+// hash, samples and mu, bit for bit, or the same means of mu, phi, L, chi and D_slid/D_coll (copies
+// written with other frame strains or checkpoint intervals, which the hash counts). (Counted twice, a run would be two independent points of a fit and
 // shrink its error bars. Equal values, not only equal parameters: a run resumed with a new mu-p
 // has the hash of a fresh run at that mu-p.) Keeps one of each, in the place of the first: the one
 // with the most samples (a row written before the run was extended has fewer), then one with a

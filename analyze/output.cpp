@@ -4,9 +4,12 @@
 #include <unistd.h>
 
 #include <cerrno>
+#include <charconv>
 #include <cstring>
 #include <fstream>
 #include <iostream>
+#include <optional>
+#include <set>
 
 #include "error.hpp"
 #include "run_directory.hpp"
@@ -16,7 +19,7 @@ namespace granflow::analyze {
 namespace fs = std::filesystem;
 
 namespace {
-// Whether `dir` holds run data that an output file must never replace: a run directory, its
+// Whether `dir` holds run data that an output must never replace or enter: a run directory, its
 // segments or checkpoints, or a campaign folder's own files and folders.
 std::string run_data_at(const fs::path& dir, const fs::path& name) {
   std::error_code ec;
@@ -25,26 +28,44 @@ std::string run_data_at(const fs::path& dir, const fs::path& name) {
   const std::string sub = dir.filename().string();
   if ((sub == "segments" || sub == "checkpoints") && has(dir.parent_path(), run_dir::kParameters))
     return fmt::format("run directory '{}'", dir.parent_path().string());
-  if (has(dir, run_dir::kCampaignMarker) && (name == run_dir::kCampaignMarker || name == "campaign.ini" || name == "slurm.sh"))
+  static const std::set<std::string> campaign_own = {run_dir::kCampaignMarker, "campaign.ini", "slurm.sh", "runs",
+                                                     "configs", "state", "logs"};
+  if (has(dir, run_dir::kCampaignMarker) && campaign_own.count(name.string()))
     return fmt::format("campaign folder '{}'", dir.string());
   if ((sub == "runs" || sub == "configs" || sub == "state" || sub == "logs") &&
       has(dir.parent_path(), run_dir::kCampaignMarker))
     return fmt::format("campaign folder '{}'", dir.parent_path().string());
   return "";
 }
-}  // namespace
 
-namespace {
-// `--out` as the file to replace: a symbolic link's target (the link stays a link).
-fs::path link_target(const fs::path& file) {
+// `--out` as the file to replace: a symbolic link's target, followed to its end (the link stays
+// a link). InputError for a loop.
+fs::path link_target(const fs::path& file, const std::string& what) {
   std::error_code ec;
   fs::path target = file;
-  for (int hops = 0; hops < 40 && fs::is_symlink(target, ec); ++hops) {
+  for (int hops = 0; fs::is_symlink(target, ec); ++hops) {
+    if (hops == 40) throw InputError(fmt::format("{}: a loop of symbolic links", what));
     const fs::path to = fs::read_symlink(target, ec);
     if (ec) break;
     target = to.is_absolute() ? to : target.parent_path() / to;
   }
   return target;
+}
+
+// The descriptor a path of this process's own streams names (/dev/stdout, /dev/fd/N,
+// /proc/self/fd/N): written through, never replaced (that would replace the file the shell
+// redirected to, and `>>` would lose what it held).
+std::optional<int> own_descriptor(const fs::path& file) {
+  const std::string f = file.lexically_normal().string();
+  if (f == "/dev/stdout") return 1;
+  if (f == "/dev/stderr") return 2;
+  for (const std::string& prefix : std::vector<std::string>{"/dev/fd/", "/proc/self/fd/", fmt::format("/proc/{}/fd/", ::getpid())})
+    if (f.rfind(prefix, 0) == 0) {
+      int fd = -1;
+      const auto [end, ec] = std::from_chars(f.data() + prefix.size(), f.data() + f.size(), fd);
+      if (ec == std::errc() && end == f.data() + f.size()) return fd;
+    }
+  return std::nullopt;
 }
 
 // A device, a FIFO or a socket (after links): written to as it is, never replaced.
@@ -54,83 +75,94 @@ bool is_special(const fs::path& file) {
   return !ec && fs::exists(st) && !fs::is_regular_file(st) && !fs::is_directory(st);
 }
 
-// InputError unless this user may create files in `dir`.
-void check_writable_folder(const fs::path& dir, const std::string& what) {
-  if (::access(dir.c_str(), W_OK | X_OK) != 0) {
+// InputError unless `parent` is a folder this user may create files in, and not run data that
+// `name` would replace or enter.
+void check_output_place(const fs::path& parent, const fs::path& name, const std::string& what) {
+  std::error_code ec;
+  if (!fs::is_directory(parent, ec))
+    throw InputError(fmt::format("{}: '{}' {}", what, parent.string(),
+                                 fs::exists(parent, ec) ? "is not a folder" : "does not exist (no such folder)"));
+  // (Its real place: a link or '..' in the path must not lead into a run directory unseen.)
+  const fs::path where = fs::weakly_canonical(fs::absolute(parent), ec);
+  if (const std::string data = run_data_at(ec ? parent : where, name); !data.empty())
+    throw InputError(fmt::format("{} is inside {}: write it elsewhere (run data is never overwritten)", what, data));
+  if (::access(parent.c_str(), W_OK | X_OK) != 0) {
     const int error = errno;
-    throw InputError(fmt::format("{}: folder '{}' cannot be written ({})", what, dir.string(), std::strerror(error)));
+    throw InputError(fmt::format("{}: folder '{}' cannot be written ({})", what, parent.string(), std::strerror(error)));
   }
 }
 
-// InputError unless `parent` is a folder: it does not exist, or it is a file.
-void check_folder(const fs::path& parent, const std::string& what) {
-  std::error_code ec;
-  if (fs::is_directory(parent, ec)) return;
-  throw InputError(fmt::format("{}: '{}' {}", what, parent.string(),
-                               fs::exists(parent, ec) ? "is not a folder" : "does not exist (no such folder)"));
+void write_all(int fd, const std::string& content, const std::string& what) {
+  for (std::size_t done = 0; done < content.size();) {
+    const ssize_t n = ::write(fd, content.data() + done, content.size() - done);
+    if (n < 0 && errno == EINTR) continue;
+    if (n <= 0) throw IoError(fmt::format("cannot write {}: {}", what, std::strerror(errno)));
+    done += static_cast<std::size_t>(n);
+  }
 }
 }  // namespace
 
 void check_output_file(const fs::path& given, const std::vector<std::string>& inputs) {
   if (given.empty()) throw InputError("--out '': name a file (or '-' for standard output)");
-  if (given == "-") return;
+  if (given == "-" || own_descriptor(given)) return;
   const std::string what = fmt::format("--out '{}'", given.string());
   std::error_code ec;
   if (fs::is_directory(given, ec)) throw InputError(fmt::format("'{}' is a folder: --out names the file to write", given.string()));
-  if (is_special(given)) return;  // (a device or FIFO such as /dev/null: written to, nothing replaced)
-  const fs::path file = link_target(given);
-  const fs::path parent = file.has_parent_path() ? file.parent_path() : fs::path(".");
-  check_folder(parent, what);
-  // (Never over run data, or over an input: the output would replace what it was made from.)
-  const fs::path where = fs::weakly_canonical(fs::absolute(parent), ec);
-  if (const std::string data = run_data_at(ec ? parent : where, file.filename()); !data.empty())
-    throw InputError(fmt::format("{} is inside {}: write it elsewhere (run data is never overwritten)", what, data));
+  const fs::path file = link_target(given, what);
+  if (own_descriptor(file) || is_special(file)) return;  // (a device or FIFO such as /dev/null: nothing replaced)
+  check_output_place(file.has_parent_path() ? file.parent_path() : fs::path("."), file.filename(), what);
+  // (Never over an input: the output would replace what it was made from.)
   if (fs::exists(file, ec))
     for (const std::string& in : inputs)
-      if (fs::equivalent(file, in, ec))
-        throw InputError(fmt::format("{} is an input: write it elsewhere", what));
-  check_writable_folder(parent, what);
+      if (fs::equivalent(file, in, ec)) throw InputError(fmt::format("{} is an input: write it elsewhere", what));
 }
 
 void write_output_file(const fs::path& given, const std::string& content, const std::vector<std::string>& inputs) {
   check_output_file(given, inputs);
+  const std::string what = fmt::format("--out '{}'", given.string());
   if (given == "-") {
     std::cout << content << std::flush;
     return;
   }
-  if (is_special(given)) {
-    std::ofstream out(given, std::ios::binary);
+  const fs::path file = link_target(given, what);
+  if (const std::optional<int> fd = own_descriptor(given) ? own_descriptor(given) : own_descriptor(file)) {
+    std::cout << std::flush;
+    write_all(*fd, content, what);
+    return;
+  }
+  if (is_special(file)) {
+    std::ofstream out(file, std::ios::binary);
     out << content;
     out.flush();
-    if (!out) throw IoError(fmt::format("cannot write --out '{}': {}", given.string(), std::strerror(errno)));
+    if (!out) throw IoError(fmt::format("cannot write {}: {}", what, std::strerror(errno)));
     return;
   }
   try {
-    run_dir::write_atomically(link_target(given), content);
-  } catch (const IoError& e) {  // (named by the path given: the temporary file's name means nothing to a user)
-    throw IoError(fmt::format("cannot write --out '{}': {}", given.string(), e.what()));
+    run_dir::write_atomically(file, content);
+  } catch (const IoError& e) {  // (named by the path given first: the message goes on with the temporary file's)
+    throw IoError(fmt::format("cannot write {}: {}", what, e.what()));
   }
 }
 
 StagingDir::StagingDir(const fs::path& target) : target_(target) {
   std::error_code ec;
   if (target.empty()) throw InputError("--out DIR is required");
-  if (fs::exists(target, ec) && !(fs::is_directory(target, ec) && fs::is_empty(target, ec)))
-    throw InputError(fmt::format("'{}' exists and is not an empty folder", target.string()));
-  const fs::path abs = fs::absolute(target).lexically_normal();
-  const fs::path parent = abs.has_filename() ? abs.parent_path() : abs.parent_path().parent_path();
   const std::string what = fmt::format("--out '{}'", target.string());
-  check_folder(parent, what);
-  // (As for a file: never inside a run directory, nor among a campaign folder's own folders.)
-  const fs::path where = fs::weakly_canonical(parent, ec);
-  const fs::path name = abs.has_filename() ? abs.filename() : abs.parent_path().filename();
-  if (const std::string data = run_data_at(ec ? parent : where, name); !data.empty())
-    throw InputError(fmt::format("{} is inside {}: write it elsewhere (run data is never overwritten)", what, data));
-  check_writable_folder(parent, what);
-  staging_ = parent / fmt::format(".{}.tmp.{}", name.string(), ::getpid());
+  if (target == "-") throw InputError(fmt::format("{}: this command writes a folder, not to standard output", what));
+  // (Its real place, links and '..' resolved: the folder is built beside the one it becomes, so
+  // that the rename stays on one file system, and a link to an empty folder stays a link.)
+  const fs::path abs = fs::weakly_canonical(fs::absolute(target), ec);
+  if (ec) throw InputError(fmt::format("{}: {}", what, ec.message()));
+  const fs::path real = abs.has_filename() ? abs : abs.parent_path();
+  target_ = real;
+  if (fs::exists(real, ec) && !(fs::is_directory(real, ec) && fs::is_empty(real, ec)))
+    throw InputError(fmt::format("'{}' exists and is not an empty folder", target.string()));
+  const fs::path parent = real.parent_path();
+  check_output_place(parent, real.filename(), what);
+  staging_ = parent / fmt::format(".{}.tmp.{}", real.filename().string(), ::getpid());
   fs::remove_all(staging_, ec);
   if (!fs::create_directory(staging_, ec) || ec)  // (a folder this user cannot write in is bad input)
-    throw InputError(fmt::format("--out '{}': cannot create a folder in '{}' ({})", target.string(), parent.string(),
+    throw InputError(fmt::format("{}: cannot create a folder in '{}' ({})", what, parent.string(),
                                  ec ? ec.message() : "it exists"));
 }
 

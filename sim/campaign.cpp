@@ -850,9 +850,11 @@ echo "granflow: task $SLURM_ARRAY_TASK_ID ($NAME) job ${SLURM_JOB_ID:-?} on $(ho
 
 child=""
 requeue_self=0
-forwarded=()  # (the exit statuses of a sim that the forwarded signals end before it can catch them)
-on_usr1() { requeue_self=1; [ -n "$child" ] && kill -USR1 "$child" 2>/dev/null && forwarded+=($((128 + $(kill -l USR1)))); }
-on_term() { [ -n "$child" ] && kill -TERM "$child" 2>/dev/null && forwarded+=($((128 + $(kill -l TERM)))); }
+# The exit statuses of a sim that the forwarded signals end before it can catch them (a string:
+# bash before 4.4 takes an empty array for an unbound variable under set -u).
+forwarded=""
+on_usr1() { requeue_self=1; [ -n "$child" ] && kill -USR1 "$child" 2>/dev/null && forwarded="$forwarded $((128 + $(kill -l USR1)))"; }
+on_term() { [ -n "$child" ] && kill -TERM "$child" 2>/dev/null && forwarded="$forwarded $((128 + $(kill -l TERM)))"; }
 trap on_usr1 USR1
 trap on_term TERM INT HUP
 
@@ -887,7 +889,7 @@ while :; do
   kill -0 "$child" 2>/dev/null || break
 done
 if [ "$rc" -gt 128 ]; then wait "$child" 2>/dev/null; rc=$?; fi
-for sent in "${forwarded[@]}"; do
+for sent in $forwarded; do
   if [ "$rc" = "$sent" ]; then
     # Ended by the signal it was sent, in its first milliseconds (before main sets the handlers):
     # nothing was computed, so nothing is lost; as a stop after a checkpoint.
@@ -1118,9 +1120,12 @@ int run_local(const Campaign& c, const Options& o) {
       if (it == children.end()) continue;
       const std::string name = it->second;
       children.erase(it);
-      // (A run that the SIGTERM forwarded to it ends before it can catch it, in its first
-      // milliseconds, has computed nothing: stopped, as after a checkpoint, not failed.)
-      const bool ended_by_stop = forwarded && WIFSIGNALED(status) && WTERMSIG(status) == SIGTERM;
+      // (A run that a stop signal ends before it can catch it, in its first milliseconds, has
+      // computed nothing: stopped, as after a checkpoint, not failed. The signal may be the one
+      // forwarded, or Ctrl-C's SIGINT or a SIGTERM to the whole process group.)
+      const bool ended_by_stop = g_stop && WIFSIGNALED(status) &&
+                                 std::find(std::begin(kStopSignals), std::end(kStopSignals), WTERMSIG(status)) !=
+                                     std::end(kStopSignals);
       const int rc = ended_by_stop ? kExitInterrupted : WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
       const fs::path marker = c.out / "state" / (name + ".failed");
       if (rc == kExitOk) {

@@ -472,12 +472,16 @@ TEST_F(AnalyzeCli, OutIsNeverRunDataOrAnInput) {
   // A folder of plots or a report is held to the same rule as a file: not inside a run directory
   // (nor its segments), which a new folder was.
   for (const auto& [command, out] : std::vector<std::pair<std::string, fs::path>>{
-           {"plot", run0 / "plots"}, {"report", run0 / "segments" / "report"}}) {
+           {"plot", run0 / "plots"}, {"report", run0 / "segments" / "report"},
+           {"report", dir_ / "into-segments" / ".." / "report"}, {"report", dir_ / "state"}}) {
+    // (a link and '..' that lead into the run directory; a campaign folder's own folder name)
+    if (!fs::exists(dir_ / "into-segments")) fs::create_directory_symlink(run0 / "segments", dir_ / "into-segments");
     r = run(command + " " + runs[0] + " --out " + out.string());
     EXPECT_EQ(r.status, 2) << command << " " << out << ": " << r.err;
-    EXPECT_NE(r.err.find("is inside run directory"), std::string::npos) << r.err;
+    EXPECT_NE(r.err.find("is inside "), std::string::npos) << r.err;
     EXPECT_FALSE(fs::exists(out));
   }
+  EXPECT_FALSE(fs::exists(run0 / "report"));
 }
 
 // --out names a file to replace whole, but a FIFO or a device (/dev/null) is written to as it is,
@@ -516,7 +520,24 @@ TEST_F(AnalyzeCli, OutWritesThroughLinksAndIntoFifos) {
   r = run("summary " + runs[0] + " --no-correlation --csv --out -");
   EXPECT_EQ(r.status, 0) << r.err;
   EXPECT_EQ(r.out, plain.out);
-  EXPECT_FALSE(fs::exists(dir_ / "-"));
+  EXPECT_FALSE(fs::exists(fs::current_path() / "-"));  // (analyze runs in this process's directory)
+  // This process's own stream is written through: `>> file` keeps what the file held (the file
+  // was replaced by the shell's redirection target's new copy).
+  std::ofstream(dir_ / "all.csv") << "before\n";
+  ASSERT_EQ(std::system((std::string(GRANFLOW_ANALYZE_BINARY) + " summary " + runs[0] +
+                         " --no-correlation --csv --out /dev/stdout >> " + (dir_ / "all.csv").string())
+                            .c_str()),
+            0);
+  EXPECT_EQ(slurp(dir_ / "all.csv"), "before\n" + plain.out);
+  fs::create_symlink("loop-b", dir_ / "loop-a");
+  fs::create_symlink("loop-a", dir_ / "loop-b");
+  r = run("summary " + runs[0] + " --no-correlation --csv --out " + (dir_ / "loop-a").string());
+  EXPECT_EQ(r.status, 2) << r.err;
+  EXPECT_NE(r.err.find("a loop of symbolic links"), std::string::npos) << r.err;
+  EXPECT_TRUE(fs::is_symlink(dir_ / "loop-a") && fs::is_symlink(dir_ / "loop-b"));
+  r = run("report " + runs[0] + " --out -");
+  EXPECT_EQ(r.status, 2) << r.err;
+  EXPECT_NE(r.err.find("writes a folder, not to standard output"), std::string::npos) << r.err;
   r = run("summary " + runs[0] + " --no-correlation --csv --out ''");
   EXPECT_EQ(r.status, 2) << r.err;
   EXPECT_NE(r.err.find("--out '': name a file"), std::string::npos) << r.err;
@@ -627,6 +648,13 @@ TEST_F(AnalyzeCli, AnUnfinishedRunIsNamedAndRejected) {
   ASSERT_EQ(r.status, 0) << r.err;
   EXPECT_NE(r.out.find("keep    " + copied.string()), std::string::npos) << r.out;
   EXPECT_EQ(r.err.find("not finished"), std::string::npos) << r.err;
+  whole.p.production_strain = 0.0325;  // (65 samples: one short)
+  const fs::path short_one = dir_ / "short";
+  granflow::testing::write_synthetic_run(short_one, whole);
+  fs::remove(short_one / "status.json");
+  r = run("filter " + short_one.string());
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_NE(r.out.find("reject  " + short_one.string()), std::string::npos) << r.out;
 }
 
 // A run resumed with a changed mu-p during its production (its trajectory.h5's parameter history)
@@ -933,6 +961,19 @@ TEST_F(AnalyzeCli, DifferentRunsWithTheSameSamplesAreNamed) {
   EXPECT_NE(r.err.find(fmt::format("'{}' and '{}' have bit-identical samples", runs[0], runs[1])), std::string::npos)
       << r.err;
   EXPECT_EQ(r.err.find(runs[2]), std::string::npos) << r.err;
+  // The same system and samples written with another frame strain (another parameter hash) is the
+  // same run, counted once.
+  granflow::testing::SyntheticRun again;
+  again.p.grains = 60;
+  again.p.seed = 1;
+  again.p.frame_strain = 2e-3;
+  again.noise_seed = 7;
+  const fs::path other_frames = dir_ / "seed1-other-frames";
+  granflow::testing::write_synthetic_run(other_frames, again);
+  const Result once = run("summary " + runs[0] + " " + other_frames.string() + " --no-correlation --json");
+  ASSERT_EQ(once.status, 0) << once.err;
+  EXPECT_EQ(nlohmann::json::parse(once.out).size(), 1u) << once.out;
+  EXPECT_NE(once.err.find("is the same run as"), std::string::npos) << once.err;
 }
 
 // A summary CSV with a column of the user's own (before or after ours) reads as without it (it

@@ -584,10 +584,13 @@ TEST_F(CampaignFiles, SlurmTaskWhoseSimTheForwardedSignalEndsAtOnceIsInterrupted
   for (const char* signal : {"USR1", "TERM"}) {
     SCOPED_TRACE(signal);
     const fs::path log = work() / (std::string("task-") + signal + ".log");
-    // (The task is signalled once its sim is running: the sleep, a child of the task's bash.)
-    const int w = std::system(fmt::format("cd '{}' && (SLURM_ARRAY_TASK_ID=0 bash camp/slurm.sh > '{}' 2>&1 & task=$!; "
-                                          "for i in $(seq 100); do pgrep -P $task -x sleep >/dev/null && break; "
-                                          "sleep 0.05; done; kill -{} $task; wait $task)",
+    // (The task is signalled once its sim is running, the sleep, a child of the task's bash, and
+    // again until it ends: the first may come before bash knows its child's pid. Not as a task of
+    // a real job: the test may itself run under SLURM, whose job a requeue would hit.)
+    const int w = std::system(fmt::format("cd '{}' && (env -u SLURM_JOB_ID SLURM_ARRAY_TASK_ID=0 bash camp/slurm.sh > '{}' "
+                                          "2>&1 & task=$!; for i in $(seq 100); do pgrep -P $task -x sleep >/dev/null "
+                                          "&& break; sleep 0.05; done; while kill -{} $task 2>/dev/null; do sleep 0.2; "
+                                          "done; wait $task)",
                                           work().string(), log.string(), signal)
                                   .c_str());
     EXPECT_EQ(WIFEXITED(w) ? WEXITSTATUS(w) : -1, 3) << slurp(log);

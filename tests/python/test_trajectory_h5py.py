@@ -44,9 +44,13 @@ def read_and_check(run_dir):
         assert "version" in f["/h5md"].attrs, "/h5md has no attribute 'version'"
         assert list(np.ravel(f["/h5md"].attrs["version"])) == [1, 1], f["/h5md"].attrs["version"]
         # H5MD's required author: the user who wrote it (full name, or else login name).
-        me = pwd.getpwuid(os.geteuid())
         author = text(f["/h5md/author"].attrs["name"])
-        assert author in (me.pw_gecos.split(",")[0], me.pw_name), (author, me)
+        try:
+            me = pwd.getpwuid(os.geteuid())
+            names = (me.pw_gecos.split(",")[0], me.pw_name)
+        except KeyError:  # (a uid without an account)
+            names = (f"uid {os.geteuid()}",)
+        assert author in names, (author, names)
         assert text(f["/h5md/creator"].attrs["name"]) == "granflow", f["/h5md/creator"].attrs["name"]
         assert "hash" in f["/parameters"].attrs, "/parameters has no attribute 'hash'"
         out["hash"] = text(f["/parameters"].attrs["hash"])
