@@ -354,18 +354,15 @@ std::vector<RunRecord> load_inputs(const std::vector<std::string>& inputs, const
           if (notes) notes->push_back(fmt::format("{} is skipped: {}", origin, why));
         };
         if (!fs::exists(run / kTrajectoryFile, ec)) {
-          // (A run with sealed data or a checkpoint has its trajectory.h5, from its first
-          // checkpoint on: without it, a copy is incomplete, and the run is not skipped quietly.)
-          const auto holds_h5 = [&](const char* sub) {
-            for (const auto& e : fs::directory_iterator(run / sub, ec))
-              if (e.path().extension() == ".h5") return true;
-            return false;
-          };
-          // (Its first checkpoint is written before its trajectory.h5: a run at work on it holds
-          // its lock.)
-          if ((holds_h5("segments") || holds_h5("checkpoints")) && run_dir::lock_held(run) != true)
-            throw InputError(fmt::format("{}: {} is missing, though the run has checkpoints or sealed segments (an "
-                                         "incomplete copy?): restore it from a copy, or `sim resume {}` writes it again",
+          // (A run with a checkpoint has its trajectory.h5, written right after its first: without
+          // it, a copy is incomplete, and the run is not skipped quietly. A run at work on that
+          // first checkpoint holds its lock; one stopped before it has at most an unsealed segment
+          // and a checkpoint.new.h5.)
+          const bool has_checkpoint = fs::exists(run / "checkpoints" / "checkpoint.h5", ec) ||
+                                      fs::exists(run / "checkpoints" / "checkpoint.prev.h5", ec);
+          if (has_checkpoint && run_dir::lock_held(run) != true)
+            throw InputError(fmt::format("{}: {} is missing, though the run has checkpoints (an incomplete copy?): "
+                                         "restore it from a copy, or `sim resume {}` writes it again",
                                          origin, kTrajectoryFile, shell_word(run.string())));
           skip("not started, or before its first checkpoint");
           continue;

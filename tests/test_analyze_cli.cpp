@@ -581,10 +581,16 @@ TEST_F(AnalyzeCli, ACampaignFolderIsItsRuns) {
   // it was skipped as not started, a point gone from every table.
   fs::copy(runs[0], camp / "runs" / "later", fs::copy_options::recursive);
   fs::remove(camp / "runs" / "later" / "trajectory.h5");
+  r = run("table " + camp.string() + " --format csv");  // (segments but no checkpoint: stopped before its first)
+  EXPECT_EQ(r.status, 0) << r.err;
+  EXPECT_NE(r.err.find("(run later of campaign '" + camp.string() + "') is skipped: not started"), std::string::npos)
+      << r.err;
+  fs::create_directories(camp / "runs" / "later" / "checkpoints");
+  std::ofstream(camp / "runs" / "later" / "checkpoints" / "checkpoint.h5") << "a checkpoint";
   r = run("table " + camp.string() + " --format csv");
   EXPECT_EQ(r.status, 2) << r.err;
   EXPECT_NE(r.err.find("(run later of campaign '" + camp.string() + "'): trajectory.h5 is missing, though the run has "
-                       "checkpoints or sealed segments"),
+                       "checkpoints"),
             std::string::npos)
       << r.err;
   fs::remove_all(camp / "runs" / "later");
