@@ -112,9 +112,13 @@ std::string render_summary(const std::vector<RunRecord>& runs, const std::string
     std::vector<std::vector<std::string>> rows = {header};
     // Runs are named in full, less the folders that all of them share (said above the table):
     // names cut to a length made two runs of two seeds' folders look the same.
+    const auto normal = [](const std::string& source) {  // (without './', '..' steps or a trailing '/')
+      std::filesystem::path p = std::filesystem::path(source).lexically_normal();
+      return p.has_filename() || !p.has_parent_path() ? p : p.parent_path();
+    };
     std::vector<std::filesystem::path> common;
     for (std::size_t k = 0; k < runs.size(); ++k) {
-      const std::filesystem::path folder = std::filesystem::path(runs[k].source).parent_path();
+      const std::filesystem::path folder = normal(runs[k].source).parent_path();
       std::vector<std::filesystem::path> parts(folder.begin(), folder.end());
       if (k == 0) common = parts;
       std::size_t same = 0;
@@ -125,9 +129,8 @@ std::string render_summary(const std::vector<RunRecord>& runs, const std::string
     for (const auto& part : common) shared /= part;
     if (runs.size() > 1 && !shared.empty()) o << fmt::format("runs in {}/:\n", shared.string());
     for (const RunRecord& r : runs) {
-      const std::string src = runs.size() > 1 && !shared.empty()
-                                  ? std::filesystem::path(r.source).lexically_relative(shared).string()
-                                  : r.source;
+      const std::string src =
+          runs.size() > 1 && !shared.empty() ? normal(r.source).lexically_relative(shared).string() : r.source;
       std::vector<std::string> row = {src, g(r.summary.mu_p, 3), g(r.summary.inertial_number, 4)};
       for (const auto& [label, field] : estimated) {
         const auto [value, error] = value_and_error(r.value(field), r.error(field));

@@ -206,17 +206,42 @@ std::vector<RunRecord> load_summary_file(const fs::path& path) {
     if (j.is_object() && j.contains("runs")) j = j["runs"];
     if (j.is_object()) j = nlohmann::json::array({j});
     if (!j.is_array()) throw InputError(fmt::format("'{}': expected an array of summary rows", name));
-    for (const auto& row : j) out.push_back(record_from_json(row, name));
+    // (A bad row is named by its place and run: the message alone does not say which of many.)
+    const auto row_of = [](const nlohmann::json& row, std::size_t k) {
+      return row.is_object() && row.contains("source") && row["source"].is_string()
+                 ? fmt::format("row {}, run {}", k + 1, row["source"].get<std::string>())
+                 : fmt::format("row {}", k + 1);
+    };
+    for (std::size_t k = 0; k < j.size(); ++k) {
+      try {
+        out.push_back(record_from_json(j[k], name));
+      } catch (const InputError& e) {
+        throw InputError(fmt::format("{} ({})", e.what(), row_of(j[k], k)));
+      }
+    }
   } else {
     std::istringstream lines(text);
-    std::string line;
-    std::getline(lines, line);
-    const std::vector<std::string> header = split_csv_line(line);
+    std::string line, header_line;
+    std::getline(lines, header_line);
+    const std::vector<std::string> header = split_csv_line(header_line);
     for (const char* required : {"mu_p", "inertial_number", "homogeneous"})
       if (std::find(header.begin(), header.end(), required) == header.end())
         throw InputError(fmt::format("'{}': not a summary CSV (no column '{}')", name, required));
-    while (std::getline(lines, line))
-      if (line.find_first_not_of(" \t\r") != std::string::npos) out.push_back(record_from_csv(header, split_csv_line(line), name));
+    // (A column named twice is ambiguous: the last one would win, a hand-made 'mu' over ours.)
+    for (std::size_t a = 0; a < header.size(); ++a)
+      for (std::size_t b = a + 1; b < header.size(); ++b)
+        if (!header[a].empty() && header[a] == header[b])
+          throw InputError(fmt::format("'{}': column '{}' is named twice (columns {} and {})", name, header[a], a + 1, b + 1));
+    for (int number = 2; std::getline(lines, line); ++number) {
+      if (line.find_first_not_of(" \t\r") == std::string::npos) continue;
+      const std::vector<std::string> cells = split_csv_line(line);
+      if (cells == header) continue;  // (the header again: two summaries appended into one file)
+      try {
+        out.push_back(record_from_csv(header, cells, name));
+      } catch (const InputError& e) {
+        throw InputError(fmt::format("{} (line {})", e.what(), number));
+      }
+    }
   }
   if (out.empty()) throw InputError(fmt::format("'{}' holds no summary rows", name));
   return out;

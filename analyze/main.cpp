@@ -174,8 +174,12 @@ std::vector<RunRecord> load_runs(const std::string& command, const std::vector<s
 
 // Prints `text`, or writes it atomically to --out FILE.
 void emit(const po::variables_map& vm, const std::vector<std::string>& inputs, const std::string& text) {
-  if (vm.count("out")) write_output_file(vm["out"].as<std::string>(), text, inputs);
-  else std::cout << text << std::flush;
+  if (vm.count("out")) {
+    write_output_file(vm["out"].as<std::string>(), text, inputs);
+  } else {
+    std::cout << text << std::flush;
+    if (!std::cout) throw IoError("cannot write standard output (closed?)");  // (lost output is not success)
+  }
 }
 
 int run(const std::string& command, const std::vector<std::string>& args) {

@@ -1,6 +1,8 @@
 #include "output.hpp"
 
+#include <fcntl.h>
 #include <fmt/format.h>
+#include <sys/stat.h>
 #include <unistd.h>
 
 #include <cerrno>
@@ -38,20 +40,6 @@ std::string run_data_at(const fs::path& dir, const fs::path& name) {
   return "";
 }
 
-// `--out` as the file to replace: a symbolic link's target, followed to its end (the link stays
-// a link). InputError for a loop.
-fs::path link_target(const fs::path& file, const std::string& what) {
-  std::error_code ec;
-  fs::path target = file;
-  for (int hops = 0; fs::is_symlink(target, ec); ++hops) {
-    if (hops == 40) throw InputError(fmt::format("{}: a loop of symbolic links", what));
-    const fs::path to = fs::read_symlink(target, ec);
-    if (ec) break;
-    target = to.is_absolute() ? to : target.parent_path() / to;
-  }
-  return target;
-}
-
 // The descriptor a path of this process's own streams names (/dev/stdout, /dev/fd/N,
 // /proc/self/fd/N): written through, never replaced (that would replace the file the shell
 // redirected to, and `>>` would lose what it held).
@@ -66,6 +54,21 @@ std::optional<int> own_descriptor(const fs::path& file) {
       if (ec == std::errc() && end == f.data() + f.size()) return fd;
     }
   return std::nullopt;
+}
+
+// `--out` as the file to replace: a symbolic link's target, followed to its end (the link stays
+// a link), or to this process's own stream on the way (a link to /dev/stdout). InputError for a
+// loop.
+fs::path link_target(const fs::path& file, const std::string& what) {
+  std::error_code ec;
+  fs::path target = file;
+  for (int hops = 0; fs::is_symlink(target, ec) && !own_descriptor(target); ++hops) {
+    if (hops == 40) throw InputError(fmt::format("{}: a loop of symbolic links", what));
+    const fs::path to = fs::read_symlink(target, ec);
+    if (ec) break;
+    target = to.is_absolute() ? to : target.parent_path() / to;
+  }
+  return target;
 }
 
 // A device, a FIFO or a socket (after links): written to as it is, never replaced.
@@ -104,17 +107,28 @@ void write_all(int fd, const std::string& content, const std::string& what) {
 
 void check_output_file(const fs::path& given, const std::vector<std::string>& inputs) {
   if (given.empty()) throw InputError("--out '': name a file (or '-' for standard output)");
-  if (given == "-" || own_descriptor(given)) return;
+  if (given == "-") return;
   const std::string what = fmt::format("--out '{}'", given.string());
+  const auto check_open = [&](int fd) {
+    if (::fcntl(fd, F_GETFL) == -1) throw InputError(fmt::format("{}: descriptor {} is not open", what, fd));
+  };
+  if (const auto fd = own_descriptor(given)) return check_open(*fd);
   std::error_code ec;
   if (fs::is_directory(given, ec)) throw InputError(fmt::format("'{}' is a folder: --out names the file to write", given.string()));
   const fs::path file = link_target(given, what);
-  if (own_descriptor(file) || is_special(file)) return;  // (a device or FIFO such as /dev/null: nothing replaced)
+  if (const auto fd = own_descriptor(file)) return check_open(*fd);
+  if (is_special(file)) return;  // (a device or FIFO such as /dev/null: nothing replaced)
   check_output_place(file.has_parent_path() ? file.parent_path() : fs::path("."), file.filename(), what);
-  // (Never over an input: the output would replace what it was made from.)
-  if (fs::exists(file, ec))
+  // (Never over an input: the output would replace what it was made from; nor over a file this
+  // user could not write, as `>` would refuse it.)
+  if (fs::exists(file, ec)) {
     for (const std::string& in : inputs)
       if (fs::equivalent(file, in, ec)) throw InputError(fmt::format("{} is an input: write it elsewhere", what));
+    if (::access(file.c_str(), W_OK) != 0) {
+      const int error = errno;
+      throw InputError(fmt::format("{}: '{}' cannot be written ({})", what, file.string(), std::strerror(error)));
+    }
+  }
 }
 
 void write_output_file(const fs::path& given, const std::string& content, const std::vector<std::string>& inputs) {
@@ -122,6 +136,7 @@ void write_output_file(const fs::path& given, const std::string& content, const 
   const std::string what = fmt::format("--out '{}'", given.string());
   if (given == "-") {
     std::cout << content << std::flush;
+    if (!std::cout) throw IoError("cannot write standard output (closed?)");
     return;
   }
   const fs::path file = link_target(given, what);
@@ -137,8 +152,11 @@ void write_output_file(const fs::path& given, const std::string& content, const 
     if (!out) throw IoError(fmt::format("cannot write {}: {}", what, std::strerror(errno)));
     return;
   }
+  struct stat before {};
+  const bool existed = ::stat(file.c_str(), &before) == 0;
   try {
     run_dir::write_atomically(file, content);
+    if (existed) ::chmod(file.c_str(), before.st_mode & 07777);  // (the file it replaced kept private stays so)
   } catch (const IoError& e) {  // (named by the path given first: the message goes on with the temporary file's)
     throw IoError(fmt::format("cannot write {}: {}", what, e.what()));
   }
@@ -151,7 +169,7 @@ StagingDir::StagingDir(const fs::path& target) : target_(target) {
   if (target == "-") throw InputError(fmt::format("{}: this command writes a folder, not to standard output", what));
   // (Its real place, links and '..' resolved: the folder is built beside the one it becomes, so
   // that the rename stays on one file system, and a link to an empty folder stays a link.)
-  const fs::path abs = fs::weakly_canonical(fs::absolute(target), ec);
+  const fs::path abs = fs::weakly_canonical(link_target(fs::absolute(target), what), ec);  // (a dangling link: its target)
   if (ec) throw InputError(fmt::format("{}: {}", what, ec.message()));
   const fs::path real = abs.has_filename() ? abs : abs.parent_path();
   target_ = real;

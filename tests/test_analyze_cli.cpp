@@ -529,12 +529,59 @@ TEST_F(AnalyzeCli, OutWritesThroughLinksAndIntoFifos) {
                             .c_str()),
             0);
   EXPECT_EQ(slurp(dir_ / "all.csv"), "before\n" + plain.out);
+  // A link to /dev/stdout is the stream too (following it to the file stdout is redirected to,
+  // the write replaced that file).
+  fs::create_symlink("/dev/stdout", dir_ / "to-stdout");
+  ASSERT_EQ(std::system((std::string(GRANFLOW_ANALYZE_BINARY) + " summary " + runs[0] +
+                         " --no-correlation --csv --out " + (dir_ / "to-stdout").string() + " >> " +
+                         (dir_ / "all.csv").string())
+                            .c_str()),
+            0);
+  EXPECT_EQ(slurp(dir_ / "all.csv"), "before\n" + plain.out + plain.out);
+  // Two summaries appended into one file read back (the second header is skipped).
+  std::ofstream(dir_ / "bad-row.csv") << plain.out << "1,2,3\n";  // (a bad row is named by its line)
+  r = run("summary " + (dir_ / "bad-row.csv").string() + " --csv");
+  EXPECT_EQ(r.status, 2) << r.err;
+  EXPECT_NE(r.err.find("(line 3)"), std::string::npos) << r.err;
+  std::ofstream(dir_ / "twice.csv") << plain.out << plain.out;
+  r = run("summary " + (dir_ / "twice.csv").string() + " --csv");
+  EXPECT_EQ(r.status, 0) << r.err;
+  EXPECT_EQ(r.out, plain.out);  // (one row: the same run twice)
+  // A descriptor that is not open is refused before the work; a closed standard output is a
+  // failure, not a success with the output lost.
+  r = run("summary " + runs[0] + " --no-correlation --csv --out /dev/fd/57");
+  EXPECT_EQ(r.status, 2) << r.err;
+  EXPECT_NE(r.err.find("descriptor 57 is not open"), std::string::npos) << r.err;
+  for (const char* out : {" --out -", ""}) {
+    const int closed = std::system((std::string(GRANFLOW_ANALYZE_BINARY) + " summary " + runs[0] + " --no-correlation --csv" +
+                                    out + " >&- 2>/dev/null")
+                                       .c_str());
+    EXPECT_EQ(WIFEXITED(closed) ? WEXITSTATUS(closed) : -1, 1) << out;
+  }
+  // A file replaced keeps its permissions (a private one stayed private only by chance).
+  std::ofstream(dir_ / "private.csv") << "old\n";
+  fs::permissions(dir_ / "private.csv", fs::perms::owner_read | fs::perms::owner_write);
+  r = run("summary " + runs[0] + " --no-correlation --csv --out " + (dir_ / "private.csv").string());
+  EXPECT_EQ(r.status, 0) << r.err;
+  EXPECT_EQ(fs::status(dir_ / "private.csv").permissions() & fs::perms::all, fs::perms::owner_read | fs::perms::owner_write);
+  EXPECT_EQ(slurp(dir_ / "private.csv"), plain.out);
   fs::create_symlink("loop-b", dir_ / "loop-a");
   fs::create_symlink("loop-a", dir_ / "loop-b");
   r = run("summary " + runs[0] + " --no-correlation --csv --out " + (dir_ / "loop-a").string());
   EXPECT_EQ(r.status, 2) << r.err;
   EXPECT_NE(r.err.find("a loop of symbolic links"), std::string::npos) << r.err;
   EXPECT_TRUE(fs::is_symlink(dir_ / "loop-a") && fs::is_symlink(dir_ / "loop-b"));
+  // A dangling link as a report's folder: the folder it names, held to the same rules before the
+  // work (it failed after it, exit 1, renaming over the link).
+  fs::create_symlink(fs::path(runs[0]) / "newplots", dir_ / "into-run");
+  r = run("plot " + runs[0] + " --out " + (dir_ / "into-run").string());
+  EXPECT_EQ(r.status, 2) << r.err;
+  EXPECT_NE(r.err.find("is inside run directory"), std::string::npos) << r.err;
+  fs::create_symlink(dir_ / "new-report", dir_ / "to-new");
+  r = run("report " + runs[0] + " --out " + (dir_ / "to-new").string());
+  EXPECT_EQ(r.status, 0) << r.err;
+  EXPECT_TRUE(fs::is_symlink(dir_ / "to-new"));
+  EXPECT_TRUE(fs::exists(dir_ / "new-report" / "index.md"));
   r = run("report " + runs[0] + " --out -");
   EXPECT_EQ(r.status, 2) << r.err;
   EXPECT_NE(r.err.find("writes a folder, not to standard output"), std::string::npos) << r.err;
@@ -912,6 +959,13 @@ TEST_F(AnalyzeCli, TheTextSummaryTellsRunsInLongPathsApart) {
   EXPECT_EQ(r.out.rfind("runs in " + dir_.string() + "/:\n", 0), 0u) << r.out;
   for (int seed : {1, 2})
     EXPECT_NE(r.out.find(fmt::format("\nseed{}/{}/mu0.3_I0.1 ", seed, deep)), std::string::npos) << r.out;
+  // The same with a trailing '/' and a '..' step: the paths are compared as the folders they name.
+  const Result odd = run("summary " + names[0] + "/ " + (dir_ / "seed2" / deep / ".." / "production_runs" / "mu0.3_I0.1").string() +
+                         " --no-correlation");
+  ASSERT_EQ(odd.status, 0) << odd.err;
+  EXPECT_EQ(odd.out.rfind("runs in " + dir_.string() + "/:\n", 0), 0u) << odd.out;
+  for (int seed : {1, 2})
+    EXPECT_NE(odd.out.find(fmt::format("\nseed{}/{}/mu0.3_I0.1 ", seed, deep)), std::string::npos) << odd.out;
   const Result one = run("summary " + names[0] + " --no-correlation");  // (one run: its name as given)
   ASSERT_EQ(one.status, 0) << one.err;
   EXPECT_NE(one.out.find("\n" + names[0] + " "), std::string::npos) << one.out;
@@ -1000,4 +1054,20 @@ TEST_F(AnalyzeCli, ASummaryCsvWithAColumnOfTheUsersOwnReadsBack) {
   r = run("summary " + (dir_ / "edited.csv").string() + " --csv");
   ASSERT_EQ(r.status, 0) << r.err;
   EXPECT_EQ(r.out, written);
+  // A column named as one of ours, added by hand, is ambiguous: refused (the last one won).
+  std::istringstream again(written);
+  std::string twice;
+  for (int k = 0; std::getline(again, line); ++k) twice += line + (k == 0 ? ",mu" : ",99") + "\n";
+  std::ofstream(dir_ / "twice.csv") << twice;
+  r = run("summary " + (dir_ / "twice.csv").string() + " --csv");
+  EXPECT_EQ(r.status, 2) << r.err;
+  EXPECT_NE(r.err.find("column 'mu' is named twice"), std::string::npos) << r.err;
+  // A bad row of a JSON summary is named by its place and run.
+  ASSERT_EQ(run("summary " + runs[0] + " " + runs[1] + " --no-correlation --json --out " + (dir_ / "s.json").string()).status, 0);
+  nlohmann::json rows = nlohmann::json::parse(slurp(dir_ / "s.json"));
+  rows[1]["mu_p"] = -1;
+  std::ofstream(dir_ / "bad.json") << rows.dump();
+  r = run("summary " + (dir_ / "bad.json").string());
+  EXPECT_EQ(r.status, 2) << r.err;
+  EXPECT_NE(r.err.find("(row 2, run " + rows[1]["source"].get<std::string>() + ")"), std::string::npos) << r.err;
 }
