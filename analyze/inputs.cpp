@@ -118,9 +118,17 @@ RunRecord load_run(const fs::path& path, const LoadOptions& o) {
     if (fs::exists(dir / run_dir::kStatus)) {
       try {
         const nlohmann::json status = run_dir::read_status(dir);
-        if (status["finished"] == false)
-          r.unfinished = fmt::format("stage {}, {} samples so far; still running, or stopped: sim resume {} continues it",
-                                     status["stage"].get<std::string>(), series.samples(), shell_word(dir.string()));
+        if (status["finished"] == false) {
+          // (Running or stopped, where this machine can tell: its lock, for a run written here.)
+          const std::optional<bool> held = run_dir::lock_held(dir);
+          const std::string state = held == true ? "still running (a process holds its lock)"
+                                    : held == false && run_dir::written_here(status)
+                                        ? fmt::format("stopped: sim resume {} continues it", shell_word(dir.string()))
+                                        : fmt::format("still running, or stopped: sim resume {} continues it",
+                                                      shell_word(dir.string()));
+          r.unfinished = fmt::format("stage {}, {} samples so far; {}", status["stage"].get<std::string>(),
+                                     series.samples(), state);
+        }
       } catch (const InputError& e) {
         status_problem = fmt::format("its status.json cannot be read ({})", e.what());
       }

@@ -13,6 +13,7 @@
 
 #include <fcntl.h>
 #include <nlohmann/json.hpp>
+#include <sys/file.h>
 #include <sys/stat.h>
 
 #include "analyze_fixtures.hpp"
@@ -666,6 +667,22 @@ TEST_F(AnalyzeCli, AnUnfinishedRunIsNamedAndRejected) {
   EXPECT_NE(r.out.find("reject  " + runs[1]), std::string::npos) << r.out;
   EXPECT_NE(r.out.find("unfinished: stage production"), std::string::npos) << r.out;
   EXPECT_NE(r.err.find("warning: '" + runs[1] + "' is not finished (stage production"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("still running, or stopped: sim resume"), std::string::npos) << r.err;  // (no host: unknown)
+  {  // Written on this machine: its lock tells running from stopped.
+    char host[256] = {};
+    ASSERT_EQ(::gethostname(host, sizeof host - 1), 0);
+    std::ofstream(fs::path(runs[1]) / "status.json")
+        << nlohmann::json{{"finished", false}, {"stage", "production"}, {"step", 12000}, {"strain", 0.21}, {"host", host}}.dump();
+    Result here = run("filter " + runs[1]);
+    EXPECT_NE(here.out.find("samples so far; stopped: sim resume " + runs[1]), std::string::npos) << here.out;
+    const int fd = ::open((fs::path(runs[1]) / ".lock").c_str(), O_RDWR | O_CREAT, 0644);
+    ASSERT_GE(fd, 0);
+    ASSERT_EQ(::flock(fd, LOCK_EX | LOCK_NB), 0);
+    here = run("filter " + runs[1]);
+    ::close(fd);
+    EXPECT_NE(here.out.find("samples so far; still running (a process holds its lock)"), std::string::npos) << here.out;
+    fs::remove(fs::path(runs[1]) / ".lock");
+  }
   r = run("summary " + all + " --json --out " + (dir_ / "s.json").string());
   ASSERT_EQ(r.status, 0) << r.err;
   r = run("filter " + (dir_ / "s.json").string());
