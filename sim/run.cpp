@@ -747,6 +747,12 @@ int print_status(const fs::path& dir, bool json, bool verify) {
         summary.erase("strain");
         j.update(summary);
       }
+    } else {
+      // (status.json comes after the first checkpoint, and trajectory.h5 with it: a copy without
+      // it is what h5py users open gone, though the segments verify.)
+      j["trajectory_error"] = trajectory_error = fmt::format(
+          "'{}' is missing (an incomplete copy?): restore it, or sim resume {} writes it again from the segments",
+          (dir / kTrajectoryFile).string(), shell_word(dir.string()));
     }
   }
   // The checkpoint a resume would go on from, read whole against its checksum: a run none of whose

@@ -957,6 +957,27 @@ TEST_F(CliResumeTest, ARunReadFromAnotherRunsDirectoryUsesItsOwnSegments) {
       << missing.err;
 }
 
+// A finished run whose trajectory.h5 is gone (an incomplete copy) is not "finished, verified":
+// sim status says what is missing and how to mend it, with exit 2 (it said nothing, and --verify
+// "verified": the segments are there); sim resume writes it again.
+TEST_F(CliResumeTest, AMissingTrajectoryIsNamedByStatus) {
+  make_run();
+  fs::remove(run() / "trajectory.h5");
+  for (const std::vector<std::string>& args :
+       {std::vector<std::string>{"status", run().string()}, {"status", run().string(), "--verify"}}) {
+    const Result r = run_sim(args, work(), capture());
+    EXPECT_EQ(r.status, kExitBadInput) << joined(args) << ": " << r.err;
+    EXPECT_NE(r.err.find("trajectory.h5' is missing (an incomplete copy?): restore it, or sim resume " + run().string() +
+                         " writes it again"),
+              std::string::npos)
+        << r.err;
+  }
+  const Result resumed = run_sim({"resume", run().string()}, work(), capture(), 600);
+  ASSERT_EQ(resumed.status, 0) << resumed.err;
+  EXPECT_EQ(run_sim({"status", run().string(), "--verify"}, work(), capture()).status, 0);
+  EXPECT_TRUE(fs::exists(run() / "trajectory.h5"));
+}
+
 // An extension stopped before its first checkpoint leaves run.ini asking for more production than
 // the finished checkpoint holds: sim status says the run is not finished and how to go on (it said
 // finished), and a plain resume extends it. Status names the checkpoint a resume goes on from; a
