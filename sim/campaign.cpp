@@ -33,6 +33,7 @@
 #include "preparation.hpp"
 #include "run_directory.hpp"
 #include "text.hpp"
+#include "trajectory_store.hpp"
 #include "stop_signals.hpp"
 #include "verify.hpp"
 #include "granflow/version.hpp"
@@ -273,6 +274,7 @@ struct RunView {
   State state = State::kPending;
   std::optional<json> status;  // status.json
   std::string failure;         // state/NAME.failed
+  std::string problem;         // what is wrong with a done run's files (trajectory.h5 missing)
   double remaining_particle_steps = 0;
   double progress = 0;  // estimated fraction of the run's steps done
 };
@@ -313,6 +315,10 @@ RunView inspect(const fs::path& dir, const Point& point) {
   const std::optional<bool> held = run_dir::lock_held(run);  // (whether a process of this machine holds it)
   if (finished) {
     v.state = State::kDone;
+    // (The archive users open: a copy without it is incomplete, though its segments verify.)
+    if (!fs::exists(run / kTrajectoryFile, ec))
+      v.problem = fmt::format("{} is missing (an incomplete copy?): sim resume {} writes it again", kTrajectoryFile,
+                              shell_word((run).string()));
   } else if (v.status && process_runs(v.status->value("pid", 0L), "runs/" + point.name)) {
     v.state = State::kRunning;
   } else if (held == true) {
@@ -609,9 +615,11 @@ int show_status(const fs::path& dir, const std::vector<Point>& points, const jso
   std::vector<std::string> damaged;
   for (std::size_t k = 0; k < verdicts.size(); ++k)
     if (verdicts[k] && !verdicts[k]->ok()) damaged.push_back(fmt::format("{}: {}", ov.runs[k].name, verdicts[k]->problem()));
+  for (const RunView& v : ov.runs)
+    if (!v.problem.empty()) damaged.push_back(fmt::format("{}: {}", v.name, v.problem));
   const auto verified = [&] {
     if (damaged.empty()) return kExitOk;
-    throw InputError(fmt::format("'{}': the sealed data of {} of its runs are damaged. {}", dir.string(),
+    throw InputError(fmt::format("'{}': the data of {} of its runs are damaged or incomplete. {}", dir.string(),
                                  damaged.size(), fmt::join(damaged, ". ")));
   };
   const int n = static_cast<int>(points.size());
@@ -634,6 +642,7 @@ int show_status(const fs::path& dir, const std::vector<Point>& points, const jso
           if (v.status->contains(k)) r[k] = (*v.status)[k];
       }
       if (!v.failure.empty()) r["failure"] = v.failure;
+      if (!v.problem.empty()) r["problem"] = v.problem;
       if (verify) {
         const auto& verdict = verdicts[list.size()];
         if (verdict)
@@ -674,7 +683,8 @@ int show_status(const fs::path& dir, const std::vector<Point>& points, const jso
                                 : "  DAMAGED sealed data (named on stderr)";
     }
     std::cout << fmt::format("{:<{}}  {:<11} {:<11} {:>9} {:>5.1f}%  {}{}{}\n", v.name, width, state_name(v.state), stage,
-                             strain, 100 * v.progress, sps, v.failure.empty() ? "" : "  " + v.failure, checked);
+                             strain, 100 * v.progress, sps, v.failure.empty() ? "" : "  " + v.failure,
+                             (v.problem.empty() ? "" : "  " + v.problem) + checked);
   }
   verified();
   return failed_runs(ov, dir);

@@ -815,6 +815,18 @@ TEST_F(CampaignFiles, LocalCampaignSurvivesKillsAndSkipsFinishedRuns) {
   EXPECT_EQ(state_of_mu1(), "running");
   write(dir / "state" / "mu1.failed", "exit status 137");  // (recorded after its last write)
   EXPECT_EQ(state_of_mu1(), "failed");
+
+  // 9. A done run whose trajectory.h5 is gone (an incomplete copy) is named, with exit 2 after the
+  //    status (it was "done" without a word).
+  fs::remove(dir / "runs" / "mu0" / "trajectory.h5");
+  const Result gone = run_sim({"status", dir.string(), "--json"}, work(), capture());
+  EXPECT_EQ(gone.status, 2) << gone.err;
+  EXPECT_NE(gone.err.find("mu0: trajectory.h5 is missing (an incomplete copy?)"), std::string::npos) << gone.err;
+  for (const auto& run : json::parse(gone.out)["list"])
+    if (run["name"] == "mu0") {
+      EXPECT_EQ(run["state"], "done") << run;
+      EXPECT_NE(run.value("problem", "").find("trajectory.h5 is missing"), std::string::npos) << run;
+    }
 }
 
 // A local campaign started with SIGTERM blocked and pending (a launcher's mask survives exec)
