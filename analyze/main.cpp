@@ -56,11 +56,9 @@ Parsed parse(const std::string& command, const std::vector<std::string>& args, p
   po::positional_options_description pos;
   pos.add("inputs", -1);
   Parsed p;
-  try {
-    po::store(po::command_line_parser(args).options(all).positional(pos).style(kCommandLineStyle).run(), p.vm);
-  } catch (const po::unknown_option& e) {  // (with what it may have meant: prefixes are not taken)
-    throw InputError(option_error_message(e) + did_you_mean(desc, e.get_option_name(), true));
-  }
+  po::command_line_parser parser(args);
+  parser.options(all).positional(pos).style(kCommandLineStyle);
+  po::store(run_command_line(parser, desc), p.vm);
   po::notify(p.vm);
   if (p.vm.count("inputs")) p.inputs = p.vm["inputs"].as<std::vector<std::string>>();
   (void)command;
@@ -172,14 +170,9 @@ std::vector<RunRecord> load_runs(const std::string& command, const std::vector<s
   return runs;
 }
 
-// Prints `text`, or writes it atomically to --out FILE.
+// Prints `text`, or writes it atomically to --out FILE (a closed standard output is an IoError).
 void emit(const po::variables_map& vm, const std::vector<std::string>& inputs, const std::string& text) {
-  if (vm.count("out")) {
-    write_output_file(vm["out"].as<std::string>(), text, inputs);
-  } else {
-    std::cout << text << std::flush;
-    if (!std::cout) throw IoError("cannot write standard output (closed?)");  // (lost output is not success)
-  }
+  write_output_file(vm.count("out") ? vm["out"].as<std::string>() : "-", text, inputs);
 }
 
 int run(const std::string& command, const std::vector<std::string>& args) {

@@ -105,19 +105,29 @@ void write_all(int fd, const std::string& content, const std::string& what) {
 }
 }  // namespace
 
-void check_output_file(const fs::path& given, const std::vector<std::string>& inputs) {
+namespace {
+// Where an --out FILE goes, checked: a stream of this process (`-`, /dev/stdout, /dev/fd/N, or a
+// link to one), a device or FIFO written as it is, or a file replaced whole.
+struct OutputPlace {
+  std::optional<int> descriptor;  // a stream
+  bool special = false;           // a device or FIFO
+  fs::path file;                  // what is written: the link's target
+};
+
+OutputPlace resolve_output(const fs::path& given, const std::vector<std::string>& inputs) {
   if (given.empty()) throw InputError("--out '': name a file (or '-' for standard output)");
-  if (given == "-") return;
+  if (given == "-") return {1, false, given};
   const std::string what = fmt::format("--out '{}'", given.string());
-  const auto check_open = [&](int fd) {
+  const auto stream = [&](int fd) {
     if (::fcntl(fd, F_GETFL) == -1) throw InputError(fmt::format("{}: descriptor {} is not open", what, fd));
+    return OutputPlace{fd, false, given};
   };
-  if (const auto fd = own_descriptor(given)) return check_open(*fd);
+  if (const auto fd = own_descriptor(given)) return stream(*fd);
   std::error_code ec;
   if (fs::is_directory(given, ec)) throw InputError(fmt::format("'{}' is a folder: --out names the file to write", given.string()));
   const fs::path file = link_target(given, what);
-  if (const auto fd = own_descriptor(file)) return check_open(*fd);
-  if (is_special(file)) return;  // (a device or FIFO such as /dev/null: nothing replaced)
+  if (const auto fd = own_descriptor(file)) return stream(*fd);
+  if (is_special(file)) return {std::nullopt, true, file};  // (a device or FIFO such as /dev/null: nothing replaced)
   check_output_place(file.has_parent_path() ? file.parent_path() : fs::path("."), file.filename(), what);
   // (Never over an input: the output would replace what it was made from; nor over a file this
   // user could not write, as `>` would refuse it.)
@@ -129,34 +139,32 @@ void check_output_file(const fs::path& given, const std::vector<std::string>& in
       throw InputError(fmt::format("{}: '{}' cannot be written ({})", what, file.string(), std::strerror(error)));
     }
   }
+  return {std::nullopt, false, file};
 }
+}  // namespace
+
+void check_output_file(const fs::path& given, const std::vector<std::string>& inputs) { resolve_output(given, inputs); }
 
 void write_output_file(const fs::path& given, const std::string& content, const std::vector<std::string>& inputs) {
-  check_output_file(given, inputs);
-  const std::string what = fmt::format("--out '{}'", given.string());
-  if (given == "-") {
-    std::cout << content << std::flush;
-    if (!std::cout) throw IoError("cannot write standard output (closed?)");
-    return;
-  }
-  const fs::path file = link_target(given, what);
-  if (const std::optional<int> fd = own_descriptor(given) ? own_descriptor(given) : own_descriptor(file)) {
+  const OutputPlace place = resolve_output(given, inputs);
+  const std::string what = given == "-" ? std::string("standard output") : fmt::format("--out '{}'", given.string());
+  if (place.descriptor) {
     std::cout << std::flush;
-    write_all(*fd, content, what);
+    write_all(*place.descriptor, content, what);
     return;
   }
-  if (is_special(file)) {
-    std::ofstream out(file, std::ios::binary);
+  if (place.special) {
+    std::ofstream out(place.file, std::ios::binary);
     out << content;
     out.flush();
     if (!out) throw IoError(fmt::format("cannot write {}: {}", what, std::strerror(errno)));
     return;
   }
   struct stat before {};
-  const bool existed = ::stat(file.c_str(), &before) == 0;
+  const bool existed = ::stat(place.file.c_str(), &before) == 0;
   try {
-    run_dir::write_atomically(file, content);
-    if (existed) ::chmod(file.c_str(), before.st_mode & 07777);  // (the file it replaced kept private stays so)
+    run_dir::write_atomically(place.file, content);
+    if (existed) ::chmod(place.file.c_str(), before.st_mode & 07777);  // (the file it replaced kept private stays so)
   } catch (const IoError& e) {  // (named by the path given first: the message goes on with the temporary file's)
     throw IoError(fmt::format("cannot write {}: {}", what, e.what()));
   }

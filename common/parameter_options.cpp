@@ -84,6 +84,14 @@ std::string did_you_mean(const po::options_description& desc, const std::string&
   return fmt::format(", did you mean '{}'?", fmt::join(begun, "' or '"));
 }
 
+po::parsed_options run_command_line(po::command_line_parser& parser, const po::options_description& desc) {
+  try {
+    return parser.run();
+  } catch (const po::unknown_option& e) {  // (with what it may have meant: prefixes are not taken)
+    throw InputError(option_error_message(e) + did_you_mean(desc, e.get_option_name(), true));
+  }
+}
+
 std::string option_error_message(const po::error& e) {
   const auto* named = dynamic_cast<const po::error_with_option_name*>(&e);
   if (!named) return e.what();

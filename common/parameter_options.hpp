@@ -63,6 +63,10 @@ std::string option_error_message(const boost::program_options::error& e);
 // prefixes Boost once took). ", did you mean 'grains'?" or "" (with_dashes: "--grains").
 std::string did_you_mean(const boost::program_options::options_description& desc, const std::string& typed,
                          bool with_dashes);
+// parser.run(), an unknown option refused as InputError with what it may have meant among `desc`'s
+// (sim's and analyze's command lines, which take no prefixes).
+boost::program_options::parsed_options run_command_line(boost::program_options::command_line_parser& parser,
+                                                        const boost::program_options::options_description& desc);
 
 // Reads and validates a run.ini file.
 Parameters read_parameter_file(const std::filesystem::path& file);

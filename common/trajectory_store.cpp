@@ -24,6 +24,7 @@
 #include "parameter_options.hpp"
 #include "run_directory.hpp"
 #include "serial_worker.hpp"
+#include "text.hpp"
 #include "uncached_writes.hpp"
 
 #include <boost/align/aligned_allocator.hpp>
@@ -848,26 +849,14 @@ void set_parameter_attribute(const h5::File& f, const std::string& key, const st
 }
 
 // H5MD's author: the user who writes the archive, by the full name the account gives (its GECOS
-// field's first part) or else the login name.
-// (A name that is not valid UTF-8 is not taken: h5py reads the attribute as UTF-8 text.)
-bool valid_utf8(const std::string& s) {
-  for (std::size_t k = 0; k < s.size();) {
-    const auto c = static_cast<unsigned char>(s[k]);
-    const std::size_t n = c < 0x80 ? 1 : (c >> 5) == 0x6 ? 2 : (c >> 4) == 0xE ? 3 : (c >> 3) == 0x1E ? 4 : 0;
-    if (n == 0 || k + n > s.size()) return false;
-    for (std::size_t j = 1; j < n; ++j)
-      if ((static_cast<unsigned char>(s[k + j]) >> 6) != 0x2) return false;
-    k += n;
-  }
-  return true;
-}
-
+// field's first part) or else the login name. (A name that is not valid UTF-8 is not taken: h5py
+// reads the attribute as UTF-8 text.)
 std::string author_name() {
   const passwd* pw = ::getpwuid(::geteuid());
   const std::string gecos = pw && pw->pw_gecos ? std::string(pw->pw_gecos).substr(0, std::string(pw->pw_gecos).find(',')) : "";
   const std::string login = pw && pw->pw_name ? pw->pw_name : "";
-  if (!gecos.empty() && valid_utf8(gecos)) return gecos;
-  if (!login.empty() && valid_utf8(login)) return login;
+  if (!gecos.empty() && is_valid_utf8(gecos)) return gecos;
+  if (!login.empty() && is_valid_utf8(login)) return login;
   return fmt::format("uid {}", ::geteuid());
 }
 }  // namespace

@@ -44,13 +44,7 @@ po::variables_map parse(const std::vector<std::string>& args, const po::options_
   po::variables_map vm;
   auto parser = po::command_line_parser(args).options(desc).style(kCommandLineStyle);
   if (positional) parser.positional(*positional);
-  const po::parsed_options parsed = [&] {
-    try {
-      return parser.run();
-    } catch (const po::unknown_option& e) {  // (with what it may have meant: prefixes are not taken)
-      throw InputError(option_error_message(e) + did_you_mean(desc, e.get_option_name(), true));
-    }
-  }();
+  const po::parsed_options parsed = run_command_line(parser, desc);
   if (!positional) {
     // Without a positional description Boost silently drops stray arguments: reject them.
     const auto extra = po::collect_unrecognized(parsed.options, po::include_positional);

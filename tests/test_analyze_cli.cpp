@@ -708,23 +708,22 @@ TEST_F(AnalyzeCli, AnUnfinishedRunIsNamedAndRejected) {
   EXPECT_NE(r.err.find("and its 64 samples cover a production strain of 0.032 of the 0.3 its run.ini asks for"),
             std::string::npos)
       << r.err;
-  granflow::testing::SyntheticRun whole;  // (64 samples 5e-4 apart: all of a production of 0.032)
-  whole.p.grains = 60;
-  whole.p.production_strain = 0.032;
-  const fs::path copied = dir_ / "copied";
-  granflow::testing::write_synthetic_run(copied, whole);
-  fs::remove(copied / "status.json");
-  r = run("filter " + copied.string());
+  // 64 samples 5e-4 apart, without a status.json: all of a production of 0.032, one short of 0.0325.
+  const auto filter_copy_without_status = [&](const std::string& name, double production_strain) {
+    granflow::testing::SyntheticRun copy;
+    copy.p.grains = 60;
+    copy.p.production_strain = production_strain;
+    granflow::testing::write_synthetic_run(dir_ / name, copy);
+    fs::remove(dir_ / name / "status.json");
+    return run("filter " + (dir_ / name).string());
+  };
+  r = filter_copy_without_status("copied", 0.032);
   ASSERT_EQ(r.status, 0) << r.err;
-  EXPECT_NE(r.out.find("keep    " + copied.string()), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("keep    " + (dir_ / "copied").string()), std::string::npos) << r.out;
   EXPECT_EQ(r.err.find("not finished"), std::string::npos) << r.err;
-  whole.p.production_strain = 0.0325;  // (65 samples: one short)
-  const fs::path short_one = dir_ / "short";
-  granflow::testing::write_synthetic_run(short_one, whole);
-  fs::remove(short_one / "status.json");
-  r = run("filter " + short_one.string());
+  r = filter_copy_without_status("short", 0.0325);
   ASSERT_EQ(r.status, 0) << r.err;
-  EXPECT_NE(r.out.find("reject  " + short_one.string()), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("reject  " + (dir_ / "short").string()), std::string::npos) << r.out;
 }
 
 // A run resumed with a changed mu-p during its production (its trajectory.h5's parameter history)
