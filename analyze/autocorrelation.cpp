@@ -196,10 +196,11 @@ constexpr int kLanes = 2;
 // (lane 0 on the calling one), so one reads and copies while the other transforms; HDF5 is
 // called under a mutex, one thread at a time. An exception stops the lanes at the block where it
 // was thrown; the one of the earliest block is rethrown (the first in grain order, as one
-// thread would find it).
+// thread would find it). `done(blocks done, blocks)`, if given, after each block (from its lane).
 template <class F>
 void for_each_bulk_series(const TrajectoryBlocks& reader, const std::vector<int>& bin_of, long block,
-                          const std::vector<std::pair<std::int64_t, std::int64_t>>& slabs, F&& f) {
+                          const std::vector<std::pair<std::int64_t, std::int64_t>>& slabs, F&& f,
+                          const std::function<void(long, long)>& done = {}) {
   const long n = static_cast<long>(bin_of.size());
   block = std::min(block, n);
   const long blocks = (n + block - 1) / block;
@@ -211,8 +212,15 @@ void for_each_bulk_series(const TrajectoryBlocks& reader, const std::vector<int>
   for (const auto& [t0, t1] : slabs) slab_frames = std::max(slab_frames, t1 - t0);
   std::mutex hdf5;
   std::atomic<long> failed{blocks};  // the earliest block that threw
+  long finished = 0;                 // blocks done, for `done` (under its mutex: told in order)
+  std::mutex progress;
   std::exception_ptr error[kLanes];
   long error_block[kLanes];
+  const auto block_done = [&] {
+    if (!done) return;
+    const std::lock_guard<std::mutex> lock(progress);
+    done(++finished, blocks);
+  };
   auto lane = [&](int l) {
     h5::quiet_errors_in_this_thread();
     try {
@@ -225,7 +233,10 @@ void for_each_bulk_series(const TrajectoryBlocks& reader, const std::vector<int>
         ids.clear();
         for (long j = 0; j < g; ++j)
           if (bin_of[first + j] >= 0) ids.push_back(j);
-        if (ids.empty()) continue;
+        if (ids.empty()) {
+          block_done();
+          continue;
+        }
         const std::size_t row = 2 * static_cast<std::size_t>(g);
         for (const auto& [t0, t1] : slabs) {
           {
@@ -245,6 +256,7 @@ void for_each_bulk_series(const TrajectoryBlocks& reader, const std::vector<int>
           }
         }
         for (std::size_t q = 0; q < ids.size(); ++q) f(l, first + ids[q], series.data() + q * ld);
+        block_done();
       }
     } catch (...) {
       error[l] = std::current_exception();
@@ -376,45 +388,62 @@ AutocorrResult autocorrelate_run(const TrajectoryBlocks& reader, const AutocorrO
       }
   };
 
+  // Pass `pass` of `passes` over the grains, as a fraction of the whole for o.on_progress.
+  const auto report = [&](int pass, int passes) -> std::function<void(long, long)> {
+    if (!o.on_progress) return {};
+    return [&o, pass, passes](long done, long blocks) {
+      o.on_progress((pass + static_cast<double>(done) / static_cast<double>(blocks)) / passes);
+    };
+  };
+
   if (o.direct) {
     // The bin means first (a first pass), then the direct sums of the fluctuations: an
     // independent check of the correction used with the FFT.
     std::vector<double> mean[kLanes];
     std::vector<long> count[kLanes];
     for (int l = 0; l < kLanes; ++l) mean[l].assign(bins, 0.0), count[l].assign(bins, 0);
-    for_each_bulk_series(reader, bin_of, block, slabs, [&](int l, long grain, const double* x) {
-      const int b = bin_of[grain];
-      for (std::size_t t = 0; t < T; ++t) mean[l][b] += x[t];
-      count[l][b] += static_cast<long>(T);
-    });
+    for_each_bulk_series(
+        reader, bin_of, block, slabs,
+        [&](int l, long grain, const double* x) {
+          const int b = bin_of[grain];
+          for (std::size_t t = 0; t < T; ++t) mean[l][b] += x[t];
+          count[l][b] += static_cast<long>(T);
+        },
+        report(0, 2));
     for (int b = 0; b < bins; ++b) {
       for (int l = 1; l < kLanes; ++l) mean[0][b] += mean[l][b], count[0][b] += count[l][b];
       if (count[0][b]) mean[0][b] /= static_cast<double>(count[0][b]);
     }
     std::vector<double> series[kLanes];
     for (auto& v : series) v.resize(T);
-    for_each_bulk_series(reader, bin_of, block, slabs, [&](int l, long grain, const double* x) {
-      check_finite(grain, x);
-      const int b = bin_of[grain];
-      for (std::size_t t = 0; t < T; ++t) series[l][t] = x[t] - mean[0][b];
-      direct_lag_sums(series[l].data(), T, 1, K - 1, sums[l][b].raw);
-      ++sums[l][b].grains;
-    });
+    for_each_bulk_series(
+        reader, bin_of, block, slabs,
+        [&](int l, long grain, const double* x) {
+          check_finite(grain, x);
+          const int b = bin_of[grain];
+          for (std::size_t t = 0; t < T; ++t) series[l][t] = x[t] - mean[0][b];
+          direct_lag_sums(series[l].data(), T, 1, K - 1, sums[l][b].raw);
+          ++sums[l][b].grains;
+        },
+        report(1, 2));
     add_lanes({{&BinSums::raw, K}});
   } else {
-    for_each_bulk_series(reader, bin_of, block, slabs, [&](int l, long grain, const double* x) {
-      BinSums& s = sums[l][bin_of[grain]];
-      // A NaN or an infinity anywhere makes the (four-way) sum one; the check then names it.
-      double part[4] = {0, 0, 0, 0};
-      std::size_t t = 0;
-      for (; t + 4 <= T; t += 4)
-        for (int j = 0; j < 4; ++j) part[j] += x[t + j];
-      for (; t < T; ++t) part[0] += x[t];
-      if (!std::isfinite((part[0] + part[1]) + (part[2] + part[3]))) check_finite(grain, x);
-      ++s.grains;
-      fft[l]->add_power(x, 1, s.power);
-      for (std::size_t u = 0; u < T; ++u) s.sum[u] += x[u];
-    });
+    for_each_bulk_series(
+        reader, bin_of, block, slabs,
+        [&](int l, long grain, const double* x) {
+          BinSums& s = sums[l][bin_of[grain]];
+          // A NaN or an infinity anywhere makes the (four-way) sum one; the check then names it.
+          double part[4] = {0, 0, 0, 0};
+          std::size_t t = 0;
+          for (; t + 4 <= T; t += 4)
+            for (int j = 0; j < 4; ++j) part[j] += x[t + j];
+          for (; t < T; ++t) part[0] += x[t];
+          if (!std::isfinite((part[0] + part[1]) + (part[2] + part[3]))) check_finite(grain, x);
+          ++s.grains;
+          fft[l]->add_power(x, 1, s.power);
+          for (std::size_t u = 0; u < T; ++u) s.sum[u] += x[u];
+        },
+        report(0, 1));
     add_lanes({{&BinSums::power, fft[0]->spectrum_length()}, {&BinSums::sum, T}});
   }
 

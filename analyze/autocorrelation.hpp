@@ -6,6 +6,7 @@
 // transformed back once per bin.
 #include <cstddef>
 #include <filesystem>
+#include <functional>
 #include <memory>
 #include <vector>
 
@@ -58,6 +59,9 @@ struct AutocorrOptions {
   std::size_t block_bytes = 64u << 20;
   // Frames are read a few whole chunk rows at a time, up to about slab_bytes per read.
   std::size_t slab_bytes = 8u << 20;
+  // If given, told the fraction of the work done, in [0, 1], after each block of grains (from
+  // the threads that read them: it must be safe to call from any thread).
+  std::function<void(double)> on_progress;
 };
 
 struct AutocorrResult {

@@ -79,9 +79,9 @@ std::string changes_during_production(const std::string& history, const Observab
   return out;
 }
 
-void verify_run_data(const fs::path& dir, const TrajectoryReader& reader) {
+void verify_run_data(const fs::path& dir, const TrajectoryReader& reader, const std::string& progress_label) {
   const SealedDataVerdict v =
-      verify_sealed_segments(dir, reader.segment_frames(), reader.segment_samples(), "analyze: verifying");
+      verify_sealed_segments(dir, reader.segment_frames(), reader.segment_samples(), progress_label);
   if (!v.ok())
     throw InputError(fmt::format("'{}': {}; or give --no-verify to analyse the run as it is", dir.string(), v.problem()));
 }
@@ -100,8 +100,9 @@ RunRecord load_run(const fs::path& path, const LoadOptions& o) {
   RunRecord r;
   r.source = path.string();
   try {
+    if (o.progress) o.progress->update(o.at);
     const TrajectoryBlocks reader(path);  // first: a bad trajectory is named before run.ini
-    if (o.verify) verify_run_data(dir, reader.reader());
+    if (o.verify) verify_run_data(dir, reader.reader(), o.progress ? o.progress->verify_label(o.at) : kVerifyLabel);
     const Parameters p = run_dir::read_parameters(dir);
     const ObservableSeries series = reader.reader().observables();
     if (series.samples() == 0) throw InputError(kNoSamplesYet);
@@ -143,7 +144,8 @@ RunRecord load_run(const fs::path& path, const LoadOptions& o) {
     r.mixed_parameters = changes_during_production(reader.reader().parameter_history(), series);
     if (o.correlate && reader.frames() >= 3) {
       AutocorrOptions ao = o.autocorr;
-      const AutocorrResult c = autocorrelate_run(path, ao);
+      if (o.progress) ao.on_progress = o.progress->reporter(o.at, "C(eps)");
+      const AutocorrResult c = autocorrelate_run(reader, ao);
       CorrelationCurve curve;
       for (std::size_t k = 0; k < c.eps.size() && c.eps[k] <= o.fit.max_strain * (1 + 1e-12); ++k) {
         curve.eps.push_back(c.eps[k]);
@@ -329,6 +331,14 @@ std::vector<std::string> drop_repeated_runs(std::vector<RunRecord>& runs, const 
   return notes;
 }
 
+std::string run_name(const fs::path& path) {
+  fs::path p = path.lexically_normal();
+  if (p.filename().empty()) p = p.parent_path();  // ("runs/x/")
+  if (p.filename() == kTrajectoryFile && p.has_parent_path()) p = p.parent_path();
+  const std::string name = p.filename().string();
+  return name.empty() || name == "." || name == ".." ? path.string() : name;
+}
+
 namespace {
 // The names of a campaign folder's runs (the runs under runs/NAME), from its checked marker.
 std::vector<std::string> campaign_run_names(const fs::path& dir) {
@@ -345,6 +355,31 @@ std::vector<RunRecord> load_inputs(const std::vector<std::string>& inputs, const
   std::vector<RunRecord> out;
   std::vector<std::string> origins;  // each record's input, for the notes on repeats
   int campaigns = 0;
+  // The run directories to read, counted first for the progress line (a summary file's rows
+  // are read at once).
+  LoadOptions each = o;
+  each.at.run = 0;
+  each.at.runs = 0;
+  if (o.progress) {
+    std::error_code ec;
+    for (const std::string& in : inputs) {
+      const fs::path p(in);
+      if (fs::is_directory(p, ec) && fs::is_regular_file(p / run_dir::kCampaignMarker, ec)) {
+        try {  // (a campaign's runs that have begun; a bad marker is named by the reading below, in order)
+          for (const std::string& name : campaign_run_names(p))
+            if (fs::exists(p / "runs" / name / kTrajectoryFile, ec)) ++each.at.runs;
+        } catch (const std::exception&) {
+        }
+      } else if (fs::is_directory(p, ec) || (p.extension() != ".json" && p.extension() != ".csv")) {
+        ++each.at.runs;
+      }
+    }
+  }
+  const auto load_next = [&](const fs::path& run) {
+    ++each.at.run;
+    each.at.source = run_name(run);
+    return load_run(run, each);
+  };
   for (const std::string& in : inputs) {
     const fs::path p(in);
     std::error_code ec;
@@ -401,7 +436,7 @@ std::vector<RunRecord> load_inputs(const std::vector<std::string>& inputs, const
           continue;
         }
         try {
-          out.push_back(load_run(run, o));
+          out.push_back(load_next(run));
           origins.push_back(origin);
         } catch (const InputError& e) {  // (a damaged run stops the analysis; one without samples is skipped)
           if (std::string(e.what()).find(kNoSamplesYet) == std::string::npos) throw;
@@ -409,7 +444,7 @@ std::vector<RunRecord> load_inputs(const std::vector<std::string>& inputs, const
         }
       }
     } else {
-      out.push_back(load_run(p, o));
+      out.push_back(load_next(p));
       origins.push_back(fmt::format("'{}'", in));
     }
   }

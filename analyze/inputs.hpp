@@ -9,6 +9,7 @@
 
 #include "autocorrelation.hpp"
 #include "decorrelation_fit.hpp"
+#include "progress.hpp"
 #include "run_record.hpp"
 #include "trajectory_store.hpp"
 
@@ -20,6 +21,10 @@ struct LoadOptions {
   bool max_lag_given = false;  // --max-lag was given (a summary file's curves cannot follow it)
   AutocorrOptions autocorr;
   FitOptions fit;
+  // If given, shown each run as it is read, its check and its C(eps) (analyze/progress.hpp);
+  // `at` says which run of how many (load_inputs counts them).
+  ProgressLine* progress = nullptr;
+  LoadProgress at;
 };
 
 // For a row of a summary file whose stored C~ curve ends short of o.max_strain, a warning that
@@ -30,7 +35,14 @@ std::string short_curve_warning(const RunRecord& r, const FitOptions& o);
 // maps: damage (a flipped bit on the disk, a bad copy, checksums removed, segments swapped) is an
 // InputError naming each segment and dataset, before it can enter C(eps) or an average.
 // Segments sealed before checksums pass unchecked.
-void verify_run_data(const std::filesystem::path& dir, const TrajectoryReader& reader);
+// `progress_label` heads its progress line on a terminal (verify_sealed_segments).
+inline constexpr const char* kVerifyLabel = "analyze: verifying";
+void verify_run_data(const std::filesystem::path& dir, const TrajectoryReader& reader,
+                     const std::string& progress_label = kVerifyLabel);
+
+// A run's name, for the progress line: its directory's (that of a trajectory.h5 given), or the
+// path as given where it has none ("." or "..").
+std::string run_name(const std::filesystem::path& path);
 
 // The run directory of `path` (a directory or its trajectory.h5); InputError when neither.
 std::filesystem::path run_directory_of(const std::filesystem::path& path);

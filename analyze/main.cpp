@@ -1,6 +1,7 @@
 // The `analyze` command: a thin front over the analysis library (DESIGN.md §9). Every input is
 // read and checked before anything is written, so a bad input leaves no partial output.
 #include <fmt/format.h>
+#include <unistd.h>
 
 #include <cmath>
 
@@ -164,7 +165,13 @@ ExponentOptions exponent_options(const po::variables_map& vm) {
 std::vector<RunRecord> load_runs(const std::string& command, const std::vector<std::string>& inputs,
                                  const LoadOptions& o, std::vector<std::string>* notes = nullptr) {
   std::vector<std::string> said;
-  std::vector<RunRecord> runs = load_inputs(inputs, o, &said);
+  std::vector<RunRecord> runs;
+  {
+    ProgressLine progress("analyze " + command, ::isatty(STDERR_FILENO) != 0, std::cerr);  // (erased before the notes)
+    LoadOptions shown = o;
+    shown.progress = &progress;
+    runs = load_inputs(inputs, shown, &said);
+  }
   for (const std::string& note : said) std::cerr << fmt::format("analyze {}: warning: {}\n", command, note);
   if (notes) *notes = said;
   return runs;
@@ -228,9 +235,13 @@ int run(const std::string& command, const std::vector<std::string>& args) {
     ao.max_lag = checked_max_lag(vm);
     AutocorrResult r;
     try {
+      ProgressLine progress("analyze autocorr", ::isatty(STDERR_FILENO) != 0, std::cerr);
+      LoadProgress at{1, 1, run_name(p.inputs[0]), "", -1};
+      progress.update(at);
       const std::filesystem::path dir = run_directory_of(p.inputs[0]);
       const TrajectoryBlocks reader(p.inputs[0]);
-      if (!vm.count("no-verify")) verify_run_data(dir, reader.reader());
+      if (!vm.count("no-verify")) verify_run_data(dir, reader.reader(), progress.verify_label(at));
+      ao.on_progress = progress.reporter(at, ao.direct ? "C(eps), direct sums" : "C(eps)");
       r = autocorrelate_run(reader, ao);
     } catch (const InputError&) {
       throw;

@@ -64,7 +64,7 @@ SealedDataVerdict verify_sealed_segments(const fs::path& run, const std::vector<
       break;
     }
     const std::string name = segment_name(k);
-    if (tty) std::cerr << fmt::format("\r{} segment {} of {}", progress_label, k + 1, v.segments) << std::flush;
+    if (tty) std::cerr << fmt::format("\r\033[K{} segment {} of {}", progress_label, k + 1, v.segments) << std::flush;
     try {
       const auto at = static_cast<std::size_t>(k);
       // (a segment's checksums are of its own data: the steps tell segments swapped within a run)

@@ -50,6 +50,7 @@ set_tests_properties(h5py_trajectory PROPERTIES TIMEOUT 120)
 # The analyze program's tests (analyze/ links granflow_common only, never the engine).
 add_executable(granflow_analyze_tests
   test_analyze_autocorr.cpp
+  test_analyze_progress.cpp
   test_analyze_fit.cpp
   test_analyze_filter.cpp
   test_analyze_exponents.cpp

@@ -190,3 +190,29 @@ TEST_F(AnalyzeAutocorrRun, UnevenFrameSpacingIsAnError) {
   granflow::testing::write_synthetic_run(dir_, s);
   EXPECT_THROW(autocorrelate_run(dir_, {}), InputError);
 }
+
+// The progress of a run's C(eps): told after each block of grains, in order, ending at 1 (the
+// direct sums: two passes, the first ending at one half); the result is the same with it.
+TEST_F(AnalyzeAutocorrRun, ProgressIsToldInOrderUpToTheEnd) {
+  granflow::testing::SyntheticRun s;
+  s.p.grains = 60;
+  s.frames = 97;
+  granflow::testing::write_synthetic_run(dir_, s);
+  for (const bool direct : {false, true}) {
+    AutocorrOptions o;
+    o.direct = direct;
+    o.block_bytes = 8 * 97 * 7;  // seven grains per block: 9 blocks
+    const AutocorrResult quiet = autocorrelate_run(dir_, o);
+    std::vector<double> told;
+    o.on_progress = [&](double f) { told.push_back(f); };  // (the lanes tell it under a lock)
+    const AutocorrResult shown = autocorrelate_run(dir_, o);
+    EXPECT_EQ(shown.c, quiet.c);
+    ASSERT_EQ(told.size(), direct ? 18u : 9u) << "direct " << direct;
+    EXPECT_TRUE(std::is_sorted(told.begin(), told.end()));
+    EXPECT_GT(told.front(), 0.0);
+    EXPECT_DOUBLE_EQ(told.back(), 1.0);
+    if (direct) {
+      EXPECT_DOUBLE_EQ(told[8], 0.5);
+    }
+  }
+}
