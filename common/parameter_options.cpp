@@ -289,6 +289,20 @@ std::optional<std::string> config_value_error(const std::string& what, const std
   return std::nullopt;
 }
 
+std::optional<std::string> overridden_value_error(const std::filesystem::path& file, const po::options_description& desc,
+                                                  const ConfigLines& overridden) {
+  if (overridden.empty()) return std::nullopt;
+  po::variables_map own;
+  parse_config_file(file, desc, own);
+  po::notify(own);
+  try {
+    parameters_from(own);
+  } catch (const InputError& e) {
+    return config_value_error(e.what(), file, overridden);
+  }
+  return std::nullopt;
+}
+
 Parameters read_parameter_file(const std::filesystem::path& file) {
   po::variables_map vm;
   const ConfigLines lines = parse_config_file(file, parameter_options(), vm);

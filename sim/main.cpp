@@ -75,7 +75,15 @@ int cmd_run(const std::vector<std::string>& args) {
   ConfigLines from_config;  // (the keys the file gave that the command line did not, with their lines)
   if (vm.count("config")) {
     from_config = parse_config_file(vm["config"].as<std::string>(), params, vm);
-    for (const std::string& key : on_command_line) from_config.erase(key);
+    ConfigLines overridden;
+    for (const std::string& key : on_command_line)
+      if (const auto it = from_config.find(key); it != from_config.end()) {
+        overridden.insert(*it);
+        from_config.erase(it);
+      }
+    // (Not used, so not refused; but the file is wrong, and would be wherever it is used alone.)
+    if (const auto error = overridden_value_error(vm["config"].as<std::string>(), params, overridden))
+      std::cerr << fmt::format("sim run: warning: {} (not used: the command line gives this parameter)\n", *error);
   }
   po::notify(vm);
   if (!vm.count("out")) throw InputError("--out DIR is required");

@@ -304,6 +304,28 @@ TEST_F(CliTest, ABadCommandLineValueBesideAConfigDoesNotBlameTheFile) {
   EXPECT_EQ(r.err.find("good.ini"), std::string::npos) << r.err;
 }
 
+// A bad value in a config file that the command line overrides is not used, so the run goes on,
+// but the file is named with the value's line (it would be refused wherever it is used alone).
+TEST_F(CliTest, ABadConfigValueTheCommandLineOverridesIsWarnedOf) {
+  const fs::path config = work() / "half-bad.ini";
+  write_text(config, "mu-p = 0.3\nrestitution = 1.5\n");
+  std::vector<std::string> args = run_args({"--config", config.string(), "--restitution", "0.5"});
+  args.insert(args.end(), kSmallRun.begin(), kSmallRun.end());
+  Result r = run_sim(args, work(), capture());
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_NE(r.err.find("sim run: warning: config file '" + config.string() +
+                       "', line 2: parameter restitution = 1.5 is outside its valid range (0, 1] (not used: the "
+                       "command line gives this parameter)"),
+            std::string::npos)
+      << r.err;
+  EXPECT_NE(slurp(fs::path(out_dir()) / "run.ini").find("restitution = 0.5\n"), std::string::npos);
+  fs::remove_all(out_dir());
+  write_text(config, "mu-p = 0.3\nrestitution = 0.2\n");  // (a good value overridden: nothing to say)
+  r = run_sim(args, work(), capture());
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_EQ(r.err.find("warning"), std::string::npos) << r.err;
+}
+
 // ----------------------------------------------------------------------------------------------
 // The output directory.
 
