@@ -199,6 +199,20 @@ std::string name_part(const Axis& a, double v) {
   return s;
 }
 
+}  // namespace
+
+int run_exit_status(int wait_status, bool stopping) {
+  // (The signal may be the one the campaign forwarded, Ctrl-C's SIGINT or a SIGTERM to the whole
+  // process group: any stop signal.)
+  const bool ended_by_stop = stopping && WIFSIGNALED(wait_status) &&
+                             std::find(kStopSignals.begin(), kStopSignals.end(), WTERMSIG(wait_status)) !=
+                                 kStopSignals.end();
+  if (ended_by_stop) return kExitInterrupted;
+  return WIFEXITED(wait_status) ? WEXITSTATUS(wait_status) : 128 + WTERMSIG(wait_status);
+}
+
+namespace {
+
 // ---------------------------------------------------------------------------------------------
 // Small helpers for the campaign folder
 
@@ -1130,13 +1144,7 @@ int run_local(const Campaign& c, const Options& o) {
       if (it == children.end()) continue;
       const std::string name = it->second;
       children.erase(it);
-      // (A run that a stop signal ends before it can catch it, in its first milliseconds, has
-      // computed nothing: stopped, as after a checkpoint, not failed. The signal may be the one
-      // forwarded, or Ctrl-C's SIGINT or a SIGTERM to the whole process group.)
-      const bool ended_by_stop = g_stop && WIFSIGNALED(status) &&
-                                 std::find(std::begin(kStopSignals), std::end(kStopSignals), WTERMSIG(status)) !=
-                                     std::end(kStopSignals);
-      const int rc = ended_by_stop ? kExitInterrupted : WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+      const int rc = run_exit_status(status, g_stop != 0);
       const fs::path marker = c.out / "state" / (name + ".failed");
       if (rc == kExitOk) {
         ++done;

@@ -83,6 +83,12 @@ struct Options {
 // (0 all runs finished, 1 a run failed, 3 interrupted by a signal).
 int execute_campaign(const Options& o);
 
+// The exit status the local coordinator records for a run whose process ended with `wait_status`
+// (waitpid's): its exit status, 128 + the signal that killed it, or kExitInterrupted (3) for a run
+// that a stop signal killed once the campaign itself was stopping (`stopping`): a run ended in its
+// first milliseconds, before it set its handlers, has computed nothing and is not failed.
+int run_exit_status(int wait_status, bool stopping);
+
 // Whether `dir` is a campaign folder (holds the marker file).
 bool is_campaign_dir(const std::filesystem::path& dir);
 

@@ -1,7 +1,6 @@
 // analyze's progress line (analyze/progress.hpp): what it says, when it writes to a terminal and
 // to a log, and the runs load_inputs counts for it.
 #include <gtest/gtest.h>
-#include <unistd.h>
 
 #include <filesystem>
 #include <sstream>
@@ -9,6 +8,7 @@
 #include "analyze_fixtures.hpp"
 #include "inputs.hpp"
 #include "progress.hpp"
+#include "sim_process.hpp"
 
 using namespace granflow;
 using namespace granflow::analyze;
@@ -82,13 +82,8 @@ TEST(AnalyzeProgress, RunNamesAreTheirDirectories) {
 
 // load_inputs counts the run directories given, shows each as it reads it, and its C(eps).
 TEST(AnalyzeProgress, LoadInputsShowsEachRunOfAll) {
-  const std::filesystem::path dir =
-      std::filesystem::temp_directory_path() / ("granflow-progress-" + std::to_string(::getpid()));
-  std::filesystem::remove_all(dir);
-  struct Removed {
-    std::filesystem::path dir;
-    ~Removed() { std::filesystem::remove_all(dir); }
-  } removed{dir};
+  const granflow::testing::TempDir temp("granflow-progress");
+  const std::filesystem::path& dir = temp.path();
   granflow::testing::SyntheticRun s;
   s.p.grains = 60;
   s.frames = 40;

@@ -831,6 +831,39 @@ TEST_F(CampaignFiles, LocalCampaignSurvivesKillsAndSkipsFinishedRuns) {
 
 // A local campaign started with SIGTERM blocked and pending (a launcher's mask survives exec)
 // receives it: it starts no run and exits 3, where it ran every run with the signal never seen.
+// The local coordinator's verdict on a run's process, from real wait statuses: a run that a stop
+// signal kills once the campaign is stopping (before it set its handlers, in its first
+// milliseconds) is interrupted, not failed; the same signal at another time, or SIGKILL, is a
+// failure (128 + signal); exit statuses are taken as they are.
+TEST(CampaignRunStatus, AStopSignalWhileStoppingIsAnInterruption) {
+  const auto wait_status_of = [](auto child) {
+    const pid_t pid = ::fork();
+    if (pid == 0) {
+      child();
+      ::_exit(99);
+    }
+    int status = 0;
+    EXPECT_EQ(::waitpid(pid, &status, 0), pid);
+    return status;
+  };
+  const auto killed_by = [&](int sig) {
+    return wait_status_of([sig] {
+      ::signal(sig, SIG_DFL);
+      ::raise(sig);
+    });
+  };
+  for (const int sig : {SIGTERM, SIGINT, SIGUSR1, SIGHUP}) {
+    const int status = killed_by(sig);
+    ASSERT_TRUE(WIFSIGNALED(status)) << sig;
+    EXPECT_EQ(campaign::run_exit_status(status, true), 3) << sig;
+    EXPECT_EQ(campaign::run_exit_status(status, false), 128 + sig) << sig;
+  }
+  EXPECT_EQ(campaign::run_exit_status(killed_by(SIGKILL), true), 128 + SIGKILL);
+  for (const int code : {0, 1, 2, 3})
+    for (const bool stopping : {false, true})
+      EXPECT_EQ(campaign::run_exit_status(wait_status_of([code] { ::_exit(code); }), stopping), code);
+}
+
 TEST_F(CampaignFiles, ALocalCampaignStartedWithASignalPendingStartsNoRun) {
   const fs::path f = file(kTinyCampaign);
   const pid_t pid = granflow::testing::spawn_sim({"campaign", f.string(), "--out", "camp", "--ns-per-particle-step", "70"},
