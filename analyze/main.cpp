@@ -346,7 +346,7 @@ int main(int argc, char** argv) {
     return kExitOk;
   }
   const std::vector<std::string> args(argv + 2, argv + argc);
-  if (const std::string warning = drop_vds_prefix_variable(); !warning.empty())
+  if (const std::string warning = vds_prefix_warning(); !warning.empty())
     std::cerr << "analyze: warning: " << warning << "\n";
   try {
     return run(command, args);

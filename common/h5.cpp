@@ -1,6 +1,8 @@
 #include "h5.hpp"
 
 #include <fmt/format.h>
+#include <stdlib.h>
+#include <string.h>
 
 #include "error.hpp"
 #include "text.hpp"
@@ -10,6 +12,20 @@ namespace granflow::h5 {
 void quiet_errors_in_this_thread() { H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr); }
 
 namespace {
+
+// HDF5 reads HDF5_VDS_PREFIX once, when the library starts (its datasets' package keeps the
+// value), and then takes every virtual dataset's sources from under it first: a run's frames
+// would come from another run's segments. So it leaves the environment before anything can start
+// HDF5 (set_up_hdf5 below does, and other files' static objects might): in a constructor run
+// before every C++ static object of the program (priority 101). Kept for dropped_vds_prefix.
+char* g_dropped_vds_prefix = nullptr;  // (constant-initialised: null before any constructor runs)
+
+[[gnu::constructor(101)]] void drop_vds_prefix_before_hdf5_starts() {
+  if (const char* value = std::getenv("HDF5_VDS_PREFIX")) {
+    g_dropped_vds_prefix = ::strdup(value);
+    ::unsetenv("HDF5_VDS_PREFIX");
+  }
+}
 
 // Once, before any other HDF5 call: switch HDF5's automatic error printing off (we report
 // errors ourselves), and keep HDF5 from closing files at process exit. A file whose close failed
@@ -22,6 +38,15 @@ struct SetUpHdf5 {
   }
 };
 const SetUpHdf5 set_up_hdf5;
+
+}  // namespace
+
+std::optional<std::string> dropped_vds_prefix() {
+  if (g_dropped_vds_prefix == nullptr) return std::nullopt;
+  return std::string(g_dropped_vds_prefix);
+}
+
+namespace {
 
 // The operating system's reason behind the HDF5 error just raised, if there is one ("No space
 // left on device"): HDF5's file drivers put it into the message of the innermost error.

@@ -5,6 +5,7 @@
 
 #include <cstdint>
 #include <filesystem>
+#include <optional>
 #include <span>
 #include <string>
 #include <vector>
@@ -32,6 +33,10 @@ class Handle {
  private:
   hid_t id_ = H5I_INVALID_HID;
 };
+
+// The value HDF5_VDS_PREFIX had when the program started: it is removed from the environment
+// before HDF5 starts, which reads it once (common/h5.cpp); nullopt if it was not set.
+std::optional<std::string> dropped_vds_prefix();
 
 // HDF5 prints its error stack to stderr unless told not to, and a thread-safe libhdf5 keeps that
 // setting per thread: call this in every thread that calls HDF5 besides the main one (errors are

@@ -1048,14 +1048,11 @@ void TrajectoryReader::for_each_segment(bool samples, Read read) const {
   }
 }
 
-std::string drop_vds_prefix_variable() {
-  const char* value = std::getenv("HDF5_VDS_PREFIX");
-  if (value == nullptr) return {};
-  const std::string warning = fmt::format("HDF5_VDS_PREFIX={} is ignored: a run's segments are read beside its "
-                                          "trajectory.h5",
-                                          *value ? value : "(empty)");
-  ::unsetenv("HDF5_VDS_PREFIX");
-  return warning;
+std::string vds_prefix_warning() {
+  const std::optional<std::string> value = h5::dropped_vds_prefix();
+  if (!value) return {};
+  return fmt::format("HDF5_VDS_PREFIX={} is ignored: a run's segments are read beside its trajectory.h5",
+                     value->empty() ? "(empty)" : *value);
 }
 
 void TrajectoryReader::check_virtual_sources() const {

@@ -145,9 +145,9 @@ void write_trajectory_index(const std::filesystem::path& run_dir, const Trajecto
 // unreadable segment is named instead of returned as data.
 // HDF5 looks for a virtual dataset's source under the prefix HDF5_VDS_PREFIX names before it looks
 // beside the file, so with it set a run's frames would come from another directory's segments
-// (and analyze mix two runs). sim and analyze unset it first thing; returns the warning to give
-// (empty if it was not set).
-std::string drop_vds_prefix_variable();
+// (and analyze mix two runs). Every program that links common/ drops it before HDF5 starts
+// (h5::dropped_vds_prefix); sim and analyze give this warning (empty if it was not set).
+std::string vds_prefix_warning();
 
 // The trajectory.h5 that `path` (a run directory or the file) names, with a symbolic link
 // followed: HDF5 looks for the segments beside the name it opens, which for a link to another

@@ -331,7 +331,7 @@ int main(int argc, char** argv) {
   }
   const std::string command = args[0];
   args.erase(args.begin());
-  if (const std::string warning = drop_vds_prefix_variable(); !warning.empty())
+  if (const std::string warning = vds_prefix_warning(); !warning.empty())
     std::cerr << "sim: warning: " << warning << "\n";
   // (As early as can be: a stop signal before the handler ends the process by its default action.)
   if (command == "run" || command == "resume") install_signal_handlers();

@@ -1087,3 +1087,35 @@ TEST_F(AnalyzeCli, ASummaryCsvWithAColumnOfTheUsersOwnReadsBack) {
   EXPECT_EQ(r.status, 2) << r.err;
   EXPECT_NE(r.err.find("(row 2, run " + rows[1]["source"].get<std::string>() + ")"), std::string::npos) << r.err;
 }
+
+// HDF5 reads HDF5_VDS_PREFIX once, when it starts, and takes every segment from under it first:
+// analyze drops it before HDF5 starts, so a run's frames are its own, not those of another run of
+// the same shape under the prefix (it was unset only in main, after a static object had started
+// HDF5: C(eps) and C~ were the other run's beside this run's own means, exit 0; a user test).
+TEST_F(AnalyzeCli, HDF5VdsPrefixNeverBringsAnotherRunsFrames) {
+  granflow::testing::SyntheticRun s;
+  s.p.grains = 60;
+  s.frames = 64;
+  const fs::path own = dir_ / "own", other = dir_ / "other";
+  granflow::testing::write_synthetic_run(own, s);
+  s.noise_seed = 99;  // (the same shape, other velocities)
+  s.p.seed = 2;
+  granflow::testing::write_synthetic_run(other, s);
+  const Result alone = run("autocorr " + own.string());
+  const Result theirs = run("autocorr " + other.string());
+  ASSERT_EQ(alone.status, 0) << alone.err;
+  ASSERT_EQ(theirs.status, 0) << theirs.err;
+  ASSERT_NE(alone.out, theirs.out);
+  const Result summary = run("summary --json " + own.string());
+  ASSERT_EQ(summary.status, 0) << summary.err;
+  ASSERT_EQ(::setenv("HDF5_VDS_PREFIX", other.c_str(), 1), 0);
+  const Result prefixed = run("autocorr " + own.string());
+  const Result prefixed_summary = run("summary --json " + own.string());
+  ::unsetenv("HDF5_VDS_PREFIX");
+  ASSERT_EQ(prefixed.status, 0) << prefixed.err;
+  EXPECT_EQ(prefixed.out, alone.out);
+  EXPECT_NE(prefixed.err.find("analyze: warning: HDF5_VDS_PREFIX=" + other.string() + " is ignored"), std::string::npos)
+      << prefixed.err;
+  ASSERT_EQ(prefixed_summary.status, 0) << prefixed_summary.err;
+  EXPECT_EQ(nlohmann::json::parse(prefixed_summary.out).dump(), nlohmann::json::parse(summary.out).dump());
+}
