@@ -426,6 +426,11 @@ int execute_run(const Parameters& p, const fs::path& out) {
   if (ec)
     throw InputError(fmt::format("--out '{}': cannot create the run directory ({})", out.string(), ec.message()));
   const RunLock lock(out);
+  // (Again under the lock: another `sim run` into the same new directory may have begun there.)
+  if (fs::exists(out / run_dir::kParameters))
+    throw InputError(fmt::format("--out '{}' already holds a run (another sim began it just now); to continue it: "
+                                 "sim resume {}",
+                                 out.string(), shell_word(out.string())));
   return start_fresh(p, out);
 }
 
@@ -446,12 +451,16 @@ bool followed_on_resume(const std::string& key) {
 int execute_resume(const fs::path& dir, const ResumeOptions& o) {
   install_signal_handlers();
   // Every check comes before the first write, so a refused resume changes nothing.
-  Parameters p = run_dir::read_parameters(dir);
+  run_dir::read_parameters(dir);  // (a run directory: a wrong path is named, and gets no lock file)
   if (!fs::is_directory(dir / "checkpoints"))
     throw InputError(fmt::format("'{}' has no checkpoints directory: not a resumable run", dir.string()));
+  // Everything the resume goes on from is read under the run's lock: a resume started while another
+  // process ends the run must see what that process left (it read the checkpoint first, went on
+  // from the one before the run's last, and discarded the finished run's last segment: a user test).
+  const RunLock lock(dir);
+  Parameters p = run_dir::read_parameters(dir);
   if (!any_checkpoint(dir / "checkpoints") && fs::is_empty(dir / kSegmentDir)) {
     // Killed during preparation, before its first checkpoint: nothing was computed; start over.
-    const RunLock lock(dir);
     if (o.production_strain) p.production_strain = *o.production_strain;
     if (o.threads > 0) p.threads = o.threads;
     validate(p);
@@ -545,7 +554,6 @@ int execute_resume(const fs::path& dir, const ResumeOptions& o) {
   store.set_parameter_history(
       with_recorded_changes(loaded.checkpoint.parameter_history, accepted, saved.step, stage_name(saved.stage)));
   store.verify_sealed();
-  const RunLock lock(dir);
   std::string verified;  // (said, and logged once the log is open)
   std::string checked_until;  // where a signal stopped the check
   if (o.verify) {

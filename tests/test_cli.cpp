@@ -979,6 +979,34 @@ TEST_F(CliResumeTest, ARunReadFromAnotherRunsDirectoryUsesItsOwnSegments) {
       << missing.err;
 }
 
+// A resume that starts while another sim holds the run (ending it: its end checkpoint being
+// written) reads the run only once it holds the lock, as that process left it. Here the newest
+// checkpoint appears while the resume waits for the lock: it goes on from it (the run is finished,
+// nothing to do), not from the older one it had read before it waited (it then discarded the
+// finished run's sealed segment as "written after the checkpoint": a user test).
+TEST_F(CliResumeTest, AResumeReadsTheRunOnlyOnceItHoldsTheLock) {
+  make_run();
+  const fs::path newest = run() / "checkpoints" / "checkpoint.h5", kept = work() / "newest.h5";
+  fs::copy_file(newest, kept);
+  const Snapshot segments = snapshot(run() / "segments");
+  fs::remove(newest);  // (as while the holder replaces it: only the older generation there)
+  const int fd = ::open((run() / ".lock").c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);  // (not the child's)
+  ASSERT_GE(fd, 0);
+  ASSERT_EQ(::flock(fd, LOCK_EX), 0);
+  const pid_t resume = granflow::testing::spawn_sim({"resume", run().string()}, work(), capture(), 600);
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));  // (it tries the lock for a second or so)
+  fs::copy_file(kept, newest);
+  ::close(fd);  // (the holder's end)
+  const int status = granflow::testing::wait_status(resume);
+  const std::string err = slurp(capture() / "stderr");
+  ASSERT_TRUE(WIFEXITED(status)) << err;
+  EXPECT_EQ(WEXITSTATUS(status), 0) << err;
+  EXPECT_NE(err.find("is already finished"), std::string::npos) << err;
+  EXPECT_EQ(err.find("warning"), std::string::npos) << err;  // (no fall-back to the older checkpoint)
+  EXPECT_EQ(snapshot(run() / "segments"), segments);
+  EXPECT_EQ(slurp(run() / "run.log").find("discarded segment"), std::string::npos);
+}
+
 // A finished run whose trajectory.h5 is gone (an incomplete copy) is not "finished, verified":
 // sim status says what is missing and how to mend it, with exit 2 (it said nothing, and --verify
 // "verified": the segments are there); sim resume writes it again.
