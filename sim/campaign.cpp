@@ -973,7 +973,10 @@ int write_slurm(const Campaign& c, const Options& o) {
     static const std::map<std::string, std::string> own = {
         {"array", "--max-running for its %N"}, {"requeue", ""}, {"no-requeue", ""}, {"signal", ""},
         {"open-mode", ""}, {"output", ""}, {"ntasks", ""}, {"cpus-per-task", "--cpus-per-task"},
-        {"time", "--time"}, {"partition", "--partition"}, {"account", "--account"}};
+        {"time", "--time"}, {"partition", "--partition"}, {"account", "--account"},
+        {"job-name", "name = ... under [campaign] (the job is granflow-NAME)"},
+        // (sim's errors and interruptions would leave the log that the task's messages point to.)
+        {"error", ""}};
     for (const auto& [directive, instead] : own)
       if (!name.empty() && directive.rfind(name, 0) == 0)
         throw InputError(fmt::format("--sbatch '{}' would override the script's own --{}{}", e,
@@ -982,13 +985,13 @@ int write_slurm(const Campaign& c, const Options& o) {
                                                        "depend on"
                                                      : fmt::format(": give {}", instead)));
   }
-  // (The #SBATCH --output line holds the folder's path, and sbatch splits such lines at blanks
-  // and stops at quotes.)
+  // (The #SBATCH --output line holds the folder's path: sbatch splits such lines at blanks, stops
+  // at quotes, and reads %j, %x, %u, ... in the path as its own placeholders.)
   if (const std::string folder = fs::absolute(c.out).lexically_normal().string();
-      folder.find_first_not_of(kPlainWordCharacters) != std::string::npos)
-    throw InputError(fmt::format("the campaign folder '{}' has a blank, a quote or another character that an #SBATCH "
-                                 "line cannot hold: give --out (or [campaign] out) a path of letters, digits and "
-                                 "_./-+=:,@%",
+      folder.find_first_not_of(kPlainWordCharacters) != std::string::npos || folder.find('%') != std::string::npos)
+    throw InputError(fmt::format("the campaign folder '{}' has a blank, a quote, a % or another character that an "
+                                 "#SBATCH --output line cannot hold as it is: give --out (or [campaign] out) a path of "
+                                 "letters, digits and _./-+=:,@",
                                  folder));
   const std::string script = slurm_script(c, s, o.sim_binary);
   create_folder(c, json{{"jobs", static_cast<int>(c.points.size())}, {"launcher", "slurm"}});

@@ -476,7 +476,10 @@ TEST_F(CampaignFiles, SlurmWritesAJobArrayScript) {
            {"--sbatch=--qos=x --signal=USR2@10", "as --name=value without blanks"},
            {"--sbatch=--sig=USR1@5", "would override the script's own --signal"},  // (and takes prefixes)
            {"--sbatch=--no-req", "would override the script's own --requeue"},
-           {"--out=sp ace", "has a blank, a quote or another character that an #SBATCH line cannot hold"}}) {
+           {"--sbatch=--job-name=x", "would override the script's own --job-name: give name = ... under [campaign]"},
+           {"--sbatch=--error=x.err", "would override the script's own --error"},
+           {"--out=sp ace", "has a blank, a quote, a % or another character that an #SBATCH --output line cannot hold"},
+           {"--out=p%j", "has a blank, a quote, a % or another character"}}) {
     std::vector<std::string> args{"campaign", f.string(), "--slurm", option};
     if (option.rfind("--out=", 0) != 0) args.insert(args.end(), {"--out", "over"});
     const Result o = run_sim(args, work(), capture());
