@@ -706,7 +706,20 @@ int print_status(const fs::path& dir, bool json, bool verify) {
   nlohmann::json j;
   std::string hint;              // (a line after the fields of the text output)
   std::string trajectory_error;  // (trajectory.h5 or a segment it maps cannot be read)
-  if (!fs::exists(dir / run_dir::kStatus) && fs::is_directory(dir / "checkpoints")) {
+  // A damaged status.json of a run with a checkpoint: the status all the same, from the
+  // checkpoint, with what is wrong (elsewhere, as for any bad input, the error alone).
+  std::string status_error;
+  const bool has_status = fs::exists(dir / run_dir::kStatus);
+  if (has_status) {
+    try {
+      j = run_dir::read_status(dir);
+    } catch (const InputError& e) {
+      if (std::error_code ec; !fs::is_directory(dir / "checkpoints", ec) || !any_checkpoint(dir / "checkpoints")) throw;
+      status_error = e.what();
+      j = nlohmann::json::object();
+    }
+  }
+  if (!has_status && fs::is_directory(dir / "checkpoints")) {
     running = run_in_progress(dir, nullptr);
     // A run in its preparation (or stopped there): status.json comes after the first checkpoint.
     j = {{"stage", "preparation"}, {"finished", false}, {"running", running},         {"strain", 0.0},
@@ -717,10 +730,11 @@ int print_status(const fs::path& dir, bool json, bool verify) {
       hint = fmt::format("not running, stopped {} its first checkpoint: sim resume {} {} it",
                          checkpointed ? "after" : "before", shell_word(dir.string()), checkpointed ? "continues" : "starts");
   } else {
-    j = run_dir::read_status(dir);
+    if (!has_status) j = run_dir::read_status(dir);  // (not a run's directory: says so)
     // status.json is the last a process wrote: whether that process still runs, the lock says.
-    running = run_in_progress(dir, j);
+    running = run_in_progress(dir, status_error.empty() ? j : nlohmann::json(nullptr));
     j["running"] = running;
+    if (!status_error.empty()) j["status_error"] = status_error;
     const bool finished = j.contains("finished") && j["finished"] == true;
     if (running == false && !finished) {
       j["eta_seconds"] = nullptr;  // (the ETA of a process that is gone)
@@ -734,6 +748,13 @@ int print_status(const fs::path& dir, bool json, bool verify) {
     if (fs::exists(dir / kTrajectoryFile)) {
       ObservableSeries series;
       try {
+        try {  // (the file itself: a damaged one is written again from the segments, as a missing one)
+          h5::File::open_read(dir / kTrajectoryFile);
+        } catch (const IoError& e) {
+          throw IoError(fmt::format("{} (damaged, or an incomplete copy?): restore it, or sim resume {} writes it "
+                                    "again from the segments",
+                                    e.what(), shell_word(dir.string())));
+        }
         const TrajectoryReader reader(dir);
         series = reader.observables();
         const std::string history = reader.parameter_history();
@@ -785,15 +806,16 @@ int print_status(const fs::path& dir, bool json, bool verify) {
     j["checkpoint_error"] = checkpoint_error;
     hint.clear();  // (no "continue with sim resume": it cannot)
   }
-  // Without status.json (lost, or before the first one), the checkpoint says where the run is.
-  if (loaded && !fs::exists(dir / run_dir::kStatus)) {
+  // Without status.json (lost, damaged, or before the first one), the checkpoint says where the run is.
+  if (loaded && (!has_status || !status_error.empty())) {
     const Protocol& at = loaded->checkpoint.state.protocol;
     j["stage"] = stage_name(at.stage);
     j["step"] = at.step;
     j["strain"] = strain_at(at, p.time_step());
     j["finished"] = at.stage == Stage::kFinished;
     if (at.stage == Stage::kFinished)
-      hint = fmt::format("status.json is missing: sim resume {} writes it again", shell_word(dir.string()));
+      hint = fmt::format("status.json is {}: sim resume {} writes it again", has_status ? "damaged" : "missing",
+                         shell_word(dir.string()));
   }
   // Where a resume goes on from (status.json's last_checkpoint is the last one written, which may
   // since be lost or damaged).
@@ -832,6 +854,7 @@ int print_status(const fs::path& dir, bool json, bool verify) {
   if (!checkpoint_error.empty())
     throw InputError(fmt::format("'{}': {}; sim resume cannot continue the run", dir.string(), checkpoint_error));
   if (!trajectory_error.empty() && verdict.ok()) throw InputError(trajectory_error);
+  if (!status_error.empty()) throw InputError(status_error);
   if (!verdict.ok()) throw InputError(fmt::format("'{}': {}", dir.string(), verdict.problem()));
   return kExitOk;
 }

@@ -1028,6 +1028,41 @@ TEST_F(CliResumeTest, AMissingTrajectoryIsNamedByStatus) {
   EXPECT_TRUE(fs::exists(run() / "trajectory.h5"));
 }
 
+// A damaged trajectory.h5 or status.json is named in the status, which the checkpoint completes,
+// with how to mend it, and exit 2 (a damaged trajectory.h5 got no remedy, and a malformed
+// status.json stopped the status altogether: a user test); sim resume writes both again.
+TEST_F(CliResumeTest, ADamagedTrajectoryOrStatusIsNamedByStatusWithItsRemedy) {
+  make_run();
+  const Result good = run_sim({"status", run().string(), "--json"}, work(), capture());
+  ASSERT_EQ(good.status, 0) << good.err;
+  const nlohmann::json before = nlohmann::json::parse(good.out);
+  fs::resize_file(run() / "trajectory.h5", 3000);
+  Result r = run_sim({"status", run().string(), "--json"}, work(), capture());
+  EXPECT_EQ(r.status, kExitBadInput) << r.err;
+  nlohmann::json j = nlohmann::json::parse(r.out);
+  EXPECT_EQ(j.at("finished"), true) << r.out;
+  EXPECT_NE(j.at("trajectory_error").get<std::string>().find(
+                "(damaged, or an incomplete copy?): restore it, or sim resume " + run().string() + " writes it again"),
+            std::string::npos)
+      << r.out;
+  write_text(run() / "status.json", "{\"stage\": ");
+  r = run_sim({"status", run().string(), "--json"}, work(), capture());
+  EXPECT_EQ(r.status, kExitBadInput) << r.err;
+  j = nlohmann::json::parse(r.out);
+  EXPECT_NE(j.at("status_error").get<std::string>().find("status.json' is malformed"), std::string::npos) << r.out;
+  for (const char* key : {"stage", "step", "finished", "resume_from_step"}) EXPECT_EQ(j.at(key), before.at(key)) << key;
+  r = run_sim({"status", run().string()}, work(), capture());
+  EXPECT_NE(r.out.find("status.json is damaged: sim resume " + run().string() + " writes it again"), std::string::npos)
+      << r.out;
+  const Result resumed = run_sim({"resume", run().string()}, work(), capture(), 600);
+  ASSERT_EQ(resumed.status, 0) << resumed.err;
+  r = run_sim({"status", run().string(), "--json", "--verify"}, work(), capture());
+  ASSERT_EQ(r.status, 0) << r.err;
+  j = nlohmann::json::parse(r.out);
+  EXPECT_EQ(j.at("mu"), before.at("mu"));
+  EXPECT_FALSE(j.contains("trajectory_error") || j.contains("status_error")) << r.out;
+}
+
 // An extension stopped before its first checkpoint leaves run.ini asking for more production than
 // the finished checkpoint holds: sim status says the run is not finished and how to go on (it said
 // finished), and a plain resume extends it. Status names the checkpoint a resume goes on from; a
