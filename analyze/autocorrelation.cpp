@@ -196,11 +196,12 @@ constexpr int kLanes = 2;
 // (lane 0 on the calling one), so one reads and copies while the other transforms; HDF5 is
 // called under a mutex, one thread at a time. An exception stops the lanes at the block where it
 // was thrown; the one of the earliest block is rethrown (the first in grain order, as one
-// thread would find it). `done(blocks done, blocks)`, if given, after each block (from its lane).
+// thread would find it). `done(fraction)`, if given, as the work goes (from the lanes, in order):
+// each grain counts as much for its reading (slab by slab) as for f.
 template <class F>
 void for_each_bulk_series(const TrajectoryBlocks& reader, const std::vector<int>& bin_of, long block,
                           const std::vector<std::pair<std::int64_t, std::int64_t>>& slabs, F&& f,
-                          const std::function<void(long, long)>& done = {}) {
+                          const std::function<void(double)>& done = {}) {
   const long n = static_cast<long>(bin_of.size());
   block = std::min(block, n);
   const long blocks = (n + block - 1) / block;
@@ -212,14 +213,15 @@ void for_each_bulk_series(const TrajectoryBlocks& reader, const std::vector<int>
   for (const auto& [t0, t1] : slabs) slab_frames = std::max(slab_frames, t1 - t0);
   std::mutex hdf5;
   std::atomic<long> failed{blocks};  // the earliest block that threw
-  long finished = 0;                 // blocks done, for `done` (under its mutex: told in order)
+  double finished = 0;  // grains' work done, of 2 n, for `done` (under its mutex: told in order)
   std::mutex progress;
   std::exception_ptr error[kLanes];
   long error_block[kLanes];
-  const auto block_done = [&] {
+  const auto add_done = [&](double grains) {
     if (!done) return;
     const std::lock_guard<std::mutex> lock(progress);
-    done(++finished, blocks);
+    finished += grains;
+    done(std::min(1.0, finished / (2.0 * static_cast<double>(n))));
   };
   auto lane = [&](int l) {
     h5::quiet_errors_in_this_thread();
@@ -234,7 +236,7 @@ void for_each_bulk_series(const TrajectoryBlocks& reader, const std::vector<int>
         for (long j = 0; j < g; ++j)
           if (bin_of[first + j] >= 0) ids.push_back(j);
         if (ids.empty()) {
-          block_done();
+          add_done(2.0 * static_cast<double>(g));
           continue;
         }
         const std::size_t row = 2 * static_cast<std::size_t>(g);
@@ -243,6 +245,7 @@ void for_each_bulk_series(const TrajectoryBlocks& reader, const std::vector<int>
             const std::lock_guard<std::mutex> lock(hdf5);
             reader.velocities(t0, t1 - t0, first, g, slab.data());
           }
+          add_done(static_cast<double>(g) * static_cast<double>(t1 - t0) / static_cast<double>(T));
           // Transposed in tiles of 8 frames: 8 rows of the slab (in L1) for one cache line of
           // each series.
           const std::size_t frames = static_cast<std::size_t>(t1 - t0);
@@ -255,8 +258,11 @@ void for_each_bulk_series(const TrajectoryBlocks& reader, const std::vector<int>
             }
           }
         }
-        for (std::size_t q = 0; q < ids.size(); ++q) f(l, first + ids[q], series.data() + q * ld);
-        block_done();
+        add_done(static_cast<double>(g - static_cast<long>(ids.size())));  // (the grains near a wall: no f)
+        for (std::size_t q = 0; q < ids.size(); ++q) {
+          f(l, first + ids[q], series.data() + q * ld);
+          add_done(1.0);
+        }
       }
     } catch (...) {
       error[l] = std::current_exception();
@@ -388,12 +394,10 @@ AutocorrResult autocorrelate_run(const TrajectoryBlocks& reader, const AutocorrO
       }
   };
 
-  // Pass `pass` of `passes` over the grains, as a fraction of the whole for o.on_progress.
-  const auto report = [&](int pass, int passes) -> std::function<void(long, long)> {
+  // A pass over the grains, for o.on_progress.
+  const auto report = [&](std::string pass) -> std::function<void(double)> {
     if (!o.on_progress) return {};
-    return [&o, pass, passes](long done, long blocks) {
-      o.on_progress((pass + static_cast<double>(done) / static_cast<double>(blocks)) / passes);
-    };
+    return [&o, pass = std::move(pass)](double done) { o.on_progress(pass, done); };
   };
 
   if (o.direct) {
@@ -409,7 +413,7 @@ AutocorrResult autocorrelate_run(const TrajectoryBlocks& reader, const AutocorrO
           for (std::size_t t = 0; t < T; ++t) mean[l][b] += x[t];
           count[l][b] += static_cast<long>(T);
         },
-        report(0, 2));
+        report("pass 1 of 2, the means"));
     for (int b = 0; b < bins; ++b) {
       for (int l = 1; l < kLanes; ++l) mean[0][b] += mean[l][b], count[0][b] += count[l][b];
       if (count[0][b]) mean[0][b] /= static_cast<double>(count[0][b]);
@@ -425,7 +429,7 @@ AutocorrResult autocorrelate_run(const TrajectoryBlocks& reader, const AutocorrO
           direct_lag_sums(series[l].data(), T, 1, K - 1, sums[l][b].raw);
           ++sums[l][b].grains;
         },
-        report(1, 2));
+        report("pass 2 of 2, the sums"));
     add_lanes({{&BinSums::raw, K}});
   } else {
     for_each_bulk_series(
@@ -443,7 +447,7 @@ AutocorrResult autocorrelate_run(const TrajectoryBlocks& reader, const AutocorrO
           fft[l]->add_power(x, 1, s.power);
           for (std::size_t u = 0; u < T; ++u) s.sum[u] += x[u];
         },
-        report(0, 1));
+        report(""));
     add_lanes({{&BinSums::power, fft[0]->spectrum_length()}, {&BinSums::sum, T}});
   }
 

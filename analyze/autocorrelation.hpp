@@ -8,6 +8,7 @@
 #include <filesystem>
 #include <functional>
 #include <memory>
+#include <string>
 #include <vector>
 
 #include "trajectory_blocks.hpp"
@@ -59,9 +60,11 @@ struct AutocorrOptions {
   std::size_t block_bytes = 64u << 20;
   // Frames are read a few whole chunk rows at a time, up to about slab_bytes per read.
   std::size_t slab_bytes = 8u << 20;
-  // If given, told the fraction of the work done, in [0, 1], after each block of grains (from
-  // the threads that read them: it must be safe to call from any thread).
-  std::function<void(double)> on_progress;
+  // If given, told the fraction of the work done, in [0, 1], as each slab of frames is read and
+  // each grain's sums are made (from the threads that do it, one at a time: it must be safe to
+  // call from any thread), and of which pass over the frames ("" where there is one; --direct
+  // makes two: "pass 1 of 2, the means", "pass 2 of 2, the sums"), each pass from 0 to 1.
+  std::function<void(const std::string& pass, double fraction)> on_progress;
 };
 
 struct AutocorrResult {

@@ -44,10 +44,11 @@ void ProgressLine::update(const LoadProgress& p, Clock::time_point now) {
   last_line_ = now;
 }
 
-std::function<void(double)> ProgressLine::reporter(LoadProgress at, std::string phase) {
+std::function<void(const std::string&, double)> ProgressLine::reporter(LoadProgress at, std::string phase) {
   at.phase = std::move(phase);
-  return [this, at](double fraction) {
+  return [this, at](const std::string& pass, double fraction) {
     LoadProgress now = at;
+    if (!pass.empty()) now.phase += " (" + pass + ")";
     now.fraction = fraction;
     update(now);
   };

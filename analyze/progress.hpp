@@ -33,8 +33,9 @@ class ProgressLine {
 
   void update(const LoadProgress& p) { update(p, Clock::now()); }
   void update(const LoadProgress& p, Clock::time_point now);  // (safe from any thread)
-  // A callback for AutocorrOptions::on_progress: `phase` of run `at`, at the fraction it is told.
-  std::function<void(double)> reporter(LoadProgress at, std::string phase);
+  // A callback for AutocorrOptions::on_progress: `phase` of run `at` (with the pass it is told, if
+  // any, in brackets), at the fraction it is told.
+  std::function<void(const std::string&, double)> reporter(LoadProgress at, std::string phase);
   // The label of verify_sealed_segments' own terminal line while run p is verified.
   std::string verify_label(const LoadProgress& p) const;
 

@@ -5,6 +5,8 @@
 #include <algorithm>
 #include <cmath>
 #include <random>
+#include <string>
+#include <vector>
 
 #include "analyze_fixtures.hpp"
 #include "autocorrelation.hpp"
@@ -191,8 +193,8 @@ TEST_F(AnalyzeAutocorrRun, UnevenFrameSpacingIsAnError) {
   EXPECT_THROW(autocorrelate_run(dir_, {}), InputError);
 }
 
-// The progress of a run's C(eps): told after each block of grains, in order, ending at 1 (the
-// direct sums: two passes, the first ending at one half); the result is the same with it.
+// The progress of a run's C(eps): told as slabs are read and grains summed, in order, ending at 1
+// (the direct sums: two passes, the first ending at one half); the result is the same with it.
 TEST_F(AnalyzeAutocorrRun, ProgressIsToldInOrderUpToTheEnd) {
   granflow::testing::SyntheticRun s;
   s.p.grains = 60;
@@ -204,15 +206,31 @@ TEST_F(AnalyzeAutocorrRun, ProgressIsToldInOrderUpToTheEnd) {
     o.block_bytes = 8 * 97 * 7;  // seven grains per block: 9 blocks
     const AutocorrResult quiet = autocorrelate_run(dir_, o);
     std::vector<double> told;
-    o.on_progress = [&](double f) { told.push_back(f); };  // (the lanes tell it under a lock)
+    std::vector<std::string> passes;
+    o.on_progress = [&](const std::string& pass, double f) {  // (the lanes tell it under a lock)
+      if (passes.empty() || passes.back() != pass) passes.push_back(pass);
+      told.push_back(passes.size() - 1 + f);  // (each pass from 0 to 1: in order, 0 to the passes)
+    };
     const AutocorrResult shown = autocorrelate_run(dir_, o);
     EXPECT_EQ(shown.c, quiet.c);
-    ASSERT_EQ(told.size(), direct ? 18u : 9u) << "direct " << direct;
+    const std::vector<std::string> expected_passes =
+        direct ? std::vector<std::string>{"pass 1 of 2, the means", "pass 2 of 2, the sums"} : std::vector<std::string>{""};
+    EXPECT_EQ(passes, expected_passes);
+    // Per pass: each of the 9 blocks read (one slab), its grains near a wall, then each bulk grain
+    // (a block of wall grains only: once).
+    const std::size_t per_pass = told.size() / passes.size();
+    EXPECT_GE(per_pass, 9 + static_cast<std::size_t>(quiet.grains)) << "direct " << direct;
+    EXPECT_LE(per_pass, 2 * 9 + static_cast<std::size_t>(quiet.grains)) << "direct " << direct;
     EXPECT_TRUE(std::is_sorted(told.begin(), told.end()));
     EXPECT_GT(told.front(), 0.0);
-    EXPECT_DOUBLE_EQ(told.back(), 1.0);
+    // No step larger than a block's seven grains, read and summed (of 2 x 60 in a pass).
+    double largest = told.front();
+    for (std::size_t k = 1; k < told.size(); ++k) largest = std::max(largest, told[k] - told[k - 1]);
+    EXPECT_LE(largest, 14.0 / 120.0 + 1e-12);
+    EXPECT_DOUBLE_EQ(told.back(), static_cast<double>(passes.size()));
     if (direct) {
-      EXPECT_DOUBLE_EQ(told[8], 0.5);
+      ASSERT_EQ(told.size() % 2, 0u);
+      EXPECT_DOUBLE_EQ(told[per_pass - 1], 1.0);  // (the first pass ends at its end)
     }
   }
 }
