@@ -8,6 +8,7 @@
 #include <charconv>
 #include <filesystem>
 #include <csignal>
+#include <cstring>
 #include <iostream>
 #include <set>
 #include <string>
@@ -31,7 +32,8 @@ const char* kUsage = R"(usage: sim <command> [options]
 
 commands:
   run     --out DIR [--config FILE.ini] [parameters]   run the paper's protocol into DIR
-  resume  DIR [--production-strain X] [--verify]       continue from the newest valid checkpoint
+  resume  DIR [--production-strain X] [--verify] [--threads N] [--allow-parameter-change]
+                                                       continue from the newest valid checkpoint
   status  DIR [--json] [--verify]                      stage, strain, progress and averages of a run
   bench   [--grains N] [--steps S] [--threads T]       time the steady-shear benchmark case
   campaign FILE.ini [--jobs K] [--dry-run] [--status [--json] [--verify]] [--slurm]   a grid of runs, locally or on SLURM
@@ -271,7 +273,7 @@ int cmd_campaign(const std::vector<std::string>& args) {
       "out", po::value<std::string>()->value_name("DIR"), "campaign folder (default: [campaign] out, else campaigns/NAME)")(
       "dry-run", "print the runs and their estimated cost; write nothing")(
       "ns-per-particle-step", po::value<double>()->value_name("X"), "speed for the estimates (default: a short sim bench)")(
-      "status", "done/running/failed/pending and an ETA")("json", "with --status: one JSON object")(
+      "status", "done/running/failed/interrupted/pending and an ETA")("json", "with --status: one JSON object")(
       "verify", "with --status: also read each run's sealed segments back against their checksums (as sim status "
                 "--verify)")(
       "slurm", "write CAMPAIGN/slurm.sh, a job array with one task per run")(
@@ -341,8 +343,16 @@ int main(int argc, char** argv) {
   try {
     if (command == "run") return cmd_run(args);
     if (command == "resume") return cmd_resume(args);
-    if (command == "status") return cmd_status(args);
-    if (command == "bench") return cmd_bench(args);
+    // (What these print is what they are for: one that cannot be written is a failure, exit 1,
+    // where a script reading it would otherwise take nothing for an answer.)
+    if (command == "status" || command == "bench") {
+      const int rc = command == "status" ? cmd_status(args) : cmd_bench(args);
+      if (!(std::cout << std::flush)) {
+        std::cerr << fmt::format("sim {}: error: cannot write standard output: {}\n", command, std::strerror(errno));
+        return kExitFailure;
+      }
+      return rc;
+    }
     if (command == "campaign") return cmd_campaign(args);
     std::cerr << fmt::format("sim: unknown command '{}'\n\n{}", command, kUsage);
     return kExitBadInput;

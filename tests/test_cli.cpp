@@ -1030,7 +1030,8 @@ TEST_F(CliResumeTest, AMissingTrajectoryIsNamedByStatus) {
 
 // A damaged trajectory.h5 or status.json is named in the status, which the checkpoint completes,
 // with how to mend it, and exit 2 (a damaged trajectory.h5 got no remedy, and a malformed
-// status.json stopped the status altogether: a user test); sim resume writes both again.
+// status.json stopped the status altogether: a user test); sim resume writes both again. A
+// status that cannot be written fails.
 TEST_F(CliResumeTest, ADamagedTrajectoryOrStatusIsNamedByStatusWithItsRemedy) {
   make_run();
   const Result good = run_sim({"status", run().string(), "--json"}, work(), capture());
@@ -1061,6 +1062,13 @@ TEST_F(CliResumeTest, ADamagedTrajectoryOrStatusIsNamedByStatusWithItsRemedy) {
   j = nlohmann::json::parse(r.out);
   EXPECT_EQ(j.at("mu"), before.at("mu"));
   EXPECT_FALSE(j.contains("trajectory_error") || j.contains("status_error")) << r.out;
+  // A status that cannot be written is no status: exit 1 (it was 0, and a script took nothing for it).
+  const int closed = std::system(fmt::format("{} status '{}' >&- 2> '{}'", GRANFLOW_SIM_BINARY, run().string(),
+                                             (capture() / "stderr").string())
+                                     .c_str());
+  ASSERT_TRUE(WIFEXITED(closed));
+  EXPECT_EQ(WEXITSTATUS(closed), 1);
+  EXPECT_NE(slurp(capture() / "stderr").find("sim status: error: cannot write standard output"), std::string::npos);
 }
 
 // An extension stopped before its first checkpoint leaves run.ini asking for more production than
