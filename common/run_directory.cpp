@@ -20,6 +20,18 @@ namespace granflow::run_dir {
 void check_usable_for_new_run(const fs::path& dir) {
   if (dir.empty()) throw InputError("--out must name a directory (it is empty)");
   std::error_code ec;
+  // Never inside another run's directory (its segments or checkpoints, say): copies and archives
+  // of that run would carry this one, and a reader working there could take its files for the
+  // other's. (A campaign's runs are inside the campaign's folder, which is no run.)
+  for (fs::path up = fs::weakly_canonical(fs::absolute(dir), ec).parent_path(); !ec && !up.empty();
+       up = up.parent_path()) {
+    if (fs::exists(up / kParameters, ec) && fs::is_directory(up / "checkpoints", ec))
+      throw InputError(fmt::format("--out '{}' is inside the run directory '{}': choose a directory outside it (a "
+                                   "run's directory holds that run only)",
+                                   dir.string(), up.string()));
+    if (up == up.root_path()) break;
+  }
+  ec.clear();
   if (!fs::exists(dir, ec)) return;
   if (!fs::is_directory(dir, ec)) throw InputError(fmt::format("--out '{}' exists and is not a directory", dir.string()));
   if (!fs::is_empty(dir, ec))

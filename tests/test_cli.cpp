@@ -333,6 +333,21 @@ TEST_F(CliTest, MissingOutIsRejected) {
   expect_rejected({"run", "--mu-p", "0.3"}, {"--out", "required"});
 }
 
+// Never a run inside another run's directory (a user test made one in another's segments/):
+// refused, nothing created; a campaign's folder, which is no run, holds its runs.
+TEST_F(CliTest, OutInsideAnotherRunIsRejected) {
+  const fs::path other = work() / "other";
+  fs::create_directories(other / "segments");
+  fs::create_directories(other / "checkpoints");
+  write_text(other / "run.ini", to_ini(Parameters{}));
+  for (const fs::path& inside : {other / "segments" / "nested", other / "new", work() / "x" / ".." / "other" / "y"}) {
+    std::vector<std::string> args = {"run", "--out", inside.string()};
+    args.insert(args.end(), kSmallRun.begin(), kSmallRun.end());
+    expect_rejected(args, {"is inside the run directory '" + other.string() + "'"});
+    EXPECT_FALSE(fs::exists(inside)) << inside;
+  }
+}
+
 TEST_F(CliTest, EmptyOutIsRejected) {
   std::vector<std::string> args = {"run", "--out", ""};
   args.insert(args.end(), kSmallRun.begin(), kSmallRun.end());
