@@ -147,8 +147,10 @@ std::string render_summary(const std::vector<RunRecord>& runs, const std::string
       rows.push_back(row);
     }
     o << aligned_columns(rows, align);
-    o << "(errors: block-averaged standard errors, * a lower bound: the blocking curve does not level off, or the run is "
-         "shorter than 50 correlation times; drift: largest |second half - first half| / its standard error)\n";
+    o << fmt::format("(errors: block-averaged standard errors, * a lower bound: the blocking curve does not level off, or "
+                     "the run is shorter than 50 correlation times; Ds/Dc: D_slid/D_coll; s: the shear-band score, which "
+                     "analyze filter rejects above {}; drift: largest |second half - first half| / its standard error)\n",
+                     kShearBandThreshold);
   }
   return o.str();
 }

@@ -748,6 +748,10 @@ int dry_run(const Campaign& c, const Options& o) {
   std::cout << fmt::format("wall time with --jobs {}: about {:.3g} h (longest runs first, {} cores here; assumes the jobs "
                            "do not slow each other)\n",
                            o.jobs, schedule_seconds(seconds, o.jobs) / 3600, cores());
+  if (o.jobs * threads > cores())  // (the estimate counts each job at its own speed)
+    std::cout << fmt::format("WARNING: --jobs {} x {} thread(s) per run is {} threads on the {} cores here: the runs will "
+                             "share cores and take longer than this estimate; --jobs {} would not\n",
+                             o.jobs, threads, o.jobs * threads, cores(), std::max(1, cores() / threads));
   // The campaign folder may not exist yet: the free space is that of its nearest existing parent.
   fs::path existing = fs::absolute(c.out);
   std::error_code ec;

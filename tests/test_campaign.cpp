@@ -297,6 +297,19 @@ TEST_F(CampaignFiles, DryRunPrintsTheCostAndWritesNothing) {
   std::snprintf(hours, sizeof hours, "about %.3g h", c.particle_steps() * 100e-9 / 3600);
   EXPECT_NE(r.out.find(hours), std::string::npos) << r.out;
   EXPECT_NE(r.out.find("nothing written"), std::string::npos);
+  // More jobs than cores: the estimate, which counts each job at its own speed, says it is short.
+  const int cores = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  if (cores >= 2) {  // (--jobs 2 above)
+    EXPECT_EQ(r.out.find("WARNING"), std::string::npos) << r.out;
+  }
+  const Result crowded = run_sim({"campaign", f.string(), "--dry-run", "--jobs", std::to_string(cores + 1),
+                                  "--threads-per-run", "1", "--ns-per-particle-step", "100"},
+                                 work(), capture());
+  EXPECT_EQ(crowded.status, 0) << crowded.err;
+  EXPECT_NE(crowded.out.find(fmt::format("WARNING: --jobs {} x 1 thread(s) per run is {} threads on the {} cores here",
+                                         cores + 1, cores + 1, cores)),
+            std::string::npos)
+      << crowded.out;
   // The status of a campaign not started yet, also as JSON for scripts; nothing written either.
   const Result st = run_sim({"campaign", f.string(), "--status", "--json"}, work(), capture());
   ASSERT_EQ(st.status, 0) << st.err;
