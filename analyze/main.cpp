@@ -19,6 +19,7 @@
 #include "plots.hpp"
 #include "report.hpp"
 #include "tables.hpp"
+#include "run_directory.hpp"
 #include "trajectory_store.hpp"
 
 namespace po = boost::program_options;
@@ -336,6 +337,7 @@ int run(const std::string& command, const std::vector<std::string>& args) {
 }  // namespace
 
 int main(int argc, char** argv) {
+  run_dir::reopen_closed_standard_streams();  // (before any file is opened)
   if (argc < 2 || std::string(argv[1]) == "--help" || std::string(argv[1]) == "-h") {
     (argc < 2 ? std::cerr : std::cout) << kUsage;  // (bad usage: nothing on stdout, as sim does)
     return argc < 2 ? kExitBadInput : kExitOk;

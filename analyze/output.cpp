@@ -119,7 +119,8 @@ OutputPlace resolve_output(const fs::path& given, const std::vector<std::string>
   if (given == "-") return {1, false, given};
   const std::string what = fmt::format("--out '{}'", given.string());
   const auto stream = [&](int fd) {
-    if (::fcntl(fd, F_GETFL) == -1) throw InputError(fmt::format("{}: descriptor {} is not open", what, fd));
+    if (::fcntl(fd, F_GETFL) == -1 || run_dir::standard_stream_was_closed(fd))
+      throw InputError(fmt::format("{}: descriptor {} is not open", what, fd));
     return OutputPlace{fd, false, given};
   };
   if (const auto fd = own_descriptor(given)) return stream(*fd);
@@ -150,6 +151,8 @@ void write_output_file(const fs::path& given, const std::string& content, const 
   const std::string what = given == "-" ? std::string("standard output") : fmt::format("--out '{}'", given.string());
   if (place.descriptor) {
     std::cout << std::flush;
+    if (run_dir::standard_stream_was_closed(*place.descriptor))  // (on /dev/null since the start: lost)
+      throw IoError(fmt::format("cannot write {}: it was closed when analyze started", what));
     write_all(*place.descriptor, content, what);
     return;
   }

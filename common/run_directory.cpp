@@ -17,21 +17,44 @@ namespace fs = std::filesystem;
 
 namespace granflow::run_dir {
 
-void check_usable_for_new_run(const fs::path& dir) {
-  if (dir.empty()) throw InputError("--out must name a directory (it is empty)");
-  std::error_code ec;
+void check_not_inside_a_run(const fs::path& dir, const std::string& what) {
   // Never inside another run's directory (its segments or checkpoints, say): copies and archives
   // of that run would carry this one, and a reader working there could take its files for the
   // other's. (A campaign's runs are inside the campaign's folder, which is no run.)
+  std::error_code ec;
   for (fs::path up = fs::weakly_canonical(fs::absolute(dir), ec).parent_path(); !ec && !up.empty();
        up = up.parent_path()) {
     if (fs::exists(up / kParameters, ec) && fs::is_directory(up / "checkpoints", ec))
-      throw InputError(fmt::format("--out '{}' is inside the run directory '{}': choose a directory outside it (a "
-                                   "run's directory holds that run only)",
-                                   dir.string(), up.string()));
+      throw InputError(fmt::format("{} is inside the run directory '{}': choose a directory outside it (a run's "
+                                   "directory holds that run only)",
+                                   what, up.string()));
     if (up == up.root_path()) break;
   }
-  ec.clear();
+}
+
+namespace {
+bool g_closed_at_start[3] = {false, false, false};
+}  // namespace
+
+void reopen_closed_standard_streams() {
+  for (int fd = 0; fd < 3; ++fd) {
+    if (::fcntl(fd, F_GETFD) != -1 || errno != EBADF) continue;
+    // (open takes the lowest free number: this one, the lower ones being open by now)
+    const int got = ::open("/dev/null", fd == 0 ? O_RDONLY : O_WRONLY);
+    if (got >= 0 && got != fd) {  // (cannot be, but never leave a stray descriptor)
+      ::dup2(got, fd);
+      ::close(got);
+    }
+    g_closed_at_start[fd] = true;
+  }
+}
+
+bool standard_stream_was_closed(int fd) { return fd >= 0 && fd < 3 && g_closed_at_start[fd]; }
+
+void check_usable_for_new_run(const fs::path& dir) {
+  if (dir.empty()) throw InputError("--out must name a directory (it is empty)");
+  check_not_inside_a_run(dir, fmt::format("--out '{}'", dir.string()));
+  std::error_code ec;
   if (!fs::exists(dir, ec)) return;
   if (!fs::is_directory(dir, ec)) throw InputError(fmt::format("--out '{}' exists and is not a directory", dir.string()));
   if (!fs::is_empty(dir, ec))

@@ -29,6 +29,16 @@ inline constexpr const char* kStatus = "status.json";
 // Throws InputError if `dir` is empty, or exists and is not an empty directory. Creates nothing.
 void check_usable_for_new_run(const std::filesystem::path& dir);
 
+// InputError if `dir` (which need not exist) lies inside a run's directory (one with run.ini and
+// checkpoints/, the path's links resolved): `what` names it in the message ("--out 'x'").
+void check_not_inside_a_run(const std::filesystem::path& dir, const std::string& what);
+
+// Standard input, output or error that the program was started without (closed: `>&-`) are
+// opened on /dev/null first thing, so that no file opened later takes their numbers (a run's
+// files would receive what is printed). standard_stream_was_closed(fd) says which were.
+void reopen_closed_standard_streams();
+bool standard_stream_was_closed(int fd);
+
 // Lets `write` fill a temporary file beside `file`, fsyncs it, renames it over `file` and fsyncs
 // the directory, so that readers see either the old or the new file, never a mix; the
 // temporary file is removed if anything fails.

@@ -4,7 +4,9 @@
 #include <boost/program_options.hpp>
 #ifdef __GLIBC__
 #include <malloc.h>
+#include <unistd.h>
 #endif
+#include <algorithm>
 #include <charconv>
 #include <filesystem>
 #include <csignal>
@@ -19,6 +21,7 @@
 #include "error.hpp"
 #include "parameter_options.hpp"
 #include "run.hpp"
+#include "run_directory.hpp"
 #include "trajectory_store.hpp"
 #include "granflow/version.hpp"
 
@@ -321,6 +324,7 @@ void keep_freed_memory() {
 }  // namespace
 
 int main(int argc, char** argv) {
+  run_dir::reopen_closed_standard_streams();  // (before any file is opened)
   keep_freed_memory();
   std::vector<std::string> args(argv + 1, argv + argc);
   if (args.empty() || args[0] == "help" || args[0] == "--help" || args[0] == "-h") {
@@ -345,10 +349,17 @@ int main(int argc, char** argv) {
     if (command == "resume") return cmd_resume(args);
     // (What these print is what they are for: one that cannot be written is a failure, exit 1,
     // where a script reading it would otherwise take nothing for an answer.)
-    if (command == "status" || command == "bench") {
-      const int rc = command == "status" ? cmd_status(args) : cmd_bench(args);
-      if (!(std::cout << std::flush)) {
-        std::cerr << fmt::format("sim {}: error: cannot write standard output: {}\n", command, std::strerror(errno));
+    const bool prints_an_answer =
+        command == "status" || command == "bench" ||
+        (command == "campaign" && std::any_of(args.begin(), args.end(), [](const std::string& a) {
+           return a == "--status" || a == "--dry-run";
+         }));
+    if (prints_an_answer) {
+      const int rc = command == "status" ? cmd_status(args) : command == "bench" ? cmd_bench(args) : cmd_campaign(args);
+      const bool closed = run_dir::standard_stream_was_closed(STDOUT_FILENO);
+      if (closed || !(std::cout << std::flush)) {
+        std::cerr << fmt::format("sim {}: error: cannot write standard output: {}\n", command,
+                                 closed ? "it was closed when sim started" : std::strerror(errno));
         return kExitFailure;
       }
       return rc;

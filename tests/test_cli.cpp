@@ -348,6 +348,21 @@ TEST_F(CliTest, OutInsideAnotherRunIsRejected) {
   }
 }
 
+// Started with its standard error closed (`2>&-`), sim opens it on /dev/null first: no file
+// of the run takes their numbers (its progress went into the run's .lock; a user test), and the
+// run is whole.
+TEST_F(CliTest, ClosedStandardStreamsNeverReachTheRunsFiles) {
+  std::string command = std::string(GRANFLOW_SIM_BINARY) + " run --out '" + out_dir() + "'";
+  for (const std::string& a : kSmallRun) command += " " + a;
+  const int rc = std::system((command + " > '" + (capture() / "stdout").string() + "' 2>&-").c_str());
+  ASSERT_TRUE(WIFEXITED(rc));
+  EXPECT_EQ(WEXITSTATUS(rc), 0);
+  EXPECT_EQ(fs::file_size(fs::path(out_dir()) / ".lock"), 0u);
+  EXPECT_NE(slurp(fs::path(out_dir()) / "run.log").find("] summary: "), std::string::npos);
+  const Result verified = run_sim({"status", out_dir(), "--verify"}, work(), capture());
+  EXPECT_EQ(verified.status, 0) << verified.err;
+}
+
 TEST_F(CliTest, EmptyOutIsRejected) {
   std::vector<std::string> args = {"run", "--out", ""};
   args.insert(args.end(), kSmallRun.begin(), kSmallRun.end());
