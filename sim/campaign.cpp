@@ -31,6 +31,7 @@
 #include "error.hpp"
 #include "parameter_options.hpp"
 #include "preparation.hpp"
+#include "protocol.hpp"
 #include "run_directory.hpp"
 #include "text.hpp"
 #include "trajectory_store.hpp"
@@ -327,7 +328,22 @@ RunView inspect(const fs::path& dir, const Point& point) {
   std::error_code ec;
   const bool finished = v.status && v.status->value("finished", false);
   const std::optional<bool> held = run_dir::lock_held(run);  // (whether a process of this machine holds it)
-  if (finished) {
+  // A status.json that cannot be read, of a run none here runs: its checkpoint says where it is.
+  const bool status_damaged = !v.status && fs::exists(run / run_dir::kStatus, ec) && held == false &&
+                              fs::is_directory(run / "checkpoints", ec) && any_checkpoint(run / "checkpoints");
+  if (status_damaged) {
+    v.state = State::kInterrupted;
+    v.problem = fmt::format("its status.json cannot be read: sim resume {} writes it again", shell_word(run.string()));
+    try {
+      const LoadedCheckpoint c = load_checkpoint(run / "checkpoints");
+      const Protocol& at = c.checkpoint.state.protocol;
+      if (at.stage == Stage::kFinished) v.state = State::kDone;
+      v.status = json{{"stage", stage_name(at.stage)}, {"step", at.step},
+                      {"strain", strain_at(at, v.params.time_step())}, {"finished", at.stage == Stage::kFinished}};
+    } catch (const CheckpointError& e) {
+      v.problem += fmt::format(", and no checkpoint verifies ({})", e.what());
+    }
+  } else if (finished) {
     v.state = State::kDone;
     // (The archive users open: a copy without it is incomplete, though its segments verify.)
     if (!fs::exists(run / kTrajectoryFile, ec))
@@ -482,6 +498,7 @@ void check_existing(const Campaign& c) {
 
 // Creates (or completes) the folder: configs, the copy of the campaign file, then the marker.
 void create_folder(const Campaign& c, const json& extra) {
+  run_dir::check_not_inside_a_run(c.out, fmt::format("the campaign folder '{}'", c.out.string()));
   check_existing(c);
   for (const char* sub : {"configs", "runs", "logs", "state"}) {
     std::error_code ec;

@@ -441,8 +441,20 @@ TEST_F(CampaignFiles, SlurmWritesAJobArrayScript) {
   EXPECT_EQ(j["runs"], 3);
   EXPECT_EQ(j["pending"], 3);
   EXPECT_EQ(j["finished"], false);
-  // A partition or a time limit SLURM would not take is bad input, and changes nothing.
+  // A partition or a time limit SLURM would not take is bad input, and changes nothing; nor does a
+  // campaign folder inside a run's directory (it was written there: every task would fail).
+  fs::create_directories(work() / "victim" / "checkpoints");
+  std::ofstream(work() / "victim" / "run.ini") << to_ini(Parameters{});
   const auto before = listing(work());
+  for (const bool slurm : {true, false}) {
+    std::vector<std::string> args{"campaign", f.string(), "--out", "victim/segments/camp"};
+    if (slurm) args.push_back("--slurm");
+    const Result inside = run_sim(args, work(), capture());
+    EXPECT_EQ(inside.status, 2) << inside.err;
+    EXPECT_NE(inside.err.find("the campaign folder 'victim/segments/camp' is inside the run directory"),
+              std::string::npos)
+        << inside.err;
+  }
   const Result bad = run_sim({"campaign", f.string(), "--slurm", "--partition", "a b"}, work(), capture());
   EXPECT_EQ(bad.status, 2);
   EXPECT_NE(bad.err.find("--partition"), std::string::npos) << bad.err;
@@ -843,10 +855,20 @@ TEST_F(CampaignFiles, LocalCampaignSurvivesKillsAndSkipsFinishedRuns) {
       EXPECT_EQ(run["state"], "done") << run;
       EXPECT_NE(run.value("problem", "").find("trajectory.h5 is missing"), std::string::npos) << run;
     }
+
+  // 10. A done run whose status.json cannot be read is still done, by its checkpoint, and named,
+  //     with exit 2 (it was "running" for a minute, then "interrupted", exit 0: a user test).
+  write(dir / "runs" / "mu0.3" / "status.json", "{\"x");
+  const Result damaged = run_sim({"status", dir.string(), "--json"}, work(), capture());
+  EXPECT_EQ(damaged.status, 2) << damaged.err;
+  EXPECT_NE(damaged.err.find("mu0.3: its status.json cannot be read: sim resume"), std::string::npos) << damaged.err;
+  for (const auto& run : json::parse(damaged.out)["list"])
+    if (run["name"] == "mu0.3") {
+      EXPECT_EQ(run["state"], "done") << run;
+      EXPECT_EQ(run["stage"], "finished") << run;
+    }
 }
 
-// A local campaign started with SIGTERM blocked and pending (a launcher's mask survives exec)
-// receives it: it starts no run and exits 3, where it ran every run with the signal never seen.
 // The local coordinator's verdict on a run's process, from real wait statuses: a run that a stop
 // signal kills once the campaign is stopping (before it set its handlers, in its first
 // milliseconds) is interrupted, not failed; the same signal at another time, or SIGKILL, is a
@@ -880,6 +902,8 @@ TEST(CampaignRunStatus, AStopSignalWhileStoppingIsAnInterruption) {
       EXPECT_EQ(campaign::run_exit_status(wait_status_of([code] { ::_exit(code); }), stopping), code);
 }
 
+// A local campaign started with SIGTERM blocked and pending (a launcher's mask survives exec)
+// receives it: it starts no run and exits 3, where it ran every run with the signal never seen.
 TEST_F(CampaignFiles, ALocalCampaignStartedWithASignalPendingStartsNoRun) {
   const fs::path f = file(kTinyCampaign);
   const pid_t pid = granflow::testing::spawn_sim({"campaign", f.string(), "--out", "camp", "--ns-per-particle-step", "70"},
