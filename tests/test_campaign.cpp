@@ -844,29 +844,30 @@ TEST_F(CampaignFiles, LocalCampaignSurvivesKillsAndSkipsFinishedRuns) {
   write(dir / "state" / "mu1.failed", "exit status 137");  // (recorded after its last write)
   EXPECT_EQ(state_of_mu1(), "failed");
 
+  // A campaign's status whose run `name` is damaged: exit 2, the problem named, the run's entry.
+  const auto damaged_entry = [&](const std::string& name, const std::string& problem) {
+    const Result st = run_sim({"status", dir.string(), "--json"}, work(), capture());
+    EXPECT_EQ(st.status, 2) << st.err;
+    EXPECT_NE(st.err.find(name + ": " + problem), std::string::npos) << st.err;
+    const json all = json::parse(st.out);
+    for (const json& run : all["list"])
+      if (run["name"] == name) return run;
+    return json::object();
+  };
+
   // 9. A done run whose trajectory.h5 is gone (an incomplete copy) is named, with exit 2 after the
   //    status (it was "done" without a word).
   fs::remove(dir / "runs" / "mu0" / "trajectory.h5");
-  const Result gone = run_sim({"status", dir.string(), "--json"}, work(), capture());
-  EXPECT_EQ(gone.status, 2) << gone.err;
-  EXPECT_NE(gone.err.find("mu0: trajectory.h5 is missing (an incomplete copy?)"), std::string::npos) << gone.err;
-  for (const auto& run : json::parse(gone.out)["list"])
-    if (run["name"] == "mu0") {
-      EXPECT_EQ(run["state"], "done") << run;
-      EXPECT_NE(run.value("problem", "").find("trajectory.h5 is missing"), std::string::npos) << run;
-    }
+  const json gone = damaged_entry("mu0", "trajectory.h5 is missing (an incomplete copy?)");
+  EXPECT_EQ(gone["state"], "done") << gone;
+  EXPECT_NE(gone.value("problem", "").find("trajectory.h5 is missing"), std::string::npos) << gone;
 
   // 10. A done run whose status.json cannot be read is still done, by its checkpoint, and named,
   //     with exit 2 (it was "running" for a minute, then "interrupted", exit 0: a user test).
   write(dir / "runs" / "mu0.3" / "status.json", "{\"x");
-  const Result damaged = run_sim({"status", dir.string(), "--json"}, work(), capture());
-  EXPECT_EQ(damaged.status, 2) << damaged.err;
-  EXPECT_NE(damaged.err.find("mu0.3: its status.json cannot be read: sim resume"), std::string::npos) << damaged.err;
-  for (const auto& run : json::parse(damaged.out)["list"])
-    if (run["name"] == "mu0.3") {
-      EXPECT_EQ(run["state"], "done") << run;
-      EXPECT_EQ(run["stage"], "finished") << run;
-    }
+  const json unreadable = damaged_entry("mu0.3", "its status.json cannot be read: sim resume");
+  EXPECT_EQ(unreadable["state"], "done") << unreadable;
+  EXPECT_EQ(unreadable["stage"], "finished") << unreadable;
 }
 
 // The local coordinator's verdict on a run's process, from real wait statuses: a run that a stop
