@@ -413,7 +413,7 @@ AutocorrResult autocorrelate_run(const TrajectoryBlocks& reader, const AutocorrO
           for (std::size_t t = 0; t < T; ++t) mean[l][b] += x[t];
           count[l][b] += static_cast<long>(T);
         },
-        report("pass 1 of 2, the means"));
+        report("pass 1/2, means"));
     for (int b = 0; b < bins; ++b) {
       for (int l = 1; l < kLanes; ++l) mean[0][b] += mean[l][b], count[0][b] += count[l][b];
       if (count[0][b]) mean[0][b] /= static_cast<double>(count[0][b]);
@@ -429,7 +429,7 @@ AutocorrResult autocorrelate_run(const TrajectoryBlocks& reader, const AutocorrO
           direct_lag_sums(series[l].data(), T, 1, K - 1, sums[l][b].raw);
           ++sums[l][b].grains;
         },
-        report("pass 2 of 2, the sums"));
+        report("pass 2/2, sums"));
     add_lanes({{&BinSums::raw, K}});
   } else {
     for_each_bulk_series(

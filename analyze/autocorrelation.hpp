@@ -63,7 +63,7 @@ struct AutocorrOptions {
   // If given, told the fraction of the work done, in [0, 1], as each slab of frames is read and
   // each grain's sums are made (from the threads that do it, one at a time: it must be safe to
   // call from any thread), and of which pass over the frames ("" where there is one; --direct
-  // makes two: "pass 1 of 2, the means", "pass 2 of 2, the sums"), each pass from 0 to 1.
+  // makes two: "pass 1/2, means", "pass 2/2, sums"), each pass from 0 to 1.
   std::function<void(const std::string& pass, double fraction)> on_progress;
 };
 

@@ -79,9 +79,17 @@ std::string changes_during_production(const std::string& history, const Observab
   return out;
 }
 
-void verify_run_data(const fs::path& dir, const TrajectoryReader& reader, const std::string& progress_label) {
+void verify_run_data(const fs::path& dir, const TrajectoryReader& reader,
+                     const std::function<void(const std::string&, double)>& progress) {
+  // (Its progress through the hook asked before each segment: the line is the caller's.)
+  const std::size_t segments = reader.segment_frames().size();
+  std::size_t checked = 0;
+  const auto tell = [&] {
+    if (progress) progress("", static_cast<double>(checked++) / static_cast<double>(std::max<std::size_t>(1, segments)));
+    return false;
+  };
   const SealedDataVerdict v =
-      verify_sealed_segments(dir, reader.segment_frames(), reader.segment_samples(), progress_label);
+      verify_sealed_segments(dir, reader.segment_frames(), reader.segment_samples(), "", tell);
   if (!v.ok())
     throw InputError(fmt::format("'{}': {}; or give --no-verify to analyse the run as it is", dir.string(), v.problem()));
 }
@@ -102,7 +110,9 @@ RunRecord load_run(const fs::path& path, const LoadOptions& o) {
   try {
     if (o.progress) o.progress->update(o.at);
     const TrajectoryBlocks reader(path);  // first: a bad trajectory is named before run.ini
-    if (o.verify) verify_run_data(dir, reader.reader(), o.progress ? o.progress->verify_label(o.at) : kVerifyLabel);
+    if (o.verify)
+      verify_run_data(dir, reader.reader(),
+                      o.progress ? o.progress->reporter(o.at, "verifying") : std::function<void(const std::string&, double)>{});
     const Parameters p = run_dir::read_parameters(dir);
     const ObservableSeries series = reader.reader().observables();
     if (series.samples() == 0) throw InputError(kNoSamplesYet);

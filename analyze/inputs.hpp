@@ -4,6 +4,7 @@
 // written by `analyze summary`. Any problem becomes an InputError naming the file, before any
 // output is written.
 #include <filesystem>
+#include <functional>
 #include <string>
 #include <vector>
 
@@ -35,10 +36,9 @@ std::string short_curve_warning(const RunRecord& r, const FitOptions& o);
 // maps: damage (a flipped bit on the disk, a bad copy, checksums removed, segments swapped) is an
 // InputError naming each segment and dataset, before it can enter C(eps) or an average.
 // Segments sealed before checksums pass unchecked.
-// `progress_label` heads its progress line on a terminal (verify_sealed_segments).
-inline constexpr const char* kVerifyLabel = "analyze: verifying";
+// `progress`, if given, is told the fraction of the segments checked (ProgressLine::reporter).
 void verify_run_data(const std::filesystem::path& dir, const TrajectoryReader& reader,
-                     const std::string& progress_label = kVerifyLabel);
+                     const std::function<void(const std::string&, double)>& progress = {});
 
 // A run's name, for the progress line: its directory's (that of a trajectory.h5 given), or the
 // path as given where it has none ("." or "..").

@@ -168,7 +168,8 @@ std::vector<RunRecord> load_runs(const std::string& command, const std::vector<s
   std::vector<std::string> said;
   std::vector<RunRecord> runs;
   {
-    ProgressLine progress("analyze " + command, ::isatty(STDERR_FILENO) != 0, std::cerr);  // (erased before the notes)
+    ProgressLine progress("analyze " + command, ::isatty(STDERR_FILENO) != 0, std::cerr,
+                          terminal_width());  // (erased before the notes)
     LoadOptions shown = o;
     shown.progress = &progress;
     runs = load_inputs(inputs, shown, &said);
@@ -236,13 +237,13 @@ int run(const std::string& command, const std::vector<std::string>& args) {
     ao.max_lag = checked_max_lag(vm);
     AutocorrResult r;
     try {
-      ProgressLine progress("analyze autocorr", ::isatty(STDERR_FILENO) != 0, std::cerr);
+      ProgressLine progress("analyze autocorr", ::isatty(STDERR_FILENO) != 0, std::cerr, terminal_width());
       LoadProgress at{1, 1, run_name(p.inputs[0]), "", -1};
       progress.update(at);
       const std::filesystem::path dir = run_directory_of(p.inputs[0]);
       const TrajectoryBlocks reader(p.inputs[0]);
-      if (!vm.count("no-verify")) verify_run_data(dir, reader.reader(), progress.verify_label(at));
-      ao.on_progress = progress.reporter(at, ao.direct ? "C(eps), direct sums" : "C(eps)");
+      if (!vm.count("no-verify")) verify_run_data(dir, reader.reader(), progress.reporter(at, "verifying"));
+      ao.on_progress = progress.reporter(at, ao.direct ? "C(eps) direct" : "C(eps)");
       r = autocorrelate_run(reader, ao);
     } catch (const InputError&) {
       throw;

@@ -1,16 +1,27 @@
 #include "progress.hpp"
 
 #include <fmt/format.h>
+#include <sys/ioctl.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <cmath>
+#include <cstdlib>
 #include <ostream>
 
 namespace granflow::analyze {
 
-ProgressLine::ProgressLine(std::string prefix, bool terminal, std::ostream& out, Clock::duration every,
-                           Clock::time_point started)
-    : prefix_(std::move(prefix)), terminal_(terminal), out_(out), every_(every), started_(started),
+std::size_t terminal_width() {
+  winsize size{};
+  if (::ioctl(STDERR_FILENO, TIOCGWINSZ, &size) == 0 && size.ws_col > 0) return size.ws_col;
+  if (const char* columns = std::getenv("COLUMNS"))
+    if (const long n = std::strtol(columns, nullptr, 10); n > 0 && n < 10000) return static_cast<std::size_t>(n);
+  return 80;
+}
+
+ProgressLine::ProgressLine(std::string prefix, bool terminal, std::ostream& out, std::size_t width,
+                           Clock::duration every, Clock::time_point started)
+    : prefix_(std::move(prefix)), terminal_(terminal), out_(out), width_(width), every_(every), started_(started),
       last_line_(started) {}
 
 ProgressLine::~ProgressLine() {
@@ -33,7 +44,14 @@ void ProgressLine::update(const LoadProgress& p, Clock::time_point now) {
     // (The reports come per run and per block of grains: a few per second are enough to see.)
     const Clock::duration redraw = std::min<Clock::duration>(every_, std::chrono::milliseconds(200));
     if (shown_ && p.run == last_run_ && now - last_line_ < redraw) return;
-    out_ << "\r\033[K" << text(prefix_, p, seconds) << std::flush;
+    // (Cut short of the last column, where some terminals wrap at once, and at a character's start.)
+    std::string line = text(prefix_, p, seconds);
+    if (width_ > 1 && line.size() > width_ - 1) {
+      std::size_t cut = width_ - 1;
+      while (cut > 0 && (static_cast<unsigned char>(line[cut]) & 0xC0) == 0x80) --cut;
+      line.resize(cut);
+    }
+    out_ << "\r\033[K" << line << std::flush;
     shown_ = true;
     last_run_ = p.run;
     last_line_ = now;
@@ -54,8 +72,5 @@ std::function<void(const std::string&, double)> ProgressLine::reporter(LoadProgr
   };
 }
 
-std::string ProgressLine::verify_label(const LoadProgress& p) const {
-  return fmt::format("{}: run {} of {}, {}: verifying", prefix_, p.run, p.runs, p.source);
-}
 
 }  // namespace granflow::analyze

@@ -56,7 +56,8 @@ SealedDataVerdict verify_sealed_segments(const fs::path& run, const std::vector<
   std::int64_t last_step = -1;   // of the frames before this segment
   std::string last_named;        // the segment those frames are in
   std::string checksummed_before;  // the last segment with checksums so far
-  const bool tty = ::isatty(STDERR_FILENO) != 0;  // (a large archive takes a while to read)
+  // (A large archive takes a while to read; an empty label: the caller shows the progress.)
+  const bool tty = ::isatty(STDERR_FILENO) != 0 && !progress_label.empty();
   for (std::int64_t k = 0; k < v.segments; ++k) {
     if (stop && stop()) {
       v.interrupted = true;

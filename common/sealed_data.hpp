@@ -34,7 +34,8 @@ struct SealedDataVerdict {
 
 // Checks the sealed segments 0 ... n-1 of `run`, n = segment_frames.size(), segment k holding
 // segment_frames[k] frames and segment_samples[k] samples. Shows progress on stderr, after
-// `progress_label`, when stderr is a terminal. `stop`, if given, is asked before each segment: when
+// `progress_label`, when stderr is a terminal (none if it is empty: the caller shows it, through
+// `stop`). `stop`, if given, is asked before each segment: when
 // it says true the check ends there, `interrupted` (a signal to a resume need not wait for the
 // reading of a whole archive).
 SealedDataVerdict verify_sealed_segments(const std::filesystem::path& run, const std::vector<std::int64_t>& segment_frames,

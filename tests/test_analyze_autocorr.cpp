@@ -214,7 +214,7 @@ TEST_F(AnalyzeAutocorrRun, ProgressIsToldInOrderUpToTheEnd) {
     const AutocorrResult shown = autocorrelate_run(dir_, o);
     EXPECT_EQ(shown.c, quiet.c);
     const std::vector<std::string> expected_passes =
-        direct ? std::vector<std::string>{"pass 1 of 2, the means", "pass 2 of 2, the sums"} : std::vector<std::string>{""};
+        direct ? std::vector<std::string>{"pass 1/2, means", "pass 2/2, sums"} : std::vector<std::string>{""};
     EXPECT_EQ(passes, expected_passes);
     // Per pass: each of the 9 blocks read (one slab), its grains near a wall, then each bulk grain
     // (a block of wall grains only: once).

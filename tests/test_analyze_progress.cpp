@@ -9,6 +9,7 @@
 #include "inputs.hpp"
 #include "progress.hpp"
 #include "sim_process.hpp"
+#include "text.hpp"
 
 using namespace granflow;
 using namespace granflow::analyze;
@@ -38,7 +39,7 @@ TEST(AnalyzeProgress, ALogGetsALineOnlyAfterEachInterval) {
   std::ostringstream out;
   const auto t0 = ProgressLine::Clock::now();
   {
-    ProgressLine line("analyze summary", false, out, 10s, t0);
+    ProgressLine line("analyze summary", false, out, 80, 10s, t0);
     line.update({1, 3, "a", "", -1}, t0 + 1s);
     line.update({1, 3, "a", "C(eps)", 0.5}, t0 + 5s);
     EXPECT_EQ(out.str(), "");
@@ -57,7 +58,7 @@ TEST(AnalyzeProgress, ATerminalLineIsRewrittenAndErased) {
   std::ostringstream out;
   const auto t0 = ProgressLine::Clock::now();
   {
-    ProgressLine line("analyze fit", true, out, 10s, t0);
+    ProgressLine line("analyze fit", true, out, 80, 10s, t0);
     line.update({1, 2, "a", "", -1}, t0);
     line.update({1, 2, "a", "C(eps)", 0.1}, t0 + 50ms);  // too soon: not drawn
     line.update({1, 2, "a", "C(eps)", 0.6}, t0 + 300ms);
@@ -70,6 +71,24 @@ TEST(AnalyzeProgress, ATerminalLineIsRewrittenAndErased) {
   std::ostringstream unused;
   { ProgressLine line("analyze fit", true, unused); }
   EXPECT_EQ(unused.str(), "");  // (nothing to erase)
+}
+
+// A line wider than the terminal wraps, and is then not rewritten in place (each redraw left a
+// line on an 80-column terminal: a re-test): cut short of the last column, at a character's start.
+TEST(AnalyzeProgress, ATerminalLineIsCutToItsWidth) {
+  std::ostringstream out;
+  const auto t0 = ProgressLine::Clock::now();
+  {
+    ProgressLine line("analyze summary", true, out, 40, 10s, t0);
+    line.update({1, 2, "mu0.3_I0.01_\u00e9\u00e9\u00e9\u00e9\u00e9\u00e9", "C(eps)", 0.5}, t0);
+  }
+  const std::string drawn = out.str().substr(0, out.str().size() - 4);  // (less the erase at the end)
+  ASSERT_EQ(drawn.rfind("\r\033[K", 0), 0u) << drawn;
+  const std::string text = drawn.substr(4);
+  EXPECT_LE(text.size(), 39u) << text;
+  EXPECT_GE(text.size(), 38u) << text;  // (one byte less where a character would be split)
+  EXPECT_EQ(text.rfind("analyze summary: run 1 of 2, mu0.3_I0.0", 0), 0u) << text;
+  EXPECT_TRUE(is_valid_utf8(text)) << text;
 }
 
 TEST(AnalyzeProgress, RunNamesAreTheirDirectories) {
@@ -93,7 +112,7 @@ TEST(AnalyzeProgress, LoadInputsShowsEachRunOfAll) {
   std::ostringstream out;
   std::size_t loaded = 0;
   {
-    ProgressLine line("analyze summary", true, out, 0s);
+    ProgressLine line("analyze summary", true, out, 200, 0s);
     LoadOptions o;
     o.progress = &line;
     loaded = load_inputs({(dir / "first").string(), (dir / "second" / "trajectory.h5").string()}, o).size();
@@ -103,5 +122,6 @@ TEST(AnalyzeProgress, LoadInputsShowsEachRunOfAll) {
   EXPECT_EQ(count_of(text, "analyze summary: run 1 of 2, first ("), 1u) << text;
   EXPECT_EQ(count_of(text, "analyze summary: run 2 of 2, second ("), 1u) << text;
   EXPECT_GE(count_of(text, "run 2 of 2, second: C(eps)"), 1u) << text;
+  EXPECT_GE(count_of(text, "run 1 of 2, first: verifying"), 1u) << text;  // (the check, through this line)
   EXPECT_EQ(text.find("of 3"), std::string::npos);
 }
