@@ -197,7 +197,9 @@ nlohmann::json read_status(const fs::path& dir) {
   }
   // Readers look fields up by name: anything but an object is as malformed as broken JSON.
   if (!j.is_object())
-    throw InputError(fmt::format("'{}' is malformed: it holds a JSON {}, not an object", file.string(), j.type_name()));
+    throw InputError(fmt::format("'{}' is malformed: it holds a JSON {}, not an object (the run's next checkpoint, or "
+                                 "sim resume, writes it again)",
+                                 file.string(), j.type_name()));
   // The fields every status.json has (DESIGN.md §9), each of its type: a file that is valid JSON
   // can still be damaged, and would be passed on as the run's state.
   const auto check = [&](const char* key, bool (nlohmann::json::*is)() const noexcept, const char* type) {

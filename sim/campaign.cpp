@@ -418,6 +418,17 @@ Speed measure_speed(const fs::path& sim, int threads) {
 
 int cores() { return std::max(1u, std::thread::hardware_concurrency()); }
 
+// More threads than cores: the runs share cores and take longer. Empty if they do not.
+std::string oversubscription_warning(int jobs, int threads) {
+  if (jobs * threads <= cores()) return {};
+  const std::string instead = threads > cores()
+                                  ? fmt::format("--jobs 1 --threads-per-run {} would not", cores())
+                                  : fmt::format("--jobs {} would not", std::max(1, cores() / threads));
+  return fmt::format("--jobs {} x {} thread(s) per run is {} threads on the {} cores here: the runs share cores and take "
+                     "longer; {}",
+                     jobs, threads, jobs * threads, cores(), instead);
+}
+
 int resolve_threads(const Options& o) { return o.threads_per_run > 0 ? o.threads_per_run : std::max(1, cores() / o.jobs); }
 
 // ---------------------------------------------------------------------------------------------
@@ -765,10 +776,8 @@ int dry_run(const Campaign& c, const Options& o) {
   std::cout << fmt::format("wall time with --jobs {}: about {:.3g} h (longest runs first, {} cores here; assumes the jobs "
                            "do not slow each other)\n",
                            o.jobs, schedule_seconds(seconds, o.jobs) / 3600, cores());
-  if (o.jobs * threads > cores())  // (the estimate counts each job at its own speed)
-    std::cout << fmt::format("WARNING: --jobs {} x {} thread(s) per run is {} threads on the {} cores here: the runs will "
-                             "share cores and take longer than this estimate; --jobs {} would not\n",
-                             o.jobs, threads, o.jobs * threads, cores(), std::max(1, cores() / threads));
+  if (const std::string w = oversubscription_warning(o.jobs, threads); !w.empty())
+    std::cout << "WARNING: " << w << " (the estimate counts each job at its own speed)\n";
   // The campaign folder may not exist yet: the free space is that of its nearest existing parent.
   fs::path existing = fs::absolute(c.out);
   std::error_code ec;
@@ -995,9 +1004,14 @@ int write_slurm(const Campaign& c, const Options& o) {
         {"array", "--max-running for its %N"}, {"requeue", ""}, {"no-requeue", ""}, {"signal", ""},
         {"open-mode", ""}, {"output", ""}, {"ntasks", ""}, {"cpus-per-task", "--cpus-per-task"},
         {"time", "--time"}, {"partition", "--partition"}, {"account", "--account"},
-        {"job-name", "name = ... under [campaign] (the job is granflow-NAME)"},
-        // (sim's errors and interruptions would leave the log that the task's messages point to.)
-        {"error", ""}};
+        {"job-name", "name = ... under [campaign] (the job is granflow-NAME)"}};
+    // (The script's --output holds sim's messages too: its errors and interruptions would leave
+    // the log that the task's own messages point to.)
+    if (!name.empty() && std::string("error").rfind(name, 0) == 0)
+      throw InputError(fmt::format("--sbatch '{}' would send sim's messages (its errors, its interruptions) away from the "
+                                   "task's log, logs/slurm-%A_%a.out, which its own messages point to: leave --error "
+                                   "unset",
+                                   e));
     for (const auto& [directive, instead] : own)
       if (!name.empty() && directive.rfind(name, 0) == 0)
         throw InputError(fmt::format("--sbatch '{}' would override the script's own --{}{}", e,
@@ -1139,6 +1153,9 @@ int run_local(const Campaign& c, const Options& o) {
   const int n = static_cast<int>(c.points.size());
   std::cerr << fmt::format("sim campaign {}: {} runs, {} done, {} to run, {} at a time with {} thread(s) each\n", c.name, n,
                            done, todo.size(), o.jobs, threads);
+  if (const std::string w = oversubscription_warning(std::min<int>(o.jobs, static_cast<int>(todo.size())), threads);
+      !w.empty())
+    std::cerr << "sim campaign: WARNING: " << w << "\n";
   if (todo.empty()) return elsewhere > 0 ? kExitInterrupted : kExitOk;
   std::stable_sort(todo.begin(), todo.end(),
                    [](const RunView& a, const RunView& b) { return a.remaining_particle_steps > b.remaining_particle_steps; });

@@ -767,6 +767,14 @@ int print_status(const fs::path& dir, bool json, bool verify) {
       } catch (const std::exception& e) {  // (its messages name the file; these may not)
         trajectory_error = fmt::format("'{}': {}", (dir / kTrajectoryFile).string(), e.what());
       }
+      // (trajectory.h5's own damage, which names it and no segment: sim resume writes it again.)
+      if (const std::string index = (dir / kTrajectoryFile).string();
+          !trajectory_error.empty() && trajectory_error.find(index) != std::string::npos &&
+          trajectory_error.find(std::string(kSegmentDir) + "/") == std::string::npos &&
+          trajectory_error.find("writes it again") == std::string::npos)
+        trajectory_error += fmt::format(" (damaged, or an incomplete copy?): restore it, or sim resume {} writes it "
+                                        "again from the segments",
+                                        shell_word(dir.string()));
       // (The status all the same, with what cannot be read, then exit 2: a missing segment, say.)
       if (!trajectory_error.empty()) j["trajectory_error"] = trajectory_error;
       if (series.samples() > 0) {
@@ -813,7 +821,11 @@ int print_status(const fs::path& dir, bool json, bool verify) {
     j["step"] = at.step;
     j["strain"] = strain_at(at, p.time_step());
     j["finished"] = at.stage == Stage::kFinished;
-    if (at.stage == Stage::kFinished)
+    if (running == true && !status_error.empty())
+      hint = fmt::format("status.json cannot be read now; stage, step and strain are those of the checkpoint at step "
+                         "{}: the sim process that holds the run writes status.json again within seconds",
+                         at.step);
+    else if (at.stage == Stage::kFinished)
       hint = fmt::format("status.json is {}: sim resume {} writes it again", has_status ? "damaged" : "missing",
                          shell_word(dir.string()));
   }
@@ -854,7 +866,9 @@ int print_status(const fs::path& dir, bool json, bool verify) {
   if (!checkpoint_error.empty())
     throw InputError(fmt::format("'{}': {}; sim resume cannot continue the run", dir.string(), checkpoint_error));
   if (!trajectory_error.empty() && verdict.ok()) throw InputError(trajectory_error);
-  if (!status_error.empty()) throw InputError(status_error);
+  // (A process that holds the run rewrites status.json within seconds: caught mid-replacement or
+  // damaged, it is no damage of the run's data.)
+  if (!status_error.empty() && running != true) throw InputError(status_error);
   if (!verdict.ok()) throw InputError(fmt::format("'{}': {}", dir.string(), verdict.problem()));
   return kExitOk;
 }

@@ -306,10 +306,17 @@ TEST_F(CampaignFiles, DryRunPrintsTheCostAndWritesNothing) {
                                   "--threads-per-run", "1", "--ns-per-particle-step", "100"},
                                  work(), capture());
   EXPECT_EQ(crowded.status, 0) << crowded.err;
-  EXPECT_NE(crowded.out.find(fmt::format("WARNING: --jobs {} x 1 thread(s) per run is {} threads on the {} cores here",
-                                         cores + 1, cores + 1, cores)),
+  EXPECT_NE(crowded.out.find(fmt::format("WARNING: --jobs {} x 1 thread(s) per run is {} threads on the {} cores here: the "
+                                         "runs share cores and take longer; --jobs {} would not",
+                                         cores + 1, cores + 1, cores, cores)),
             std::string::npos)
       << crowded.out;
+  // Threads per run beyond the cores: the advice is one job of as many threads as cores.
+  const Result wide = run_sim({"campaign", f.string(), "--dry-run", "--jobs", "1", "--threads-per-run",
+                               std::to_string(cores + 1), "--ns-per-particle-step", "100"},
+                              work(), capture());
+  EXPECT_EQ(wide.status, 0) << wide.err;
+  EXPECT_NE(wide.out.find(fmt::format("--jobs 1 --threads-per-run {} would not", cores)), std::string::npos) << wide.out;
   // The status of a campaign not started yet, also as JSON for scripts; nothing written either.
   const Result st = run_sim({"campaign", f.string(), "--status", "--json"}, work(), capture());
   ASSERT_EQ(st.status, 0) << st.err;
@@ -502,7 +509,7 @@ TEST_F(CampaignFiles, SlurmWritesAJobArrayScript) {
            {"--sbatch=--sig=USR1@5", "would override the script's own --signal"},  // (and takes prefixes)
            {"--sbatch=--no-req", "would override the script's own --requeue"},
            {"--sbatch=--job-name=x", "would override the script's own --job-name: give name = ... under [campaign]"},
-           {"--sbatch=--error=x.err", "would override the script's own --error"},
+           {"--sbatch=--error=x.err", "would send sim's messages (its errors, its interruptions) away from the task's log"},
            {"--out=sp ace", "has a blank, a quote, a % or another character that an #SBATCH --output line cannot hold"},
            {"--out=p%j", "has a blank, a quote, a % or another character"}}) {
     std::vector<std::string> args{"campaign", f.string(), "--slurm", option};

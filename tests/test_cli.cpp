@@ -1066,9 +1066,25 @@ TEST_F(CliResumeTest, ADamagedTrajectoryOrStatusIsNamedByStatusWithItsRemedy) {
   make_run();
   const Result good = run_sim({"status", run().string(), "--json"}, work(), capture());
   ASSERT_EQ(good.status, 0) << good.err;
+  Result r = good;
   const nlohmann::json before = nlohmann::json::parse(good.out);
+  const fs::path copy = work() / "trajectory-copy.h5";
+  fs::copy_file(run() / "trajectory.h5", copy);
+  {  // (a file that opens, with a group gone: trajectory.h5's own damage all the same)
+    const hid_t f = H5Fopen((run() / "trajectory.h5").c_str(), H5F_ACC_RDWR, H5P_DEFAULT);
+    ASSERT_GE(f, 0);
+    EXPECT_GE(H5Ldelete(f, "/granflow/segments", H5P_DEFAULT), 0);
+    H5Fclose(f);
+  }
+  r = run_sim({"status", run().string()}, work(), capture());
+  EXPECT_EQ(r.status, kExitBadInput) << r.err;
+  EXPECT_NE(r.err.find("(damaged, or an incomplete copy?): restore it, or sim resume " + run().string() +
+                       " writes it again"),
+            std::string::npos)
+      << r.err;
+  fs::copy_file(copy, run() / "trajectory.h5", fs::copy_options::overwrite_existing);
   fs::resize_file(run() / "trajectory.h5", 3000);
-  Result r = run_sim({"status", run().string(), "--json"}, work(), capture());
+  r = run_sim({"status", run().string(), "--json"}, work(), capture());
   EXPECT_EQ(r.status, kExitBadInput) << r.err;
   nlohmann::json j = nlohmann::json::parse(r.out);
   EXPECT_EQ(j.at("finished"), true) << r.out;
@@ -1085,6 +1101,17 @@ TEST_F(CliResumeTest, ADamagedTrajectoryOrStatusIsNamedByStatusWithItsRemedy) {
   r = run_sim({"status", run().string()}, work(), capture());
   EXPECT_NE(r.out.find("status.json is damaged: sim resume " + run().string() + " writes it again"), std::string::npos)
       << r.out;
+  {  // While a process holds the run, it writes status.json again within seconds: no damage.
+    const int fd = ::open((run() / ".lock").c_str(), O_RDWR | O_CLOEXEC);
+    ASSERT_GE(fd, 0);
+    ASSERT_EQ(::flock(fd, LOCK_EX), 0);
+    r = run_sim({"status", run().string()}, work(), capture());
+    ::close(fd);
+    EXPECT_EQ(r.err.find("status.json"), std::string::npos) << r.err;  // (only the damaged trajectory.h5 is named)
+    EXPECT_NE(r.out.find("status.json cannot be read now; stage, step and strain are those of the checkpoint at step"),
+              std::string::npos)
+        << r.out;
+  }
   const Result resumed = run_sim({"resume", run().string()}, work(), capture(), 600);
   ASSERT_EQ(resumed.status, 0) << resumed.err;
   r = run_sim({"status", run().string(), "--json", "--verify"}, work(), capture());
