@@ -289,18 +289,27 @@ std::optional<std::string> config_value_error(const std::string& what, const std
   return std::nullopt;
 }
 
-std::optional<std::string> overridden_value_error(const std::filesystem::path& file, const po::options_description& desc,
-                                                  const ConfigLines& overridden) {
-  if (overridden.empty()) return std::nullopt;
+std::vector<std::string> overridden_value_errors(const std::filesystem::path& file, const po::options_description& desc,
+                                                 const ConfigLines& overridden) {
+  std::vector<std::pair<std::size_t, std::string>> found;  // (line, error)
+  if (overridden.empty()) return {};
   po::variables_map own;
   parse_config_file(file, desc, own);
   po::notify(own);
-  try {
-    parameters_from(own);
-  } catch (const InputError& e) {
-    return config_value_error(e.what(), file, overridden);
+  for (const auto& [key, line] : overridden) {
+    po::variables_map alone = own;  // (the used values and this one: another bad one would hide it)
+    for (const auto& other : overridden)
+      if (other.first != key) alone.erase(other.first);
+    try {
+      parameters_from(alone);
+    } catch (const InputError& e) {
+      if (auto located = config_value_error(e.what(), file, ConfigLines{{key, line}})) found.emplace_back(line, *located);
+    }
   }
-  return std::nullopt;
+  std::sort(found.begin(), found.end());
+  std::vector<std::string> out;
+  for (auto& [line, error] : found) out.push_back(std::move(error));
+  return out;
 }
 
 Parameters read_parameter_file(const std::filesystem::path& file) {

@@ -55,12 +55,12 @@ std::optional<std::string> config_value_error(const std::string& what, const std
                                               const ConfigLines& lines);
 
 // The values of a config file that the command line overrides (`overridden`, their keys and
-// lines) are never used, but a bad one is still an error in the file: checked as the file's
-// own parameters (parameters_from of the file alone), the first such error about one of them,
-// located (config_value_error); nullopt where there is none.
-std::optional<std::string> overridden_value_error(const std::filesystem::path& file,
-                                                  const boost::program_options::options_description& desc,
-                                                  const ConfigLines& overridden);
+// lines) are never used, but a bad one is still an error in the file: each is checked with the
+// file's values that are used (parameters_from of those and it alone), and each error about one
+// of them is returned, located (config_value_error), in the order of their lines.
+std::vector<std::string> overridden_value_errors(const std::filesystem::path& file,
+                                                 const boost::program_options::options_description& desc,
+                                                 const ConfigLines& overridden);
 
 // The message of a Boost.Program_options error, as its what() gives it, but safe: Boost's own
 // what() loops forever when an option name or value holds one of its placeholders

@@ -78,6 +78,7 @@ int cmd_run(const std::vector<std::string>& args) {
   for (const auto& [key, value] : vm)
     if (!value.defaulted()) on_command_line.insert(key);
   ConfigLines from_config;  // (the keys the file gave that the command line did not, with their lines)
+  std::vector<std::string> warnings;  // (for run.log too)
   if (vm.count("config")) {
     from_config = parse_config_file(vm["config"].as<std::string>(), params, vm);
     ConfigLines overridden;
@@ -87,8 +88,10 @@ int cmd_run(const std::vector<std::string>& args) {
         from_config.erase(it);
       }
     // (Not used, so not refused; but the file is wrong, and would be wherever it is used alone.)
-    if (const auto error = overridden_value_error(vm["config"].as<std::string>(), params, overridden))
-      std::cerr << fmt::format("sim run: warning: {} (not used: the command line gives this parameter)\n", *error);
+    for (const std::string& error : overridden_value_errors(vm["config"].as<std::string>(), params, overridden)) {
+      warnings.push_back(fmt::format("{} (not used: the command line gives this parameter)", error));
+      std::cerr << "sim run: warning: " << warnings.back() << "\n";
+    }
   }
   po::notify(vm);
   if (!vm.count("out")) throw InputError("--out DIR is required");
@@ -102,7 +105,7 @@ int cmd_run(const std::vector<std::string>& args) {
         throw InputError(*located);
     throw;
   }
-  return execute_run(p, vm["out"].as<std::string>());
+  return execute_run(p, vm["out"].as<std::string>(), warnings);
 }
 
 int cmd_resume(const std::vector<std::string>& args) {

@@ -377,8 +377,9 @@ std::string two_digits(std::int64_t n) {
   return std::to_string((n + scale / 2) / scale * scale);
 }
 
-// Prepares the gas and runs the whole protocol in `out` (created, holding run.ini).
-int start_fresh(const Parameters& p, const fs::path& out) {
+// Prepares the gas and runs the whole protocol in `out` (created, holding run.ini); `warnings`
+// (given on stderr already) go into run.log.
+int start_fresh(const Parameters& p, const fs::path& out, const std::vector<std::string>& warnings = {}) {
   fs::create_directories(out / kSegmentDir);
   fs::create_directories(out / "checkpoints");
   if (p.threads > 0) ask_for_threads(p.threads);
@@ -386,6 +387,7 @@ int start_fresh(const Parameters& p, const fs::path& out) {
   RunLog log(out / run_dir::kLog);
   log.line("granflow {} sim run, {} thread{}, parameter hash {}", creator_version(), team_size(), team_size() == 1 ? "" : "s",
            parameter_hash(p));
+  for (const std::string& w : warnings) log.line("WARNING: {}", w);
   const Cost cost = estimate_cost(p);
   const ShearSchedule shear = shear_schedule(p);
   const std::string estimate = fmt::format(
@@ -415,7 +417,7 @@ void install_signal_handlers() { handle_stop_signals(on_signal); }
 
 int pending_signal() { return g_signal; }
 
-int execute_run(const Parameters& p, const fs::path& out) {
+int execute_run(const Parameters& p, const fs::path& out, const std::vector<std::string>& warnings) {
   install_signal_handlers();  // from the start: a signal before the loop is honoured at its first step
   if (fs::exists(out / run_dir::kParameters))
     throw InputError(fmt::format("--out '{}' already holds a run; to continue an unfinished one: sim resume {}",
@@ -431,7 +433,7 @@ int execute_run(const Parameters& p, const fs::path& out) {
     throw InputError(fmt::format("--out '{}' already holds a run (another sim began it just now); to continue it: "
                                  "sim resume {}",
                                  out.string(), shell_word(out.string())));
-  return start_fresh(p, out);
+  return start_fresh(p, out, warnings);
 }
 
 namespace {

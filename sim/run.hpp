@@ -2,6 +2,8 @@
 // `sim run`, `sim resume` and `sim status`: a Simulation driven into a run directory with a log,
 // progress on stderr, crash-safe checkpoints, the segmented H5MD trajectory and status.json.
 #include <filesystem>
+#include <string>
+#include <vector>
 #include <optional>
 
 #include "parameters.hpp"
@@ -10,7 +12,8 @@ namespace granflow {
 
 // Runs the whole protocol into `out` (which must be new or empty). Returns the exit status
 // (0 finished, 3 interrupted by a signal after a clean checkpoint).
-int execute_run(const Parameters& p, const std::filesystem::path& out);
+// `warnings`: said on stderr already, and written to run.log.
+int execute_run(const Parameters& p, const std::filesystem::path& out, const std::vector<std::string>& warnings = {});
 
 struct ResumeOptions {
   std::optional<double> production_strain;  // extend (or set) the production strain

@@ -308,19 +308,26 @@ TEST_F(CliTest, ABadCommandLineValueBesideAConfigDoesNotBlameTheFile) {
 // but the file is named with the value's line (it would be refused wherever it is used alone).
 TEST_F(CliTest, ABadConfigValueTheCommandLineOverridesIsWarnedOf) {
   const fs::path config = work() / "half-bad.ini";
-  write_text(config, "mu-p = 0.3\nrestitution = 1.5\n");
-  std::vector<std::string> args = run_args({"--config", config.string(), "--restitution", "0.5"});
+  write_text(config, "wall-damping = -1\nmu-p = 0.3\nrestitution = 1.5\n");
+  std::vector<std::string> args =
+      run_args({"--config", config.string(), "--restitution", "0.5", "--wall-damping", "1"});
   args.insert(args.end(), kSmallRun.begin(), kSmallRun.end());
   Result r = run_sim(args, work(), capture());
   ASSERT_EQ(r.status, 0) << r.err;
-  EXPECT_NE(r.err.find("sim run: warning: config file '" + config.string() +
-                       "', line 2: parameter restitution = 1.5 is outside its valid range (0, 1] (not used: the "
-                       "command line gives this parameter)"),
-            std::string::npos)
-      << r.err;
+  // Each of them, in the order of their lines (one did not hide the other), on stderr and in run.log.
+  const std::string first = "config file '" + config.string() + "', line 1: parameter wall-damping = -1 is outside";
+  const std::string second = "config file '" + config.string() +
+                             "', line 3: parameter restitution = 1.5 is outside its valid range (0, 1] (not used: the "
+                             "command line gives this parameter)";
+  EXPECT_NE(r.err.find("sim run: warning: " + first), std::string::npos) << r.err;
+  EXPECT_LT(r.err.find(first), r.err.find("sim run: warning: " + second)) << r.err;
+  EXPECT_NE(r.err.find("sim run: warning: " + second), std::string::npos) << r.err;
+  const std::string log = slurp(fs::path(out_dir()) / "run.log");
+  EXPECT_NE(log.find("WARNING: " + first), std::string::npos) << log;
+  EXPECT_NE(log.find("WARNING: " + second), std::string::npos) << log;
   EXPECT_NE(slurp(fs::path(out_dir()) / "run.ini").find("restitution = 0.5\n"), std::string::npos);
   fs::remove_all(out_dir());
-  write_text(config, "mu-p = 0.3\nrestitution = 0.2\n");  // (a good value overridden: nothing to say)
+  write_text(config, "mu-p = 0.3\nrestitution = 0.2\nwall-damping = 0.5\n");  // (good values overridden: nothing to say)
   r = run_sim(args, work(), capture());
   ASSERT_EQ(r.status, 0) << r.err;
   EXPECT_EQ(r.err.find("warning"), std::string::npos) << r.err;
