@@ -750,13 +750,6 @@ int print_status(const fs::path& dir, bool json, bool verify) {
     if (fs::exists(dir / kTrajectoryFile)) {
       ObservableSeries series;
       try {
-        try {  // (the file itself: a damaged one is written again from the segments, as a missing one)
-          h5::File::open_read(dir / kTrajectoryFile);
-        } catch (const IoError& e) {
-          throw IoError(fmt::format("{} (damaged, or an incomplete copy?): restore it, or sim resume {} writes it "
-                                    "again from the segments",
-                                    e.what(), shell_word(dir.string())));
-        }
         const TrajectoryReader reader(dir);
         series = reader.observables();
         const std::string history = reader.parameter_history();
@@ -769,11 +762,11 @@ int print_status(const fs::path& dir, bool json, bool verify) {
       } catch (const std::exception& e) {  // (its messages name the file; these may not)
         trajectory_error = fmt::format("'{}': {}", (dir / kTrajectoryFile).string(), e.what());
       }
-      // (trajectory.h5's own damage, which names it and no segment: sim resume writes it again.)
+      // (trajectory.h5's own damage, which names it and no segment: sim resume writes it again from
+      // the segments, as a missing one.)
       if (const std::string index = (dir / kTrajectoryFile).string();
           !trajectory_error.empty() && trajectory_error.find(index) != std::string::npos &&
-          trajectory_error.find(std::string(kSegmentDir) + "/") == std::string::npos &&
-          trajectory_error.find("writes it again") == std::string::npos)
+          trajectory_error.find(std::string(kSegmentDir) + "/") == std::string::npos)
         trajectory_error += fmt::format(" (damaged, or an incomplete copy?): restore it, or sim resume {} writes it "
                                         "again from the segments",
                                         shell_word(dir.string()));
