@@ -1153,8 +1153,9 @@ int run_local(const Campaign& c, const Options& o) {
   const int n = static_cast<int>(c.points.size());
   std::cerr << fmt::format("sim campaign {}: {} runs, {} done, {} to run, {} at a time with {} thread(s) each\n", c.name, n,
                            done, todo.size(), o.jobs, threads);
-  if (const std::string w = oversubscription_warning(std::min<int>(o.jobs, static_cast<int>(todo.size())), threads);
-      !w.empty())
+  // (Only where the runs to do would crowd the cores: a last run or two with many jobs do not.)
+  if (const std::string w = oversubscription_warning(o.jobs, threads);
+      !w.empty() && std::min<int>(o.jobs, static_cast<int>(todo.size())) * threads > cores())
     std::cerr << "sim campaign: WARNING: " << w << "\n";
   if (todo.empty()) return elsewhere > 0 ? kExitInterrupted : kExitOk;
   std::stable_sort(todo.begin(), todo.end(),
