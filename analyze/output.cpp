@@ -21,15 +21,13 @@ namespace granflow::analyze {
 namespace fs = std::filesystem;
 
 namespace {
-// Whether `dir` holds run data that an output must never replace or enter: a run directory, its
-// segments or checkpoints, or a campaign folder's own files and folders.
+// Whether `dir` holds run data that an output must never replace or enter: a run directory or any
+// folder in it, or a campaign folder's own files and folders.
 std::string run_data_at(const fs::path& dir, const fs::path& name) {
   std::error_code ec;
   const auto has = [&](const fs::path& d, const char* file) { return fs::exists(d / file, ec); };
-  if (has(dir, run_dir::kParameters)) return fmt::format("run directory '{}'", dir.string());
+  if (const auto run = run_dir::enclosing_run_directory(dir)) return fmt::format("run directory '{}'", run->string());
   const std::string sub = dir.filename().string();
-  if ((sub == "segments" || sub == "checkpoints") && has(dir.parent_path(), run_dir::kParameters))
-    return fmt::format("run directory '{}'", dir.parent_path().string());
   static const std::set<std::string> campaign_own = {run_dir::kCampaignMarker, "campaign.ini", "slurm.sh", "runs",
                                                      "configs", "state", "logs"};
   if (has(dir, run_dir::kCampaignMarker) && campaign_own.count(name.string()))

@@ -41,7 +41,7 @@ void ProgressLine::update(const LoadProgress& p, Clock::time_point now) {
   const std::lock_guard<std::mutex> lock(mutex_);
   const double seconds = std::max(0.0, std::chrono::duration<double>(now - started_).count());
   if (terminal_) {
-    // (The reports come per run and per block of grains: a few per second are enough to see.)
+    // (The reports come per run, per segment checked and per grain: a few a second are enough.)
     const Clock::duration redraw = std::min<Clock::duration>(every_, std::chrono::milliseconds(200));
     if (shown_ && p.run == last_run_ && now - last_line_ < redraw) return;
     // (Cut short of the last column, where some terminals wrap at once, and at a character's start.)
@@ -71,6 +71,5 @@ std::function<void(const std::string&, double)> ProgressLine::reporter(LoadProgr
     update(now);
   };
 }
-
 
 }  // namespace granflow::analyze

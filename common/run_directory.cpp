@@ -17,19 +17,27 @@ namespace fs = std::filesystem;
 
 namespace granflow::run_dir {
 
+std::optional<fs::path> enclosing_run_directory(const fs::path& dir) {
+  std::error_code ec;
+  for (fs::path up = fs::weakly_canonical(fs::absolute(dir), ec); !ec && !up.empty(); up = up.parent_path()) {
+    if (fs::exists(up / kParameters, ec) &&
+        (fs::is_directory(up / "checkpoints", ec) || fs::is_directory(up / "segments", ec) ||
+         fs::exists(up / kStatus, ec) || fs::exists(up / "trajectory.h5", ec)))
+      return up;
+    if (up == up.root_path()) break;
+  }
+  return std::nullopt;
+}
+
 void check_not_inside_a_run(const fs::path& dir, const std::string& what) {
   // Never inside another run's directory (its segments or checkpoints, say): copies and archives
   // of that run would carry this one, and a reader working there could take its files for the
   // other's. (A campaign's runs are inside the campaign's folder, which is no run.)
   std::error_code ec;
-  for (fs::path up = fs::weakly_canonical(fs::absolute(dir), ec).parent_path(); !ec && !up.empty();
-       up = up.parent_path()) {
-    if (fs::exists(up / kParameters, ec) && fs::is_directory(up / "checkpoints", ec))
-      throw InputError(fmt::format("{} is inside the run directory '{}': choose a directory outside it (a run's "
-                                   "directory holds that run only)",
-                                   what, up.string()));
-    if (up == up.root_path()) break;
-  }
+  if (const auto run = enclosing_run_directory(fs::absolute(dir, ec).parent_path()))
+    throw InputError(fmt::format("{} is inside the run directory '{}': choose a directory outside it (a run's "
+                                 "directory holds that run only)",
+                                 what, run->string()));
 }
 
 namespace {

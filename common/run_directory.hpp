@@ -29,8 +29,12 @@ inline constexpr const char* kStatus = "status.json";
 // Throws InputError if `dir` is empty, or exists and is not an empty directory. Creates nothing.
 void check_usable_for_new_run(const std::filesystem::path& dir);
 
-// InputError if `dir` (which need not exist) lies inside a run's directory (one with run.ini and
-// checkpoints/, the path's links resolved): `what` names it in the message ("--out 'x'").
+// The run directory that `dir` is or lies inside (links and '..' resolved; `dir` need not
+// exist): the nearest of it and its parents that holds run.ini and a run's data (checkpoints/,
+// segments/, status.json or trajectory.h5: a folder with a hand-written run.ini is none).
+std::optional<std::filesystem::path> enclosing_run_directory(const std::filesystem::path& dir);
+// InputError if `dir` lies inside a run's directory (enclosing_run_directory of its parent):
+// `what` names it in the message ("--out 'x'").
 void check_not_inside_a_run(const std::filesystem::path& dir, const std::string& what);
 
 // Standard input, output or error that the program was started without (closed: `>&-`) are

@@ -2,9 +2,9 @@
 #include <fmt/format.h>
 
 #include <boost/program_options.hpp>
+#include <unistd.h>
 #ifdef __GLIBC__
 #include <malloc.h>
-#include <unistd.h>
 #endif
 #include <algorithm>
 #include <charconv>
